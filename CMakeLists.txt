@@ -1,0 +1,32 @@
+cmake_minimum_required(VERSION 3.18)
+project(armdb_core LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(Python 3.10 REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(pybind11 CONFIG REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)
+# Debian's libfcl-dev ships a CMake package config; fall back to pkg-config.
+find_package(fcl QUIET CONFIG)
+if(NOT fcl_FOUND)
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(FCL REQUIRED IMPORTED_TARGET fcl)
+  add_library(fcl ALIAS PkgConfig::FCL)
+endif()
+
+pybind11_add_module(_core
+  cpp/bindings.cpp
+  cpp/kinematics.cpp
+  cpp/geometry.cpp
+  cpp/exact.cpp
+  cpp/builder.cpp
+)
+target_include_directories(_core PRIVATE cpp)
+target_link_libraries(_core PRIVATE Eigen3::Eigen fcl Threads::Threads)
+target_compile_options(_core PRIVATE -O3 -Wall)
+install(TARGETS _core DESTINATION armdb)

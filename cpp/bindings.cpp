@@ -1,0 +1,293 @@
+// pybind11 module armdb._core: plain functions over numpy arrays. Work runs without the
+// GIL; batched calls split over threads.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <algorithm>
+#include <atomic>
+#include <stdexcept>
+#include <thread>
+
+#include "builder.h"
+#include "exact.h"
+#include "geometry.h"
+#include "kinematics.h"
+
+namespace py = pybind11;
+using namespace armdb;
+using Eigen::Isometry3d;
+using Eigen::Vector3d;
+
+namespace {
+
+template <class T>
+using Arr = py::array_t<T, py::array::c_style | py::array::forcecast>;
+
+template <class T>
+py::array_t<T> to_numpy(std::vector<T>&& v) {
+  auto* p = new std::vector<T>(std::move(v));
+  py::capsule owner(p, [](void* x) { delete static_cast<std::vector<T>*>(x); });
+  return py::array_t<T>({py::ssize_t(p->size())}, {py::ssize_t(sizeof(T))}, p->data(), owner);
+}
+
+Isometry3d iso(const double* m) {
+  Isometry3d T = Isometry3d::Identity();
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c) T.matrix()(r, c) = m[r * 4 + c];
+  return T;
+}
+
+void put(const Isometry3d& T, double* m) {
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) m[r * 4 + c] = T.matrix()(r, c);
+}
+
+void check_shape(const py::array& a, std::vector<py::ssize_t> shape, const char* what) {
+  if (a.ndim() != py::ssize_t(shape.size())) throw std::invalid_argument(std::string(what) + ": wrong number of dimensions");
+  for (size_t i = 0; i < shape.size(); ++i)
+    if (shape[i] >= 0 && a.shape(i) != shape[i]) throw std::invalid_argument(std::string(what) + ": wrong shape");
+}
+
+struct PyChain {
+  Chain chain;
+  std::unique_ptr<ChainShapes> shapes;
+};
+
+PyChain make_chain(Arr<double> origins, Arr<double> axes, Arr<int> body, Arr<int> kind, Arr<double> pose,
+                   Arr<double> size, Arr<double> tool) {
+  PyChain pc;
+  const int n = int(origins.shape(0));
+  check_shape(origins, {n, 4, 4}, "origins");
+  check_shape(axes, {n, 3}, "axes");
+  const int m = int(body.shape(0));
+  check_shape(kind, {m}, "kind");
+  check_shape(pose, {m, 4, 4}, "pose");
+  check_shape(size, {m, 3}, "size");
+  check_shape(tool, {4, 4}, "tool");
+  pc.chain.n = n;
+  for (int j = 0; j < n; ++j) {
+    pc.chain.origins.push_back(iso(origins.data() + 16 * j));
+    pc.chain.axes.emplace_back(axes.at(j, 0), axes.at(j, 1), axes.at(j, 2));
+    pc.chain.axes.back().normalize();
+  }
+  for (int g = 0; g < m; ++g) {
+    if (body.at(g) < 0 || body.at(g) > n) throw std::invalid_argument("geometry body index out of range");
+    if (kind.at(g) < 0 || kind.at(g) > 2) throw std::invalid_argument("geometry kind must be 0, 1 or 2");
+    pc.chain.geoms.push_back({body.at(g), kind.at(g), iso(pose.data() + 16 * g),
+                              Vector3d(size.at(g, 0), size.at(g, 1), size.at(g, 2)), 0.0});
+  }
+  pc.chain.tool = iso(tool.data());
+  pc.chain.finalize();
+  pc.shapes = std::make_unique<ChainShapes>(pc.chain);
+  return pc;
+}
+
+Obstacles make_obstacles(Arr<int> kind, Arr<double> pose, Arr<double> size) {
+  Obstacles o;
+  const int k = int(kind.shape(0));
+  check_shape(pose, {k, 4, 4}, "obstacle pose");
+  check_shape(size, {k, 3}, "obstacle size");
+  for (int i = 0; i < k; ++i)
+    o.add(kind.at(i), iso(pose.data() + 16 * i), Vector3d(size.at(i, 0), size.at(i, 1), size.at(i, 2)));
+  return o;
+}
+
+JointGrid make_grid(const std::vector<Arr<double>>& values) {
+  JointGrid g;
+  for (const auto& v : values) g.values.emplace_back(v.data(), v.data() + v.size());
+  return g;
+}
+
+VoxelGrid make_vox(Arr<double> origin, double edge, std::array<int, 3> shape) {
+  VoxelGrid v;
+  v.origin = Vector3d(origin.at(0), origin.at(1), origin.at(2));
+  v.edge = edge;
+  for (int i = 0; i < 3; ++i) v.shape[i] = shape[i];
+  return v;
+}
+
+// Run f(i) for i in [0, N) over `threads` threads (0 = hardware concurrency).
+template <class F>
+void parallel_for(int64_t N, int threads, F f) {
+  int T = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  T = int(std::min<int64_t>(T, std::max<int64_t>(1, N / 64)));
+  if (T <= 1) {
+    for (int64_t i = 0; i < N; ++i) f(i);
+    return;
+  }
+  std::atomic<int64_t> next{0};
+  std::vector<std::thread> pool;
+  for (int t = 0; t < T; ++t)
+    pool.emplace_back([&] {
+      for (int64_t i; (i = next.fetch_add(64)) < N;)
+        for (int64_t j = i; j < std::min(N, i + 64); ++j) f(j);
+    });
+  for (auto& th : pool) th.join();
+}
+
+template <class R, class F>
+py::array_t<R> batch(const PyChain& pc, Arr<double> q, int threads, F f) {
+  const int n = pc.chain.n;
+  if (q.ndim() != 2 || q.shape(1) != n) throw std::invalid_argument("q must have shape (N, " + std::to_string(n) + ")");
+  const int64_t N = q.shape(0);
+  py::array_t<R> out(N);
+  R* o = out.mutable_data();
+  const double* Q = q.data();
+  {
+    py::gil_scoped_release nogil;
+    parallel_for(N, threads, [&](int64_t i) { o[i] = f(Q + i * n); });
+  }
+  return out;
+}
+
+py::dict csr_dict(CSR&& c, const char* prefix) {
+  py::dict d;
+  d[(std::string(prefix) + "_indptr").c_str()] = to_numpy(std::move(c.indptr));
+  d[(std::string(prefix) + "_ids").c_str()] = to_numpy(std::move(c.ids));
+  return d;
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "armdb C++ core: kinematics, exact geometry (analytic + FCL), database builders";
+
+  py::class_<PyChain>(m, "Chain")
+      .def(py::init(&make_chain), py::arg("origins"), py::arg("axes"), py::arg("body"), py::arg("kind"),
+           py::arg("pose"), py::arg("size"), py::arg("tool"))
+      .def_property_readonly("dof", [](const PyChain& pc) { return pc.chain.n; })
+      .def("fk", [](const PyChain& pc, Arr<double> q) {
+        const int n = pc.chain.n;
+        if (q.ndim() != 2 || q.shape(1) != n) throw std::invalid_argument("q must have shape (N, dof)");
+        const int64_t N = q.shape(0);
+        py::array_t<double> out({py::ssize_t(N), py::ssize_t(n + 1), py::ssize_t(4), py::ssize_t(4)});
+        double* o = out.mutable_data();
+        const double* Q = q.data();
+        {
+          py::gil_scoped_release nogil;
+          std::vector<Isometry3d> F(n + 1);
+          for (int64_t i = 0; i < N; ++i) {
+            pc.chain.fk(Q + i * n, F.data());
+            for (int b = 0; b <= n; ++b) put(F[b], o + (i * (n + 1) + b) * 16);
+          }
+        }
+        return out;
+      }, "World frames (N, dof+1, 4, 4) of the bodies for joint angles q (N, dof), rad.")
+      .def("geom_poses", [](const PyChain& pc, Arr<double> q) {
+        const int n = pc.chain.n;
+        if (q.ndim() != 2 || q.shape(1) != n) throw std::invalid_argument("q must have shape (N, dof)");
+        const int64_t N = q.shape(0), G = int64_t(pc.chain.geoms.size());
+        py::array_t<double> out({py::ssize_t(N), py::ssize_t(G), py::ssize_t(4), py::ssize_t(4)});
+        double* o = out.mutable_data();
+        std::vector<Isometry3d> P;
+        for (int64_t i = 0; i < N; ++i) {
+          geom_poses(pc.chain, q.data() + i * n, P);
+          for (int64_t g = 0; g < G; ++g) put(P[g], o + (i * G + g) * 16);
+        }
+        return out;
+      })
+      .def("rest_reach", [](const PyChain& pc, int b) { return rest_reach(pc.chain, b); })
+      .def("plane_halfwidth", [](const PyChain& pc) { return plane_halfwidth(pc.chain); })
+      .def_property_readonly("self_pairs", [](const PyChain& pc) { return pc.shapes->self_pairs; });
+
+  py::class_<Obstacles>(m, "Obstacles")
+      .def(py::init(&make_obstacles), py::arg("kind"), py::arg("pose"), py::arg("size"))
+      .def("__len__", [](const Obstacles& o) { return o.kind.size(); });
+
+  m.def("check_obstacles", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
+    return batch<bool>(pc, q, threads, [&](const double* x) { return hits_obstacles(pc.chain, *pc.shapes, obs, x); });
+  }, py::arg("chain"), py::arg("obstacles"), py::arg("q"), py::arg("threads") = 0,
+     "FCL: does any moving link touch an obstacle, per configuration.");
+  m.def("check_self", [](const PyChain& pc, Arr<double> q, int threads) {
+    return batch<bool>(pc, q, threads, [&](const double* x) { return hits_self(pc.chain, *pc.shapes, x); });
+  }, py::arg("chain"), py::arg("q"), py::arg("threads") = 0,
+     "FCL: contact between non-adjacent bodies, or a moving body below z = 0, per configuration.");
+  m.def("clearance", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
+    return batch<double>(pc, q, threads, [&](const double* x) { return min_clearance(pc.chain, *pc.shapes, obs, x); });
+  }, py::arg("chain"), py::arg("obstacles"), py::arg("q"), py::arg("threads") = 0);
+  m.def("axis_distance", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
+    return batch<double>(pc, q, threads, [&](const double* x) { return axis_distance_sum(pc.chain, obs, x); });
+  }, py::arg("chain"), py::arg("obstacles"), py::arg("q"), py::arg("threads") = 0,
+     "Eq. (1): sum over links and obstacles of the link-axis to obstacle distance.");
+
+  m.def("raster_task", [](const PyChain& pc, std::vector<Arr<double>> values, Arr<double> origin, double edge,
+                          std::array<int, 3> shape, int i1) {
+    const JointGrid g = make_grid(values);
+    const VoxelGrid vg = make_vox(origin, edge, shape);
+    if (int(g.values.size()) != pc.chain.n) throw std::invalid_argument("one value array per joint is needed");
+    if (i1 < 0 || i1 >= int(g.values[0].size())) throw std::invalid_argument("q1 index out of range");
+    TaskResult r;
+    {
+      py::gil_scoped_release nogil;
+      r = raster_task(pc.chain, *pc.shapes, g, vg, i1);
+    }
+    py::dict d = csr_dict(std::move(r.layer23), "layer23");
+    for (auto item : csr_dict(std::move(r.layer45), "layer45")) d[item.first] = item.second;
+    d["self"] = to_numpy(std::move(r.self));
+    return d;
+  }, py::arg("chain"), py::arg("values"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("i1"),
+     "Configuration-centric build of the configurations with q1 index i1: local CSRs over all voxels.");
+
+  m.def("voxel_task", [](const PyChain& pc, std::vector<Arr<double>> values, Arr<double> origin, double edge,
+                         std::array<int, 3> shape, Arr<int64_t> voxels, int scheme, int q1_lo, int q1_hi) {
+    const JointGrid g = make_grid(values);
+    const VoxelGrid vg = make_vox(origin, edge, shape);
+    if (int(g.values.size()) != pc.chain.n) throw std::invalid_argument("one value array per joint is needed");
+    if (scheme < 0 || scheme > 2) throw std::invalid_argument("scheme must be 0 (1-23-45), 1 (1-234-5) or 2 (brute)");
+    std::vector<int64_t> vox(voxels.data(), voxels.data() + voxels.size());
+    for (auto v : vox)
+      if (v < 0 || v >= vg.size()) throw std::invalid_argument("voxel id out of range");
+    q1_hi = std::min(q1_hi, int(g.values[0].size()));
+    VoxelSets r;
+    {
+      py::gil_scoped_release nogil;
+      r = voxel_task(pc.chain, *pc.shapes, g, vg, vox, scheme, std::max(0, q1_lo), q1_hi);
+    }
+    py::dict d = csr_dict(std::move(r.layer23), "layer23");
+    for (auto item : csr_dict(std::move(r.layer45), "layer45")) d[item.first] = item.second;
+    return d;
+  }, py::arg("chain"), py::arg("values"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("voxels"),
+     py::arg("scheme"), py::arg("q1_lo") = 0, py::arg("q1_hi") = 1 << 30,
+     "Voxel-centric collision sets of the given voxels (rows in the order given).");
+
+  m.def("merge_csr", [](std::vector<std::pair<Arr<int64_t>, Arr<uint32_t>>> parts) {
+    std::vector<CSR> cs(parts.size());
+    for (size_t i = 0; i < parts.size(); ++i) {
+      cs[i].indptr.assign(parts[i].first.data(), parts[i].first.data() + parts[i].first.size());
+      cs[i].ids.assign(parts[i].second.data(), parts[i].second.data() + parts[i].second.size());
+      if (i && cs[i].indptr.size() != cs[0].indptr.size()) throw std::invalid_argument("CSR parts differ in rows");
+      if (cs[i].indptr.empty() || cs[i].indptr.back() != int64_t(cs[i].ids.size())) throw std::invalid_argument("malformed CSR part");
+    }
+    CSR out;
+    {
+      py::gil_scoped_release nogil;
+      std::vector<const CSR*> ptrs;
+      for (auto& c : cs) ptrs.push_back(&c);
+      out = merge_csr(ptrs);
+    }
+    return py::make_tuple(to_numpy(std::move(out.indptr)), to_numpy(std::move(out.ids)));
+  }, "Concatenate CSR parts row by row, in order.");
+
+  m.def("voxelize", [](int kind, Arr<double> pose, Arr<double> size, Arr<double> origin, double edge,
+                       std::array<int, 3> shape) {
+    check_shape(pose, {4, 4}, "pose");
+    auto ids = voxelize(kind, iso(pose.data()), Vector3d(size.at(0), size.at(1), size.at(2)), make_vox(origin, edge, shape));
+    return to_numpy(std::move(ids));
+  }, "Sorted ids of the voxels (closed boxes) a posed primitive meets.");
+
+  m.def("meets_box", [](int kind, Arr<double> pose, Arr<double> size, Arr<double> lo, Arr<double> hi) {
+    return meets_box(kind, iso(pose.data()), Vector3d(size.at(0), size.at(1), size.at(2)),
+                     Vector3d(lo.at(0), lo.at(1), lo.at(2)), Vector3d(hi.at(0), hi.at(1), hi.at(2)));
+  }, "Analytic: does the posed primitive meet the closed axis-aligned box [lo, hi]?");
+  m.def("fcl_collide", [](int k1, Arr<double> p1, Arr<double> s1, int k2, Arr<double> p2, Arr<double> s2) {
+    auto a = make_shape(k1, Vector3d(s1.at(0), s1.at(1), s1.at(2)));
+    auto b = make_shape(k2, Vector3d(s2.at(0), s2.at(1), s2.at(2)));
+    return fcl_collide(a.get(), iso(p1.data()), b.get(), iso(p2.data()));
+  }, "FCL (its own GJK solver): do two posed primitives touch?");
+  m.def("fcl_distance", [](int k1, Arr<double> p1, Arr<double> s1, int k2, Arr<double> p2, Arr<double> s2) {
+    auto a = make_shape(k1, Vector3d(s1.at(0), s1.at(1), s1.at(2)));
+    auto b = make_shape(k2, Vector3d(s2.at(0), s2.at(1), s2.at(2)));
+    return fcl_distance(a.get(), iso(p1.data()), b.get(), iso(p2.data()));
+  });
+}

@@ -1,0 +1,355 @@
+#include "builder.h"
+
+#include <fcl/geometry/shape/box.h>
+
+#include <algorithm>
+#include <cmath>
+
+namespace armdb {
+
+using Eigen::Isometry3d;
+using Eigen::Vector3d;
+
+int64_t JointGrid::size() const { return size_from(0); }
+int64_t JointGrid::size_from(int j) const {
+  int64_t s = 1;
+  for (size_t k = j; k < values.size(); ++k) s *= int64_t(values[k].size());
+  return s;
+}
+
+CSR pairs_to_csr(int64_t rows, const std::vector<std::pair<int64_t, uint32_t>>& pairs) {
+  CSR out;
+  out.indptr.assign(rows + 1, 0);
+  for (const auto& p : pairs) ++out.indptr[p.first + 1];
+  for (int64_t r = 0; r < rows; ++r) out.indptr[r + 1] += out.indptr[r];
+  out.ids.resize(pairs.size());
+  std::vector<int64_t> pos(out.indptr.begin(), out.indptr.end() - 1);
+  for (const auto& p : pairs) out.ids[pos[p.first]++] = p.second;
+  return out;
+}
+
+CSR merge_csr(const std::vector<const CSR*>& parts) {
+  CSR out;
+  if (parts.empty()) return out;
+  const int64_t rows = int64_t(parts[0]->indptr.size()) - 1;
+  out.indptr.assign(rows + 1, 0);
+  size_t total = 0;
+  for (auto* p : parts) total += p->ids.size();
+  out.ids.resize(total);
+  int64_t w = 0;
+  for (int64_t r = 0; r < rows; ++r) {
+    out.indptr[r] = w;
+    for (auto* p : parts) {
+      const int64_t a = p->indptr[r], b = p->indptr[r + 1];
+      std::copy(p->ids.begin() + a, p->ids.begin() + b, out.ids.begin() + w);
+      w += b - a;
+    }
+  }
+  out.indptr[rows] = w;
+  return out;
+}
+
+namespace {
+
+void sorted_union(const std::vector<const std::vector<int64_t>*>& lists, std::vector<int64_t>& out) {
+  out.clear();
+  for (auto* l : lists) out.insert(out.end(), l->begin(), l->end());
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+}
+
+struct Raster {
+  const Chain& c;
+  const JointGrid& g;
+  const VoxelGrid& vg;
+  int n, n23;
+  std::vector<Isometry3d> F;
+  std::vector<std::vector<int64_t>> lists;  // voxels of each body at the current prefix
+  std::vector<int64_t> u;
+  std::vector<std::pair<int64_t, uint32_t>> p23, p45;
+
+  Raster(const Chain& c_, const JointGrid& g_, const VoxelGrid& vg_)
+      : c(c_), g(g_), vg(vg_), n(c_.n), n23(std::min(3, c_.n)), F(c_.n + 1), lists(c_.n + 1) {
+    F[0] = Isometry3d::Identity();
+  }
+
+  void body(int b) {
+    lists[b].clear();
+    for (int gi : c.body_geoms[b]) {
+      const Geom& ge = c.geoms[gi];
+      rasterize(ge.kind, F[b] * ge.pose, ge.size, ge.bound, vg, lists[b]);
+    }
+  }
+
+  void rec(int d, int64_t prefix, int only) {
+    const int nk = int(g.values[d].size());
+    for (int k = 0; k < nk; ++k) {
+      if (only >= 0 && k != only) continue;
+      F[d + 1] = c.step(F[d], d, g.values[d][k]);
+      body(d + 1);
+      const int64_t id = prefix * nk + k;
+      if (d + 1 == n23) {
+        std::vector<const std::vector<int64_t>*> ls;
+        for (int b = 1; b <= n23; ++b) ls.push_back(&lists[b]);
+        sorted_union(ls, u);
+        for (int64_t v : u) p23.emplace_back(v, uint32_t(id));
+      }
+      if (d + 1 == n) {
+        if (n > 3) {
+          std::vector<const std::vector<int64_t>*> ls;
+          for (int b = 4; b <= n; ++b) ls.push_back(&lists[b]);
+          sorted_union(ls, u);
+          for (int64_t v : u) p45.emplace_back(v, uint32_t(id));
+        }
+      } else {
+        rec(d + 1, id, -1);
+      }
+    }
+  }
+};
+
+}  // namespace
+
+TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, const VoxelGrid& vg, int i1) {
+  Raster r(c, g, vg);
+  r.rec(0, 0, i1);
+  TaskResult out;
+  out.layer23 = pairs_to_csr(vg.size(), r.p23);
+  out.layer45 = pairs_to_csr(vg.size(), r.p45);
+  out.self = self_task(c, cs, g, i1);
+  return out;
+}
+
+std::vector<uint8_t> self_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, int i1) {
+  const int n = c.n;
+  const int64_t m = g.size_from(1);
+  std::vector<uint8_t> out(m, 0);
+  std::vector<double> q(n);
+  std::vector<int> idx(n, 0);
+  q[0] = g.values[0][i1];
+  for (int64_t t = 0; t < m; ++t) {
+    int64_t r = t;
+    for (int j = n - 1; j >= 1; --j) {
+      const int64_t s = int64_t(g.values[j].size());
+      q[j] = g.values[j][r % s];
+      r /= s;
+    }
+    out[t] = hits_self(c, cs, q.data()) ? 1 : 0;
+  }
+  return out;
+}
+
+double rest_reach(const Chain& c, int body) {
+  double best = 0.0;
+  for (const auto& ge : c.geoms) {
+    if (ge.body < body) continue;
+    double d = 0.0;
+    for (int k = body; k < ge.body; ++k) d += c.origins[k].translation().norm();
+    best = std::max(best, d + ge.pose.translation().norm() + ge.bound);
+  }
+  return best;
+}
+
+namespace {
+double extent_along(const Geom& ge, const Vector3d& n) {
+  const Eigen::Matrix3d R = ge.pose.linear();
+  if (ge.kind == SPHERE) return ge.size[0];
+  if (ge.kind == BOX) return 0.5 * (ge.size[0] * std::abs(R.col(0).dot(n)) + ge.size[1] * std::abs(R.col(1).dot(n)) +
+                                    ge.size[2] * std::abs(R.col(2).dot(n)));
+  const double an = std::abs(R.col(2).dot(n));
+  return 0.5 * ge.size[1] * an + ge.size[0] * std::sqrt(std::max(0.0, 1.0 - an * an));
+}
+}  // namespace
+
+double plane_halfwidth(const Chain& c) {
+  // Bodies >= 2 in joint 2's frame: while every joint rotates about an axis parallel to
+  // joint 2's, offsets along that axis are fixed; after the first other axis, only
+  // distances are.
+  if (c.n < 2) return 0.0;
+  Vector3d nloc = c.axes[1];
+  bool exact = true;
+  double lat = 0.0, W = 0.0;
+  for (int b = 2; b <= c.n; ++b) {
+    for (int gi : c.body_geoms[b]) {
+      const Geom& ge = c.geoms[gi];
+      const double w = exact ? std::abs(nloc.dot(ge.pose.translation())) + extent_along(ge, nloc)
+                             : ge.pose.translation().norm() + ge.bound;
+      W = std::max(W, lat + w);
+    }
+    if (b < c.n) {
+      const Vector3d t = c.origins[b].translation();
+      lat += exact ? std::abs(nloc.dot(t)) : t.norm();
+      if (exact) {
+        nloc = c.origins[b].linear().transpose() * nloc;
+        if (c.axes[b].cross(nloc).norm() > 1e-9) exact = false;
+      }
+    }
+  }
+  return W;
+}
+
+namespace {
+
+struct VoxelSearch {
+  const Chain& c;
+  const ChainShapes& cs;
+  const JointGrid& g;
+  int n, scheme;
+  std::vector<std::vector<int>> groups;
+  std::vector<double> reach;  // reach[b]: rest_reach(c, b)
+  double W;
+  // current voxel
+  Vector3d lo, hi, vc;
+  double hd;
+  std::shared_ptr<fcl::Boxd> vbox;
+  Isometry3d vT;
+  std::vector<uint8_t> m23, m45;
+  std::vector<int64_t> t23, t45;  // touched
+  std::vector<Isometry3d> F;
+  std::vector<int> idx;
+
+  VoxelSearch(const Chain& c_, const ChainShapes& cs_, const JointGrid& g_, int scheme_, double edge)
+      : c(c_), cs(cs_), g(g_), n(c_.n), scheme(scheme_), F(c_.n + 1), idx(c_.n, 0) {
+    std::vector<int> a, b2, b3;
+    const int split = (scheme == S_1_234_5) ? 4 : 3;
+    groups.push_back({0});
+    for (int j = 1; j < std::min(split, n); ++j) a.push_back(j);
+    for (int j = split; j < n; ++j) b2.push_back(j);
+    if (!a.empty()) groups.push_back(a);
+    if (!b2.empty()) groups.push_back(b2);
+    for (int b = 0; b <= n; ++b) reach.push_back(rest_reach(c, b));
+    W = plane_halfwidth(c);
+    m23.assign(n >= 3 ? g.size() / g.size_from(3) : 0, 0);
+    m45.assign(g.size(), 0);
+    F[0] = Isometry3d::Identity();
+    vbox = std::make_shared<fcl::Boxd>(edge, edge, edge);
+    hd = 0.5 * std::sqrt(3.0) * edge;
+  }
+
+  bool body_meets(int b) const {
+    for (int gi : c.body_geoms[b]) {
+      const Geom& ge = c.geoms[gi];
+      const Isometry3d P = F[b] * ge.pose;
+      if ((P.translation() - vc).norm() > ge.bound + hd + kTouchTol) continue;
+      if (meets_box(ge.kind, P, ge.size, lo, hi)) return true;
+    }
+    return false;
+  }
+
+  bool body_meets_fcl(int b) const {
+    for (int gi : c.body_geoms[b]) {
+      const Geom& ge = c.geoms[gi];
+      const Isometry3d P = F[b] * ge.pose;
+      const AABB bb = world_aabb(ge.kind, P, ge.size);
+      if ((bb.lo.array() > hi.array() + kTouchTol).any() || (bb.hi.array() < lo.array() - kTouchTol).any()) continue;
+      if (fcl_collide(cs.shape[gi].get(), P, vbox.get(), vT)) return true;
+    }
+    return false;
+  }
+
+  int64_t prefix_id(int upto) const {  // id over joints 0..upto-1
+    int64_t id = 0;
+    for (int j = 0; j < upto; ++j) id = id * int64_t(g.values[j].size()) + idx[j];
+    return id;
+  }
+
+  void hit(int b) {
+    if (b <= 3) {
+      // body b depends on joints 0..b-1 only: every (q1,q2,q3) with this prefix is hit
+      const int n3 = std::min(3, n);
+      int64_t span = 1;
+      for (int j = b; j < n3; ++j) span *= int64_t(g.values[j].size());
+      const int64_t base = prefix_id(b) * span;
+      for (int64_t id = base; id < base + span; ++id)
+        if (!m23[id]) { m23[id] = 1; t23.push_back(id); }
+    } else {
+      const int64_t base = prefix_id(b) * g.size_from(b);
+      for (int64_t id = base; id < base + g.size_from(b); ++id)
+        if (!m45[id]) { m45[id] = 1; t45.push_back(id); }
+    }
+  }
+
+  // Enumerate the joints of group L as one unit, then prune and descend.
+  void level(int L, int q1_lo, int q1_hi) {
+    const auto& G = groups[L];
+    std::vector<int> k(G.size(), 0);
+    std::vector<int> kmax;
+    for (int j : G) kmax.push_back(int(g.values[j].size()));
+    if (G[0] == 0) { k[0] = q1_lo; kmax[0] = q1_hi; }
+    while (true) {
+      for (size_t t = 0; t < G.size(); ++t) idx[G[t]] = k[t];
+      for (int j : G) {
+        F[j + 1] = c.step(F[j], j, g.values[j][idx[j]]);
+        if (body_meets(j + 1)) hit(j + 1);
+      }
+      if (L + 1 < int(groups.size())) {
+        const int j0 = groups[L + 1][0];
+        const Isometry3d J = F[j0] * c.origins[j0];
+        const Vector3d d = vc - J.translation();
+        bool near = d.norm() <= reach[j0 + 1] + hd + kTouchTol;
+        if (near && j0 == 1) near = std::abs((J.linear() * c.axes[1]).dot(d)) <= W + hd + kTouchTol;
+        if (near) level(L + 1, q1_lo, q1_hi);
+      }
+      // odometer over the group's joints, last fastest
+      int t = int(G.size()) - 1;
+      while (t >= 0) {
+        if (++k[t] < kmax[t]) break;
+        k[t] = (t == 0 && G[0] == 0) ? q1_lo : 0;
+        --t;
+      }
+      if (t < 0) break;
+    }
+  }
+
+  void brute(int d, int q1_lo, int q1_hi) {
+    const int lo_k = d == 0 ? q1_lo : 0, hi_k = d == 0 ? q1_hi : int(g.values[d].size());
+    for (int k = lo_k; k < hi_k; ++k) {
+      idx[d] = k;
+      F[d + 1] = c.step(F[d], d, g.values[d][k]);
+      if (d + 1 < n) { brute(d + 1, q1_lo, q1_hi); continue; }
+      for (int b = 1; b <= n; ++b)
+        if (body_meets_fcl(b)) hit(b);
+    }
+  }
+
+  void run(const Vector3d& lo_, double edge, int q1_lo, int q1_hi) {
+    lo = lo_;
+    hi = lo_ + Vector3d::Constant(edge);
+    vc = lo_ + Vector3d::Constant(0.5 * edge);
+    vT = Isometry3d::Identity();
+    vT.translation() = vc;
+    for (auto id : t23) m23[id] = 0;
+    for (auto id : t45) m45[id] = 0;
+    t23.clear();
+    t45.clear();
+    if (scheme == S_BRUTE) brute(0, q1_lo, q1_hi);
+    else level(0, q1_lo, q1_hi);
+    std::sort(t23.begin(), t23.end());
+    std::sort(t45.begin(), t45.end());
+  }
+};
+
+}  // namespace
+
+VoxelSets voxel_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, const VoxelGrid& vg,
+                     const std::vector<int64_t>& voxels, int scheme, int q1_lo, int q1_hi) {
+  VoxelSearch s(c, cs, g, scheme, vg.edge);
+  std::vector<std::pair<int64_t, uint32_t>> p23, p45;
+  for (size_t r = 0; r < voxels.size(); ++r) {
+    const int64_t v = voxels[r];
+    const int k = int(v % vg.shape[2]), j = int((v / vg.shape[2]) % vg.shape[1]), i = int(v / (int64_t(vg.shape[1]) * vg.shape[2]));
+    s.run(vg.lo(i, j, k), vg.edge, q1_lo, q1_hi);
+    for (auto id : s.t23) p23.emplace_back(int64_t(r), uint32_t(id));
+    for (auto id : s.t45) p45.emplace_back(int64_t(r), uint32_t(id));
+  }
+  return {pairs_to_csr(int64_t(voxels.size()), p23), pairs_to_csr(int64_t(voxels.size()), p45)};
+}
+
+std::vector<int64_t> voxelize(int kind, const Isometry3d& T, const Vector3d& size, const VoxelGrid& vg) {
+  std::vector<int64_t> out;
+  rasterize(kind, T, size, bounding_radius(kind, size), vg, out);
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+}  // namespace armdb

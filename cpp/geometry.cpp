@@ -1,0 +1,210 @@
+#include "geometry.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace armdb {
+
+using Eigen::Vector3d;
+
+AABB world_aabb(int kind, const Eigen::Isometry3d& T, const Vector3d& s) {
+  const Vector3d c = T.translation();
+  Vector3d e;
+  if (kind == SPHERE) {
+    e.setConstant(s[0]);
+  } else if (kind == BOX) {
+    e = T.linear().cwiseAbs() * (0.5 * s);
+  } else {
+    const Vector3d a = T.linear().col(2);
+    for (int i = 0; i < 3; ++i)
+      e[i] = 0.5 * s[1] * std::abs(a[i]) + s[0] * std::sqrt(std::max(0.0, 1.0 - a[i] * a[i]));
+  }
+  return {c - e, c + e};
+}
+
+bool sphere_meets_box(const Vector3d& c, double r, const Vector3d& lo, const Vector3d& hi) {
+  const Vector3d d = (c.cwiseMax(lo).cwiseMin(hi) - c);
+  const double rr = r + kTouchTol;
+  return d.squaredNorm() <= rr * rr;
+}
+
+bool obb_meets_box(const Eigen::Isometry3d& T, const Vector3d& e, const Vector3d& lo, const Vector3d& hi) {
+  // Separating axis theorem: 3 + 3 face normals, 9 edge cross products.
+  const Vector3d bc = 0.5 * (lo + hi), be = 0.5 * (hi - lo);
+  const Eigen::Matrix3d R = T.linear();           // columns: box axes in world
+  const Vector3d t = T.translation() - bc;
+  const Eigen::Matrix3d AR = R.cwiseAbs();
+  for (int i = 0; i < 3; ++i)   // world axes
+    if (std::abs(t[i]) > be[i] + AR.row(i).dot(e) + kTouchTol) return false;
+  for (int j = 0; j < 3; ++j)   // obb axes
+    if (std::abs(R.col(j).dot(t)) > AR.col(j).dot(be) + e[j] + kTouchTol) return false;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      Vector3d ax = Vector3d::Unit(i).cross(R.col(j));
+      const double n = ax.norm();
+      if (n < 1e-12) continue;  // parallel edges: covered by face axes
+      ax /= n;
+      const double rA = be.dot(ax.cwiseAbs());
+      double rB = 0;
+      for (int k = 0; k < 3; ++k) rB += e[k] * std::abs(R.col(k).dot(ax));
+      if (std::abs(t.dot(ax)) > rA + rB + kTouchTol) return false;
+    }
+  }
+  return true;
+}
+
+namespace {
+double cross2(const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
+}
+double point_seg2(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  const Eigen::Vector2d ab = b - a;
+  const double L = ab.squaredNorm();
+  double t = L > 0 ? (p - a).dot(ab) / L : 0.0;
+  t = std::clamp(t, 0.0, 1.0);
+  return (a + t * ab - p).norm();
+}
+}  // namespace
+
+bool cylinder_meets_box(const Eigen::Isometry3d& T, double r, double len, const Vector3d& lo, const Vector3d& hi) {
+  // The cylinder meets the box iff the part of the box inside the cylinder's slab
+  // (|a.(x - p)| <= len/2), projected on the plane normal to the axis, comes within r of
+  // the axis. That part is a convex polytope whose vertices are the box corners inside the
+  // slab and the crossings of box edges with the slab planes; its projection is their hull.
+  const Vector3d p = T.translation(), a = T.linear().col(2);
+  const Vector3d u = T.linear().col(0), w = T.linear().col(1);
+  const double h = 0.5 * len + kTouchTol;
+  Vector3d v[8];
+  double s[8];
+  for (int c = 0; c < 8; ++c) {
+    v[c] = Vector3d((c & 1) ? hi[0] : lo[0], (c & 2) ? hi[1] : lo[1], (c & 4) ? hi[2] : lo[2]) - p;
+    s[c] = a.dot(v[c]);
+  }
+  Eigen::Vector2d pts[32];
+  int np = 0;
+  for (int c = 0; c < 8; ++c)
+    if (s[c] >= -h && s[c] <= h) pts[np++] = {u.dot(v[c]), w.dot(v[c])};
+  for (int c = 0; c < 8; ++c) {
+    for (int bit = 1; bit < 8; bit <<= 1) {
+      if (c & bit) continue;
+      const int d = c | bit;
+      for (double plane : {-h, h}) {
+        if ((s[c] - plane) * (s[d] - plane) < 0) {
+          const double t = (plane - s[c]) / (s[d] - s[c]);
+          const Vector3d x = v[c] + t * (v[d] - v[c]);
+          pts[np++] = {u.dot(x), w.dot(x)};
+        }
+      }
+    }
+  }
+  if (np == 0) return false;
+  const double rr = r + kTouchTol;
+  for (int i = 0; i < np; ++i)
+    if (pts[i].squaredNorm() <= rr * rr) return true;
+  // Convex hull (monotone chain), then: origin inside, or an edge within r.
+  std::sort(pts, pts + np, [](const Eigen::Vector2d& A, const Eigen::Vector2d& B) {
+    return A.x() < B.x() || (A.x() == B.x() && A.y() < B.y());
+  });
+  Eigen::Vector2d hull[64];
+  int k = 0;
+  for (int i = 0; i < np; ++i) {
+    while (k >= 2 && cross2(hull[k - 2], hull[k - 1], pts[i]) <= 0) --k;
+    hull[k++] = pts[i];
+  }
+  for (int i = np - 2, t = k + 1; i >= 0; --i) {
+    while (k >= t && cross2(hull[k - 2], hull[k - 1], pts[i]) <= 0) --k;
+    hull[k++] = pts[i];
+  }
+  const int m = std::max(1, k - 1);
+  const Eigen::Vector2d o(0, 0);
+  if (m >= 3) {
+    bool inside = true;
+    for (int i = 0; i < m && inside; ++i) inside = cross2(hull[i], hull[(i + 1) % m], o) >= 0;
+    if (inside) return true;
+  }
+  for (int i = 0; i < m; ++i)
+    if (point_seg2(o, hull[i], hull[(i + 1) % m]) <= rr) return true;
+  return false;
+}
+
+bool meets_box(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Vector3d& lo, const Vector3d& hi) {
+  switch (kind) {
+    case SPHERE: return sphere_meets_box(T.translation(), s[0], lo, hi);
+    case BOX: return obb_meets_box(T, 0.5 * s, lo, hi);
+    default: return cylinder_meets_box(T, s[0], s[1], lo, hi);
+  }
+}
+
+bool contains_point(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Vector3d& x) {
+  const Vector3d l = T.inverse() * x;
+  switch (kind) {
+    case SPHERE: return l.squaredNorm() <= s[0] * s[0];
+    case BOX: return (l.cwiseAbs() - 0.5 * s).maxCoeff() <= 0;
+    default: return std::abs(l.z()) <= 0.5 * s[1] && l.head<2>().squaredNorm() <= s[0] * s[0];
+  }
+}
+
+double point_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Vector3d& x) {
+  const Vector3d l = T.inverse() * x;
+  switch (kind) {
+    case SPHERE: return std::max(0.0, l.norm() - s[0]);
+    case BOX: return (l.cwiseAbs() - 0.5 * s).cwiseMax(0.0).norm();
+    default: {
+      const double dr = std::max(0.0, l.head<2>().norm() - s[0]);
+      const double dz = std::max(0.0, std::abs(l.z()) - 0.5 * s[1]);
+      return std::hypot(dr, dz);
+    }
+  }
+}
+
+double segment_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Vector3d& a, const Vector3d& b) {
+  auto f = [&](double t) { return point_distance(kind, T, s, a + t * (b - a)); };
+  const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+  double lo = 0.0, hi = 1.0, x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = f(x1), f2 = f(x2);
+  for (int it = 0; it < 80; ++it) {
+    if (f1 <= f2) { hi = x2; x2 = x1; f2 = f1; x1 = hi - g * (hi - lo); f1 = f(x1); }
+    else { lo = x1; x1 = x2; f1 = f2; x2 = lo + g * (hi - lo); f2 = f(x2); }
+  }
+  return std::min({f(0.0), f(1.0), f1, f2});
+}
+
+double point_segment_distance(const Vector3d& x, const Vector3d& a, const Vector3d& b) {
+  const Vector3d ab = b - a;
+  const double L = ab.squaredNorm();
+  const double t = L > 0 ? std::clamp((x - a).dot(ab) / L, 0.0, 1.0) : 0.0;
+  return (a + t * ab - x).norm();
+}
+
+void rasterize(int kind, const Eigen::Isometry3d& T, const Vector3d& s, double bound,
+               const VoxelGrid& g, std::vector<int64_t>& out) {
+  const AABB bb = world_aabb(kind, T, s);
+  int lo[3], hi[3];
+  for (int i = 0; i < 3; ++i) {
+    // closed boxes: a face exactly on the geometry's extreme still counts
+    lo[i] = std::max(0, int(std::floor((bb.lo[i] - kTouchTol - g.origin[i]) / g.edge)));
+    hi[i] = std::min(g.shape[i] - 1, int(std::floor((bb.hi[i] + kTouchTol - g.origin[i]) / g.edge)));
+    if (lo[i] > hi[i]) return;
+  }
+  // The primitive is convex, so along a column of voxels the ones it meets are consecutive:
+  // find the first and the last from both ends, everything between is met.
+  const Vector3d c = T.translation();
+  const double hd = 0.5 * std::sqrt(3.0) * g.edge, reach = bound + hd + kTouchTol;
+  const Vector3d E = Vector3d::Constant(g.edge);
+  auto meets = [&](int i, int j, int k) {
+    const Vector3d vlo = g.lo(i, j, k);
+    if ((vlo + 0.5 * E - c).squaredNorm() > reach * reach) return false;
+    return meets_box(kind, T, s, vlo, vlo + E);
+  };
+  for (int i = lo[0]; i <= hi[0]; ++i)
+    for (int j = lo[1]; j <= hi[1]; ++j) {
+      int k0 = lo[2];
+      while (k0 <= hi[2] && !meets(i, j, k0)) ++k0;
+      if (k0 > hi[2]) continue;
+      int k1 = hi[2];
+      while (k1 > k0 && !meets(i, j, k1)) --k1;
+      const int64_t base = g.id(i, j, 0);
+      for (int k = k0; k <= k1; ++k) out.push_back(base + k);
+    }
+}
+
+}  // namespace armdb

@@ -1,0 +1,46 @@
+// Exact analytic tests of a posed primitive (sphere, box, cylinder) against an
+// axis-aligned closed box, and voxel rasterization built on them.
+#pragma once
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <vector>
+
+#include "kinematics.h"
+
+namespace armdb {
+
+// Contacts closer than this are reported (occupancy errs towards "meets").
+constexpr double kTouchTol = 1e-9;
+
+struct VoxelGrid {
+  Eigen::Vector3d origin;
+  double edge;
+  int shape[3];
+  int64_t size() const { return int64_t(shape[0]) * shape[1] * shape[2]; }
+  int64_t id(int i, int j, int k) const { return (int64_t(i) * shape[1] + j) * shape[2] + k; }
+  Eigen::Vector3d lo(int i, int j, int k) const {
+    return origin + edge * Eigen::Vector3d(i, j, k);
+  }
+};
+
+struct AABB { Eigen::Vector3d lo, hi; };
+
+AABB world_aabb(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size);
+bool sphere_meets_box(const Eigen::Vector3d& c, double r, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
+bool obb_meets_box(const Eigen::Isometry3d& T, const Eigen::Vector3d& half, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
+bool cylinder_meets_box(const Eigen::Isometry3d& T, double r, double len, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
+bool meets_box(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
+bool contains_point(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, const Eigen::Vector3d& x);
+// Exact distance from a point to a posed primitive (0 inside).
+double point_distance(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, const Eigen::Vector3d& x);
+// Distance from the segment [a, b] to a posed primitive: the point distance is convex
+// along the segment, so a golden-section search converges to the exact minimum.
+double segment_distance(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size,
+                        const Eigen::Vector3d& a, const Eigen::Vector3d& b);
+double point_segment_distance(const Eigen::Vector3d& x, const Eigen::Vector3d& a, const Eigen::Vector3d& b);
+
+// Append the ids of every voxel the posed primitive meets (closed boxes).
+void rasterize(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, double bound,
+               const VoxelGrid& g, std::vector<int64_t>& out);
+
+}  // namespace armdb

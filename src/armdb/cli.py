@@ -1,0 +1,41 @@
+"""The ``armdb`` command group. Each command lives in the module that owns its work;
+this file only wires them together and turns ArmdbError into ``error: ...`` and exit 2."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from . import __version__
+from .errors import ArmdbError
+
+
+class _Group(click.Group):
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except ArmdbError as e:
+            click.echo(f"error: {e}", err=True)
+            sys.exit(2)
+        except KeyboardInterrupt:
+            click.echo("error: interrupted", err=True)
+            sys.exit(2)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"], "show_default": True})
+@click.version_option(__version__, prog_name="armdb")
+def main():
+    """Plan obstacle-avoiding, smooth trajectories for serial arms (two-stage grid method).
+
+    Offline: `armdb build` makes the collision database. Online: `armdb query scene.yaml`
+    plans a path and trajectory. `armdb verify` and `armdb show` check and display it.
+    """
+
+
+def _register():
+    from .commands import register
+    register(main)
+
+
+_register()

@@ -1,0 +1,78 @@
+"""armdb build / armdb info."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from ..errors import ArmdbError, DatabaseError
+
+
+def _robot(urdf):
+    from ..robot import load_robot
+    return load_robot(urdf)
+
+
+@click.command("build")
+@click.option("--step", "step", type=float, default=20.0, help="Joint grid step in degrees.")
+@click.option("--voxel", "voxel", type=float, default=20.0, help="Voxel edge in millimetres.")
+@click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
+              help="Output file. Default: the per-user cache ($ARMDB_CACHE or ~/.cache/armdb), where `armdb query` looks.")
+@click.option("--scheme", type=click.Choice(["raster", "1-23-45", "1-234-5", "brute"]), default="raster",
+              help="Discrimination scheme; all give identical databases. raster (configuration-centric) is fastest.")
+@click.option("--threads", type=int, default=0, help="Worker threads (0 = all cores).")
+@click.option("--urdf", type=click.Path(dir_okay=False), default=None, help="Robot URDF (default: the shipped 5-dof arm).")
+@click.option("--force", is_flag=True, help="Overwrite an existing file even if it is not this robot's database.")
+@click.option("--quiet", is_flag=True, help="No progress output.")
+def build_cmd(step, voxel, out, scheme, threads, urdf, force, quiet):
+    """Build the obstacle (OCQD) and self-collision (SCQD) databases into one HDF5 file."""
+    import time
+    from ..db.build import build_database
+    if threads < 0:
+        raise ArmdbError(f"--threads must be >= 0, got {threads}")
+    robot = _robot(urdf)
+    t0 = time.perf_counter()
+    path = build_database(robot, step, voxel, out, scheme=scheme, threads=threads, progress=not quiet, force=force)
+    click.echo(f"wrote {path} ({Path(path).stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.2f} s")
+
+
+@click.command("info")
+@click.argument("path", type=click.Path(dir_okay=False))
+@click.option("--urdf", type=click.Path(dir_okay=False), default=None, help="Robot URDF the database must match.")
+@click.option("--no-verify", is_flag=True, help="Skip reading every dataset to check its checksums.")
+def info_cmd(path, urdf, no_verify):
+    """Describe a database: grid, dataset sizes, entry counts, build time, checksum status."""
+    from ..db.database import open_db
+    from ..db.store import verify_checksums
+    db = open_db(path, _robot(urdf))
+    try:
+        a, g, v, f = db.attrs, db.grid, db.voxels, db.f
+        click.echo(f"file        {db.path} ({db.path.stat().st_size / 1e6:.2f} MB)")
+        click.echo(f"format      {a['format']}  (armdb {a['armdb_version']}, created {a['created']})")
+        click.echo(f"robot       {a['robot_name']}  urdf sha256 {a['urdf_sha256'][:16]}…")
+        click.echo(f"scheme      {a['scheme']}, built in {a['build_seconds']:.2f} s")
+        click.echo(f"joint grid  step {g.step_deg:g} deg, shape {g.shape} = {g.size:,} configurations")
+        for i, vals in enumerate(g.values_deg):
+            click.echo(f"  q{i + 1}        {vals[0]:g} .. {vals[-1]:g} deg ({len(vals)} values)")
+        click.echo(f"voxel grid  edge {v.edge * 1000:g} mm, shape {v.shape} = {v.size:,} voxels, origin ({', '.join(f'{x:g}' for x in v.origin)}) m")
+        n_scqd = int(f["scqd"].attrs.get("count", db.scqd.sum()))
+        click.echo(f"scqd        {n_scqd:,} of {g.size:,} configurations ({100 * n_scqd / g.size:.1f} %) in self-collision or below the floor")
+        for name in ("layer23", "layer45"):
+            ids = f[f"{name}/ids"]
+            ip = db.indptr[name]
+            rows = int(((ip[1:] - ip[:-1]) > 0).sum())
+            click.echo(f"{name:11s} {ids.shape[0]:,} entries in {rows:,} non-empty voxel rows, "
+                       f"{ids.id.get_storage_size() / 1e6:.2f} MB stored ({ids.compression or 'none'})")
+        if not no_verify:
+            status = verify_checksums(f)
+            bad = {k: s for k, s in status.items() if s != "ok"}
+            if bad:
+                raise DatabaseError(f"{path}: checksum check failed: " + "; ".join(f"{k} {s}" for k, s in bad.items()))
+            click.echo(f"checksums   ok ({len(status)} datasets)")
+    finally:
+        db.close()
+
+
+COMMANDS = [build_cmd, info_cmd]

@@ -1,0 +1,123 @@
+"""Joint grid and voxel grid. The one place where degrees become radians.
+
+Joint grid: joint i takes lo_i + k*step within its limits; a configuration's flat id is
+C-order over (q1, ..., qn), q1 slowest. Voxel grid: cubic cells of edge ``edge`` from
+``origin``; C-order flat id over (ix, iy, iz).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import GridError
+
+MIN_STEP_DEG = 1.0
+MIN_VOXEL_MM = 2.0
+
+
+def deg(x):
+    return np.degrees(x)
+
+
+def rad(x):
+    return np.radians(x)
+
+
+@dataclass(frozen=True)
+class JointGrid:
+    values_deg: tuple[np.ndarray, ...]
+    step_deg: float
+
+    @classmethod
+    def for_robot(cls, robot, step_deg: float) -> "JointGrid":
+        if not (isinstance(step_deg, (int, float)) and math.isfinite(step_deg)) or step_deg <= 0:
+            raise GridError(f"--step must be a positive number of degrees, got {step_deg}")
+        if step_deg < MIN_STEP_DEG:
+            raise GridError(f"--step {step_deg} deg is below the supported minimum of {MIN_STEP_DEG} deg")
+        vals = []
+        for i in range(robot.dof):
+            lo = round(math.degrees(robot.lower[i]), 9)
+            hi = round(math.degrees(robot.upper[i]), 9)
+            n = int(math.floor((hi - lo) / step_deg + 1e-9)) + 1
+            vals.append(np.round(lo + step_deg * np.arange(n), 9))
+        return cls(tuple(vals), float(step_deg))
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(v) for v in self.values_deg)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+    @property
+    def values_rad(self) -> tuple[np.ndarray, ...]:
+        return tuple(np.radians(v) for v in self.values_deg)
+
+    def ids(self, index) -> np.ndarray:
+        """Flat ids of integer grid indices (..., k) over the first k axes."""
+        index = np.asarray(index)
+        return np.ravel_multi_index(tuple(np.moveaxis(index, -1, 0)), self.shape[: index.shape[-1]])
+
+    def index(self, ids, k: int | None = None) -> np.ndarray:
+        """Integer grid indices (..., k) of flat ids over the first k axes."""
+        k = len(self.shape) if k is None else k
+        return np.stack(np.unravel_index(np.asarray(ids), self.shape[:k]), axis=-1)
+
+    def config_rad(self, index) -> np.ndarray:
+        """Joint angles (..., k) in rad of integer grid indices (..., k)."""
+        index = np.asarray(index)
+        return np.stack([np.radians(self.values_deg[i][index[..., i]]) for i in range(index.shape[-1])], axis=-1)
+
+    def nearest_index(self, q_rad) -> np.ndarray:
+        q = np.degrees(np.asarray(q_rad, dtype=np.float64))
+        out = []
+        for i in range(q.shape[-1]):
+            v = self.values_deg[i]
+            k = np.rint((q[..., i] - v[0]) / self.step_deg).astype(np.int64)
+            out.append(np.clip(k, 0, len(v) - 1))
+        return np.stack(out, axis=-1)
+
+
+@dataclass(frozen=True)
+class VoxelGrid:
+    origin: np.ndarray   # (3,) m, the min corner of voxel (0, 0, 0)
+    edge: float          # m
+    shape: tuple[int, int, int]
+
+    @classmethod
+    def for_robot(cls, robot, voxel_mm: float) -> "VoxelGrid":
+        if not (isinstance(voxel_mm, (int, float)) and math.isfinite(voxel_mm)) or voxel_mm <= 0:
+            raise GridError(f"--voxel must be a positive number of millimetres, got {voxel_mm}")
+        if voxel_mm < MIN_VOXEL_MM:
+            raise GridError(f"--voxel {voxel_mm} mm is below the supported minimum of {MIN_VOXEL_MM} mm")
+        edge = voxel_mm / 1000.0
+        R = robot.reach_radius()
+        c = robot.joint_origins[0][:3, 3]
+        lo = np.array([c[0] - R, c[1] - R, 0.0])
+        hi = np.array([c[0] + R, c[1] + R, c[2] + R])
+        lo = np.floor(lo / edge + 1e-9) * edge
+        n = np.ceil((hi - lo) / edge - 1e-9).astype(int)
+        return cls(lo, edge, (int(n[0]), int(n[1]), int(n[2])))
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+    def ids(self, ijk) -> np.ndarray:
+        ijk = np.asarray(ijk)
+        return np.ravel_multi_index(tuple(np.moveaxis(ijk, -1, 0)), self.shape)
+
+    def index(self, ids) -> np.ndarray:
+        return np.stack(np.unravel_index(np.asarray(ids), self.shape), axis=-1)
+
+    def box(self, ids) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) corners (..., 3) of voxels."""
+        lo = self.origin + self.index(ids) * self.edge
+        return lo, lo + self.edge
+
+    def centers(self, ids) -> np.ndarray:
+        return self.origin + (self.index(ids) + 0.5) * self.edge

@@ -1,0 +1,116 @@
+"""The exact checker (C++ FCL) against python-fcl and hand computations."""
+
+import numpy as np
+
+from armdb.exact import Checker
+from armdb.scene import Obstacle
+
+from oracle import arm_hits, distance, link_objects, obj, obstacle_object, touches
+
+
+def random_obstacles(rng, n):
+    out = []
+    for _ in range(n):
+        c = rng.uniform([-0.6, -0.6, 0.15], [0.6, 0.6, 0.8])
+        k = rng.integers(3)
+        if k == 0:
+            out.append(Obstacle("sphere", c, radius=rng.uniform(0.03, 0.12)))
+        elif k == 1:
+            out.append(Obstacle("box", c, size=rng.uniform(0.04, 0.2, 3)))
+        else:
+            out.append(Obstacle("cylinder", c, radius=rng.uniform(0.03, 0.1), height=rng.uniform(0.05, 0.3)))
+    return out
+
+
+def test_obstacle_hits_match_python_fcl(robot, rng):
+    hits = 0
+    for _ in range(40):
+        obs = random_obstacles(rng, 2)
+        ch = Checker(robot, obs)
+        q = rng.uniform(robot.lower, robot.upper, (20, 5))
+        got = ch.obstacle_hits(q)
+        want = np.array([arm_hits(robot, x, obs) for x in q])
+        np.testing.assert_array_equal(got, want)
+        hits += want.sum()
+    assert 30 < hits < 770
+
+
+def test_self_hits_match_python_fcl(robot, rng):
+    ch = Checker(robot)
+    q = rng.uniform(robot.lower, robot.upper, (1500, 5))
+    got = ch.self_hits(q)
+    want = []
+    for x in q:
+        objs = link_objects(robot, x)
+        F = robot.fk(x)
+        floor = any((F[g.body] @ g.pose)[2, 3] - g.bounding_radius < 0 and
+                    _lowest(g, F[g.body] @ g.pose) < 0 for g in robot.geoms if g.body > 0)
+        base = [obj(g.kind, g.size, g.pose) for g in robot.geoms if g.body == 0]
+        allo = [(0, b) for b in base] + objs
+        pair = any(touches(a, b) for i, (ba, a) in enumerate(allo) for bb, b in allo[i + 1:] if abs(ba - bb) >= 2)
+        want.append(floor or pair)
+    want = np.array(want)
+    np.testing.assert_array_equal(got, want)
+    assert want.sum() > 50
+
+
+def _lowest(g, T):
+    if g.kind == 0:
+        return T[2, 3] - g.size[0]
+    if g.kind == 1:
+        return T[2, 3] - np.abs(T[2, :3]) @ (g.size / 2)
+    az = abs(T[2, 2])
+    return T[2, 3] - g.size[1] / 2 * az - g.size[0] * np.sqrt(max(0.0, 1 - az * az))
+
+
+def test_clearance_matches_python_fcl(robot, rng):
+    obs = random_obstacles(rng, 3)
+    ch = Checker(robot, obs)
+    q = rng.uniform(robot.lower, robot.upper, (30, 5))
+    got = ch.clearance(q)
+    for x, d in zip(q, got):
+        objs = [a for _, a in link_objects(robot, x)]
+        want = min(0.0 if touches(a, b) else distance(a, b) for a in objs for b in map(obstacle_object, obs))
+        assert abs(d - want) < 1e-5  # FCL GJK distance tolerance
+
+
+def test_axis_distance_is_eq1_by_sampling(robot, rng):
+    """Eq. (1): sum over links and obstacles of segment-to-obstacle distance, by dense sampling."""
+    obs = [Obstacle("sphere", np.array([0.3, 0.1, 0.4]), radius=0.05),
+           Obstacle("box", np.array([-0.2, 0.3, 0.2]), size=np.array([0.1, 0.2, 0.1])),
+           Obstacle("cylinder", np.array([0.1, -0.4, 0.3]), radius=0.06, height=0.2)]
+    ch = Checker(robot, obs)
+
+    def point_dist(p, o):
+        if o.kind == "sphere":
+            return max(0.0, np.linalg.norm(p - o.center) - o.radius)
+        if o.kind == "box":
+            d = np.abs(p - o.center) - o.size / 2
+            return np.linalg.norm(np.maximum(d, 0))
+        dr = max(0.0, np.hypot(*(p - o.center)[:2]) - o.radius)
+        dz = max(0.0, abs(p[2] - o.center[2]) - o.height / 2)
+        return np.hypot(dr, dz)
+
+    for x in rng.uniform(robot.lower, robot.upper, (10, 5)):
+        F = robot.fk(x)
+        ends = [F[i][:3, 3] for i in range(1, 6)] + [(F[5] @ robot.tool)[:3, 3]]
+        pts = [(F[i - 1] @ robot.joint_origins[i - 1])[:3, 3] for i in range(1, 6)]
+        total = 0.0
+        for i in range(5):
+            a = pts[i]
+            b = pts[i + 1] if i < 4 else ends[5]
+            s = a + np.linspace(0, 1, 2001)[:, None] * (b - a)
+            for o in obs:
+                total += min(point_dist(p, o) for p in s)
+        assert abs(ch.axis_distance(x[None])[0] - total) < 1e-4
+
+
+def test_path_collides_finds_the_edge(robot):
+    q0 = np.zeros(5)
+    q1 = np.radians([0, 90, 0, 0, 0])
+    # a sphere in the arc the arm sweeps between the two poses, but clear of both ends
+    mid = robot.tcp(np.radians([0, 45, 0, 0, 0]))
+    ch = Checker(robot, [Obstacle("sphere", mid, radius=0.03)])
+    assert not ch.collides(np.stack([q0, q1])).any()
+    hit, idx = ch.path_collides(np.stack([q0, q0, q1]))
+    assert hit and idx == 1
