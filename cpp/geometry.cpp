@@ -175,6 +175,52 @@ double point_segment_distance(const Vector3d& x, const Vector3d& a, const Vector
   return (a + t * ab - x).norm();
 }
 
+namespace {
+
+// The voxels of a column that a box meets: the separating-axis conditions are linear in
+// the voxel index k, so each axis bounds k to an interval. Returns false when empty.
+struct BoxAxes {
+  Vector3d ax[15];
+  double r[15];
+  int n = 0;
+  BoxAxes(const Eigen::Isometry3d& T, const Vector3d& size, double edge) {
+    const Eigen::Matrix3d R = T.linear();
+    const Vector3d e = 0.5 * size, be = Vector3d::Constant(0.5 * edge);
+    auto add = [&](const Vector3d& a) {
+      double rb = 0;
+      for (int k = 0; k < 3; ++k) rb += e[k] * std::abs(R.col(k).dot(a));
+      ax[n] = a;
+      r[n++] = be.dot(a.cwiseAbs()) + rb + kTouchTol;   // the same inequalities as obb_meets_box
+    };
+    for (int i = 0; i < 3; ++i) add(Vector3d::Unit(i));
+    for (int j = 0; j < 3; ++j) add(R.col(j));
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) {
+        Vector3d a = Vector3d::Unit(i).cross(R.col(j));
+        const double nn = a.norm();
+        if (nn > 1e-9) add(a / nn);
+      }
+  }
+  bool range(const Vector3d& t0, double edge, double& lo, double& hi) const {
+    lo = -1e18; hi = 1e18;
+    for (int m = 0; m < n; ++m) {
+      const double d = t0.dot(ax[m]), az = ax[m].z() * edge;
+      if (std::abs(az) < 1e-15) {
+        if (std::abs(d) > r[m]) return false;
+        continue;
+      }
+      double a = (d - r[m]) / az, b = (d + r[m]) / az;
+      if (a > b) std::swap(a, b);
+      lo = std::max(lo, a);
+      hi = std::min(hi, b);
+      if (lo > hi) return false;
+    }
+    return true;
+  }
+};
+
+}  // namespace
+
 void rasterize(int kind, const Eigen::Isometry3d& T, const Vector3d& s, double bound,
                const VoxelGrid& g, std::vector<int64_t>& out) {
   const AABB bb = world_aabb(kind, T, s);
@@ -186,7 +232,7 @@ void rasterize(int kind, const Eigen::Isometry3d& T, const Vector3d& s, double b
     if (lo[i] > hi[i]) return;
   }
   // The primitive is convex, so along a column of voxels the ones it meets are consecutive:
-  // find the first and the last from both ends, everything between is met.
+  // bound the run cheaply, find its first and last voxel exactly, everything between is met.
   const Vector3d c = T.translation();
   const double hd = 0.5 * std::sqrt(3.0) * g.edge, reach = bound + hd + kTouchTol;
   const Vector3d E = Vector3d::Constant(g.edge);
@@ -195,12 +241,32 @@ void rasterize(int kind, const Eigen::Isometry3d& T, const Vector3d& s, double b
     if ((vlo + 0.5 * E - c).squaredNorm() > reach * reach) return false;
     return meets_box(kind, T, s, vlo, vlo + E);
   };
+  const BoxAxes* axes = nullptr;
+  BoxAxes box_axes = kind == BOX ? BoxAxes(T, s, g.edge) : BoxAxes(Eigen::Isometry3d::Identity(), Vector3d::Zero(), 0);
+  if (kind == BOX) axes = &box_axes;
   for (int i = lo[0]; i <= hi[0]; ++i)
     for (int j = lo[1]; j <= hi[1]; ++j) {
-      int k0 = lo[2];
-      while (k0 <= hi[2] && !meets(i, j, k0)) ++k0;
-      if (k0 > hi[2]) continue;
-      int k1 = hi[2];
+      int k0 = lo[2], k1 = hi[2];
+      const Vector3d c0 = g.lo(i, j, 0) + 0.5 * E;   // centre of the column's voxel k = 0
+      if (axes) {
+        double a, b;
+        if (!axes->range(c - c0, g.edge, a, b)) continue;
+        k0 = std::max(k0, int(std::ceil(a)));
+        k1 = std::min(k1, int(std::floor(b)));
+        const int64_t base = g.id(i, j, 0);
+        for (int k = k0; k <= k1; ++k) out.push_back(base + k);
+        continue;
+      } else if (kind == SPHERE) {
+        const double dx = std::max(0.0, std::abs(c.x() - c0.x()) - 0.5 * g.edge);
+        const double dy = std::max(0.0, std::abs(c.y() - c0.y()) - 0.5 * g.edge);
+        const double rr = s[0] + kTouchTol, h2 = rr * rr - dx * dx - dy * dy;
+        if (h2 < 0) continue;
+        const double h = std::sqrt(h2) + 0.5 * g.edge;   // |cz - vz| <= h
+        k0 = std::max(k0, int(std::ceil((c.z() - h - c0.z()) / g.edge)) - 1);
+        k1 = std::min(k1, int(std::floor((c.z() + h - c0.z()) / g.edge)) + 1);
+      }
+      while (k0 <= k1 && !meets(i, j, k0)) ++k0;
+      if (k0 > k1) continue;
       while (k1 > k0 && !meets(i, j, k1)) --k1;
       const int64_t base = g.id(i, j, 0);
       for (int k = k0; k <= k1; ++k) out.push_back(base + k);
