@@ -1,0 +1,356 @@
+"""Smooth, limit-respecting, exactly checked trajectories through a discrete joint path.
+
+``plan_trajectory(robot, waypoints_rad, ...)`` is the entry point the planner calls:
+
+1. fit the rest-to-rest quintic B-spline at chord-length parameters (bspline.py);
+2. choose the duration T: ``duration`` if given, else DEFAULT_SLACK (1.2) x the shortest
+   T at which the chord-length spline meets every limit (limits.min_duration);
+3. unless ``optimize=False``, run NSGA-II on the knot intervals (optimize.py) — objectives
+   ("jerk", "energy") = the paper's f1, f2; add "time" to make T a decision variable
+   (then T may range over TIME_BOUNDS x the T of step 2); "work" is the mechanical energy;
+4. take the front in preference order (knee point, or the weighted choice; at most
+   ``max_candidates``) and accept the first solution that passes the final check: every
+   limit on the delivered samples and on REPORT_SAMPLES_PER_SPAN samples per knot span,
+   and — with a ``checker`` — no collision on samples at most MAX_CHECK_STEP_DEG apart in
+   every joint;
+5. if none passes and a failure is localised (a collision, or leaving the joint range),
+   repair: insert the midpoint of every straight waypoint segment (collision-free by
+   contract) on which the most preferred such solution failed, and go back to 1; at most
+   ``max_rounds`` repair rounds. Otherwise, and in the last round, the plain chord-length
+   allocation is tried too. Failing all that: PlanningError with the reason.
+
+The "before" of every comparison is the chord-length allocation at the T of step 2.
+Defaults DEFAULT_POP x DEFAULT_GENERATIONS (40 x 60) run the Table 4 path in about 1 s on
+two cores (scripts/bench_traj).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..dynamics import inverse_dynamics
+from ..errors import PlanningError, TrajectoryError
+from ..robot import RobotModel
+from . import bspline as bs
+from . import limits as L
+from .limits import DEFAULT_SLACK, Metrics
+from .optimize import (DEFAULT_GENERATIONS, DEFAULT_POP, OptimizationResult, check_objectives,
+                       check_weights, optimize_knots)
+
+MAX_CHECK_STEP_DEG = 0.5
+MAX_DT = 0.005
+
+__all__ = ["plan_trajectory", "summary_text", "TrajectoryResult", "DEFAULT_POP", "DEFAULT_GENERATIONS",
+           "DEFAULT_SLACK", "MAX_CHECK_STEP_DEG"]
+
+
+@dataclass
+class TrajectoryResult:
+    """A checked trajectory and how it came about. Arrays in SI units, radians."""
+
+    t: np.ndarray                 # (N,) s, every <= dt
+    q: np.ndarray                 # (N, J) rad
+    qd: np.ndarray                # rad/s
+    qdd: np.ndarray               # rad/s^2
+    qddd: np.ndarray              # rad/s^3
+    tau: np.ndarray               # N m
+    duration: float               # s
+    knots: np.ndarray             # normalised knot vector (f + 12,); times = knots * duration
+    params: np.ndarray            # (f,) waypoint parameters; waypoint times = params * duration
+    ctrl: np.ndarray              # (f + 6, J) control points
+    waypoints: np.ndarray         # (f, J) rad, the path fitted (input plus repair midpoints)
+    input_waypoints: np.ndarray   # (f0, J) rad, as given
+    objectives: tuple
+    before: Metrics               # chord-length allocation at duration_before
+    after: Metrics                # the returned trajectory
+    duration_before: float
+    before_spline: bs.QuinticBSpline
+    pareto_F: np.ndarray          # (K, n_obj) final front ((0, n_obj) without optimisation)
+    pareto_X: np.ndarray          # (K, n_var) its decision vectors
+    pareto_T: np.ndarray          # (K,) durations
+    chosen: int                   # index into the front, -1 = chord-length allocation
+    history: dict                 # per generation: n_gen, n_eval, n_feasible, F_min, F_mean
+    timings: dict                 # seconds per stage
+    rounds: int = 0               # repair rounds used
+    n_checked: int = 0            # configurations sent to the exact checker
+    max_check_step_deg: float = 0.0
+    rejected: list = field(default_factory=list)   # one-line reasons of rejected candidates
+    optimization: OptimizationResult | None = None
+
+    @property
+    def acc_reduction_pct(self) -> np.ndarray:
+        return _reduction(self.before.peak_acceleration, self.after.peak_acceleration)
+
+    @property
+    def jerk_reduction_pct(self) -> np.ndarray:
+        return _reduction(self.before.peak_jerk, self.after.peak_jerk)
+
+    @property
+    def waypoint_times(self) -> np.ndarray:
+        return self.params * self.duration
+
+    def metrics(self) -> dict:
+        """Plain-data metrics for the trajectory file."""
+        return {
+            "duration": self.duration,
+            "duration_before": self.duration_before,
+            "objectives": list(self.objectives),
+            "f1_before": self.before.f1, "f1_after": self.after.f1,
+            "f2_before": self.before.f2, "f2_after": self.after.f2,
+            "energy_before_J": self.before.energy, "energy_after_J": self.after.energy,
+            "peak_acceleration_before": self.before.peak_acceleration.tolist(),
+            "peak_acceleration_after": self.after.peak_acceleration.tolist(),
+            "acc_reduction_pct": self.acc_reduction_pct.tolist(),
+            "peak_jerk_before": self.before.peak_jerk.tolist(),
+            "peak_jerk_after": self.after.peak_jerk.tolist(),
+            "jerk_reduction_pct": self.jerk_reduction_pct.tolist(),
+            "peak_velocity": self.after.peak_velocity.tolist(),
+            "peak_torque": self.after.peak_torque.tolist(),
+            "limit_margins": self.after.margins,
+            "limit_margins_before": self.before.margins,
+            "pareto_size": int(len(self.pareto_F)),
+            "chosen": self.chosen,
+            "repair_rounds": self.rounds,
+            "n_waypoints_fitted": int(len(self.waypoints)),
+            "exact_checks": self.n_checked,
+            "max_check_step_deg": self.max_check_step_deg,
+            "timings": dict(self.timings),
+        }
+
+
+def _reduction(before, after):
+    before = np.asarray(before)
+    return np.where(before > 0, 100.0 * (before - np.asarray(after)) / np.where(before > 0, before, 1), 0.0)
+
+
+# -- input checks ----------------------------------------------------------------------------
+def _waypoints(robot: RobotModel, waypoints) -> np.ndarray:
+    try:
+        W = np.array(waypoints, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TrajectoryError("waypoints must be a list of joint vectors (rad)") from None
+    if W.ndim != 2 or W.shape[1] != robot.dof:
+        raise TrajectoryError(f"waypoints need shape (N, {robot.dof}), got {W.shape}")
+    if not np.all(np.isfinite(W)):
+        raise TrajectoryError("waypoints contain NaN or infinity")
+    out = ~robot.within_limits(W)
+    if out.any():
+        i = int(np.argmax(out))
+        j = int(np.argmax((W[i] < robot.lower - 1e-9) | (W[i] > robot.upper + 1e-9)))
+        raise TrajectoryError(f"waypoint {i} joint {j + 1} = {np.degrees(W[i, j]):.3f} deg is outside "
+                              f"[{np.degrees(robot.lower[j]):.1f}, {np.degrees(robot.upper[j]):.1f}] deg")
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(W, axis=0), axis=1) > 1e-12])
+    W = W[keep]
+    if len(W) < 2:
+        raise TrajectoryError("need at least two distinct waypoints")
+    return W
+
+
+# -- the final check ---------------------------------------------------------------------------
+@dataclass
+class _Check:
+    ok: bool
+    reason: str
+    bad_u: np.ndarray             # parameters of offending samples (collision / position)
+    grid: L.Samples | None        # delivered samples
+    dense: L.Samples | None
+    n_checked: int = 0
+    max_step_deg: float = 0.0
+
+
+def _timed_samples(robot, spline, T, u) -> L.Samples:
+    D = spline.derivatives(u, 3)
+    q, qd, qdd, qddd = D[0], D[1] / T, D[2] / T ** 2, D[3] / T ** 3
+    tau = inverse_dynamics(robot, q, qd, qdd)
+    return L.Samples(u[None], np.zeros((1, len(u))), np.array([T]), q[None], qd[None], qdd[None],
+                     qddd[None], tau[None])
+
+
+def _final_check(robot, spline, T, dt, checker) -> _Check:
+    N = int(np.ceil(T / dt - 1e-9)) + 1
+    u = np.linspace(0.0, 1.0, N)
+    grid = _timed_samples(robot, spline, T, u)
+    dense = L.sample_family(spline.knots[None], spline.ctrl[None], T, L.REPORT_SAMPLES_PER_SPAN, robot)
+    for name, s in (("delivered samples", grid), ("dense samples", dense)):
+        r = L.limit_ratios(robot, s)
+        if np.any(r["position"][0] > 1.0 + 1e-9):
+            j = int(np.argmax(r["position"][0]))
+            qs = s.q[0, :, j]
+            hit = (qs > robot.upper[j] + 1e-12) | (qs < robot.lower[j] - 1e-12)
+            return _Check(False, f"joint {j + 1} leaves its position range", s.u[0][hit], grid, dense)
+        worst = max(L.LIMIT_KINDS[:4], key=lambda k: r[k][0].max())
+        v = r[worst][0]
+        if v.max() > 1.0 + 1e-9:
+            j = int(np.argmax(v))
+            return _Check(False, f"joint {j + 1} {worst} reaches {100 * v[j]:.1f}% of its limit "
+                          f"on the {name}", np.zeros(0), grid, dense)
+    n_checked, step = 0, 0.0
+    if checker is not None:
+        vpeak = max(np.abs(grid.qd).max(), np.abs(dense.qd).max())
+        lim = np.radians(MAX_CHECK_STEP_DEG)
+        if vpeak * T / (N - 1) <= lim / 1.05:
+            uc, qc = u, grid.q[0]
+        else:
+            Nc = int(np.ceil(1.05 * vpeak * T / lim)) + 1
+            uc = np.linspace(0.0, 1.0, Nc)
+            qc = spline(uc)
+        step = float(np.degrees(np.abs(np.diff(qc, axis=0)).max())) if len(qc) > 1 else 0.0
+        if step > MAX_CHECK_STEP_DEG + 1e-9:          # cannot happen given vpeak; be safe
+            Nc = int(np.ceil(len(uc) * step / MAX_CHECK_STEP_DEG * 1.1)) + 1
+            uc = np.linspace(0.0, 1.0, Nc)
+            qc = spline(uc)
+            step = float(np.degrees(np.abs(np.diff(qc, axis=0)).max()))
+        hits = np.asarray(checker.collides(np.ascontiguousarray(qc)), dtype=bool).reshape(-1)
+        if hits.shape != (len(qc),):
+            raise TypeError(f"checker.collides returned shape {hits.shape} for {len(qc)} configurations")
+        n_checked = len(qc)
+        if hits.any():
+            k = int(np.argmax(hits))
+            return _Check(False, f"collision at t = {uc[k] * T:.3f} s", uc[hits], grid, dense, n_checked, step)
+    return _Check(True, "", np.zeros(0), grid, dense, n_checked, step)
+
+
+def _subdivide(W, params, bad_u) -> np.ndarray:
+    """Insert the midpoint of every waypoint segment that holds one of the parameters bad_u."""
+    seg = set(np.clip(np.searchsorted(params, bad_u, side="right") - 1, 0, len(W) - 2).tolist())
+    out = []
+    for i in range(len(W) - 1):
+        out.append(W[i])
+        if i in seg:
+            out.append(0.5 * (W[i] + W[i + 1]))
+    out.append(W[-1])
+    return np.array(out)
+
+
+# -- the entry point -----------------------------------------------------------------------------
+def plan_trajectory(robot: RobotModel, waypoints_rad, *, checker=None, duration=None, optimize=True,
+                    objectives=("jerk", "energy"), weights=None, pop_size=DEFAULT_POP,
+                    generations=DEFAULT_GENERATIONS, seed=0, dt=MAX_DT, slack=DEFAULT_SLACK,
+                    max_rounds=4, max_candidates=8) -> TrajectoryResult:
+    """Plan a rest-to-rest trajectory through waypoints (N, dof) in rad; see the module doc.
+
+    checker: object with ``collides(q (M, dof)) -> bool (M,)`` (e.g. armdb.exact.Checker).
+    duration: fixed T in s (default: the shortest feasible chord-length T x slack).
+    weights: per objective, to choose from the front instead of the knee point.
+    Raises TrajectoryError for bad inputs, PlanningError when no trajectory is found."""
+    t_start = time.perf_counter()
+    timings = {"fit": 0.0, "duration": 0.0, "optimize": 0.0, "check": 0.0}
+    W0 = _waypoints(robot, waypoints_rad)
+    objectives = check_objectives(objectives)
+    if weights is not None:
+        check_weights(weights, len(objectives))
+    if not (np.isfinite(dt) and 0 < dt <= MAX_DT):
+        raise TrajectoryError(f"dt = {dt} s: must be in (0, {MAX_DT}] s")
+    if duration is not None and not (np.isfinite(duration) and duration > 0):
+        raise TrajectoryError(f"duration = {duration}: must be a positive number of seconds")
+    if not (np.isfinite(slack) and slack >= 1.0):
+        raise TrajectoryError(f"slack = {slack}: must be >= 1")
+    W = W0
+    rejected: list[str] = []
+    n_checked = 0
+    for rnd in range(max_rounds + 1):
+        t0 = time.perf_counter()
+        chord = bs.fit(W)
+        timings["fit"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        T_ref = float(duration) if duration is not None else slack * L.min_duration(robot, chord)
+        timings["duration"] += time.perf_counter() - t0
+        opt = None
+        front = []                                        # (front index, params, T)
+        if optimize and (len(W) > 2 or "time" in objectives):
+            t0 = time.perf_counter()
+            opt = optimize_knots(robot, W, T_ref, objectives=objectives, weights=weights,
+                                 pop_size=pop_size, generations=generations, seed=seed)
+            timings["optimize"] += time.perf_counter() - t0
+            front = [(int(i), opt.U[i], float(opt.T[i])) for i in opt.order[:max_candidates]]
+        # the front in preference order; if none passes and the failure can be localised,
+        # repair; otherwise (or in the last round) fall back to the chord-length allocation
+        failures = []
+        for stage in (front, [(-1, chord.params, T_ref)]):
+            for idx, U, T in stage:
+                t0 = time.perf_counter()
+                spline = chord if idx < 0 else bs.fit(W, U)
+                chk = _final_check(robot, spline, T, dt, checker)
+                timings["check"] += time.perf_counter() - t0
+                n_checked += chk.n_checked
+                if chk.ok:
+                    return _result(robot, W, W0, spline, T, chord, T_ref, chk, opt, idx, objectives,
+                                   timings, rnd, n_checked, rejected, t_start)
+                rejected.append(f"round {rnd} {'chord-length' if idx < 0 else f'front #{idx}'}: {chk.reason}")
+                failures.append((spline, chk))
+            repairable = [f for f in failures if len(f[1].bad_u)]
+            if repairable and rnd < max_rounds:
+                break
+        if repairable and rnd < max_rounds:
+            spline, chk = repairable[0]
+            W = _subdivide(W, spline.params, chk.bad_u)
+            continue
+        chk = failures[-1][1]                             # the chord-length allocation's
+        if not len(chk.bad_u):                            # a limit no subdivision fixes
+            hint = "; give a longer duration" if duration is not None else ""
+            raise PlanningError(f"no trajectory within the limits at T = {T_ref:.3f} s: {chk.reason}{hint}")
+        raise PlanningError(f"no safe trajectory after {rnd} repair rounds: {chk.reason}")
+
+
+def _result(robot, W, W0, spline, T, chord, T_ref, chk, opt, idx, objectives, timings, rnd, n_checked,
+            rejected, t_start) -> TrajectoryResult:
+    t0 = time.perf_counter()
+    g = chk.grid
+    # before and after alike: S samples per knot span plus the uniform delivered-rate grid
+    n_before = int(np.ceil(T_ref / (T / (len(g.u[0]) - 1)) - 1e-9)) + 1
+    before = L.metrics_of(robot, chord, T_ref,
+                          extra=_timed_samples(robot, chord, T_ref, np.linspace(0.0, 1.0, n_before)))
+    after = L.metrics_of(robot, spline, T, extra=g)
+    timings["metrics"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_start
+    if opt is not None:
+        timings["nsga2_eval"] = opt.eval_seconds
+    nobj = len(objectives)
+    return TrajectoryResult(
+        t=g.u[0] * T, q=g.q[0], qd=g.qd[0], qdd=g.qdd[0], qddd=g.qddd[0], tau=g.tau[0], duration=float(T),
+        knots=spline.knots, params=spline.params, ctrl=spline.ctrl, waypoints=W, input_waypoints=W0,
+        objectives=objectives, before=before, after=after, duration_before=float(T_ref), before_spline=chord,
+        pareto_F=opt.F if opt is not None else np.zeros((0, nobj)),
+        pareto_X=opt.X if opt is not None else np.zeros((0, 0)),
+        pareto_T=opt.T if opt is not None else np.zeros(0),
+        chosen=idx, history=opt.history if opt is not None else {}, timings=timings, rounds=rnd,
+        n_checked=n_checked, max_check_step_deg=chk.max_step_deg, rejected=rejected, optimization=opt)
+
+
+def summary_text(result: TrajectoryResult) -> str:
+    """A per-joint table of peaks before and after, objectives and limit margins."""
+    b, a = result.before, result.after
+    lines = [f"trajectory: {len(result.waypoints)} waypoints, T = {result.duration:.3f} s "
+             f"(before: {result.duration_before:.3f} s), {len(result.t)} samples, objectives "
+             f"{'/'.join(result.objectives)}, " +
+             ("chord-length allocation" if result.chosen < 0 else
+              f"front solution {result.chosen} of {len(result.pareto_F)}"),
+             "",
+             f"{'joint':>5}  {'peak acc before':>15} {'after':>8} {'red.':>7}   "
+             f"{'peak jerk before':>16} {'after':>8} {'red.':>7}",
+             f"{'':>5}  {'rad/s^2':>15} {'':>8} {'%':>7}   {'rad/s^3':>16} {'':>8} {'%':>7}"]
+    ra, rj = result.acc_reduction_pct, result.jerk_reduction_pct
+    for j in range(len(a.peak_jerk)):
+        lines.append(f"{j + 1:>5}  {b.peak_acceleration[j]:>15.4f} {a.peak_acceleration[j]:>8.4f} {ra[j]:>7.1f}   "
+                     f"{b.peak_jerk[j]:>16.4f} {a.peak_jerk[j]:>8.4f} {rj[j]:>7.1f}")
+    lines += ["",
+              f"f1 (sum RMS jerk, rad/s^3):         {b.f1:10.4f} -> {a.f1:10.4f}  ({_pct(b.f1, a.f1)})",
+              f"f2 (sum RMS acceleration, rad/s^2): {b.f2:10.4f} -> {a.f2:10.4f}  ({_pct(b.f2, a.f2)})",
+              f"energy int sum|tau*omega| dt (J):   {b.energy:10.4f} -> {a.energy:10.4f}  ({_pct(b.energy, a.energy)})",
+              "", "smallest margin to each limit (after):"]
+    units = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3", "torque": "N m", "position": "rad"}
+    for kind, m in a.margins.items():
+        lines.append(f"  {kind:<13} {m['abs']:9.4f} {units[kind]:<8} ({100 * m['rel']:5.1f}% of the "
+                     f"{'range' if kind == 'position' else 'limit'}, joint {m['joint']})")
+    if result.rounds or result.rejected:
+        lines += ["", f"repair rounds: {result.rounds}; rejected candidates: {len(result.rejected)}"]
+    tm = ", ".join(f"{k} {v:.3f}" for k, v in result.timings.items())
+    lines += ["", f"timings (s): {tm}"]
+    return "\n".join(lines)
+
+
+def _pct(b, a):
+    return f"{100 * (b - a) / b:.1f}% reduction" if b > 0 else "n/a"

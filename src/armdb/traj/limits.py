@@ -1,0 +1,220 @@
+"""Sampling a family of timed splines, the paper's objectives, limit checks, durations.
+
+A trajectory is a quintic B-spline in the normalised parameter u in [0, 1] (see
+bspline.py) run over a duration T: t = T u, so the k-th time derivative is the k-th
+u-derivative over T^k. Velocity, acceleration and jerk scale as 1/T, 1/T^2, 1/T^3;
+torque is g(q) + h/T^2 per sample.
+
+Samples: S equal steps inside every knot span (spans differ in length, so a short span
+is sampled as densely as a long one) plus the end point. With S a multiple of 6 the
+composite 6-panel closed Newton–Cotes rule integrates polynomials up to degree 7 exactly
+on each span, so the paper's f1 (jerk^2: degree 4) and f2 (acceleration^2: degree 6)
+are exact, not approximations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dynamics import gravity_torque, inverse_dynamics
+from ..errors import PlanningError
+from ..robot import RobotModel
+from . import bspline as bs
+
+SAMPLES_PER_SPAN = 12          # optimiser and duration search
+REPORT_SAMPLES_PER_SPAN = 48   # metrics and the final limit check
+DEFAULT_SLACK = 1.2            # default T = slack x the shortest feasible chord-length T
+LIMIT_KINDS = ("velocity", "acceleration", "jerk", "torque", "position")
+
+_NC6 = np.array([41.0, 216.0, 27.0, 272.0, 27.0, 216.0, 41.0]) / 140.0
+
+
+def span_grid(knots, S: int = SAMPLES_PER_SPAN):
+    """Sample parameters x (B, M), their spans (M,) (the same for every row) and quadrature
+    weights w (B, M) over [0, 1] for knot vectors (B, m); M = (number of spans) * S + 1."""
+    if S % 6:
+        raise ValueError("samples per span must be a multiple of 6")
+    knots = np.atleast_2d(knots)
+    B, m = knots.shape
+    n = m - bs.DEGREE - 1
+    spans = np.arange(bs.DEGREE, n)                          # nonempty spans
+    a, b = knots[:, spans], knots[:, spans + 1]               # (B, ns)
+    frac = np.arange(S) / S
+    x = (a[:, :, None] + (b - a)[:, :, None] * frac).reshape(B, -1)
+    x = np.concatenate([x, knots[:, -1:]], axis=1)
+    span = np.concatenate([np.repeat(spans, S), [n - 1]])
+    wl = np.zeros(S + 1)
+    for k in range(S // 6):
+        wl[6 * k:6 * k + 7] += _NC6
+    wl /= S
+    w = np.zeros((B, len(spans), S + 1))
+    w[:] = wl
+    w *= (b - a)[:, :, None]
+    wf = np.zeros((B, x.shape[1]))
+    wf[:, :-1] = w[:, :, :S].reshape(B, -1)
+    wf[:, S::S] += w[:, :, S]                                 # shared span ends
+    return x, span, wf
+
+
+@dataclass
+class Samples:
+    """Time-domain samples of B trajectories: u, w (B, M); T (B,); q.. (B, M, J)."""
+
+    u: np.ndarray
+    w: np.ndarray
+    T: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    qddd: np.ndarray
+    tau: np.ndarray | None = None
+
+
+def sample_family(knots, ctrl, T, S: int = SAMPLES_PER_SPAN, robot: RobotModel | None = None,
+                  tau_stride: int = 1) -> Samples:
+    """Samples of splines (knots (B, m), ctrl (B, n, J)) run over durations T (B,).
+
+    With a robot, torques are computed at every tau_stride-th sample (tau then has
+    (M - 1) / stride + 1 columns; S must be a multiple of the stride, so every span end
+    is among them)."""
+    if S % tau_stride:
+        raise ValueError("samples per span must be a multiple of the torque stride")
+    _, _, w = span_grid(knots, S)
+    x, D = bs.sample_spans(knots, ctrl, S, 3)
+    T = np.broadcast_to(np.asarray(T, dtype=np.float64), (len(x),))
+    Ti = 1.0 / T[:, None, None]
+    s = Samples(x, w, T, D[0], D[1] * Ti, D[2] * Ti ** 2, D[3] * Ti ** 3)
+    if robot is not None:
+        sl = slice(None, None, tau_stride)
+        s.tau = inverse_dynamics(robot, s.q[:, sl], s.qd[:, sl], s.qdd[:, sl])
+    return s
+
+
+# -- objectives ------------------------------------------------------------------------------
+def rms_sum(v, w) -> np.ndarray:
+    """Sum over joints of sqrt((1/T) int v^2 dt) = sqrt(int_0^1 v^2 du): (B,)."""
+    return np.sqrt(np.einsum("bm,bmj->bj", w, v * v)).sum(axis=-1)
+
+
+def mech_energy(s: Samples, stride: int = 1) -> np.ndarray:
+    """int_0^T sum_i |tau_i omega_i| dt (J) by the trapezoid rule on the torque samples: (B,)."""
+    p = np.abs(s.tau * s.qd[:, ::stride]).sum(axis=-1)        # (B, M')
+    u = s.u[:, ::stride]
+    return s.T * np.sum(0.5 * (p[:, 1:] + p[:, :-1]) * np.diff(u, axis=1), axis=1)
+
+
+# -- limits -------------------------------------------------------------------------------------
+def limit_ratios(robot: RobotModel, s: Samples) -> dict[str, np.ndarray]:
+    """Peak |value| / limit per joint, (B, J) per kind; position: the largest excursion
+    beyond a bound as a fraction of the joint range plus 1 (so <= 1 means inside)."""
+    out = {
+        "velocity": np.abs(s.qd).max(axis=1) / robot.velocity,
+        "acceleration": np.abs(s.qdd).max(axis=1) / robot.acceleration,
+        "jerk": np.abs(s.qddd).max(axis=1) / robot.jerk,
+    }
+    if s.tau is not None:
+        out["torque"] = np.abs(s.tau).max(axis=1) / robot.effort
+    rng = robot.upper - robot.lower
+    exc = np.maximum(s.q.max(axis=1) - robot.upper, robot.lower - s.q.min(axis=1))
+    out["position"] = 1.0 + exc / rng
+    return out
+
+
+def peaks(v) -> np.ndarray:
+    """Per-joint peak |v| over samples: (..., J)."""
+    return np.abs(v).max(axis=-2)
+
+
+# -- duration ---------------------------------------------------------------------------------
+def min_duration(robot: RobotModel, spline: bs.QuinticBSpline, S: int = REPORT_SAMPLES_PER_SPAN,
+                 rtol: float = 1e-6) -> float:
+    """Shortest T for which this spline meets the velocity, acceleration, jerk and torque
+    limits on its samples (position limits do not depend on T).
+
+    The kinematic bound is closed form (peaks scale as 1/T, 1/T^2, 1/T^3); the torque one is
+    found by bisection upwards of it. Feasibility is monotone in T: each torque sample is
+    g + h / T^2, convex in 1/T^2 and within the limit at 1/T^2 = 0 when gravity alone is."""
+    knots, ctrl = spline.knots[None], spline.ctrl[None]
+    x, span, _ = span_grid(knots, S)
+    D = bs.evaluate_batch(knots, ctrl, x, 3, span)[:, 0]      # (4, M, J) u-derivatives
+    T_kin = max(float(np.max(np.abs(D[1]) / robot.velocity)),
+                float(np.sqrt(np.max(np.abs(D[2]) / robot.acceleration))),
+                float(np.cbrt(np.max(np.abs(D[3]) / robot.jerk))))
+    g = gravity_torque(robot, D[0])
+    if np.any(np.abs(g) > robot.effort):
+        i, j = np.unravel_index(np.argmax(np.abs(g) / robot.effort), g.shape)
+        raise PlanningError(f"gravity alone needs {abs(g[i, j]):.2f} N m at joint {j + 1}, "
+                            f"above its {robot.effort[j]:g} N m limit")
+
+    def ok(T):
+        tau = inverse_dynamics(robot, D[0], D[1] / T, D[2] / T ** 2)
+        return bool(np.all(np.abs(tau) <= robot.effort))
+
+    lo = max(T_kin, 1e-9)
+    if ok(lo):
+        return lo
+    hi = 2 * lo
+    while not ok(hi):
+        lo, hi = hi, 2 * hi
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi
+
+
+# -- reporting a single trajectory --------------------------------------------------------------
+@dataclass
+class Metrics:
+    """Paper objectives, energy, peaks and limit margins of one timed trajectory."""
+
+    duration: float
+    f1: float                   # sum_i RMS jerk (rad/s^3), Eq. 15
+    f2: float                   # sum_i RMS acceleration (rad/s^2), Eq. 16
+    energy: float               # int sum_i |tau_i omega_i| dt (J)
+    peak_velocity: np.ndarray   # (J,)
+    peak_acceleration: np.ndarray
+    peak_jerk: np.ndarray
+    peak_torque: np.ndarray
+    q_min: np.ndarray
+    q_max: np.ndarray
+    margins: dict               # kind -> {"abs", "rel", "joint"} smallest margin over joints
+
+    def to_dict(self) -> dict:
+        d = {k: getattr(self, k) for k in ("duration", "f1", "f2", "energy")}
+        for k in ("peak_velocity", "peak_acceleration", "peak_jerk", "peak_torque", "q_min", "q_max"):
+            d[k] = getattr(self, k).tolist()
+        d["margins"] = self.margins
+        return d
+
+
+def margins(robot: RobotModel, pv, pa, pj, pt, qmin, qmax) -> dict:
+    out = {}
+    for kind, peak, lim in (("velocity", pv, robot.velocity), ("acceleration", pa, robot.acceleration),
+                            ("jerk", pj, robot.jerk), ("torque", pt, robot.effort)):
+        m = lim - peak
+        j = int(np.argmin(m / lim))
+        out[kind] = {"abs": float(m[j]), "rel": float(m[j] / lim[j]), "joint": j + 1}
+    m = np.minimum(qmin - robot.lower, robot.upper - qmax)
+    rel = m / (robot.upper - robot.lower)
+    j = int(np.argmin(rel))
+    out["position"] = {"abs": float(m[j]), "rel": float(rel[j]), "joint": j + 1}
+    return out
+
+
+def metrics_of(robot: RobotModel, spline: bs.QuinticBSpline, T: float,
+               S: int = REPORT_SAMPLES_PER_SPAN, extra: Samples | None = None) -> Metrics:
+    """Metrics on S samples per span (exact f1, f2); peaks also over `extra` samples."""
+    s = sample_family(spline.knots[None], spline.ctrl[None], T, S, robot)
+    f1, f2 = float(rms_sum(s.qddd, s.w)[0]), float(rms_sum(s.qdd, s.w)[0])
+    energy = float(mech_energy(s)[0])
+    cat = [s] if extra is None else [s, extra]
+    pv = np.max([peaks(c.qd[0]) for c in cat], axis=0)
+    pa = np.max([peaks(c.qdd[0]) for c in cat], axis=0)
+    pj = np.max([peaks(c.qddd[0]) for c in cat], axis=0)
+    pt = np.max([peaks(c.tau[0]) for c in cat if c.tau is not None], axis=0)
+    qmin = np.min([c.q[0].min(axis=0) for c in cat], axis=0)
+    qmax = np.max([c.q[0].max(axis=0) for c in cat], axis=0)
+    return Metrics(float(T), f1, f2, energy, pv, pa, pj, pt, qmin, qmax,
+                   margins(robot, pv, pa, pj, pt, qmin, qmax))

@@ -1,0 +1,235 @@
+"""Trajectory files: format ``armdb.trajectory/1`` (JSON) and a CSV export.
+
+JSON keys (all required):
+  format          "armdb.trajectory/1"
+  armdb_version   version of armdb that wrote it
+  urdf            path of the URDF the trajectory was planned for
+  joint_names     [n names]
+  scene           the scene as read (object) or null
+  waypoints_deg   (W, n) the discrete path the spline passes through, degrees
+  t               (N,) s, strictly increasing from 0, steps <= 5 ms
+  q, qd, qdd, qddd  (N, n) rad, rad/s, rad/s^2, rad/s^3
+  tau             (N, n) N m, inverse dynamics of (q, qd, qdd)
+  metrics         object: stage timings, duration, f1/f2 before and after, peaks,
+                  reductions, limit margins and whatever the caller adds
+
+Files are written to a temporary name in the target directory and renamed into place.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import TrajectoryError
+
+FORMAT = "armdb.trajectory/1"
+MAX_STEP = 0.005          # s
+KEYS = ("format", "armdb_version", "urdf", "joint_names", "scene", "waypoints_deg",
+        "t", "q", "qd", "qdd", "qddd", "tau", "metrics")
+SERIES = ("q", "qd", "qdd", "qddd", "tau")
+
+
+@dataclass(frozen=True)
+class TrajectoryFile:
+    """A validated trajectory file (arrays in SI units, radians)."""
+
+    format: str
+    armdb_version: str
+    urdf: str
+    joint_names: tuple[str, ...]
+    scene: dict | None
+    waypoints_deg: np.ndarray
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    qddd: np.ndarray
+    tau: np.ndarray
+    metrics: dict
+    source: str = ""
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    @property
+    def dof(self) -> int:
+        return len(self.joint_names)
+
+
+# -- writing ------------------------------------------------------------------------------------
+def plain(x):
+    """JSON-ready copy of x: numpy arrays and scalars to lists and numbers, non-finite to None."""
+    if isinstance(x, dict):
+        return {str(k): plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return plain(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def trajectory_dict(result, robot, *, scene=None, metrics=None) -> dict:
+    """The file's content for a TrajectoryResult (armdb.traj) of this robot.
+
+    scene: the scene dict as read (or None); metrics: extra entries merged into the
+    result's own metrics (e.g. path lengths, minimum clearance)."""
+    m = result.metrics()
+    m["waypoint_times_s"] = result.waypoint_times
+    if metrics:
+        m.update(metrics)
+    d = {
+        "format": FORMAT,
+        "armdb_version": __version__,
+        "urdf": str(robot.urdf_path),
+        "joint_names": list(robot.joint_names),
+        "scene": scene,
+        "waypoints_deg": np.degrees(result.waypoints),
+        "t": result.t,
+    }
+    for k in SERIES:
+        a = np.asarray(getattr(result, k), dtype=np.float64)
+        if not np.all(np.isfinite(a)):
+            raise TrajectoryError(f"trajectory {k!r} has non-finite values; not written")
+        d[k] = a
+    d["metrics"] = m
+    return plain(d)
+
+
+def _atomic_write(path, text: str) -> Path:
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    except OSError as e:
+        raise TrajectoryError(f"{path}: cannot write ({e.strerror})") from None
+    try:
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as e:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise TrajectoryError(f"{path}: cannot write ({e.strerror})") from None
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def write_trajectory(path, result, robot, *, scene=None, metrics=None) -> Path:
+    """Write ``result`` as an armdb.trajectory/1 JSON file (atomically). Returns the path."""
+    d = trajectory_dict(result, robot, scene=scene, metrics=metrics)
+    _validate(d, str(path))
+    text = json.dumps(d, allow_nan=False, separators=(",", ":")) + "\n"
+    return _atomic_write(path, text)
+
+
+def write_csv(path, result) -> Path:
+    """CSV with a header row: t, q1..qn (rad), qd1.. (rad/s), qdd1.. (rad/s^2),
+    qddd1.. (rad/s^3), tau1.. (N m). Written atomically."""
+    n = result.q.shape[1]
+    cols = ["t"] + [f"{k}{j + 1}" for k in SERIES for j in range(n)]
+    data = np.column_stack([result.t] + [getattr(result, k) for k in SERIES])
+    lines = [",".join(cols)]
+    lines += [",".join(f"{v:.12g}" for v in row) for row in data]
+    return _atomic_write(path, "\n".join(lines) + "\n")
+
+
+# -- reading ------------------------------------------------------------------------------------
+def read_trajectory(path) -> TrajectoryFile:
+    """Read and validate an armdb.trajectory/1 file; TrajectoryError (one line) if it is not one."""
+    what = str(path)
+    try:
+        text = Path(path).read_text()
+    except OSError as e:
+        raise TrajectoryError(f"{what}: cannot read trajectory file ({e.strerror})") from None
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise TrajectoryError(f"{what}: not valid JSON (line {e.lineno}: {e.msg})") from None
+    return _validate(d, what)
+
+
+def _array(d, key, what, ndim):
+    try:
+        a = np.asarray(d[key], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TrajectoryError(f"{what}: {key!r} is not a rectangular numeric array") from None
+    if a.ndim != ndim:
+        raise TrajectoryError(f"{what}: {key!r} has shape {a.shape}, expected {ndim} dimensions")
+    if not np.all(np.isfinite(a)):
+        raise TrajectoryError(f"{what}: {key!r} contains NaN or infinite values")
+    return a
+
+
+def _validate(d, what: str) -> TrajectoryFile:
+    if not isinstance(d, dict):
+        raise TrajectoryError(f"{what}: expected a JSON object at the top level")
+    for k in KEYS:
+        if k not in d:
+            raise TrajectoryError(f"{what}: missing key {k!r}")
+    if d["format"] != FORMAT:
+        raise TrajectoryError(f"{what}: format {d['format']!r} is not supported (expected {FORMAT!r})")
+    if not isinstance(d["armdb_version"], str):
+        raise TrajectoryError(f"{what}: 'armdb_version' must be a string")
+    if not isinstance(d["urdf"], str) or not d["urdf"]:
+        raise TrajectoryError(f"{what}: 'urdf' must be a non-empty path string")
+    names = d["joint_names"]
+    if not isinstance(names, list) or not names or not all(isinstance(x, str) for x in names):
+        raise TrajectoryError(f"{what}: 'joint_names' must be a non-empty list of strings")
+    n = len(names)
+    if d["scene"] is not None and not isinstance(d["scene"], dict):
+        raise TrajectoryError(f"{what}: 'scene' must be an object or null")
+    if not isinstance(d["metrics"], dict):
+        raise TrajectoryError(f"{what}: 'metrics' must be an object")
+    wp = _array(d, "waypoints_deg", what, 2)
+    if wp.shape[1] != n or len(wp) < 2:
+        raise TrajectoryError(f"{what}: 'waypoints_deg' has shape {wp.shape}, expected (W >= 2, {n})")
+    t = _array(d, "t", what, 1)
+    if len(t) < 2:
+        raise TrajectoryError(f"{what}: 't' needs at least 2 samples, has {len(t)}")
+    step = np.diff(t)
+    if np.any(step <= 0):
+        raise TrajectoryError(f"{what}: 't' is not strictly increasing (sample {int(np.argmax(step <= 0)) + 1})")
+    if abs(t[0]) > 1e-12:
+        raise TrajectoryError(f"{what}: 't' must start at 0, starts at {t[0]}")
+    if step.max() > MAX_STEP * (1 + 1e-9):
+        raise TrajectoryError(f"{what}: 't' has a step of {1e3 * step.max():.3f} ms, above {1e3 * MAX_STEP:g} ms")
+    arrays = {}
+    for k in SERIES:
+        a = _array(d, k, what, 2)
+        if a.shape != (len(t), n):
+            raise TrajectoryError(f"{what}: {k!r} has shape {a.shape}, expected ({len(t)}, {n})")
+        arrays[k] = a
+    return TrajectoryFile(format=d["format"], armdb_version=d["armdb_version"], urdf=d["urdf"],
+                          joint_names=tuple(names), scene=d["scene"], waypoints_deg=wp, t=t,
+                          metrics=d["metrics"], source=what, **arrays)

@@ -1,0 +1,250 @@
+"""plan_trajectory end to end: limits, waypoints, exact-check repair, errors, plots.
+
+Exact checkers are test doubles with the interface of armdb.exact.Checker: a forbidden
+box in joint space, and an analytic sphere test on the robot's FK positions."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.interpolate import BSpline
+
+from armdb.errors import PlanningError, TrajectoryError
+from armdb.plots import write_plots
+from armdb.traj import MAX_CHECK_STEP_DEG, plan_trajectory, summary_text
+from armdb.traj.paper import table4_rad
+
+SMALL = dict(pop_size=12, generations=6, seed=0)
+BIG = 1e3
+
+
+class JointBox:
+    """collides(q): q inside the box [lo, hi] (deg) of joint space. Records every call."""
+
+    def __init__(self, lo, hi):
+        self.lo, self.hi = np.radians(lo), np.radians(hi)
+        self.calls = []
+
+    def collides(self, q):
+        q = np.asarray(q)
+        self.calls.append(q.copy())
+        return np.all((q >= self.lo) & (q <= self.hi), axis=1)
+
+
+class SphereFK:
+    """collides(q): a body origin or the TCP of the arm within r of a point."""
+
+    def __init__(self, robot, center, r):
+        self.robot, self.c, self.r = robot, np.asarray(center), r
+
+    def points(self, q):
+        T = self.robot.fk(q)
+        return np.concatenate([T[..., :3, 3], self.robot.tcp(q)[..., None, :]], axis=-2)
+
+    def collides(self, q):
+        return np.any(np.linalg.norm(self.points(q) - self.c, axis=-1) < self.r, axis=-1)
+
+
+def _dense(result, n=40001):
+    """Independent resampling of the returned spline (scipy), time derivatives."""
+    b = BSpline(result.knots, result.ctrl, 5)
+    u = np.linspace(0, 1, n)
+    T = result.duration
+    return [b(u)] + [b.derivative(d)(u) / T ** d for d in (1, 2, 3)]
+
+
+def _polyline(W, step=np.radians(0.1)):
+    out = []
+    for a, b in zip(W[:-1], W[1:]):
+        k = max(1, int(np.ceil(np.abs(b - a).max() / step)))
+        out.append(a + np.linspace(0, 1, k + 1)[:-1, None] * (b - a))
+    out.append(W[-1:])
+    return np.concatenate(out)
+
+
+def _assert_within_limits(robot, result):
+    for series in ([result.q, result.qd, result.qdd, result.qddd], _dense(result)):
+        q, qd, qdd, qddd = series
+        assert np.all(q >= robot.lower - 1e-12) and np.all(q <= robot.upper + 1e-12)
+        assert np.all(np.abs(qd) <= robot.velocity * (1 + 1e-9))
+        assert np.all(np.abs(qdd) <= robot.acceleration * (1 + 1e-9))
+        assert np.all(np.abs(qddd) <= robot.jerk * (1 + 1e-9))
+    assert np.all(np.abs(result.tau) <= robot.effort)
+
+
+def _assert_passes_through(result, W):
+    b = BSpline(result.knots, result.ctrl, 5)
+    Q = b(result.params)
+    for w in W:                                # every given waypoint, in order
+        d = np.abs(Q - w).max(axis=1)
+        assert d.min() < 1e-9
+
+
+@pytest.fixture(scope="module")
+def table4(robot):
+    return plan_trajectory(robot, table4_rad(), **SMALL)
+
+
+def test_table4_trajectory(robot, table4):
+    r = table4
+    W = table4_rad()
+    _assert_within_limits(robot, r)
+    _assert_passes_through(r, W)
+    assert np.diff(r.t).max() <= 0.005 + 1e-12 and r.t[0] == 0 and r.t[-1] == pytest.approx(r.duration)
+    for k in (r.qd, r.qdd, r.qddd):
+        assert np.abs(k[[0, -1]]).max() < 1e-9
+    assert r.after.f1 <= r.before.f1 and r.after.f2 <= r.before.f2
+    assert r.chosen >= 0 and len(r.pareto_F) >= 1 and r.duration == r.duration_before
+    assert np.all(r.acc_reduction_pct <= 100) and r.jerk_reduction_pct.shape == (5,)
+    text = summary_text(r)
+    for j in range(1, 6):
+        assert f"\n    {j} " in text
+    assert "f1" in text and "margin" in text
+    for k in ("fit", "duration", "optimize", "check", "total"):
+        assert k in r.timings
+
+
+def test_duration_override_and_too_short(robot):
+    W = table4_rad()
+    r = plan_trajectory(robot, W, duration=90.0, optimize=False)
+    assert r.duration == 90.0 and r.duration_before == 90.0 and r.chosen == -1
+    _assert_within_limits(robot, r)
+    with pytest.raises(PlanningError) as e:
+        plan_trajectory(robot, W, duration=5.0, optimize=False)
+    assert "\n" not in str(e.value) and "jerk" in str(e.value)
+    with pytest.raises(PlanningError):
+        plan_trajectory(robot, W, duration=3.0, pop_size=8, generations=3)
+
+
+def test_collision_is_repaired_by_inserting_waypoints(robot):
+    W = table4_rad()
+    box = JointBox([-70, -BIG, -BIG, -BIG, -BIG], [-40, BIG, BIG, BIG, BIG])   # under the -58 deg overshoot
+    assert not box.collides(_polyline(W)).any()                               # the path itself is free
+    n0 = len(box.calls)
+    r = plan_trajectory(robot, W, checker=box, optimize=False)
+    n_calls = sum(len(c) for c in box.calls[n0:])
+    assert r.rounds >= 1 and len(r.waypoints) > len(W) and r.rejected
+    assert not box.collides(_dense(r)[0]).any()
+    _assert_passes_through(r, W)
+    _assert_within_limits(robot, r)
+    last = box.calls[-1]                                                     # the accepted check
+    assert np.degrees(np.abs(np.diff(last, axis=0)).max()) <= MAX_CHECK_STEP_DEG + 1e-9
+    np.testing.assert_allclose(last[[0, -1]], W[[0, -1]], atol=1e-12)
+    assert r.n_checked == n_calls
+
+
+def test_colliding_front_solutions_are_rejected(robot):
+    W = table4_rad()
+    box = JointBox([-35, -BIG, -BIG, -BIG, -BIG], [-31, BIG, BIG, BIG, BIG])
+    assert not box.collides(_polyline(W)).any()
+    r = plan_trajectory(robot, W, checker=box, **SMALL)
+    assert r.rejected
+    assert not box.collides(_dense(r)[0]).any()
+    _assert_within_limits(robot, r)
+
+
+def test_sphere_obstacle_on_forward_kinematics(robot):
+    W = table4_rad()
+    free = plan_trajectory(robot, W, optimize=False)
+    probe = SphereFK(robot, np.zeros(3), 0.0)
+    # the TCP sample of the chord-length spline farthest from every point of the straight path
+    tcp = robot.tcp(free.q[::20])
+    path_pts = probe.points(_polyline(W, np.radians(0.5))).reshape(-1, 3)
+    gap = np.array([np.linalg.norm(path_pts - p, axis=1).min() for p in tcp])
+    k = int(np.argmax(gap))
+    assert gap[k] > 0.02
+    probe = SphereFK(robot, tcp[k], 0.5 * gap[k])
+    assert not probe.collides(_polyline(W)).any()        # the straight path is free
+    assert probe.collides(free.q).any()
+    r = plan_trajectory(robot, W, checker=probe, optimize=False)
+    assert r.rounds >= 1
+    assert not probe.collides(_dense(r, 8001)[0]).any()
+    _assert_passes_through(r, W)
+
+
+def test_unrepairable_collision_raises(robot):
+    W = table4_rad()
+    box = JointBox([-31, -BIG, -BIG, -BIG, -BIG], [-29, BIG, BIG, BIG, BIG])   # holds waypoints
+    with pytest.raises(PlanningError) as e:
+        plan_trajectory(robot, W, checker=box, optimize=False, max_rounds=2)
+    assert "collision" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_three_objectives(robot):
+    r = plan_trajectory(robot, table4_rad(), objectives=("time", "jerk", "energy"), **SMALL)
+    assert r.pareto_F.shape[1] == 3
+    np.testing.assert_allclose(r.pareto_F[:, 0], r.pareto_T)
+    assert r.duration == pytest.approx(r.pareto_T[r.chosen])
+    m = r.metrics()
+    assert m["energy_before_J"] > 0 and m["energy_after_J"] > 0
+    _assert_within_limits(robot, r)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(waypoints_rad=np.zeros((3, 4))), "shape"),
+    (dict(waypoints_rad=[[0, 0, 0, 0, 0], [4.0, 0, 0, 0, 0]]), "outside"),
+    (dict(waypoints_rad=[[0, 0, 0, 0, 0], [np.nan, 0, 0, 0, 0]]), "NaN"),
+    (dict(waypoints_rad=[[0.1, 0, 0, 0, 0]] * 3), "two distinct"),
+    (dict(dt=0.01), "dt"),
+    (dict(duration=-1.0), "duration"),
+    (dict(objectives=("jerk", "speed")), "objectives"),
+    (dict(weights=(1.0,)), "weights"),
+])
+def test_bad_inputs(robot, kwargs, message):
+    args = dict(waypoints_rad=np.radians([[0, 0, 0, 0, 0], [10, 10, 0, 0, 0], [20, 0, 0, 0, 0]]),
+                pop_size=6, generations=2)
+    args.update(kwargs)
+    with pytest.raises(TrajectoryError, match=message):
+        plan_trajectory(robot, **args)
+
+
+def test_consecutive_duplicates_are_dropped(robot):
+    W = np.radians([[0, 0, 0, 0, 0], [0, 0, 0, 0, 0], [10, 5, 0, 0, 0], [20, 0, 0, 0, 0]])
+    r = plan_trajectory(robot, W, optimize=False)
+    assert len(r.waypoints) == 3
+
+
+def test_two_waypoints(robot):
+    r = plan_trajectory(robot, np.radians([[0, 0, 0, 0, 0], [30, -20, 10, 5, 0]]), **SMALL)
+    assert r.chosen == -1 and r.optimization is None
+    _assert_within_limits(robot, r)
+    _assert_passes_through(r, np.radians([[0, 0, 0, 0, 0], [30, -20, 10, 5, 0]]))
+
+
+def test_write_plots(tmp_path, robot, table4):
+    paths = write_plots(table4, tmp_path / "plots")
+    assert [p.name for p in paths] == ["fit.png", "objectives.png", "acceleration.png", "jerk.png"]
+    for p in paths:
+        data = p.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20000
+    plain = plan_trajectory(robot, table4_rad()[:5], optimize=False)
+    names = [p.name for p in write_plots(plain, tmp_path / "plain")]
+    assert names == ["fit.png", "acceleration.png", "jerk.png"]
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 2 ** 31 - 1), f=st.integers(2, 7))
+def test_property_never_breaks_a_limit(robot, seed, f):
+    rng = np.random.default_rng(seed)
+    W = rng.uniform(0.6 * robot.lower, 0.6 * robot.upper, (f, robot.dof))
+    try:
+        r = plan_trajectory(robot, W, optimize=False, max_rounds=2)
+    except PlanningError:
+        return                                     # allowed: it must not return a bad one
+    _assert_within_limits(robot, r)
+    _assert_passes_through(r, W)
+
+
+def test_with_the_exact_fcl_checker(robot):
+    """Integration with armdb.exact.Checker (skipped when the C++ core is not built)."""
+    exact = pytest.importorskip("armdb.exact")
+    from armdb.scene import Obstacle
+    W = table4_rad()
+    free = plan_trajectory(robot, W, optimize=False)
+    tcp = robot.tcp(free.q[::50])
+    path_tcp = robot.tcp(_polyline(W, np.radians(0.5)))
+    gap = np.array([np.linalg.norm(path_tcp - p, axis=1).min() for p in tcp])
+    k = int(np.argmax(gap))
+    checker = exact.Checker(robot, [Obstacle("sphere", tcp[k], radius=0.3 * gap[k])])
+    assert not checker.collides(_polyline(W)).any() and checker.collides(free.q).any()
+    r = plan_trajectory(robot, W, checker=checker, optimize=False)
+    assert r.rounds >= 1 and not checker.collides(_dense(r, 20001)[0]).any()
