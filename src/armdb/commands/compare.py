@@ -1,0 +1,44 @@
+"""``armdb compare``: the paper's Table 6, 3-2 split planner vs grid RRT on random scenes."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+
+
+@click.command("compare")
+@click.option("--scenes", "n_scenes", type=click.IntRange(1, 100000), default=100, help="Number of random scenes.")
+@click.option("--seed", type=int, default=0, help="Seed of the scenes and of the RRT.")
+@click.option("--db", "db_path", type=click.Path(dir_okay=False), default=None,
+              help="Database file. Default: the per-user cache for --step/--voxel, built on first use.")
+@click.option("--step", type=float, default=20.0, help="Joint grid step (deg) of the default database.")
+@click.option("--voxel", type=float, default=20.0, help="Voxel edge (mm) of the default database.")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default="compare.json",
+              help="JSON file with the summary and every scene's results.")
+def compare_cmd(n_scenes, seed, db_path, step, voxel, out_path):
+    """Compare the 3-2 split planner with the grid RRT (paper Table 6): mean and median
+    time, success rate and the mean end-effector path-length ratio RRT / 3-2 split."""
+    from ..plan.compare import format_compare, run_compare
+    from ..robot import load_robot
+    from .query import open_database, write_json
+    robot = load_robot()
+    db = open_database(robot, db_path, step, voxel, progress=True)
+    tty = sys.stderr.isatty()
+
+    def progress(i, n):
+        if tty:
+            click.echo(f"\r{i}/{n} scenes", nl=(i == n), err=True)
+        elif i == n or i % 10 == 0:
+            click.echo(f"{i}/{n} scenes", err=True)
+
+    out = run_compare(robot, db, n_scenes, seed, progress=progress)
+    if out_path:
+        write_json(out_path, out)
+    click.echo(format_compare(out))
+    if out_path:
+        click.echo(f"wrote {out_path}")
+
+
+COMMANDS = [compare_cmd]

@@ -1,0 +1,193 @@
+"""Step 2: search over joints 1-3 with the improved A* of the paper (Eq. 2-4, Algorithm 1).
+
+Every (q1,q2,q3) grid point carries a surrogate value: the number of its (q4,q5) pairs
+that collide (``blocked.sum(axis=(3, 4))``; 0 for points the database does not list).
+Points whose value exceeds ``qnum_std`` are excluded (Algorithm 1, lines 2-4), and so are
+points with no free (q4,q5) pair at all. The search runs on the 26-connected 3-D grid and
+minimises, over paths from start to goal,
+
+    F = e1 * (G + H) + e2 * Steps                                              (Eq. 4)
+
+with G the surrogate values summed over the points entered, Steps the path length in grid
+steps (1, sqrt 2 or sqrt 3 per move), and the A* look-ahead H: a lower bound of what is
+still to come. Surrogate values may be 0 anywhere, so the only sound bound is on the
+steps: we use e2 times the 3-D octile distance to the goal (consistent, so the path
+found is the F-optimum). Two implementations give the same optimum: ``method="dijkstra"``
+(default) hands the weighted 26-neighbour graph to SciPy's compiled Dijkstra - the graph
+structure is built once per grid shape, only the weights change per scene - and
+``method="astar"`` is the same search as a plain-Python heap loop with the heuristic.
+
+Straight runs: consecutive moves in the same direction whose intermediate points have
+surrogate value 0 are merged into one segment (``merge_straight_runs``).
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from functools import lru_cache
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
+
+OFFSETS3 = np.array([d for d in itertools.product((-1, 0, 1), repeat=3) if any(d)], dtype=np.int64)
+
+
+def surrogate_values(blocked: np.ndarray) -> np.ndarray:
+    """Colliding (q4,q5) pairs per (q1,q2,q3) point, shape blocked.shape[:3] (int32)."""
+    n123 = int(np.prod(blocked.shape[:3]))
+    return np.count_nonzero(blocked.reshape(n123, -1), axis=1).astype(np.int32).reshape(blocked.shape[:3])
+
+
+@lru_cache(maxsize=8)
+def neighbour_graph(shape3: tuple[int, int, int]):
+    """CSR structure of the 26-connected grid: (indptr, dst, src, step length), by source id."""
+    n = int(np.prod(shape3))
+    idx = np.stack(np.unravel_index(np.arange(n), shape3), axis=-1)          # (n, 3)
+    nb = idx[:, None, :] + OFFSETS3[None]                                    # (n, 26, 3)
+    ok = np.all((nb >= 0) & (nb < np.array(shape3)), axis=-1)
+    src = np.repeat(np.arange(n), 26).reshape(n, 26)[ok]
+    dst = np.ravel_multi_index(tuple(nb[ok].T), shape3)
+    length = np.sqrt(np.abs(OFFSETS3).sum(axis=1))[np.nonzero(ok)[1]]
+    indptr = np.concatenate([[0], np.cumsum(ok.sum(axis=1))])
+    for a in (indptr, dst, src, length):
+        a.setflags(write=False)
+    return indptr, dst, src, length
+
+
+def default_qnum_std(n45: int) -> int:
+    return n45 // 2
+
+
+def allowed_cells(surrogate: np.ndarray, n45: int, qnum_std, excluded=()) -> np.ndarray:
+    """bool over (q1,q2,q3): may the search enter this point?"""
+    q = default_qnum_std(n45) if qnum_std is None else qnum_std
+    ok = (surrogate <= q) & (surrogate < n45)
+    if len(excluded):
+        ok.reshape(-1)[np.asarray(list(excluded), dtype=np.int64)] = False
+    return ok
+
+
+def octile3(a, b) -> np.ndarray:
+    d = np.sort(np.abs(np.asarray(a) - np.asarray(b)), axis=-1)
+    return math.sqrt(3) * d[..., 0] + math.sqrt(2) * (d[..., 1] - d[..., 0]) + (d[..., 2] - d[..., 1])
+
+
+def path_cost(path3, surrogate, e1: float, e2: float) -> float:
+    """F of a path (K, 3) of grid indices: e1 * G + e2 * Steps (start point not counted)."""
+    p = np.asarray(path3)
+    if len(p) < 2:
+        return 0.0
+    G = float(surrogate[tuple(p[1:].T)].sum())
+    steps = float(np.sqrt(np.abs(np.diff(p, axis=0)).sum(axis=1)).sum())
+    return e1 * G + e2 * steps
+
+
+def search_joints123(surrogate: np.ndarray, start, goal, e1: float = 1.0, e2: float = 1.0, qnum_std=None,
+                     n45: int | None = None, excluded=(), forbidden_edges=(), method: str = "dijkstra"):
+    """F-optimal 26-connected path (K, 3) of grid indices from start to goal, or None.
+
+    start, goal: (q1,q2,q3) grid indices; they are always allowed. excluded: flat ids of
+    points not to enter; forbidden_edges: pairs of flat ids (either direction) not to use.
+    """
+    shape3 = surrogate.shape
+    n45 = int(n45) if n45 is not None else int(surrogate.max()) + 1
+    s = int(np.ravel_multi_index(tuple(start), shape3))
+    g = int(np.ravel_multi_index(tuple(goal), shape3))
+    ok = allowed_cells(surrogate, n45, qnum_std, excluded)
+    flat_ok = ok.reshape(-1)
+    flat_ok[s] = flat_ok[g] = True
+    if s == g:
+        return np.asarray([start], dtype=np.int64)
+    if method == "astar":
+        ids = _astar_py(surrogate.reshape(-1).astype(np.float64), flat_ok, shape3, s, g, e1, e2, forbidden_edges)
+    else:
+        ids = _dijkstra(surrogate.reshape(-1), flat_ok, shape3, s, g, e1, e2, forbidden_edges)
+    if ids is None:
+        return None
+    return np.stack(np.unravel_index(np.asarray(ids), shape3), axis=-1)
+
+
+def _dijkstra(sur, ok, shape3, s, g, e1, e2, forbidden_edges):
+    indptr, dst, src, length = neighbour_graph(tuple(shape3))
+    w = e1 * sur[dst].astype(np.float64) + e2 * length
+    w[~(ok[src] & ok[dst])] = np.inf
+    if len(forbidden_edges):
+        fe = np.asarray(list(forbidden_edges), dtype=np.int64).reshape(-1, 2)
+        n = len(sur)
+        key = src * n + dst
+        bad = np.isin(key, np.concatenate([fe[:, 0] * n + fe[:, 1], fe[:, 1] * n + fe[:, 0]]))
+        w[bad] = np.inf
+    m = sp.csr_matrix((w, dst, indptr), shape=(len(sur), len(sur)))
+    dist, pred = dijkstra(m, directed=True, indices=s, return_predecessors=True)
+    if not np.isfinite(dist[g]):
+        return None
+    out = [g]
+    while out[-1] != s:
+        out.append(int(pred[out[-1]]))
+    return out[::-1]
+
+
+def _astar_py(sur, ok, shape3, s, g, e1, e2, forbidden_edges):
+    """The same search as a heap loop with the octile heuristic (reference implementation)."""
+    indptr, dst, src, length = neighbour_graph(tuple(shape3))
+    n = len(sur)
+    idx = np.stack(np.unravel_index(np.arange(n), shape3), axis=-1)
+    h = (e2 * octile3(idx, idx[g])).tolist()
+    w = (e1 * sur[dst] + e2 * length).tolist()
+    dstl = dst.tolist()
+    ptr = indptr.tolist()
+    okl = ok.tolist()
+    forb = set()
+    for a, b in forbidden_edges:
+        forb.add((int(a), int(b)))
+        forb.add((int(b), int(a)))
+    INF = math.inf
+    best = [INF] * n
+    pred = [-1] * n
+    closed = [False] * n
+    best[s] = 0.0
+    heap = [(h[s], 0.0, s)]
+    push, pop = heapq.heappush, heapq.heappop
+    while heap:
+        f, gc, u = pop(heap)
+        if closed[u]:
+            continue
+        if u == g:
+            break
+        closed[u] = True
+        for e in range(ptr[u], ptr[u + 1]):
+            v = dstl[e]
+            if closed[v] or not okl[v]:
+                continue
+            nc = gc + w[e]
+            if nc < best[v]:
+                if forb and (u, v) in forb:
+                    continue
+                best[v] = nc
+                pred[v] = u
+                push(heap, (nc + h[v], nc, v))
+    if best[g] == INF:
+        return None
+    out = [g]
+    while out[-1] != s:
+        out.append(pred[out[-1]])
+    return out[::-1]
+
+
+def merge_straight_runs(path: np.ndarray, surrogate: np.ndarray) -> np.ndarray:
+    """Indices of the points of ``path`` (K, d>=3 grid indices) to keep: a point is dropped
+    when it continues its predecessor's move in the same direction (in all d joints) and
+    its (q1,q2,q3) surrogate value is 0 - the merged segment passes exactly through it."""
+    p = np.asarray(path)
+    k = len(p)
+    if k <= 2:
+        return np.arange(k)
+    d = np.diff(p, axis=0)
+    same = np.all(d[1:] == d[:-1], axis=1)                        # at points 1..k-2
+    zero = surrogate[tuple(p[1:-1, :3].T)] == 0
+    drop = same & zero
+    keep = np.concatenate([[True], ~drop, [True]])
+    return np.flatnonzero(keep)

@@ -1,0 +1,148 @@
+"""The paper's Table 6 experiment: 3-2 split planner vs grid RRT on random scenes.
+
+Each scene has one cube and one sphere of random size and random feasible start and end
+points (see ``random_scene``). Both planners get
+the same scene, CSpace (extracted once) and Step 1; times are per planner call on the
+extracted CSpace (``total``: Step 1 + search + exact validation) and without the shared
+Step 1 (``search``). The path-length ratio is the TCP path length RRT / 3-2 split over
+the scenes both solve (the paper's Figure 9 measure).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import ArmdbError
+from ..scene import check_scene, parse_scene
+
+CUBE_EDGE = (0.05, 0.15)       # m
+SPHERE_RADIUS = (0.03, 0.08)   # m
+MIN_START_GOAL = 0.3           # m between start and goal positions
+
+
+def _random_config(robot, rng):
+    while True:
+        q = robot.lower + (robot.upper - robot.lower) * rng.random(robot.dof)
+        p = robot.tcp(q)
+        if p[2] >= 0.03 and np.hypot(p[0], p[1]) >= 0.2:
+            return q, p
+
+
+def _r4(x):
+    return [round(float(v), 4) for v in x]
+
+
+def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500):
+    """(scene, cspace) of a random feasible scene.
+
+    Start and end are the TCP positions of two random configurations (z >= 3 cm, >= 20 cm
+    from the base axis, >= MIN_START_GOAL apart). The cube and the sphere are centred on
+    the TCP's path of the straight joint motion between those configurations (at random
+    fractions 0.25-0.75, shifted by up to 3 cm), so that a scene needs avoidance rather
+    than being solved by the straight move. A scene is kept when Step 1 succeeds for both
+    ends (collision-free IK solutions that snap to free grid points).
+    """
+    from ..exact import Checker
+    from .ik import resolve_endpoint
+    for _ in range(max_tries):
+        qa, pa = _random_config(robot, rng)
+        qb, pb = _random_config(robot, rng)
+        if np.linalg.norm(pa - pb) < MIN_START_GOAL:
+            continue
+        t = rng.uniform(0.25, 0.75, size=2)
+        c = [robot.tcp(qa + ti * (qb - qa)) + rng.uniform(-0.03, 0.03, 3) for ti in t]
+        data = {"name": f"random-{index}", "obstacles": [
+            {"type": "box", "center": _r4(c[0]), "size": round(float(rng.uniform(*CUBE_EDGE)), 4)},
+            {"type": "sphere", "center": _r4(c[1]), "radius": round(float(rng.uniform(*SPHERE_RADIUS)), 4)}],
+            "start": {"position": _r4(pa)}, "goal": {"position": _r4(pb)}}
+        scene = parse_scene(data, data["name"])
+        try:
+            check_scene(robot, scene)
+        except ArmdbError:
+            continue
+        cspace = db.extract(scene)
+        checker = Checker(robot, scene.obstacles)
+        try:
+            resolve_endpoint(robot, cspace.grid, cspace.blocked, checker, scene.start, "start")
+            resolve_endpoint(robot, cspace.grid, cspace.blocked, checker, scene.goal, "goal")
+        except ArmdbError:
+            continue
+        return scene, cspace
+    raise ArmdbError("could not make a feasible random scene")
+
+
+def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=("split", "rrt"), progress=None) -> dict:
+    """Run the experiment; returns a JSON-ready dict (``summary`` per planner, ``scenes``)."""
+    from ..exact import Checker
+    from ..pipeline import plan_path
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(n_scenes):
+        scene, cspace = random_scene(robot, db, rng, i)
+        row = {"scene": scene.raw}
+        for pl in planners:
+            ch = Checker(robot, scene.obstacles)
+            t = time.perf_counter()
+            try:
+                res = plan_path(robot, cspace, scene, planner=pl, seed=seed + i, checker=ch)
+                dt = time.perf_counter() - t
+                row[pl] = {"ok": True, "time_s": dt, "search_s": dt - res.timings.get("ik", 0.0),
+                           "ee_length_m": res.ee_length, "points": len(res.waypoints_rad),
+                           "n_checks": res.n_checks, "rounds": res.rounds}
+            except ArmdbError as e:
+                row[pl] = {"ok": False, "time_s": time.perf_counter() - t, "error": str(e)}
+        rows.append(row)
+        if progress:
+            progress(i + 1, n_scenes)
+    return summarize(rows, planners, seed)
+
+
+def summarize(rows, planners, seed) -> dict:
+    summary = {}
+    for pl in planners:
+        r = [row[pl] for row in rows]
+        ok = [x for x in r if x["ok"]]
+        t = np.array([x["time_s"] for x in ok]) if ok else np.zeros(0)
+        s = np.array([x["search_s"] for x in ok]) if ok else np.zeros(0)
+        summary[pl] = {
+            "success_rate": len(ok) / max(len(r), 1),
+            "mean_time_s": float(t.mean()) if len(t) else None,
+            "median_time_s": float(np.median(t)) if len(t) else None,
+            "mean_search_s": float(s.mean()) if len(s) else None,
+            "median_search_s": float(np.median(s)) if len(s) else None,
+            "mean_points": float(np.mean([x["points"] for x in ok])) if ok else None,
+        }
+    out = {"format": "armdb.compare/1", "seed": seed, "n_scenes": len(rows), "summary": summary, "scenes": rows}
+    if "split" in planners and "rrt" in planners:
+        both = [row for row in rows if row["split"]["ok"] and row["rrt"]["ok"] and row["split"]["ee_length_m"] > 0]
+        ratio = np.array([row["rrt"]["ee_length_m"] / row["split"]["ee_length_m"] for row in both])
+        out["length_ratio_rrt_over_split"] = {"mean": float(ratio.mean()) if len(ratio) else None,
+                                              "median": float(np.median(ratio)) if len(ratio) else None,
+                                              "n": int(len(ratio))}
+        ms, mr = summary["split"]["mean_time_s"], summary["rrt"]["mean_time_s"]
+        out["speedup_mean_time"] = (mr / ms) if ms and mr else None
+        ss, sr = summary["split"]["mean_search_s"], summary["rrt"]["mean_search_s"]
+        out["speedup_mean_search"] = (sr / ss) if ss and sr else None
+    return out
+
+
+def format_compare(out: dict) -> str:
+    lines = [f"{out['n_scenes']} random scenes (one cube, one sphere), seed {out['seed']}",
+             f"{'':24}{'mean time':>12}{'median':>10}{'search':>10}{'success':>9}{'points':>8}"]
+    names = {"rrt": "RRT algorithm", "split": "3-2 splitting algorithm"}
+    for pl, s in out["summary"].items():
+        f = (lambda x: f"{x * 1e3:8.2f} ms" if x is not None else "       -   ")
+        lines.append(f"{names.get(pl, pl):24}{f(s['mean_time_s']):>12}{f(s['median_time_s']):>10}"
+                     f"{f(s['mean_search_s']):>10}{s['success_rate'] * 100:8.0f}%"
+                     f"{(s['mean_points'] or 0):8.1f}")
+    if "length_ratio_rrt_over_split" in out:
+        r = out["length_ratio_rrt_over_split"]
+        if r["mean"] is not None:
+            lines.append(f"end-effector path length ratio RRT / 3-2 split: mean {r['mean']:.3f}, "
+                         f"median {r['median']:.3f} (over {r['n']} scenes both solved)")
+        if out.get("speedup_mean_time"):
+            lines.append(f"3-2 split is {out['speedup_mean_time']:.1f}x faster by mean time "
+                         f"({out['speedup_mean_search']:.1f}x without the shared Step 1)")
+    return "\n".join(lines)

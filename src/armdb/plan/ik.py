@@ -1,0 +1,328 @@
+"""Step 1: start and goal configurations.
+
+Position-only inverse kinematics of the TCP over all solution branches, then the choice
+the paper makes: among the solutions within the limits and free of collision, the one
+whose links are farthest from the obstacles by Eq. (1) (``checker.axis_distance``). The
+choice is snapped to the nearest free grid configuration (the paper's "standard point
+position"); the exact configuration stays the first/last point of the path and the short
+segment between the two is checked exactly.
+
+Analytic solver, for arms shaped like the shipped one (the geometry is read from the
+model's kinematics, never hard-coded): J1 turns about an axis a1; J2, J3, J4 turn about
+parallel axes perpendicular to a1 (a planar 3-link chain); the TCP lies on J5's axis, so
+J5 does not move it. The spare freedoms are the approach pitch phi = q2 + q3 + q4
+(sampled over a full turn) and q5 (sampled from the given values). Other arms fall back
+to a numerical solver (bounded least squares from several seeds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PlanningError, SceneError
+
+
+# --------------------------------------------------------------------------------------
+# geometry of the yaw + planar 3R + roll structure
+# --------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class YawPlanarGeometry:
+    p1: np.ndarray        # a point on J1's axis (world)
+    ex: np.ndarray        # frame of the chain plane at q1 = 0: ez = J1 axis, ey = J2 axis
+    ey: np.ndarray
+    ez: np.ndarray
+    p2: complex           # J2 axis in the plane, (z + i x) relative to p1
+    d: float              # lateral (ey) coordinate of the TCP relative to p1: constant
+    c: tuple              # link vectors J2->J3, J3->J4, J4->TCP in the plane at q = 0
+    s: np.ndarray         # signs of the J2..J4 axes relative to ey
+
+
+def _planar(v, ex, ez) -> complex:
+    return complex(float(v @ ez), float(v @ ex))
+
+
+_GEO_CACHE: dict = {}
+
+
+def yaw_planar_geometry(robot, tol: float = 1e-9) -> YawPlanarGeometry | None:
+    """The planar-chain description of the robot, or None if it is not of that shape."""
+    key = (robot.dof, robot.joint_origins.tobytes(), robot.joint_axes.tobytes(), robot.tool.tobytes())
+    if key not in _GEO_CACHE:
+        if len(_GEO_CACHE) > 16:
+            _GEO_CACHE.clear()
+        _GEO_CACHE[key] = _yaw_planar_geometry(robot, tol)
+    return _GEO_CACHE[key]
+
+
+def _yaw_planar_geometry(robot, tol):
+    if robot.dof != 5:
+        return None
+    F = robot.fk(np.zeros(robot.dof))
+    pts = [F[i + 1][:3, 3] for i in range(5)]
+    axes = [F[i + 1][:3, :3] @ robot.joint_axes[i] for i in range(5)]
+    tcp = (F[5] @ robot.tool)[:3, 3]
+    ez, ey = axes[0], axes[1]
+    if abs(ez @ ey) > tol:
+        return None
+    s = np.array([ey @ axes[k] for k in (1, 2, 3)])
+    if np.any(np.abs(np.abs(s) - 1.0) > tol):
+        return None
+    # TCP on J5's axis: then J5 does not move it
+    r5 = tcp - pts[4]
+    if np.linalg.norm(r5 - (r5 @ axes[4]) * axes[4]) > 1e-9:
+        return None
+    ex = np.cross(ey, ez)
+    p1 = pts[0]
+    c = (_planar(pts[2] - pts[1], ex, ez), _planar(pts[3] - pts[2], ex, ez), _planar(tcp - pts[3], ex, ez))
+    if abs(c[0]) < 1e-9 or abs(c[1]) < 1e-9:
+        return None
+    return YawPlanarGeometry(p1=p1, ex=ex, ey=ey, ez=ez, p2=_planar(pts[1] - p1, ex, ez),
+                             d=float((tcp - p1) @ ey), c=c, s=np.sign(s))
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def _within(robot, q, tol=1e-9):
+    """Bring each angle into the limits by +-2 pi where possible; rows that fit."""
+    q = _wrap(q)
+    lo, hi = robot.lower, robot.upper
+    for shift in (2 * np.pi, -2 * np.pi):
+        alt = q + shift
+        use = (alt >= lo - tol) & (alt <= hi + tol) & ~((q >= lo - tol) & (q <= hi + tol))
+        q = np.where(use, alt, q)
+    ok = np.all((q >= lo - tol) & (q <= hi + tol), axis=1)
+    return np.clip(q[ok], lo, hi)
+
+
+def analytic_ik(robot, geo: YawPlanarGeometry, p, n_phi: int = 36, q5_values=(0.0,)) -> np.ndarray:
+    """All branch solutions (M, 5) rad within the limits: 2 shoulder x n_phi x 2 elbow x q5."""
+    v = np.asarray(p, dtype=np.float64) - geo.p1
+    vx, vy, vz = v @ geo.ex, v @ geo.ey, v @ geo.ez
+    rho2 = vx * vx + vy * vy
+    if rho2 < geo.d ** 2 - 1e-15:
+        return np.zeros((0, 5))
+    xr0 = np.sqrt(max(rho2 - geo.d ** 2, 0.0))
+    c2, c3, c4 = geo.c
+    L2, L3 = abs(c2), abs(c3)
+    a2, a3 = np.angle(c2), np.angle(c3)
+    phi = -np.pi + 2 * np.pi * np.arange(n_phi) / n_phi
+    sols = []
+    for xr in ((xr0, -xr0) if xr0 > 1e-12 else (xr0,)):
+        q1 = np.angle(complex(vx, vy)) - np.angle(complex(xr, geo.d))
+        cT = complex(vz, xr) - geo.p2
+        W = cT - np.exp(1j * phi) * c4
+        D = (np.abs(W) ** 2 - L2 * L2 - L3 * L3) / (2 * L2 * L3)
+        ok = np.abs(D) <= 1 + 1e-12
+        Wk, Dk, phik = W[ok], np.clip(D[ok], -1, 1), phi[ok]
+        for sgn in (1.0, -1.0):
+            t3 = a2 - a3 + sgn * np.arccos(Dk)
+            t2 = np.angle(Wk) - np.angle(c2 + c3 * np.exp(1j * t3))
+            t4 = phik - t2 - t3
+            t = np.stack([t2, t3, t4], axis=1) * geo.s
+            sols.append(np.column_stack([np.full(len(t), q1), t]))
+    if not sols:
+        return np.zeros((0, 5))
+    q14 = np.concatenate(sols)
+    q5 = np.asarray(q5_values, dtype=np.float64)
+    q = np.column_stack([np.repeat(q14, len(q5), axis=0), np.tile(q5, len(q14))])
+    q = _within(robot, q)
+    return _dedupe(q)
+
+
+def _dedupe(q, tol=1e-7):
+    if len(q) == 0:
+        return q
+    key = np.round(q / tol).astype(np.int64)
+    _, idx = np.unique(key, axis=0, return_index=True)
+    return q[np.sort(idx)]
+
+
+def numeric_ik(robot, p, n_seeds: int = 32, seed: int = 0, q5_values=None, tol: float = 1e-9) -> np.ndarray:
+    """Bounded least squares on the TCP position from several seeds (any serial arm)."""
+    from scipy.optimize import least_squares
+    rng = np.random.default_rng(seed)
+    p = np.asarray(p, dtype=np.float64)
+    lo, hi = robot.lower, robot.upper
+    seeds = lo + (hi - lo) * rng.random((n_seeds, robot.dof))
+    if q5_values is not None and robot.dof == 5:
+        seeds[:, 4] = np.resize(np.asarray(q5_values, dtype=np.float64), n_seeds)
+    out = []
+    for q0 in seeds:
+        r = least_squares(lambda q: robot.tcp(q) - p, q0, bounds=(lo, hi), xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        if np.linalg.norm(robot.tcp(r.x) - p) < 1e-7:
+            out.append(r.x)
+    return _dedupe(np.array(out).reshape(-1, robot.dof), 1e-5)
+
+
+def ik_solutions(robot, p, n_phi: int = 36, q5_values=(0.0,), seed: int = 0) -> np.ndarray:
+    """Configurations (M, dof) rad within the limits whose TCP is at p."""
+    geo = yaw_planar_geometry(robot)
+    if geo is not None:
+        return analytic_ik(robot, geo, p, n_phi, q5_values)
+    return numeric_ik(robot, p, seed=seed, q5_values=q5_values)
+
+
+# --------------------------------------------------------------------------------------
+# choice by Eq. (1) and snapping to the grid
+# --------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class EndpointChoice:
+    q: np.ndarray            # exact configuration (rad): the path's first/last point
+    index: np.ndarray        # grid index of the snapped configuration
+    q_grid: np.ndarray       # its joint angles (rad)
+    dis: float               # Eq. (1) of q (nan for joints_deg endpoints)
+    candidates: np.ndarray   # IK candidates within limits (rad), one per branch and phi sample
+    candidate_dis: np.ndarray  # Eq. (1) of each candidate
+
+
+def _snap_options(grid, q, radius: int):
+    """Grid indices near q, nearest first: radius 0 is the floor/ceil box around q, radius 1
+    adds one more layer."""
+    v0 = np.array([g[0] for g in grid.values_rad])
+    step = np.radians(grid.step_deg)
+    f = (q - v0) / step
+    lo = np.floor(f + 1e-9).astype(np.int64) - radius
+    hi = np.ceil(f - 1e-9).astype(np.int64) + radius
+    axes = [np.arange(max(lo[i], 0), min(hi[i], grid.shape[i] - 1) + 1) for i in range(len(q))]
+    idx = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(q))
+    d = np.linalg.norm(grid.config_rad(idx) - q, axis=1)
+    return idx[np.argsort(d, kind="stable")]
+
+
+def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = 6):
+    """The nearest free grid index whose straight segment from q is exactly free, or None.
+    Tries the nearest free one first, then the next few in one batch."""
+    from .validate import edges_collide
+    for radius in (0, 1):
+        opts = _snap_options(grid, q, radius)
+        opts = opts[~blocked[tuple(opts.T)]][:tries]
+        if len(opts) == 0:
+            continue
+        qg = grid.config_rad(opts)
+        if not edges_collide(checker, q[None], qg[:1], max_step_rad)[0]:
+            return opts[0]
+        if len(opts) > 1:
+            bad = edges_collide(checker, np.repeat(q[None], len(opts) - 1, axis=0), qg[1:], max_step_rad)
+            ok = np.flatnonzero(~bad)
+            if len(ok):
+                return opts[1 + ok[0]]
+    return None
+
+
+def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, max_step_rad: float,
+                         max_snaps: int = 24):
+    """Step 1's choice: the Eq. (1) maximiser among the collision-free IK solutions that
+    snap to a free grid configuration.
+
+    candidates: (M, 5) solutions with the preferred roll q5 = q5_values[0] (None: the last
+    joint is not a free roll; candidates are used as they are). Pass 1 ranks the
+    candidates that are free with the preferred roll by Eq. (1) and takes the first that
+    snaps. Pass 2, only if pass 1 finds none, gives the other candidates the other roll
+    values (nearest the preferred first). Eq. (1) measures the links' axis segments, which
+    J5's roll leaves in place, so it is evaluated once per candidate.
+    Returns (EndpointChoice or None, reason when None).
+    """
+    m = len(candidates)
+    if m == 0:
+        return None, "unreachable"
+    dis = np.full(m, np.nan)
+    hit0 = np.asarray(checker.collides(candidates), dtype=bool)
+
+    def take(q, i, g):
+        return EndpointChoice(q=q.copy(), index=g, q_grid=grid.config_rad(g), dis=float(dis[i]),
+                              candidates=candidates, candidate_dis=dis)
+
+    snaps = 0
+    f0 = np.flatnonzero(~hit0)
+    if len(f0):
+        dis[f0] = np.asarray(checker.axis_distance(candidates[f0]), dtype=np.float64)
+        for i in f0[np.argsort(-dis[f0], kind="stable")][:max_snaps]:
+            g = snap(grid, blocked, checker, candidates[i], max_step_rad)
+            if g is not None:
+                return take(candidates[i], i, g), ""
+            snaps += 1
+    rest = np.flatnonzero(hit0)
+    any_free = len(f0) > 0
+    if q5_values is not None and len(q5_values) > 1 and len(rest):
+        q5v = np.asarray(q5_values[1:], dtype=np.float64)
+        qs = np.repeat(candidates[rest], len(q5v), axis=0)
+        qs[:, -1] = np.tile(q5v, len(rest))
+        hit = np.asarray(checker.collides(qs), dtype=bool).reshape(len(rest), len(q5v))
+        ok = ~hit.all(axis=1)
+        rest = rest[ok]
+        hit = hit[ok]
+        if len(rest):
+            any_free = True
+            dis[rest] = np.asarray(checker.axis_distance(candidates[rest]), dtype=np.float64)
+            o = np.argsort(-dis[rest], kind="stable")
+            for r in o[:max_snaps]:
+                i = rest[r]
+                q = candidates[i].copy()
+                q[-1] = q5v[np.flatnonzero(~hit[r])[0]]
+                g = snap(grid, blocked, checker, q, max_step_rad)
+                if g is not None:
+                    return take(q, i, g), ""
+    if not any_free:
+        return None, "collides"
+    return None, "no free grid configuration near any collision-free solution"
+
+
+def q5_samples(robot, grid):
+    """J5 values tried for position endpoints: J5's grid values, nearest to 0 first."""
+    v = grid.values_rad[4] if grid is not None and robot.dof == 5 else np.array([0.0])
+    return v[np.argsort(np.abs(v), kind="stable")]
+
+
+def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str = "",
+                     n_phi: int = 36, max_step_rad: float = np.radians(1.0)) -> EndpointChoice:
+    """Step 1 for one start or goal. Raises SceneError (unreachable, collides, limits) or
+    PlanningError (no free grid configuration near it)."""
+    where = source or "scene"
+    if ep.joints_deg is not None:
+        q = np.radians(np.asarray(ep.joints_deg, dtype=np.float64))
+        if len(q) != robot.dof:
+            raise SceneError(f"{where}: {field}.joints_deg: needs {robot.dof} joint angles, got {len(q)}")
+        if not robot.within_limits(q, 1e-9):
+            raise SceneError(f"{where}: {field}.joints_deg: outside the joint limits")
+        q = np.clip(q, robot.lower, robot.upper)
+        if bool(np.asarray(checker.collides(q[None]))[0]):
+            raise SceneError(f"{where}: {field}.joints_deg: the arm collides there (obstacle, itself or the floor)")
+        idx = snap(grid, blocked, checker, q, max_step_rad)
+        if idx is None:
+            raise PlanningError(f"{where}: {field}: no free grid configuration next to it "
+                                f"(step {grid.step_deg:g} deg); try a finer --step")
+        return EndpointChoice(q=q, index=idx, q_grid=grid.config_rad(idx), dis=float("nan"),
+                              candidates=q[None], candidate_dis=np.array([np.nan]))
+    p = np.asarray(ep.position, dtype=np.float64)
+    q5v = q5_samples(robot, grid)
+    if yaw_planar_geometry(robot) is None:      # generic arm: the last joint may move the TCP
+        cands, q5v = ik_solutions(robot, p, n_phi=n_phi, q5_values=None), None
+    else:
+        cands = ik_solutions(robot, p, n_phi=n_phi, q5_values=q5v[:1])
+    pos = "[" + ", ".join(f"{x:g}" for x in p) + "]"
+    if len(cands) == 0:
+        geo = yaw_planar_geometry(robot)
+        any_branch = geo is not None and len(_raw_reach(robot, geo, p, n_phi)) > 0
+        if any_branch:
+            raise SceneError(f"{where}: {field}.position: {pos} is reachable only outside the joint limits")
+        raise SceneError(f"{where}: {field}.position: {pos} is out of the arm's reach")
+    choice, why = choose_configuration(robot, grid, blocked, checker, cands, q5v, max_step_rad)
+    if choice is None:
+        if why == "collides":
+            raise SceneError(f"{where}: {field}.position: {pos}: the arm collides there in every "
+                             f"inverse-kinematics solution ({len(cands)} tried)")
+        raise PlanningError(f"{where}: {field}.position: {pos}: {why} (step {grid.step_deg:g} deg)")
+    return choice
+
+
+def _raw_reach(robot, geo, p, n_phi):
+    """Branch solutions ignoring limits (to tell 'out of reach' from 'outside limits')."""
+    import dataclasses
+    wide = dataclasses.replace(robot, lower=np.full(robot.dof, -np.pi - 1e-9), upper=np.full(robot.dof, np.pi + 1e-9))
+    return analytic_ik(wide, geo, p, n_phi, (0.0,))

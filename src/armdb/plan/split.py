@@ -1,0 +1,105 @@
+"""The two-stage 3-2 split planner: Step 2 (joints 1-3) + Step 3 (joints 4-5) + lazy
+exact validation, in bounded rounds.
+
+Each round: A* over joints 1-3 on the surrogate values, wrist matching along its path,
+then every edge of the resulting path is checked against the real geometry. A colliding
+edge is forbidden (a colliding grid configuration blocked) and the round repeats; the
+wrist matching avoids forbidden edges, and a (q1,q2,q3) edge whose wrist variants keep
+failing is forbidden to Step 2 itself. A wrist dead end removes the blamed (q1,q2,q3)
+point from Step 2. If Step 2 finds nothing under ``qnum_std`` it tries once more with
+every point that has a free wrist pair allowed.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import PlanningError
+from .astar import merge_straight_runs, search_joints123, surrogate_values
+from .validate import LazyConstraints, assemble, check_grid_path
+from .wrist import match_wrist
+
+
+@dataclass
+class GridPlan:
+    path5: np.ndarray                  # (L, 5) grid indices, merged
+    qs: np.ndarray                     # the validated polyline (rad), exact ends included
+    rounds: int
+    timings: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+
+def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene") -> GridPlan:
+    """start, goal: EndpointChoice (exact q and grid index). Raises PlanningError."""
+    grid = cspace.grid
+    lazy = LazyConstraints(cspace.blocked)
+    n4, n5 = grid.shape[3], grid.shape[4]
+    n45 = n4 * n5
+    e1, e2 = float(options["e1"]), float(options["e2"])
+    qnum = options["qnum_std"]
+    cap = float(options["wrist_clearance"])
+    step = np.radians(float(options["check_step_deg"]))
+    tm = {"astar": 0.0, "wrist": 0.0, "validate": 0.0}
+    info = {"wrist_methods": [], "excluded_cells": 0, "forbidden_edges3": 0, "relaxed_qnum_std": False}
+    s3, g3 = tuple(start.index[:3]), tuple(goal.index[:3])
+    ws, wg = start.index[3:], goal.index[3:]
+    excluded: set[int] = set()
+    forb3: set[tuple[int, int]] = set()
+    fails3: dict[tuple[int, int], int] = {}
+    t = time.perf_counter()
+    sur = surrogate_values(lazy.blocked)
+    tm["astar"] += time.perf_counter() - t
+    n_vert = 0
+    for rnd in range(1, int(options["max_rounds"]) + 1):
+        t = time.perf_counter()
+        if lazy.n_vertices != n_vert:
+            sur = surrogate_values(lazy.blocked)
+            n_vert = lazy.n_vertices
+        path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3)
+        if path3 is None and not info["relaxed_qnum_std"]:
+            info["relaxed_qnum_std"] = True
+            qnum = n45 - 1
+            path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3)
+        tm["astar"] += time.perf_counter() - t
+        if path3 is None:
+            msg = ("start and goal are not connected through free grid points of joints 1-3"
+                   if rnd == 1 else f"no path left after {rnd - 1} rounds of exact validation")
+            raise PlanningError(f"{where}: {msg} (step {grid.step_deg:g} deg)")
+        t = time.perf_counter()
+        wr = match_wrist(lazy.blocked, path3, ws, wg, cap, lazy.edges5)
+        tm["wrist"] += time.perf_counter() - t
+        info["wrist_methods"].append(wr.method)
+        if wr.path is None:
+            kind, what = wr.blame
+            if kind == "cell":
+                excluded.add(what)
+                info["excluded_cells"] += 1
+            else:
+                forb3.add(what)
+                info["forbidden_edges3"] += 1
+            continue
+        path5 = wr.path
+        t = time.perf_counter()
+        qs, bad, ends_ok = check_grid_path(checker, grid, path5, start.q, goal.q, step, lazy)
+        tm["validate"] += time.perf_counter() - t
+        if not ends_ok:
+            raise PlanningError(f"{where}: the segment from an exact start/goal to its grid point collides")
+        if not bad:
+            keep = merge_straight_runs(path5, sur) if options["merge_runs"] else np.arange(len(path5))
+            qs, _ = assemble(grid, path5[keep], start.q, goal.q)
+            info["unmerged_points"] = int(len(path5))
+            return GridPlan(path5[keep], qs, rnd, tm, info)
+        c3 = np.ravel_multi_index(tuple(path5[:, :3].T), grid.shape[:3])
+        for i, j in bad:
+            a, b = int(c3[i]), int(c3[j])
+            if a != b:
+                key = (min(a, b), max(a, b))
+                fails3[key] = fails3.get(key, 0) + 1
+                if fails3[key] >= 3 and key not in forb3:
+                    forb3.add(key)
+                    info["forbidden_edges3"] += 1
+    raise PlanningError(f"{where}: no exactly collision-free path within {options['max_rounds']} rounds "
+                        f"(options.max_rounds)")

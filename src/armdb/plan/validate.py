@@ -1,0 +1,173 @@
+"""Exact validation of discrete joint paths against the real geometry.
+
+Every edge is sampled so that no joint moves more than ``max_step_rad`` between samples,
+and all samples of a path go to the checker in one batched call. ``collides`` covers
+obstacles, self-collision and the floor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def edge_samples(qa: np.ndarray, qb: np.ndarray, max_step_rad: float):
+    """Samples of the straight edges qa[i] -> qb[i] (both (E, n)), endpoints included.
+
+    Returns (samples (S, n), edge index of each sample (S,)).
+    """
+    qa = np.atleast_2d(np.asarray(qa, dtype=np.float64))
+    qb = np.atleast_2d(np.asarray(qb, dtype=np.float64))
+    d = qb - qa
+    n = np.maximum(1, np.ceil(np.max(np.abs(d), axis=1) / max_step_rad - 1e-9).astype(np.int64))
+    edge = np.repeat(np.arange(len(qa)), n + 1)
+    start = np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)
+    k = np.arange(len(edge)) - start
+    t = (k / n[edge])[:, None]
+    return qa[edge] + t * d[edge], edge
+
+
+def edges_collide(checker, qa, qb, max_step_rad: float) -> np.ndarray:
+    """bool (E,): whether each straight edge qa[i] -> qb[i] touches anything (exact)."""
+    qa = np.atleast_2d(np.asarray(qa, dtype=np.float64))
+    if len(qa) == 0:
+        return np.zeros(0, dtype=bool)
+    s, edge = edge_samples(qa, qb, max_step_rad)
+    hit = np.asarray(checker.collides(s), dtype=bool)
+    out = np.zeros(len(qa), dtype=bool)
+    out[edge[hit]] = True
+    return out
+
+
+def path_edge_collisions(checker, qs, max_step_rad: float) -> np.ndarray:
+    """bool (M-1,): which edges of the polyline qs (M, n) collide. One batched call;
+    a shared vertex is sampled once and marks both of its edges."""
+    qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
+    m = len(qs)
+    if m < 2:
+        return np.zeros(0, dtype=bool)
+    d = np.diff(qs, axis=0)
+    n = np.maximum(1, np.ceil(np.max(np.abs(d), axis=1) / max_step_rad - 1e-9).astype(np.int64))
+    # samples k = 1..n of each edge, plus vertex 0
+    edge = np.repeat(np.arange(m - 1), n)
+    start = np.repeat(np.cumsum(n) - n, n)
+    k = np.arange(len(edge)) - start + 1
+    t = (k / n[edge])[:, None]
+    s = np.concatenate([qs[:1], qs[edge] + t * d[edge]])
+    hit = np.asarray(checker.collides(s), dtype=bool)
+    out = np.zeros(m - 1, dtype=bool)
+    if hit[0]:
+        out[0] = True
+    h = hit[1:]
+    out[edge[h]] = True
+    at_end = h & (k == n[edge])
+    nxt = edge[at_end] + 1
+    out[nxt[nxt < m - 1]] = True
+    return out
+
+
+def path_is_free(checker, qs, max_step_rad: float) -> bool:
+    qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
+    if len(qs) == 1:
+        return not bool(np.asarray(checker.collides(qs)).any())
+    return not path_edge_collisions(checker, qs, max_step_rad).any()
+
+
+def tcp_path_length(robot, qs, max_step_rad: float = np.radians(1.0)) -> float:
+    """Length (m) of the TCP's path along the joint polyline qs, sampled <= max_step_rad."""
+    qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
+    if len(qs) < 2:
+        return 0.0
+    s, _ = edge_samples(qs[:-1], qs[1:], max_step_rad)
+    p = robot.tcp(s)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def path_collisions(checker, qs, max_step_rad: float):
+    """(edges bool (M-1,), vertices bool (M,)) of the polyline qs, from one batched call.
+    An edge is marked when any of its samples, endpoints included, collides."""
+    qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
+    m = len(qs)
+    if m < 2:
+        return np.zeros(0, bool), np.asarray(checker.collides(qs), dtype=bool).reshape(m)
+    d = np.diff(qs, axis=0)
+    n = np.maximum(1, np.ceil(np.max(np.abs(d), axis=1) / max_step_rad - 1e-9).astype(np.int64))
+    edge = np.repeat(np.arange(m - 1), n)
+    start = np.repeat(np.cumsum(n) - n, n)
+    k = np.arange(len(edge)) - start + 1
+    t = (k / n[edge])[:, None]
+    s = np.concatenate([qs[:1], qs[edge] + t * d[edge]])
+    hit = np.asarray(checker.collides(s), dtype=bool)
+    vert = np.zeros(m, dtype=bool)
+    vert[0] = hit[0]
+    h = hit[1:]
+    at_end = k == n[edge]
+    vert[edge[at_end] + 1] = h[at_end]
+    edges = np.zeros(m - 1, dtype=bool)
+    edges[edge[h]] = True
+    edges |= vert[:-1] | vert[1:]
+    return edges, vert
+
+
+def assemble(grid, path5, q_start, q_goal, tol: float = 1e-9):
+    """The path's joint polyline: exact start, the grid configurations, exact goal (the exact
+    ends are left out where they coincide with their grid points). Returns (qs, offset) where
+    grid point i is qs[i + offset]."""
+    qg = grid.config_rad(np.asarray(path5))
+    parts, off = [], 0
+    if np.max(np.abs(q_start - qg[0])) > tol:
+        parts.append(q_start[None]); off = 1
+    parts.append(qg)
+    if np.max(np.abs(q_goal - qg[-1])) > tol:
+        parts.append(q_goal[None])
+    return np.concatenate(parts), off
+
+
+class LazyConstraints:
+    """What exact validation has rejected so far: grid configurations found colliding
+    (``blocked`` is copied on first change) and 5-D grid edges (pairs of flat ids)."""
+
+    def __init__(self, blocked):
+        self.blocked = blocked
+        self._own = False
+        self.edges5: set[tuple[int, int]] = set()
+        self.n_vertices = 0
+
+    def block(self, index5):
+        if not self._own:
+            self.blocked = self.blocked.copy()
+            self._own = True
+        self.blocked[tuple(index5)] = True
+        self.n_vertices += 1
+
+    def forbid(self, id_a: int, id_b: int):
+        self.edges5.add((int(id_a), int(id_b)))
+
+
+def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: LazyConstraints):
+    """Validate the assembled path exactly; record what failed in ``lazy``.
+
+    Returns (qs, bad grid edges as (i, i+1) index pairs into path5, ends_ok). ends_ok is
+    False when a segment between an exact end and its grid point collides.
+    """
+    path5 = np.asarray(path5)
+    qs, off = assemble(grid, path5, q_start, q_goal)
+    edges, vert = path_collisions(checker, qs, max_step_rad)
+    L = len(path5)
+    ends_ok = True
+    if off and edges[0] and not vert[1]:
+        ends_ok = False
+    if len(qs) > L + off and edges[-1] and not vert[-2]:
+        ends_ok = False
+    if (off and vert[0]) or (len(qs) > L + off and vert[-1]):
+        ends_ok = False
+    ids = grid.ids(path5)
+    bad = []
+    for i in range(L):
+        if vert[i + off]:
+            lazy.block(path5[i])
+    for i in range(L - 1):
+        if edges[i + off]:
+            bad.append((i, i + 1))
+            if not (vert[i + off] or vert[i + off + 1]):
+                lazy.forbid(ids[i], ids[i + 1])
+    return qs, bad, ends_ok

@@ -1,0 +1,201 @@
+"""Step 3: joints 4-5 along the (q1,q2,q3) path.
+
+At each path point k the (q4,q5) collision map M_k = blocked[c_k] (points) becomes a map
+of squares by Eq. (5): the square between four neighbouring grid points collides when at
+least 2 of its 4 corners collide. Except at the start and the end, the squares of the
+previous, current and next points are Boolean-summed. A grid point's distance to the
+nearest obstacle square (``scipy.ndimage.distance_transform_edt`` on the grid points,
+where the corners of colliding squares and the point's own colliding pairs are the
+obstacles) rates it.
+
+Greedy matching (the paper's rule): from the start's (q4,q5), at each next point the wrist
+keeps its value or moves to one of its 8 neighbours; candidates must be free at that point
+(hard), keep the goal's (q4,q5) reachable in the points left, and not use an edge the
+exact validation rejected. Among them: the largest distance to the nearest obstacle
+square, capped at ``wrist_clearance`` (above it all are equally safe); then the one
+nearest the goal's (q4,q5); then staying.
+
+When the greedy choice dead-ends, ``match_dp`` searches the stacked maps: a shortest
+path over (point, q4, q5) whose moves advance one point (wrist moving <= 1 step) or stay at
+a point while the wrist moves one step (an extra waypoint, penalised). It finds a matching
+whenever one exists; when none does it names the (q1,q2,q3) point (or edge) to blame so
+that Step 2 can run again without it.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.ndimage import distance_transform_edt
+from scipy.sparse.csgraph import dijkstra
+
+OFFSETS2 = np.array([(0, 0)] + [d for d in itertools.product((-1, 0, 1), repeat=2) if any(d)], dtype=np.int64)
+_BIG = 1.0e6
+
+
+def square_map(points: np.ndarray) -> np.ndarray:
+    """Eq. (5): squares (..., n4-1, n5-1) colliding when >= 2 of their 4 corners collide."""
+    p = points.astype(np.int8)
+    c = p[..., :-1, :-1] + p[..., 1:, :-1] + p[..., :-1, 1:] + p[..., 1:, 1:]
+    return c >= 2
+
+
+def square_corners(squares: np.ndarray) -> np.ndarray:
+    """Grid points (..., n4, n5) that are a corner of a colliding square."""
+    sh = squares.shape[:-2] + (squares.shape[-2] + 1, squares.shape[-1] + 1)
+    out = np.zeros(sh, dtype=bool)
+    out[..., :-1, :-1] |= squares
+    out[..., 1:, :-1] |= squares
+    out[..., :-1, 1:] |= squares
+    out[..., 1:, 1:] |= squares
+    return out
+
+
+def boolean_sum(squares: np.ndarray) -> np.ndarray:
+    """(K, a, b): squares of the previous, current and next points OR-ed, except at the ends."""
+    u = squares.copy()
+    if len(squares) > 2:
+        u[1:-1] |= squares[:-2] | squares[2:]
+    return u
+
+
+def clearance_maps(points: np.ndarray) -> np.ndarray:
+    """(K, n4, n5) distance (grid units) of each (q4,q5) point to the nearest obstacle:
+    the corners of the Boolean-summed colliding squares and the point's own collisions."""
+    obst = square_corners(boolean_sum(square_map(points))) | points
+    if not obst.any():
+        return np.full(points.shape, np.inf)
+    d = distance_transform_edt(~obst, sampling=(_BIG, 1.0, 1.0))
+    d[d >= _BIG * 0.5] = np.inf
+    return d
+
+
+@dataclass
+class WristResult:
+    path: np.ndarray | None        # (L, 5) grid indices, or None
+    method: str                    # "greedy", "dp" or "failed"
+    blame: tuple | None = None     # ("cell", flat 3-D id) or ("edge", (id_a, id_b)) when failed
+
+
+def _forbidden_set(forbidden5):
+    s = set()
+    for a, b in forbidden5:
+        s.add((int(a), int(b)))
+        s.add((int(b), int(a)))
+    return s
+
+
+def match_greedy(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=(), n45=None):
+    """Greedy matching: wrist indices (K, 2) or None when it dead-ends."""
+    K, n4, n5 = maps.shape
+    forb = _forbidden_set(forbidden5)
+    w = np.asarray(w_start, dtype=np.int64)
+    wg = np.asarray(w_goal, dtype=np.int64)
+    out = [w]
+    for k in range(1, K):
+        left = K - 1 - k
+        c = w + OFFSETS2
+        inb = (c[:, 0] >= 0) & (c[:, 0] < n4) & (c[:, 1] >= 0) & (c[:, 1] < n5)
+        c = c[inb]
+        c = c[~maps[k, c[:, 0], c[:, 1]]]
+        c = c[np.max(np.abs(c - wg), axis=1) <= left]
+        if forb and len(c):
+            a = int(cell_ids[k - 1]) * n45 + int(w[0]) * n5 + int(w[1])
+            keep = [(a, int(cell_ids[k]) * n45 + int(x[0]) * n5 + int(x[1])) not in forb for x in c]
+            c = c[np.asarray(keep, dtype=bool)]
+        if len(c) == 0:
+            return None
+        safe = np.minimum(dist[k, c[:, 0], c[:, 1]], cap)
+        togo = np.linalg.norm((c - wg).astype(np.float64), axis=1)
+        stay = np.all(c == w, axis=1)
+        order = np.lexsort((~stay, togo, -safe))        # last key is primary
+        w = c[order[0]]
+        out.append(w)
+    return np.asarray(out)
+
+
+def match_dp(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=(), n45=None,
+             pause_cost: float = 1.0):
+    """Shortest path over (point k, q4, q5). Returns (list of (k, i4, i5)) or (None, blame_k)."""
+    K, n4, n5 = maps.shape
+    m = n4 * n5
+    free = ~maps.reshape(K, m)
+    pen = np.maximum(0.0, cap - np.minimum(dist, cap)).reshape(K, m)
+    ii, jj = np.unravel_index(np.arange(m), (n4, n5))
+    src_l, dst_l, w_l = [], [], []
+    for o in OFFSETS2:
+        ti, tj = ii + o[0], jj + o[1]
+        ok = (ti >= 0) & (ti < n4) & (tj >= 0) & (tj < n5)
+        a = np.flatnonzero(ok)
+        b = ti[ok] * n5 + tj[ok]
+        moved = bool(o.any())
+        ks = np.arange(K - 1)
+        # advance k -> k+1
+        A = (ks[:, None] * m + a[None]).reshape(-1)
+        B = ((ks[:, None] + 1) * m + b[None]).reshape(-1)
+        valid = (free[ks][:, a] & free[ks + 1][:, b]).reshape(-1)
+        src_l.append(A[valid]); dst_l.append(B[valid])
+        w_l.append((pen[ks + 1][:, b].reshape(-1) + (1e-3 if moved else 0.0) + 1e-6)[valid])
+        if moved:   # pause: stay at point k, wrist moves
+            ks2 = np.arange(K)
+            A = (ks2[:, None] * m + a[None]).reshape(-1)
+            B = (ks2[:, None] * m + b[None]).reshape(-1)
+            valid = (free[:, a] & free[:, b]).reshape(-1)
+            src_l.append(A[valid]); dst_l.append(B[valid])
+            w_l.append((pause_cost + pen[:, b].reshape(-1))[valid])
+    src = np.concatenate(src_l); dst = np.concatenate(dst_l); wt = np.concatenate(w_l)
+    if len(forbidden5):
+        fb = _forbidden_set(forbidden5)
+        cid = np.asarray(cell_ids, dtype=np.int64)
+        g_src = cid[src // m] * n45 + src % m
+        g_dst = cid[dst // m] * n45 + dst % m
+        bad = np.fromiter(((int(x), int(y)) in fb for x, y in zip(g_src, g_dst)), dtype=bool, count=len(src))
+        src, dst, wt = src[~bad], dst[~bad], wt[~bad]
+    n = K * m
+    G = sp.csr_matrix((wt, (src, dst)), shape=(n, n))
+    s = int(w_start[0]) * n5 + int(w_start[1])
+    g = (K - 1) * m + int(w_goal[0]) * n5 + int(w_goal[1])
+    d, pred = dijkstra(G, directed=True, indices=s, return_predecessors=True)
+    if not np.isfinite(d[g]):
+        reach = np.isfinite(d).reshape(K, m).any(axis=1)
+        return None, int(np.flatnonzero(reach).max())
+    out = [g]
+    while out[-1] != s:
+        out.append(int(pred[out[-1]]))
+    out = out[::-1]
+    return [(v // m, (v % m) // n5, v % n5) for v in out], None
+
+
+def match_wrist(blocked: np.ndarray, path3: np.ndarray, w_start, w_goal, cap: float = 2.0,
+                forbidden5=(), use_greedy: bool = True) -> WristResult:
+    """Step 3 along a (q1,q2,q3) path (K, 3): 5-D grid path (L >= K, 5) or the blame."""
+    path3 = np.asarray(path3, dtype=np.int64)
+    K = len(path3)
+    n4, n5 = blocked.shape[3], blocked.shape[4]
+    n45 = n4 * n5
+    maps = blocked[tuple(path3.T)]                       # (K, n4, n5)
+    cell_ids = np.ravel_multi_index(tuple(path3.T), blocked.shape[:3])
+    dist = clearance_maps(maps)
+    if use_greedy:
+        w = match_greedy(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5, n45)
+        if w is not None:
+            return WristResult(np.column_stack([path3, w]), "greedy")
+    seq, kmax = match_dp(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5, n45)
+    if seq is not None:
+        ks = np.array([s[0] for s in seq])
+        ws = np.array([[s[1], s[2]] for s in seq])
+        return WristResult(np.column_stack([path3[ks], ws]), "dp")
+    # blame: the point that could not be entered from the wrist states reachable so far
+    if kmax < K - 1:
+        k = kmax + 1 if kmax + 1 <= K - 2 else kmax
+    else:
+        k = K - 2
+    if 1 <= k <= K - 2:
+        blame = ("cell", int(cell_ids[k]))
+    else:
+        a = min(max(kmax, 0), K - 2)
+        blame = ("edge", (int(cell_ids[a]), int(cell_ids[a + 1])))
+    return WristResult(None, "failed", blame)

@@ -1,0 +1,76 @@
+"""Test doubles: a checker with the interface of armdb.exact.Checker whose 'geometry' is a
+set of axis-aligned boxes in joint space (rad), and synthetic CSpaces."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from armdb.grid import JointGrid
+from armdb.query import CSpace
+
+
+class BoxChecker:
+    """collides(q): q inside any joint-space box (lo, hi), both (dof,) rad.
+    axis_distance(q): distance to the nearest box centre (a stand-in for Eq. 1), or a
+    given function."""
+
+    def __init__(self, boxes=(), dis_fn=None):
+        self.boxes = [(np.asarray(lo, float), np.asarray(hi, float)) for lo, hi in boxes]
+        self.dis_fn = dis_fn
+        self.n_checks = 0
+        self.calls = 0
+
+    def _q(self, q):
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        self.n_checks += len(q)
+        self.calls += 1
+        return q
+
+    def collides(self, q):
+        q = self._q(q)
+        hit = np.zeros(len(q), dtype=bool)
+        for lo, hi in self.boxes:
+            hit |= np.all((q >= lo) & (q <= hi), axis=1)
+        return hit
+
+    obstacle_hits = collides
+
+    def self_hits(self, q):
+        return np.zeros(len(self._q(q)), dtype=bool)
+
+    def axis_distance(self, q):
+        q = self._q(q)
+        if self.dis_fn is not None:
+            return np.asarray(self.dis_fn(q), dtype=np.float64)
+        if not self.boxes:
+            return np.zeros(len(q))
+        c = np.array([(lo + hi) / 2 for lo, hi in self.boxes])
+        return np.linalg.norm(q[:, None, :] - c[None], axis=2).sum(axis=1)
+
+    def clearance(self, q):
+        return self.axis_distance(q)
+
+    def path_collides(self, qs, max_step_rad=np.radians(1.0)):
+        qs = np.asarray(qs, dtype=np.float64)
+        for i in range(len(qs) - 1):
+            d = qs[i + 1] - qs[i]
+            n = max(1, int(np.ceil(np.max(np.abs(d)) / max_step_rad)))
+            s = qs[i] + np.linspace(0, 1, n + 1)[:, None] * d
+            if self.collides(s).any():
+                return True, i
+        return False, -1
+
+
+def grid_of(robot, step=20.0):
+    return JointGrid.for_robot(robot, step)
+
+
+def cspace_from_boxes(grid, boxes):
+    """CSpace whose blocked grid points are those inside the joint-space boxes."""
+    vals = grid.values_rad
+    mesh = np.meshgrid(*vals, indexing="ij")
+    q = np.stack(mesh, axis=-1)
+    blocked = np.zeros(grid.shape, dtype=bool)
+    for lo, hi in boxes:
+        blocked |= np.all((q >= np.asarray(lo)) & (q <= np.asarray(hi)), axis=-1)
+    return CSpace(grid=grid, blocked=blocked)

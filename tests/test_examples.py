@@ -1,0 +1,65 @@
+"""The paper's scenes (examples/scenes) planned on the real step-20 database, and the
+result re-checked independently against the exact geometry."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SCENES = Path(__file__).resolve().parent.parent / "examples" / "scenes"
+
+# With the shipped arm5 (shoulder at 0.215 m, links 0.36 / 0.32 m) these endpoints of the
+# paper's scenes have no collision-free IK solution at all (every branch and approach
+# angle puts the elbow or forearm into an obstacle), so they cannot plan until the arm
+# or the scenes change. strict: if they start to plan, these marks must go.
+INFEASIBLE = {
+    "paper_table2": "goal: sphere at (0.16, 0.3, 0.4) hits every IK solution",
+    "paper_exp1": "start: sphere at (0.25, 0, 0.4) hits every IK solution",
+    "paper_exp3": "goal: sphere at (0.1, 0.25, 0.3) hits every IK solution",
+    "paper_exp4": "obstacle 3 (cylinder) overlaps arm5's base; start hit in every IK solution",
+}
+
+
+def _params():
+    out = []
+    for name in ("paper_table2", "paper_exp1", "paper_exp2", "paper_exp3", "paper_exp4"):
+        marks = []
+        if name in INFEASIBLE:
+            from armdb.errors import SceneError
+            marks = [pytest.mark.xfail(strict=True, raises=SceneError, reason=INFEASIBLE[name])]
+        out.append(pytest.param(name, marks=marks))
+    return out
+
+
+def test_scene_files_parse():
+    from armdb.scene import load_scene
+    names = sorted(p.stem for p in SCENES.glob("paper_*.yaml"))
+    assert names == ["paper_exp1", "paper_exp2", "paper_exp3", "paper_exp4", "paper_table2"]
+    t2 = load_scene(SCENES / "paper_table2.yaml")
+    assert [o.kind for o in t2.obstacles] == ["sphere", "sphere", "box", "cylinder"]
+    assert np.allclose(t2.obstacles[2].size, 0.1) and np.allclose(t2.start.position, [0.46, 0.088, 0.076])
+
+
+@pytest.mark.parametrize("name", _params())
+@pytest.mark.parametrize("planner", ["split", "rrt"])
+def test_paper_scene_plans(request, robot, name, planner):
+    pytest.importorskip("armdb._core")
+    pytest.importorskip("armdb.db")
+    from armdb.exact import Checker
+    from armdb.pipeline import plan_path
+    from armdb.scene import load_scene
+    db = request.getfixturevalue("db20")
+    scene = load_scene(SCENES / f"{name}.yaml")
+    res = plan_path(robot, db, scene, planner=planner, seed=0)
+    wp = res.waypoints_rad
+    assert np.abs(robot.tcp(wp[0]) - scene.start.position).max() < 1e-6
+    assert np.abs(robot.tcp(wp[-1]) - scene.goal.position).max() < 1e-6
+    assert np.all(robot.within_limits(wp))
+    # independent exact re-check at 0.25 deg
+    ch = Checker(robot, scene.obstacles)
+    for a, b in zip(wp[:-1], wp[1:]):
+        n = max(2, int(np.ceil(np.abs(b - a).max() / np.radians(0.25))) + 1)
+        s = a + np.linspace(0, 1, n)[:, None] * (b - a)
+        assert not ch.collides(s).any()
+    cs = db.extract(scene)
+    assert not cs.blocked[tuple(res.grid_path.T)].any()

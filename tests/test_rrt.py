@@ -1,0 +1,103 @@
+"""The RRT baseline (Algorithm 2) and the lazy exact validation shared by both planners."""
+
+import numpy as np
+import pytest
+
+from armdb.errors import PlanningError
+from armdb.pipeline import plan_path
+from armdb.plan.rrt import rrt_grid
+from armdb.scene import parse_scene
+
+from _planfakes import BoxChecker, cspace_from_boxes, grid_of
+
+
+def wall_blocked(shape=(9, 9, 5, 3, 3)):
+    b = np.zeros(shape, dtype=bool)
+    b[4, :7] = True                 # a wall in q1 with a gap at q2 >= 7
+    return b
+
+
+@pytest.mark.parametrize("step", ["axis", "diagonal"])
+def test_rrt_path_is_free_and_connected(step):
+    b = wall_blocked()
+    s, g = (0, 0, 0, 0, 0), (8, 0, 4, 2, 2)
+    path, it = rrt_grid(b, s, g, np.random.default_rng(1), 20000, 0.1, step)
+    assert path is not None and it <= 20000
+    assert tuple(path[0]) == s and tuple(path[-1]) == g
+    assert not b[tuple(path.T)].any()
+    d = np.abs(np.diff(path, axis=0))
+    assert d.max() == 1
+    if step == "axis":
+        assert np.all(d.sum(axis=1) == 1)          # one joint per step, as in Table 5
+    assert len({tuple(p) for p in path}) == len(path)
+    assert any(p[1] >= 7 for p in path if p[0] == 4)   # through the gap
+
+
+def test_rrt_is_seeded():
+    b = wall_blocked()
+    s, g = (0, 0, 0, 0, 0), (8, 0, 4, 2, 2)
+    a1, _ = rrt_grid(b, s, g, np.random.default_rng(5))
+    a2, _ = rrt_grid(b, s, g, np.random.default_rng(5))
+    a3, _ = rrt_grid(b, s, g, np.random.default_rng(6))
+    assert np.array_equal(a1, a2)
+    assert not np.array_equal(a1, a3)
+
+
+def test_rrt_gives_up_when_disconnected():
+    b = np.zeros((6, 6, 3, 3, 3), dtype=bool)
+    b[3] = True
+    path, it = rrt_grid(b, (0, 0, 0, 0, 0), (5, 0, 0, 0, 0), np.random.default_rng(0), 3000)
+    assert path is None and it == 3000
+
+
+# --- lazy exact validation on synthetic scenes ------------------------------------------
+
+def _scene(start, goal, **opts):
+    return parse_scene({"start": {"joints_deg": start}, "goal": {"joints_deg": goal}, "options": opts}, "t.yaml")
+
+
+def dense_free(checker, qs):
+    for a, b in zip(qs[:-1], qs[1:]):
+        s = a + np.linspace(0, 1, 400)[:, None] * (b - a)
+        if checker.collides(s).any():
+            return False
+    return True
+
+
+@pytest.mark.parametrize("planner", ["split", "rrt"])
+def test_exact_collisions_between_grid_points_are_avoided(robot, planner):
+    """Thin exact obstacles sit between grid points on the direct route, where the grid
+    (the database) cannot see them: the first path hits them, validation forbids those
+    edges and the returned path is exactly free."""
+    grid = grid_of(robot)
+    wall = (np.radians([-30, -45, -200, -200, -200]), np.radians([30, 65, 200, 200, 200]))
+    cs = cspace_from_boxes(grid, [wall])
+    # an exact-only obstacle: a slab at q1 = -10 (between grid values) that closes the
+    # route below the wall (q2 < -45); the route above (q2 >= 80) stays open
+    thin = [(np.radians([-10.6, -101, -200, -200, -200]), np.radians([-9.4, -45, 200, 200, 200]))]
+    ch = BoxChecker([wall] + thin)
+    sc = _scene([-80, 0, 0, 0, 0], [80, 0, 0, 0, 0], max_rounds=200, rrt_iterations=50000)
+    res = plan_path(robot, cs, sc, planner=planner, checker=ch)
+    assert res.rounds > 1
+    assert dense_free(ch, res.waypoints_rad)
+    assert not cs.blocked[tuple(res.grid_path.T)].any()
+    assert np.allclose(res.waypoints_deg[0], [-80, 0, 0, 0, 0]) and np.allclose(res.waypoints_deg[-1], [80, 0, 0, 0, 0])
+
+
+def test_no_path_is_a_planning_error(robot):
+    grid = grid_of(robot)
+    wall = (np.radians([-30, -200, -200, -200, -200]), np.radians([30, 200, 200, 200, 200]))
+    cs = cspace_from_boxes(grid, [wall])
+    ch = BoxChecker([wall])
+    sc = _scene([-80, 0, 0, 0, 0], [80, 0, 0, 0, 0], rrt_iterations=2000)
+    with pytest.raises(PlanningError, match="not connected"):
+        plan_path(robot, cs, sc, checker=ch)
+    with pytest.raises(PlanningError, match="RRT found no path within 2000 iterations"):
+        plan_path(robot, cs, sc, planner="rrt", checker=ch)
+
+
+def test_start_equals_goal(robot):
+    grid = grid_of(robot)
+    cs = cspace_from_boxes(grid, [])
+    res = plan_path(robot, cs, _scene([10, 0, 0, 0, 0], [10, 0, 0, 0, 0]), checker=BoxChecker())
+    assert res.waypoints_rad.shape == (1, 5) and res.ee_length == 0.0 and res.info["start_equals_goal"]

@@ -1,0 +1,150 @@
+"""Step 3: Eq. (5) squares, Boolean sums, distances, greedy matching and its fallbacks."""
+
+import itertools
+from collections import deque
+
+import numpy as np
+import pytest
+
+from armdb.plan.wrist import (boolean_sum, clearance_maps, match_greedy, match_wrist, square_corners,
+                              square_map)
+
+
+def test_square_map_eq5(rng):
+    m = rng.random((6, 7)) < 0.35
+    s = square_map(m)
+    assert s.shape == (5, 6)
+    for i, j in itertools.product(range(5), range(6)):
+        n = int(m[i, j]) + int(m[i + 1, j]) + int(m[i, j + 1]) + int(m[i + 1, j + 1])
+        assert s[i, j] == (n >= 2)
+
+
+def test_boolean_sum_uses_neighbours_except_at_the_ends():
+    sq = np.zeros((4, 2, 2), dtype=bool)
+    sq[0, 0, 0] = True
+    sq[3, 1, 1] = True
+    u = boolean_sum(sq)
+    assert u[0, 0, 0] and not u[0, 1, 1]          # start: its own squares only
+    assert u[1, 0, 0] and not u[1, 1, 1]
+    assert u[2, 1, 1] and not u[2, 0, 0]
+    assert u[3, 1, 1] and not u[3, 0, 0]          # end: its own only
+
+
+def test_clearance_is_distance_to_nearest_obstacle_square(rng):
+    pts = rng.random((5, 8, 9)) < 0.15
+    d = clearance_maps(pts)
+    obst = square_corners(boolean_sum(square_map(pts))) | pts
+    for k in range(5):
+        o = np.argwhere(obst[k])
+        for i, j in itertools.product(range(8), range(9)):
+            ref = np.inf if len(o) == 0 else np.sqrt(((o - [i, j]) ** 2).sum(axis=1)).min()
+            assert d[k, i, j] == pytest.approx(ref)
+
+
+def layered_reachable(maps, ws, wg):
+    """Independent reference: BFS over (k, w) with advance (Chebyshev <= 1) and pause moves."""
+    K, n4, n5 = maps.shape
+    if maps[0][tuple(ws)]:
+        return False
+    seen = {(0, tuple(ws))}
+    q = deque(seen)
+    while q:
+        k, (i, j) = q.popleft()
+        if k == K - 1 and (i, j) == tuple(wg):
+            return True
+        for di, dj in itertools.product((-1, 0, 1), repeat=2):
+            a, b = i + di, j + dj
+            if not (0 <= a < n4 and 0 <= b < n5):
+                continue
+            for kk in ((k, k + 1) if (di or dj) else (k + 1,)):
+                if kk < K and not maps[kk, a, b] and (kk, (a, b)) not in seen:
+                    seen.add((kk, (a, b)))
+                    q.append((kk, (a, b)))
+    return False
+
+
+def check_wrist_path(res, blocked, path3, ws, wg):
+    p = res.path
+    assert np.array_equal(p[0, 3:], ws) and np.array_equal(p[-1, 3:], wg)
+    assert not blocked[tuple(p.T)].any()                      # never through a blocked cell
+    assert np.all(np.abs(np.diff(p[:, 3:], axis=0)).max(axis=1) <= 1)
+    # the (q1,q2,q3) points are the given path, in order, each possibly repeated
+    cells = [tuple(c) for c in p[:, :3]]
+    dedup = [c for i, c in enumerate(cells) if i == 0 or c != cells[i - 1]]
+    assert dedup == [tuple(c) for c in path3]
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_matching_is_complete_and_safe(seed):
+    rng = np.random.default_rng(seed)
+    K = int(rng.integers(2, 7))
+    n4, n5 = int(rng.integers(3, 7)), int(rng.integers(3, 7))
+    path3 = np.column_stack([np.arange(K), np.zeros(K, int), np.zeros(K, int)])
+    blocked = np.zeros((K, 1, 1, n4, n5), dtype=bool)
+    blocked[:, 0, 0] = rng.random((K, n4, n5)) < rng.uniform(0.1, 0.6)
+    ws = np.array([rng.integers(n4), rng.integers(n5)])
+    wg = np.array([rng.integers(n4), rng.integers(n5)])
+    blocked[0, 0, 0][tuple(ws)] = False
+    blocked[K - 1, 0, 0][tuple(wg)] = False
+    maps = blocked[tuple(path3.T)]
+    res = match_wrist(blocked, path3, ws, wg, cap=2.0)
+    if layered_reachable(maps, ws, wg):
+        assert res.path is not None, res
+        check_wrist_path(res, blocked, path3, ws, wg)
+    else:
+        assert res.path is None and res.method == "failed"
+        kind, what = res.blame
+        ids = set(np.ravel_multi_index(tuple(path3.T), blocked.shape[:3]).tolist())
+        assert (what in ids) if kind == "cell" else set(what) <= ids
+
+
+def test_greedy_keeps_away_from_obstacles():
+    """Free space everywhere except a block on one side: the wrist moves away from it
+    before heading to the goal."""
+    K, n4, n5 = 6, 9, 9
+    maps = np.zeros((K, n4, n5), dtype=bool)
+    maps[:, 0:3, 3:6] = True                  # obstacle block below (4,4) in q4
+    d = clearance_maps(maps)
+    w = match_greedy(maps, d, (4, 4), (4, 4), cap=2.5)
+    assert w is not None
+    assert w[1, 0] == 5 and w[-1].tolist() == [4, 4]          # first step: away from the block
+    # with nothing around it just stays
+    free = np.zeros((K, n4, n5), dtype=bool)
+    w = match_greedy(free, clearance_maps(free), (4, 4), (4, 4), cap=2.0)
+    assert (w == [4, 4]).all()
+
+
+def test_greedy_dead_end_falls_back_to_dp():
+    """Two points but the wrist must move 3 steps: only extra wrist-only waypoints do it."""
+    blocked = np.zeros((2, 1, 1, 5, 5), dtype=bool)
+    path3 = np.array([[0, 0, 0], [1, 0, 0]])
+    d = clearance_maps(blocked[tuple(path3.T)])
+    assert match_greedy(blocked[tuple(path3.T)], d, (0, 0), (3, 3), 2.0) is None
+    res = match_wrist(blocked, path3, (0, 0), (3, 3))
+    assert res.method == "dp"
+    check_wrist_path(res, blocked, path3, [0, 0], [3, 3])
+    assert len(res.path) == 4
+
+
+def test_dead_end_blames_the_middle_point():
+    blocked = np.ones((3, 1, 1, 5, 5), dtype=bool)
+    blocked[0, 0, 0, 0, 0] = False
+    blocked[1, 0, 0, 4, 4] = False
+    blocked[2, 0, 0, 4, 4] = False
+    path3 = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    res = match_wrist(blocked, path3, (0, 0), (4, 4))
+    assert res.path is None and res.blame == ("cell", 1)
+
+
+def test_forbidden_edges_are_avoided():
+    blocked = np.zeros((3, 1, 1, 3, 3), dtype=bool)
+    path3 = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    n45 = 9
+    # forbid every transition from point 0 wrist (1,1) to point 1 wrist (1,1)
+    a, b = 0 * n45 + 4, 1 * n45 + 4
+    res = match_wrist(blocked, path3, (1, 1), (1, 1), forbidden5={(a, b)})
+    assert res.path is not None
+    assert res.path[1, 3:].tolist() != [1, 1] or res.path[1, 0] == 0
+    seq = res.path
+    ids = [int(np.ravel_multi_index(tuple(p[:3]), (3, 1, 1))) * n45 + int(p[3]) * 3 + int(p[4]) for p in seq]
+    assert all((ids[i], ids[i + 1]) != (a, b) for i in range(len(ids) - 1))
