@@ -1,0 +1,358 @@
+"""The meshcat viewer (``armdb show``, ``armdb query ... --show``).
+
+Scene tree (all under ``/meshcat/armdb``)::
+
+    robot/<body>/<k>        the arm's collision primitives (from the URDF), animated per body
+    obstacles/<i>_<kind>    the scene's obstacles
+    voxels/<i>              optional: the voxels each obstacle occupies (cubes, one mesh)
+    ee_path                 end-effector (TCP) path, polyline
+    waypoints/<k>           the discrete path's waypoints (TCP), small spheres
+
+The trajectory plays as a meshcat animation (also under the viewer's "Animations"
+controls). The viewer runs its own meshcat server in a child process; ``show`` prints
+the web address and, when blocking, serves until Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ArmdbError
+from .robot import BOX, CYLINDER, SPHERE, RobotModel
+
+ROOT = "armdb"
+BODY_COLOURS = [0x5a5a66, 0xe68c1a, 0x3373cc, 0xe68c1a, 0x3373cc, 0x4db34d, 0xcc66cc]
+OBSTACLE_COLOUR = 0xd93333
+VOXEL_COLOUR = 0xffa040
+PATH_COLOUR = 0x111111
+WAYPOINT_COLOUR = 0xffdd00
+
+# Rx(+90 deg): meshcat (three.js) cylinders run along y, ours along z
+_Y_TO_Z = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=float)
+
+
+# ---------------------------------------------------------------------------------------
+# voxels
+# ---------------------------------------------------------------------------------------
+
+def obstacle_voxels(ob, edge: float = 0.02) -> np.ndarray:
+    """Integer indices (k, 3) of the cubic voxels [i e, (i + 1) e]^3 whose closed box meets
+    the obstacle (the database's occupancy convention)."""
+    if not edge > 0:
+        raise ArmdbError(f"voxel edge {edge}: must be positive")
+    c = np.asarray(ob.center, dtype=float)
+    if ob.kind == "sphere":
+        half = np.full(3, ob.radius)
+    elif ob.kind == "box":
+        half = np.asarray(ob.size, dtype=float) / 2
+    elif ob.kind == "cylinder":
+        half = np.array([ob.radius, ob.radius, ob.height / 2])
+    else:
+        raise ArmdbError(f"obstacle kind {ob.kind!r}: cannot voxelize")
+    lo = np.floor((c - half) / edge).astype(int) - 1
+    hi = np.floor((c + half) / edge).astype(int) + 1
+    axes = [np.arange(lo[k], hi[k] + 1) for k in range(3)]
+    idx = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    vlo, vhi = idx * edge, (idx + 1) * edge
+    if ob.kind == "sphere":
+        d = np.clip(c, vlo, vhi) - c
+        keep = np.einsum("ij,ij->i", d, d) <= ob.radius ** 2
+    elif ob.kind == "box":
+        keep = np.all((vlo <= c + half) & (vhi >= c - half), axis=1)
+    else:
+        d = np.clip(c[:2], vlo[:, :2], vhi[:, :2]) - c[:2]
+        keep = (np.einsum("ij,ij->i", d, d) <= ob.radius ** 2) & (vlo[:, 2] <= c[2] + half[2]) & \
+            (vhi[:, 2] >= c[2] - half[2])
+    return idx[keep]
+
+
+def voxel_mesh(idx: np.ndarray, edge: float, shrink: float = 0.85):
+    """Vertices and triangles of one cube per voxel (shrunk so single voxels show)."""
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
+    corners = (corners - 0.5) * shrink + 0.5
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    tri = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
+    V = ((idx[:, None, :] + corners[None]) * edge).reshape(-1, 3)
+    F = (tri[None] + 8 * np.arange(len(idx))[:, None, None]).reshape(-1, 3)
+    return V, F
+
+
+# ---------------------------------------------------------------------------------------
+# server
+# ---------------------------------------------------------------------------------------
+
+# The server runs in its own session (Ctrl-C in the terminal reaches only the caller, who
+# then stops it) and exits by itself when its parent process goes away.
+_SERVER = (
+    "import os, sys, threading, time\n"
+    "parent = int(sys.argv[2])\n"
+    "def watch():\n"
+    "    while os.getppid() == parent:\n"
+    "        time.sleep(0.5)\n"
+    "    os._exit(0)\n"
+    "threading.Thread(target=watch, daemon=True).start()\n"
+    "from meshcat.servers.zmqserver import ZMQWebSocketBridge\n"
+    "port = None if sys.argv[1] == 'auto' else int(sys.argv[1])\n"
+    "try:\n"
+    "    b = ZMQWebSocketBridge(port=port)\n"
+    "except OSError as e:\n"
+    "    print('error=' + str(e), flush=True)\n"
+    "    sys.exit(3)\n"
+    "print('zmq_url=' + b.zmq_url, flush=True)\n"
+    "print('web_url=' + b.web_url, flush=True)\n"
+    "try:\n"
+    "    b.run()\n"
+    "except KeyboardInterrupt:\n"
+    "    pass\n"
+)
+
+
+def _start_server(port: int | None, timeout: float = 20.0):
+    proc = subprocess.Popen([sys.executable, "-u", "-c", _SERVER, "auto" if port is None else str(int(port)),
+                             str(os.getpid())],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
+    zmq_url = web_url = None
+    t0 = time.monotonic()
+    while web_url is None:
+        line = proc.stdout.readline().decode("utf-8", "replace").strip()
+        if line.startswith("zmq_url="):
+            zmq_url = line[len("zmq_url="):]
+        elif line.startswith("web_url="):
+            web_url = line[len("web_url="):]
+        elif line.startswith("error=") or (not line and proc.poll() is not None):
+            proc.wait()
+            why = line[len("error="):] if line.startswith("error=") else f"exit code {proc.returncode}"
+            raise ArmdbError(f"port {port}: cannot start the meshcat server ({why})")
+        if time.monotonic() - t0 > timeout:
+            proc.kill()
+            proc.wait()
+            raise ArmdbError("the meshcat server did not start")
+    return proc, zmq_url, web_url
+
+
+@dataclass
+class Viewer:
+    """A running meshcat server with the visualizer talking to it."""
+    vis: object
+    proc: subprocess.Popen
+    url: str
+
+    def close(self):
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self in _OPEN:
+            _OPEN.remove(self)
+
+    def static_html(self) -> str:
+        return self.vis.static_html()
+
+
+_OPEN: list[Viewer] = []
+
+
+@atexit.register
+def close_all():
+    for v in list(_OPEN):
+        v.close()
+
+
+def open_viewer(port: int | None = None) -> Viewer:
+    import contextlib
+    import io
+
+    import meshcat
+    proc, zmq_url, web_url = _start_server(port)
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):      # meshcat prints the URL itself
+            vis = meshcat.Visualizer(zmq_url=zmq_url)
+    except Exception:
+        proc.kill()
+        proc.wait()
+        raise
+    v = Viewer(vis, proc, web_url)
+    _OPEN.append(v)
+    return v
+
+
+# ---------------------------------------------------------------------------------------
+# drawing
+# ---------------------------------------------------------------------------------------
+
+def _geometry(kind, size):
+    import meshcat.geometry as mg
+    if kind == SPHERE:
+        return mg.Sphere(float(size[0])), np.eye(4)
+    if kind == BOX:
+        return mg.Box([float(x) for x in size]), np.eye(4)
+    if kind == CYLINDER:
+        return mg.Cylinder(float(size[1]), float(size[0])), _Y_TO_Z
+    raise ValueError(kind)
+
+
+def _material(colour, opacity=1.0):
+    import meshcat.geometry as mg
+    return mg.MeshLambertMaterial(color=colour, opacity=opacity, transparent=opacity < 1.0)
+
+
+def draw_robot(vis, robot: RobotModel, q):
+    """The arm's primitives under robot/<body>/<k>; body transforms at q."""
+    F = robot.fk(np.asarray(q, dtype=float))
+    counts: dict[int, int] = {}
+    for g in robot.geoms:
+        k = counts.get(g.body, 0)
+        counts[g.body] = k + 1
+        geom, fix = _geometry(g.kind, g.size)
+        node = vis[f"{ROOT}/robot/{robot.body_names[g.body]}/{k}"]
+        node.set_object(geom, _material(BODY_COLOURS[g.body % len(BODY_COLOURS)]))
+        node.set_transform(g.pose @ fix)
+    for b, name in enumerate(robot.body_names):
+        vis[f"{ROOT}/robot/{name}"].set_transform(F[b])
+
+
+def obstacle_path(i, ob) -> str:
+    return f"{ROOT}/obstacles/{i}_{ob.kind}"
+
+
+def draw_obstacles(vis, obstacles, voxels: bool = False, voxel: float = 0.02):
+    import meshcat.geometry as mg
+    for i, ob in enumerate(obstacles):
+        kind, T, size = ob.arrays()
+        geom, fix = _geometry(kind, size)
+        node = vis[obstacle_path(i, ob)]
+        node.set_object(geom, _material(OBSTACLE_COLOUR, 1.0 if voxels else 0.8))
+        node.set_transform(T @ fix)
+        if voxels:
+            idx = obstacle_voxels(ob, voxel)
+            if len(idx):
+                V, F = voxel_mesh(idx, voxel)
+                vis[f"{ROOT}/voxels/{i}"].set_object(mg.TriangularMeshGeometry(V, F),
+                                                     _material(VOXEL_COLOUR, 0.3))
+
+
+def draw_path(vis, robot: RobotModel, q, waypoints_q=None):
+    import meshcat.geometry as mg
+    tcp = robot.tcp(np.asarray(q, dtype=float))
+    vis[f"{ROOT}/ee_path"].set_object(mg.Line(mg.PointsGeometry(tcp.T.astype(np.float32)),
+                                              mg.LineBasicMaterial(color=PATH_COLOUR, linewidth=2)))
+    if waypoints_q is not None and len(waypoints_q):
+        W = robot.tcp(np.asarray(waypoints_q, dtype=float))
+        for k, p in enumerate(W):
+            node = vis[f"{ROOT}/waypoints/{k}"]
+            node.set_object(mg.Sphere(0.008), _material(WAYPOINT_COLOUR))
+            T = np.eye(4)
+            T[:3, 3] = p
+            node.set_transform(T)
+
+
+def animate(vis, robot: RobotModel, t, q, fps: int = 30, repetitions: int = 1):
+    """The motion as a meshcat animation in real time."""
+    from meshcat.animation import Animation
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    n_frames = max(2, int(np.floor((t[-1] - t[0]) * fps)) + 1)
+    ft = t[0] + np.arange(n_frames) / fps
+    qf = np.stack([np.interp(ft, t, q[:, j]) for j in range(q.shape[1])], axis=1)
+    F = robot.fk(qf)
+    anim = Animation(default_framerate=fps)
+    for i in range(n_frames):
+        with anim.at_frame(vis, i) as frame:
+            for b in range(1, robot.dof + 1):
+                frame[f"{ROOT}/robot/{robot.body_names[b]}"].set_transform(F[i, b])
+    vis.set_animation(anim, play=True, repetitions=repetitions)
+    return n_frames
+
+
+def set_camera(vis, position=(1.25, -1.1, 0.95)):
+    """Orbit camera at ``position`` (world, z up), looking at the world origin (meshcat's
+    orbit controls always aim there), on a light background."""
+    vis["/Background"].set_property("top_color", [0.96, 0.97, 0.98])
+    vis["/Background"].set_property("bottom_color", [0.72, 0.76, 0.82])
+    vis["/Cameras/default"].set_transform(np.eye(4))
+    x, y, z = position
+    # the camera object sits in a y-up frame rotated about x: world (x, y, z) = local (x, z, -y)
+    vis["/Cameras/default/rotated/<object>"].set_property("position", [float(x), float(z), float(-y)])
+
+
+def draw_floor(vis, half: float = 0.8, step: float = 0.1):
+    """A light floor square at z = 0 with a 0.1 m grid (meshcat's own 20 m grid hidden)."""
+    import meshcat.geometry as mg
+    vis["/Grid"].set_property("visible", False)
+    floor = vis[f"{ROOT}/floor"]
+    floor.set_object(mg.Box([2 * half, 2 * half, 0.002]), _material(0xdfe3e8))
+    T = np.eye(4)
+    T[2, 3] = -0.0012
+    floor.set_transform(T)
+    ticks = np.arange(-half, half + 1e-9, step)
+    segs = []
+    for x in ticks:
+        segs += [(x, -half, 0.0), (x, half, 0.0), (-half, x, 0.0), (half, x, 0.0)]
+    vis[f"{ROOT}/floor_grid"].set_object(mg.LineSegments(mg.PointsGeometry(np.array(segs, dtype=np.float32).T),
+                                                         mg.LineBasicMaterial(color=0x9aa3ad)))
+
+
+def populate(vis, robot: RobotModel, traj, obstacles=(), voxels: bool = False, voxel: float = 0.02,
+             fps: int = 30, repetitions: int = 1):
+    """Draw everything of a trajectory into a visualizer. Returns the scene paths set."""
+    vis[ROOT].delete()
+    draw_floor(vis)
+    draw_robot(vis, robot, traj.q[0])
+    draw_obstacles(vis, obstacles, voxels=voxels, voxel=voxel)
+    wq = np.radians(traj.waypoints_deg) if traj.waypoints_deg is not None else None
+    draw_path(vis, robot, traj.q, wq)
+    set_camera(vis)
+    animate(vis, robot, traj.t, traj.q, fps=fps, repetitions=repetitions)
+
+
+def show(trajectory, scene=None, block: bool = True, voxels: bool = False, voxel: float = 0.02,
+         port: int | None = None, robot: RobotModel | None = None, obstacles=None, fps: int = 30,
+         repetitions: int = 1, echo=print) -> str:
+    """Show a trajectory (dict, path or sim.Trajectory) in a meshcat viewer and return its URL.
+
+    Obstacles: ``obstacles`` if given, else those of ``scene`` (a scene file path), else the
+    trajectory's own scene. With ``block`` it serves until Ctrl-C and then stops the
+    server; without, the server stays up until ``close_all()`` or the process ends."""
+    from .sim import read_trajectory, robot_for, scene_obstacles
+    traj = read_trajectory(trajectory)
+    robot = robot_for(traj, robot)
+    if obstacles is None:
+        obstacles, _ = scene_obstacles(scene, traj)
+    v = open_viewer(port)
+    try:
+        populate(v.vis, robot, traj, obstacles, voxels=voxels, voxel=voxel, fps=fps, repetitions=repetitions)
+    except BaseException:
+        v.close()
+        raise
+    if echo:
+        echo(f"meshcat viewer: {v.url}")
+    if block:
+        if echo:
+            echo("serving; press Ctrl-C to stop")
+        try:
+            while v.proc.poll() is None:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            v.close()
+    return v.url
+
+
+def viewer_for(url: str) -> Viewer | None:
+    """The open viewer serving ``url`` (for tests and callers of show(block=False))."""
+    for v in _OPEN:
+        if v.url == url:
+            return v
+    return None
