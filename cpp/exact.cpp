@@ -30,11 +30,16 @@ void Obstacles::add(int k, const Eigen::Isometry3d& T, const Eigen::Vector3d& s)
 
 bool fcl_collide(const fcl::CollisionGeometryd* a, const Eigen::Isometry3d& Ta,
                  const fcl::CollisionGeometryd* b, const Eigen::Isometry3d& Tb) {
-  fcl::CollisionRequestd req;
-  req.gjk_solver_type = fcl::GST_INDEP;
-  fcl::CollisionResultd res;
-  fcl::collide(a, Ta, b, Tb, req, res);
-  return res.isCollision();
+  // FCL 0.7's GJK solvers each miss some shallow box-cylinder contacts (FCL #589;
+  // tests/test_geometry.py has one): a pair touches when either solver says so.
+  for (auto solver : {fcl::GST_INDEP, fcl::GST_LIBCCD}) {
+    fcl::CollisionRequestd req;
+    req.gjk_solver_type = solver;
+    fcl::CollisionResultd res;
+    fcl::collide(a, Ta, b, Tb, req, res);
+    if (res.isCollision()) return true;
+  }
+  return false;
 }
 
 double fcl_distance(const fcl::CollisionGeometryd* a, const Eigen::Isometry3d& Ta,

@@ -21,7 +21,7 @@ struct Obstacles {
 
 std::shared_ptr<fcl::CollisionGeometryd> make_shape(int kind, const Eigen::Vector3d& size);
 
-// FCL's exact boolean test of two posed primitives (GJK solver: FCL's own, not libccd).
+// FCL's boolean test of two posed primitives: contact if either GJK solver finds one.
 bool fcl_collide(const fcl::CollisionGeometryd* a, const Eigen::Isometry3d& Ta,
                  const fcl::CollisionGeometryd* b, const Eigen::Isometry3d& Tb);
 double fcl_distance(const fcl::CollisionGeometryd* a, const Eigen::Isometry3d& Ta,

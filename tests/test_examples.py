@@ -8,27 +8,7 @@ import pytest
 
 SCENES = Path(__file__).resolve().parent.parent / "examples" / "scenes"
 
-# With the shipped arm5 (shoulder at 0.215 m, links 0.36 / 0.32 m) these endpoints of the
-# paper's scenes have no collision-free IK solution at all (every branch and approach
-# angle puts the elbow or forearm into an obstacle), so they cannot plan until the arm
-# or the scenes change. strict: if they start to plan, these marks must go.
-INFEASIBLE = {
-    "paper_table2": "goal: sphere at (0.16, 0.3, 0.4) hits every IK solution",
-    "paper_exp1": "start: sphere at (0.25, 0, 0.4) hits every IK solution",
-    "paper_exp3": "goal: sphere at (0.1, 0.25, 0.3) hits every IK solution",
-    "paper_exp4": "obstacle 3 (cylinder) overlaps arm5's base; start hit in every IK solution",
-}
-
-
-def _params():
-    out = []
-    for name in ("paper_table2", "paper_exp1", "paper_exp2", "paper_exp3", "paper_exp4"):
-        marks = []
-        if name in INFEASIBLE:
-            from armdb.errors import SceneError
-            marks = [pytest.mark.xfail(strict=True, raises=SceneError, reason=INFEASIBLE[name])]
-        out.append(pytest.param(name, marks=marks))
-    return out
+PAPER_SCENES = ("paper_table2", "paper_exp1", "paper_exp2", "paper_exp3", "paper_exp4")
 
 
 def test_scene_files_parse():
@@ -40,7 +20,7 @@ def test_scene_files_parse():
     assert np.allclose(t2.obstacles[2].size, 0.1) and np.allclose(t2.start.position, [0.46, 0.088, 0.076])
 
 
-@pytest.mark.parametrize("name", _params())
+@pytest.mark.parametrize("name", PAPER_SCENES)
 @pytest.mark.parametrize("planner", ["split", "rrt"])
 def test_paper_scene_plans(request, robot, name, planner):
     pytest.importorskip("armdb._core")

@@ -27,12 +27,11 @@ def pyfcl_shape(kind, s):
     return {SPHERE: lambda: fcl.Sphere(s[0]), BOX: lambda: fcl.Box(*s), CYLINDER: lambda: fcl.Cylinder(s[0], s[1])}[kind]()
 
 
-def pyfcl_touch(kind, T, s, lo, hi):
+def pyfcl_touch(kind, T, s, lo, hi, solver=fcl.GJKSolverType.GST_INDEP):
     a = fcl.CollisionObject(pyfcl_shape(kind, s), fcl.Transform(T[:3, :3], T[:3, 3]))
     b = fcl.CollisionObject(fcl.Box(*(hi - lo)), fcl.Transform(np.eye(3), (lo + hi) / 2))
-    req = fcl.CollisionRequest(gjk_solver_type=fcl.GJKSolverType.GST_INDEP)
-    hit = fcl.collide(a, b, req, fcl.CollisionResult()) > 0
-    d = fcl.distance(a, b, fcl.DistanceRequest(gjk_solver_type=fcl.GJKSolverType.GST_INDEP), fcl.DistanceResult())
+    hit = fcl.collide(a, b, fcl.CollisionRequest(gjk_solver_type=solver), fcl.CollisionResult()) > 0
+    d = fcl.distance(a, b, fcl.DistanceRequest(gjk_solver_type=solver), fcl.DistanceResult())
     return hit, d
 
 
@@ -54,7 +53,9 @@ def test_analytic_matches_fcl_independent_solver(kind):
         ours = _core.meets_box(kind, T, s, lo, hi)
         cpp = _core.fcl_collide(kind, T, s, BOX, pose(np.eye(3), (lo + hi) / 2), hi - lo)
         theirs, dist = pyfcl_touch(kind, T, s, lo, hi)
-        assert cpp == theirs  # our FCL wrapper is the same test python-fcl makes
+        ccd, _ = pyfcl_touch(kind, T, s, lo, hi, fcl.GJKSolverType.GST_LIBCCD)
+        assert cpp == (theirs or ccd)  # our FCL wrapper: contact when either GJK solver finds one
+        theirs = theirs or ccd
         if theirs:
             assert ours, "FCL reports contact, the analytic test misses it"
             both_yes += 1
@@ -105,3 +106,22 @@ def test_voxelize_equals_brute_force_over_boxes(rng):
             want = [k for k, ijk in enumerate(ii)
                     if _core.meets_box(kind, T, s, origin + ijk * edge, origin + (ijk + 1) * edge)]
             assert ids.tolist() == want
+
+
+def test_fcl_independent_solver_misses_a_shallow_corner_contact():
+    """A case from the arm5 database: a voxel corner lies strictly inside the forearm
+    cylinder, FCL's own GJK solver reports no contact (FCL #589-like); the analytic test and
+    libccd see it, and armdb's FCL wrapper takes either solver's contact."""
+    T = np.eye(4)   # the forearm at q = (20, -120, 40, 0, 0) deg
+    T[:3] = [[0.16317591116653501, -0.3420201433256687, -0.9254165783983233, -0.5106023882194142],
+             [0.05939117461388477, 0.9396926207859084, -0.3368240888334651, -0.18584407085710258],
+             [0.9848077530122079, 0.0, 0.17364817766693053, 0.09472963553338619]]
+    size = np.array([0.02, 0.4, 0.0])
+    lo, hi = np.array([-0.5, -0.3, 0.1]), np.array([-0.4, -0.2, 0.2])
+    corner = np.array([-0.5, -0.2, 0.1])
+    local = np.linalg.inv(T) @ np.r_[corner, 1.0]
+    assert np.hypot(local[0], local[1]) < 0.02 - 1e-3 and abs(local[2]) < 0.2 - 1e-3  # strictly inside
+    assert _core.meets_box(CYLINDER, T, size, lo, hi)
+    assert _core.fcl_collide(CYLINDER, T, size, BOX, pose(np.eye(3), (lo + hi) / 2), hi - lo)
+    assert not pyfcl_touch(CYLINDER, T, size, lo, hi)[0]                                  # GST_INDEP misses it
+    assert pyfcl_touch(CYLINDER, T, size, lo, hi, fcl.GJKSolverType.GST_LIBCCD)[0]

@@ -52,7 +52,7 @@ def test_geometry_is_read_from_the_urdf(tmp_path):
     """Other link lengths and a lateral offset: the analytic solver still inverts FK."""
     from armdb.robot import default_urdf
     text = default_urdf().read_text()
-    text = text.replace('<origin xyz="0 0 0.36" rpy="0 0 0"/>\n    <axis xyz="0 1 0"/>',
+    text = text.replace('<origin xyz="0 0 0.4" rpy="0 0 0"/>\n    <axis xyz="0 1 0"/>',
                         '<origin xyz="0.02 0.03 0.29" rpy="0 0 0"/>\n    <axis xyz="0 1 0"/>')
     assert "0.02 0.03 0.29" in text
     p = tmp_path / "arm5b.urdf"

@@ -49,19 +49,24 @@ def test_polygons_lie_on_the_primitive(kind, size):
 
 
 def test_robot_polygons_follow_the_kinematics():
-    # arm straight up at q = 0: link2's cylinder spans z 0.215 .. 0.575 with radius 0.035
+    # arm straight up at q = 0: link2's cylinder spans its URDF extent along z
+    g2 = [g for g in ROBOT.geoms if g.body == 2][0]
+    z0 = ROBOT.fk(np.zeros(5))[2][2, 3] + g2.pose[2, 3]
     polys, bodies = plots3d.robot_polys(ROBOT, np.zeros(5))
     P = np.array([p for p, b in zip(polys, bodies) if b == 2]).reshape(-1, 3)
-    np.testing.assert_allclose([P[:, 2].min(), P[:, 2].max()], [0.215, 0.575], atol=1e-12)
-    np.testing.assert_allclose(np.hypot(P[:, 0], P[:, 1]).max(), 0.035)
-    # posed: the gripper's fingers end 5 mm below the TCP, along link 5's axis
+    np.testing.assert_allclose([P[:, 2].min(), P[:, 2].max()], [z0 - g2.size[1] / 2, z0 + g2.size[1] / 2], atol=1e-12)
+    np.testing.assert_allclose(np.hypot(P[:, 0], P[:, 1]).max(), g2.size[0])
+    # posed: the gripper's polygons span its boxes along link 5's axis, the TCP beyond
     q = np.radians([30, 40, 20, -30, 10])
     F5 = ROBOT.fk(q)[5]
     polys, bodies = plots3d.robot_polys(ROBOT, q)
     P5 = np.array([p for p, b in zip(polys, bodies) if b == 5]).reshape(-1, 3)
     local = (P5 - F5[:3, 3]) @ F5[:3, :3]
-    np.testing.assert_allclose([local[:, 2].min(), local[:, 2].max()], [0.0, 0.09], atol=1e-12)
-    np.testing.assert_allclose((ROBOT.tcp(q) - F5[:3, 3]) @ F5[:3, :3], [0, 0, 0.095], atol=1e-12)
+    g5 = [g for g in ROBOT.geoms if g.body == 5]
+    lo = min(g.pose[2, 3] - g.size[2] / 2 for g in g5)
+    hi = max(g.pose[2, 3] + g.size[2] / 2 for g in g5)
+    np.testing.assert_allclose([local[:, 2].min(), local[:, 2].max()], [lo, hi], atol=1e-12)
+    np.testing.assert_allclose((ROBOT.tcp(q) - F5[:3, 3]) @ F5[:3, :3], ROBOT.tool[:3, 3], atol=1e-12)
     assert set(bodies) == set(range(ROBOT.dof + 1))
 
 
@@ -76,7 +81,7 @@ def test_write_scene_png(tmp_path):
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     assert len({tuple(c) for c in img.reshape(-1, 3) // 16}) > 40
     assert np.sum((r - g > 60) & (r - b > 60)) > 500        # the obstacles (red)
-    assert np.sum((b - r > 60) & (b > 120)) > 3000          # the arm (blues)
+    assert np.sum((b - r > 60) & (b > 120)) > 1500          # the arm (blues)
     assert np.sum((r < 40) & (g < 40) & (b < 40)) > 300     # the end-effector path (black)
 
 

@@ -133,15 +133,16 @@ def test_base_cylinder_comes_from_the_urdf(robot):
     assert np.allclose(c, g.pose[:3, 3]) and r == g.size[0] and h == g.size[1]
 
 
-@pytest.mark.parametrize("ob,hit", [
+@pytest.mark.parametrize("ob,hit", [                                                  # base: r 0.07, top 0.1
     ({"type": "sphere", "center": [0.0, 0.0, 0.05], "radius": 0.01}, True),          # inside
-    ({"type": "sphere", "center": [0.13, 0.0, 0.05], "radius": 0.05}, True),         # 0.045 from the side
-    ({"type": "sphere", "center": [0.14, 0.0, 0.05], "radius": 0.05}, False),        # 0.055 from the side
+    ({"type": "sphere", "center": [0.115, 0.0, 0.05], "radius": 0.05}, True),        # 0.065 from the axis
+    ({"type": "sphere", "center": [0.125, 0.0, 0.05], "radius": 0.05}, False),       # 0.075 from the axis
     ({"type": "sphere", "center": [0.0, 0.0, 0.2], "radius": 0.05}, False),          # above the top (0.1)
-    ({"type": "box", "center": [0.13, 0.0, 0.05], "size": 0.1}, True),
-    ({"type": "box", "center": [0.15, 0.0, 0.05], "size": 0.1}, False),
-    ({"type": "box", "center": [0.12, 0.12, 0.05], "size": 0.1}, False),              # corner 0.099 > 0.085
-    ({"type": "cylinder", "center": [0.05, 0.15, 0.13], "radius": 0.08, "height": 0.2}, True),
+    ({"type": "box", "center": [0.115, 0.0, 0.05], "size": 0.1}, True),
+    ({"type": "box", "center": [0.13, 0.0, 0.05], "size": 0.1}, False),
+    ({"type": "box", "center": [0.12, 0.12, 0.05], "size": 0.1}, False),              # corner 0.099 > 0.07
+    ({"type": "cylinder", "center": [0.12, 0.0, 0.13], "radius": 0.06, "height": 0.2}, True),
+    ({"type": "cylinder", "center": [0.05, 0.15, 0.13], "radius": 0.08, "height": 0.2}, False),  # exp4: 0.078
     ({"type": "cylinder", "center": [0.2, 0.0, 0.13], "radius": 0.1, "height": 0.2}, False),
 ])
 def test_obstacles_overlapping_the_base(robot, ob, hit):

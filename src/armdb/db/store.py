@@ -31,7 +31,7 @@ from ..errors import DatabaseError
 from ..grid import JointGrid, VoxelGrid
 
 FORMAT = "armdb.db/1"
-CHUNK = 1 << 14   # 16 Ki elements: small enough that a scene reads little it does not need
+CHUNK = 1 << 12   # 4 Ki elements: a scene decompresses little it does not need (BENCHMARKS.md)
 
 
 def _sha(a: np.ndarray) -> str:

@@ -300,19 +300,23 @@ def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str 
         return EndpointChoice(q=q, index=idx, q_grid=grid.config_rad(idx), dis=float("nan"),
                               candidates=q[None], candidate_dis=np.array([np.nan]))
     p = np.asarray(ep.position, dtype=np.float64)
-    q5v = q5_samples(robot, grid)
-    if yaw_planar_geometry(robot) is None:      # generic arm: the last joint may move the TCP
-        cands, q5v = ik_solutions(robot, p, n_phi=n_phi, q5_values=None), None
-    else:
-        cands = ik_solutions(robot, p, n_phi=n_phi, q5_values=q5v[:1])
     pos = "[" + ", ".join(f"{x:g}" for x in p) + "]"
-    if len(cands) == 0:
-        geo = yaw_planar_geometry(robot)
-        any_branch = geo is not None and len(_raw_reach(robot, geo, p, n_phi)) > 0
-        if any_branch:
-            raise SceneError(f"{where}: {field}.position: {pos} is reachable only outside the joint limits")
-        raise SceneError(f"{where}: {field}.position: {pos} is out of the arm's reach")
-    choice, why = choose_configuration(robot, grid, blocked, checker, cands, q5v, max_step_rad)
+    # sample the approach angle coarsely first; only when every solution collides, finely
+    for n in (n_phi, 4 * n_phi):
+        q5v = q5_samples(robot, grid)
+        if yaw_planar_geometry(robot) is None:      # generic arm: the last joint may move the TCP
+            cands, q5v = ik_solutions(robot, p, n_phi=n, q5_values=None), None
+        else:
+            cands = ik_solutions(robot, p, n_phi=n, q5_values=q5v[:1])
+        if len(cands) == 0:
+            geo = yaw_planar_geometry(robot)
+            any_branch = geo is not None and len(_raw_reach(robot, geo, p, n)) > 0
+            if any_branch:
+                raise SceneError(f"{where}: {field}.position: {pos} is reachable only outside the joint limits")
+            raise SceneError(f"{where}: {field}.position: {pos} is out of the arm's reach")
+        choice, why = choose_configuration(robot, grid, blocked, checker, cands, q5v, max_step_rad)
+        if choice is not None or why != "collides":
+            break
     if choice is None:
         if why == "collides":
             raise SceneError(f"{where}: {field}.position: {pos}: the arm collides there in every "
