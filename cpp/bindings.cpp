@@ -199,6 +199,12 @@ PYBIND11_MODULE(_core, m) {
     return batch<bool>(pc, q, threads, [&](const double* x) { return hits_obstacles(pc.chain, *pc.shapes, obs, x); });
   }, py::arg("chain"), py::arg("obstacles"), py::arg("q"), py::arg("threads") = 0,
      "FCL: does any moving link touch an obstacle, per configuration.");
+  m.def("check_all", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
+    return batch<bool>(pc, q, threads, [&](const double* x) {
+      return hits_self(pc.chain, *pc.shapes, x) || hits_obstacles(pc.chain, *pc.shapes, obs, x);
+    });
+  }, py::arg("chain"), py::arg("obstacles"), py::arg("q"), py::arg("threads") = 0,
+     "check_self or check_obstacles, in one pass.");
   m.def("check_self", [](const PyChain& pc, Arr<double> q, int threads) {
     return batch<bool>(pc, q, threads, [&](const double* x) { return hits_self(pc.chain, *pc.shapes, x); });
   }, py::arg("chain"), py::arg("q"), py::arg("threads") = 0,

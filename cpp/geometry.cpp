@@ -158,10 +158,15 @@ double point_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, c
 }
 
 double segment_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Vector3d& a, const Vector3d& b) {
-  auto f = [&](double t) { return point_distance(kind, T, s, a + t * (b - a)); };
+  if (kind == SPHERE) return std::max(0.0, point_segment_distance(T.translation(), a, b) - s[0]);
+  // in the primitive's frame, so each evaluation is a few flops
+  const Eigen::Isometry3d Ti = T.inverse();
+  const Vector3d la = Ti * a, lb = Ti * b;
+  const Eigen::Isometry3d I = Eigen::Isometry3d::Identity();
+  auto f = [&](double t) { return point_distance(kind, I, s, la + t * (lb - la)); };
   const double g = 0.5 * (std::sqrt(5.0) - 1.0);
   double lo = 0.0, hi = 1.0, x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = f(x1), f2 = f(x2);
-  for (int it = 0; it < 80; ++it) {
+  for (int it = 0; it < 60; ++it) {   // 0.618^60 ~ 3e-13 of the segment
     if (f1 <= f2) { hi = x2; x2 = x1; f2 = f1; x1 = hi - g * (hi - lo); f1 = f(x1); }
     else { lo = x1; x1 = x2; f1 = f2; x2 = lo + g * (hi - lo); f2 = f(x2); }
   }

@@ -7,7 +7,8 @@
   self_hits(q)     -> bool (N,): self-collision or floor only
   clearance(q)     -> float (N,): smallest distance between a link and an obstacle (m)
   axis_distance(q) -> float (N,): Eq. (1), sum over links and obstacles of the distance
-                      between the link's axis segment and the obstacle
+                      between the link's axis segment and the obstacle (exact, analytic:
+                      FCL's capsule-box distance is off by millimetres in some poses)
   path_collides(qs, max_step_rad) -> (bool, first index of a colliding edge or -1):
                       densely samples the polyline qs (M, n)
 """
@@ -46,9 +47,7 @@ class Checker:
         return q
 
     def collides(self, q) -> np.ndarray:
-        q = self._q(q)
-        return _core.check_obstacles(self.chain, self.obstacles, q, self.threads) | \
-            _core.check_self(self.chain, q, self.threads)
+        return _core.check_all(self.chain, self.obstacles, self._q(q), self.threads)
 
     def obstacle_hits(self, q) -> np.ndarray:
         return _core.check_obstacles(self.chain, self.obstacles, self._q(q), self.threads)
