@@ -23,7 +23,7 @@ def bench_group():
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None, help="Also write the raw timings here.")
 def schemes_cmd(n_voxels, seed, step, voxel, urdf, json_out):
     """Figure 7: time per voxel of the 1-23-45 and 1-234-5 schemes and brute force (FCL)."""
-    from ..db.schemes import VOXEL_SCHEMES, compare_schemes
+    from ..db.schemes import TOUCH_TOL, VOXEL_SCHEMES, compare_schemes
     from ..grid import JointGrid, VoxelGrid
     from ..progress import Progress
     from ..robot import load_robot
@@ -36,15 +36,17 @@ def schemes_cmd(n_voxels, seed, step, voxel, urdf, json_out):
                f"{r['mean_layer45_entries']:.0f} layer45 entries per voxel on average, {r['empty_voxels']} empty")
     click.echo(f"{'scheme':10s} {'mean ms/voxel':>14s} {'median ms/voxel':>16s}  same sets as {r['agree_with']}")
     for s in VOXEL_SCHEMES:
-        click.echo(f"{s:10s} {r['mean_ms'][s]:14.3f} {r['median_ms'][s]:16.3f}  {'yes' if r['agree'][s] else 'NO'}")
+        same = "yes" if r["agree"][s] else (
+            f"yes, but {r['differing_contacts'][s]} contacts within {TOUCH_TOL:g} m of touching" if r["agree_within_tolerance"][s] else "NO")
+        click.echo(f"{s:10s} {r['mean_ms'][s]:14.3f} {r['median_ms'][s]:16.3f}  {same}")
     ratio = r["mean_ms"]["1-234-5"] / r["mean_ms"]["1-23-45"]
     click.echo(f"ratio 1-234-5 / 1-23-45 (mean): {ratio:.2f}  (paper: 1-23-45 faster)")
     click.echo(f"ratio brute / 1-23-45 (mean):   {r['mean_ms']['brute'] / r['mean_ms']['1-23-45']:.1f}")
     if json_out:
         with open(json_out, "w") as f:
             json.dump(r, f)
-    if not all(r["agree"].values()):
-        raise ArmdbError("the schemes disagree on some voxel's collision set")
+    if not all(r["agree_within_tolerance"].values()):
+        raise ArmdbError("the schemes disagree on some voxel's collision set beyond FCL's tolerance")
 
 
 COMMANDS = [bench_group]
