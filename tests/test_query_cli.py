@@ -27,10 +27,10 @@ class FakeDB:
 @pytest.fixture
 def fake_env(monkeypatch, robot):
     """The CLI on a synthetic CSpace and a joint-space box checker (no database needed)."""
-    import armdb.commands.query as q
     import armdb.exact as exact
+    import armdb.pipeline as pipeline
     db = FakeDB(cspace_from_boxes(grid_of(robot), [WALL]))
-    monkeypatch.setattr(q, "open_database", lambda *a, **k: db)
+    monkeypatch.setattr(pipeline, "open_database", lambda *a, **k: (db, False))
     monkeypatch.setattr(exact, "Checker", lambda robot, obstacles=(), threads=0: BoxChecker([WALL]))
     return db
 
@@ -63,13 +63,15 @@ def test_table_output(fake_env, tmp_path):
     assert fake_env.calls == 1
 
 
-def test_json_and_out(fake_env, tmp_path):
+def test_json_and_path_out(fake_env, tmp_path):
     out = tmp_path / "sub" / "path.json"
-    r = run(write_scene(tmp_path, SCENE), "--json", "--out", str(out))
+    r = run(write_scene(tmp_path, SCENE), "--json", "--path-out", str(out), "--no-trajectory")
     assert r.exit_code == 0, r.output
-    d = json.loads(r.stdout)
-    assert d == json.loads(out.read_text())
-    assert d["format"] == "armdb.path/1" and d["planner"] == "split"
+    s = json.loads(r.stdout)
+    d = json.loads(out.read_text())
+    assert s["format"] == "armdb.query/1" and s["metrics"] is None and s["files"] == {"path": str(out)}
+    assert d["format"] == "armdb.path/1" and d["planner"] == "split" and d["scene"]["name"] == "wall"
+    assert {k: v for k, v in d.items() if k not in ("scene", "urdf", "joint_names")} == s["path"]
     wp = np.array(d["waypoints_deg"])
     assert wp.shape[1] == 5 and np.allclose(wp[0], [-80, 0, 0, 0, 0]) and np.allclose(wp[-1], [80, 10, 0, -20, 0])
     assert {"extract", "ik", "astar", "wrist", "validate", "total"} <= set(d["timings_ms"])
@@ -82,9 +84,9 @@ def test_json_and_out(fake_env, tmp_path):
 
 def test_rrt_planner_and_seed(fake_env, tmp_path):
     s = write_scene(tmp_path, SCENE)
-    a = json.loads(run(s, "--planner", "rrt", "--seed", "3", "--json").stdout)
-    b = json.loads(run(s, "--planner", "rrt", "--seed", "3", "--json").stdout)
-    assert a["planner"] == "rrt" and a["waypoints_deg"] == b["waypoints_deg"]
+    a = json.loads(run(s, "--planner", "rrt", "--seed", "3", "--json", "--no-trajectory").stdout)
+    b = json.loads(run(s, "--planner", "rrt", "--seed", "3", "--json", "--no-trajectory").stdout)
+    assert a["planner"] == "rrt" and a["path"]["waypoints_deg"] == b["path"]["waypoints_deg"]
 
 
 @pytest.mark.parametrize("mutate,expected", [
@@ -122,9 +124,9 @@ def test_real_database_query(request):
     from pathlib import Path
     db20_path = request.getfixturevalue("db20_path")
     scene = Path(__file__).resolve().parent.parent / "examples" / "scenes" / "paper_exp2.yaml"
-    r = run(str(scene), "--db", str(db20_path), "--json")
+    r = run(str(scene), "--db", str(db20_path), "--json", "--no-trajectory")
     assert r.exit_code == 0, r.output
-    d = json.loads(r.stdout)
+    d = json.loads(r.stdout)["path"]
     assert len(d["waypoints_deg"]) >= 2 and d["n_exact_checks"] > 0
 
 
@@ -166,3 +168,150 @@ def test_compare_command(request, tmp_path):
                                    "--out", str(tmp_path / "d.json")])
     d2 = json.loads((tmp_path / "d.json").read_text())
     assert [x["scene"] for x in d2["scenes"]] == [x["scene"] for x in d["scenes"]]
+
+
+# -- the trajectory stage through the CLI (synthetic CSpace and checker) ------------------------
+
+def one_line_error(r, *parts):
+    assert r.exit_code == 2, r.output
+    err = r.stderr.strip()
+    assert err.startswith("error: ") and len(err.splitlines()) == 1 and "Traceback" not in r.output, err
+    for p in parts:
+        assert p in err, err
+
+
+def test_trajectory_written_with_csv_and_summary(fake_env, tmp_path):
+    from armdb.trajfile import read_trajectory
+    out, csv = tmp_path / "t.json", tmp_path / "t.csv"
+    r = run(write_scene(tmp_path, SCENE), "--out", str(out), "--csv", str(csv))
+    assert r.exit_code == 0, r.output
+    f = read_trajectory(out)
+    assert np.allclose(f.waypoints_deg[0], [-80, 0, 0, 0, 0]) and np.allclose(f.waypoints_deg[-1], [80, 10, 0, -20, 0])
+    assert f.scene["name"] == "wall" and f.metrics["planner"] == "split"
+    assert len(csv.read_text().splitlines()) == len(f.t) + 1
+    assert "f1 (sum RMS jerk" in r.stdout and "minimum clearance" in r.stdout and f"wrote {out}" in r.stdout
+
+
+@pytest.mark.parametrize("args,parts", [
+    (["--duration", "-1"], ["--duration -1.0: must be > 0"]),
+    (["--duration", "nan"], ["--duration nan: must be a finite number"]),
+    (["--objectives", "jerk,speed"], ["--objectives jerk,speed: must be a list of distinct names among"]),
+    (["--objectives", "jerk,jerk"], ["--objectives jerk,jerk"]),
+    (["--no-trajectory", "--out", "x.json"], ["--out needs the trajectory"]),
+    (["--no-trajectory", "--show"], ["--show needs the trajectory"]),
+])
+def test_bad_flags_exit_2(fake_env, tmp_path, args, parts):
+    one_line_error(run(write_scene(tmp_path, SCENE), *args), *parts)
+    assert fake_env.calls == 0
+
+
+@pytest.mark.parametrize("options,parts", [
+    ({"pop_size": 2}, ["options.pop_size: must be >= 4"]),
+    ({"generations": 1.5}, ["options.generations: must be an integer"]),
+    ({"duration": 0}, ["options.duration: must be > 0"]),
+    ({"dt": 0.01}, ["options.dt: must be <= 0.005"]),
+    ({"objectives": ["jerk", "energy"], "weights": [1.0]}, ["options.weights: needs 2 numbers"]),
+    ({"weights": [0, 0]}, ["options.weights: at least one weight must be positive"]),
+    ({"optimize": "yes"}, ["options.optimize: must be true or false"]),
+    ({"limit_points": "never"}, ["options.limit_points: must be one of auto, allow, avoid"]),
+])
+def test_bad_scene_options_exit_2(fake_env, tmp_path, options, parts):
+    one_line_error(run(write_scene(tmp_path, dict(SCENE, options=options))), *parts)
+    assert fake_env.calls == 0
+
+
+def test_start_equal_to_goal_is_an_error(fake_env, tmp_path):
+    d = dict(SCENE, goal=SCENE["start"])
+    one_line_error(run(write_scene(tmp_path, d), "--out", str(tmp_path / "t.json")),
+                   "start and goal are the same configuration")
+    assert not (tmp_path / "t.json").exists()
+    r = run(write_scene(tmp_path, d), "--no-trajectory")        # the path alone is one point
+    assert r.exit_code == 0 and ": 1 path points" in r.stdout
+
+
+def test_failure_writes_nothing(fake_env, tmp_path):
+    out = tmp_path / "o"
+    r = run(write_scene(tmp_path, SCENE), "--duration", "0.05", "--out", str(out / "t.json"), "--csv",
+            str(out / "t.csv"), "--plots", str(out / "plots"), "--path-out", str(out / "p.json"))
+    one_line_error(r, "trajectory: no trajectory within the limits at T = 0.050 s")
+    assert not out.exists()
+
+
+def test_scene_options_reach_the_trajectory(fake_env, tmp_path):
+    d = dict(SCENE, options={"duration": 25.0, "optimize": False})
+    s = json.loads(run(write_scene(tmp_path, d), "--json").stdout)
+    assert s["metrics"]["duration"] == pytest.approx(25.0) and s["metrics"]["chosen"] == -1
+    s = json.loads(run(write_scene(tmp_path, d), "--json", "--duration", "30").stdout)   # flags win
+    assert s["metrics"]["duration"] == pytest.approx(30.0)
+
+
+def test_show_opens_the_viewer_on_the_written_file(fake_env, tmp_path, monkeypatch):
+    import armdb.viz as viz
+    calls = []
+    monkeypatch.setattr(viz, "show", lambda traj, **kw: calls.append((traj, kw)) or "http://x")
+    out = tmp_path / "t.json"
+    r = run(write_scene(tmp_path, SCENE), "--out", str(out), "--show")
+    assert r.exit_code == 0, r.output
+    (traj, kw), = calls
+    assert str(traj) == str(out) and kw["block"] is True and len(kw["obstacles"]) == 1
+    calls.clear()
+    assert run(write_scene(tmp_path, SCENE), "--show").exit_code == 0      # no file: the dict itself
+    assert calls[0][0]["format"] == "armdb.trajectory/1"
+
+
+def test_help_documents_the_options():
+    r = CliRunner().invoke(main, ["query", "--help"])
+    flat = " ".join(r.output.split())
+    for opt in ("--out", "--csv", "--path-out", "--plots", "--no-trajectory", "--no-optimize", "--duration",
+                "--objectives", "--show", "--json", "armdb.trajectory/1", "armdb.path/1"):
+        assert opt in flat, opt
+
+
+def test_joint_limit_mask(robot):
+    from armdb.pipeline import interior_limit_points, joint_limit_mask
+    g = grid_of(robot)
+    m = joint_limit_mask(robot, g)
+    idx = np.array([[0, 3, 3, 3, 3], [3, 3, 3, 3, g.shape[4] - 1], [3, 3, 3, 3, 3]])
+    assert m[tuple(idx.T)].tolist() == [True, True, False]
+    inner = np.prod([n - 2 for n in g.shape])
+    assert m.sum() == g.size - inner
+    q = g.config_rad(idx)
+    assert interior_limit_points(robot, q[[2, 0, 2]]) and not interior_limit_points(robot, q[[0, 2, 1]])
+
+
+def test_path_along_a_limit_is_planned_again_off_the_limits(fake_env, tmp_path, monkeypatch):
+    """The only way round this wall is over q2's limit: no trajectory fits that path (it
+    turns on the limit), and without the limit there is no path; both reasons are given."""
+    import armdb.exact as exact
+    wall = (np.radians([-30, -100, -200, -200, -200]), np.radians([30, 100, 200, 200, 200]))
+    fake_env.cspace = cspace_from_boxes(fake_env.cspace.grid, [wall])
+    monkeypatch.setattr(exact, "Checker", lambda robot, obstacles=(), threads=0: BoxChecker([wall]))
+    s = write_scene(tmp_path, SCENE)
+    r = run(s, "--no-trajectory", "--json")
+    wp = np.array(json.loads(r.stdout)["path"]["waypoints_deg"])
+    assert np.isclose(np.abs(wp[1:-1, 1]), 120).any()           # the path runs over q2 = +-120 deg
+    fake_env.calls = 0
+    r = run(s, "--out", str(tmp_path / "t.json"))
+    one_line_error(r, "trajectory: ", "leaves its position range",
+                   "; planned again with the path's grid points off the joint limits: ", "not connected")
+    assert fake_env.calls == 2 and not (tmp_path / "t.json").exists()
+
+
+def test_second_attempt_off_the_limits_is_recorded(fake_env, tmp_path, monkeypatch):
+    import armdb.pipeline as pipeline
+    import armdb.traj as traj
+    from armdb.errors import PlanningError
+    real, seen = traj.plan_trajectory, []
+
+    def first_fails(robot, waypoints, **kw):
+        seen.append(np.array(waypoints))
+        if len(seen) == 1:
+            raise PlanningError("joint 2 leaves its position range (stand-in)")
+        return real(robot, waypoints, **kw)
+    monkeypatch.setattr(traj, "plan_trajectory", first_fails)
+    monkeypatch.setattr(pipeline, "interior_limit_points", lambda robot, w: True)
+    s = json.loads(run(write_scene(tmp_path, SCENE), "--json").stdout)
+    m = s["metrics"]
+    assert len(seen) == 2 and m["path_attempts"] == 2 and m["limit_points"] == "avoid"
+    assert m["rejected_paths"] == [f"{tmp_path / 's.yaml'}: trajectory: joint 2 leaves its position range (stand-in)"]
+    assert m["timings"]["optimize_rejected"] >= 0 and fake_env.calls == 2

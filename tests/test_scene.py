@@ -191,3 +191,30 @@ def test_overlap_matches_dense_sampling(robot):
         checked += 1
         assert overlaps_z_cylinder(ob, c, R, H) == bool(inside.any()), (ob, inside.sum())
     assert checked > 200
+
+
+def test_stage_options_are_known_without_importing_the_stage():
+    """A scene file may set trajectory options although only armdb.scene was imported."""
+    import subprocess
+    import sys
+    code = ("from armdb.scene import parse_scene\n"
+            "s = parse_scene({'start': {'position': [0.3, 0, 0.3]}, 'goal': {'position': [0.3, 0.1, 0.3]},\n"
+            "                 'options': {'pop_size': 20, 'objectives': ['time', 'jerk'], 'duration': None}})\n"
+            "print(sorted(s.options.items()))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[('duration', None), ('objectives', ['time', 'jerk']), ('pop_size', 20)]"
+
+
+def test_trajectory_option_kinds():
+    from armdb.errors import SceneError
+    from armdb.scene import check_option
+    assert check_option("objectives", "jerk") == ["jerk"]
+    assert check_option("weights", [1, 2]) == [1.0, 2.0] and check_option("weights", None) is None
+    for name, value, msg in (("objectives", [], "distinct names"), ("objectives", ["jerk", 3], "distinct names"),
+                             ("weights", [1, -1], "must be >= 0"), ("weights", "1", "list of numbers"),
+                             ("duration", 0, "must be > 0"), ("duration", True, "must be a number")):
+        with pytest.raises(SceneError, match=f"options.{name}: .*{msg}"):
+            check_option(name, value)
+    with pytest.raises(SceneError, match=r"^--duration -1: must be > 0$"):
+        check_option("duration", -1, label="--duration -1")

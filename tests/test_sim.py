@@ -103,7 +103,7 @@ def test_contact_filter_excludes_adjacent_links_and_base_floor():
 
 
 def test_interpolation_is_exact_on_quintics():
-    tr = sim.read_trajectory(quintic_trajectory(ROBOT, TABLE4_DEG[:3], dt=0.02))
+    tr = sim.read_trajectory(quintic_trajectory(ROBOT, TABLE4_DEG[:3], dt=0.005))   # files: steps <= 5 ms
     # the min-jerk segments are quintic between samples, so Hermite-5 reproduces them
     fine = quintic_trajectory(ROBOT, TABLE4_DEG[:3], dt=0.001)
     t = np.array(fine["t"])

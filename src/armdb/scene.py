@@ -80,7 +80,9 @@ class Scene:
 
 @dataclass(frozen=True)
 class OptionSpec:
-    """One scene option: kind is "float", "int", "bool", "str" or "int_or_none"."""
+    """One scene option. kind: "float", "int", "bool", "str", "int_or_none",
+    "float_or_none", "str_list" (distinct names among ``choices``, at least one) or
+    "float_list_or_none" (a list of numbers, each within the bounds)."""
 
     kind: str
     default: object
@@ -88,9 +90,11 @@ class OptionSpec:
     lo: float | None = None          # inclusive bounds for numbers
     hi: float | None = None
     choices: tuple = ()
+    gt: float | None = None          # exclusive lower bound for numbers
 
 
-# Planner options. Other stages (trajectory) add theirs with ``register_option``.
+# Planner options. Other stages add theirs with ``register_option`` in a module listed in
+# STAGE_OPTION_MODULES, imported the first time the full set of options is needed.
 OPTION_SPECS: dict[str, OptionSpec] = {
     "e1": OptionSpec("float", 1.0, "Eq. (4) weight of the surrogate cost G (colliding (q4,q5) pairs summed along the path)", 0.0),
     "e2": OptionSpec("float", 2.0, "Eq. (4) weight of Steps, the path length in grid steps (1, sqrt 2, sqrt 3 per move)", 0.0),
@@ -106,7 +110,23 @@ OPTION_SPECS: dict[str, OptionSpec] = {
     "rrt_goal_bias": OptionSpec("float", 0.1, "RRT baseline: probability of sampling the goal", 0.0, 1.0),
     "rrt_step": OptionSpec("str", "axis", "RRT baseline: 'axis' moves one joint per step (paper Table 5), "
                            "'diagonal' moves every joint one step toward the sample", choices=("axis", "diagonal")),
+    "limit_points": OptionSpec("str", "auto", "grid points with a joint at its limit: 'allow' them on the path, "
+                               "'avoid' them (a smooth trajectory through a waypoint at a limit overshoots it), "
+                               "'auto': allow them, and when no trajectory fits the path, plan again avoiding them",
+                               choices=("auto", "allow", "avoid")),
 }
+
+STAGE_OPTION_MODULES = ("armdb.traj.options",)
+_stages_loaded = False
+
+
+def _load_stage_options() -> None:
+    global _stages_loaded
+    if not _stages_loaded:
+        _stages_loaded = True
+        import importlib
+        for m in STAGE_OPTION_MODULES:
+            importlib.import_module(m)
 
 
 def register_option(name: str, spec: OptionSpec) -> None:
@@ -115,6 +135,7 @@ def register_option(name: str, spec: OptionSpec) -> None:
 
 
 def default_options() -> dict:
+    _load_stage_options()
     return {k: s.default for k, s in OPTION_SPECS.items()}
 
 
@@ -122,36 +143,64 @@ def _where(source: str) -> str:
     return source or "scene"
 
 
-def check_option(name: str, value, where: str = "options"):
-    """Validate one option value; returns it normalised. Raises SceneError naming it."""
+def check_option(name: str, value, where: str = "options", label: str | None = None):
+    """Validate one option value; returns it normalised. Raises SceneError naming it as
+    ``{where}.{name}`` (or ``label`` when given, e.g. a command-line flag)."""
     spec = OPTION_SPECS.get(name)
     if spec is None:
+        _load_stage_options()
+        spec = OPTION_SPECS.get(name)
+    if spec is None:
         raise SceneError(f"{where}.{name}: unknown option (known: {', '.join(sorted(OPTION_SPECS))})")
+    try:
+        return _option_value(spec, value)
+    except ValueError as e:
+        raise SceneError(f"{label or f'{where}.{name}'}: {e}") from None
+
+
+def _option_value(spec: OptionSpec, value):
     k = spec.kind
     if k == "bool":
         if not isinstance(value, bool):
-            raise SceneError(f"{where}.{name}: must be true or false")
+            raise ValueError("must be true or false")
         return value
     if k == "str":
         if not isinstance(value, str) or (spec.choices and value not in spec.choices):
-            raise SceneError(f"{where}.{name}: must be one of {', '.join(spec.choices)}")
+            raise ValueError(f"must be one of {', '.join(spec.choices)}")
         return value
-    if k == "int_or_none" and value is None:
+    if k == "str_list":
+        if isinstance(value, str):
+            value = [value]
+        ok = isinstance(value, (list, tuple)) and len(value) > 0 and all(isinstance(v, str) for v in value)
+        if not ok or any(v not in spec.choices for v in value) or len(set(value)) != len(value):
+            raise ValueError(f"must be a list of distinct names among {', '.join(spec.choices)}")
+        return list(value)
+    if k in ("int_or_none", "float_or_none", "float_list_or_none") and value is None:
         return None
+    if k == "float_list_or_none":
+        if not isinstance(value, (list, tuple)) or len(value) == 0:
+            raise ValueError("must be a list of numbers")
+        return [_number_value(spec, "float", v) for v in value]
+    return _number_value(spec, "int" if k in ("int", "int_or_none") else "float", value)
+
+
+def _number_value(spec: OptionSpec, kind: str, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SceneError(f"{where}.{name}: must be a number")
+        raise ValueError("must be a number")
     if not math.isfinite(value):
-        raise SceneError(f"{where}.{name}: must be a finite number")
-    if k in ("int", "int_or_none"):
+        raise ValueError("must be a finite number")
+    if kind == "int":
         if float(value) != int(value):
-            raise SceneError(f"{where}.{name}: must be an integer")
+            raise ValueError("must be an integer")
         value = int(value)
     else:
         value = float(value)
+    if spec.gt is not None and value <= spec.gt:
+        raise ValueError(f"must be > {spec.gt:g}")
     if spec.lo is not None and value < spec.lo:
-        raise SceneError(f"{where}.{name}: must be >= {spec.lo:g}")
+        raise ValueError(f"must be >= {spec.lo:g}")
     if spec.hi is not None and value > spec.hi:
-        raise SceneError(f"{where}.{name}: must be <= {spec.hi:g}")
+        raise ValueError(f"must be <= {spec.hi:g}")
     return value
 
 
@@ -236,6 +285,15 @@ def _endpoint(d, src, f) -> Endpoint:
     return Endpoint(joints_deg=np.array([_number(x, src, f"{f}.joints_deg[{i}]") for i, x in enumerate(j)]))
 
 
+def parse_obstacles(data, source: str = "") -> tuple[Obstacle, ...]:
+    """The obstacles of a scene's ``obstacles`` list (None: none). Raises SceneError
+    naming the field, e.g. ``obstacles[2].radius``."""
+    obs = data or []
+    if not isinstance(obs, list):
+        raise _err(source, "obstacles", "must be a list")
+    return tuple(_obstacle(o, source, f"obstacles[{i}]") for i, o in enumerate(obs))
+
+
 def parse_scene(data, source: str = "") -> Scene:
     """A Scene from the mapping read from a scene file. Raises SceneError naming the field."""
     if not isinstance(data, dict):
@@ -249,10 +307,7 @@ def parse_scene(data, source: str = "") -> Scene:
         name = ""
     if not isinstance(name, str):
         raise _err(source, "name", "must be a string")
-    obs = data.get("obstacles", []) or []
-    if not isinstance(obs, list):
-        raise _err(source, "obstacles", "must be a list")
-    obstacles = tuple(_obstacle(o, source, f"obstacles[{i}]") for i, o in enumerate(obs))
+    obstacles = parse_obstacles(data.get("obstacles"), source)
     opts = data.get("options", {}) or {}
     if not isinstance(opts, dict):
         raise _err(source, "options", "must be a mapping")

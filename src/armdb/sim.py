@@ -37,18 +37,18 @@ their joint) and the fixed base with the floor never generate contacts.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ArmdbError, TrajectoryError
+from . import scene as scenes
+from .errors import ArmdbError, SceneError, TrajectoryError
 from .robot import RobotModel, load_robot
-from .scene import Obstacle
+from .scene import Obstacle, parse_obstacles
+from .trajfile import TrajectoryFile, read_trajectory
 
-TRAJECTORY_FORMAT = "armdb.trajectory/1"
 ENV_BIT = 1 << 30             # contype of floor and obstacles
 POS_TOL = 1e-3                # rad beyond a joint range before it counts as a breach
 REL_TOL = 1e-3                # relative excess over a velocity/acceleration/jerk limit
@@ -56,117 +56,10 @@ EFFORT_TOL = 1e-6             # relative excess over the effort limit
 
 
 # ---------------------------------------------------------------------------------------
-# trajectory file (armdb.trajfile owns the format; dicts are checked here)
+# the trajectory (armdb.trajfile reads and checks files and dicts alike)
 # ---------------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class Trajectory:
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    qddd: np.ndarray | None
-    tau: np.ndarray | None
-    joint_names: tuple[str, ...]
-    waypoints_deg: np.ndarray | None
-    scene: dict | None
-    urdf: str | None
-    metrics: dict
-    source: str = ""
-
-
-def _array(d: dict, key: str, what: str, shape=None, required=True):
-    if key not in d or d[key] is None:
-        if required:
-            raise TrajectoryError(f"{what}: missing key {key!r}")
-        return None
-    try:
-        a = np.asarray(d[key], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TrajectoryError(f"{what}: {key!r} is not a numeric array") from None
-    if shape is not None and a.shape != shape:
-        raise TrajectoryError(f"{what}: {key!r} has shape {a.shape}, expected {shape}")
-    if not np.all(np.isfinite(a)):
-        raise TrajectoryError(f"{what}: {key!r} has non-finite values")
-    return a
-
-
-def read_trajectory(src) -> Trajectory:
-    """A trajectory from a path (JSON file, read and validated by ``armdb.trajfile``), from
-    the dict of such a file (checked here: what simulation and display need), or from an
-    already read ``trajfile.TrajectoryFile``."""
-    if isinstance(src, Trajectory):
-        return src
-    if hasattr(src, "t") and hasattr(src, "q") and hasattr(src, "joint_names"):
-        return _from_file_object(src)
-    source = ""
-    if isinstance(src, dict):
-        d, what = src, "trajectory"
-    else:
-        try:
-            from .trajfile import read_trajectory as read_file
-        except ImportError:        # the trajectory module is not there: minimal reader below
-            read_file = None
-        if read_file is not None:
-            return _from_file_object(read_file(src))
-        source = str(src)
-        what = source
-        try:
-            text = Path(src).read_text()
-        except OSError as e:
-            raise TrajectoryError(f"{src}: cannot read trajectory file ({e.strerror})") from None
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise TrajectoryError(f"{src}: not valid JSON (line {e.lineno}: {e.msg})") from None
-    if not isinstance(d, dict):
-        raise TrajectoryError(f"{what}: expected a JSON object")
-    if d.get("format") != TRAJECTORY_FORMAT:
-        raise TrajectoryError(f"{what}: format is {d.get('format')!r}, expected {TRAJECTORY_FORMAT!r}")
-    t = _array(d, "t", what)
-    if t.ndim != 1 or len(t) < 2:
-        raise TrajectoryError(f"{what}: 't' needs at least 2 samples")
-    if np.any(np.diff(t) <= 0):
-        raise TrajectoryError(f"{what}: 't' is not strictly increasing")
-    q = _array(d, "q", what)
-    if q.ndim != 2 or len(q) != len(t):
-        raise TrajectoryError(f"{what}: 'q' has shape {q.shape}, expected ({len(t)}, n)")
-    shape = q.shape
-    qd = _array(d, "qd", what, shape)
-    qdd = _array(d, "qdd", what, shape)
-    qddd = _array(d, "qddd", what, shape, required=False)
-    tau = _array(d, "tau", what, shape, required=False)
-    wp = _array(d, "waypoints_deg", what, required=False)
-    if wp is not None and (wp.ndim != 2 or wp.shape[1] != shape[1]):
-        raise TrajectoryError(f"{what}: 'waypoints_deg' has shape {wp.shape}, expected (N, {shape[1]})")
-    names = d.get("joint_names")
-    if not isinstance(names, list) or len(names) != shape[1] or not all(isinstance(x, str) for x in names):
-        raise TrajectoryError(f"{what}: 'joint_names' must list {shape[1]} names")
-    scene = d.get("scene")
-    if scene is not None and not isinstance(scene, dict):
-        raise TrajectoryError(f"{what}: 'scene' must be an object or null")
-    metrics = d.get("metrics") or {}
-    if not isinstance(metrics, dict):
-        raise TrajectoryError(f"{what}: 'metrics' must be an object")
-    urdf = d.get("urdf")
-    return Trajectory(t=t, q=q, qd=qd, qdd=qdd, qddd=qddd, tau=tau, joint_names=tuple(names),
-                      waypoints_deg=wp, scene=scene, urdf=urdf if isinstance(urdf, str) else None,
-                      metrics=metrics, source=source)
-
-
-def _from_file_object(f) -> Trajectory:
-    def opt(name):
-        a = getattr(f, name, None)
-        return None if a is None else np.asarray(a, dtype=np.float64)
-    return Trajectory(t=np.asarray(f.t, dtype=np.float64), q=np.asarray(f.q, dtype=np.float64),
-                      qd=np.asarray(f.qd, dtype=np.float64), qdd=np.asarray(f.qdd, dtype=np.float64),
-                      qddd=opt("qddd"), tau=opt("tau"), joint_names=tuple(f.joint_names),
-                      waypoints_deg=opt("waypoints_deg"), scene=getattr(f, "scene", None),
-                      urdf=getattr(f, "urdf", None), metrics=dict(getattr(f, "metrics", None) or {}),
-                      source=str(getattr(f, "source", "") or ""))
-
-
-def robot_for(traj: Trajectory, robot: RobotModel | None = None) -> RobotModel:
+def robot_for(traj: TrajectoryFile, robot: RobotModel | None = None) -> RobotModel:
     """The robot a trajectory was planned for: the given one, else the file's URDF if it
     exists here, else the shipped arm. Joint names must match."""
     if robot is None:
@@ -185,51 +78,20 @@ def robot_for(traj: Trajectory, robot: RobotModel | None = None) -> RobotModel:
 # ---------------------------------------------------------------------------------------
 
 def obstacles_from_dict(scene: dict | None, what: str = "scene") -> tuple[Obstacle, ...]:
-    """Obstacles of a scene dict as stored in a trajectory file (metres)."""
+    """Obstacles of a scene dict as stored in a trajectory file (checked like a scene
+    file's; a bad one is a TrajectoryError naming the field)."""
     if not scene:
         return ()
-    obs = scene.get("obstacles") or []
-    if not isinstance(obs, list):
-        raise TrajectoryError(f"{what}: 'obstacles' must be a list")
-    out = []
-    for i, o in enumerate(obs):
-        w = f"{what}: obstacles[{i}]"
-        if not isinstance(o, dict):
-            raise TrajectoryError(f"{w}: expected an object")
-        kind = o.get("type")
-        try:
-            c = np.asarray(o.get("center"), dtype=np.float64)
-            if c.shape != (3,):
-                raise ValueError
-            if kind == "sphere":
-                ob = Obstacle("sphere", c, radius=float(o["radius"]))
-                ok = ob.radius > 0
-            elif kind == "box":
-                s = np.asarray(o["size"], dtype=np.float64)
-                if np.ndim(s) == 0:
-                    s = np.full(3, float(s))
-                ob = Obstacle("box", c, size=s)
-                ok = s.shape == (3,) and np.all(s > 0)
-            elif kind == "cylinder":
-                ob = Obstacle("cylinder", c, radius=float(o["radius"]), height=float(o["height"]))
-                ok = ob.radius > 0 and ob.height > 0
-            else:
-                raise TrajectoryError(f"{w}: type {kind!r} is not sphere, box or cylinder")
-        except (KeyError, TypeError, ValueError):
-            raise TrajectoryError(f"{w}: bad or missing dimensions for a {kind}") from None
-        if not ok or not np.all(np.isfinite(c)):
-            raise TrajectoryError(f"{w}: dimensions must be positive and finite")
-        out.append(ob)
-    return tuple(out)
+    try:
+        return parse_obstacles(scene.get("obstacles"), what)
+    except SceneError as e:
+        raise TrajectoryError(str(e)) from None
 
 
-def scene_obstacles(scene_path=None, traj: Trajectory | None = None) -> tuple[tuple[Obstacle, ...], str]:
+def scene_obstacles(scene_path=None, traj: TrajectoryFile | None = None) -> tuple[tuple[Obstacle, ...], str]:
     """(obstacles, scene name): from a scene file if given, else the trajectory's scene."""
     if scene_path is not None:
-        from . import scene as scene_mod
-        if not hasattr(scene_mod, "load_scene"):
-            raise ArmdbError("scene files cannot be read yet (armdb.scene.load_scene is missing)")
-        sc = scene_mod.load_scene(scene_path)
+        sc = scenes.load_scene(scene_path)
         return tuple(sc.obstacles), sc.name or Path(str(scene_path)).stem
     if traj is not None and traj.scene:
         return obstacles_from_dict(traj.scene, f"{traj.source or 'trajectory'}: scene"), str(traj.scene.get("name") or "")
@@ -355,7 +217,7 @@ def build_model(robot: RobotModel, obstacles=(), floor: bool = True, timestep: f
 # reference interpolation
 # ---------------------------------------------------------------------------------------
 
-def interpolate(traj: Trajectory, times: np.ndarray):
+def interpolate(traj: TrajectoryFile, times: np.ndarray):
     """q, qd, qdd at ``times`` by quintic Hermite interpolation of the samples (exact for
     a trajectory that is quintic between samples, C2 in general)."""
     t = traj.t
@@ -425,7 +287,7 @@ def _pair(labels, gbody, g1, g2):
     return labels[g1], other, kind
 
 
-def simulate(robot: RobotModel, traj: Trajectory, obstacles=(), timestep: float = 1e-3, wn: float = 40.0,
+def simulate(robot: RobotModel, traj: TrajectoryFile, obstacles=(), timestep: float = 1e-3, wn: float = 40.0,
              armature: float = 0.0, floor: bool = True, merge_gap: float = 0.02) -> SimResult:
     """Drive the arm along ``traj`` with computed-torque control (see the module doc).
 
@@ -516,7 +378,7 @@ class Breach:
 @dataclass
 class VerifyReport:
     robot: RobotModel
-    traj: Trajectory
+    traj: TrajectoryFile
     sim: SimResult
     obstacles: tuple
     scene_name: str
@@ -577,7 +439,7 @@ def _peak_breach(values, limit, times, names, quantity, source, rel):
     return out
 
 
-def check_limits(robot: RobotModel, traj: Trajectory, sim: SimResult) -> list[Breach]:
+def check_limits(robot: RobotModel, traj: TrajectoryFile, sim: SimResult) -> list[Breach]:
     names = robot.joint_names
     out = []
     for src, t, q in (("trajectory", traj.t, traj.q), ("sim", sim.t, sim.q)):
@@ -591,15 +453,14 @@ def check_limits(robot: RobotModel, traj: Trajectory, sim: SimResult) -> list[Br
     out += _peak_breach(traj.qd, robot.velocity, traj.t, names, "velocity", "trajectory", REL_TOL)
     out += _peak_breach(sim.qd, robot.velocity, sim.t, names, "velocity", "sim", REL_TOL)
     out += _peak_breach(traj.qdd, robot.acceleration, traj.t, names, "acceleration", "trajectory", REL_TOL)
-    if traj.qddd is not None:
-        out += _peak_breach(traj.qddd, robot.jerk, traj.t, names, "jerk", "trajectory", REL_TOL)
+    out += _peak_breach(traj.qddd, robot.jerk, traj.t, names, "jerk", "trajectory", REL_TOL)
     out += _peak_breach(sim.tau_cmd, robot.effort, sim.t, names, "effort", "sim", EFFORT_TOL)
     return out
 
 
 def verify(trajectory, scene=None, robot: RobotModel | None = None, obstacles=None, timestep: float = 1e-3,
            wn: float = 40.0, armature: float = 0.0) -> VerifyReport:
-    """Simulate a trajectory (path, dict or Trajectory) among the obstacles of ``scene`` (a
+    """Simulate a trajectory (path, dict or TrajectoryFile) among the obstacles of ``scene`` (a
     scene file path) or, given explicitly, ``obstacles``; else those of the trajectory's
     own scene. Returns the full report."""
     traj = read_trajectory(trajectory)
@@ -612,10 +473,8 @@ def verify(trajectory, scene=None, robot: RobotModel | None = None, obstacles=No
     err = sim.q_ref - sim.q
     track_max = np.max(np.abs(err), axis=0)
     track_rms = np.sqrt(np.mean(err ** 2, axis=0))
-    tau_rms = tau_at = None
-    if traj.tau is not None:
-        tau_at = np.stack([np.interp(traj.t, sim.t, sim.tau[:, j]) for j in range(robot.dof)], axis=1)
-        tau_rms = np.sqrt(np.mean((tau_at - traj.tau) ** 2, axis=0))
+    tau_at = np.stack([np.interp(traj.t, sim.t, sim.tau[:, j]) for j in range(robot.dof)], axis=1)
+    tau_rms = np.sqrt(np.mean((tau_at - traj.tau) ** 2, axis=0))
     rep = VerifyReport(robot, traj, sim, obstacles, name, track_max, track_rms, tau_rms, tau_at,
                        np.max(np.abs(sim.tau_cmd), axis=0))
     rep.breaches = check_limits(robot, traj, sim)

@@ -14,6 +14,8 @@ JSON keys (all required):
                   reductions, limit margins and whatever the caller adds
 
 Files are written to a temporary name in the target directory and renamed into place.
+``read_trajectory`` takes a path, the dict of such a file or a TrajectoryFile and checks
+all of the above (``validate_trajectory`` checks a dict).
 """
 
 from __future__ import annotations
@@ -113,7 +115,8 @@ def trajectory_dict(result, robot, *, scene=None, metrics=None) -> dict:
     return plain(d)
 
 
-def _atomic_write(path, text: str) -> Path:
+def atomic_write(path, text: str) -> Path:
+    """Write text to a temporary file beside path, then rename it into place."""
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
     try:
@@ -148,9 +151,9 @@ def _atomic_write(path, text: str) -> Path:
 def write_trajectory(path, result, robot, *, scene=None, metrics=None) -> Path:
     """Write ``result`` as an armdb.trajectory/1 JSON file (atomically). Returns the path."""
     d = trajectory_dict(result, robot, scene=scene, metrics=metrics)
-    _validate(d, str(path))
+    validate_trajectory(d, str(path))
     text = json.dumps(d, allow_nan=False, separators=(",", ":")) + "\n"
-    return _atomic_write(path, text)
+    return atomic_write(path, text)
 
 
 def write_csv(path, result) -> Path:
@@ -161,22 +164,28 @@ def write_csv(path, result) -> Path:
     data = np.column_stack([result.t] + [getattr(result, k) for k in SERIES])
     lines = [",".join(cols)]
     lines += [",".join(f"{v:.12g}" for v in row) for row in data]
-    return _atomic_write(path, "\n".join(lines) + "\n")
+    return atomic_write(path, "\n".join(lines) + "\n")
 
 
 # -- reading ------------------------------------------------------------------------------------
-def read_trajectory(path) -> TrajectoryFile:
-    """Read and validate an armdb.trajectory/1 file; TrajectoryError (one line) if it is not one."""
-    what = str(path)
+def read_trajectory(src) -> TrajectoryFile:
+    """Read and validate a trajectory: a path of an armdb.trajectory/1 file, the dict of
+    such a file, or an already read TrajectoryFile (returned as is). TrajectoryError (one
+    line) if it is not one."""
+    if isinstance(src, TrajectoryFile):
+        return src
+    if isinstance(src, dict):
+        return validate_trajectory(src, "trajectory", source="")
+    what = str(src)
     try:
-        text = Path(path).read_text()
+        text = Path(src).read_text()
     except OSError as e:
         raise TrajectoryError(f"{what}: cannot read trajectory file ({e.strerror})") from None
     try:
         d = json.loads(text)
     except json.JSONDecodeError as e:
         raise TrajectoryError(f"{what}: not valid JSON (line {e.lineno}: {e.msg})") from None
-    return _validate(d, what)
+    return validate_trajectory(d, what)
 
 
 def _array(d, key, what, ndim):
@@ -191,7 +200,10 @@ def _array(d, key, what, ndim):
     return a
 
 
-def _validate(d, what: str) -> TrajectoryFile:
+def validate_trajectory(d, what: str = "trajectory", source: str | None = None) -> TrajectoryFile:
+    """The TrajectoryFile of the dict d of an armdb.trajectory/1 file; TrajectoryError
+    naming ``what`` and the key at fault if it is not one. source: the file it came from
+    (default: what)."""
     if not isinstance(d, dict):
         raise TrajectoryError(f"{what}: expected a JSON object at the top level")
     for k in KEYS:
@@ -232,4 +244,4 @@ def _validate(d, what: str) -> TrajectoryFile:
         arrays[k] = a
     return TrajectoryFile(format=d["format"], armdb_version=d["armdb_version"], urdf=d["urdf"],
                           joint_names=tuple(names), scene=d["scene"], waypoints_deg=wp, t=t,
-                          metrics=d["metrics"], source=what, **arrays)
+                          metrics=d["metrics"], source=what if source is None else source, **arrays)

@@ -310,8 +310,7 @@ def populate(vis, robot: RobotModel, traj, obstacles=(), voxels: bool = False, v
     draw_floor(vis)
     draw_robot(vis, robot, traj.q[0])
     draw_obstacles(vis, obstacles, voxels=voxels, voxel=voxel)
-    wq = np.radians(traj.waypoints_deg) if traj.waypoints_deg is not None else None
-    draw_path(vis, robot, traj.q, wq)
+    draw_path(vis, robot, traj.q, np.radians(traj.waypoints_deg))
     set_camera(vis)
     animate(vis, robot, traj.t, traj.q, fps=fps, repetitions=repetitions)
 
@@ -319,12 +318,13 @@ def populate(vis, robot: RobotModel, traj, obstacles=(), voxels: bool = False, v
 def show(trajectory, scene=None, block: bool = True, voxels: bool = False, voxel: float = 0.02,
          port: int | None = None, robot: RobotModel | None = None, obstacles=None, fps: int = 30,
          repetitions: int = 1, echo=print) -> str:
-    """Show a trajectory (dict, path or sim.Trajectory) in a meshcat viewer and return its URL.
+    """Show a trajectory (file path, dict or trajfile.TrajectoryFile) in a meshcat viewer and return its URL.
 
     Obstacles: ``obstacles`` if given, else those of ``scene`` (a scene file path), else the
     trajectory's own scene. With ``block`` it serves until Ctrl-C and then stops the
     server; without, the server stays up until ``close_all()`` or the process ends."""
-    from .sim import read_trajectory, robot_for, scene_obstacles
+    from .sim import robot_for, scene_obstacles
+    from .trajfile import read_trajectory
     traj = read_trajectory(trajectory)
     robot = robot_for(traj, robot)
     if obstacles is None:

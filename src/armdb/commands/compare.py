@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import sys
 
 import click
-
 
 
 @click.command("compare")
@@ -20,11 +20,12 @@ import click
 def compare_cmd(n_scenes, seed, db_path, step, voxel, out_path):
     """Compare the 3-2 split planner with the grid RRT (paper Table 6): mean and median
     time, success rate and the mean end-effector path-length ratio RRT / 3-2 split."""
+    from ..pipeline import open_database
     from ..plan.compare import format_compare, run_compare
     from ..robot import load_robot
-    from .query import open_database, write_json
+    from ..trajfile import atomic_write
     robot = load_robot()
-    db = open_database(robot, db_path, step, voxel, progress=True)
+    db, _ = open_database(robot, db_path, step, voxel, progress=True)
     tty = sys.stderr.isatty()
 
     def progress(i, n):
@@ -35,7 +36,7 @@ def compare_cmd(n_scenes, seed, db_path, step, voxel, out_path):
 
     out = run_compare(robot, db, n_scenes, seed, progress=progress)
     if out_path:
-        write_json(out_path, out)
+        atomic_write(out_path, json.dumps(out, indent=1) + "\n")
     click.echo(format_compare(out))
     if out_path:
         click.echo(f"wrote {out_path}")

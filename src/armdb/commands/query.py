@@ -1,4 +1,4 @@
-"""``armdb query scene.yaml``: the obstacle-avoiding discrete joint path of a scene."""
+"""``armdb query scene.yaml``: the obstacle-avoiding path and smooth trajectory of a scene."""
 
 from __future__ import annotations
 
@@ -19,31 +19,55 @@ def format_table(result) -> str:
     return "\n".join(lines)
 
 
+PATH_STAGES = ("extract", "ik", "astar", "wrist", "rrt", "validate")
+
+
 def format_summary(result) -> str:
     t = result.timings
-    stages = [k for k in ("extract", "ik", "astar", "wrist", "rrt", "validate") if k in t]
+    stages = [k for k in PATH_STAGES if k in t]
     parts = ", ".join(f"{k} {t[k] * 1e3:.2f}" for k in stages)
     return (f"time: {t['total'] * 1e3:.2f} ms ({parts} ms)\n"
             f"exact collision checks: {result.n_checks}   rounds: {result.rounds}\n"
             f"end-effector path length: {result.ee_length:.4f} m")
 
 
-def open_database(robot, db_path, step, voxel, progress=True):
-    from .. import db as dbmod
-    if db_path is None:
-        db_path = dbmod.ensure_db(robot, step_deg=step, voxel_mm=voxel, progress=progress)
-    return dbmod.open_db(db_path)
+def format_trajectory_extras(metrics: dict) -> str:
+    """What the pipeline adds to the trajectory summary: lengths, clearance, checks, time."""
+    c = metrics.get("min_clearance_m")
+    clear = ("no obstacles" if c is None else
+             f"{c * 1e3:.1f} mm at t = {metrics['min_clearance_t_s']:.3f} s "
+             f"({metrics['clearance_samples']} samples <= {metrics['clearance_max_step_deg']:.2f} deg apart)")
+    tm = metrics["timings"]
+    plan = sum(v for k, v in tm.items() if k in PATH_STAGES)
+    traj = sum(v for k, v in tm.items() if k not in PATH_STAGES and k != "total")
+    return "\n".join([
+        f"trajectory length: {metrics['trajectory_joint_length_rad']:.4f} rad in joint space, "
+        f"{metrics['trajectory_ee_length_m']:.4f} m end-effector "
+        f"(path: {metrics['path_joint_length_rad']:.4f} rad, {metrics['path_ee_length_m']:.4f} m)",
+        f"minimum clearance: {clear}",
+        f"exact collision checks: {metrics['exact_checks']} "
+        f"(path {metrics['exact_checks_path']}, trajectory {metrics['exact_checks_trajectory']})",
+        f"total time: {tm['total']:.3f} s (path {plan:.3f} s, trajectory {traj:.3f} s)"])
 
 
-def write_json(path, data) -> None:
-    p = Path(path)
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_name(p.name + ".tmp")
-        tmp.write_text(json.dumps(data, indent=1) + "\n")
-        tmp.replace(p)
-    except OSError as e:
-        raise ArmdbError(f"{path}: cannot write ({e.strerror or e})") from None
+def _objectives(value):
+    if value is None:
+        return None
+    return [x.strip() for x in value.split(",") if x.strip()]
+
+
+def flag_options(no_optimize: bool, duration, objectives) -> dict:
+    """Scene-option overrides from the command-line flags, checked like scene options
+    (a bad value is an error naming the flag)."""
+    from ..scene import check_option
+    out = {}
+    for flag, name, value in (("--no-optimize", "optimize", False if no_optimize else None),
+                              ("--duration", "duration", duration),
+                              ("--objectives", "objectives", _objectives(objectives))):
+        if value is not None:
+            raw = objectives if name == "objectives" else value
+            out[name] = check_option(name, value, label=f"{flag} {raw}")
+    return out
 
 
 @click.command("query")
@@ -54,45 +78,80 @@ def write_json(path, data) -> None:
 @click.option("--voxel", type=float, default=20.0, help="Voxel edge (mm) of the default database.")
 @click.option("--planner", type=click.Choice(["split", "rrt"]), default="split",
               help="split: the two-stage 3-2 planner; rrt: the grid RRT baseline (Algorithm 2).")
-@click.option("--seed", type=int, default=0, help="Seed of the RRT baseline.")
+@click.option("--seed", type=int, default=0, help="Seed of the RRT baseline and of NSGA-II.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
-              help="Write the path, stage timings, check count and TCP path length as JSON.")
-@click.option("--json", "as_json", is_flag=True, help="Print machine-readable JSON on stdout instead of the table.")
-def query_cmd(scene_file, db_path, step, voxel, planner, seed, out_path, as_json):
-    """Plan the obstacle-avoiding discrete joint path of SCENE.yaml.
+              help="Write the trajectory (format armdb.trajectory/1: samples every <= 5 ms, waypoints, "
+                   "scene, URDF, metrics) as JSON.")
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False), default=None,
+              help="Write the trajectory's samples (t, q, qd, qdd, qddd, tau) as CSV.")
+@click.option("--path-out", "path_out", type=click.Path(dir_okay=False), default=None,
+              help="Write the discrete path (format armdb.path/1: waypoints, grid path, stage timings, "
+                   "check count, TCP path length) as JSON.")
+@click.option("--plots", "plots_dir", type=click.Path(file_okay=False), default=None,
+              help="Write the trajectory figures (fit, objectives, acceleration, jerk) and scene.png "
+                   "(arm, obstacles, end-effector path) into this directory.")
+@click.option("--no-trajectory", is_flag=True, default=False,
+              help="Plan the discrete path only (no spline, no optimisation); use --path-out to save it.")
+@click.option("--no-optimize", is_flag=True, default=False,
+              help="Keep the chord-length knot allocation (no NSGA-II). Scene option: optimize.")
+@click.option("--duration", type=float, default=None,
+              help="Trajectory duration in seconds. Default: 1.2 x the shortest chord-length duration "
+                   "within the limits. Scene option: duration.")
+@click.option("--objectives", default=None, metavar="LIST",
+              help="NSGA-II objectives, comma-separated among jerk, energy, time, work "
+                   "(e.g. time,jerk,energy). Default: jerk,energy. Scene option: objectives.")
+@click.option("--show", is_flag=True, default=False,
+              help="Open the meshcat viewer on the trajectory after planning; serves until Ctrl-C.")
+@click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary (JSON) instead of the tables.")
+def query_cmd(scene_file, db_path, step, voxel, planner, seed, out_path, csv_path, path_out, plots_dir,
+              no_trajectory, no_optimize, duration, objectives, show, as_json):
+    """Plan the obstacle-avoiding path and the smooth trajectory of SCENE.yaml.
 
     Reads the scene, extracts its OCQD subset from the database, finds start and goal
-    (Step 1), joints 1-3 (Step 2, A*) and joints 4-5 (Step 3), checks every edge against
-    the exact geometry and prints the path like the paper's Table 4.
-    """
-    from ..pipeline import plan_path
-    from ..robot import load_robot
-    from ..scene import check_scene, load_scene
-    robot = load_robot()
-    scene = load_scene(scene_file)
-    check_scene(robot, scene)
-    db = open_database(robot, db_path, step, voxel, progress=True)
-    result = plan_path(robot, db, scene, planner=planner, seed=seed)
+    (Step 1), joints 1-3 (Step 2, A*) and joints 4-5 (Step 3) and checks every edge
+    against the exact geometry; then fits the quintic B-spline through the path, reshapes
+    its knot intervals with NSGA-II (low jerk and acceleration within the joint limits)
+    and checks the result exactly again. Prints the path like the paper's Table 4 and
+    the trajectory's summary. Nothing is written unless everything succeeded; a
+    trajectory that collides or breaks a limit is never written.
 
-    # ---- TRAJECTORY HOOK (wired by the lead): ------------------------------------------
-    # traj = armdb.traj.plan_trajectory(robot, result.waypoints_rad, checker=..., ...)
-    # and the --plots/--csv/--show/--no-optimize options go here; `data` below is the
-    # discrete-path part of the trajectory file.
-    # -------------------------------------------------------------------------------------
-    data = result.to_dict()
-    data["urdf"] = robot.urdf_path
-    data["joint_names"] = list(robot.joint_names)
-    if out_path:
-        write_json(out_path, data)
+    The scene file's `options:` set the planner and the trajectory alike (checked the
+    same way; the flags above override them): e1, e2, max_rounds, limit_points, ...,
+    optimize, objectives, weights, duration, slack, pop_size, generations, dt,
+    repair_rounds. Start equal to goal is an error (there is no motion to plan).
+    """
+    from ..pipeline import query
+    if no_trajectory:
+        bad = [f for f, v in (("--out", out_path), ("--csv", csv_path), ("--show", show), ("--no-optimize", no_optimize),
+                              ("--duration", duration), ("--objectives", objectives)) if v]
+        if bad:
+            raise ArmdbError(f"{bad[0]} needs the trajectory; it cannot go with --no-trajectory "
+                             "(the path alone is written with --path-out)")
+    overrides = flag_options(no_optimize, duration, objectives)
+    q = query(scene_file, out=out_path, plots=plots_dir, seed=seed, db=db_path, options=overrides, planner=planner,
+              csv=csv_path, path_out=path_out, trajectory=not no_trajectory, step=step, voxel=voxel, progress=True)
     if as_json:
-        click.echo(json.dumps(data))
-        return
-    title = scene.name or Path(scene_file).name
-    click.echo(f"{title}: {len(result.waypoints_rad)} path points, planner {planner}")
-    click.echo(format_table(result))
-    click.echo(format_summary(result))
-    if out_path:
-        click.echo(f"wrote {out_path}")
+        click.echo(json.dumps(q.summary))
+    else:
+        result = q.path
+        title = q.scene.name or Path(scene_file).name
+        click.echo(f"{title}: {len(result.waypoints_rad)} path points, planner {planner}")
+        click.echo(format_table(result))
+        click.echo(format_summary(result))
+        if q.trajectory is not None:
+            from ..traj import summary_text
+            click.echo("")
+            click.echo(summary_text(q.trajectory))
+            click.echo(format_trajectory_extras(q.summary["metrics"]))
+        for kind in ("trajectory", "csv", "path"):
+            if kind in q.files:
+                click.echo(f"wrote {q.files[kind]}")
+        if "plots" in q.files:
+            click.echo(f"wrote {len(q.files['plots'])} figures in {plots_dir}")
+    if show:
+        from ..viz import show as show_viewer
+        show_viewer(q.files.get("trajectory") or q.data, block=True, robot=q.robot, obstacles=q.scene.obstacles,
+                    echo=lambda m: click.echo(m, err=as_json))
 
 
 COMMANDS = [query_cmd]

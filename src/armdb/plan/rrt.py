@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import PlanningError
 from .split import GridPlan
-from .validate import LazyConstraints, check_grid_path
+from .validate import LazyConstraints, validate_round
 
 
 def rrt_grid(blocked: np.ndarray, start, goal, rng: np.random.Generator, iterations: int = 20000,
@@ -96,11 +96,7 @@ def plan_rrt(cspace, checker, start, goal, options: dict, rng: np.random.Generat
         if path is None:
             raise PlanningError(f"{where}: RRT found no path within {options['rrt_iterations']} iterations "
                                 f"(options.rrt_iterations)")
-        t = time.perf_counter()
-        qs, bad, ends_ok = check_grid_path(checker, grid, path, start.q, goal.q, step, lazy)
-        tm["validate"] += time.perf_counter() - t
-        if not ends_ok:
-            raise PlanningError(f"{where}: the segment from an exact start/goal to its grid point collides")
+        qs, bad = validate_round(checker, grid, path, start, goal, step, lazy, tm, where)
         if not bad:
             return GridPlan(path, qs, rnd, tm, info)
     raise PlanningError(f"{where}: no exactly collision-free RRT path within {options['max_rounds']} rounds "

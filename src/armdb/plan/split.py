@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import PlanningError
 from .astar import merge_straight_runs, search_joints123, surrogate_values
-from .validate import LazyConstraints, assemble, check_grid_path
+from .validate import LazyConstraints, assemble, validate_round
 from .wrist import match_wrist
 
 
@@ -82,11 +82,7 @@ def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene"
                 info["forbidden_edges3"] += 1
             continue
         path5 = wr.path
-        t = time.perf_counter()
-        qs, bad, ends_ok = check_grid_path(checker, grid, path5, start.q, goal.q, step, lazy)
-        tm["validate"] += time.perf_counter() - t
-        if not ends_ok:
-            raise PlanningError(f"{where}: the segment from an exact start/goal to its grid point collides")
+        qs, bad = validate_round(checker, grid, path5, start, goal, step, lazy, tm, where)
         if not bad:
             keep = merge_straight_runs(path5, sur) if options["merge_runs"] else np.arange(len(path5))
             qs, _ = assemble(grid, path5[keep], start.q, goal.q)

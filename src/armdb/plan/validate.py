@@ -7,7 +7,11 @@ obstacles, self-collision and the floor.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
+
+from ..errors import PlanningError
 
 
 def edge_samples(qa: np.ndarray, qb: np.ndarray, max_step_rad: float):
@@ -38,38 +42,10 @@ def edges_collide(checker, qa, qb, max_step_rad: float) -> np.ndarray:
     return out
 
 
-def path_edge_collisions(checker, qs, max_step_rad: float) -> np.ndarray:
-    """bool (M-1,): which edges of the polyline qs (M, n) collide. One batched call;
-    a shared vertex is sampled once and marks both of its edges."""
-    qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
-    m = len(qs)
-    if m < 2:
-        return np.zeros(0, dtype=bool)
-    d = np.diff(qs, axis=0)
-    n = np.maximum(1, np.ceil(np.max(np.abs(d), axis=1) / max_step_rad - 1e-9).astype(np.int64))
-    # samples k = 1..n of each edge, plus vertex 0
-    edge = np.repeat(np.arange(m - 1), n)
-    start = np.repeat(np.cumsum(n) - n, n)
-    k = np.arange(len(edge)) - start + 1
-    t = (k / n[edge])[:, None]
-    s = np.concatenate([qs[:1], qs[edge] + t * d[edge]])
-    hit = np.asarray(checker.collides(s), dtype=bool)
-    out = np.zeros(m - 1, dtype=bool)
-    if hit[0]:
-        out[0] = True
-    h = hit[1:]
-    out[edge[h]] = True
-    at_end = h & (k == n[edge])
-    nxt = edge[at_end] + 1
-    out[nxt[nxt < m - 1]] = True
-    return out
-
-
 def path_is_free(checker, qs, max_step_rad: float) -> bool:
-    qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
-    if len(qs) == 1:
-        return not bool(np.asarray(checker.collides(qs)).any())
-    return not path_edge_collisions(checker, qs, max_step_rad).any()
+    """Whether the polyline qs (M, n), its vertices included, is exactly free."""
+    edges, vert = path_collisions(checker, qs, max_step_rad)
+    return not (edges.any() or vert.any())
 
 
 def tcp_path_length(robot, qs, max_step_rad: float = np.radians(1.0)) -> float:
@@ -171,3 +147,16 @@ def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: L
             if not (vert[i + off] or vert[i + off + 1]):
                 lazy.forbid(ids[i], ids[i + 1])
     return qs, bad, ends_ok
+
+
+def validate_round(checker, grid, path5, start, goal, max_step_rad, lazy: LazyConstraints, timings: dict,
+                   where: str = "scene"):
+    """One lazy-validation round of a planner: ``check_grid_path`` timed into
+    ``timings["validate"]``. Returns (qs, bad grid edges); PlanningError when a segment
+    between an exact end (start/goal: EndpointChoice) and its grid point collides."""
+    t = time.perf_counter()
+    qs, bad, ends_ok = check_grid_path(checker, grid, path5, start.q, goal.q, max_step_rad, lazy)
+    timings["validate"] = timings.get("validate", 0.0) + time.perf_counter() - t
+    if not ends_ok:
+        raise PlanningError(f"{where}: the segment from an exact start/goal to its grid point collides")
+    return qs, bad
