@@ -218,7 +218,8 @@ def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = 6):
 def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, max_step_rad: float,
                          max_snaps: int = 24):
     """Step 1's choice: the Eq. (1) maximiser among the collision-free IK solutions that
-    snap to a free grid configuration.
+    snap to a free grid configuration, preferring solutions at least half a grid step
+    inside every joint limit.
 
     candidates: (M, 5) solutions with the preferred roll q5 = q5_values[0] (None: the last
     joint is not a free roll; candidates are used as they are). Pass 1 ranks the
@@ -238,11 +239,19 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
         return EndpointChoice(q=q.copy(), index=g, q_grid=grid.config_rad(g), dis=float(dis[i]),
                               candidates=candidates, candidate_dis=dis)
 
+    # solutions within half a grid step of a joint limit come last: a smooth trajectory
+    # cannot linger at a limit, and the planner may have to keep off limit cells
+    margin = np.radians(grid.step_deg / 2) if grid is not None else 0.0
+    near_limit = np.min(np.minimum(candidates - robot.lower, robot.upper - candidates), axis=1) < margin
+
+    def order(idx):
+        return idx[np.lexsort((-dis[idx], near_limit[idx]))]
+
     snaps = 0
     f0 = np.flatnonzero(~hit0)
     if len(f0):
         dis[f0] = np.asarray(checker.axis_distance(candidates[f0]), dtype=np.float64)
-        for i in f0[np.argsort(-dis[f0], kind="stable")][:max_snaps]:
+        for i in order(f0)[:max_snaps]:
             g = snap(grid, blocked, checker, candidates[i], max_step_rad)
             if g is not None:
                 return take(candidates[i], i, g), ""
@@ -260,7 +269,7 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
         if len(rest):
             any_free = True
             dis[rest] = np.asarray(checker.axis_distance(candidates[rest]), dtype=np.float64)
-            o = np.argsort(-dis[rest], kind="stable")
+            o = np.lexsort((-dis[rest], near_limit[rest]))
             for r in o[:max_snaps]:
                 i = rest[r]
                 q = candidates[i].copy()

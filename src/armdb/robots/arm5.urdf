@@ -139,7 +139,7 @@
     <child link="link4"/>
     <origin xyz="0 0 0.4" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.0943951023931953" upper="2.0943951023931953" velocity="5.340707511102648" effort="20.42"/>
+    <limit lower="-2.443460952792061" upper="2.443460952792061" velocity="5.340707511102648" effort="20.42"/>
   </joint>
   <joint name="joint5" type="revolute">
     <parent link="link4"/>
