@@ -1,0 +1,56 @@
+"""Per-scene extraction: the blocked grid equals the database's sets by brute force, only
+the scene's voxel rows are read, and a second extraction reuses what was read."""
+
+import h5py
+import numpy as np
+
+from armdb.db import Database
+from armdb.scene import Obstacle
+
+
+def _brute_blocked(path, db, vox):
+    with h5py.File(path) as f:
+        ip23, ids23 = f["layer23/indptr"][()], f["layer23/ids"][()]
+        ip45, ids45 = f["layer45/indptr"][()], f["layer45/ids"][()]
+    g = db.grid
+    b = np.zeros(g.shape, bool)
+    n45 = g.shape[3] * g.shape[4]
+    for v in vox:
+        for c in ids23[ip23[v]:ip23[v + 1]]:
+            b.reshape(-1, n45)[c] = True
+        b.reshape(-1)[ids45[ip45[v]:ip45[v + 1]]] = True
+    return b | db.scqd
+
+
+def test_extract_matches_brute_force_and_reads_only_scene_rows(robot, db20_path, monkeypatch):
+    db = Database(db20_path, robot)
+    read = []
+    orig = Database._read
+
+    def counting(self, layer, voxels, cache):
+        read.append((layer, np.asarray(voxels).copy()))
+        return orig(self, layer, voxels, cache)
+
+    monkeypatch.setattr(Database, "_read", counting)
+    a = [Obstacle("sphere", np.array([0.35, 0.1, 0.3]), radius=0.06)]
+    cs = db.extract(a)
+    vox = db.obstacle_voxels(a)
+    assert set(cs.obstacle_voxels.tolist()) == set(vox.tolist()) and len(vox) > 20
+    np.testing.assert_array_equal(cs.blocked, _brute_blocked(db20_path, db, vox))
+    # only the rows of the scene's voxels came from the file
+    assert {l for l, _ in read} == {"layer23", "layer45"}
+    assert all(set(v.tolist()) <= set(vox.tolist()) for _, v in read)
+
+    # the obstacle moves a little: only the voxels not seen before are read
+    read.clear()
+    b = [Obstacle("sphere", np.array([0.37, 0.1, 0.3]), radius=0.06)]
+    cs2 = db.extract(b)
+    vox2 = db.obstacle_voxels(b)
+    new = set(vox2.tolist()) - set(vox.tolist())
+    assert new and all(set(v.tolist()) <= new for _, v in read)
+    np.testing.assert_array_equal(cs2.blocked, _brute_blocked(db20_path, db, vox2))
+    # and the same scene again reads nothing
+    read.clear()
+    db.extract(b)
+    assert not read
+    db.close()
