@@ -22,20 +22,56 @@ def _robot(urdf):
               help="Output file. Default: the per-user cache ($ARMDB_CACHE or ~/.cache/armdb), where `armdb query` looks.")
 @click.option("--scheme", type=click.Choice(["raster", "1-23-45", "1-234-5", "brute"]), default="raster",
               help="Discrimination scheme; all give identical databases. raster (configuration-centric) is fastest.")
-@click.option("--threads", type=int, default=0, help="Worker threads (0 = all cores).")
+@click.option("--threads", type=int, default=0, help="Worker threads of an in-process build (0 = all cores).")
+@click.option("--workers", type=int, default=0,
+              help="Run the tasks (one per q1 value) on a local Dask cluster of this many processes (0 = in-process).")
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+              help="Run the tasks on an existing Dask cluster. Its workers need armdb and must share the "
+                   "filesystem of the output's shard directory.")
+@click.option("--resume", is_flag=True,
+              help="Build through shards in OUT.shards/ and reuse the valid ones an interrupted build left there. "
+                   "Give it on the first run as well to make an in-process build resumable "
+                   "(--workers/--scheduler builds always keep their shards until the file is assembled).")
 @click.option("--urdf", type=click.Path(dir_okay=False), default=None, help="Robot URDF (default: the shipped 5-dof arm).")
 @click.option("--force", is_flag=True, help="Overwrite an existing file even if it is not this robot's database.")
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def build_cmd(step, voxel, out, scheme, threads, urdf, force, quiet):
-    """Build the obstacle (OCQD) and self-collision (SCQD) databases into one HDF5 file."""
+def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, urdf, force, quiet):
+    """Build the obstacle (OCQD) and self-collision (SCQD) databases into one HDF5 file.
+
+    Tasks finished by a --resume, --workers or --scheduler build are kept as shards in
+    OUT.shards/ (one HDF5 file per q1 value) until the file is assembled, so an interrupted
+    build continues with --resume. Builds too big for memory go through shards by themselves.
+    """
     import time
-    from ..db.build import build_database
+    from ..db.build import build
     if threads < 0:
         raise ArmdbError(f"--threads must be >= 0, got {threads}")
+    if workers < 0:
+        raise ArmdbError(f"--workers must be >= 0, got {workers}")
     robot = _robot(urdf)
     t0 = time.perf_counter()
-    path = build_database(robot, step, voxel, out, scheme=scheme, threads=threads, progress=not quiet, force=force)
-    click.echo(f"wrote {path} ({Path(path).stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.2f} s")
+    try:
+        rep = build(robot, step, voxel, out, scheme=scheme, threads=threads, progress=not quiet, force=force,
+                    workers=workers, scheduler=scheduler, resume=resume)
+    except KeyboardInterrupt:
+        _interrupted(robot, step, voxel, out)
+        raise
+    path = rep.path
+    extra = f"; {rep.reused} of {rep.n_tasks} tasks reused from shards" if rep.reused else ""
+    click.echo(f"wrote {path} ({Path(path).stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.2f} s{extra}")
+
+
+def _interrupted(robot, step, voxel, out):
+    """After Ctrl-C: say what was kept, then let the group print 'error: interrupted'."""
+    try:
+        from ..db.build import default_db_path
+        from ..db.shards import ShardDir
+        p = Path(out) if out is not None else default_db_path(robot, step, voxel)
+        n = len(ShardDir(p).existing())
+    except Exception:  # noqa: BLE001 - only a hint
+        return
+    if n:
+        click.echo(f"{n} finished shards kept in {ShardDir(p).dir}; rerun with --resume to continue", err=True)
 
 
 @click.command("info")

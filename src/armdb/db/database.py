@@ -9,10 +9,22 @@ import h5py
 import numpy as np
 
 from .. import _core
-from ..errors import DatabaseError
+from ..errors import DatabaseError, GridError
 from ..grid import JointGrid, VoxelGrid
 from ..query import CSpace
-from .store import FORMAT
+from .store import FORMAT, check_heaps
+
+
+def _or_none(make, robot, x):
+    try:
+        return make(robot, x)
+    except GridError:
+        return None
+
+
+def _printable(v, n: int) -> str:
+    """At most n characters of a value read from a file, safe for a one-line message."""
+    return "".join(c if c.isprintable() else "?" for c in str(v)[:n])
 
 
 def _err(path, what):
@@ -31,19 +43,26 @@ class Database:
         self.path = Path(path)
         if not self.path.exists():
             raise _err(self.path, "no such database file")
+        why = check_heaps(self.path)        # before libhdf5 parses them (see store.py)
+        if why is not None:
+            raise _err(self.path, why)
         try:
             self.f = h5py.File(self.path, "r", rdcc_nbytes=64 << 20, rdcc_nslots=40009)
-        except OSError:
+        except (OSError, ValueError, RuntimeError):
             raise _err(self.path, "not an HDF5 file or damaged (cannot open)") from None
         try:
             self._check(robot if robot is not None else load_robot())
         except DatabaseError:
             self.f.close()
             raise
-        except (OSError, KeyError, ValueError, TypeError) as e:
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError, IndexError, AttributeError) as e:
             self.f.close()
-            raise _err(self.path, f"damaged ({str(e).splitlines()[0]})") from None
+            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+            raise _err(self.path, f"damaged ({msg})") from None
         self._rows: dict[str, dict[int, np.ndarray]] = {"layer23": {}, "layer45": {}}
+
+    _DTYPES = {"scqd": ("u", 1), "layer23/indptr": ("i", 8), "layer23/ids": ("u", 4),
+               "layer45/indptr": ("i", 8), "layer45/ids": ("u", 4)}
 
     def _check(self, robot):
         a = self.f.attrs
@@ -53,17 +72,36 @@ class Database:
         if fmt != FORMAT:
             raise _err(self.path, f"format {fmt!r} is not supported (this armdb reads {FORMAT!r})")
         if a.get("urdf_sha256") != robot.sha256:
-            raise _err(self.path, f"built for another robot (URDF sha256 {str(a.get('urdf_sha256'))[:12]}…, "
+            raise _err(self.path, f"built for another robot (URDF sha256 {_printable(a.get('urdf_sha256'), 12)}…, "
                                   f"this robot is {robot.sha256[:12]}…)")
         self.robot = robot
         f = self.f
+        for name, kind in self._DTYPES.items():
+            if name not in f or not isinstance(f[name], h5py.Dataset):
+                raise _err(self.path, f"damaged ({name} is missing)")
+            d = f[name]
+            if d.dtype.kind != kind[0] or d.dtype.itemsize != kind[1] or d.ndim != 1:
+                raise _err(self.path, f"damaged ({name} has type {d.dtype} and shape {d.shape})")
         vals = []
         for i in range(robot.dof):
-            vals.append(np.asarray(f[f"grid/q{i + 1}"][()], dtype=np.float64))
-        self.grid = JointGrid(tuple(vals), float(a["step_deg"]))
+            name = f"grid/q{i + 1}"
+            if name not in f or f[name].dtype != np.float64 or f[name].ndim != 1:
+                raise _err(self.path, f"damaged ({name} is missing or not float64)")
+            vals.append(np.asarray(f[name][()], dtype=np.float64))
+        step = float(a["step_deg"])
+        want = _or_none(JointGrid.for_robot, robot, step)
+        if want is None or want.shape != tuple(len(x) for x in vals) or \
+                not all(np.allclose(x, y, rtol=0, atol=1e-6) for x, y in zip(vals, want.values_deg)):
+            raise _err(self.path, "damaged (joint grid does not match the robot's limits and step_deg)")
+        self.grid = JointGrid(tuple(vals), step)
         v = f["grid/voxels"].attrs
-        self.voxels = VoxelGrid(np.asarray(v["origin"], dtype=np.float64), float(v["edge"]),
-                                tuple(int(x) for x in v["shape"]))
+        edge = float(v["edge"])
+        vg = VoxelGrid(np.asarray(v["origin"], dtype=np.float64).reshape(3), edge, tuple(int(x) for x in v["shape"]))
+        want = _or_none(VoxelGrid.for_robot, robot, edge * 1000)
+        if want is None or want.shape != vg.shape or not np.allclose(want.origin, vg.origin, rtol=0, atol=1e-9) \
+                or not np.isclose(float(a.get("voxel_m", edge)), edge, rtol=1e-12, atol=0):
+            raise _err(self.path, "damaged (voxel grid does not match the robot's reach and voxel edge)")
+        self.voxels = vg
         self.indptr = {}
         for name in ("layer23", "layer45"):
             ip = f[f"{name}/indptr"][()]
@@ -72,9 +110,12 @@ class Database:
                 raise _err(self.path, f"damaged ({name}/indptr is inconsistent)")
             self.indptr[name] = ip
         bits = f["scqd"][()]
-        if bits.size * 8 < self.grid.size:
-            raise _err(self.path, "damaged (scqd is too short)")
+        if bits.size != (self.grid.size + 7) // 8:
+            raise _err(self.path, "damaged (scqd has the wrong size)")
         self.scqd = np.unpackbits(bits, count=self.grid.size).astype(bool).reshape(self.grid.shape)
+        count = f["scqd"].attrs.get("count")
+        if count is not None and int(count) != int(self.scqd.sum()):
+            raise _err(self.path, "damaged (scqd count attribute does not match its content)")
         self.attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in a.items()}
 
     def close(self):
@@ -118,7 +159,7 @@ class Database:
         out = np.empty(total, dtype=np.uint32)
         try:
             ds.id.read(h5py.h5s.create_simple((total,)), space, out)
-        except OSError as e:
+        except (OSError, ValueError, RuntimeError) as e:
             raise _err(self.path, f"damaged ({layer}/ids: {str(e).splitlines()[0]})") from None
         # split back per voxel
         offs = np.concatenate([[0], np.cumsum(b - a)])

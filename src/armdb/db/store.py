@@ -13,6 +13,12 @@ Every dataset is chunked, compressed (shuffle + gzip) and carries HDF5's fletche
 checksums, so a damaged chunk fails on read; each also has a ``sha256`` attribute of its
 whole content, which ``verify`` (``armdb info``) recomputes. Files are written under a
 temporary name and renamed when complete.
+
+Files use the HDF5 1.10 format (checksummed metadata) and start with a 4 KiB user block
+listing their string heaps, which readers check before libhdf5 parses them (see
+``check_heaps``); neither changes what h5py reads. ``write_database_parts`` assembles a
+file from per-q1 parts in blocks of voxel rows (the merged CSR is never in memory);
+``content_hash`` hashes a file's content without its timing attributes.
 """
 
 from __future__ import annotations
@@ -31,6 +37,10 @@ from ..errors import DatabaseError
 from ..grid import JointGrid, VoxelGrid
 
 FORMAT = "armdb.db/1"
+# HDF5 1.10 file format: superblock v3, object headers v2 and chunk indexes carry checksums,
+# so damaged metadata (attributes included) fails to read instead of misleading the reader
+# or crashing libhdf5. Readable by any HDF5 >= 1.10 (h5py >= 2.10).
+LIBVER = ("v110", "v110")
 CHUNK = 1 << 12   # 4 Ki elements: a scene decompresses little it does not need (BENCHMARKS.md)
 
 
@@ -50,6 +60,86 @@ def _put(group, name: str, data: np.ndarray, compress: bool = True):
     return d
 
 
+# -- global heap guard ------------------------------------------------------------------------
+# HDF5 keeps variable-length strings (all our string attributes, /robot/urdf) in "global heap"
+# collections, the one metadata structure without a checksum. libhdf5 (2.0.0 at least) loops
+# forever on some damaged collections (a free-space object whose size shrank to land on
+# zeros). So every file we write carries, in a 4 KiB HDF5 user block (ignored by HDF5), the
+# byte ranges of its collections; readers check those collections' structure before libhdf5
+# touches them. A legitimate later edit (h5py "r+") may move strings elsewhere; that is fine:
+# only the recorded ranges are checked, and only for structure, not content.
+
+USERBLOCK = 4096
+_HEAP_MAGIC = b"armdb-heaps/1 "
+
+
+def _gcol_ok(buf, o: int, end_of_file: int) -> int | None:
+    """Size of a well-formed global heap collection at offset o of buf, else None."""
+    if buf[o:o + 4] != b"GCOL" or buf[o + 4] != 1 or buf[o + 5:o + 8] != b"\0\0\0":
+        return None
+    size = int.from_bytes(buf[o + 8:o + 16], "little")
+    if size < 4096 or o + size > end_of_file:
+        return None
+    p, end = o + 16, o + size
+    while p < end:
+        if p + 16 > end:          # a tail too small for an object header: free space
+            break
+        idx = int.from_bytes(buf[p:p + 2], "little")
+        osize = int.from_bytes(buf[p + 8:p + 16], "little")
+        need = osize if idx == 0 else 16 + ((osize + 7) & ~7)
+        if need <= 0 or p + need > end:
+            return None
+        p += need
+    return size
+
+
+def seal_heaps(path: Path) -> None:
+    """Record the global heap collections of a closed file (made with userblock_size=USERBLOCK)."""
+    import mmap
+    with open(path, "r+b") as fh:
+        n = os.fstat(fh.fileno()).st_size
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as m:
+            found, o = [], m.find(b"GCOL", USERBLOCK)
+            while o >= 0:
+                size = _gcol_ok(m, o, n)
+                if size is not None:
+                    found.append((o, size))
+                o = m.find(b"GCOL", o + 4)
+        text = _HEAP_MAGIC + " ".join(f"{o}:{s}" for o, s in found).encode() + b"\n"
+        if len(text) > USERBLOCK:
+            return              # unusual file: leave it unsealed (readers then skip the check)
+        fh.seek(0)
+        fh.write(text.ljust(USERBLOCK, b"\0"))
+
+
+def check_heaps(path: Path) -> str | None:
+    """None if the file's recorded global heap collections are well formed (or it records
+    none: written by an older armdb or another program); otherwise what is wrong."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(USERBLOCK)
+            if not head.startswith(_HEAP_MAGIC):
+                return None
+            n = os.fstat(fh.fileno()).st_size
+            line = head[len(_HEAP_MAGIC):].split(b"\n", 1)
+            if len(line) != 2 or line[1].strip(b"\0"):
+                return "damaged (user block)"
+            for item in line[0].split():
+                o, _, s = item.partition(b":")
+                if not (o.isdigit() and s.isdigit()):
+                    return "damaged (user block)"
+                o, s = int(o), int(s)
+                if o < USERBLOCK or o + s > n:
+                    return f"damaged (string heap at byte {o} is past the end of the file)"
+                fh.seek(o)
+                buf = fh.read(s)
+                if _gcol_ok(buf, 0, len(buf)) != s:
+                    return f"damaged (string heap at byte {o} is inconsistent)"
+    except OSError as e:
+        return f"unreadable ({e.strerror or e})"
+    return None
+
+
 @contextmanager
 def atomic_path(path: Path):
     """Yield a temporary path beside ``path``; rename it to ``path`` only on success."""
@@ -63,37 +153,269 @@ def atomic_path(path: Path):
             tmp.unlink()
 
 
+def _write_header(f: h5py.File, robot, grid: JointGrid, voxels: VoxelGrid, scheme: str,
+                  build_seconds: float) -> None:
+    f.attrs.update(format=FORMAT, armdb_version=__version__,
+                   created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                   robot_name=robot.name, urdf_sha256=robot.sha256, step_deg=grid.step_deg,
+                   voxel_m=voxels.edge, scheme=scheme, build_seconds=float(build_seconds))
+    f.create_group("robot").create_dataset("urdf", data=robot.urdf_text)
+    g = f.create_group("grid")
+    for i, v in enumerate(grid.values_deg):
+        _put(g, f"q{i + 1}", np.asarray(v, dtype=np.float64), compress=False)
+    vd = g.create_dataset("voxels", data=np.zeros(0, dtype=np.uint8))
+    vd.attrs.update(origin=voxels.origin, edge=voxels.edge, shape=np.array(voxels.shape))
+
+
 def write_database(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, layer23, layer45,
                    scqd: np.ndarray, scheme: str, build_seconds: float) -> None:
     """Write a complete database atomically. layer23/layer45: (indptr, ids); scqd: bool over the grid."""
     with atomic_path(path) as tmp:
-        with h5py.File(tmp, "w") as f:
-            f.attrs.update(format=FORMAT, armdb_version=__version__,
-                           created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                           robot_name=robot.name, urdf_sha256=robot.sha256, step_deg=grid.step_deg,
-                           voxel_m=voxels.edge, scheme=scheme, build_seconds=float(build_seconds))
-            f.create_group("robot").create_dataset("urdf", data=robot.urdf_text)
-            g = f.create_group("grid")
-            for i, v in enumerate(grid.values_deg):
-                _put(g, f"q{i + 1}", np.asarray(v, dtype=np.float64), compress=False)
-            vd = g.create_dataset("voxels", data=np.zeros(0, dtype=np.uint8))
-            vd.attrs.update(origin=voxels.origin, edge=voxels.edge, shape=np.array(voxels.shape))
+        with h5py.File(tmp, "w", libver=LIBVER, userblock_size=USERBLOCK) as f:
+            _write_header(f, robot, grid, voxels, scheme, build_seconds)
             _put(f, "scqd", np.packbits(np.asarray(scqd, dtype=bool).ravel()))
             f["scqd"].attrs["count"] = int(np.count_nonzero(scqd))
             for name, (indptr, ids) in (("layer23", layer23), ("layer45", layer45)):
                 grp = f.create_group(name)
                 _put(grp, "indptr", np.asarray(indptr, dtype=np.int64))
                 _put(grp, "ids", np.asarray(ids, dtype=np.uint32))
+        seal_heaps(tmp)
+
+
+# -- streamed assembly ------------------------------------------------------------------------
+# A database is the row-by-row concatenation, in q1 order, of per-q1 parts (local CSRs over
+# all voxels). ``write_database_parts`` writes it without ever holding the merged CSR: the
+# merged indptr is the sum of the parts' indptrs; the ids are merged and written in blocks
+# of voxel rows. The result is the same file content as ``write_database`` of the merged arrays.
+
+LAYERS = ("layer23", "layer45")
+BLOCK_ENTRIES = 1 << 24     # ids merged per block (64 MB of uint32)
+BLOCK_ROWS = 1 << 18        # voxel rows per block (bounds the per-part indptr slices)
+
+
+class MemoryPart:
+    """A task result (the dict of ``raster_task``) held in memory in compact form: the ids,
+    plus only the non-empty rows of each layer (row index and length, uint32). A q1 slice
+    meets a small fraction of the voxels, so this is far smaller than the dense indptrs
+    (8 bytes per voxel per layer per task) at fine voxel grids."""
+
+    def __init__(self, d: dict):
+        self.n_rows = len(d["layer23_indptr"]) - 1
+        self.ids_ = {}
+        self.rows = {}      # layer -> (non-empty row indices uint32, start offset of each int64)
+        for layer in LAYERS:
+            ip = np.asarray(d[f"{layer}_indptr"], dtype=np.int64)
+            if len(ip) - 1 != self.n_rows:
+                raise DatabaseError(f"task result: {layer}/indptr has {len(ip) - 1} rows, expected {self.n_rows}")
+            nz = np.flatnonzero(ip[1:] != ip[:-1])
+            self.rows[layer] = (nz.astype(np.uint32), ip[nz])
+            self.ids_[layer] = np.asarray(d[f"{layer}_ids"], dtype=np.uint32)
+        self.self_ = np.asarray(d["self"], dtype=np.uint8)
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.self_.nbytes + sum(a.nbytes for a in self.ids_.values())
+                   + sum(r.nbytes + o.nbytes for r, o in self.rows.values()))
+
+    def indptr(self, layer: str, lo: int = 0, hi: int | None = None) -> np.ndarray:
+        """The dense indptr[lo:hi] (int64), rebuilt from the non-empty rows."""
+        hi = self.n_rows + 1 if hi is None else min(hi, self.n_rows + 1)
+        rows, starts = self.rows[layer]
+        n_ids = len(self.ids_[layer])
+        if hi <= lo:
+            return np.zeros(0, dtype=np.int64)
+        # the non-empty rows in [lo, hi - 1) and their lengths, scattered into dense counts
+        a, b = np.searchsorted(rows, [lo, hi - 1])
+        base = starts[a] if a < len(starts) else n_ids
+        end = starts[b] if b < len(starts) else n_ids
+        counts = np.zeros(hi - lo, dtype=np.int64)
+        sel = rows[a:b].astype(np.int64) - lo + 1
+        counts[sel] = np.diff(np.append(starts[a:b], end))
+        out = np.cumsum(counts)
+        out += base
+        return out
+
+    def ids(self, layer: str, a: int, b: int) -> np.ndarray:
+        return self.ids_[layer][a:b]
+
+    def self_slice(self) -> np.ndarray:
+        return self.self_
+
+    def as_dict(self) -> dict:
+        """The task result again, dense indptrs included (e.g. to write it as a shard)."""
+        d = {"self": self.self_}
+        for layer in LAYERS:
+            d[f"{layer}_indptr"] = self.indptr(layer)
+            d[f"{layer}_ids"] = self.ids_[layer]
+        return d
+
+
+class _Appender:
+    """Append to a fixed-size 1-D dataset in whole chunks, hashing what it writes."""
+
+    def __init__(self, ds, dtype):
+        self.ds, self.dtype = ds, dtype
+        self.chunk = ds.chunks[0] if ds.chunks else max(1, ds.shape[0])
+        self.pos = 0
+        self.pending = np.zeros(0, dtype=dtype)
+        self.sha = hashlib.sha256()
+
+    def add(self, a: np.ndarray) -> None:
+        a = np.ascontiguousarray(a, dtype=self.dtype)
+        self.sha.update(a)
+        if len(self.pending):
+            fill = min(self.chunk - len(self.pending), len(a))
+            self.pending = np.concatenate([self.pending, a[:fill]])
+            a = a[fill:]
+            if len(self.pending) < self.chunk:
+                return
+            self._write(self.pending)
+            self.pending = np.zeros(0, dtype=self.dtype)
+        k = len(a) // self.chunk * self.chunk
+        if k:
+            self._write(a[:k])
+        self.pending = a[k:].copy()
+
+    def _write(self, a):
+        self.ds[self.pos:self.pos + len(a)] = a
+        self.pos += len(a)
+
+    def close(self) -> str:
+        if len(self.pending):
+            self._write(self.pending)
+        if self.pos != self.ds.shape[0]:
+            raise DatabaseError(f"assembly wrote {self.pos} of {self.ds.shape[0]} entries of {self.ds.name}")
+        return self.sha.hexdigest()
+
+
+def _empty_like_put(group, name: str, n: int, dtype):
+    """The dataset ``_put`` would create for an array of n elements, still unwritten."""
+    kw = {}
+    if n:
+        kw = dict(chunks=(min(CHUNK, n),), fletcher32=True, compression="gzip", compression_opts=1, shuffle=True)
+    return group.create_dataset(name, shape=(n,), dtype=dtype, **kw)
+
+
+def block_bounds(indptr: np.ndarray, block_entries: int = BLOCK_ENTRIES,
+                 block_rows: int = BLOCK_ROWS) -> list[tuple[int, int]]:
+    """Cut the rows of a CSR into consecutive [v0, v1) ranges of at most block_rows rows
+    and about block_entries ids each (a row longer than that is a block of its own)."""
+    n = len(indptr) - 1
+    out, v0 = [], 0
+    while v0 < n:
+        v1 = int(np.searchsorted(indptr, indptr[v0] + block_entries, side="right")) - 1
+        v1 = min(n, max(v1, v0 + 1), v0 + block_rows)
+        out.append((v0, v1))
+        v0 = v1
+    return out
+
+
+def merge_layer(group, layer: str, parts, n_rows: int, block_entries: int = BLOCK_ENTRIES, on_block=None) -> None:
+    """Write ``layer/indptr`` and ``layer/ids`` of the row-wise concatenation of parts (q1 order)."""
+    from .. import _core
+    indptr = np.zeros(n_rows + 1, dtype=np.int64)
+    for p in parts:
+        ip = p.indptr(layer)
+        if ip.shape != (n_rows + 1,) or ip[0] != 0 or np.any(np.diff(ip) < 0):
+            raise DatabaseError(f"{getattr(p, 'name', 'part')}: {layer}/indptr is inconsistent")
+        indptr += ip
+    grp = group.create_group(layer)
+    _put(grp, "indptr", indptr)
+    ds = _empty_like_put(grp, "ids", int(indptr[-1]), np.uint32)
+    app = _Appender(ds, np.uint32)
+    for v0, v1 in block_bounds(indptr, block_entries):
+        local = []
+        for p in parts:
+            ip = p.indptr(layer, v0, v1 + 1)
+            local.append((np.ascontiguousarray(ip - ip[0]), np.ascontiguousarray(p.ids(layer, int(ip[0]), int(ip[-1])))))
+        mip, mids = _core.merge_csr(local)
+        if not np.array_equal(mip + indptr[v0], indptr[v0:v1 + 1]):
+            raise DatabaseError(f"assembly of {layer} rows {v0}..{v1}: parts changed while being read")
+        app.add(mids)
+        del local, mids
+        if on_block is not None:
+            on_block(layer, v1 - v0)
+    ds.attrs["sha256"] = app.close()
+
+
+def write_database_parts(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, parts, scheme: str,
+                         build_seconds: float, block_entries: int = BLOCK_ENTRIES, on_block=None,
+                         before_commit=None) -> None:
+    """Assemble per-q1 parts (objects with ``indptr(layer, lo, hi)``, ``ids(layer, a, b)``,
+    ``self_slice()``, in q1 order) into a database file, atomically, streaming voxel blocks.
+
+    ``before_commit()`` runs after everything is written and before the rename (e.g. to
+    check the parts' checksums); raising there leaves no file.
+    """
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w", libver=LIBVER, userblock_size=USERBLOCK) as f:
+            _write_header(f, robot, grid, voxels, scheme, build_seconds)
+            scqd = np.concatenate([np.asarray(p.self_slice(), dtype=bool).ravel() for p in parts])
+            if scqd.size != grid.size:
+                raise DatabaseError(f"assembly: parts cover {scqd.size} configurations, the grid has {grid.size}")
+            _put(f, "scqd", np.packbits(scqd))
+            f["scqd"].attrs["count"] = int(np.count_nonzero(scqd))
+            del scqd
+            for layer in LAYERS:
+                merge_layer(f, layer, parts, voxels.size, block_entries, on_block)
+        seal_heaps(tmp)
+        if before_commit is not None:
+            before_commit()
+
+
+# -- content hash ----------------------------------------------------------------------------
+VOLATILE_ATTRS = frozenset({"created", "build_seconds"})
+
+
+def _hash_value(h, v) -> None:
+    if isinstance(v, bytes):
+        v = v.decode("utf-8", "surrogateescape")
+    a = np.asarray(v)
+    if a.dtype.kind in "OU":
+        h.update(b"s")
+        h.update(repr(a.tolist()).encode("utf-8", "surrogateescape"))
+    else:
+        h.update(a.dtype.str.encode() + repr(a.shape).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+
+
+def content_hash(path, block: int = 1 << 24) -> str:
+    """sha256 over every group, dataset (dtype, shape, values) and attribute of an HDF5 file,
+    in name order, leaving out the attributes that record when and how long (created,
+    build_seconds). Two builds of the same database have the same content hash, whatever
+    their chunking, compression, timing or the way they were computed."""
+    h = hashlib.sha256()
+    with h5py.File(path, "r") as f:
+        names = []
+        f.visit(names.append)
+        for name in [""] + sorted(names):
+            obj = f[name] if name else f
+            h.update(b"\0" + name.encode() + b"\0")
+            for k in sorted(obj.attrs):
+                if k in VOLATILE_ATTRS:
+                    continue
+                h.update(b"@" + k.encode())
+                _hash_value(h, obj.attrs[k])
+            if isinstance(obj, h5py.Dataset):
+                h.update(b"=" + obj.dtype.str.encode() + repr(obj.shape).encode())
+                if obj.dtype.kind == "O" or obj.ndim != 1:
+                    _hash_value(h, obj[()])
+                else:
+                    for a in range(0, obj.shape[0], block):
+                        h.update(np.ascontiguousarray(obj[a:a + block]).tobytes())
+    return h.hexdigest()
 
 
 def file_urdf_sha(path: Path) -> str | None:
     """The robot hash of an existing armdb file, or None when it is not one."""
+    if check_heaps(path) is not None:
+        return None
     try:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format", None) is None:
                 return None
             return str(f.attrs.get("urdf_sha256", ""))
-    except (OSError, ValueError):
+    except (OSError, ValueError, RuntimeError, TypeError):
         return None
 
 
@@ -107,7 +429,7 @@ def verify_checksums(f: h5py.File) -> dict[str, str]:
     for name in names:
         try:
             data = f[name][()]
-        except OSError as e:
+        except (OSError, ValueError, RuntimeError) as e:
             out[name] = f"damaged ({str(e).splitlines()[0]})"
             continue
         want = f[name].attrs.get("sha256")
