@@ -16,7 +16,8 @@ class _Group(click.Group):
         try:
             return super().invoke(ctx)
         except ArmdbError as e:
-            click.echo(f"error: {e}", err=True)
+            msg = " ".join(str(e).split())          # one line, whatever the message holds
+            click.echo(f"error: {msg}", err=True)
             sys.exit(2)
         except KeyboardInterrupt:
             click.echo("error: interrupted", err=True)
