@@ -50,16 +50,6 @@ class BoxChecker:
     def clearance(self, q):
         return self.axis_distance(q)
 
-    def path_collides(self, qs, max_step_rad=np.radians(1.0)):
-        qs = np.asarray(qs, dtype=np.float64)
-        for i in range(len(qs) - 1):
-            d = qs[i + 1] - qs[i]
-            n = max(1, int(np.ceil(np.max(np.abs(d)) / max_step_rad)))
-            s = qs[i] + np.linspace(0, 1, n + 1)[:, None] * d
-            if self.collides(s).any():
-                return True, i
-        return False, -1
-
 
 def grid_of(robot, step=20.0):
     return JointGrid.for_robot(robot, step)

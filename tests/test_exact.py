@@ -105,12 +105,13 @@ def test_axis_distance_is_eq1_by_sampling(robot, rng):
         assert abs(ch.axis_distance(x[None])[0] - total) < 1e-4
 
 
-def test_path_collides_finds_the_edge(robot):
+def test_path_collisions_finds_the_edge(robot):
+    from armdb.plan.validate import path_collisions
     q0 = np.zeros(5)
     q1 = np.radians([0, 90, 0, 0, 0])
     # a sphere in the arc the arm sweeps between the two poses, but clear of both ends
     mid = robot.tcp(np.radians([0, 45, 0, 0, 0]))
     ch = Checker(robot, [Obstacle("sphere", mid, radius=0.03)])
     assert not ch.collides(np.stack([q0, q1])).any()
-    hit, idx = ch.path_collides(np.stack([q0, q0, q1]))
-    assert hit and idx == 1
+    edges, vertices = path_collisions(ch, np.stack([q0, q0, q1]), np.radians(1.0))
+    assert edges.tolist() == [False, True] and not vertices.any()

@@ -9,8 +9,7 @@
   axis_distance(q) -> float (N,): Eq. (1), sum over links and obstacles of the distance
                       between the link's axis segment and the obstacle (exact, analytic:
                       FCL's capsule-box distance is off by millimetres in some poses)
-  path_collides(qs, max_step_rad) -> (bool, first index of a colliding edge or -1):
-                      densely samples the polyline qs (M, n)
+Polylines are checked by armdb.plan.validate.path_collisions (one batched call).
 """
 
 from __future__ import annotations
@@ -60,15 +59,3 @@ class Checker:
 
     def axis_distance(self, q) -> np.ndarray:
         return _core.axis_distance(self.chain, self.obstacles, self._q(q), self.threads)
-
-    def path_collides(self, qs, max_step_rad: float = np.radians(1.0)):
-        """Check the polyline through qs (M, n) sampled at <= max_step_rad per joint.
-        Returns (collides, index of the first colliding edge or -1)."""
-        qs = np.asarray(qs, dtype=np.float64)
-        for i in range(len(qs) - 1):
-            d = qs[i + 1] - qs[i]
-            n = max(1, int(np.ceil(np.max(np.abs(d)) / max_step_rad)))
-            s = qs[i] + np.linspace(0.0, 1.0, n + 1)[:, None] * d
-            if self.collides(s).any():
-                return True, i
-        return False, -1

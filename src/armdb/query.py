@@ -23,7 +23,3 @@ class CSpace:
     voxels: VoxelGrid | None = None
     obstacle_voxels: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     timings: dict = field(default_factory=dict)
-
-    def is_free(self, index) -> np.ndarray:
-        index = np.asarray(index)
-        return ~self.blocked[tuple(np.moveaxis(index, -1, 0))]

@@ -87,47 +87,27 @@ def compute(robot, grid: JointGrid, voxels: VoxelGrid, scheme: str = "raster", t
     T = _threads(threads)
     if scheme == "raster":
         n1 = grid.shape[0]
-        bar = Progress(n1, "build (q1 slices)", progress)
         parts = [None] * n1
-        with ThreadPoolExecutor(T) as ex:
-            futs = {ex.submit(raster_task, robot, grid, voxels, i, chain): i for i in range(n1)}
-            try:
-                for fut, i in futs.items():
-                    parts[i] = _wait(fut)
-                    bar.advance()
-            except BaseException:
-                for f in futs:
-                    f.cancel()
-                raise
+
+        def keep(i, part, _seconds):
+            parts[i] = part
+        _run_threads(lambda i: raster_task(robot, grid, voxels, i, chain), range(n1), T, keep,
+                     Progress(n1, "build (q1 slices)", progress))
         return merge_tasks(parts)
     # voxel-centric: chunks of voxels, rows in voxel order
     chunk = 256
     starts = list(range(0, voxels.size, chunk))
-    bar = Progress(len(starts), f"build ({scheme}, voxel chunks)", progress)
     parts = [None] * len(starts)
-    with ThreadPoolExecutor(T) as ex:
-        futs = {ex.submit(voxel_sets, robot, grid, voxels, np.arange(s, min(s + chunk, voxels.size)), scheme, chain): k
-                for k, s in enumerate(starts)}
-        try:
-            for fut, k in futs.items():
-                parts[k] = _wait(fut)
-                bar.advance()
-        except BaseException:
-            for f in futs:
-                f.cancel()
-            raise
+
+    def keep(k, part, _seconds):
+        parts[k] = part
+    _run_threads(lambda k: voxel_sets(robot, grid, voxels, np.arange(starts[k], min(starts[k] + chunk, voxels.size)),
+                                      scheme, chain),
+                 range(len(starts)), T, keep, Progress(len(starts), f"build ({scheme}, voxel chunks)", progress))
     l23 = _stack_rows([(p["layer23_indptr"], p["layer23_ids"]) for p in parts])
     l45 = _stack_rows([(p["layer45_indptr"], p["layer45_ids"]) for p in parts])
     scqd = self_collision(robot, grid, chain, T)
     return l23, l45, scqd
-
-
-def _wait(fut):
-    while True:
-        try:
-            return fut.result(timeout=0.2)
-        except TimeoutError:
-            continue
 
 
 def _stack_rows(parts):
@@ -297,7 +277,8 @@ def _build_raster(robot, grid, voxels, voxel_mm, path, threads, progress, worker
             run_on_cluster(spec, todo, shards.path, scheduler=scheduler, workers=workers,
                            on_done=lambda s: bar.advance())
         else:
-            _run_threads(robot, grid, voxels, todo, _threads(threads), col, bar)
+            chain = make_chain(robot)
+            _run_threads(lambda i: raster_task(robot, grid, voxels, i, chain), todo, _threads(threads), col, bar)
         rep.sharded = shards.locked
         if shards.locked:
             parts = []
@@ -349,14 +330,13 @@ def _discard_stale_shards(path: Path) -> None:
     sd.remove()
 
 
-def _run_threads(robot, grid, voxels, todo, T, collect, bar):
-    """Run tasks on T threads, at most T + 1 results waiting at a time, handing each
-    finished result to ``collect(i, part, seconds)`` in the calling thread."""
-    chain = make_chain(robot)
-
+def _run_threads(fn, todo, T, collect, bar):
+    """Run fn(i) for i in todo on T threads (the C++ core releases the GIL), at most T + 1
+    results waiting at a time, handing each finished result to ``collect(i, part, seconds)``
+    in the calling thread."""
     def task(i):
         t = time.perf_counter()
-        return i, raster_task(robot, grid, voxels, i, chain), time.perf_counter() - t
+        return i, fn(i), time.perf_counter() - t
 
     pending = list(todo)
     with ThreadPoolExecutor(T) as ex:
