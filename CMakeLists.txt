@@ -25,6 +25,7 @@ pybind11_add_module(_core
   cpp/geometry.cpp
   cpp/exact.cpp
   cpp/builder.cpp
+  cpp/search.cpp
 )
 target_include_directories(_core PRIVATE cpp)
 target_link_libraries(_core PRIVATE Eigen3::Eigen fcl Threads::Threads)

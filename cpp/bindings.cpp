@@ -13,6 +13,7 @@
 #include "exact.h"
 #include "geometry.h"
 #include "kinematics.h"
+#include "search.h"
 
 namespace py = pybind11;
 using namespace armdb;
@@ -148,6 +149,19 @@ py::dict csr_dict(CSR&& c, const char* prefix) {
   return d;
 }
 
+EdgeSet edge_set(const Arr<int64_t>& pairs) {
+  EdgeSet e;
+  if (pairs.size() == 0) return e;
+  check_shape(pairs, {-1, 2}, "forbidden edges");
+  for (py::ssize_t i = 0; i < pairs.shape(0); ++i) {
+    const int64_t a = pairs.at(i, 0), b = pairs.at(i, 1);
+    if (a < 0 || b < 0 || a >= (int64_t(1) << 32) || b >= (int64_t(1) << 32))
+      throw std::invalid_argument("forbidden edges: ids must be in [0, 2**32)");
+    e.add(a, b);
+  }
+  return e;
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_core, m) {
@@ -194,6 +208,66 @@ PYBIND11_MODULE(_core, m) {
   py::class_<Obstacles>(m, "Obstacles")
       .def(py::init(&make_obstacles), py::arg("kind"), py::arg("pose"), py::arg("size"))
       .def("__len__", [](const Obstacles& o) { return o.kind.size(); });
+
+  m.def("astar3", [](Arr<double> cost, Arr<bool> allowed, int64_t s, int64_t g, double e2, Arr<int64_t> forbidden)
+            -> py::object {
+    if (cost.ndim() != 3) throw std::invalid_argument("cost must be 3-D");
+    check_shape(allowed, {cost.shape(0), cost.shape(1), cost.shape(2)}, "allowed");
+    const int n[3] = {int(cost.shape(0)), int(cost.shape(1)), int(cost.shape(2))};
+    if (s < 0 || g < 0 || s >= cost.size() || g >= cost.size()) throw std::invalid_argument("start/goal id out of range");
+    const EdgeSet fe = edge_set(forbidden);
+    std::vector<int64_t> path;
+    {
+      py::gil_scoped_release nogil;
+      path = astar3(cost.data(), reinterpret_cast<const uint8_t*>(allowed.data()), n, s, g, e2, fe);
+    }
+    if (path.empty()) return py::none();
+    return to_numpy(std::move(path));
+  }, py::arg("cost"), py::arg("allowed"), py::arg("start"), py::arg("goal"), py::arg("e2"), py::arg("forbidden"),
+     "F-optimal 26-connected path (flat ids) on a 3-D grid: entering v costs cost[v] + e2 * step length; None if none.");
+
+  m.def("wrist_greedy", [](Arr<bool> maps, Arr<double> dist, std::array<int, 2> w, std::array<int, 2> wg, double cap,
+                           Arr<int64_t> cell, Arr<int64_t> forbidden) -> py::object {
+    if (maps.ndim() != 3) throw std::invalid_argument("maps must be (K, n4, n5)");
+    const int K = int(maps.shape(0)), n4 = int(maps.shape(1)), n5 = int(maps.shape(2));
+    check_shape(dist, {K, n4, n5}, "dist");
+    check_shape(cell, {K}, "cell ids");
+    if (K < 1 || w[0] < 0 || w[0] >= n4 || w[1] < 0 || w[1] >= n5) throw std::invalid_argument("start wrist index out of range");
+    const EdgeSet fe = edge_set(forbidden);
+    std::vector<int> out;
+    bool ok;
+    {
+      py::gil_scoped_release nogil;
+      ok = wrist_greedy(reinterpret_cast<const uint8_t*>(maps.data()), dist.data(), K, n4, n5, w[0], w[1], wg[0],
+                        wg[1], cap, cell.data(), fe, out);
+    }
+    if (!ok) return py::none();
+    py::array_t<int64_t> a({py::ssize_t(K), py::ssize_t(2)});
+    std::copy(out.begin(), out.end(), a.mutable_data());
+    return std::move(a);
+  }, py::arg("maps"), py::arg("dist"), py::arg("w_start"), py::arg("w_goal"), py::arg("cap"), py::arg("cell_ids"),
+     py::arg("forbidden"), "Greedy wrist matching: (K, 2) wrist indices, or None at a dead end.");
+
+  m.def("rrt_grid", [](Arr<bool> blocked, std::vector<int64_t> start, std::vector<int64_t> goal, uint64_t seed,
+                       int64_t iterations, double goal_bias, bool axis_steps, Arr<int64_t> forbidden) {
+    const int d = int(blocked.ndim());
+    std::vector<int64_t> dims(blocked.shape(), blocked.shape() + d);
+    if (int(start.size()) != d || int(goal.size()) != d) throw std::invalid_argument("start/goal must have one index per joint");
+    for (int i = 0; i < d; ++i)
+      if (start[i] < 0 || start[i] >= dims[i] || goal[i] < 0 || goal[i] >= dims[i])
+        throw std::invalid_argument("start/goal index out of range");
+    const EdgeSet fe = edge_set(forbidden);
+    RrtResult r;
+    {
+      py::gil_scoped_release nogil;
+      r = rrt_grid(reinterpret_cast<const uint8_t*>(blocked.data()), dims, start, goal, seed, iterations, goal_bias,
+                   axis_steps, fe);
+    }
+    py::object path = r.path.empty() ? py::object(py::none()) : py::object(to_numpy(std::move(r.path)));
+    return py::make_tuple(path, r.iterations, r.nodes);
+  }, py::arg("blocked"), py::arg("start"), py::arg("goal"), py::arg("seed"), py::arg("iterations"),
+     py::arg("goal_bias"), py::arg("axis_steps"), py::arg("forbidden"),
+     "Grid RRT: (flat ids start..goal or None, iterations used, tree size).");
 
   m.def("check_obstacles", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
     return batch<bool>(pc, q, threads, [&](const double* x) { return hits_obstacles(pc.chain, *pc.shapes, obs, x); });

@@ -143,6 +143,8 @@ def test_compare_summary_arithmetic():
     assert out["summary"]["rrt"]["success_rate"] == pytest.approx(2 / 3)
     assert out["summary"]["split"]["mean_time_s"] == pytest.approx(0.02)
     assert out["summary"]["rrt"]["median_time_s"] == pytest.approx(0.06)
+    assert out["summary"]["split"]["max_search_s"] == pytest.approx(0.025)
+    assert out["summary"]["split"]["p90_search_s"] == pytest.approx(0.015 + 0.8 * 0.01)
     assert out["length_ratio_rrt_over_split"]["mean"] == pytest.approx((1.5 + 2.0) / 2)
     assert out["length_ratio_rrt_over_split"]["n"] == 2
     assert out["speedup_mean_time"] == pytest.approx(0.06 / 0.02)

@@ -50,6 +50,32 @@ def test_rrt_gives_up_when_disconnected():
     assert path is None and it == 3000
 
 
+def test_rrt_goal_bias_one_walks_straight_to_the_goal():
+    """Every sample is the goal: the tree is a monotone one-joint-per-step walk (axis) or a
+    Chebyshev walk (diagonal), hand-countable."""
+    b = np.zeros((9, 7, 5, 4, 3), dtype=bool)
+    s, g = (0, 6, 0, 3, 1), (8, 1, 4, 0, 2)
+    d = np.abs(np.subtract(g, s))
+    path, it = rrt_grid(b, s, g, np.random.default_rng(0), 1000, 1.0, "axis")
+    assert len(path) == d.sum() + 1 and it == d.sum()
+    assert np.all(np.abs(np.diff(path, axis=0)).sum(axis=1) == 1)
+    assert np.all(np.abs(path - np.array(g)).sum(axis=1) == d.sum() - np.arange(len(path)))
+    path, it = rrt_grid(b, s, g, np.random.default_rng(0), 1000, 1.0, "diagonal")
+    assert len(path) == d.max() + 1
+
+
+def test_rrt_respects_forbidden_edges():
+    """A corridor one grid point wide: forbidding one of its edges disconnects it."""
+    b = np.ones((6, 1, 1, 1, 2), dtype=bool)
+    b[:, 0, 0, 0, 0] = False
+    s, g = (0, 0, 0, 0, 0), (5, 0, 0, 0, 0)
+    path, _ = rrt_grid(b, s, g, np.random.default_rng(0), 2000)
+    assert path is not None and len(path) == 6
+    ids = np.ravel_multi_index(tuple(path.T), b.shape)
+    path, it = rrt_grid(b, s, g, np.random.default_rng(0), 2000, forbidden5=[(int(ids[3]), int(ids[2]))])
+    assert path is None and it == 2000
+
+
 # --- lazy exact validation on synthetic scenes ------------------------------------------
 
 def _scene(start, goal, **opts):
@@ -101,3 +127,49 @@ def test_start_equals_goal(robot):
     cs = cspace_from_boxes(grid, [])
     res = plan_path(robot, cs, _scene([10, 0, 0, 0, 0], [10, 0, 0, 0, 0]), checker=BoxChecker())
     assert res.waypoints_rad.shape == (1, 5) and res.ee_length == 0.0 and res.info["start_equals_goal"]
+
+
+def dense_polyline_collisions(checker, qs):
+    """Reference: each edge sampled 400 times, each vertex on its own."""
+    vert = checker.collides(qs)
+    edges = np.array([checker.collides(a + np.linspace(0, 1, 400)[:, None] * (b - a)).any()
+                      for a, b in zip(qs[:-1], qs[1:])])
+    return edges, vert
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_path_collisions_subset_agrees_with_dense_sampling(seed):
+    from armdb.plan.validate import path_collisions
+    rng = np.random.default_rng(seed)
+    boxes = []
+    for _ in range(4):
+        c = rng.uniform(-1.5, 1.5, 5)
+        boxes.append((c - rng.uniform(0.1, 0.5, 5), c + rng.uniform(0.1, 0.5, 5)))
+    ch = BoxChecker(boxes)
+    qs = rng.uniform(-2, 2, (9, 5))
+    ref_e, ref_v = dense_polyline_collisions(ch, qs)
+    e, v = path_collisions(ch, qs, np.radians(0.5))
+    assert np.array_equal(e, ref_e | ref_v[:-1] | ref_v[1:]) and np.array_equal(v, ref_v)
+    todo = np.flatnonzero(rng.random(8) < 0.5)
+    e2, v2 = path_collisions(ch, qs, np.radians(0.5), todo)
+    assert np.array_equal(e2[todo], e[todo]) and not e2[np.setdiff1d(np.arange(8), todo)].any()
+    touched = np.unique(np.concatenate([todo, todo + 1])).astype(int)
+    assert np.array_equal(v2[touched], v[touched]) and not np.delete(v2, touched).any()
+
+
+def test_validation_does_not_recheck_edges_found_free(robot):
+    from armdb.plan.validate import LazyConstraints, check_grid_path
+    grid = grid_of(robot)
+    cs = cspace_from_boxes(grid, [])
+    ch = BoxChecker()
+    path5 = np.array([[8, 6, 7, 7, 5], [9, 6, 7, 7, 5], [10, 7, 7, 7, 5], [10, 8, 8, 7, 5]])
+    qs5 = grid.config_rad(path5)
+    q0, q1 = qs5[0] + np.radians(3), qs5[-1] - np.radians(3)
+    lazy = LazyConstraints(cs.blocked)
+    check_grid_path(ch, grid, path5, q0, q1, np.radians(1.0), lazy)
+    assert len(lazy.free5) == 3
+    first = ch.n_checks
+    _, bad, ok = check_grid_path(ch, grid, path5, q0, q1, np.radians(1.0), lazy)
+    assert ok and not bad
+    # only the two exact end segments (3 deg: 2 interior samples each, 2 vertices each)
+    assert ch.n_checks - first == 8 < first

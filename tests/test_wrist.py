@@ -148,3 +148,54 @@ def test_forbidden_edges_are_avoided():
     seq = res.path
     ids = [int(np.ravel_multi_index(tuple(p[:3]), (3, 1, 1))) * n45 + int(p[3]) * 3 + int(p[4]) for p in seq]
     assert all((ids[i], ids[i + 1]) != (a, b) for i in range(len(ids) - 1))
+
+
+def greedy_reference(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5):
+    """The greedy rule written out in numpy (the module docstring), as an independent check
+    of the C++ matcher: candidates stay + 8 neighbours, free, goal still reachable, edge not
+    forbidden; order by capped clearance (max), distance to the goal (min), staying."""
+    from armdb.plan.wrist import OFFSETS2
+    K, n4, n5 = maps.shape
+    n45 = n4 * n5
+    forb = {(int(a), int(b)) for a, b in forbidden5} | {(int(b), int(a)) for a, b in forbidden5}
+    w, wg = np.asarray(w_start), np.asarray(w_goal)
+    out = [w]
+    for k in range(1, K):
+        c = w + OFFSETS2
+        c = c[(c[:, 0] >= 0) & (c[:, 0] < n4) & (c[:, 1] >= 0) & (c[:, 1] < n5)]
+        c = c[~maps[k, c[:, 0], c[:, 1]]]
+        c = c[np.max(np.abs(c - wg), axis=1) <= K - 1 - k]
+        a = int(cell_ids[k - 1]) * n45 + int(w[0]) * n5 + int(w[1])
+        c = c[[(a, int(cell_ids[k]) * n45 + int(x[0]) * n5 + int(x[1])) not in forb for x in c]] if len(c) else c
+        if len(c) == 0:
+            return None
+        safe = np.minimum(dist[k, c[:, 0], c[:, 1]], cap)
+        togo = np.linalg.norm((c - wg).astype(np.float64), axis=1)
+        w = c[np.lexsort((~np.all(c == w, axis=1), togo, -safe))[0]]
+        out.append(w)
+    return np.asarray(out)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_greedy_matches_the_reference_rule(seed):
+    rng = np.random.default_rng(seed)
+    K, n4, n5 = int(rng.integers(2, 12)), int(rng.integers(3, 10)), int(rng.integers(3, 10))
+    maps = rng.random((K, n4, n5)) < rng.uniform(0.05, 0.4)
+    w0 = tuple(int(x) for x in rng.integers(0, (n4, n5)))
+    wg = tuple(int(x) for x in rng.integers(0, (n4, n5)))
+    maps[0][w0] = maps[-1][wg] = False
+    dist = clearance_maps(maps)
+    cells = rng.choice(1000, size=K, replace=False)
+    n45 = n4 * n5
+    cap = float(rng.uniform(0.5, 3))
+    forb = []
+    free_run = greedy_reference(maps, dist, w0, wg, cap, cells, [])
+    if free_run is not None:            # forbid some edges the unconstrained matching uses
+        ids = cells * n45 + free_run[:, 0] * n5 + free_run[:, 1]
+        forb = [(int(ids[k]), int(ids[k + 1])) for k in range(K - 1) if rng.random() < 0.5]
+    ref = greedy_reference(maps, dist, w0, wg, cap, cells, forb)
+    got = match_greedy(maps, dist, w0, wg, cap, cells, forb)
+    if ref is None:
+        assert got is None
+    else:
+        assert np.array_equal(got, ref)

@@ -12,10 +12,10 @@ with G the surrogate values summed over the points entered, Steps the path lengt
 steps (1, sqrt 2 or sqrt 3 per move), and the A* look-ahead H: a lower bound of what is
 still to come. Surrogate values may be 0 anywhere, so the only sound bound is on the
 steps: we use e2 times the 3-D octile distance to the goal (consistent, so the path
-found is the F-optimum). Two implementations give the same optimum: ``method="dijkstra"``
-(default) hands the weighted 26-neighbour graph to SciPy's compiled Dijkstra - the graph
-structure is built once per grid shape, only the weights change per scene - and
-``method="astar"`` is the same search as a plain-Python heap loop with the heuristic.
+found is the F-optimum). ``method="astar"`` (default) is that search in C++
+(``armdb._core.astar3``); ``method="dijkstra"`` hands the same weighted 26-neighbour
+graph to SciPy's Dijkstra (no heuristic) and gives the same optimum - the tests hold one
+against the other and against a brute-force search.
 
 Straight runs: consecutive moves in the same direction whose intermediate points have
 surrogate value 0 are merged into one segment (``merge_straight_runs``).
@@ -23,14 +23,14 @@ surrogate value 0 are merged into one segment (``merge_straight_runs``).
 
 from __future__ import annotations
 
-import heapq
 import itertools
-import math
 from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
+
+from .. import _core
 
 OFFSETS3 = np.array([d for d in itertools.product((-1, 0, 1), repeat=3) if any(d)], dtype=np.int64)
 
@@ -70,11 +70,6 @@ def allowed_cells(surrogate: np.ndarray, n45: int, qnum_std, excluded=()) -> np.
     return ok
 
 
-def octile3(a, b) -> np.ndarray:
-    d = np.sort(np.abs(np.asarray(a) - np.asarray(b)), axis=-1)
-    return math.sqrt(3) * d[..., 0] + math.sqrt(2) * (d[..., 1] - d[..., 0]) + (d[..., 2] - d[..., 1])
-
-
 def path_cost(path3, surrogate, e1: float, e2: float) -> float:
     """F of a path (K, 3) of grid indices: e1 * G + e2 * Steps (start point not counted)."""
     p = np.asarray(path3)
@@ -86,7 +81,7 @@ def path_cost(path3, surrogate, e1: float, e2: float) -> float:
 
 
 def search_joints123(surrogate: np.ndarray, start, goal, e1: float = 1.0, e2: float = 1.0, qnum_std=None,
-                     n45: int | None = None, excluded=(), forbidden_edges=(), method: str = "dijkstra"):
+                     n45: int | None = None, excluded=(), forbidden_edges=(), method: str = "astar"):
     """F-optimal 26-connected path (K, 3) of grid indices from start to goal, or None.
 
     start, goal: (q1,q2,q3) grid indices; they are always allowed. excluded: flat ids of
@@ -102,9 +97,11 @@ def search_joints123(surrogate: np.ndarray, start, goal, e1: float = 1.0, e2: fl
     if s == g:
         return np.asarray([start], dtype=np.int64)
     if method == "astar":
-        ids = _astar_py(surrogate.reshape(-1).astype(np.float64), flat_ok, shape3, s, g, e1, e2, forbidden_edges)
-    else:
+        ids = _core.astar3(e1 * surrogate.astype(np.float64), ok, s, g, e2, _pairs(forbidden_edges))
+    elif method == "dijkstra":
         ids = _dijkstra(surrogate.reshape(-1), flat_ok, shape3, s, g, e1, e2, forbidden_edges)
+    else:
+        raise ValueError(f"method must be 'astar' or 'dijkstra', got {method!r}")
     if ids is None:
         return None
     return np.stack(np.unravel_index(np.asarray(ids), shape3), axis=-1)
@@ -130,51 +127,9 @@ def _dijkstra(sur, ok, shape3, s, g, e1, e2, forbidden_edges):
     return out[::-1]
 
 
-def _astar_py(sur, ok, shape3, s, g, e1, e2, forbidden_edges):
-    """The same search as a heap loop with the octile heuristic (reference implementation)."""
-    indptr, dst, src, length = neighbour_graph(tuple(shape3))
-    n = len(sur)
-    idx = np.stack(np.unravel_index(np.arange(n), shape3), axis=-1)
-    h = (e2 * octile3(idx, idx[g])).tolist()
-    w = (e1 * sur[dst] + e2 * length).tolist()
-    dstl = dst.tolist()
-    ptr = indptr.tolist()
-    okl = ok.tolist()
-    forb = set()
-    for a, b in forbidden_edges:
-        forb.add((int(a), int(b)))
-        forb.add((int(b), int(a)))
-    INF = math.inf
-    best = [INF] * n
-    pred = [-1] * n
-    closed = [False] * n
-    best[s] = 0.0
-    heap = [(h[s], 0.0, s)]
-    push, pop = heapq.heappush, heapq.heappop
-    while heap:
-        f, gc, u = pop(heap)
-        if closed[u]:
-            continue
-        if u == g:
-            break
-        closed[u] = True
-        for e in range(ptr[u], ptr[u + 1]):
-            v = dstl[e]
-            if closed[v] or not okl[v]:
-                continue
-            nc = gc + w[e]
-            if nc < best[v]:
-                if forb and (u, v) in forb:
-                    continue
-                best[v] = nc
-                pred[v] = u
-                push(heap, (nc + h[v], nc, v))
-    if best[g] == INF:
-        return None
-    out = [g]
-    while out[-1] != s:
-        out.append(pred[out[-1]])
-    return out[::-1]
+def _pairs(edges) -> np.ndarray:
+    """(E, 2) int64 array of id pairs (any iterable of pairs)."""
+    return np.asarray(list(edges), dtype=np.int64).reshape(-1, 2)
 
 
 def merge_straight_runs(path: np.ndarray, surrogate: np.ndarray) -> np.ndarray:

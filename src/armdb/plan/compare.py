@@ -4,7 +4,7 @@ Each scene has one cube and one sphere of random size and random feasible start 
 points (see ``random_scene``). Both planners get
 the same scene, CSpace (extracted once) and Step 1; times are per planner call on the
 extracted CSpace (``total``: Step 1 + search + exact validation) and without the shared
-Step 1 (``search``). The path-length ratio is the TCP path length RRT / 3-2 split over
+Step 1 (``search``), after one untimed warm-up run of each planner. The path-length ratio is the TCP path length RRT / 3-2 split over
 the scenes both solve (the paper's Figure 9 measure).
 """
 
@@ -82,6 +82,12 @@ def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=("split"
     for i in range(n_scenes):
         scene, cspace = random_scene(robot, db, rng, i)
         row = {"scene": scene.raw}
+        if i == 0:      # warm-up, untimed: one-time imports and caches are not a planner's cost
+            for pl in planners:
+                try:
+                    plan_path(robot, cspace, scene, planner=pl, seed=seed, checker=Checker(robot, scene.obstacles))
+                except ArmdbError:
+                    pass
         for pl in planners:
             ch = Checker(robot, scene.obstacles)
             t = time.perf_counter()
@@ -112,6 +118,8 @@ def summarize(rows, planners, seed) -> dict:
             "median_time_s": float(np.median(t)) if len(t) else None,
             "mean_search_s": float(s.mean()) if len(s) else None,
             "median_search_s": float(np.median(s)) if len(s) else None,
+            "p90_search_s": float(np.percentile(s, 90)) if len(s) else None,
+            "max_search_s": float(s.max()) if len(s) else None,
             "mean_points": float(np.mean([x["points"] for x in ok])) if ok else None,
         }
     out = {"format": "armdb.compare/1", "seed": seed, "n_scenes": len(rows), "summary": summary, "scenes": rows}
@@ -129,13 +137,15 @@ def summarize(rows, planners, seed) -> dict:
 
 
 def format_compare(out: dict) -> str:
-    lines = [f"{out['n_scenes']} random scenes (one cube, one sphere), seed {out['seed']}",
-             f"{'':24}{'mean time':>12}{'median':>10}{'search':>10}{'success':>9}{'points':>8}"]
+    lines = [f"{out['n_scenes']} random scenes (one cube, one sphere), seed {out['seed']}; "
+             "search = without the shared Step 1",
+             f"{'':24}{'mean time':>12}{'median':>10}{'search':>10}{'p90':>10}{'max':>10}{'success':>9}{'points':>8}"]
     names = {"rrt": "RRT algorithm", "split": "3-2 splitting algorithm"}
     for pl, s in out["summary"].items():
-        f = (lambda x: f"{x * 1e3:8.2f} ms" if x is not None else "       -   ")
+        f = (lambda x: f"{x * 1e3:7.2f} ms" if x is not None else "      -   ")
         lines.append(f"{names.get(pl, pl):24}{f(s['mean_time_s']):>12}{f(s['median_time_s']):>10}"
-                     f"{f(s['mean_search_s']):>10}{s['success_rate'] * 100:8.0f}%"
+                     f"{f(s['mean_search_s']):>10}{f(s.get('p90_search_s')):>10}{f(s.get('max_search_s')):>10}"
+                     f"{s['success_rate'] * 100:8.0f}%"
                      f"{(s['mean_points'] or 0):8.1f}")
     if "length_ratio_rrt_over_split" in out:
         r = out["length_ratio_rrt_over_split"]

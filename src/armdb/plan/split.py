@@ -4,8 +4,10 @@ exact validation, in bounded rounds.
 Each round: A* over joints 1-3 on the surrogate values, wrist matching along its path,
 then every edge of the resulting path is checked against the real geometry. A colliding
 edge is forbidden (a colliding grid configuration blocked) and the round repeats; the
-wrist matching avoids forbidden edges, and a (q1,q2,q3) edge whose wrist variants keep
-failing is forbidden to Step 2 itself. A wrist dead end removes the blamed (q1,q2,q3)
+wrist matching avoids forbidden edges, and the (q1,q2,q3) edge under a colliding edge is
+forbidden to Step 2 itself: at once while Step 2 still finds a route without such edges
+(a collision of links 1-3 fails every wrist variant, and trying them one by one cost up
+to 25 rounds), and after three failing wrist variants once it does not. A wrist dead end removes the blamed (q1,q2,q3)
 point from Step 2. If Step 2 finds nothing under ``qnum_std`` it tries once more with
 every point that has a free wrist pair allowed.
 """
@@ -48,17 +50,25 @@ def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene"
     ws, wg = start.index[3:], goal.index[3:]
     excluded: set[int] = set()
     forb3: set[tuple[int, int]] = set()
+    quick3: set[tuple[int, int]] = set()      # forbidden after a single failure
     fails3: dict[tuple[int, int], int] = {}
+    need = 1                                  # failures that forbid a (q1,q2,q3) edge
     t = time.perf_counter()
     sur = surrogate_values(lazy.blocked)
     tm["astar"] += time.perf_counter() - t
     n_vert = 0
     for rnd in range(1, int(options["max_rounds"]) + 1):
         t = time.perf_counter()
-        if lazy.n_vertices != n_vert:
-            sur = surrogate_values(lazy.blocked)
-            n_vert = lazy.n_vertices
+        for idx in lazy.log[n_vert:]:          # newly blocked wrist pairs raise their point's value
+            sur[idx[:3]] += 1
+        n_vert = lazy.n_vertices
         path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3)
+        if path3 is None and quick3:
+            forb3 -= {k for k in quick3 if fails3[k] < 3}
+            info["forbidden_edges3"] = len(forb3)
+            quick3.clear()
+            need = 3
+            path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3)
         if path3 is None and not info["relaxed_qnum_std"]:
             info["relaxed_qnum_std"] = True
             qnum = n45 - 1
@@ -94,8 +104,10 @@ def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene"
             if a != b:
                 key = (min(a, b), max(a, b))
                 fails3[key] = fails3.get(key, 0) + 1
-                if fails3[key] >= 3 and key not in forb3:
+                if fails3[key] >= need and key not in forb3:
                     forb3.add(key)
                     info["forbidden_edges3"] += 1
+                    if need == 1:
+                        quick3.add(key)
     raise PlanningError(f"{where}: no exactly collision-free path within {options['max_rounds']} rounds "
                         f"(options.max_rounds)")

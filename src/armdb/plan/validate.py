@@ -58,28 +58,32 @@ def tcp_path_length(robot, qs, max_step_rad: float = np.radians(1.0)) -> float:
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
 
 
-def path_collisions(checker, qs, max_step_rad: float):
+def path_collisions(checker, qs, max_step_rad: float, todo=None):
     """(edges bool (M-1,), vertices bool (M,)) of the polyline qs, from one batched call.
-    An edge is marked when any of its samples, endpoints included, collides."""
+    An edge is marked when any of its samples, endpoints included, collides.
+
+    todo: indices of the edges to check (default all); the others, and the vertices that
+    touch none of them, are left False (the caller knows them to be free).
+    """
     qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
     m = len(qs)
-    if m < 2:
-        return np.zeros(0, bool), np.asarray(checker.collides(qs), dtype=bool).reshape(m)
-    d = np.diff(qs, axis=0)
-    n = np.maximum(1, np.ceil(np.max(np.abs(d), axis=1) / max_step_rad - 1e-9).astype(np.int64))
-    edge = np.repeat(np.arange(m - 1), n)
-    start = np.repeat(np.cumsum(n) - n, n)
-    k = np.arange(len(edge)) - start + 1
-    t = (k / n[edge])[:, None]
-    s = np.concatenate([qs[:1], qs[edge] + t * d[edge]])
-    hit = np.asarray(checker.collides(s), dtype=bool)
+    edges = np.zeros(max(m - 1, 0), dtype=bool)
     vert = np.zeros(m, dtype=bool)
-    vert[0] = hit[0]
-    h = hit[1:]
-    at_end = k == n[edge]
-    vert[edge[at_end] + 1] = h[at_end]
-    edges = np.zeros(m - 1, dtype=bool)
-    edges[edge[h]] = True
+    todo = np.arange(m - 1) if todo is None else np.asarray(todo, dtype=np.int64)
+    if m < 2:
+        vert[:] = np.asarray(checker.collides(qs), dtype=bool).reshape(m)
+        return edges, vert
+    if len(todo) == 0:
+        return edges, vert
+    vs = np.unique(np.concatenate([todo, todo + 1]))
+    d = qs[todo + 1] - qs[todo]
+    n = np.maximum(1, np.ceil(np.max(np.abs(d), axis=1) / max_step_rad - 1e-9).astype(np.int64))
+    e = np.repeat(np.arange(len(todo)), n - 1)                  # interior samples only
+    k = np.arange(len(e)) - np.repeat(np.cumsum(n - 1) - (n - 1), n - 1) + 1
+    inner = qs[todo[e]] + (k / n[e])[:, None] * d[e]
+    hit = np.asarray(checker.collides(np.concatenate([qs[vs], inner])), dtype=bool)
+    vert[vs] = hit[:len(vs)]
+    edges[todo[e[hit[len(vs):]]]] = True
     edges |= vert[:-1] | vert[1:]
     return edges, vert
 
@@ -99,21 +103,30 @@ def assemble(grid, path5, q_start, q_goal, tol: float = 1e-9):
 
 
 class LazyConstraints:
-    """What exact validation has rejected so far: grid configurations found colliding
-    (``blocked`` is copied on first change) and 5-D grid edges (pairs of flat ids)."""
+    """What exact validation has found so far: grid configurations found colliding
+    (``blocked`` is copied on first change; ``log`` lists them), 5-D grid edges found colliding (``edges5``,
+    pairs of flat ids) and grid edges found free (``free5``, not checked again)."""
 
     def __init__(self, blocked):
         self.blocked = blocked
         self._own = False
         self.edges5: set[tuple[int, int]] = set()
-        self.n_vertices = 0
+        self.free5: set[tuple[int, int]] = set()
+        self.log: list[tuple] = []          # grid configurations blocked here, in order
 
     def block(self, index5):
+        index5 = tuple(int(i) for i in index5)
+        if self.blocked[index5]:
+            return
         if not self._own:
             self.blocked = self.blocked.copy()
             self._own = True
-        self.blocked[tuple(index5)] = True
-        self.n_vertices += 1
+        self.blocked[index5] = True
+        self.log.append(index5)
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.log)
 
     def forbid(self, id_a: int, id_b: int):
         self.edges5.add((int(id_a), int(id_b)))
@@ -127,8 +140,14 @@ def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: L
     """
     path5 = np.asarray(path5)
     qs, off = assemble(grid, path5, q_start, q_goal)
-    edges, vert = path_collisions(checker, qs, max_step_rad)
     L = len(path5)
+    ids = grid.ids(path5).tolist()
+    pairs = [(min(a, b), max(a, b)) for a, b in zip(ids[:-1], ids[1:])]
+    todo = np.ones(len(qs) - 1, dtype=bool)
+    for i, pr in enumerate(pairs):
+        if pr in lazy.free5:
+            todo[i + off] = False
+    edges, vert = path_collisions(checker, qs, max_step_rad, np.flatnonzero(todo))
     ends_ok = True
     if off and edges[0] and not vert[1]:
         ends_ok = False
@@ -136,7 +155,6 @@ def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: L
         ends_ok = False
     if (off and vert[0]) or (len(qs) > L + off and vert[-1]):
         ends_ok = False
-    ids = grid.ids(path5)
     bad = []
     for i in range(L):
         if vert[i + off]:
@@ -146,6 +164,8 @@ def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: L
             bad.append((i, i + 1))
             if not (vert[i + off] or vert[i + off + 1]):
                 lazy.forbid(ids[i], ids[i + 1])
+        elif todo[i + off]:
+            lazy.free5.add(pairs[i])
     return qs, bad, ends_ok
 
 

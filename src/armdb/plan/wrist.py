@@ -32,6 +32,8 @@ import scipy.sparse as sp
 from scipy.ndimage import distance_transform_edt
 from scipy.sparse.csgraph import dijkstra
 
+from .. import _core
+
 OFFSETS2 = np.array([(0, 0)] + [d for d in itertools.product((-1, 0, 1), repeat=2) if any(d)], dtype=np.int64)
 _BIG = 1.0e6
 
@@ -88,33 +90,16 @@ def _forbidden_set(forbidden5):
     return s
 
 
-def match_greedy(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=(), n45=None):
-    """Greedy matching: wrist indices (K, 2) or None when it dead-ends."""
-    K, n4, n5 = maps.shape
-    forb = _forbidden_set(forbidden5)
-    w = np.asarray(w_start, dtype=np.int64)
-    wg = np.asarray(w_goal, dtype=np.int64)
-    out = [w]
-    for k in range(1, K):
-        left = K - 1 - k
-        c = w + OFFSETS2
-        inb = (c[:, 0] >= 0) & (c[:, 0] < n4) & (c[:, 1] >= 0) & (c[:, 1] < n5)
-        c = c[inb]
-        c = c[~maps[k, c[:, 0], c[:, 1]]]
-        c = c[np.max(np.abs(c - wg), axis=1) <= left]
-        if forb and len(c):
-            a = int(cell_ids[k - 1]) * n45 + int(w[0]) * n5 + int(w[1])
-            keep = [(a, int(cell_ids[k]) * n45 + int(x[0]) * n5 + int(x[1])) not in forb for x in c]
-            c = c[np.asarray(keep, dtype=bool)]
-        if len(c) == 0:
-            return None
-        safe = np.minimum(dist[k, c[:, 0], c[:, 1]], cap)
-        togo = np.linalg.norm((c - wg).astype(np.float64), axis=1)
-        stay = np.all(c == w, axis=1)
-        order = np.lexsort((~stay, togo, -safe))        # last key is primary
-        w = c[order[0]]
-        out.append(w)
-    return np.asarray(out)
+def match_greedy(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=()):
+    """Greedy matching (the rule in the module docstring, in C++: ``armdb._core.wrist_greedy``):
+    wrist indices (K, 2) or None when it dead-ends. cell_ids: the path's flat (q1,q2,q3)
+    ids, which with the wrist indices make the 5-D ids of ``forbidden5``."""
+    K = len(maps)
+    cells = np.zeros(K, dtype=np.int64) if cell_ids is None else np.asarray(cell_ids, dtype=np.int64)
+    fe = np.asarray(list(forbidden5), dtype=np.int64).reshape(-1, 2)
+    return _core.wrist_greedy(np.ascontiguousarray(maps, dtype=bool), np.ascontiguousarray(dist, dtype=np.float64),
+                              (int(w_start[0]), int(w_start[1])), (int(w_goal[0]), int(w_goal[1])), float(cap),
+                              cells, fe)
 
 
 def match_dp(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=(), n45=None,
@@ -180,7 +165,7 @@ def match_wrist(blocked: np.ndarray, path3: np.ndarray, w_start, w_goal, cap: fl
     cell_ids = np.ravel_multi_index(tuple(path3.T), blocked.shape[:3])
     dist = clearance_maps(maps)
     if use_greedy:
-        w = match_greedy(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5, n45)
+        w = match_greedy(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5)
         if w is not None:
             return WristResult(np.column_stack([path3, w]), "greedy")
     seq, kmax = match_dp(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5, n45)

@@ -1,0 +1,216 @@
+#include "search.h"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <queue>
+#include <unordered_map>
+
+namespace armdb {
+
+std::vector<int64_t> astar3(const double* cost, const uint8_t* allowed, const int n[3], int64_t s, int64_t g,
+                            double e2, const EdgeSet& forbidden) {
+  // Work on a grid padded by one never-allowed layer on every side: no bounds checks.
+  const int p0 = n[0] + 2, p1 = n[1] + 2, p2 = n[2] + 2;
+  const int64_t P = int64_t(p0) * p1 * p2, q1 = int64_t(p1) * p2, q2 = p2;
+  auto pad = [&](int64_t v) { return (v / (int64_t(n[1]) * n[2]) + 1) * q1 + (v / n[2] % n[1] + 1) * q2 + v % n[2] + 1; };
+  auto unpad = [&](int64_t v) {
+    return ((v / q1 - 1) * n[1] + (v / q2 % p1 - 1)) * n[2] + (v % q2 - 1);
+  };
+  const double r2 = std::sqrt(2.0), r3 = std::sqrt(3.0);
+  int64_t off[26];
+  double len[26];
+  int k = 0;
+  for (int da = -1; da <= 1; ++da)
+    for (int db = -1; db <= 1; ++db)
+      for (int dc = -1; dc <= 1; ++dc) {
+        if ((da | db | dc) == 0) continue;
+        const int m = std::abs(da) + std::abs(db) + std::abs(dc);
+        off[k] = da * q1 + db * q2 + dc;
+        len[k++] = e2 * (m == 1 ? 1.0 : m == 2 ? r2 : r3);
+      }
+  const int64_t S = pad(s), G = pad(g);
+  std::vector<double> c(P, 0.0), h(P, 0.0), best(P, std::numeric_limits<double>::infinity());
+  std::vector<uint8_t> open_ok(P, 0);  // may be entered and not yet closed
+  std::vector<int64_t> pred(P, -1);
+  const int g0 = int(g / (int64_t(n[1]) * n[2])), g1 = int(g / n[2] % n[1]), g2 = int(g % n[2]);
+  for (int a = 0; a < n[0]; ++a)
+    for (int b = 0; b < n[1]; ++b)
+      for (int cc = 0; cc < n[2]; ++cc) {
+        const int64_t v = (int64_t(a) * n[1] + b) * n[2] + cc, pv = (a + 1) * q1 + (b + 1) * q2 + cc + 1;
+        int d[3] = {std::abs(a - g0), std::abs(b - g1), std::abs(cc - g2)};
+        std::sort(d, d + 3);
+        h[pv] = e2 * (r3 * d[0] + r2 * (d[1] - d[0]) + (d[2] - d[1]));
+        c[pv] = cost[v];
+        open_ok[pv] = allowed[v] || v == g;
+      }
+  using Item = std::pair<double, int64_t>;  // (f, padded id)
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
+  best[S] = 0.0;
+  heap.push({h[S], S});
+  open_ok[S] = 1;
+  while (!heap.empty()) {
+    const int64_t u = heap.top().second;
+    heap.pop();
+    if (!open_ok[u]) continue;  // closed already
+    if (u == G) break;
+    open_ok[u] = 0;
+    const double bu = best[u];
+    for (int e = 0; e < 26; ++e) {
+      const int64_t v = u + off[e];
+      if (!open_ok[v]) continue;
+      const double nc = bu + c[v] + len[e];
+      if (nc < best[v] && (forbidden.empty() || !forbidden.has(unpad(u), unpad(v)))) {
+        best[v] = nc;
+        pred[v] = u;
+        heap.push({nc + h[v], v});
+      }
+    }
+  }
+  std::vector<int64_t> path;
+  if (!std::isfinite(best[G])) return path;
+  for (int64_t v = G; v != -1; v = pred[v]) path.push_back(unpad(v));
+  std::reverse(path.begin(), path.end());
+  return path;
+}
+
+bool wrist_greedy(const uint8_t* maps, const double* dist, int K, int n4, int n5, int w0, int w1, int g0, int g1,
+                  double cap, const int64_t* cell, const EdgeSet& forbidden, std::vector<int>& out) {
+  // candidate order: stay, then the 8 neighbours in lexicographic order (as OFFSETS2)
+  static const int OFF[9][2] = {{0, 0}, {-1, -1}, {-1, 0}, {-1, 1}, {0, -1}, {0, 1}, {1, -1}, {1, 0}, {1, 1}};
+  const int64_t n45 = int64_t(n4) * n5;
+  out.assign({w0, w1});
+  for (int k = 1; k < K; ++k) {
+    const int left = K - 1 - k;
+    const int64_t base = int64_t(k) * n45;
+    int bi = -1;
+    double bsafe = 0, btogo = 0;
+    for (int o = 0; o < 9; ++o) {
+      const int x = w0 + OFF[o][0], y = w1 + OFF[o][1];
+      if (x < 0 || x >= n4 || y < 0 || y >= n5 || maps[base + int64_t(x) * n5 + y]) continue;
+      if (std::max(std::abs(x - g0), std::abs(y - g1)) > left) continue;
+      if (!forbidden.empty() &&
+          forbidden.has(cell[k - 1] * n45 + int64_t(w0) * n5 + w1, cell[k] * n45 + int64_t(x) * n5 + y))
+        continue;
+      const double safe = std::min(dist[base + int64_t(x) * n5 + y], cap);
+      const double dx = x - g0, dy = y - g1, togo = std::sqrt(dx * dx + dy * dy);
+      // larger clearance first, then nearer the goal; stay (o = 0) and then order break ties
+      if (bi < 0 || safe > bsafe || (safe == bsafe && togo < btogo)) {
+        bi = o;
+        bsafe = safe;
+        btogo = togo;
+      }
+    }
+    if (bi < 0) return false;
+    w0 += OFF[bi][0];
+    w1 += OFF[bi][1];
+    out.push_back(w0);
+    out.push_back(w1);
+  }
+  return true;
+}
+
+namespace {
+
+// SplitMix64: a small, well-mixed generator; seeded by the caller's numpy Generator.
+struct Rng {
+  uint64_t x;
+  uint64_t next() {
+    uint64_t z = (x += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+  }
+  double uniform() { return double(next() >> 11) * 0x1.0p-53; }
+  int64_t below(int64_t m) { return int64_t((unsigned __int128)next() * uint64_t(m) >> 64); }
+};
+
+}  // namespace
+
+RrtResult rrt_grid(const uint8_t* blocked, const std::vector<int64_t>& dims, const std::vector<int64_t>& start,
+                   const std::vector<int64_t>& goal, uint64_t seed, int64_t iterations, double goal_bias,
+                   bool axis_steps, const EdgeSet& forbidden) {
+  const int d = int(dims.size());
+  std::vector<int64_t> stride(d, 1);
+  int64_t total = 1;
+  for (int i = d - 1; i >= 0; --i) {
+    stride[i] = total;
+    total *= dims[i];
+  }
+  auto flat = [&](const int64_t* x) {
+    int64_t f = 0;
+    for (int i = 0; i < d; ++i) f += x[i] * stride[i];
+    return f;
+  };
+  RrtResult res;
+  const int64_t sid = flat(start.data()), gid = flat(goal.data());
+  if (sid == gid) {
+    res.path = {sid};
+    return res;
+  }
+  const int64_t cap = std::min(iterations + 1, total);
+  std::vector<int64_t> nodes(start);  // (n, d) row-major
+  std::vector<int64_t> ids{sid}, parent{-1};
+  std::unordered_map<int64_t, int64_t> in_tree{{sid, 0}};
+  Rng rng{seed};
+  std::vector<int64_t> tgt(d), nw(d);
+  std::vector<double> ties(d);
+  auto finish = [&](int64_t leaf) {
+    for (int64_t v = leaf; v >= 0; v = parent[v]) res.path.push_back(ids[v]);
+    std::reverse(res.path.begin(), res.path.end());
+  };
+  for (int64_t it = 0; it < iterations; ++it) {
+    const bool to_goal = rng.uniform() < goal_bias;
+    for (int i = 0; i < d; ++i) {
+      tgt[i] = to_goal ? goal[i] : rng.below(dims[i]);
+      ties[i] = rng.uniform() * 1e-3;
+    }
+    const int64_t n = int64_t(ids.size());
+    int64_t near = 0, bestd = std::numeric_limits<int64_t>::max();
+    for (int64_t j = 0; j < n; ++j) {
+      const int64_t* p = &nodes[j * d];
+      int64_t s2 = 0;
+      for (int i = 0; i < d; ++i) s2 += (tgt[i] - p[i]) * (tgt[i] - p[i]);
+      if (s2 < bestd) {
+        bestd = s2;
+        near = j;
+      }
+    }
+    if (bestd == 0) continue;
+    const int64_t* p = &nodes[near * d];
+    std::copy(p, p + d, nw.begin());
+    if (axis_steps) {
+      int k = -1;
+      double bk = -1;
+      for (int i = 0; i < d; ++i) {
+        const double v = double(std::abs(tgt[i] - p[i])) + ties[i];
+        if (v > bk) {
+          bk = v;
+          k = i;
+        }
+      }
+      nw[k] += tgt[k] > p[k] ? 1 : -1;
+    } else {
+      for (int i = 0; i < d; ++i) nw[i] += (tgt[i] > p[i]) - (tgt[i] < p[i]);
+    }
+    const int64_t fid = flat(nw.data());
+    if (blocked[fid] || in_tree.count(fid) || forbidden.has(ids[near], fid)) continue;
+    nodes.insert(nodes.end(), nw.begin(), nw.end());
+    ids.push_back(fid);
+    parent.push_back(near);
+    in_tree.emplace(fid, n);
+    res.iterations = it + 1;
+    res.nodes = n + 1;
+    if (fid == gid) {
+      finish(n);
+      return res;
+    }
+    if (n + 1 >= cap) return res;
+  }
+  res.iterations = iterations;
+  res.nodes = int64_t(ids.size());
+  return res;
+}
+
+}  // namespace armdb

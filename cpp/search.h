@@ -1,0 +1,51 @@
+// Grid searches of the online planners: Step 2's A* over joints 1-3, Step 3's greedy wrist
+// matching, and the RRT baseline over the full joint grid. Plain data in, plain data out;
+// the Python modules armdb.plan.{astar,wrist,rrt} document the rules.
+#pragma once
+#include <cstdint>
+#include <unordered_set>
+#include <vector>
+
+namespace armdb {
+
+// Undirected edges between flat grid ids.
+class EdgeSet {
+ public:
+  void add(int64_t a, int64_t b) { s_.insert(key(a, b)); }
+  bool has(int64_t a, int64_t b) const { return !s_.empty() && s_.count(key(a, b)); }
+  bool empty() const { return s_.empty(); }
+
+ private:
+  static uint64_t key(int64_t a, int64_t b) {
+    if (a > b) std::swap(a, b);
+    return (uint64_t(a) << 32) ^ uint64_t(b);
+  }
+  std::unordered_set<uint64_t> s_;
+};
+
+// A* on the 26-connected grid of shape n[0..2]: entering point v costs cost[v] plus
+// e2 * (step length 1, sqrt 2 or sqrt 3); heuristic e2 * octile distance (consistent).
+// allowed[v] = 0 points are never entered (start and goal are always allowed).
+// Returns the F-optimal path of flat ids from s to g, or an empty vector.
+std::vector<int64_t> astar3(const double* cost, const uint8_t* allowed, const int n[3], int64_t s, int64_t g,
+                            double e2, const EdgeSet& forbidden);
+
+// Greedy wrist matching (armdb.plan.wrist.match_greedy): maps (K, n4, n5) colliding points,
+// dist (K, n4, n5) clearance; cell (K) flat (q1,q2,q3) ids for the forbidden 5-D edges
+// (ids cell * n4 * n5 + i4 * n5 + i5). Writes K (i4, i5) pairs; false on a dead end.
+bool wrist_greedy(const uint8_t* maps, const double* dist, int K, int n4, int n5, int w0, int w1, int g0, int g1,
+                  double cap, const int64_t* cell, const EdgeSet& forbidden, std::vector<int>& out);
+
+struct RrtResult {
+  std::vector<int64_t> path;  // flat ids, start to goal; empty when not found
+  int64_t iterations = 0;
+  int64_t nodes = 0;
+};
+
+// The RRT baseline (armdb.plan.rrt) on a grid of shape dims with blocked flags.
+// axis_steps: one step along the joint with the largest difference, else along all.
+RrtResult rrt_grid(const uint8_t* blocked, const std::vector<int64_t>& dims, const std::vector<int64_t>& start,
+                   const std::vector<int64_t>& goal, uint64_t seed, int64_t iterations, double goal_bias,
+                   bool axis_steps, const EdgeSet& forbidden);
+
+}  // namespace armdb
