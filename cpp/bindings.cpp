@@ -248,6 +248,35 @@ PYBIND11_MODULE(_core, m) {
   }, py::arg("maps"), py::arg("dist"), py::arg("w_start"), py::arg("w_goal"), py::arg("cap"), py::arg("cell_ids"),
      py::arg("forbidden"), "Greedy wrist matching: (K, 2) wrist indices, or None at a dead end.");
 
+  m.def("wrist_dp", [](Arr<bool> maps, Arr<double> dist, std::array<int, 2> w, std::array<int, 2> wg, double cap,
+                       Arr<int64_t> cell, Arr<int64_t> forbidden, double pause_cost) {
+    if (maps.ndim() != 3) throw std::invalid_argument("maps must be (K, n4, n5)");
+    const int K = int(maps.shape(0)), n4 = int(maps.shape(1)), n5 = int(maps.shape(2));
+    check_shape(dist, {K, n4, n5}, "dist");
+    check_shape(cell, {K}, "cell ids");
+    if (K < 1 || w[0] < 0 || w[0] >= n4 || w[1] < 0 || w[1] >= n5 || wg[0] < 0 || wg[0] >= n4 || wg[1] < 0 ||
+        wg[1] >= n5)
+      throw std::invalid_argument("wrist index out of range");
+    const EdgeSet fe = edge_set(forbidden);
+    std::vector<int> out;
+    int kmax = 0;
+    bool ok;
+    {
+      py::gil_scoped_release nogil;
+      ok = wrist_dp(reinterpret_cast<const uint8_t*>(maps.data()), dist.data(), K, n4, n5, w[0], w[1], wg[0], wg[1],
+                    cap, cell.data(), fe, pause_cost, out, kmax);
+    }
+    py::object seq = py::none();
+    if (ok) {
+      py::array_t<int64_t> a({py::ssize_t(out.size() / 3), py::ssize_t(3)});
+      std::copy(out.begin(), out.end(), a.mutable_data());
+      seq = std::move(a);
+    }
+    return py::make_tuple(seq, kmax);
+  }, py::arg("maps"), py::arg("dist"), py::arg("w_start"), py::arg("w_goal"), py::arg("cap"), py::arg("cell_ids"),
+     py::arg("forbidden"), py::arg("pause_cost"),
+     "Wrist matching over the stacked maps: ((L, 3) states (k, i4, i5) or None, largest reachable k).");
+
   m.def("rrt_grid", [](Arr<bool> blocked, std::vector<int64_t> start, std::vector<int64_t> goal, uint64_t seed,
                        int64_t iterations, double goal_bias, bool axis_steps, Arr<int64_t> forbidden) {
     const int d = int(blocked.ndim());

@@ -111,6 +111,64 @@ bool wrist_greedy(const uint8_t* maps, const double* dist, int K, int n4, int n5
   return true;
 }
 
+bool wrist_dp(const uint8_t* maps, const double* dist, int K, int n4, int n5, int w0, int w1, int g0, int g1,
+              double cap, const int64_t* cell, const EdgeSet& forbidden, double pause_cost, std::vector<int>& out,
+              int& kmax) {
+  const int64_t m = int64_t(n4) * n5, N = K * m;
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<double> best(N, inf);
+  std::vector<int64_t> pred(N, -1);
+  std::vector<uint8_t> done(N, 0);
+  auto pen = [&](int64_t st) { return std::max(0.0, cap - std::min(dist[st], cap)); };
+  const int64_t S = int64_t(w0) * n5 + w1, G = (K - 1) * m + int64_t(g0) * n5 + g1;
+  using Item = std::pair<double, int64_t>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
+  kmax = 0;
+  out.clear();
+  if (maps[S]) return false;
+  best[S] = 0.0;
+  heap.push({0.0, S});
+  auto relax = [&](int64_t u, int64_t v, double w, int ku, int kv) {
+    if (done[v] || maps[v]) return;
+    const double nc = best[u] + w;
+    if (nc < best[v] && (forbidden.empty() || !forbidden.has(cell[ku] * m + u % m, cell[kv] * m + v % m))) {
+      best[v] = nc;
+      pred[v] = u;
+      heap.push({nc, v});
+    }
+  };
+  while (!heap.empty()) {
+    const int64_t u = heap.top().second;
+    heap.pop();
+    if (done[u]) continue;
+    done[u] = 1;
+    const int k = int(u / m), i = int(u % m / n5), j = int(u % n5);
+    kmax = std::max(kmax, k);
+    if (u == G) break;
+    for (int di = -1; di <= 1; ++di)
+      for (int dj = -1; dj <= 1; ++dj) {
+        const int x = i + di, y = j + dj;
+        if (x < 0 || x >= n4 || y < 0 || y >= n5) continue;
+        const bool moved = di || dj;
+        const int64_t b = int64_t(x) * n5 + y;
+        if (k + 1 < K) {
+          const int64_t v = (k + 1) * m + b;
+          relax(u, v, pen(v) + (moved ? 1e-3 : 0.0) + 1e-6, k, k + 1);
+        }
+        if (moved) relax(u, k * m + b, pause_cost + pen(k * m + b), k, k);
+      }
+  }
+  if (!done[G]) return false;
+  std::vector<int64_t> seq;
+  for (int64_t v = G; v != -1; v = pred[v]) seq.push_back(v);
+  for (auto it = seq.rbegin(); it != seq.rend(); ++it) {
+    out.push_back(int(*it / m));
+    out.push_back(int(*it % m / n5));
+    out.push_back(int(*it % n5));
+  }
+  return true;
+}
+
 namespace {
 
 // SplitMix64: a small, well-mixed generator; seeded by the caller's numpy Generator.

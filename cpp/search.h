@@ -36,6 +36,16 @@ std::vector<int64_t> astar3(const double* cost, const uint8_t* allowed, const in
 bool wrist_greedy(const uint8_t* maps, const double* dist, int K, int n4, int n5, int w0, int w1, int g0, int g1,
                   double cap, const int64_t* cell, const EdgeSet& forbidden, std::vector<int>& out);
 
+// The stacked-maps fallback (armdb.plan.wrist.match_dp): shortest path over states
+// (k, i4, i5) from (0, w) to (K-1, g); a move advances one point with the wrist moving at
+// most one step (cost: the next state's clearance penalty max(0, cap - min(dist, cap)),
+// + 1e-3 if the wrist moves, + 1e-6) or stays at the point while the wrist moves one step
+// (pause_cost + penalty). Both states must be free. Writes (k, i4, i5) triples; on
+// failure returns false and sets kmax, the largest k with a reachable state.
+bool wrist_dp(const uint8_t* maps, const double* dist, int K, int n4, int n5, int w0, int w1, int g0, int g1,
+              double cap, const int64_t* cell, const EdgeSet& forbidden, double pause_cost, std::vector<int>& out,
+              int& kmax);
+
 struct RrtResult {
   std::vector<int64_t> path;  // flat ids, start to goal; empty when not found
   int64_t iterations = 0;

@@ -170,6 +170,15 @@ def test_compare_command(request, tmp_path):
                                    "--out", str(tmp_path / "d.json")])
     d2 = json.loads((tmp_path / "d.json").read_text())
     assert [x["scene"] for x in d2["scenes"]] == [x["scene"] for x in d["scenes"]]
+    r3 = CliRunner().invoke(main, ["compare", "--scenes", "2", "--pairs", "2", "--db", str(db20_path),
+                                   "--out", str(tmp_path / "e.json")])
+    assert r3.exit_code == 0, r3.output
+    d3 = json.loads((tmp_path / "e.json").read_text())
+    assert d3["pairs"] == 2 and "2 cubes, 2 spheres" in r3.stdout
+    for row in d3["scenes"]:
+        assert sorted(o["type"] for o in row["scene"]["obstacles"]) == ["box", "box", "sphere", "sphere"]
+    r4 = CliRunner().invoke(main, ["compare", "--pairs", "0", "--db", str(db20_path)])
+    assert r4.exit_code == 2 and "--pairs" in r4.output
 
 
 # -- the trajectory stage through the CLI (synthetic CSpace and checker) ------------------------

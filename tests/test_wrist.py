@@ -199,3 +199,76 @@ def test_greedy_matches_the_reference_rule(seed):
         assert got is None
     else:
         assert np.array_equal(got, ref)
+
+
+def dp_edges(maps, dist, cap, cell_ids, forbidden5, pause_cost=1.0):
+    """The stacked-maps graph written out edge by edge: (src, dst, weight) over states
+    k * n45 + i4 * n5 + i5, with the move costs documented in cpp/search.h."""
+    from armdb.plan.wrist import OFFSETS2
+    K, n4, n5 = maps.shape
+    m = n4 * n5
+    forb = {(int(a), int(b)) for a, b in forbidden5} | {(int(b), int(a)) for a, b in forbidden5}
+    pen = np.maximum(0.0, cap - np.minimum(dist, cap))
+    out = []
+    for k in range(K):
+        for i in range(n4):
+            for j in range(n5):
+                if maps[k, i, j]:
+                    continue
+                for di, dj in OFFSETS2:
+                    x, y = i + di, j + dj
+                    if not (0 <= x < n4 and 0 <= y < n5):
+                        continue
+                    moves = []
+                    if k + 1 < K:
+                        moves.append((k + 1, pen[k + 1, x, y] + (1e-3 if (di or dj) else 0.0) + 1e-6))
+                    if di or dj:
+                        moves.append((k, pause_cost + pen[k, x, y]))
+                    for kk, w in moves:
+                        if maps[kk, x, y] or (cell_ids[k] * m + i * n5 + j, cell_ids[kk] * m + x * n5 + y) in forb:
+                            continue
+                        out.append((k * m + i * n5 + j, kk * m + x * n5 + y, w))
+    return out
+
+
+def dp_reference(maps, dist, w0, wg, cap, cell_ids, forbidden5):
+    """(shortest cost or None, largest reachable k) by SciPy's Dijkstra on the explicit graph."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import dijkstra
+    K, n4, n5 = maps.shape
+    m = n4 * n5
+    e = np.array(dp_edges(maps, dist, cap, cell_ids, forbidden5)).reshape(-1, 3)
+    G = sp.csr_matrix((e[:, 2], (e[:, 0].astype(int), e[:, 1].astype(int))), shape=(K * m, K * m))
+    s = w0[0] * n5 + w0[1]
+    d = dijkstra(G, indices=s) if not maps[0][w0] else np.full(K * m, np.inf)
+    d[s] = 0.0
+    reach = np.isfinite(d).reshape(K, m).any(axis=1)
+    g = (K - 1) * m + wg[0] * n5 + wg[1]
+    return (float(d[g]) if np.isfinite(d[g]) else None), int(np.flatnonzero(reach).max())
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_dp_is_the_shortest_path_over_the_stacked_maps(seed):
+    from armdb.plan.wrist import match_dp
+    rng = np.random.default_rng(100 + seed)
+    K, n4, n5 = int(rng.integers(2, 8)), int(rng.integers(3, 7)), int(rng.integers(3, 7))
+    maps = rng.random((K, n4, n5)) < rng.uniform(0.1, 0.6)
+    w0 = tuple(int(x) for x in rng.integers(0, (n4, n5)))
+    wg = tuple(int(x) for x in rng.integers(0, (n4, n5)))
+    maps[0][w0] = maps[-1][wg] = False
+    dist = clearance_maps(maps)
+    cells = rng.choice(1000, size=K, replace=False)
+    edges = dp_edges(maps, dist, 2.0, cells, [])
+    m = n4 * n5
+    forb = [(int(cells[a // m]) * m + a % m, int(cells[b // m]) * m + b % m)
+            for a, b, _ in (edges[i] for i in rng.choice(len(edges), size=len(edges) // 8, replace=False))]
+    ref, kref = dp_reference(maps, dist, w0, wg, 2.0, cells, forb)
+    seq, blame = match_dp(maps, dist, w0, wg, 2.0, cells, forb)
+    if ref is None:
+        assert seq is None and blame == kref
+        return
+    # a valid walk through the graph with the reference's cost
+    assert seq[0] == (0,) + w0 and seq[-1] == (K - 1,) + wg
+    w = {(a, b): c for a, b, c in dp_edges(maps, dist, 2.0, cells, forb)}
+    ids = [k * m + i * n5 + j for k, i, j in seq]
+    assert sum(w[(a, b)] for a, b in zip(ids[:-1], ids[1:])) == pytest.approx(ref, rel=1e-12, abs=1e-12)

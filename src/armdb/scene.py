@@ -105,7 +105,7 @@ OPTION_SPECS: dict[str, OptionSpec] = {
                                   "(grid units) count as safe; then the wrist heads for the goal", 0.0),
     "ik_phi_samples": OptionSpec("int", 36, "Step 1: samples of the approach pitch q2+q3+q4 over a full turn", 4, 3600),
     "check_step_deg": OptionSpec("float", 1.0, "exact edge checks sample every joint at most this often (deg)", 0.01, 1.0),
-    "max_rounds": OptionSpec("int", 30, "rounds of search + lazy exact validation before giving up", 1, 10000),
+    "max_rounds": OptionSpec("int", 100, "rounds of search + lazy exact validation before giving up", 1, 10000),
     "rrt_iterations": OptionSpec("int", 20000, "RRT baseline: expansion attempts per round", 1, 10 ** 8),
     "rrt_goal_bias": OptionSpec("float", 0.1, "RRT baseline: probability of sampling the goal", 0.0, 1.0),
     "rrt_step": OptionSpec("str", "axis", "RRT baseline: 'axis' moves one joint per step (paper Table 5), "

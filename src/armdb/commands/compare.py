@@ -11,13 +11,15 @@ import click
 @click.command("compare")
 @click.option("--scenes", "n_scenes", type=click.IntRange(1, 100000), default=100, help="Number of random scenes.")
 @click.option("--seed", type=int, default=0, help="Seed of the scenes and of the RRT.")
+@click.option("--pairs", type=click.IntRange(1, 20), default=1,
+              help="Cubes (and as many spheres) per scene; the paper's experiment has one of each.")
 @click.option("--db", "db_path", type=click.Path(dir_okay=False), default=None,
               help="Database file. Default: the per-user cache for --step/--voxel, built on first use.")
 @click.option("--step", type=float, default=20.0, help="Joint grid step (deg) of the default database.")
 @click.option("--voxel", type=float, default=20.0, help="Voxel edge (mm) of the default database.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default="compare.json",
               help="JSON file with the summary and every scene's results.")
-def compare_cmd(n_scenes, seed, db_path, step, voxel, out_path):
+def compare_cmd(n_scenes, seed, pairs, db_path, step, voxel, out_path):
     """Compare the 3-2 split planner with the grid RRT (paper Table 6): mean and median
     time, success rate and the mean end-effector path-length ratio RRT / 3-2 split."""
     from ..pipeline import open_database
@@ -34,7 +36,7 @@ def compare_cmd(n_scenes, seed, db_path, step, voxel, out_path):
         elif i == n or i % 10 == 0:
             click.echo(f"{i}/{n} scenes", err=True)
 
-    out = run_compare(robot, db, n_scenes, seed, progress=progress)
+    out = run_compare(robot, db, n_scenes, seed, progress=progress, pairs=pairs)
     if out_path:
         atomic_write(out_path, json.dumps(out, indent=1) + "\n")
     click.echo(format_compare(out))

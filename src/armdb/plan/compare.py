@@ -1,7 +1,7 @@
 """The paper's Table 6 experiment: 3-2 split planner vs grid RRT on random scenes.
 
-Each scene has one cube and one sphere of random size and random feasible start and end
-points (see ``random_scene``). Both planners get
+Each scene has one cube and one sphere of random size (or ``pairs`` of each) and random
+feasible start and end points (see ``random_scene``). Both planners get
 the same scene, CSpace (extracted once) and Step 1; times are per planner call on the
 extracted CSpace (``total``: Step 1 + search + exact validation) and without the shared
 Step 1 (``search``), after one untimed warm-up run of each planner. The path-length ratio is the TCP path length RRT / 3-2 split over
@@ -34,15 +34,16 @@ def _r4(x):
     return [round(float(v), 4) for v in x]
 
 
-def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500):
+def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: int = 1):
     """(scene, cspace) of a random feasible scene.
 
     Start and end are the TCP positions of two random configurations (z >= 3 cm, >= 20 cm
-    from the base axis, >= MIN_START_GOAL apart). The cube and the sphere are centred on
-    the TCP's path of the straight joint motion between those configurations (at random
-    fractions 0.25-0.75, shifted by up to 3 cm), so that a scene needs avoidance rather
-    than being solved by the straight move. A scene is kept when Step 1 succeeds for both
-    ends (collision-free IK solutions that snap to free grid points).
+    from the base axis, >= MIN_START_GOAL apart). ``pairs`` cubes and as many spheres (the
+    paper: one of each) are centred on the TCP's path of the straight joint motion between
+    those configurations (at random fractions 0.25-0.75, shifted by up to 3 cm), so that a
+    scene needs avoidance rather than being solved by the straight move. A scene is kept
+    when Step 1 succeeds for both ends (collision-free IK solutions that snap to free grid
+    points).
     """
     from ..exact import Checker
     from .ik import resolve_endpoint
@@ -51,12 +52,15 @@ def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500):
         qb, pb = _random_config(robot, rng)
         if np.linalg.norm(pa - pb) < MIN_START_GOAL:
             continue
-        t = rng.uniform(0.25, 0.75, size=2)
-        c = [robot.tcp(qa + ti * (qb - qa)) + rng.uniform(-0.03, 0.03, 3) for ti in t]
-        data = {"name": f"random-{index}", "obstacles": [
-            {"type": "box", "center": _r4(c[0]), "size": round(float(rng.uniform(*CUBE_EDGE)), 4)},
-            {"type": "sphere", "center": _r4(c[1]), "radius": round(float(rng.uniform(*SPHERE_RADIUS)), 4)}],
-            "start": {"position": _r4(pa)}, "goal": {"position": _r4(pb)}}
+        obstacles = []
+        for _k in range(pairs):
+            t = rng.uniform(0.25, 0.75, size=2)
+            c = [robot.tcp(qa + ti * (qb - qa)) + rng.uniform(-0.03, 0.03, 3) for ti in t]
+            obstacles += [{"type": "box", "center": _r4(c[0]), "size": round(float(rng.uniform(*CUBE_EDGE)), 4)},
+                          {"type": "sphere", "center": _r4(c[1]),
+                           "radius": round(float(rng.uniform(*SPHERE_RADIUS)), 4)}]
+        data = {"name": f"random-{index}", "obstacles": obstacles,
+                "start": {"position": _r4(pa)}, "goal": {"position": _r4(pb)}}
         scene = parse_scene(data, data["name"])
         try:
             check_scene(robot, scene)
@@ -73,14 +77,15 @@ def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500):
     raise ArmdbError("could not make a feasible random scene")
 
 
-def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=("split", "rrt"), progress=None) -> dict:
+def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=("split", "rrt"), progress=None,
+                pairs: int = 1) -> dict:
     """Run the experiment; returns a JSON-ready dict (``summary`` per planner, ``scenes``)."""
     from ..exact import Checker
     from ..pipeline import plan_path
     rng = np.random.default_rng(seed)
     rows = []
     for i in range(n_scenes):
-        scene, cspace = random_scene(robot, db, rng, i)
+        scene, cspace = random_scene(robot, db, rng, i, pairs=pairs)
         row = {"scene": scene.raw}
         if i == 0:      # warm-up, untimed: one-time imports and caches are not a planner's cost
             for pl in planners:
@@ -102,7 +107,9 @@ def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=("split"
         rows.append(row)
         if progress:
             progress(i + 1, n_scenes)
-    return summarize(rows, planners, seed)
+    out = summarize(rows, planners, seed)
+    out["pairs"] = int(pairs)
+    return out
 
 
 def summarize(rows, planners, seed) -> dict:
@@ -137,7 +144,9 @@ def summarize(rows, planners, seed) -> dict:
 
 
 def format_compare(out: dict) -> str:
-    lines = [f"{out['n_scenes']} random scenes (one cube, one sphere), seed {out['seed']}; "
+    k = out.get("pairs", 1)
+    what = "one cube, one sphere" if k == 1 else f"{k} cubes, {k} spheres"
+    lines = [f"{out['n_scenes']} random scenes ({what}), seed {out['seed']}; "
              "search = without the shared Step 1",
              f"{'':24}{'mean time':>12}{'median':>10}{'search':>10}{'p90':>10}{'max':>10}{'success':>9}{'points':>8}"]
     names = {"rrt": "RRT algorithm", "split": "3-2 splitting algorithm"}
@@ -152,7 +161,7 @@ def format_compare(out: dict) -> str:
         if r["mean"] is not None:
             lines.append(f"end-effector path length ratio RRT / 3-2 split: mean {r['mean']:.3f}, "
                          f"median {r['median']:.3f} (over {r['n']} scenes both solved)")
-        if out.get("speedup_mean_time"):
-            lines.append(f"3-2 split is {out['speedup_mean_time']:.1f}x faster by mean time "
-                         f"({out['speedup_mean_search']:.1f}x without the shared Step 1)")
+        if out.get("speedup_mean_time") and out.get("speedup_mean_search"):
+            lines.append(f"mean time RRT / 3-2 split: {out['speedup_mean_time']:.2f} "
+                         f"({out['speedup_mean_search']:.2f} without the shared Step 1; > 1: the split is faster)")
     return "\n".join(lines)

@@ -28,9 +28,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.ndimage import distance_transform_edt
-from scipy.sparse.csgraph import dijkstra
 
 from .. import _core
 
@@ -82,76 +80,29 @@ class WristResult:
     blame: tuple | None = None     # ("cell", flat 3-D id) or ("edge", (id_a, id_b)) when failed
 
 
-def _forbidden_set(forbidden5):
-    s = set()
-    for a, b in forbidden5:
-        s.add((int(a), int(b)))
-        s.add((int(b), int(a)))
-    return s
+def _c_args(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5):
+    K = len(maps)
+    cells = np.zeros(K, dtype=np.int64) if cell_ids is None else np.asarray(cell_ids, dtype=np.int64)
+    return (np.ascontiguousarray(maps, dtype=bool), np.ascontiguousarray(dist, dtype=np.float64),
+            (int(w_start[0]), int(w_start[1])), (int(w_goal[0]), int(w_goal[1])), float(cap), cells,
+            np.asarray(list(forbidden5), dtype=np.int64).reshape(-1, 2))
 
 
 def match_greedy(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=()):
     """Greedy matching (the rule in the module docstring, in C++: ``armdb._core.wrist_greedy``):
     wrist indices (K, 2) or None when it dead-ends. cell_ids: the path's flat (q1,q2,q3)
     ids, which with the wrist indices make the 5-D ids of ``forbidden5``."""
-    K = len(maps)
-    cells = np.zeros(K, dtype=np.int64) if cell_ids is None else np.asarray(cell_ids, dtype=np.int64)
-    fe = np.asarray(list(forbidden5), dtype=np.int64).reshape(-1, 2)
-    return _core.wrist_greedy(np.ascontiguousarray(maps, dtype=bool), np.ascontiguousarray(dist, dtype=np.float64),
-                              (int(w_start[0]), int(w_start[1])), (int(w_goal[0]), int(w_goal[1])), float(cap),
-                              cells, fe)
+    return _core.wrist_greedy(*_c_args(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5))
 
 
-def match_dp(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=(), n45=None,
-             pause_cost: float = 1.0):
-    """Shortest path over (point k, q4, q5). Returns (list of (k, i4, i5)) or (None, blame_k)."""
-    K, n4, n5 = maps.shape
-    m = n4 * n5
-    free = ~maps.reshape(K, m)
-    pen = np.maximum(0.0, cap - np.minimum(dist, cap)).reshape(K, m)
-    ii, jj = np.unravel_index(np.arange(m), (n4, n5))
-    src_l, dst_l, w_l = [], [], []
-    for o in OFFSETS2:
-        ti, tj = ii + o[0], jj + o[1]
-        ok = (ti >= 0) & (ti < n4) & (tj >= 0) & (tj < n5)
-        a = np.flatnonzero(ok)
-        b = ti[ok] * n5 + tj[ok]
-        moved = bool(o.any())
-        ks = np.arange(K - 1)
-        # advance k -> k+1
-        A = (ks[:, None] * m + a[None]).reshape(-1)
-        B = ((ks[:, None] + 1) * m + b[None]).reshape(-1)
-        valid = (free[ks][:, a] & free[ks + 1][:, b]).reshape(-1)
-        src_l.append(A[valid]); dst_l.append(B[valid])
-        w_l.append((pen[ks + 1][:, b].reshape(-1) + (1e-3 if moved else 0.0) + 1e-6)[valid])
-        if moved:   # pause: stay at point k, wrist moves
-            ks2 = np.arange(K)
-            A = (ks2[:, None] * m + a[None]).reshape(-1)
-            B = (ks2[:, None] * m + b[None]).reshape(-1)
-            valid = (free[:, a] & free[:, b]).reshape(-1)
-            src_l.append(A[valid]); dst_l.append(B[valid])
-            w_l.append((pause_cost + pen[:, b].reshape(-1))[valid])
-    src = np.concatenate(src_l); dst = np.concatenate(dst_l); wt = np.concatenate(w_l)
-    if len(forbidden5):
-        fb = _forbidden_set(forbidden5)
-        cid = np.asarray(cell_ids, dtype=np.int64)
-        g_src = cid[src // m] * n45 + src % m
-        g_dst = cid[dst // m] * n45 + dst % m
-        bad = np.fromiter(((int(x), int(y)) in fb for x, y in zip(g_src, g_dst)), dtype=bool, count=len(src))
-        src, dst, wt = src[~bad], dst[~bad], wt[~bad]
-    n = K * m
-    G = sp.csr_matrix((wt, (src, dst)), shape=(n, n))
-    s = int(w_start[0]) * n5 + int(w_start[1])
-    g = (K - 1) * m + int(w_goal[0]) * n5 + int(w_goal[1])
-    d, pred = dijkstra(G, directed=True, indices=s, return_predecessors=True)
-    if not np.isfinite(d[g]):
-        reach = np.isfinite(d).reshape(K, m).any(axis=1)
-        return None, int(np.flatnonzero(reach).max())
-    out = [g]
-    while out[-1] != s:
-        out.append(int(pred[out[-1]]))
-    out = out[::-1]
-    return [(v // m, (v % m) // n5, v % n5) for v in out], None
+def match_dp(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=(), pause_cost: float = 1.0):
+    """Shortest path over (point k, q4, q5) (in C++: ``armdb._core.wrist_dp``; the move
+    costs are in cpp/search.h). Returns (list of (k, i4, i5), None) or (None, blame_k), the
+    largest k with a reachable state."""
+    seq, kmax = _core.wrist_dp(*_c_args(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5), float(pause_cost))
+    if seq is None:
+        return None, int(kmax)
+    return [tuple(int(x) for x in row) for row in seq], None
 
 
 def match_wrist(blocked: np.ndarray, path3: np.ndarray, w_start, w_goal, cap: float = 2.0,
@@ -159,8 +110,6 @@ def match_wrist(blocked: np.ndarray, path3: np.ndarray, w_start, w_goal, cap: fl
     """Step 3 along a (q1,q2,q3) path (K, 3): 5-D grid path (L >= K, 5) or the blame."""
     path3 = np.asarray(path3, dtype=np.int64)
     K = len(path3)
-    n4, n5 = blocked.shape[3], blocked.shape[4]
-    n45 = n4 * n5
     maps = blocked[tuple(path3.T)]                       # (K, n4, n5)
     cell_ids = np.ravel_multi_index(tuple(path3.T), blocked.shape[:3])
     dist = clearance_maps(maps)
@@ -168,7 +117,7 @@ def match_wrist(blocked: np.ndarray, path3: np.ndarray, w_start, w_goal, cap: fl
         w = match_greedy(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5)
         if w is not None:
             return WristResult(np.column_stack([path3, w]), "greedy")
-    seq, kmax = match_dp(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5, n45)
+    seq, kmax = match_dp(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5)
     if seq is not None:
         ks = np.array([s[0] for s in seq])
         ws = np.array([[s[1], s[2]] for s in seq])
