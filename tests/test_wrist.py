@@ -150,6 +150,16 @@ def test_forbidden_edges_are_avoided():
     assert all((ids[i], ids[i + 1]) != (a, b) for i in range(len(ids) - 1))
 
 
+def random_wrist_problem(rng, k_max, n_max, density):
+    """Random (maps, clearance, start wrist, goal wrist, cell ids) with free ends."""
+    K, n4, n5 = int(rng.integers(2, k_max)), int(rng.integers(3, n_max)), int(rng.integers(3, n_max))
+    maps = rng.random((K, n4, n5)) < rng.uniform(*density)
+    w0 = tuple(int(x) for x in rng.integers(0, (n4, n5)))
+    wg = tuple(int(x) for x in rng.integers(0, (n4, n5)))
+    maps[0][w0] = maps[-1][wg] = False
+    return maps, clearance_maps(maps), w0, wg, rng.choice(1000, size=K, replace=False)
+
+
 def greedy_reference(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5):
     """The greedy rule written out in numpy (the module docstring), as an independent check
     of the C++ matcher: candidates stay + 8 neighbours, free, goal still reachable, edge not
@@ -179,13 +189,8 @@ def greedy_reference(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5):
 @pytest.mark.parametrize("seed", range(20))
 def test_greedy_matches_the_reference_rule(seed):
     rng = np.random.default_rng(seed)
-    K, n4, n5 = int(rng.integers(2, 12)), int(rng.integers(3, 10)), int(rng.integers(3, 10))
-    maps = rng.random((K, n4, n5)) < rng.uniform(0.05, 0.4)
-    w0 = tuple(int(x) for x in rng.integers(0, (n4, n5)))
-    wg = tuple(int(x) for x in rng.integers(0, (n4, n5)))
-    maps[0][w0] = maps[-1][wg] = False
-    dist = clearance_maps(maps)
-    cells = rng.choice(1000, size=K, replace=False)
+    maps, dist, w0, wg, cells = random_wrist_problem(rng, 12, 10, (0.05, 0.4))
+    K, n4, n5 = maps.shape
     n45 = n4 * n5
     cap = float(rng.uniform(0.5, 3))
     forb = []
@@ -251,13 +256,8 @@ def dp_reference(maps, dist, w0, wg, cap, cell_ids, forbidden5):
 def test_dp_is_the_shortest_path_over_the_stacked_maps(seed):
     from armdb.plan.wrist import match_dp
     rng = np.random.default_rng(100 + seed)
-    K, n4, n5 = int(rng.integers(2, 8)), int(rng.integers(3, 7)), int(rng.integers(3, 7))
-    maps = rng.random((K, n4, n5)) < rng.uniform(0.1, 0.6)
-    w0 = tuple(int(x) for x in rng.integers(0, (n4, n5)))
-    wg = tuple(int(x) for x in rng.integers(0, (n4, n5)))
-    maps[0][w0] = maps[-1][wg] = False
-    dist = clearance_maps(maps)
-    cells = rng.choice(1000, size=K, replace=False)
+    maps, dist, w0, wg, cells = random_wrist_problem(rng, 8, 7, (0.1, 0.6))
+    K, n4, n5 = maps.shape
     edges = dp_edges(maps, dist, 2.0, cells, [])
     m = n4 * n5
     forb = [(int(cells[a // m]) * m + a % m, int(cells[b // m]) * m + b % m)
