@@ -43,3 +43,34 @@ def test_paper_scene_plans(request, robot, name, planner):
         assert not ch.collides(s).any()
     cs = db.extract(scene)
     assert not cs.blocked[tuple(res.grid_path.T)].any()
+
+
+def test_margin_keeps_the_path_that_far_from_the_obstacles(request, robot):
+    """options.margin: every exactly checked sample of the path keeps at least the margin
+    from the obstacles as given (FCL clearance), where without it the path comes closer."""
+    pytest.importorskip("armdb._core")
+    from armdb.exact import Checker
+    from armdb.pipeline import plan_path
+    from armdb.plan.validate import edge_samples
+    from armdb.scene import load_scene
+    db = request.getfixturevalue("db20")
+    scene = load_scene(SCENES / "paper_exp2.yaml")
+    ch = Checker(robot, scene.obstacles)
+
+    def closest(res):
+        s, _ = edge_samples(res.waypoints_rad[:-1], res.waypoints_rad[1:], np.radians(1.0))
+        return float(ch.clearance(s).min())
+
+    assert closest(plan_path(robot, db, scene)) < 0.02
+    res = plan_path(robot, db, scene, options={"margin": 0.02})
+    assert closest(res) >= 0.02 - 1e-9
+    assert res.options["margin"] == 0.02
+
+
+def test_query_reports_clearance_to_the_obstacles_as_given(request, robot):
+    pytest.importorskip("armdb._core")
+    from armdb.pipeline import query
+    db = request.getfixturevalue("db20")
+    q = query(SCENES / "paper_exp3.yaml", db=db, robot=robot, options={"margin": 0.01, "generations": 10})
+    m = q.data["metrics"]
+    assert m["margin_m"] == 0.01 and m["min_clearance_m"] >= 0.01 - 1e-9

@@ -326,3 +326,12 @@ def test_second_attempt_off_the_limits_is_recorded(fake_env, tmp_path, monkeypat
     assert len(seen) == 2 and m["path_attempts"] == 2 and m["limit_points"] == "avoid"
     assert m["rejected_paths"] == [f"{tmp_path / 's.yaml'}: trajectory: joint 2 leaves its position range (stand-in)"]
     assert m["timings"]["optimize_rejected"] >= 0 and fake_env.calls == 2
+
+
+def test_list_options_names_every_scene_option():
+    from armdb.scene import OPTION_SPECS, default_options
+    r = CliRunner().invoke(main, ["query", "--list-options"])
+    assert r.exit_code == 0, r.output
+    default_options()
+    names = [line.split(" (default ")[0] for line in r.output.splitlines() if not line.startswith(" ")]
+    assert names == list(OPTION_SPECS) and "margin (default 0.0)" in r.output

@@ -218,3 +218,37 @@ def test_trajectory_option_kinds():
             check_option(name, value)
     with pytest.raises(SceneError, match=r"^--duration -1: must be > 0$"):
         check_option("duration", -1, label="--duration -1")
+
+
+def _dist_and_inside(ob, p, m=0.0):
+    """Hand-written distance from points p (N, 3) to an obstacle, and whether they lie in
+    the obstacle grown by m as armdb.scene.grown defines it."""
+    d = p - ob.center
+    if ob.kind == "sphere":
+        r = np.linalg.norm(d, axis=1)
+        return np.maximum(r - ob.radius, 0), r <= ob.radius + m
+    if ob.kind == "box":
+        h = np.asarray(ob.size) / 2
+        return np.linalg.norm(np.maximum(np.abs(d) - h, 0), axis=1), np.all(np.abs(d) <= h + m, axis=1)
+    rad = np.hypot(d[:, 0], d[:, 1])
+    dist = np.hypot(np.maximum(rad - ob.radius, 0), np.maximum(np.abs(d[:, 2]) - ob.height / 2, 0))
+    return dist, (rad <= ob.radius + m) & (np.abs(d[:, 2]) <= ob.height / 2 + m)
+
+
+def test_grown_obstacles_contain_the_margin(rng):
+    from armdb.scene import Obstacle, grown
+    obs = [Obstacle("sphere", np.array([0.1, 0.2, 0.3]), radius=0.05),
+           Obstacle("box", np.array([0.3, -0.1, 0.2]), size=np.array([0.1, 0.04, 0.2])),
+           Obstacle("cylinder", np.array([-0.2, 0.1, 0.15]), radius=0.06, height=0.1)]
+    m = 0.03
+    g = grown(obs, m)
+    assert grown(obs, 0.0) == tuple(obs)
+    for o, og in zip(obs, g):
+        p = o.center + rng.uniform(-0.15, 0.15, (40000, 3))
+        d, _ = _dist_and_inside(o, p)
+        _, inside = _dist_and_inside(og, p)        # grown body, no extra margin
+        near = d <= m
+        assert near.sum() > 1000 and inside[near].all()
+        if o.kind == "sphere":                      # exactly the offset set
+            assert np.array_equal(inside, near)
+        assert og.kind == o.kind and np.array_equal(og.center, o.center)

@@ -41,7 +41,7 @@ from .plan.ik import EndpointChoice, resolve_endpoint
 from .plan.rrt import plan_rrt
 from .plan.split import plan_split
 from .plan.validate import tcp_path_length
-from .scene import Scene, check_scene, resolve_options
+from .scene import Scene, check_scene, grown, resolve_options
 from .trajfile import plain
 
 PLANNERS = ("split", "rrt")
@@ -115,7 +115,8 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
     options: overrides of the scene's options (same keys, see armdb.scene.OPTION_SPECS);
     limit_points "avoid" blocks the grid configurations with a joint at a limit
     (``joint_limit_mask``), "auto" and "allow" do not (``query`` retries "auto" avoiding them).
-    checker: the exact checker to use (default ``armdb.exact.Checker(robot, scene.obstacles)``).
+    checker: the exact checker to use (default ``armdb.exact.Checker`` of the scene's obstacles grown
+    by the ``margin`` option, ``armdb.scene.grown``); a given CSpace must come from those too.
     Raises SceneError / PlanningError (ArmdbError) with a one-line reason.
     """
     if planner not in PLANNERS:
@@ -126,26 +127,32 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
     opts = resolve_options(scene.options, options, where=f"{where}: options")
     timings: dict[str, float] = {}
 
+    obstacles = grown(scene.obstacles, opts["margin"])
     t = time.perf_counter()
     if hasattr(db_or_cspace, "blocked"):
         cspace = db_or_cspace
     else:
-        cspace = db_or_cspace.extract(scene)
+        cspace = db_or_cspace.extract(obstacles)
     timings["extract"] = time.perf_counter() - t
     grid = cspace.grid
     if opts["limit_points"] == "avoid":
         cspace = dataclasses.replace(cspace, blocked=cspace.blocked | joint_limit_mask(robot, grid))
     if checker is None:
         from .exact import Checker
-        checker = Checker(robot, scene.obstacles)
+        checker = Checker(robot, obstacles)
     n0 = checker.n_checks
     step = np.radians(float(opts["check_step_deg"]))
 
     t = time.perf_counter()
-    start = resolve_endpoint(robot, grid, cspace.blocked, checker, scene.start, "start", where,
-                             int(opts["ik_phi_samples"]), step)
-    goal = resolve_endpoint(robot, grid, cspace.blocked, checker, scene.goal, "goal", where,
-                            int(opts["ik_phi_samples"]), step)
+    try:
+        start = resolve_endpoint(robot, grid, cspace.blocked, checker, scene.start, "start", where,
+                                 int(opts["ik_phi_samples"]), step)
+        goal = resolve_endpoint(robot, grid, cspace.blocked, checker, scene.goal, "goal", where,
+                                int(opts["ik_phi_samples"]), step)
+    except ArmdbError as e:
+        if not opts["margin"]:
+            raise
+        raise type(e)(f"{e} (with the obstacles grown by options.margin = {opts['margin']:g} m)") from None
     timings["ik"] = time.perf_counter() - t
 
     info: dict = {}
@@ -288,7 +295,8 @@ def query(scene, out=None, plots=None, seed: int = 0, db=None, robot=None, optio
                                                       ("path", path_out, "--path-out")) if v is not None}
     plot_dir = _prepare_dir(plots) if plots is not None else None
 
-    checker = exact.Checker(robot, sc.obstacles)
+    checker = exact.Checker(robot, grown(sc.obstacles, opts["margin"]))
+    truth = exact.Checker(robot, sc.obstacles) if opts["margin"] > 0 else checker   # for the clearance report
     if not trajectory or opts["limit_points"] != "auto":
         attempts = ["avoid" if opts["limit_points"] == "avoid" else "allow"]
     else:
@@ -311,7 +319,7 @@ def query(scene, out=None, plots=None, seed: int = 0, db=None, robot=None, optio
             if not trajectory:
                 break
             try:
-                tr, metrics = _plan_trajectory(robot, sc, path, checker, tkw, seed, where, timings)
+                tr, metrics = _plan_trajectory(robot, sc, path, checker, truth, tkw, seed, where, timings)
                 break
             except PlanningError as e:
                 errors.append(str(e))
@@ -336,7 +344,9 @@ def query(scene, out=None, plots=None, seed: int = 0, db=None, robot=None, optio
             metrics["rejected_paths"] = errors
         timings["total"] = time.perf_counter() - t_all
         metrics["timings"] = dict(timings)
-        metrics["exact_checks"] = int(checker.n_checks - metrics["clearance_evaluations"])   # all attempts
+        shared = metrics["clearance_evaluations"] if truth is checker else 0
+        metrics["exact_checks"] = int(checker.n_checks - shared)   # all attempts, clearance not counted
+        metrics["margin_m"] = float(opts["margin"])
         data = _trajectory_data(tr, robot, sc, metrics)
         summary["metrics"] = data["metrics"]
     else:
@@ -361,7 +371,7 @@ def _add(total: dict, part: dict) -> None:
         total[k] = total.get(k, 0.0) + float(v)
 
 
-def _plan_trajectory(robot, sc, path, checker, tkw, seed, where, timings):
+def _plan_trajectory(robot, sc, path, checker, truth, tkw, seed, where, timings):
     from .traj import plan_trajectory
     if len(path.waypoints_rad) < 2:
         raise PlanningError(f"{where}: start and goal are the same configuration; there is no motion to plan")
@@ -375,11 +385,11 @@ def _plan_trajectory(robot, sc, path, checker, tkw, seed, where, timings):
     n_traj = checker.n_checks - n0
     _add(timings, {k: float(tr.timings.get(k, 0.0)) for k in ("fit", "duration", "optimize", "check", "metrics")})
     t = time.perf_counter()
-    n0 = checker.n_checks
-    clear = clearance_along(checker, tr.t, tr.q) if len(sc.obstacles) else {
+    n0 = truth.n_checks
+    clear = clearance_along(truth, tr.t, tr.q) if len(sc.obstacles) else {
         "min_clearance_m": None, "min_clearance_t_s": None, "clearance_samples": 0, "clearance_max_step_deg": None}
     _add(timings, {"clearance": time.perf_counter() - t})
-    n_clear = checker.n_checks - n0
+    n_clear = truth.n_checks - n0
     if clear["min_clearance_m"] is not None and not clear["min_clearance_m"] > 0:
         # the trajectory stage checked every sample exactly; touching here is a bug, never a result
         raise PlanningError(f"{where}: the trajectory touches an obstacle at t = {clear['min_clearance_t_s']:.3f} s "

@@ -22,6 +22,7 @@ are checked where they are solved: ``armdb.plan.ik.resolve_endpoint``.
 from __future__ import annotations
 
 import math
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,6 +54,24 @@ class Obstacle:
         if self.kind == "box":
             return BOX, T, np.asarray(self.size, dtype=np.float64)
         return CYLINDER, T, np.array([self.radius, self.height, 0.0])
+
+
+def grown(obstacles, margin: float) -> tuple[Obstacle, ...]:
+    """The obstacles grown by ``margin`` (m): spheres and cylinders by margin in radius, boxes
+    and cylinder heights by 2 x margin. Each grown body contains every point within margin
+    of the original (for boxes and cylinders a little more: their corners are not rounded)."""
+    m = float(margin)
+    if m == 0.0:
+        return tuple(obstacles)
+    out = []
+    for o in obstacles:
+        if o.kind == "sphere":
+            out.append(dataclasses.replace(o, radius=o.radius + m))
+        elif o.kind == "box":
+            out.append(dataclasses.replace(o, size=np.asarray(o.size, dtype=np.float64) + 2 * m))
+        else:
+            out.append(dataclasses.replace(o, radius=o.radius + m, height=o.height + 2 * m))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -105,6 +124,9 @@ OPTION_SPECS: dict[str, OptionSpec] = {
                                   "(grid units) count as safe; then the wrist heads for the goal", 0.0),
     "ik_phi_samples": OptionSpec("int", 36, "Step 1: samples of the approach pitch q2+q3+q4 over a full turn", 4, 3600),
     "check_step_deg": OptionSpec("float", 1.0, "exact edge checks sample every joint at most this often (deg)", 0.01, 1.0),
+    "margin": OptionSpec("float", 0.0, "safety margin (m): obstacles are planned and checked grown by it (radii "
+                         "+ margin, box edges and cylinder heights + 2 x margin); clearance is reported to the "
+                         "obstacles as given", 0.0, 1.0),
     "max_rounds": OptionSpec("int", 100, "rounds of search + lazy exact validation before giving up", 1, 10000),
     "rrt_iterations": OptionSpec("int", 20000, "RRT baseline: expansion attempts per round", 1, 10 ** 8),
     "rrt_goal_bias": OptionSpec("float", 0.1, "RRT baseline: probability of sampling the goal", 0.0, 1.0),

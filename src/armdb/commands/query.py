@@ -37,6 +37,8 @@ def format_trajectory_extras(metrics: dict) -> str:
     clear = ("no obstacles" if c is None else
              f"{c * 1e3:.1f} mm at t = {metrics['min_clearance_t_s']:.3f} s "
              f"({metrics['clearance_samples']} samples <= {metrics['clearance_max_step_deg']:.2f} deg apart)")
+    if c is not None and metrics.get("margin_m"):
+        clear += f"; planned with a {metrics['margin_m'] * 1e3:g} mm margin"
     tm = metrics["timings"]
     plan = sum(v for k, v in tm.items() if k in PATH_STAGES)
     traj = sum(v for k, v in tm.items() if k not in PATH_STAGES and k != "total")
@@ -70,7 +72,28 @@ def flag_options(no_optimize: bool, duration, objectives) -> dict:
     return out
 
 
+def format_options() -> str:
+    """Every scene option with its default and meaning, one per line."""
+    import textwrap
+    from ..scene import OPTION_SPECS, default_options
+    defaults = default_options()          # also registers the trajectory stage's options
+    lines = []
+    for name, spec in OPTION_SPECS.items():
+        d = defaults[name]
+        d = ",".join(d) if isinstance(d, tuple) else ("none" if d is None else str(d).lower() if isinstance(d, bool) else d)
+        lines.append(textwrap.fill(f"{name} (default {d}): {spec.doc}", 100, subsequent_indent="    "))
+    return "\n".join(lines)
+
+
+def _print_options(ctx, _param, value):
+    if value and not ctx.resilient_parsing:
+        click.echo(format_options())
+        ctx.exit(0)
+
+
 @click.command("query")
+@click.option("--list-options", is_flag=True, expose_value=False, is_eager=True, callback=_print_options,
+              help="Print every scene option (the scene file's `options:`) with its default, and exit.")
 @click.argument("scene_file", metavar="SCENE.yaml", type=click.Path(dir_okay=False))
 @click.option("--db", "db_path", type=click.Path(dir_okay=False), default=None,
               help="Database file. Default: the per-user cache for --step/--voxel, built on first use.")
@@ -116,9 +139,9 @@ def query_cmd(scene_file, db_path, step, voxel, planner, seed, out_path, csv_pat
     trajectory that collides or breaks a limit is never written.
 
     The scene file's `options:` set the planner and the trajectory alike (checked the
-    same way; the flags above override them): e1, e2, max_rounds, limit_points, ...,
-    optimize, objectives, weights, duration, slack, pop_size, generations, dt,
-    repair_rounds. Start equal to goal is an error (there is no motion to plan).
+    same way; the flags below override them), e.g. margin, e1, e2, max_rounds, optimize,
+    objectives, duration, pop_size, generations: `armdb query --list-options` lists them
+    all. Start equal to goal is an error (there is no motion to plan).
     """
     from ..pipeline import query
     if no_trajectory:
