@@ -21,10 +21,12 @@ def test_scene_files_parse():
 
 
 @pytest.mark.parametrize("name", PAPER_SCENES)
-@pytest.mark.parametrize("planner", ["split", "rrt"])
+@pytest.mark.parametrize("planner", ["split", "rrt", "ompl"])
 def test_paper_scene_plans(request, robot, name, planner):
     pytest.importorskip("armdb._core")
     pytest.importorskip("armdb.db")
+    if planner == "ompl":
+        pytest.importorskip("ompl.geometric")
     from armdb.exact import Checker
     from armdb.pipeline import plan_path
     from armdb.scene import load_scene

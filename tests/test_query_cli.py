@@ -179,6 +179,15 @@ def test_compare_command(request, tmp_path):
         assert sorted(o["type"] for o in row["scene"]["obstacles"]) == ["box", "box", "sphere", "sphere"]
     r4 = CliRunner().invoke(main, ["compare", "--pairs", "0", "--db", str(db20_path)])
     assert r4.exit_code == 2 and "--pairs" in r4.output
+    r5 = CliRunner().invoke(main, ["compare", "--planners", "split,astar", "--db", str(db20_path)])
+    assert r5.exit_code == 2 and "--planners split,astar" in r5.output
+    pytest.importorskip("ompl.geometric")
+    r6 = CliRunner().invoke(main, ["compare", "--scenes", "2", "--planners", "split,ompl", "--db", str(db20_path),
+                                   "--out", str(tmp_path / "f.json")])
+    assert r6.exit_code == 0, r6.output
+    d6 = json.loads((tmp_path / "f.json").read_text())
+    assert set(d6["summary"]) == {"split", "ompl"} and d6["vs_split"]["ompl"]["length_ratio"]["n"] == 2
+    assert "OMPL RRTConnect" in r6.stdout
 
 
 # -- the trajectory stage through the CLI (synthetic CSpace and checker) ------------------------

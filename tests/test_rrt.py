@@ -173,3 +173,30 @@ def test_validation_does_not_recheck_edges_found_free(robot):
     assert ok and not bad
     # only the two exact end segments (3 deg: 2 interior samples each, 2 vertices each)
     assert ch.n_checks - first == 8 < first
+
+
+def test_ompl_rrtconnect_finds_the_gap_in_continuous_space(robot):
+    """OMPL's RRTConnect never sees the grid: with an exact-only slab closing the lower
+    route (between grid values) its path still goes through the gap above, free under
+    dense re-sampling, from the exact start to the exact goal."""
+    pytest.importorskip("ompl.geometric")
+    grid = grid_of(robot)
+    wall = (np.radians([-30, -45, -200, -200, -200]), np.radians([30, 65, 200, 200, 200]))
+    thin = (np.radians([-10.6, -101, -200, -200, -200]), np.radians([-9.4, -45, 200, 200, 200]))
+    cs = cspace_from_boxes(grid, [wall])
+    ch = BoxChecker([wall, thin])
+    res = plan_path(robot, cs, _scene([-80, 0, 0, 0, 0], [80, 0, 0, 0, 0]), planner="ompl", checker=ch)
+    assert dense_free(ch, res.waypoints_rad)
+    assert np.allclose(res.waypoints_deg[0], [-80, 0, 0, 0, 0]) and np.allclose(res.waypoints_deg[-1], [80, 0, 0, 0, 0])
+    assert np.all(robot.within_limits(res.waypoints_rad))
+    assert res.grid_path.shape == (0, 5) and res.timings["ompl"] > 0 and res.n_checks > 0
+
+
+def test_ompl_missing_is_a_one_line_error(robot, monkeypatch):
+    import sys
+    from armdb.errors import ArmdbError
+    monkeypatch.setitem(sys.modules, "ompl", None)
+    grid = grid_of(robot)
+    with pytest.raises(ArmdbError, match="needs the ompl package"):
+        plan_path(robot, cspace_from_boxes(grid, []), _scene([-80, 0, 0, 0, 0], [80, 0, 0, 0, 0]), planner="ompl",
+                  checker=BoxChecker())

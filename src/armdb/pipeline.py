@@ -8,8 +8,8 @@
 ``result.timings``, seconds):
   extract   the scene's OCQD subset from the database (skipped when a CSpace is given)
   ik        Step 1: start and goal (IK, Eq. 1 choice, snapping to the grid)
-  astar     Step 2: joints 1-3 (split planner)      rrt  the RRT baseline (rrt planner)
-  wrist     Step 3: joints 4-5 (split planner)
+  astar     Step 2: joints 1-3 (split planner)      rrt   the RRT baseline (rrt planner)
+  wrist     Step 3: joints 4-5 (split planner)      ompl  OMPL's RRTConnect (ompl planner)
   validate  exact checks of every edge (lazy validation rounds)
 
 ``query`` adds the trajectory stage (``armdb.traj.plan_trajectory``: quintic B-spline,
@@ -44,7 +44,7 @@ from .plan.validate import tcp_path_length
 from .scene import Scene, check_scene, grown, resolve_options
 from .trajfile import plain
 
-PLANNERS = ("split", "rrt")
+PLANNERS = ("split", "rrt", "ompl")
 
 
 @dataclass
@@ -164,8 +164,11 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
                           checker.n_checks - n0, 0.0, 0, opts, scene, {"start_equals_goal": True})
     if planner == "split":
         gp = plan_split(cspace, checker, start, goal, opts, where)
-    else:
+    elif planner == "rrt":
         gp = plan_rrt(cspace, checker, start, goal, opts, np.random.default_rng(seed), where)
+    else:
+        from .plan.rrtconnect import plan_rrtconnect
+        gp = plan_rrtconnect(robot, checker, start, goal, opts, seed, where)
     timings.update(gp.timings)
     info.update(gp.info)
     ee = tcp_path_length(robot, gp.qs, step)

@@ -132,6 +132,9 @@ OPTION_SPECS: dict[str, OptionSpec] = {
     "rrt_goal_bias": OptionSpec("float", 0.1, "RRT baseline: probability of sampling the goal", 0.0, 1.0),
     "rrt_step": OptionSpec("str", "axis", "RRT baseline: 'axis' moves one joint per step (paper Table 5), "
                            "'diagonal' moves every joint one step toward the sample", choices=("axis", "diagonal")),
+    "ompl_time": OptionSpec("float", 5.0, "OMPL RRTConnect baseline (--planner ompl): time limit (s)", gt=0.0,
+                            hi=3600.0),
+    "ompl_simplify": OptionSpec("bool", False, "OMPL RRTConnect baseline: shortcut the path with OMPL's simplifier"),
     "limit_points": OptionSpec("str", "auto", "grid points with a joint at its limit: 'allow' them on the path, "
                                "'avoid' them (a smooth trajectory through a waypoint at a limit overshoots it), "
                                "'auto': allow them, and when no trajectory fits the path, plan again avoiding them",

@@ -11,6 +11,8 @@ import click
 @click.command("compare")
 @click.option("--scenes", "n_scenes", type=click.IntRange(1, 100000), default=100, help="Number of random scenes.")
 @click.option("--seed", type=int, default=0, help="Seed of the scenes and of the RRT.")
+@click.option("--planners", default="split,rrt", show_default=True, metavar="LIST",
+              help="Comma-separated among split, rrt, ompl (OMPL's RRTConnect; needs the ompl package).")
 @click.option("--pairs", type=click.IntRange(1, 20), default=1,
               help="Cubes (and as many spheres) per scene; the paper's experiment has one of each.")
 @click.option("--db", "db_path", type=click.Path(dir_okay=False), default=None,
@@ -19,11 +21,21 @@ import click
 @click.option("--voxel", type=float, default=20.0, help="Voxel edge (mm) of the default database.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default="compare.json",
               help="JSON file with the summary and every scene's results.")
-def compare_cmd(n_scenes, seed, pairs, db_path, step, voxel, out_path):
+def compare_cmd(n_scenes, seed, planners, pairs, db_path, step, voxel, out_path):
     """Compare the 3-2 split planner with the grid RRT (paper Table 6): mean and median
-    time, success rate and the mean end-effector path-length ratio RRT / 3-2 split."""
-    from ..pipeline import open_database
+    time, success rate and the mean end-effector path-length ratio RRT / 3-2 split.
+    --planners split,rrt,ompl adds OMPL's RRTConnect (continuous joint space, exact checks)."""
+    from ..errors import ArmdbError
+    from ..pipeline import PLANNERS, open_database
     from ..plan.compare import format_compare, run_compare
+    names = [x.strip() for x in planners.split(",") if x.strip()]
+    bad = [x for x in names if x not in PLANNERS]
+    if bad or not names or len(set(names)) != len(names):
+        raise ArmdbError(f"--planners {planners}: give distinct names among {', '.join(PLANNERS)}")
+    if "ompl" in names:
+        from ..plan.rrtconnect import available
+        if not available():
+            raise ArmdbError("--planners: ompl needs the ompl package (pip install ompl)")
     from ..robot import load_robot
     from ..trajfile import atomic_write
     robot = load_robot()
@@ -36,7 +48,7 @@ def compare_cmd(n_scenes, seed, pairs, db_path, step, voxel, out_path):
         elif i == n or i % 10 == 0:
             click.echo(f"{i}/{n} scenes", err=True)
 
-    out = run_compare(robot, db, n_scenes, seed, progress=progress, pairs=pairs)
+    out = run_compare(robot, db, n_scenes, seed, tuple(names), progress=progress, pairs=pairs)
     if out_path:
         atomic_write(out_path, json.dumps(out, indent=1) + "\n")
     click.echo(format_compare(out))

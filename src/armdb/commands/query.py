@@ -19,7 +19,7 @@ def format_table(result) -> str:
     return "\n".join(lines)
 
 
-PATH_STAGES = ("extract", "ik", "astar", "wrist", "rrt", "validate")
+PATH_STAGES = ("extract", "ik", "astar", "wrist", "rrt", "ompl", "validate")
 
 
 def format_summary(result) -> str:
@@ -99,8 +99,9 @@ def _print_options(ctx, _param, value):
               help="Database file. Default: the per-user cache for --step/--voxel, built on first use.")
 @click.option("--step", type=float, default=20.0, help="Joint grid step (deg) of the default database.")
 @click.option("--voxel", type=float, default=20.0, help="Voxel edge (mm) of the default database.")
-@click.option("--planner", type=click.Choice(["split", "rrt"]), default="split",
-              help="split: the two-stage 3-2 planner; rrt: the grid RRT baseline (Algorithm 2).")
+@click.option("--planner", type=click.Choice(["split", "rrt", "ompl"]), default="split",
+              help="split: the two-stage 3-2 planner; rrt: the grid RRT baseline (Algorithm 2); ompl: OMPL's "
+                   "RRTConnect in continuous joint space with exact checks (needs the ompl package).")
 @click.option("--seed", type=int, default=0, help="Seed of the RRT baseline and of NSGA-II.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
               help="Write the trajectory (format armdb.trajectory/1: samples every <= 5 ms, waypoints, "

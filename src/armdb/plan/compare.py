@@ -130,17 +130,27 @@ def summarize(rows, planners, seed) -> dict:
             "mean_points": float(np.mean([x["points"] for x in ok])) if ok else None,
         }
     out = {"format": "armdb.compare/1", "seed": seed, "n_scenes": len(rows), "summary": summary, "scenes": rows}
-    if "split" in planners and "rrt" in planners:
-        both = [row for row in rows if row["split"]["ok"] and row["rrt"]["ok"] and row["split"]["ee_length_m"] > 0]
-        ratio = np.array([row["rrt"]["ee_length_m"] / row["split"]["ee_length_m"] for row in both])
-        out["length_ratio_rrt_over_split"] = {"mean": float(ratio.mean()) if len(ratio) else None,
-                                              "median": float(np.median(ratio)) if len(ratio) else None,
-                                              "n": int(len(ratio))}
-        ms, mr = summary["split"]["mean_time_s"], summary["rrt"]["mean_time_s"]
-        out["speedup_mean_time"] = (mr / ms) if ms and mr else None
-        ss, sr = summary["split"]["mean_search_s"], summary["rrt"]["mean_search_s"]
-        out["speedup_mean_search"] = (sr / ss) if ss and sr else None
+    out["vs_split"] = {}
+    for pl in planners:
+        if pl == "split" or "split" not in planners:
+            continue
+        both = [row for row in rows if row["split"]["ok"] and row[pl]["ok"] and row["split"]["ee_length_m"] > 0]
+        ratio = np.array([row[pl]["ee_length_m"] / row["split"]["ee_length_m"] for row in both])
+        ms, mp = summary["split"]["mean_time_s"], summary[pl]["mean_time_s"]
+        ss, sp_ = summary["split"]["mean_search_s"], summary[pl]["mean_search_s"]
+        out["vs_split"][pl] = {
+            "length_ratio": {"mean": float(ratio.mean()) if len(ratio) else None,
+                             "median": float(np.median(ratio)) if len(ratio) else None, "n": int(len(ratio))},
+            "speedup_mean_time": (mp / ms) if ms and mp else None,
+            "speedup_mean_search": (sp_ / ss) if ss and sp_ else None}
+    if "rrt" in out["vs_split"]:         # the paper's Table 6 figures
+        v = out["vs_split"]["rrt"]
+        out["length_ratio_rrt_over_split"] = v["length_ratio"]
+        out["speedup_mean_time"], out["speedup_mean_search"] = v["speedup_mean_time"], v["speedup_mean_search"]
     return out
+
+
+SHORT = {"rrt": "RRT", "ompl": "RRTConnect"}
 
 
 def format_compare(out: dict) -> str:
@@ -149,19 +159,19 @@ def format_compare(out: dict) -> str:
     lines = [f"{out['n_scenes']} random scenes ({what}), seed {out['seed']}; "
              "search = without the shared Step 1",
              f"{'':24}{'mean time':>12}{'median':>10}{'search':>10}{'p90':>10}{'max':>10}{'success':>9}{'points':>8}"]
-    names = {"rrt": "RRT algorithm", "split": "3-2 splitting algorithm"}
+    names = {"rrt": "RRT algorithm", "split": "3-2 splitting algorithm", "ompl": "OMPL RRTConnect"}
     for pl, s in out["summary"].items():
         f = (lambda x: f"{x * 1e3:7.2f} ms" if x is not None else "      -   ")
         lines.append(f"{names.get(pl, pl):24}{f(s['mean_time_s']):>12}{f(s['median_time_s']):>10}"
                      f"{f(s['mean_search_s']):>10}{f(s.get('p90_search_s')):>10}{f(s.get('max_search_s')):>10}"
                      f"{s['success_rate'] * 100:8.0f}%"
                      f"{(s['mean_points'] or 0):8.1f}")
-    if "length_ratio_rrt_over_split" in out:
-        r = out["length_ratio_rrt_over_split"]
+    for pl, v in out.get("vs_split", {}).items():
+        r, name = v["length_ratio"], SHORT.get(pl, pl)
         if r["mean"] is not None:
-            lines.append(f"end-effector path length ratio RRT / 3-2 split: mean {r['mean']:.3f}, "
+            lines.append(f"end-effector path length ratio {name} / 3-2 split: mean {r['mean']:.3f}, "
                          f"median {r['median']:.3f} (over {r['n']} scenes both solved)")
-        if out.get("speedup_mean_time") and out.get("speedup_mean_search"):
-            lines.append(f"mean time RRT / 3-2 split: {out['speedup_mean_time']:.2f} "
-                         f"({out['speedup_mean_search']:.2f} without the shared Step 1; > 1: the split is faster)")
+        if v["speedup_mean_time"] and v["speedup_mean_search"]:
+            lines.append(f"mean time {name} / 3-2 split: {v['speedup_mean_time']:.2f} "
+                         f"({v['speedup_mean_search']:.2f} without the shared Step 1; > 1: the split is faster)")
     return "\n".join(lines)
