@@ -1,11 +1,12 @@
 """The paper's Table 6 experiment: 3-2 split planner vs grid RRT on random scenes.
 
 Each scene has one cube and one sphere of random size (or ``pairs`` of each) and random
-feasible start and end points (see ``random_scene``). Both planners get
-the same scene, CSpace (extracted once) and Step 1; times are per planner call on the
-extracted CSpace (``total``: Step 1 + search + exact validation) and without the shared
-Step 1 (``search``), after one untimed warm-up run of each planner. The path-length ratio is the TCP path length RRT / 3-2 split over
-the scenes both solve (the paper's Figure 9 measure).
+feasible start and end points (see ``random_scene``). Every planner gets the same scene,
+CSpace (extracted once) and Step 1; times are per planner call on the extracted CSpace
+(``total``: Step 1 + search + exact validation) and without the shared Step 1
+(``search``), after one untimed warm-up run of each planner. The path-length ratio is the
+TCP path length of a baseline (RRT, OMPL's RRTConnect) over the 3-2 split's, on the scenes
+both solve (the paper's Figure 9 measure).
 """
 
 from __future__ import annotations

@@ -7,9 +7,9 @@ edge is forbidden (a colliding grid configuration blocked) and the round repeats
 wrist matching avoids forbidden edges, and the (q1,q2,q3) edge under a colliding edge is
 forbidden to Step 2 itself: at once while Step 2 still finds a route without such edges
 (a collision of links 1-3 fails every wrist variant, and trying them one by one cost up
-to 25 rounds), and after three failing wrist variants once it does not. A wrist dead end removes the blamed (q1,q2,q3)
-point from Step 2. If Step 2 finds nothing under ``qnum_std`` it tries once more with
-every point that has a free wrist pair allowed.
+to 25 rounds), and after three failing wrist variants once it does not. A wrist dead
+end removes the blamed (q1,q2,q3) point from Step 2. If Step 2 finds nothing under
+``qnum_std`` it tries once more with every point that has a free wrist pair allowed.
 """
 
 from __future__ import annotations

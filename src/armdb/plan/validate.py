@@ -104,8 +104,9 @@ def assemble(grid, path5, q_start, q_goal, tol: float = 1e-9):
 
 class LazyConstraints:
     """What exact validation has found so far: grid configurations found colliding
-    (``blocked`` is copied on first change; ``log`` lists them), 5-D grid edges found colliding (``edges5``,
-    pairs of flat ids) and grid edges found free (``free5``, not checked again)."""
+    (``blocked`` is copied on first change; ``log`` lists them), 5-D grid edges found
+    colliding (``edges5``, pairs of flat ids) and grid edges found free (``free5``, pairs
+    (smaller id, larger id), not checked again)."""
 
     def __init__(self, blocked):
         self.blocked = blocked
