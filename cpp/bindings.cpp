@@ -278,7 +278,8 @@ PYBIND11_MODULE(_core, m) {
      "Wrist matching over the stacked maps: ((L, 3) states (k, i4, i5) or None, largest reachable k).");
 
   m.def("rrt_grid", [](Arr<bool> blocked, std::vector<int64_t> start, std::vector<int64_t> goal, uint64_t seed,
-                       int64_t iterations, double goal_bias, bool axis_steps, Arr<int64_t> forbidden) {
+                       int64_t iterations, double goal_bias, bool axis_steps, Arr<int64_t> forbidden,
+                       bool kd_tree) {
     const int d = int(blocked.ndim());
     std::vector<int64_t> dims(blocked.shape(), blocked.shape() + d);
     if (int(start.size()) != d || int(goal.size()) != d) throw std::invalid_argument("start/goal must have one index per joint");
@@ -290,13 +291,14 @@ PYBIND11_MODULE(_core, m) {
     {
       py::gil_scoped_release nogil;
       r = rrt_grid(reinterpret_cast<const uint8_t*>(blocked.data()), dims, start, goal, seed, iterations, goal_bias,
-                   axis_steps, fe);
+                   axis_steps, fe, kd_tree);
     }
     py::object path = r.path.empty() ? py::object(py::none()) : py::object(to_numpy(std::move(r.path)));
     return py::make_tuple(path, r.iterations, r.nodes);
   }, py::arg("blocked"), py::arg("start"), py::arg("goal"), py::arg("seed"), py::arg("iterations"),
-     py::arg("goal_bias"), py::arg("axis_steps"), py::arg("forbidden"),
-     "Grid RRT: (flat ids start..goal or None, iterations used, tree size).");
+     py::arg("goal_bias"), py::arg("axis_steps"), py::arg("forbidden"), py::arg("kd_tree") = true,
+     "Grid RRT: (flat ids start..goal or None, iterations used, tree size). kd_tree=False: linear-scan "
+     "nearest neighbour (same results).");
 
   m.def("check_obstacles", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
     return batch<bool>(pc, q, threads, [&](const double* x) { return hits_obstacles(pc.chain, *pc.shapes, obs, x); });

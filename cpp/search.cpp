@@ -5,6 +5,7 @@
 #include <functional>
 #include <limits>
 #include <queue>
+#include <tuple>
 #include <unordered_map>
 
 namespace armdb {
@@ -184,11 +185,102 @@ struct Rng {
   int64_t below(int64_t m) { return int64_t((unsigned __int128)next() * uint64_t(m) >> 64); }
 };
 
+// Exact nearest neighbour among points added one by one (Bentley-Saxe: static KD-trees of
+// sizes 2^k, merged on insertion). Ties go to the lowest index, as a linear scan's do.
+class NearestIndex {
+ public:
+  NearestIndex(const std::vector<int64_t>& pts, int d) : pts_(pts), d_(d) {}
+
+  void insert(int64_t idx) {
+    std::vector<int64_t> merged{idx};
+    size_t k = 0;
+    for (; k < blocks_.size() && !blocks_[k].empty(); ++k) {
+      merged.insert(merged.end(), blocks_[k].begin(), blocks_[k].end());
+      blocks_[k].clear();
+    }
+    if (k == blocks_.size()) {
+      blocks_.emplace_back();
+      dims_.emplace_back();
+    }
+    dims_[k].assign(merged.size(), 0);
+    build(merged, dims_[k], 0, int64_t(merged.size()));
+    blocks_[k] = std::move(merged);
+  }
+
+  // (index, squared distance) of the nearest point to t
+  std::pair<int64_t, int64_t> nearest(const int64_t* t) const {
+    int64_t best = -1, bd = std::numeric_limits<int64_t>::max();
+    for (size_t k = 0; k < blocks_.size(); ++k)
+      if (!blocks_[k].empty()) search(blocks_[k], dims_[k], 0, int64_t(blocks_[k].size()), t, best, bd);
+    return {best, bd};
+  }
+
+ private:
+  int64_t c(int64_t idx, int i) const { return pts_[idx * d_ + i]; }
+
+  void build(std::vector<int64_t>& ix, std::vector<uint8_t>& dim, int64_t lo, int64_t hi) {
+    if (hi - lo <= 8) return;  // leaves are scanned
+    int bi = 0;
+    int64_t spread = -1;
+    for (int i = 0; i < d_; ++i) {
+      int64_t mn = c(ix[lo], i), mx = mn;
+      for (int64_t j = lo + 1; j < hi; ++j) {
+        mn = std::min(mn, c(ix[j], i));
+        mx = std::max(mx, c(ix[j], i));
+      }
+      if (mx - mn > spread) {
+        spread = mx - mn;
+        bi = i;
+      }
+    }
+    const int64_t mid = (lo + hi) / 2;
+    std::nth_element(ix.begin() + lo, ix.begin() + mid, ix.begin() + hi,
+                     [&](int64_t a, int64_t b) { return c(a, bi) < c(b, bi); });
+    dim[mid] = uint8_t(bi);
+    build(ix, dim, lo, mid);
+    build(ix, dim, mid + 1, hi);
+  }
+
+  void consider(int64_t idx, const int64_t* t, int64_t& best, int64_t& bd) const {
+    int64_t s2 = 0;
+    for (int i = 0; i < d_; ++i) s2 += (t[i] - c(idx, i)) * (t[i] - c(idx, i));
+    if (s2 < bd || (s2 == bd && idx < best)) {
+      bd = s2;
+      best = idx;
+    }
+  }
+
+  void search(const std::vector<int64_t>& ix, const std::vector<uint8_t>& dim, int64_t lo, int64_t hi,
+              const int64_t* t, int64_t& best, int64_t& bd) const {
+    if (hi - lo <= 8) {
+      for (int64_t j = lo; j < hi; ++j) consider(ix[j], t, best, bd);
+      return;
+    }
+    const int64_t mid = (lo + hi) / 2, p = ix[mid];
+    const int i = dim[mid];
+    consider(p, t, best, bd);
+    const int64_t diff = t[i] - c(p, i);
+    // points left of mid have coordinate <= c(p, i), right of it >= c(p, i)
+    if (diff <= 0) {
+      search(ix, dim, lo, mid, t, best, bd);
+      if (diff * diff <= bd) search(ix, dim, mid + 1, hi, t, best, bd);
+    } else {
+      search(ix, dim, mid + 1, hi, t, best, bd);
+      if (diff * diff <= bd) search(ix, dim, lo, mid, t, best, bd);
+    }
+  }
+
+  const std::vector<int64_t>& pts_;
+  int d_;
+  std::vector<std::vector<int64_t>> blocks_;
+  std::vector<std::vector<uint8_t>> dims_;
+};
+
 }  // namespace
 
 RrtResult rrt_grid(const uint8_t* blocked, const std::vector<int64_t>& dims, const std::vector<int64_t>& start,
                    const std::vector<int64_t>& goal, uint64_t seed, int64_t iterations, double goal_bias,
-                   bool axis_steps, const EdgeSet& forbidden) {
+                   bool axis_steps, const EdgeSet& forbidden, bool kd_tree) {
   const int d = int(dims.size());
   std::vector<int64_t> stride(d, 1);
   int64_t total = 1;
@@ -211,6 +303,8 @@ RrtResult rrt_grid(const uint8_t* blocked, const std::vector<int64_t>& dims, con
   std::vector<int64_t> nodes(start);  // (n, d) row-major
   std::vector<int64_t> ids{sid}, parent{-1};
   std::unordered_map<int64_t, int64_t> in_tree{{sid, 0}};
+  NearestIndex index(nodes, d);
+  if (kd_tree) index.insert(0);
   Rng rng{seed};
   std::vector<int64_t> tgt(d), nw(d);
   std::vector<double> ties(d);
@@ -226,13 +320,17 @@ RrtResult rrt_grid(const uint8_t* blocked, const std::vector<int64_t>& dims, con
     }
     const int64_t n = int64_t(ids.size());
     int64_t near = 0, bestd = std::numeric_limits<int64_t>::max();
-    for (int64_t j = 0; j < n; ++j) {
-      const int64_t* p = &nodes[j * d];
-      int64_t s2 = 0;
-      for (int i = 0; i < d; ++i) s2 += (tgt[i] - p[i]) * (tgt[i] - p[i]);
-      if (s2 < bestd) {
-        bestd = s2;
-        near = j;
+    if (kd_tree) {
+      std::tie(near, bestd) = index.nearest(tgt.data());
+    } else {
+      for (int64_t j = 0; j < n; ++j) {
+        const int64_t* p = &nodes[j * d];
+        int64_t s2 = 0;
+        for (int i = 0; i < d; ++i) s2 += (tgt[i] - p[i]) * (tgt[i] - p[i]);
+        if (s2 < bestd) {
+          bestd = s2;
+          near = j;
+        }
       }
     }
     if (bestd == 0) continue;
@@ -255,6 +353,7 @@ RrtResult rrt_grid(const uint8_t* blocked, const std::vector<int64_t>& dims, con
     const int64_t fid = flat(nw.data());
     if (blocked[fid] || in_tree.count(fid) || forbidden.has(ids[near], fid)) continue;
     nodes.insert(nodes.end(), nw.begin(), nw.end());
+    if (kd_tree) index.insert(n);
     ids.push_back(fid);
     parent.push_back(near);
     in_tree.emplace(fid, n);

@@ -54,8 +54,9 @@ struct RrtResult {
 
 // The RRT baseline (armdb.plan.rrt) on a grid of shape dims with blocked flags.
 // axis_steps: one step along the joint with the largest difference, else along all.
+// kd_tree: nearest neighbour by KD-trees (else a linear scan; same answers, ties included).
 RrtResult rrt_grid(const uint8_t* blocked, const std::vector<int64_t>& dims, const std::vector<int64_t>& start,
                    const std::vector<int64_t>& goal, uint64_t seed, int64_t iterations, double goal_bias,
-                   bool axis_steps, const EdgeSet& forbidden);
+                   bool axis_steps, const EdgeSet& forbidden, bool kd_tree = true);
 
 }  // namespace armdb

@@ -200,3 +200,21 @@ def test_ompl_missing_is_a_one_line_error(robot, monkeypatch):
     with pytest.raises(ArmdbError, match="needs the ompl package"):
         plan_path(robot, cspace_from_boxes(grid, []), _scene([-80, 0, 0, 0, 0], [80, 0, 0, 0, 0]), planner="ompl",
                   checker=BoxChecker())
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_rrt_kd_tree_neighbours_equal_the_linear_scan(seed):
+    """The RRT's KD-tree nearest neighbour gives the same tree as scanning every node (ties
+    to the oldest node in both): same path, iterations and tree size."""
+    from armdb import _core
+    rng = np.random.default_rng(seed)
+    shape = tuple(int(x) for x in rng.integers(3, 12, 5))
+    b = rng.random(shape) < rng.uniform(0.1, 0.5)
+    s = [int(rng.integers(0, n)) for n in shape]
+    g = [int(rng.integers(0, n)) for n in shape]
+    b[tuple(s)] = b[tuple(g)] = False
+    fe = np.zeros((0, 2), dtype=np.int64)
+    args = (b, s, g, int(rng.integers(1 << 60)), 4000, 0.0, bool(seed % 2), fe)   # no goal bias: big trees
+    kd, lin = _core.rrt_grid(*args, kd_tree=True), _core.rrt_grid(*args, kd_tree=False)
+    assert kd[1:] == lin[1:] and kd[2] > 50
+    assert (kd[0] is None and lin[0] is None) or np.array_equal(kd[0], lin[0])

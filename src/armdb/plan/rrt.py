@@ -25,8 +25,9 @@ def rrt_grid(blocked: np.ndarray, start, goal, rng: np.random.Generator, iterati
              goal_bias: float = 0.1, step: str = "axis", forbidden5=()):
     """Grid path (L, d) from start to goal (grid indices), or None. Returns (path, iterations used).
 
-    The loop runs in C++ (``armdb._core.rrt_grid``, nearest neighbour by a linear scan of
-    the tree), seeded by one draw from ``rng``; forbidden5: pairs of flat ids not to join.
+    The loop runs in C++ (``armdb._core.rrt_grid``, exact nearest neighbour by KD-trees,
+    ties to the oldest node), seeded by one draw from ``rng``; forbidden5: pairs of flat ids
+    not to join.
     """
     if step not in ("axis", "diagonal"):
         raise ValueError(f"step must be 'axis' or 'diagonal', got {step!r}")
