@@ -118,8 +118,9 @@ def write_experiment_figure(rep, path, title="") -> Path:
         ax.set_ylabel(unit)
         ax.set_title(name, fontsize=10)
         ax.grid(alpha=0.3)
-        if k == 0:
-            ax.legend(fontsize=8, ncol=robot.dof)
+        if k == 0:       # one legend for the joints, above the plots (not over the curves)
+            fig.legend(*ax.get_legend_handles_labels(), loc="upper center", ncol=robot.dof, fontsize=8,
+                       frameon=False, bbox_to_anchor=(0.5, 0.955))
     ax = fig.add_subplot(2, 2, 4, projection="3d")
     draw_ee_path(ax, rep)
     ax.view_init(elev=24, azim=-52)
@@ -127,7 +128,7 @@ def write_experiment_figure(rep, path, title="") -> Path:
     ax.legend(loc="upper left", fontsize=7)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
     return _save(fig, path)
 
 
