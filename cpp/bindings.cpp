@@ -162,6 +162,18 @@ EdgeSet edge_set(const Arr<int64_t>& pairs) {
   return e;
 }
 
+// (K, n4, n5) of a wrist matching problem; throws on inconsistent shapes or indices.
+std::array<int, 3> wrist_shape(const Arr<bool>& maps, const Arr<double>& dist, const Arr<int64_t>& cell,
+                               std::array<int, 2> w, std::array<int, 2> wg) {
+  if (maps.ndim() != 3) throw std::invalid_argument("maps must be (K, n4, n5)");
+  const int K = int(maps.shape(0)), n4 = int(maps.shape(1)), n5 = int(maps.shape(2));
+  check_shape(dist, {K, n4, n5}, "dist");
+  check_shape(cell, {K}, "cell ids");
+  for (const auto& x : {w, wg})
+    if (K < 1 || x[0] < 0 || x[0] >= n4 || x[1] < 0 || x[1] >= n5) throw std::invalid_argument("wrist index out of range");
+  return {K, n4, n5};
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_core, m) {
@@ -228,11 +240,7 @@ PYBIND11_MODULE(_core, m) {
 
   m.def("wrist_greedy", [](Arr<bool> maps, Arr<double> dist, std::array<int, 2> w, std::array<int, 2> wg, double cap,
                            Arr<int64_t> cell, Arr<int64_t> forbidden) -> py::object {
-    if (maps.ndim() != 3) throw std::invalid_argument("maps must be (K, n4, n5)");
-    const int K = int(maps.shape(0)), n4 = int(maps.shape(1)), n5 = int(maps.shape(2));
-    check_shape(dist, {K, n4, n5}, "dist");
-    check_shape(cell, {K}, "cell ids");
-    if (K < 1 || w[0] < 0 || w[0] >= n4 || w[1] < 0 || w[1] >= n5) throw std::invalid_argument("start wrist index out of range");
+    const auto [K, n4, n5] = wrist_shape(maps, dist, cell, w, wg);
     const EdgeSet fe = edge_set(forbidden);
     std::vector<int> out;
     bool ok;
@@ -250,13 +258,7 @@ PYBIND11_MODULE(_core, m) {
 
   m.def("wrist_dp", [](Arr<bool> maps, Arr<double> dist, std::array<int, 2> w, std::array<int, 2> wg, double cap,
                        Arr<int64_t> cell, Arr<int64_t> forbidden, double pause_cost) {
-    if (maps.ndim() != 3) throw std::invalid_argument("maps must be (K, n4, n5)");
-    const int K = int(maps.shape(0)), n4 = int(maps.shape(1)), n5 = int(maps.shape(2));
-    check_shape(dist, {K, n4, n5}, "dist");
-    check_shape(cell, {K}, "cell ids");
-    if (K < 1 || w[0] < 0 || w[0] >= n4 || w[1] < 0 || w[1] >= n5 || wg[0] < 0 || wg[0] >= n4 || wg[1] < 0 ||
-        wg[1] >= n5)
-      throw std::invalid_argument("wrist index out of range");
+    const auto [K, n4, n5] = wrist_shape(maps, dist, cell, w, wg);
     const EdgeSet fe = edge_set(forbidden);
     std::vector<int> out;
     int kmax = 0;

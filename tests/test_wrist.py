@@ -150,6 +150,10 @@ def test_forbidden_edges_are_avoided():
     assert all((ids[i], ids[i + 1]) != (a, b) for i in range(len(ids) - 1))
 
 
+# the greedy matcher's candidate order: stay, then the 8 neighbours in lexicographic order
+OFFSETS2 = np.array([(0, 0)] + [d for d in itertools.product((-1, 0, 1), repeat=2) if any(d)], dtype=np.int64)
+
+
 def random_wrist_problem(rng, k_max, n_max, density):
     """Random (maps, clearance, start wrist, goal wrist, cell ids) with free ends."""
     K, n4, n5 = int(rng.integers(2, k_max)), int(rng.integers(3, n_max)), int(rng.integers(3, n_max))
@@ -164,7 +168,6 @@ def greedy_reference(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5):
     """The greedy rule written out in numpy (the module docstring), as an independent check
     of the C++ matcher: candidates stay + 8 neighbours, free, goal still reachable, edge not
     forbidden; order by capped clearance (max), distance to the goal (min), staying."""
-    from armdb.plan.wrist import OFFSETS2
     K, n4, n5 = maps.shape
     n45 = n4 * n5
     forb = {(int(a), int(b)) for a, b in forbidden5} | {(int(b), int(a)) for a, b in forbidden5}
@@ -209,7 +212,6 @@ def test_greedy_matches_the_reference_rule(seed):
 def dp_edges(maps, dist, cap, cell_ids, forbidden5, pause_cost=1.0):
     """The stacked-maps graph written out edge by edge: (src, dst, weight) over states
     k * n45 + i4 * n5 + i5, with the move costs documented in cpp/search.h."""
-    from armdb.plan.wrist import OFFSETS2
     K, n4, n5 = maps.shape
     m = n4 * n5
     forb = {(int(a), int(b)) for a, b in forbidden5} | {(int(b), int(a)) for a, b in forbidden5}

@@ -31,6 +31,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from .. import _core
+from .validate import id_pairs
 
 OFFSETS3 = np.array([d for d in itertools.product((-1, 0, 1), repeat=3) if any(d)], dtype=np.int64)
 
@@ -97,7 +98,7 @@ def search_joints123(surrogate: np.ndarray, start, goal, e1: float = 1.0, e2: fl
     if s == g:
         return np.asarray([start], dtype=np.int64)
     if method == "astar":
-        ids = _core.astar3(e1 * surrogate.astype(np.float64), ok, s, g, e2, _pairs(forbidden_edges))
+        ids = _core.astar3(e1 * surrogate.astype(np.float64), ok, s, g, e2, id_pairs(forbidden_edges))
     elif method == "dijkstra":
         ids = _dijkstra(surrogate.reshape(-1), flat_ok, shape3, s, g, e1, e2, forbidden_edges)
     else:
@@ -112,7 +113,7 @@ def _dijkstra(sur, ok, shape3, s, g, e1, e2, forbidden_edges):
     w = e1 * sur[dst].astype(np.float64) + e2 * length
     w[~(ok[src] & ok[dst])] = np.inf
     if len(forbidden_edges):
-        fe = np.asarray(list(forbidden_edges), dtype=np.int64).reshape(-1, 2)
+        fe = id_pairs(forbidden_edges)
         n = len(sur)
         key = src * n + dst
         bad = np.isin(key, np.concatenate([fe[:, 0] * n + fe[:, 1], fe[:, 1] * n + fe[:, 0]]))
@@ -125,11 +126,6 @@ def _dijkstra(sur, ok, shape3, s, g, e1, e2, forbidden_edges):
     while out[-1] != s:
         out.append(int(pred[out[-1]]))
     return out[::-1]
-
-
-def _pairs(edges) -> np.ndarray:
-    """(E, 2) int64 array of id pairs (any iterable of pairs)."""
-    return np.asarray(list(edges), dtype=np.int64).reshape(-1, 2)
 
 
 def merge_straight_runs(path: np.ndarray, surrogate: np.ndarray) -> np.ndarray:

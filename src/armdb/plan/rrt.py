@@ -18,7 +18,7 @@ import numpy as np
 from .. import _core
 from ..errors import PlanningError
 from .split import GridPlan
-from .validate import LazyConstraints, validate_round
+from .validate import LazyConstraints, id_pairs, validate_round
 
 
 def rrt_grid(blocked: np.ndarray, start, goal, rng: np.random.Generator, iterations: int = 20000,
@@ -32,10 +32,9 @@ def rrt_grid(blocked: np.ndarray, start, goal, rng: np.random.Generator, iterati
     if step not in ("axis", "diagonal"):
         raise ValueError(f"step must be 'axis' or 'diagonal', got {step!r}")
     seed = int(rng.integers(0, 2**63 - 1))
-    fe = np.asarray(list(forbidden5), dtype=np.int64).reshape(-1, 2)
     ids, used, _ = _core.rrt_grid(np.ascontiguousarray(blocked, dtype=bool), [int(x) for x in start],
                                   [int(x) for x in goal], seed, int(iterations), float(goal_bias),
-                                  step == "axis", fe)
+                                  step == "axis", id_pairs(forbidden5))
     if ids is None:
         return None, int(used)
     return np.stack(np.unravel_index(ids, blocked.shape), axis=-1).astype(np.int64), int(used)

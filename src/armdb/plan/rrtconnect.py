@@ -23,14 +23,6 @@ from .validate import path_collisions
 _seeded = False
 
 
-def available() -> bool:
-    try:
-        import ompl.geometric  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def _ompl():
     try:
         from ompl import base as ob
@@ -39,6 +31,14 @@ def _ompl():
     except ImportError:
         raise ArmdbError("--planner ompl needs the ompl package (pip install ompl)") from None
     return ob, og, ou
+
+
+def available() -> bool:
+    try:
+        _ompl()
+    except ArmdbError:
+        return False
+    return True
 
 
 def plan_rrtconnect(robot, checker, start, goal, options: dict, seed: int = 0, where: str = "scene") -> GridPlan:

@@ -45,7 +45,7 @@ def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene"
     cap = float(options["wrist_clearance"])
     step = np.radians(float(options["check_step_deg"]))
     tm = {"astar": 0.0, "wrist": 0.0, "validate": 0.0}
-    info = {"wrist_methods": [], "excluded_cells": 0, "forbidden_edges3": 0, "relaxed_qnum_std": False}
+    info = {"wrist_methods": [], "relaxed_qnum_std": False}
     s3, g3 = tuple(start.index[:3]), tuple(goal.index[:3])
     ws, wg = start.index[3:], goal.index[3:]
     excluded: set[int] = set()
@@ -65,7 +65,6 @@ def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene"
         path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3)
         if path3 is None and quick3:
             forb3 -= {k for k in quick3 if fails3[k] < 3}
-            info["forbidden_edges3"] = len(forb3)
             quick3.clear()
             need = 3
             path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3)
@@ -86,10 +85,8 @@ def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene"
             kind, what = wr.blame
             if kind == "cell":
                 excluded.add(what)
-                info["excluded_cells"] += 1
             else:
                 forb3.add(what)
-                info["forbidden_edges3"] += 1
             continue
         path5 = wr.path
         qs, bad = validate_round(checker, grid, path5, start, goal, step, lazy, tm, where)
@@ -97,6 +94,7 @@ def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene"
             keep = merge_straight_runs(path5, sur) if options["merge_runs"] else np.arange(len(path5))
             qs, _ = assemble(grid, path5[keep], start.q, goal.q)
             info["unmerged_points"] = int(len(path5))
+            info.update(excluded_cells=len(excluded), forbidden_edges3=len(forb3))
             return GridPlan(path5[keep], qs, rnd, tm, info)
         c3 = np.ravel_multi_index(tuple(path5[:, :3].T), grid.shape[:3])
         for i, j in bad:
@@ -106,7 +104,6 @@ def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene"
                 fails3[key] = fails3.get(key, 0) + 1
                 if fails3[key] >= need and key not in forb3:
                     forb3.add(key)
-                    info["forbidden_edges3"] += 1
                     if need == 1:
                         quick3.add(key)
     raise PlanningError(f"{where}: no exactly collision-free path within {options['max_rounds']} rounds "

@@ -14,6 +14,11 @@ import numpy as np
 from ..errors import PlanningError
 
 
+def _steps(d: np.ndarray, max_step_rad: float) -> np.ndarray:
+    """Sub-steps per edge (rows of d) so that no joint moves more than max_step_rad in one."""
+    return np.maximum(1, np.ceil(np.max(np.abs(d), axis=1) / max_step_rad - 1e-9).astype(np.int64))
+
+
 def edge_samples(qa: np.ndarray, qb: np.ndarray, max_step_rad: float):
     """Samples of the straight edges qa[i] -> qb[i] (both (E, n)), endpoints included.
 
@@ -22,7 +27,7 @@ def edge_samples(qa: np.ndarray, qb: np.ndarray, max_step_rad: float):
     qa = np.atleast_2d(np.asarray(qa, dtype=np.float64))
     qb = np.atleast_2d(np.asarray(qb, dtype=np.float64))
     d = qb - qa
-    n = np.maximum(1, np.ceil(np.max(np.abs(d), axis=1) / max_step_rad - 1e-9).astype(np.int64))
+    n = _steps(d, max_step_rad)
     edge = np.repeat(np.arange(len(qa)), n + 1)
     start = np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)
     k = np.arange(len(edge)) - start
@@ -77,7 +82,7 @@ def path_collisions(checker, qs, max_step_rad: float, todo=None):
         return edges, vert
     vs = np.unique(np.concatenate([todo, todo + 1]))
     d = qs[todo + 1] - qs[todo]
-    n = np.maximum(1, np.ceil(np.max(np.abs(d), axis=1) / max_step_rad - 1e-9).astype(np.int64))
+    n = _steps(d, max_step_rad)
     e = np.repeat(np.arange(len(todo)), n - 1)                  # interior samples only
     k = np.arange(len(e)) - np.repeat(np.cumsum(n - 1) - (n - 1), n - 1) + 1
     inner = qs[todo[e]] + (k / n[e])[:, None] * d[e]
@@ -100,6 +105,11 @@ def assemble(grid, path5, q_start, q_goal, tol: float = 1e-9):
     if np.max(np.abs(q_goal - qg[-1])) > tol:
         parts.append(q_goal[None])
     return np.concatenate(parts), off
+
+
+def id_pairs(edges) -> np.ndarray:
+    """(E, 2) int64 array of flat-id pairs from any iterable of pairs (as the C++ searches take)."""
+    return np.asarray(list(edges), dtype=np.int64).reshape(-1, 2)
 
 
 class LazyConstraints:

@@ -24,15 +24,14 @@ that Step 2 can run again without it.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from .. import _core
+from .validate import id_pairs
 
-OFFSETS2 = np.array([(0, 0)] + [d for d in itertools.product((-1, 0, 1), repeat=2) if any(d)], dtype=np.int64)
 _BIG = 1.0e6
 
 
@@ -85,7 +84,7 @@ def _c_args(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5):
     cells = np.zeros(K, dtype=np.int64) if cell_ids is None else np.asarray(cell_ids, dtype=np.int64)
     return (np.ascontiguousarray(maps, dtype=bool), np.ascontiguousarray(dist, dtype=np.float64),
             (int(w_start[0]), int(w_start[1])), (int(w_goal[0]), int(w_goal[1])), float(cap), cells,
-            np.asarray(list(forbidden5), dtype=np.int64).reshape(-1, 2))
+            id_pairs(forbidden5))
 
 
 def match_greedy(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=()):
