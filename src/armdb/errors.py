@@ -1,6 +1,13 @@
 """Errors a user can cause. The CLI prints ``error: <message>`` and exits 2."""
 
 
+def first_line(e: BaseException) -> str:
+    """The first line of an exception's message (its type name when it has none), for
+    one-line errors built from library exceptions."""
+    lines = str(e).strip().splitlines()
+    return lines[0] if lines else type(e).__name__
+
+
 class ArmdbError(Exception):
     """Base class: a one-line message naming the file, field or option at fault."""
 

@@ -9,7 +9,7 @@ import h5py
 import numpy as np
 
 from .. import _core
-from ..errors import DatabaseError, GridError
+from ..errors import DatabaseError, GridError, first_line
 from ..grid import JointGrid, VoxelGrid
 from ..query import CSpace
 from .store import FORMAT, check_heaps
@@ -57,8 +57,7 @@ class Database:
             raise
         except (OSError, KeyError, ValueError, TypeError, RuntimeError, IndexError, AttributeError) as e:
             self.f.close()
-            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-            raise _err(self.path, f"damaged ({msg})") from None
+            raise _err(self.path, f"damaged ({first_line(e)})") from None
         self._rows: dict[str, dict[int, np.ndarray]] = {"layer23": {}, "layer45": {}}
 
     _DTYPES = {"scqd": ("u", 1), "layer23/indptr": ("i", 8), "layer23/ids": ("u", 4),
@@ -160,7 +159,7 @@ class Database:
         try:
             ds.id.read(h5py.h5s.create_simple((total,)), space, out)
         except (OSError, ValueError, RuntimeError) as e:
-            raise _err(self.path, f"damaged ({layer}/ids: {str(e).splitlines()[0]})") from None
+            raise _err(self.path, f"damaged ({layer}/ids: {first_line(e)})") from None
         # split back per voxel
         offs = np.concatenate([[0], np.cumsum(b - a)])
         for k, v in enumerate(voxels.tolist()):

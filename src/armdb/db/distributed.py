@@ -20,7 +20,7 @@ import time
 import uuid
 from pathlib import Path
 
-from ..errors import ArmdbError
+from ..errors import ArmdbError, first_line
 from .shards import BuildSpec, build_key, write_shard
 
 
@@ -74,8 +74,7 @@ def shard_task(spec: BuildSpec, task: int, shard_path: str) -> dict:
 
 
 def _line(e: BaseException) -> str:
-    s = str(e).strip().splitlines()
-    return f"{type(e).__name__}: {s[0]}" if s else type(e).__name__
+    return f"{type(e).__name__}: {first_line(e)}" if str(e).strip() else type(e).__name__
 
 
 def check_scheduler(address: str) -> str:

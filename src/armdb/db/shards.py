@@ -40,7 +40,7 @@ import h5py
 import numpy as np
 
 from .. import __version__
-from ..errors import DatabaseError
+from ..errors import DatabaseError, first_line
 from .store import LAYERS, LIBVER, USERBLOCK, atomic_path, check_heaps, seal_heaps
 
 SHARD_FORMAT = "armdb.shard/1"
@@ -155,7 +155,7 @@ def check_shard(path: Path, key: str, task: int, n_rows: int, slice_size: int, f
                     if name.endswith("indptr") and np.any(np.diff(d[()]) < 0):
                         return f"{name} is not monotonic"
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as e:
-        return f"unreadable ({str(e).splitlines()[0] if str(e) else type(e).__name__})"
+        return f"unreadable ({first_line(e)})"
     return None
 
 
@@ -178,7 +178,7 @@ class ShardPart:
         self._unhashed: set[str] = set()
 
     def _damaged(self, e) -> DatabaseError:
-        return DatabaseError(f"shard {self.path}: damaged ({str(e).splitlines()[0] if str(e) else type(e).__name__}); "
+        return DatabaseError(f"shard {self.path}: damaged ({first_line(e)}); "
                              f"rerun with --resume to rebuild it")
 
     def _read(self, name, sel):

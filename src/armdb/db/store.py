@@ -33,7 +33,7 @@ import h5py
 import numpy as np
 
 from .. import __version__
-from ..errors import DatabaseError
+from ..errors import DatabaseError, first_line
 from ..grid import JointGrid, VoxelGrid
 
 FORMAT = "armdb.db/1"
@@ -430,7 +430,7 @@ def verify_checksums(f: h5py.File) -> dict[str, str]:
         try:
             data = f[name][()]
         except (OSError, ValueError, RuntimeError) as e:
-            out[name] = f"damaged ({str(e).splitlines()[0]})"
+            out[name] = f"damaged ({first_line(e)})"
             continue
         want = f[name].attrs.get("sha256")
         out[name] = "ok" if want == _sha(data) else "content hash mismatch"
