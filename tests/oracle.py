@@ -1,7 +1,6 @@
 """Independent oracles for tests: python-fcl on the real geometry."""
 
 import fcl
-import numpy as np
 
 REQ = dict(gjk_solver_type=fcl.GJKSolverType.GST_INDEP)
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from armdb.db import build_database, open_db
-from armdb.db.build import compute, self_collision
+from armdb.db.build import compute
 from armdb.db.store import FORMAT
 from armdb.errors import DatabaseError
 from armdb.exact import Checker

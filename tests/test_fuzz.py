@@ -143,6 +143,13 @@ def _edited(pristine, work, edit):
     return p
 
 
+def _with_attr(pristine, work, obj, name, value):
+    """A copy of the pristine file with attribute ``name`` of ``obj`` ("" = the root) set."""
+    def edit(f):
+        (f[obj] if obj else f).attrs[name] = value
+    return _edited(pristine, work, edit)
+
+
 _TEXT = st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\0"), max_size=20)
 
 
@@ -150,10 +157,7 @@ _TEXT = st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters
 @given(fmt=st.one_of(_TEXT, st.sampled_from(["armdb.db/0", "armdb.db/2", "armdb.db/1 ", "ARMDB.DB/1"])))
 def test_wrong_format_version(pristine, work, fmt):
     assume(fmt != FORMAT)
-
-    def edit(f):
-        f.attrs["format"] = fmt
-    p = _edited(pristine, work, edit)
+    p = _with_attr(pristine, work, "", "format", fmt)
     assert not _check_damaged(p, pristine)
     with pytest.raises(DatabaseError, match="is not supported|not an armdb database"):
         open_db(p, pristine.robot)
@@ -163,10 +167,7 @@ def test_wrong_format_version(pristine, work, fmt):
 @given(sha=st.one_of(st.text("0123456789abcdef", min_size=64, max_size=64), _TEXT))
 def test_another_robots_hash(pristine, work, sha):
     assume(sha != pristine.robot.sha256)
-
-    def edit(f):
-        f.attrs["urdf_sha256"] = sha
-    p = _edited(pristine, work, edit)
+    p = _with_attr(pristine, work, "", "urdf_sha256", sha)
     assert not _check_damaged(p, pristine)
     with pytest.raises(DatabaseError, match="another robot"):
         open_db(p, pristine.robot)
@@ -202,10 +203,7 @@ def test_missing_datasets_and_attributes(pristine, work, names, attrs):
 def test_wrong_grid_attributes(pristine, work, which, value):
     """A plausible-looking but wrong grid attribute is an error, never a wrong grid."""
     obj, a = which
-
-    def edit(f):
-        (f[obj] if obj else f).attrs[a] = value
-    p = _edited(pristine, work, edit)
+    p = _with_attr(pristine, work, obj, a, value)
     _check_damaged(p, pristine)
 
 

@@ -168,6 +168,7 @@ def test_compare_command(request, tmp_path):
     # seeded: same scenes again
     r2 = CliRunner().invoke(main, ["compare", "--scenes", "3", "--seed", "1", "--db", str(db20_path),
                                    "--out", str(tmp_path / "d.json")])
+    assert r2.exit_code == 0, r2.output
     d2 = json.loads((tmp_path / "d.json").read_text())
     assert [x["scene"] for x in d2["scenes"]] == [x["scene"] for x in d["scenes"]]
     r3 = CliRunner().invoke(main, ["compare", "--scenes", "2", "--pairs", "2", "--db", str(db20_path),

@@ -9,7 +9,6 @@ import sys
 import time
 
 import h5py
-import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -52,17 +51,24 @@ def _wait_for_shards(sd, p, n, timeout=120):
     assert len(sd.existing()) >= n, "the build wrote no shards"
 
 
-def test_sigkill_then_resume_equals_uninterrupted(tmp_path, db20_path):
-    out = tmp_path / "k.h5"
+def _interrupted_build(out, n_shards, sig):
+    """Start ``armdb build --resume``, send ``sig`` once it has written n_shards shards;
+    returns (its shard directory, exit code, stderr)."""
     sd = ShardDir(out)
     p = _popen_build(out, "--resume")
     try:
-        _wait_for_shards(sd, p, 3)
-        p.send_signal(signal.SIGKILL)
-        p.wait(timeout=60)
+        _wait_for_shards(sd, p, n_shards)
+        p.send_signal(sig)
+        _, err = p.communicate(timeout=120)
     finally:
         if p.poll() is None:
             p.kill()
+    return sd, p.returncode, err
+
+
+def test_sigkill_then_resume_equals_uninterrupted(tmp_path, db20_path):
+    out = tmp_path / "k.h5"
+    sd, _, _ = _interrupted_build(out, 3, signal.SIGKILL)
     assert not out.exists()
     kept = len(sd.existing())
     assert 3 <= kept
@@ -78,16 +84,8 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, db20_path):
 
 def test_sigint_keeps_shards_with_one_line_error(tmp_path):
     out = tmp_path / "i.h5"
-    sd = ShardDir(out)
-    p = _popen_build(out, "--resume")
-    try:
-        _wait_for_shards(sd, p, 2)
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=120)
-    finally:
-        if p.poll() is None:
-            p.kill()
-    assert p.returncode == 2, err
+    sd, code, err = _interrupted_build(out, 2, signal.SIGINT)
+    assert code == 2, err
     assert "Traceback" not in err
     assert err.rstrip().splitlines()[-1] == "error: interrupted"
     assert "shards kept in" in err and "--resume" in err

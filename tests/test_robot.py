@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from armdb import _core
 from armdb.errors import RobotError
 from armdb.exact import make_chain
 from armdb.robot import load_robot
