@@ -221,6 +221,28 @@ PYBIND11_MODULE(_core, m) {
       .def(py::init(&make_obstacles), py::arg("kind"), py::arg("pose"), py::arg("size"))
       .def("__len__", [](const Obstacles& o) { return o.kind.size(); });
 
+  m.def("point_counts", [](Arr<bool> blocked, py::object base) {
+    if (blocked.ndim() < 4) throw std::invalid_argument("blocked must have at least 4 dimensions");
+    std::vector<py::ssize_t> shape3(blocked.shape(), blocked.shape() + 3);
+    const int64_t n123 = shape3[0] * shape3[1] * shape3[2], n45 = n123 ? blocked.size() / n123 : 0;
+    Arr<bool> b0;
+    const uint8_t* zb = nullptr;
+    if (!base.is_none()) {
+      b0 = base.cast<Arr<bool>>();
+      check_shape(b0, std::vector<py::ssize_t>(blocked.shape(), blocked.shape() + blocked.ndim()), "base");
+      zb = reinterpret_cast<const uint8_t*>(b0.data());
+    }
+    py::array_t<int32_t> count(shape3);
+    py::array_t<bool> dead(shape3);
+    {
+      py::gil_scoped_release nogil;
+      point_counts(reinterpret_cast<const uint8_t*>(blocked.data()), zb, n123, n45, count.mutable_data(),
+                   reinterpret_cast<uint8_t*>(dead.mutable_data()));
+    }
+    return py::make_tuple(count, dead);
+  }, py::arg("blocked"), py::arg("base") = py::none(),
+     "(count, dead) over the first three axes: blocked pairs not in base, and points with every pair blocked.");
+
   m.def("astar3", [](Arr<double> cost, Arr<bool> allowed, int64_t s, int64_t g, double e2, Arr<int64_t> forbidden)
             -> py::object {
     if (cost.ndim() != 3) throw std::invalid_argument("cost must be 3-D");

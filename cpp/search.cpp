@@ -10,6 +10,26 @@
 
 namespace armdb {
 
+void point_counts(const uint8_t* blocked, const uint8_t* base, int64_t n123, int64_t n45, int32_t* count,
+                  uint8_t* dead) {
+  for (int64_t i = 0; i < n123; ++i) {
+    const uint8_t* b = blocked + i * n45;
+    int32_t all = 0, own = 0;
+    if (base) {
+      const uint8_t* z = base + i * n45;
+      for (int64_t j = 0; j < n45; ++j) {
+        all += b[j] != 0;
+        own += (b[j] != 0) & (z[j] == 0);
+      }
+    } else {
+      for (int64_t j = 0; j < n45; ++j) all += b[j] != 0;
+      own = all;
+    }
+    count[i] = own;
+    dead[i] = all == n45;
+  }
+}
+
 std::vector<int64_t> astar3(const double* cost, const uint8_t* allowed, const int n[3], int64_t s, int64_t g,
                             double e2, const EdgeSet& forbidden) {
   // Work on a grid padded by one never-allowed layer on every side: no bounds checks.
@@ -35,6 +55,14 @@ std::vector<int64_t> astar3(const double* cost, const uint8_t* allowed, const in
   std::vector<double> c(P, 0.0), h(P, 0.0), best(P, std::numeric_limits<double>::infinity());
   std::vector<uint8_t> open_ok(P, 0);  // may be entered and not yet closed
   std::vector<int64_t> pred(P, -1);
+  // Look-ahead: every move enters a point that may be entered, paying its cost (>= cmin)
+  // and its step length; at least Chebyshev-distance moves and octile-distance steps remain.
+  // Both bounds are consistent, so the first time the goal is popped its path is F-optimal.
+  const int64_t N = int64_t(n[0]) * n[1] * n[2];
+  double cmin = cost[g];
+  for (int64_t v = 0; v < N; ++v)
+    if (allowed[v]) cmin = std::min(cmin, cost[v]);
+  cmin = std::max(cmin, 0.0);
   const int g0 = int(g / (int64_t(n[1]) * n[2])), g1 = int(g / n[2] % n[1]), g2 = int(g % n[2]);
   for (int a = 0; a < n[0]; ++a)
     for (int b = 0; b < n[1]; ++b)
@@ -42,7 +70,7 @@ std::vector<int64_t> astar3(const double* cost, const uint8_t* allowed, const in
         const int64_t v = (int64_t(a) * n[1] + b) * n[2] + cc, pv = (a + 1) * q1 + (b + 1) * q2 + cc + 1;
         int d[3] = {std::abs(a - g0), std::abs(b - g1), std::abs(cc - g2)};
         std::sort(d, d + 3);
-        h[pv] = e2 * (r3 * d[0] + r2 * (d[1] - d[0]) + (d[2] - d[1]));
+        h[pv] = e2 * (r3 * d[0] + r2 * (d[1] - d[0]) + (d[2] - d[1])) + cmin * d[2];
         c[pv] = cost[v];
         open_ok[pv] = allowed[v] || v == g;
       }

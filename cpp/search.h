@@ -23,8 +23,14 @@ class EdgeSet {
   std::unordered_set<uint64_t> s_;
 };
 
+// Step 2's values per (q1,q2,q3) point of a grid of n123 points x n45 wrist pairs:
+// count[i] = pairs blocked and not in base (base may be null), dead[i] = every pair blocked.
+void point_counts(const uint8_t* blocked, const uint8_t* base, int64_t n123, int64_t n45, int32_t* count,
+                  uint8_t* dead);
+
 // A* on the 26-connected grid of shape n[0..2]: entering point v costs cost[v] plus
-// e2 * (step length 1, sqrt 2 or sqrt 3); heuristic e2 * octile distance (consistent).
+// e2 * (step length 1, sqrt 2 or sqrt 3); heuristic e2 * octile distance + the smallest
+// cost that may be paid times the Chebyshev distance (consistent).
 // allowed[v] = 0 points are never entered (start and goal are always allowed).
 // Returns the F-optimal path of flat ids from s to g, or an empty vector.
 std::vector<int64_t> astar3(const double* cost, const uint8_t* allowed, const int n[3], int64_t s, int64_t g,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from armdb.plan.astar import merge_straight_runs, path_cost, search_joints123, surrogate_values
+from armdb.plan.astar import dead_points, merge_straight_runs, path_cost, search_joints123, surrogate_values
 
 METHODS = ["dijkstra", "astar"]
 
@@ -53,6 +53,49 @@ def test_surrogate_values_count_colliding_wrist_pairs(rng):
     s = surrogate_values(b)
     for idx in itertools.product(range(3), range(4), range(2)):
         assert s[idx] == sum(bool(b[idx + (i, j)]) for i in range(5) for j in range(6))
+
+
+def test_surrogate_values_leave_out_the_base_and_dead_points(rng):
+    b = rng.random((3, 4, 2, 5, 6)) < 0.4
+    base = rng.random(b.shape) < 0.3
+    b |= base                                   # the base is part of blocked, as in a CSpace
+    b[1, 2, 1] = True                           # one point without a free wrist pair
+    s = surrogate_values(b, base)
+    dead = dead_points(b)
+    for idx in itertools.product(range(3), range(4), range(2)):
+        pairs = [idx + (i, j) for i in range(5) for j in range(6)]
+        assert s[idx] == sum(bool(b[p] and not base[p]) for p in pairs)
+        assert dead[idx] == all(b[p] for p in pairs)
+    assert dead[1, 2, 1] and dead.sum() == 1
+    with pytest.raises(ValueError, match="base"):
+        surrogate_values(b, base[:2])
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_optimal_with_positive_values_everywhere(seed):
+    """Every point costs at least some floor (the look-ahead then counts it per move); the
+    goal may cost less; dead points are not entered."""
+    rng = np.random.default_rng(100 + seed)
+    shape = tuple(rng.integers(3, 8, size=3))
+    n45 = 40
+    floor = int(rng.integers(1, 12))
+    sur = rng.integers(floor, n45, size=shape).astype(np.int32)
+    dead = rng.random(shape) < 0.15
+    e1, e2 = float(rng.uniform(0.1, 2)), float(rng.uniform(0.1, 3))
+    qnum = int(rng.integers(floor + 5, n45))
+    allowed = (sur <= qnum) & ~dead
+    free = np.argwhere(allowed)
+    s, g = free[0], free[-1]
+    if seed % 2:
+        sur[tuple(g)] = 0
+    ref = brute_dijkstra(sur, s, g, e1, e2, allowed)
+    for method in METHODS:
+        p = search_joints123(sur, s, g, e1, e2, qnum, n45, method=method, dead=dead)
+        if ref is None:
+            assert p is None
+        else:
+            check_path(p, sur, s, g, allowed)
+            assert path_cost(p, sur, e1, e2) == pytest.approx(ref, rel=1e-9, abs=1e-9)
 
 
 @pytest.mark.parametrize("method", METHODS)

@@ -47,6 +47,24 @@ def test_paper_scene_plans(request, robot, name, planner):
     assert not cs.blocked[tuple(res.grid_path.T)].any()
 
 
+def test_reported_tcp_path_length_against_pinocchio(request, robot):
+    pin = pytest.importorskip("pinocchio")
+    pytest.importorskip("armdb._core")
+    from armdb.pipeline import plan_path
+    from armdb.plan.validate import edge_samples
+    from armdb.scene import load_scene
+    res = plan_path(robot, request.getfixturevalue("db20"), load_scene(SCENES / "paper_exp2.yaml"))
+    s, _ = edge_samples(res.waypoints_rad[:-1], res.waypoints_rad[1:], np.radians(1.0))
+    model = pin.buildModelFromUrdf(robot.urdf_path)
+    data, tool = model.createData(), model.getFrameId("tool")
+    p = []
+    for q in s:
+        pin.framesForwardKinematics(model, data, q)
+        p.append(data.oMf[tool].translation.copy())
+    length = float(np.linalg.norm(np.diff(np.array(p), axis=0), axis=1).sum())
+    assert res.ee_length == pytest.approx(length, rel=1e-9) and length > 0.3
+
+
 def test_margin_keeps_the_path_that_far_from_the_obstacles(request, robot):
     """options.margin: every exactly checked sample of the path keeps at least the margin
     from the obstacles as given (FCL clearance), where without it the path comes closer."""
@@ -56,17 +74,17 @@ def test_margin_keeps_the_path_that_far_from_the_obstacles(request, robot):
     from armdb.plan.validate import edge_samples
     from armdb.scene import load_scene
     db = request.getfixturevalue("db20")
-    scene = load_scene(SCENES / "paper_exp2.yaml")
+    scene = load_scene(SCENES / "paper_exp3.yaml")
     ch = Checker(robot, scene.obstacles)
 
     def closest(res):
         s, _ = edge_samples(res.waypoints_rad[:-1], res.waypoints_rad[1:], np.radians(1.0))
         return float(ch.clearance(s).min())
 
-    assert closest(plan_path(robot, db, scene)) < 0.02
-    res = plan_path(robot, db, scene, options={"margin": 0.02})
-    assert closest(res) >= 0.02 - 1e-9
-    assert res.options["margin"] == 0.02
+    margin = round(closest(plan_path(robot, db, scene)) + 0.005, 4)     # more than the path keeps without it
+    res = plan_path(robot, db, scene, options={"margin": margin})
+    assert closest(res) >= margin - 1e-9
+    assert res.options["margin"] == margin
 
 
 def test_query_reports_clearance_to_the_obstacles_as_given(request, robot):

@@ -136,7 +136,9 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
     timings["extract"] = time.perf_counter() - t
     grid = cspace.grid
     if opts["limit_points"] == "avoid":
-        cspace = dataclasses.replace(cspace, blocked=cspace.blocked | joint_limit_mask(robot, grid))
+        mask = joint_limit_mask(robot, grid)
+        base = None if cspace.base is None else cspace.base | mask
+        cspace = dataclasses.replace(cspace, blocked=cspace.blocked | mask, base=base)
     if checker is None:
         from .exact import Checker
         checker = Checker(robot, obstacles)
@@ -171,7 +173,7 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
         gp = plan_rrtconnect(robot, checker, start, goal, opts, seed, where)
     timings.update(gp.timings)
     info.update(gp.info)
-    ee = tcp_path_length(robot, gp.qs, step)
+    ee = tcp_path_length(robot, gp.qs, step, getattr(checker, "chain", None))
     timings["total"] = time.perf_counter() - t_all
     return PathResult(gp.qs, gp.path5, planner, seed, start, goal, timings, checker.n_checks - n0,
                       ee, gp.rounds, opts, scene, info)

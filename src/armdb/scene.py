@@ -117,8 +117,9 @@ class OptionSpec:
 OPTION_SPECS: dict[str, OptionSpec] = {
     "e1": OptionSpec("float", 1.0, "Eq. (4) weight of the surrogate cost G (colliding (q4,q5) pairs summed along the path)", 0.0),
     "e2": OptionSpec("float", 2.0, "Eq. (4) weight of Steps, the path length in grid steps (1, sqrt 2, sqrt 3 per move)", 0.0),
-    "qnum_std": OptionSpec("int_or_none", None, "cells whose surrogate value exceeds it are excluded from Step 2; "
-                           "default: half of the (q4,q5) pairs (71 at step 20)", 0),
+    "qnum_std": OptionSpec("int_or_none", None, "points whose surrogate value (the (q4,q5) pairs the obstacles "
+                           "block) exceeds it are excluded from Step 2; default: half of the pairs (82 of 165 for "
+                           "arm5 at step 20)", 0),
     "merge_runs": OptionSpec("bool", True, "merge straight runs through zero-cost points (paper Step 2)"),
     "wrist_clearance": OptionSpec("float", 2.0, "Step 3: distances to the nearest obstacle square above this "
                                   "(grid units) count as safe; then the wrist heads for the goal", 0.0),

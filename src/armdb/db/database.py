@@ -112,6 +112,7 @@ class Database:
         if bits.size != (self.grid.size + 7) // 8:
             raise _err(self.path, "damaged (scqd has the wrong size)")
         self.scqd = np.unpackbits(bits, count=self.grid.size).astype(bool).reshape(self.grid.shape)
+        self.scqd.setflags(write=False)
         count = f["scqd"].attrs.get("count")
         if count is not None and int(count) != int(self.scqd.sum()):
             raise _err(self.path, "damaged (scqd count attribute does not match its content)")
@@ -193,7 +194,7 @@ class Database:
         t2 = time.perf_counter()
         blocked |= self.scqd
         t3 = time.perf_counter()
-        return CSpace(self.grid, blocked, self.voxels, vox,
+        return CSpace(self.grid, blocked, self.scqd, self.voxels, vox,
                       {"voxelize": t1 - t0, "read": t2 - t1, "combine": t3 - t2})
 
 

@@ -1,18 +1,21 @@
 """Step 2: search over joints 1-3 with the improved A* of the paper (Eq. 2-4, Algorithm 1).
 
 Every (q1,q2,q3) grid point carries a surrogate value: the number of its (q4,q5) pairs
-that collide (``blocked.sum(axis=(3, 4))``; 0 for points the database does not list).
-Points whose value exceeds ``qnum_std`` are excluded (Algorithm 1, lines 2-4), and so are
-points with no free (q4,q5) pair at all. The search runs on the 26-connected 3-D grid and
-minimises, over paths from start to goal,
+that the scene's obstacles block (the OCQD subset, and what exact validation found since);
+0 for points the extraction does not list, as in the paper. Pairs blocked whatever the
+obstacles (self-collision and floor, the SCQD; every point has at least 10 at step 20)
+are not counted: counted, no point would have value 0. Points whose value exceeds
+``qnum_std`` are excluded (Algorithm 1, lines 2-4), and so are points with no free (q4,q5)
+pair at all. The search runs on the 26-connected 3-D grid and minimises, over paths from
+start to goal,
 
     F = e1 * (G + H) + e2 * Steps                                              (Eq. 4)
 
 with G the surrogate values summed over the points entered, Steps the path length in grid
 steps (1, sqrt 2 or sqrt 3 per move), and the A* look-ahead H: a lower bound of what is
-still to come. Surrogate values may be 0 anywhere, so the only sound bound is on the
-steps: we use e2 times the 3-D octile distance to the goal (consistent, so the path
-found is the F-optimum). ``method="astar"`` (default) is that search in C++
+still to come, e2 times the 3-D octile distance to the goal plus e1 times the smallest
+value among the points that may be entered times the Chebyshev distance (consistent, so
+the path found is the F-optimum). ``method="astar"`` (default) is that search in C++
 (``armdb._core.astar3``); ``method="dijkstra"`` hands the same weighted 26-neighbour
 graph to SciPy's Dijkstra (no heuristic) and gives the same optimum - the tests hold one
 against the other and against a brute-force search.
@@ -36,10 +39,19 @@ from .validate import id_pairs
 OFFSETS3 = np.array([d for d in itertools.product((-1, 0, 1), repeat=3) if any(d)], dtype=np.int64)
 
 
-def surrogate_values(blocked: np.ndarray) -> np.ndarray:
-    """Colliding (q4,q5) pairs per (q1,q2,q3) point, shape blocked.shape[:3] (int32)."""
-    n123 = int(np.prod(blocked.shape[:3]))
-    return np.count_nonzero(blocked.reshape(n123, -1), axis=1).astype(np.int32).reshape(blocked.shape[:3])
+def point_values(blocked: np.ndarray, base: np.ndarray | None = None):
+    """(surrogate values int32, dead bool), both over (q1,q2,q3), in one pass (C++): the
+    colliding (q4,q5) pairs of each point (with ``base``, the pairs blocked whatever the
+    obstacles, only those of blocked & ~base), and the points with no free pair."""
+    return _core.point_counts(blocked, base)
+
+
+def surrogate_values(blocked: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
+    return point_values(blocked, base)[0]
+
+
+def dead_points(blocked: np.ndarray) -> np.ndarray:
+    return point_values(blocked)[1]
 
 
 @lru_cache(maxsize=8)
@@ -62,10 +74,11 @@ def default_qnum_std(n45: int) -> int:
     return n45 // 2
 
 
-def allowed_cells(surrogate: np.ndarray, n45: int, qnum_std, excluded=()) -> np.ndarray:
-    """bool over (q1,q2,q3): may the search enter this point?"""
+def allowed_cells(surrogate: np.ndarray, n45: int, qnum_std, excluded=(), dead=None) -> np.ndarray:
+    """bool over (q1,q2,q3): may the search enter this point? dead: points with no free
+    (q4,q5) pair (default: those whose surrogate value counts all n45 pairs)."""
     q = default_qnum_std(n45) if qnum_std is None else qnum_std
-    ok = (surrogate <= q) & (surrogate < n45)
+    ok = (surrogate <= q) & ((surrogate < n45) if dead is None else ~dead)
     if len(excluded):
         ok.reshape(-1)[np.asarray(list(excluded), dtype=np.int64)] = False
     return ok
@@ -82,17 +95,18 @@ def path_cost(path3, surrogate, e1: float, e2: float) -> float:
 
 
 def search_joints123(surrogate: np.ndarray, start, goal, e1: float = 1.0, e2: float = 1.0, qnum_std=None,
-                     n45: int | None = None, excluded=(), forbidden_edges=(), method: str = "astar"):
+                     n45: int | None = None, excluded=(), forbidden_edges=(), method: str = "astar", dead=None):
     """F-optimal 26-connected path (K, 3) of grid indices from start to goal, or None.
 
     start, goal: (q1,q2,q3) grid indices; they are always allowed. excluded: flat ids of
-    points not to enter; forbidden_edges: pairs of flat ids (either direction) not to use.
+    points not to enter; forbidden_edges: pairs of flat ids (either direction) not to use;
+    dead: as ``allowed_cells``.
     """
     shape3 = surrogate.shape
     n45 = int(n45) if n45 is not None else int(surrogate.max()) + 1
     s = int(np.ravel_multi_index(tuple(start), shape3))
     g = int(np.ravel_multi_index(tuple(goal), shape3))
-    ok = allowed_cells(surrogate, n45, qnum_std, excluded)
+    ok = allowed_cells(surrogate, n45, qnum_std, excluded, dead)
     flat_ok = ok.reshape(-1)
     flat_ok[s] = flat_ok[g] = True
     if s == g:

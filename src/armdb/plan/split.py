@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import PlanningError
-from .astar import merge_straight_runs, search_joints123, surrogate_values
+from .astar import merge_straight_runs, point_values, search_joints123
 from .validate import LazyConstraints, assemble, validate_round
 from .wrist import match_wrist
 
@@ -54,24 +54,25 @@ def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene"
     fails3: dict[tuple[int, int], int] = {}
     need = 1                                  # failures that forbid a (q1,q2,q3) edge
     t = time.perf_counter()
-    sur = surrogate_values(lazy.blocked)
+    sur, dead = point_values(lazy.blocked, cspace.base)
     tm["astar"] += time.perf_counter() - t
     n_vert = 0
     for rnd in range(1, int(options["max_rounds"]) + 1):
         t = time.perf_counter()
         for idx in lazy.log[n_vert:]:          # newly blocked wrist pairs raise their point's value
             sur[idx[:3]] += 1
+            dead[idx[:3]] = lazy.blocked[idx[:3]].all()
         n_vert = lazy.n_vertices
-        path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3)
+        path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3, dead=dead)
         if path3 is None and quick3:
             forb3 -= {k for k in quick3 if fails3[k] < 3}
             quick3.clear()
             need = 3
-            path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3)
+            path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3, dead=dead)
         if path3 is None and not info["relaxed_qnum_std"]:
             info["relaxed_qnum_std"] = True
             qnum = n45 - 1
-            path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3)
+            path3 = search_joints123(sur, s3, g3, e1, e2, qnum, n45, excluded, forb3, dead=dead)
         tm["astar"] += time.perf_counter() - t
         if path3 is None:
             msg = ("start and goal are not connected through free grid points of joints 1-3"
