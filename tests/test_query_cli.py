@@ -191,6 +191,47 @@ def test_compare_command(request, tmp_path):
     assert "OMPL RRTConnect" in r6.stdout
 
 
+def test_compare_options_reach_every_plan(request, tmp_path):
+    """--option sets the planners' options: each scene's RRT run is the one plan_path gives
+    with those options, and with a margin every split path keeps that clearance (FCL)."""
+    pytest.importorskip("armdb._core")
+    db20_path = request.getfixturevalue("db20_path")
+    from armdb.db import open_db
+    from armdb.exact import Checker
+    from armdb.pipeline import plan_path
+    from armdb.plan.compare import random_scene
+    from armdb.plan.validate import edge_samples
+    from armdb.robot import load_robot
+    from armdb.scene import grown, parse_scene
+    out = tmp_path / "c.json"
+    r = CliRunner().invoke(main, ["compare", "--scenes", "3", "--seed", "2", "--db", str(db20_path), "--out", str(out),
+                                  "--option", "rrt_goal_bias=0.3", "--option", "margin=0.01"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(out.read_text())
+    assert d["options"] == {"rrt_goal_bias": 0.3, "margin": 0.01}
+    assert "options rrt_goal_bias=0.3, margin=0.01" in r.stdout and "split stages (mean ms): ik " in r.stdout
+    robot = load_robot()
+    db = open_db(db20_path, robot)
+    rng = np.random.default_rng(2)
+    opts = {"rrt_goal_bias": 0.3, "margin": 0.01}
+    for i, row in enumerate(d["scenes"]):
+        scene, cspace = random_scene(robot, db, rng, i, margin=0.01)
+        assert scene.raw == row["scene"]
+        ch = Checker(robot, grown(scene.obstacles, 0.01))
+        res = plan_path(robot, cspace, scene, opts, planner="rrt", seed=2 + i, checker=ch)
+        assert row["rrt"]["iterations"] == sum(res.info["iterations"])
+        assert row["rrt"]["n_checks"] == res.n_checks
+        split = plan_path(robot, cspace, parse_scene(row["scene"], "s"), opts, checker=ch)
+        s, _ = edge_samples(split.waypoints_rad[:-1], split.waypoints_rad[1:], np.radians(1.0))
+        assert Checker(robot, scene.obstacles).clearance(s).min() >= 0.01 - 1e-9
+    n = d["summary"]["split"]
+    assert n["mean_checks"] == pytest.approx(np.mean([x["split"]["n_checks"] for x in d["scenes"]]))
+    assert sum(n["mean_stages_s"].values()) == pytest.approx(n["mean_time_s"])
+    assert {"ik", "astar", "wrist", "validate", "other"} <= set(n["mean_stages_s"])
+    bad = CliRunner().invoke(main, ["compare", "--db", str(db20_path), "--option", "pop_size=40"])
+    assert bad.exit_code == 2 and "pop_size has no effect here" in bad.stderr
+
+
 # -- the trajectory stage through the CLI (synthetic CSpace and checker) ------------------------
 
 def one_line_error(r, *parts):
@@ -224,6 +265,33 @@ def test_trajectory_written_with_csv_and_summary(fake_env, tmp_path):
 def test_bad_flags_exit_2(fake_env, tmp_path, args, parts):
     one_line_error(run(write_scene(tmp_path, SCENE), *args), *parts)
     assert fake_env.calls == 0
+
+
+@pytest.mark.parametrize("args,parts", [
+    (["--option", "e2"], ["--option e2: expected KEY=VALUE"]),
+    (["--option", "=4"], ["--option =4: expected KEY=VALUE"]),
+    (["--option", "e9=1"], ["--option e9=1: unknown option (known: "]),
+    (["--option", "e2=abc"], ["--option e2=abc: must be a number"]),
+    (["--option", "e2=[1"], ["--option e2=[1: the value is not valid YAML"]),
+    (["--option", "pop_size=2"], ["--option pop_size=2: must be >= 4"]),
+])
+def test_bad_option_flags_exit_2(fake_env, tmp_path, args, parts):
+    one_line_error(run(write_scene(tmp_path, SCENE), *args), *parts)
+    assert fake_env.calls == 0
+
+
+def test_option_flags_override_scene_options(fake_env, tmp_path):
+    s = write_scene(tmp_path, dict(SCENE, options={"e2": 3.0, "merge_runs": False}))
+    r = run(s, "--option", "e2=5", "--option", "objectives=[time, jerk]", "--option", "qnum_std=null",
+            "--no-trajectory", "--json")
+    assert r.exit_code == 0, r.output
+    o = json.loads(r.stdout)["path"]["options"]
+    assert o["e2"] == 5.0 and o["merge_runs"] is False and o["qnum_std"] is None
+    assert o["objectives"] == ["time", "jerk"]
+    # a dedicated flag wins over --option
+    r = run(s, "--option", "duration=50", "--duration", "60", "--json", "--no-optimize")
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["path"]["options"]["duration"] == 60.0
 
 
 @pytest.mark.parametrize("options,parts", [

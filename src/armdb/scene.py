@@ -141,6 +141,7 @@ OPTION_SPECS: dict[str, OptionSpec] = {
                                "'auto': allow them, and when no trajectory fits the path, plan again avoiding them",
                                choices=("auto", "allow", "avoid")),
 }
+PLANNER_OPTIONS = frozenset(OPTION_SPECS)      # what the path planners read (the rest: later stages)
 
 STAGE_OPTION_MODULES = ("armdb.traj.options",)
 _stages_loaded = False
@@ -177,7 +178,7 @@ def check_option(name: str, value, where: str = "options", label: str | None = N
         _load_stage_options()
         spec = OPTION_SPECS.get(name)
     if spec is None:
-        raise SceneError(f"{where}.{name}: unknown option (known: {', '.join(sorted(OPTION_SPECS))})")
+        raise SceneError(f"{label or f'{where}.{name}'}: unknown option (known: {', '.join(sorted(OPTION_SPECS))})")
     try:
         return _option_value(spec, value)
     except ValueError as e:

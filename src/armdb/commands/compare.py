@@ -19,9 +19,12 @@ import click
               help="Database file. Default: the per-user cache for --step/--voxel, built on first use.")
 @click.option("--step", type=float, default=20.0, help="Joint grid step (deg) of the default database.")
 @click.option("--voxel", type=float, default=20.0, help="Voxel edge (mm) of the default database.")
+@click.option("--option", "option_flags", multiple=True, metavar="KEY=VALUE",
+              help="A planner option for every scene, e.g. --option rrt_goal_bias=0.02 (repeatable; the value is "
+                   "YAML). `armdb query --list-options` lists them.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default="compare.json",
               help="JSON file with the summary and every scene's results.")
-def compare_cmd(n_scenes, seed, planners, pairs, db_path, step, voxel, out_path):
+def compare_cmd(n_scenes, seed, planners, pairs, db_path, step, voxel, option_flags, out_path):
     """Compare the 3-2 split planner with the grid RRT (paper Table 6): mean and median
     time, success rate and the mean end-effector path-length ratio RRT / 3-2 split.
     --planners split,rrt,ompl adds OMPL's RRTConnect (continuous joint space, exact checks)."""
@@ -36,6 +39,9 @@ def compare_cmd(n_scenes, seed, planners, pairs, db_path, step, voxel, out_path)
         from ..plan.rrtconnect import available
         if not available():
             raise ArmdbError("--planners: ompl needs the ompl package (pip install ompl)")
+    from ..scene import PLANNER_OPTIONS
+    from .query import parse_option_flags
+    options = parse_option_flags(option_flags, allowed=PLANNER_OPTIONS)
     from ..robot import load_robot
     from ..trajfile import atomic_write
     robot = load_robot()
@@ -48,7 +54,8 @@ def compare_cmd(n_scenes, seed, planners, pairs, db_path, step, voxel, out_path)
         elif i == n or i % 10 == 0:
             click.echo(f"{i}/{n} scenes", err=True)
 
-    out = run_compare(robot, db, n_scenes, seed, tuple(names), progress=progress, pairs=pairs)
+    out = run_compare(robot, db, n_scenes, seed, tuple(names), progress=progress, pairs=pairs,
+                      options=options)
     if out_path:
         atomic_write(out_path, json.dumps(out, indent=1) + "\n")
     click.echo(format_compare(out))

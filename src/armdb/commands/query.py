@@ -72,6 +72,32 @@ def flag_options(no_optimize: bool, duration, objectives) -> dict:
     return out
 
 
+def parse_option_flags(values, allowed=None) -> dict:
+    """Scene-option overrides from repeated ``--option KEY=VALUE`` flags. VALUE is read as
+    YAML (``0.02``, ``true``, ``[jerk, energy]``, ``null``) and checked like the scene
+    file's value; allowed: the option names the command uses (others are errors)."""
+    import yaml
+    from ..scene import check_option
+    out = {}
+    for raw in values or ():
+        key, eq, text = raw.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise ArmdbError(f"--option {raw}: expected KEY=VALUE (armdb query --list-options lists the keys)")
+        try:
+            value = yaml.safe_load(text) if text.strip() else None
+        except yaml.YAMLError:
+            raise ArmdbError(f"--option {raw}: the value is not valid YAML") from None
+        out[key] = check_option(key, value, label=f"--option {raw}")
+        if allowed is not None and key not in allowed:
+            raise ArmdbError(f"--option {raw}: {key} has no effect here (it sets the trajectory stage)")
+    return out
+
+
+OPTION_HELP = ("Override a scene option, e.g. --option e2=4 --option margin=0.01 (repeatable; the value is "
+               "YAML). `armdb query --list-options` lists them.")
+
+
 def format_options() -> str:
     """Every scene option with its default and meaning, one per line."""
     import textwrap
@@ -126,9 +152,10 @@ def _print_options(ctx, _param, value):
                    "(e.g. time,jerk,energy). Default: jerk,energy. Scene option: objectives.")
 @click.option("--show", is_flag=True, default=False,
               help="Open the meshcat viewer on the trajectory after planning; serves until Ctrl-C.")
+@click.option("--option", "option_flags", multiple=True, metavar="KEY=VALUE", help=OPTION_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary (JSON) instead of the tables.")
 def query_cmd(scene_file, db_path, step, voxel, planner, seed, out_path, csv_path, path_out, plots_dir,
-              no_trajectory, no_optimize, duration, objectives, show, as_json):
+              no_trajectory, no_optimize, duration, objectives, show, option_flags, as_json):
     """Plan the obstacle-avoiding path and the smooth trajectory of SCENE.yaml.
 
     Reads the scene, extracts its OCQD subset from the database, finds start and goal
@@ -140,7 +167,7 @@ def query_cmd(scene_file, db_path, step, voxel, planner, seed, out_path, csv_pat
     trajectory that collides or breaks a limit is never written.
 
     The scene file's `options:` set the planner and the trajectory alike (checked the
-    same way; the flags below override them), e.g. margin, e1, e2, max_rounds, optimize,
+    same way; --option KEY=VALUE and the flags below override them), e.g. margin, e1, e2, max_rounds, optimize,
     objectives, duration, pop_size, generations: `armdb query --list-options` lists them
     all. Start equal to goal is an error (there is no motion to plan).
     """
@@ -151,7 +178,7 @@ def query_cmd(scene_file, db_path, step, voxel, planner, seed, out_path, csv_pat
         if bad:
             raise ArmdbError(f"{bad[0]} needs the trajectory; it cannot go with --no-trajectory "
                              "(the path alone is written with --path-out)")
-    overrides = flag_options(no_optimize, duration, objectives)
+    overrides = {**parse_option_flags(option_flags), **flag_options(no_optimize, duration, objectives)}
     q = query(scene_file, out=out_path, plots=plots_dir, seed=seed, db=db_path, options=overrides, planner=planner,
               csv=csv_path, path_out=path_out, trajectory=not no_trajectory, step=step, voxel=voxel, progress=True)
     if as_json:

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from ..errors import ArmdbError
-from ..scene import check_scene, parse_scene
+from ..scene import check_scene, grown, parse_scene, resolve_options
 
 CUBE_EDGE = (0.05, 0.15)       # m
 SPHERE_RADIUS = (0.03, 0.08)   # m
@@ -35,7 +35,7 @@ def _r4(x):
     return [round(float(v), 4) for v in x]
 
 
-def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: int = 1):
+def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: int = 1, margin: float = 0.0):
     """(scene, cspace) of a random feasible scene.
 
     Start and end are the TCP positions of two random configurations (z >= 3 cm, >= 20 cm
@@ -44,7 +44,7 @@ def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: in
     those configurations (at random fractions 0.25-0.75, shifted by up to 3 cm), so that a
     scene needs avoidance rather than being solved by the straight move. A scene is kept
     when Step 1 succeeds for both ends (collision-free IK solutions that snap to free grid
-    points).
+    points). With a ``margin`` (m) the CSpace and that check use the grown obstacles.
     """
     from ..exact import Checker
     from .ik import resolve_endpoint
@@ -67,8 +67,9 @@ def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: in
             check_scene(robot, scene)
         except ArmdbError:
             continue
-        cspace = db.extract(scene)
-        checker = Checker(robot, scene.obstacles)
+        obstacles = grown(scene.obstacles, margin)
+        cspace = db.extract(obstacles)
+        checker = Checker(robot, obstacles)
         try:
             resolve_endpoint(robot, cspace.grid, cspace.blocked, checker, scene.start, "start")
             resolve_endpoint(robot, cspace.grid, cspace.blocked, checker, scene.goal, "goal")
@@ -79,30 +80,40 @@ def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: in
 
 
 def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=("split", "rrt"), progress=None,
-                pairs: int = 1) -> dict:
-    """Run the experiment; returns a JSON-ready dict (``summary`` per planner, ``scenes``)."""
+                pairs: int = 1, options: dict | None = None) -> dict:
+    """Run the experiment; returns a JSON-ready dict (``summary`` per planner, ``scenes``).
+    options: planner options (scene options) for every scene and planner."""
     from ..exact import Checker
     from ..pipeline import plan_path
+    options = dict(options or {})
+    margin = resolve_options(options, where="options")["margin"]
     rng = np.random.default_rng(seed)
     rows = []
+
+    def checker(scene):
+        return Checker(robot, grown(scene.obstacles, margin))
+
     for i in range(n_scenes):
-        scene, cspace = random_scene(robot, db, rng, i, pairs=pairs)
+        scene, cspace = random_scene(robot, db, rng, i, pairs=pairs, margin=margin)
         row = {"scene": scene.raw}
         if i == 0:      # warm-up, untimed: one-time imports and caches are not a planner's cost
             for pl in planners:
                 try:
-                    plan_path(robot, cspace, scene, planner=pl, seed=seed, checker=Checker(robot, scene.obstacles))
+                    plan_path(robot, cspace, scene, options, planner=pl, seed=seed, checker=checker(scene))
                 except ArmdbError:
                     pass
         for pl in planners:
-            ch = Checker(robot, scene.obstacles)
+            ch = checker(scene)
             t = time.perf_counter()
             try:
-                res = plan_path(robot, cspace, scene, planner=pl, seed=seed + i, checker=ch)
+                res = plan_path(robot, cspace, scene, options, planner=pl, seed=seed + i, checker=ch)
                 dt = time.perf_counter() - t
                 row[pl] = {"ok": True, "time_s": dt, "search_s": dt - res.timings.get("ik", 0.0),
+                           "stages_s": {k: v for k, v in res.timings.items() if k not in ("total", "extract")},
                            "ee_length_m": res.ee_length, "points": len(res.waypoints_rad),
                            "n_checks": res.n_checks, "rounds": res.rounds}
+                if "iterations" in res.info:
+                    row[pl]["iterations"] = int(sum(res.info["iterations"]))
             except ArmdbError as e:
                 row[pl] = {"ok": False, "time_s": time.perf_counter() - t, "error": str(e)}
         rows.append(row)
@@ -110,6 +121,23 @@ def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=("split"
             progress(i + 1, n_scenes)
     out = summarize(rows, planners, seed)
     out["pairs"] = int(pairs)
+    out["options"] = options
+    return out
+
+
+def _mean(rows, key):
+    v = [x[key] for x in rows if key in x]
+    return float(np.mean(v)) if v else None
+
+
+def _mean_stages(rows):
+    """Mean time (s) of each stage a planner reports, and ``other``: the rest of its time."""
+    rows = [x for x in rows if "stages_s" in x]
+    if not rows:
+        return None
+    names = list(dict.fromkeys(k for x in rows for k in x["stages_s"]))
+    out = {k: float(np.mean([x["stages_s"].get(k, 0.0) for x in rows])) for k in names}
+    out["other"] = float(np.mean([x["time_s"] - sum(x["stages_s"].values()) for x in rows]))
     return out
 
 
@@ -129,7 +157,13 @@ def summarize(rows, planners, seed) -> dict:
             "p90_search_s": float(np.percentile(s, 90)) if len(s) else None,
             "max_search_s": float(s.max()) if len(s) else None,
             "mean_points": float(np.mean([x["points"] for x in ok])) if ok else None,
+            "mean_stages_s": _mean_stages(ok),
+            "mean_checks": _mean(ok, "n_checks"),
+            "mean_rounds": _mean(ok, "rounds"),
         }
+        if ok and all("iterations" in x for x in ok):
+            summary[pl]["mean_iterations"] = _mean(ok, "iterations")
+            summary[pl]["median_iterations"] = float(np.median([x["iterations"] for x in ok]))
     out = {"format": "armdb.compare/1", "seed": seed, "n_scenes": len(rows), "summary": summary, "scenes": rows}
     out["vs_split"] = {}
     for pl in planners:
@@ -151,13 +185,15 @@ def summarize(rows, planners, seed) -> dict:
     return out
 
 
-SHORT = {"rrt": "RRT", "ompl": "RRTConnect"}
+SHORT = {"split": "split", "rrt": "RRT", "ompl": "RRTConnect"}
 
 
 def format_compare(out: dict) -> str:
     k = out.get("pairs", 1)
     what = "one cube, one sphere" if k == 1 else f"{k} cubes, {k} spheres"
-    lines = [f"{out['n_scenes']} random scenes ({what}), seed {out['seed']}; "
+    opts = out.get("options") or {}
+    with_opts = "; options " + ", ".join(f"{k}={v}" for k, v in opts.items()) if opts else ""
+    lines = [f"{out['n_scenes']} random scenes ({what}), seed {out['seed']}{with_opts}; "
              "search = without the shared Step 1",
              f"{'':24}{'mean time':>12}{'median':>10}{'search':>10}{'p90':>10}{'max':>10}{'success':>9}{'points':>8}"]
     names = {"rrt": "RRT algorithm", "split": "3-2 splitting algorithm", "ompl": "OMPL RRTConnect"}
@@ -167,6 +203,14 @@ def format_compare(out: dict) -> str:
                      f"{f(s['mean_search_s']):>10}{f(s.get('p90_search_s')):>10}{f(s.get('max_search_s')):>10}"
                      f"{s['success_rate'] * 100:8.0f}%"
                      f"{(s['mean_points'] or 0):8.1f}")
+    for pl, s in out["summary"].items():
+        st = s.get("mean_stages_s")
+        if st:
+            parts = ", ".join(f"{k} {v * 1e3:.2f}" for k, v in st.items())
+            extra = (f"; iterations median {s['median_iterations']:.0f}, mean {s['mean_iterations']:.0f}"
+                     if s.get("mean_iterations") is not None else "")
+            lines.append(f"  {SHORT.get(pl, pl)} stages (mean ms): {parts}; {s['mean_checks']:.0f} exact checks, "
+                         f"{s['mean_rounds']:.2f} rounds{extra}")
     for pl, v in out.get("vs_split", {}).items():
         r, name = v["length_ratio"], SHORT.get(pl, pl)
         if r["mean"] is not None:
