@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from armdb.plan.astar import dead_points, merge_straight_runs, path_cost, search_joints123, surrogate_values
+from armdb.plan.astar import merge_straight_runs, path_cost, point_values, search_joints123
 
 METHODS = ["dijkstra", "astar"]
 
@@ -50,7 +50,7 @@ def check_path(path, sur, start, goal, allowed):
 
 def test_surrogate_values_count_colliding_wrist_pairs(rng):
     b = rng.random((3, 4, 2, 5, 6)) < 0.3
-    s = surrogate_values(b)
+    s, _ = point_values(b)
     for idx in itertools.product(range(3), range(4), range(2)):
         assert s[idx] == sum(bool(b[idx + (i, j)]) for i in range(5) for j in range(6))
 
@@ -60,15 +60,15 @@ def test_surrogate_values_leave_out_the_base_and_dead_points(rng):
     base = rng.random(b.shape) < 0.3
     b |= base                                   # the base is part of blocked, as in a CSpace
     b[1, 2, 1] = True                           # one point without a free wrist pair
-    s = surrogate_values(b, base)
-    dead = dead_points(b)
+    s, dead = point_values(b, base)
+    assert np.array_equal(point_values(b)[1], dead)
     for idx in itertools.product(range(3), range(4), range(2)):
         pairs = [idx + (i, j) for i in range(5) for j in range(6)]
         assert s[idx] == sum(bool(b[p] and not base[p]) for p in pairs)
         assert dead[idx] == all(b[p] for p in pairs)
     assert dead[1, 2, 1] and dead.sum() == 1
     with pytest.raises(ValueError, match="base"):
-        surrogate_values(b, base[:2])
+        point_values(b, base[:2])
 
 
 @pytest.mark.parametrize("seed", range(12))

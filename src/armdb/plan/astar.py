@@ -46,14 +46,6 @@ def point_values(blocked: np.ndarray, base: np.ndarray | None = None):
     return _core.point_counts(blocked, base)
 
 
-def surrogate_values(blocked: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
-    return point_values(blocked, base)[0]
-
-
-def dead_points(blocked: np.ndarray) -> np.ndarray:
-    return point_values(blocked)[1]
-
-
 @lru_cache(maxsize=8)
 def neighbour_graph(shape3: tuple[int, int, int]):
     """CSR structure of the 26-connected grid: (indptr, dst, src, step length), by source id."""
