@@ -100,11 +100,16 @@ JointGrid make_grid(const std::vector<Arr<double>>& values) {
   return g;
 }
 
-VoxelGrid make_vox(Arr<double> origin, double edge, std::array<int, 3> shape) {
+VoxelGrid make_vox(Arr<double> origin, double edge, std::array<int, 3> shape, bool morton) {
   VoxelGrid v;
   v.origin = Vector3d(origin.at(0), origin.at(1), origin.at(2));
   v.edge = edge;
-  for (int i = 0; i < 3; ++i) v.shape[i] = shape[i];
+  for (int i = 0; i < 3; ++i) {
+    if (shape[i] < 1) throw std::invalid_argument("voxel grid shape must be positive");
+    v.shape[i] = shape[i];
+  }
+  v.morton = morton;
+  v.finalize();
   return v;
 }
 
@@ -347,9 +352,9 @@ PYBIND11_MODULE(_core, m) {
      "Eq. (1): sum over links and obstacles of the link-axis to obstacle distance.");
 
   m.def("raster_task", [](const PyChain& pc, std::vector<Arr<double>> values, Arr<double> origin, double edge,
-                          std::array<int, 3> shape, int i1) {
+                          std::array<int, 3> shape, int i1, bool morton) {
     const JointGrid g = make_grid(values);
-    const VoxelGrid vg = make_vox(origin, edge, shape);
+    const VoxelGrid vg = make_vox(origin, edge, shape, morton);
     if (int(g.values.size()) != pc.chain.n) throw std::invalid_argument("one value array per joint is needed");
     if (i1 < 0 || i1 >= int(g.values[0].size())) throw std::invalid_argument("q1 index out of range");
     TaskResult r;
@@ -362,12 +367,13 @@ PYBIND11_MODULE(_core, m) {
     d["self"] = to_numpy(std::move(r.self));
     return d;
   }, py::arg("chain"), py::arg("values"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("i1"),
-     "Configuration-centric build of the configurations with q1 index i1: local CSRs over all voxels.");
+     py::arg("morton") = false, "Configuration-centric build of the configurations with q1 index i1: local CSRs over all voxels.");
 
   m.def("voxel_task", [](const PyChain& pc, std::vector<Arr<double>> values, Arr<double> origin, double edge,
-                         std::array<int, 3> shape, Arr<int64_t> voxels, int scheme, int q1_lo, int q1_hi) {
+                         std::array<int, 3> shape, Arr<int64_t> voxels, int scheme, int q1_lo, int q1_hi,
+                         bool morton) {
     const JointGrid g = make_grid(values);
-    const VoxelGrid vg = make_vox(origin, edge, shape);
+    const VoxelGrid vg = make_vox(origin, edge, shape, morton);
     if (int(g.values.size()) != pc.chain.n) throw std::invalid_argument("one value array per joint is needed");
     if (scheme < 0 || scheme > 2) throw std::invalid_argument("scheme must be 0 (1-23-45), 1 (1-234-5) or 2 (brute)");
     std::vector<int64_t> vox(voxels.data(), voxels.data() + voxels.size());
@@ -383,8 +389,8 @@ PYBIND11_MODULE(_core, m) {
     for (auto item : csr_dict(std::move(r.layer45), "layer45")) d[item.first] = item.second;
     return d;
   }, py::arg("chain"), py::arg("values"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("voxels"),
-     py::arg("scheme"), py::arg("q1_lo") = 0, py::arg("q1_hi") = 1 << 30,
-     "Voxel-centric collision sets of the given voxels (rows in the order given).");
+     py::arg("scheme"), py::arg("q1_lo") = 0, py::arg("q1_hi") = 1 << 30, py::arg("morton") = false,
+     "Voxel-centric collision sets of the given voxels (rows in the order given; ids that are no voxel: empty).");
 
   m.def("merge_csr", [](std::vector<std::pair<Arr<int64_t>, Arr<uint32_t>>> parts) {
     std::vector<CSR> cs(parts.size());
@@ -405,11 +411,13 @@ PYBIND11_MODULE(_core, m) {
   }, "Concatenate CSR parts row by row, in order.");
 
   m.def("voxelize", [](int kind, Arr<double> pose, Arr<double> size, Arr<double> origin, double edge,
-                       std::array<int, 3> shape) {
+                       std::array<int, 3> shape, bool morton) {
     check_shape(pose, {4, 4}, "pose");
-    auto ids = voxelize(kind, iso(pose.data()), Vector3d(size.at(0), size.at(1), size.at(2)), make_vox(origin, edge, shape));
+    auto ids = voxelize(kind, iso(pose.data()), Vector3d(size.at(0), size.at(1), size.at(2)),
+                        make_vox(origin, edge, shape, morton));
     return to_numpy(std::move(ids));
-  }, "Sorted ids of the voxels (closed boxes) a posed primitive meets.");
+  }, py::arg("kind"), py::arg("pose"), py::arg("size"), py::arg("origin"), py::arg("edge"), py::arg("shape"),
+     py::arg("morton") = false, "Sorted ids of the voxels (closed boxes) a posed primitive meets.");
 
   m.def("meets_box", [](int kind, Arr<double> pose, Arr<double> size, Arr<double> lo, Arr<double> hi) {
     return meets_box(kind, iso(pose.data()), Vector3d(size.at(0), size.at(1), size.at(2)),

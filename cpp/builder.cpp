@@ -336,8 +336,8 @@ VoxelSets voxel_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, 
   VoxelSearch s(c, cs, g, scheme, vg.edge);
   std::vector<std::pair<int64_t, uint32_t>> p23, p45;
   for (size_t r = 0; r < voxels.size(); ++r) {
-    const int64_t v = voxels[r];
-    const int k = int(v % vg.shape[2]), j = int((v / vg.shape[2]) % vg.shape[1]), i = int(v / (int64_t(vg.shape[1]) * vg.shape[2]));
+    int i, j, k;
+    if (!vg.index(voxels[r], i, j, k)) continue;   // a Morton id that is no voxel: empty row
     s.run(vg.lo(i, j, k), vg.edge, q1_lo, q1_hi);
     for (auto id : s.t23) p23.emplace_back(int64_t(r), uint32_t(id));
     for (auto id : s.t45) p45.emplace_back(int64_t(r), uint32_t(id));

@@ -259,7 +259,7 @@ void rasterize(int kind, const Eigen::Isometry3d& T, const Vector3d& s, double b
         k0 = std::max(k0, int(std::ceil(a)));
         k1 = std::min(k1, int(std::floor(b)));
         const int64_t base = g.id(i, j, 0);
-        for (int k = k0; k <= k1; ++k) out.push_back(base + k);
+        for (int k = k0; k <= k1; ++k) out.push_back(base + g.spread[2][k]);
         continue;
       } else if (kind == SPHERE) {
         const double dx = std::max(0.0, std::abs(c.x() - c0.x()) - 0.5 * g.edge);
@@ -274,8 +274,56 @@ void rasterize(int kind, const Eigen::Isometry3d& T, const Vector3d& s, double b
       if (k0 > k1) continue;
       while (k1 > k0 && !meets(i, j, k1)) --k1;
       const int64_t base = g.id(i, j, 0);
-      for (int k = k0; k <= k1; ++k) out.push_back(base + k);
+      for (int k = k0; k <= k1; ++k) out.push_back(base + g.spread[2][k]);
     }
+}
+
+void VoxelGrid::finalize() {
+  for (int a = 0; a < 3; ++a) {
+    spread[a].assign(shape[a], 0);
+    pos[a].clear();
+  }
+  if (!morton) {
+    for (int a = 0; a < 3; ++a) {
+      int64_t stride = 1;
+      for (int b = a + 1; b < 3; ++b) stride *= shape[b];
+      for (int x = 0; x < shape[a]; ++x) spread[a][x] = x * stride;
+    }
+    n_ids = int64_t(shape[0]) * shape[1] * shape[2];
+    return;
+  }
+  int bits[3], p = 0, top = 0;
+  for (int a = 0; a < 3; ++a) {
+    bits[a] = 0;
+    while ((int64_t(1) << bits[a]) < shape[a]) ++bits[a];
+    top = std::max(top, bits[a]);
+  }
+  for (int b = 0; b < top; ++b)
+    for (int a = 2; a >= 0; --a)
+      if (b < bits[a]) pos[a].push_back(p++);
+  for (int a = 0; a < 3; ++a)
+    for (int x = 0; x < shape[a]; ++x)
+      for (int b = 0; b < bits[a]; ++b)
+        if ((x >> b) & 1) spread[a][x] |= int64_t(1) << pos[a][b];
+  n_ids = int64_t(1) << p;
+}
+
+bool VoxelGrid::index(int64_t v, int& i, int& j, int& k) const {
+  if (v < 0 || v >= n_ids) return false;
+  int x[3];
+  if (!morton) {
+    x[2] = int(v % shape[2]);
+    x[1] = int(v / shape[2] % shape[1]);
+    x[0] = int(v / (int64_t(shape[1]) * shape[2]));
+  } else {
+    for (int a = 0; a < 3; ++a) {
+      x[a] = 0;
+      for (size_t b = 0; b < pos[a].size(); ++b) x[a] |= int((v >> pos[a][b]) & 1) << b;
+      if (x[a] >= shape[a]) return false;
+    }
+  }
+  i = x[0], j = x[1], k = x[2];
+  return true;
 }
 
 }  // namespace armdb

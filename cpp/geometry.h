@@ -12,12 +12,24 @@ namespace armdb {
 // Contacts closer than this are reported (occupancy errs towards "meets").
 constexpr double kTouchTol = 1e-9;
 
+// Voxel ids: x-major (i * ny + j) * nz + k, or Morton order (the bits of i, j, k
+// interleaved level by level, k's lowest; an axis of n voxels has ceil(log2 n) bits), in
+// which a compact region's ids lie close together. Morton ids have gaps: size() counts
+// ids, and index() tells which are voxels. armdb.grid.VoxelGrid computes the same ids.
 struct VoxelGrid {
   Eigen::Vector3d origin;
   double edge;
   int shape[3];
-  int64_t size() const { return int64_t(shape[0]) * shape[1] * shape[2]; }
-  int64_t id(int i, int j, int k) const { return (int64_t(i) * shape[1] + j) * shape[2] + k; }
+  bool morton = false;
+  std::vector<int64_t> spread[3];  // id(i, j, k) = spread[0][i] + spread[1][j] + spread[2][k]
+  std::vector<int> pos[3];         // Morton: bit b of axis a sits at bit pos[a][b] of the id
+  int64_t n_ids = 0;
+
+  void finalize();
+  int64_t size() const { return n_ids; }
+  int64_t id(int i, int j, int k) const { return spread[0][i] + spread[1][j] + spread[2][k]; }
+  // (i, j, k) of id v; false if v is not a voxel's id.
+  bool index(int64_t v, int& i, int& j, int& k) const;
   Eigen::Vector3d lo(int i, int j, int k) const {
     return origin + edge * Eigen::Vector3d(i, j, k);
   }

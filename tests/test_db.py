@@ -41,6 +41,24 @@ def test_rows_are_sorted_and_in_range(small):
         row_start = np.zeros(len(ids), bool)
         row_start[ip[:-1][ip[:-1] < len(ids)]] = True
         assert np.all(d[~row_start[1:]] > 0)  # strictly increasing inside each row
+        # Morton ids have gaps; their rows are empty
+        assert v.order == "morton" and v.size > v.n_voxels
+        assert not np.diff(ip)[~v.is_voxel(np.arange(v.size))].any()
+
+
+def test_cache_in_the_older_format_is_built_again(robot):
+    from armdb.db.build import default_db_path, ensure_db
+    from armdb.db.store import seal_heaps
+    p = ensure_db(robot, 90, 150, progress=False)
+    with h5py.File(p, "r+") as f:
+        assert f.attrs["format"] == FORMAT
+        f.attrs["format"] = "armdb.db/1"
+        del f["grid/voxels"].attrs["order"]
+    seal_heaps(p)
+    assert ensure_db(robot, 90, 150, progress=False) == p == default_db_path(robot, 90, 150)
+    with h5py.File(p) as f:
+        assert f.attrs["format"] == FORMAT and f["grid/voxels"].attrs["order"] == "morton"
+    open_db(p, robot).close()
 
 
 def test_layer_entries_match_exact_voxel_tests(robot, small, rng):

@@ -54,3 +54,26 @@ def test_extract_matches_brute_force_and_reads_only_scene_rows(robot, db20_path,
     db.extract(b)
     assert not read
     db.close()
+
+
+def test_an_x_major_file_of_format_1_extracts_the_same(robot, db20, tmp_path):
+    """Files of format armdb.db/1 (x-major voxel ids, before Morton order) are still read,
+    and give the same blocked grids as the Morton-ordered default database."""
+    from armdb.db import build_database, open_db
+    from armdb.db.store import seal_heaps
+    p = build_database(robot, 20, 20, tmp_path / "old.h5", progress=False, voxel_order="xyz")
+    with h5py.File(p, "r+") as f:
+        f.attrs["format"] = "armdb.db/1"
+        del f["grid/voxels"].attrs["order"]
+    seal_heaps(p)
+    old = open_db(p, robot)
+    assert old.voxels.order == "xyz" and db20.voxels.order == "morton"
+    assert old.voxels.size == db20.voxels.n_voxels < db20.voxels.size
+    obstacles = [Obstacle("box", np.array([0.4, 0.1, 0.2]), size=np.array([0.1, 0.15, 0.1])),
+                 Obstacle("sphere", np.array([0.1, 0.45, 0.3]), radius=0.06),
+                 Obstacle("cylinder", np.array([-0.3, -0.2, 0.1]), radius=0.05, height=0.2)]
+    for o in obstacles:
+        a, b = old.extract([o]), db20.extract([o])
+        assert np.array_equal(a.blocked, b.blocked) and a.blocked.sum() > b.base.sum()
+        assert np.array_equal(np.sort(db20.voxels.ids(old.voxels.index(a.obstacle_voxels))), b.obstacle_voxels)
+    old.close()

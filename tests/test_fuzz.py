@@ -154,12 +154,13 @@ _TEXT = st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters
 
 
 @settings(FUZZ, max_examples=15)
-@given(fmt=st.one_of(_TEXT, st.sampled_from(["armdb.db/0", "armdb.db/2", "armdb.db/1 ", "ARMDB.DB/1"])))
+@given(fmt=st.one_of(_TEXT, st.sampled_from(["armdb.db/0", "armdb.db/1", "armdb.db/3", "armdb.db/2 ", "ARMDB.DB/2"])))
 def test_wrong_format_version(pristine, work, fmt):
     assume(fmt != FORMAT)
     p = _with_attr(pristine, work, "", "format", fmt)
     assert not _check_damaged(p, pristine)
-    with pytest.raises(DatabaseError, match="is not supported|not an armdb database"):
+    # armdb.db/1 is readable, but its voxel ids are x-major: a Morton file relabelled is refused
+    with pytest.raises(DatabaseError, match="is not supported|not an armdb database|does not match grid/voxels"):
         open_db(p, pristine.robot)
 
 

@@ -108,6 +108,44 @@ def test_voxelize_equals_brute_force_over_boxes(rng):
             assert ids.tolist() == want
 
 
+def test_morton_voxel_ids_hand_computed():
+    from armdb.grid import VoxelGrid
+    # shape (2, 2, 4): bits i 1, j 1, k 2; level 0 gives k, j, i bits 0, 1, 2, level 1 k bit 3
+    g = VoxelGrid(np.zeros(3), 1.0, (2, 2, 4), "morton")
+    assert g.size == 16 and g.n_voxels == 16
+    for (i, j, k), want in {(0, 0, 2): 8, (1, 1, 1): 7, (0, 1, 3): 11, (1, 0, 2): 12}.items():
+        assert int(g.ids(np.array([i, j, k]))) == want
+        assert g.index(want).tolist() == [i, j, k]
+    # shape (3, 2, 1): 8 ids, of which 6 and 7 are no voxel
+    g = VoxelGrid(np.zeros(3), 1.0, (3, 2, 1), "morton")
+    ijk = np.array([[i, j, 0] for i in range(3) for j in range(2)])
+    assert g.size == 8 and g.ids(ijk).tolist() == [0, 1, 2, 3, 4, 5]
+    assert g.is_voxel(np.arange(9)).tolist() == [True] * 6 + [False] * 3
+    assert g.all_ids().tolist() == [0, 1, 2, 3, 4, 5]
+    # x-major order is the C order of (i, j, k)
+    gx = VoxelGrid(np.zeros(3), 1.0, (3, 2, 5))
+    ijk = np.array([[2, 1, 3], [0, 1, 4]])
+    assert gx.ids(ijk).tolist() == [2 * 10 + 1 * 5 + 3, 9] and gx.index([28]).tolist() == [[2, 1, 3]]
+
+
+def test_cpp_morton_voxelize_is_the_python_order(rng):
+    """The C++ core and armdb.grid number voxels alike: the Morton ids C++ returns are the
+    Python Morton ids of the voxels it returns in x-major order."""
+    from armdb.grid import VoxelGrid
+    gm = VoxelGrid(np.array([-0.2, -0.2, 0.0]), 0.02, (21, 18, 13), "morton")
+    gx = VoxelGrid(gm.origin, gm.edge, gm.shape)
+    for kind in (SPHERE, BOX, CYLINDER):
+        for _ in range(4):
+            T, s, _, _ = sample(rng, kind)
+            T[:3, 3] += [0, 0, 0.12]
+            s = s * 3
+            xm = _core.voxelize(kind, T, s, gx.origin, gx.edge, gx.shape, False)
+            mo = _core.voxelize(kind, T, s, gm.origin, gm.edge, gm.shape, True)
+            assert len(xm) > 0 and np.all(np.diff(mo) > 0)
+            assert mo.tolist() == np.sort(gm.ids(gx.index(xm))).tolist()
+            assert np.array_equal(gm.centers(mo), np.asarray(gx.centers(gx.ids(gm.index(mo)))))
+
+
 def test_fcl_independent_solver_misses_a_shallow_corner_contact():
     """A case from the arm5 database: a voxel corner lies strictly inside the forearm
     cylinder, FCL's own GJK solver reports no contact (FCL #589-like); the analytic test and

@@ -2,13 +2,14 @@
 
 Joint grid: joint i takes lo_i + k*step within its limits; a configuration's flat id is
 C-order over (q1, ..., qn), q1 slowest. Voxel grid: cubic cells of edge ``edge`` from
-``origin``; C-order flat id over (ix, iy, iz).
+``origin``; flat ids x-major or in Morton order (``VoxelGrid.order``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -82,14 +83,31 @@ class JointGrid:
         return np.stack(out, axis=-1)
 
 
+VOXEL_ORDERS = ("xyz", "morton")
+
+
 @dataclass(frozen=True)
 class VoxelGrid:
+    """Voxels of edge ``edge`` from ``origin``, shape (nx, ny, nz), and their ids.
+
+    order "xyz": id = (i * ny + j) * nz + k. order "morton" (what builds use): the bits of
+    i, j, k interleaved level by level, k's lowest (an axis of n voxels has ceil(log2 n)
+    bits), so that a compact region's ids, and so its database rows, lie close together.
+    Morton ids have gaps: ``size`` counts ids (database rows), ``n_voxels`` the voxels.
+    The C++ core (geometry.h VoxelGrid) computes the same ids.
+    """
+
     origin: np.ndarray   # (3,) m, the min corner of voxel (0, 0, 0)
     edge: float          # m
     shape: tuple[int, int, int]
+    order: str = "xyz"
+
+    def __post_init__(self):
+        if self.order not in VOXEL_ORDERS:
+            raise GridError(f"voxel order must be one of {', '.join(VOXEL_ORDERS)}, got {self.order!r}")
 
     @classmethod
-    def for_robot(cls, robot, voxel_mm: float) -> "VoxelGrid":
+    def for_robot(cls, robot, voxel_mm: float, order: str = "morton") -> "VoxelGrid":
         if not (isinstance(voxel_mm, (int, float)) and math.isfinite(voxel_mm)) or voxel_mm <= 0:
             raise GridError(f"--voxel must be a positive number of millimetres, got {voxel_mm}")
         if voxel_mm < MIN_VOXEL_MM:
@@ -101,18 +119,61 @@ class VoxelGrid:
         hi = np.array([c[0] + R, c[1] + R, c[2] + R])
         lo = np.floor(lo / edge + 1e-9) * edge
         n = np.ceil((hi - lo) / edge - 1e-9).astype(int)
-        return cls(lo, edge, (int(n[0]), int(n[1]), int(n[2])))
+        return cls(lo, edge, (int(n[0]), int(n[1]), int(n[2])), order)
+
+    @cached_property
+    def _layout(self):
+        """(spread, positions, n_ids): id = spread[0][i] + spread[1][j] + spread[2][k];
+        Morton: bit b of axis a is bit positions[a][b] of the id."""
+        n = [int(x) for x in self.shape]
+        if self.order == "xyz":
+            strides = (n[1] * n[2], n[2], 1)
+            return [np.arange(n[a], dtype=np.int64) * strides[a] for a in range(3)], None, n[0] * n[1] * n[2]
+        bits = [int(x - 1).bit_length() for x in n]
+        pos, p = [[], [], []], 0
+        for b in range(max(bits)):
+            for a in (2, 1, 0):
+                if b < bits[a]:
+                    pos[a].append(p)
+                    p += 1
+        spread = []
+        for a in range(3):
+            x = np.arange(n[a], dtype=np.int64)
+            spread.append(sum(((x >> b) & 1) << q for b, q in enumerate(pos[a])) if pos[a] else np.zeros_like(x))
+        return spread, pos, 1 << p
 
     @property
     def size(self) -> int:
+        """Number of voxel ids (rows of a database layer); the voxels' ids are below it."""
+        return self._layout[2]
+
+    @property
+    def n_voxels(self) -> int:
         return int(np.prod(self.shape))
 
     def ids(self, ijk) -> np.ndarray:
-        ijk = np.asarray(ijk)
-        return np.ravel_multi_index(tuple(np.moveaxis(ijk, -1, 0)), self.shape)
+        ijk = np.asarray(ijk, dtype=np.int64)
+        sp = self._layout[0]
+        return sp[0][ijk[..., 0]] + sp[1][ijk[..., 1]] + sp[2][ijk[..., 2]]
 
     def index(self, ids) -> np.ndarray:
-        return np.stack(np.unravel_index(np.asarray(ids), self.shape), axis=-1)
+        """(..., 3) voxel indices of ids (of voxels: see ``is_voxel``)."""
+        ids = np.asarray(ids, dtype=np.int64)
+        if self.order == "xyz":
+            return np.stack(np.unravel_index(ids, self.shape), axis=-1)
+        pos = self._layout[1]
+        return np.stack([sum(((ids >> q) & 1) << b for b, q in enumerate(pos[a])) if pos[a] else np.zeros_like(ids)
+                         for a in range(3)], axis=-1)
+
+    def is_voxel(self, ids) -> np.ndarray:
+        ids = np.asarray(ids, dtype=np.int64)
+        ok = (ids >= 0) & (ids < self.size)
+        return ok & np.all(self.index(np.where(ok, ids, 0)) < np.array(self.shape), axis=-1)
+
+    def all_ids(self) -> np.ndarray:
+        """The ids of every voxel, ascending."""
+        ids = np.arange(self.size, dtype=np.int64)
+        return ids[self.is_voxel(ids)]
 
     def box(self, ids) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) corners (..., 3) of voxels."""

@@ -26,6 +26,7 @@ from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from .. import _core
@@ -33,7 +34,7 @@ from ..errors import DatabaseError
 from ..exact import make_chain
 from ..grid import JointGrid, VoxelGrid
 from ..progress import Progress
-from .store import MemoryPart, file_urdf_sha, write_database, write_database_parts
+from .store import FORMAT, READABLE_FORMATS, MemoryPart, file_urdf_sha, write_database, write_database_parts
 
 SCHEMES = {"raster": None, "1-23-45": 0, "1-234-5": 1, "brute": 2}
 
@@ -56,7 +57,8 @@ def default_db_path(robot, step_deg: float = 20, voxel_mm: float = 20) -> Path:
 def raster_task(robot, grid: JointGrid, voxels: VoxelGrid, i1: int, chain=None) -> dict:
     """One independent task: every configuration with q1 index i1 (local CSRs + SCQD slice)."""
     chain = chain or make_chain(robot)
-    return _core.raster_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape, int(i1))
+    return _core.raster_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape, int(i1),
+                             voxels.order == "morton")
 
 
 def merge_tasks(parts: list[dict]):
@@ -71,7 +73,7 @@ def voxel_sets(robot, grid: JointGrid, voxels: VoxelGrid, voxel_ids, scheme: str
     """Voxel-centric collision sets of the given voxels with one of the paper's schemes."""
     chain = chain or make_chain(robot)
     return _core.voxel_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape,
-                            np.asarray(voxel_ids, dtype=np.int64), SCHEMES[scheme])
+                            np.asarray(voxel_ids, dtype=np.int64), SCHEMES[scheme], morton=voxels.order == "morton")
 
 
 def _threads(threads: int) -> int:
@@ -141,20 +143,24 @@ def build_database(robot, step_deg: float = 20, voxel_mm: float = 20, out: str |
                    **kw) -> Path:
     """Build the OCQD and SCQD of ``robot`` and write them to ``out`` (default: the cache).
 
-    Keywords of ``build``: workers, scheduler, resume, memory_budget."""
+    Keywords of ``build``: workers, scheduler, resume, memory_budget, voxel_order."""
     return build(robot, step_deg, voxel_mm, out, scheme, threads, progress, force, **kw).path
 
 
 def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | None = None,
           scheme: str = "raster", threads: int = 0, progress: bool = True, force: bool = False,
           workers: int = 0, scheduler: str | None = None, resume: bool = False,
-          memory_budget: int | None = None) -> BuildReport:
+          memory_budget: int | None = None, voxel_order: str = "morton") -> BuildReport:
     """``build_database`` with a report. workers > 0: a local Dask cluster of that many
     processes; scheduler: the address of an existing Dask scheduler; resume: build through
     shards and reuse the valid ones already there; memory_budget: bytes of task results
-    kept in memory before switching to shards (default: ``memory_budget_default()``)."""
+    kept in memory before switching to shards (default: ``memory_budget_default()``);
+    voxel_order: "morton" (default) or "xyz", the x-major ids of format armdb.db/1 (for
+    comparisons: the file is still written as armdb.db/2)."""
     grid = JointGrid.for_robot(robot, step_deg)
-    voxels = VoxelGrid.for_robot(robot, voxel_mm)
+    voxels = VoxelGrid.for_robot(robot, voxel_mm, voxel_order)
+    if voxel_order != "morton" and (workers or scheduler):
+        raise DatabaseError("--workers and --scheduler build with Morton voxel ids only")
     if scheme not in SCHEMES:
         raise DatabaseError(f"--scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
     if workers is None or workers < 0:
@@ -376,8 +382,22 @@ def check_target(path: Path, robot, force: bool) -> None:
 
 
 def ensure_db(robot, step_deg: float = 20, voxel_mm: float = 20, progress: bool = True, threads: int = 0) -> Path:
-    """The cached database for these parameters, built on first use."""
+    """The cached database for these parameters, built on first use, and built again when
+    the cached file has an older format (it stays readable, but reads slower)."""
     path = default_db_path(robot, step_deg, voxel_mm)
-    if not path.exists():
+    old = path.exists() and _file_format(path) in set(READABLE_FORMATS) - {FORMAT}
+    if old and progress:
+        print(f"{path.name}: cached in an older format; building it again", file=sys.stderr, flush=True)
+    if old or not path.exists():
         build_database(robot, step_deg, voxel_mm, path, threads=threads, progress=progress)
     return path
+
+
+def _file_format(path: Path):
+    """The ``format`` attribute of an HDF5 file, or None if it cannot be read."""
+    try:
+        with h5py.File(path, "r") as f:
+            v = f.attrs.get("format")
+    except (OSError, ValueError):
+        return None
+    return v.decode(errors="replace") if isinstance(v, bytes) else v

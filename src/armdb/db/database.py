@@ -10,9 +10,9 @@ import numpy as np
 
 from .. import _core
 from ..errors import DatabaseError, GridError, first_line
-from ..grid import JointGrid, VoxelGrid
+from ..grid import VOXEL_ORDERS, JointGrid, VoxelGrid
 from ..query import CSpace
-from .store import FORMAT, check_heaps
+from .store import FORMAT, READABLE_FORMATS, check_heaps
 
 
 def _or_none(make, robot, x):
@@ -68,8 +68,9 @@ class Database:
         fmt = a.get("format")
         if fmt is None:
             raise _err(self.path, "not an armdb database (no format attribute)")
-        if fmt != FORMAT:
-            raise _err(self.path, f"format {fmt!r} is not supported (this armdb reads {FORMAT!r})")
+        if fmt not in READABLE_FORMATS:
+            raise _err(self.path, f"format {_printable(repr(fmt), 40)} is not supported (this armdb reads "
+                                  f"{', '.join(map(repr, READABLE_FORMATS))})")
         if a.get("urdf_sha256") != robot.sha256:
             raise _err(self.path, f"built for another robot (URDF sha256 {_printable(a.get('urdf_sha256'), 12)}…, "
                                   f"this robot is {robot.sha256[:12]}…)")
@@ -95,7 +96,17 @@ class Database:
         self.grid = JointGrid(tuple(vals), step)
         v = f["grid/voxels"].attrs
         edge = float(v["edge"])
-        vg = VoxelGrid(np.asarray(v["origin"], dtype=np.float64).reshape(3), edge, tuple(int(x) for x in v["shape"]))
+        order = v.get("order")
+        if isinstance(order, bytes):
+            order = order.decode(errors="replace")
+        if (fmt == FORMAT) != (order is not None):     # /2 names the order, /1 (x-major) does not
+            raise _err(self.path, f"format {fmt!r} does not match grid/voxels ("
+                                  f"{'no voxel order' if order is None else 'it names a voxel order'})")
+        order = "xyz" if order is None else order
+        if order not in VOXEL_ORDERS:
+            raise _err(self.path, f"damaged (unknown voxel order {_printable(repr(order), 20)})")
+        vg = VoxelGrid(np.asarray(v["origin"], dtype=np.float64).reshape(3), edge, tuple(int(x) for x in v["shape"]),
+                       order)
         want = _or_none(VoxelGrid.for_robot, robot, edge * 1000)
         if want is None or want.shape != vg.shape or not np.allclose(want.origin, vg.origin, rtol=0, atol=1e-9) \
                 or not np.isclose(float(a.get("voxel_m", edge)), edge, rtol=1e-12, atol=0):
@@ -169,7 +180,7 @@ class Database:
     # -- extraction ------------------------------------------------------------------------
     def obstacle_voxels(self, obstacles) -> np.ndarray:
         vg = self.voxels
-        ids = [_core.voxelize(*o.arrays(), vg.origin, vg.edge, vg.shape) for o in obstacles]
+        ids = [_core.voxelize(*o.arrays(), vg.origin, vg.edge, vg.shape, vg.order == "morton") for o in obstacles]
         return np.unique(np.concatenate(ids)) if ids else np.zeros(0, dtype=np.int64)
 
     def ocqd_blocked(self, obstacles, vox=None) -> np.ndarray:

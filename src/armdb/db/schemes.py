@@ -39,7 +39,7 @@ def _touch_distance(robot, grid, voxels, chain, voxel: int, layer: int, cid: int
 
 def reachable_voxels(robot, voxels: VoxelGrid) -> np.ndarray:
     """Voxels whose centre lies within the arm's reach of joint 1 (where sets are non-trivial)."""
-    ids = np.arange(voxels.size)
+    ids = voxels.all_ids()
     c = voxels.centers(ids)
     o = robot.joint_origins[0][:3, 3]
     return ids[np.linalg.norm(c - o, axis=1) <= robot.reach_radius()]

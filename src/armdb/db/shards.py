@@ -54,7 +54,7 @@ def build_key(urdf_sha256: str, grid, voxels) -> str:
     desc = {"format": SHARD_FORMAT, "armdb_version": __version__, "urdf_sha256": urdf_sha256, "scheme": "raster",
             "step_deg": float(grid.step_deg), "q_deg": [np.asarray(v, dtype=np.float64).tolist() for v in grid.values_deg],
             "voxel_origin": np.asarray(voxels.origin, dtype=np.float64).tolist(), "voxel_edge": float(voxels.edge),
-            "voxel_shape": [int(x) for x in voxels.shape]}
+            "voxel_shape": [int(x) for x in voxels.shape], "voxel_order": voxels.order}
     return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()
 
 

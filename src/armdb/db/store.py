@@ -1,13 +1,15 @@
-"""HDF5 database file, format ``armdb.db/1``.
+"""HDF5 database file, format ``armdb.db/2`` (``armdb.db/1``, x-major voxel ids, is still read).
 
 /                       attrs: format, armdb_version, created, robot_name, urdf_sha256,
                         step_deg, voxel_m, scheme, build_seconds
 /robot/urdf             the URDF text it was built from
 /grid/q1 … /grid/qn     joint values, degrees
-/grid/voxels            attrs origin (m), edge (m), shape
+/grid/voxels            attrs origin (m), edge (m), shape, order ("morton": see armdb.grid.VoxelGrid)
 /scqd                   self-collision and floor configurations, packed bits (np.packbits, C order)
-/layer23/{indptr,ids}   CSR: voxel -> sorted (q1,q2,q3) ids whose bodies 1-3 meet it
-/layer45/{indptr,ids}   CSR: voxel -> sorted full-grid ids whose bodies 4..n meet it
+/layer23/{indptr,ids}   CSR: voxel id -> sorted (q1,q2,q3) ids whose bodies 1-3 meet it
+/layer45/{indptr,ids}   CSR: voxel id -> sorted full-grid ids whose bodies 4..n meet it
+                        (a row per voxel id, in id order: Morton order keeps a compact
+                        obstacle's rows in few chunks; ids that are no voxel have empty rows)
 
 Every dataset is chunked, compressed (shuffle + gzip) and carries HDF5's fletcher32 chunk
 checksums, so a damaged chunk fails on read; each also has a ``sha256`` attribute of its
@@ -36,7 +38,8 @@ from .. import __version__
 from ..errors import DatabaseError, first_line
 from ..grid import JointGrid, VoxelGrid
 
-FORMAT = "armdb.db/1"
+FORMAT = "armdb.db/2"          # /2: grid/voxels has an ``order`` (the voxel ids' order)
+READABLE_FORMATS = ("armdb.db/1", FORMAT)   # /1: x-major voxel ids
 # HDF5 1.10 file format: superblock v3, object headers v2 and chunk indexes carry checksums,
 # so damaged metadata (attributes included) fails to read instead of misleading the reader
 # or crashing libhdf5. Readable by any HDF5 >= 1.10 (h5py >= 2.10).
@@ -164,7 +167,7 @@ def _write_header(f: h5py.File, robot, grid: JointGrid, voxels: VoxelGrid, schem
     for i, v in enumerate(grid.values_deg):
         _put(g, f"q{i + 1}", np.asarray(v, dtype=np.float64), compress=False)
     vd = g.create_dataset("voxels", data=np.zeros(0, dtype=np.uint8))
-    vd.attrs.update(origin=voxels.origin, edge=voxels.edge, shape=np.array(voxels.shape))
+    vd.attrs.update(origin=voxels.origin, edge=voxels.edge, shape=np.array(voxels.shape), order=voxels.order)
 
 
 def write_database(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, layer23, layer45,
