@@ -47,6 +47,36 @@ def test_paper_scene_plans(request, robot, name, planner):
     assert not cs.blocked[tuple(res.grid_path.T)].any()
 
 
+def test_straight_runs_merge_through_obstacle_free_points(request, robot):
+    """Step 2's merging (the paper: intermediate points of value 0 on a straight run) fires
+    on the paper's scenes, and every merged-away grid point lies on its segment, is free
+    and has no (q4,q5) pair blocked by an obstacle (read from the OCQD rows directly; the
+    SCQD's self-collision pairs do not count)."""
+    pytest.importorskip("armdb._core")
+    from armdb.pipeline import plan_path
+    from armdb.scene import load_scene
+    db = request.getfixturevalue("db20")
+    merged = 0
+    for name in PAPER_SCENES:
+        scene = load_scene(SCENES / f"{name}.yaml")
+        res = plan_path(robot, db, scene)
+        ocqd = db.ocqd_blocked(scene.obstacles)
+        free = ~db.extract(scene).blocked
+        gp = res.grid_path
+        dropped = 0
+        for a, b in zip(gp[:-1], gp[1:]):
+            d = b - a
+            n = int(np.abs(d).max())
+            assert n > 0 and np.all(d % n == 0)            # a straight run of n unit moves
+            for k in range(1, n):
+                p = tuple(a + d // n * k)
+                assert free[p] and not ocqd[p[:3]].any(), (name, p)
+            dropped += n - 1
+        assert dropped == res.info["unmerged_points"] - len(gp)
+        merged += dropped
+    assert merged >= 3
+
+
 def test_reported_tcp_path_length_against_pinocchio(request, robot):
     pin = pytest.importorskip("pinocchio")
     pytest.importorskip("armdb._core")
