@@ -111,8 +111,18 @@ struct Raster {
 }  // namespace
 
 TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, const VoxelGrid& vg, int i1) {
-  Raster r(c, g, vg);
+  // Rasterize with x-major ids (each body's voxels come out sorted, which keeps the
+  // per-configuration unions cheap), then renumber the pairs into vg's ids.
+  VoxelGrid flat = vg;
+  flat.morton = false;
+  flat.finalize();
+  Raster r(c, g, flat);
   r.rec(0, 0, i1);
+  if (vg.morton) {
+    const int64_t nz = vg.shape[2], nyz = int64_t(vg.shape[1]) * nz;
+    for (auto* ps : {&r.p23, &r.p45})
+      for (auto& p : *ps) p.first = vg.id(int(p.first / nyz), int(p.first / nz % vg.shape[1]), int(p.first % nz));
+  }
   TaskResult out;
   out.layer23 = pairs_to_csr(vg.size(), r.p23);
   out.layer45 = pairs_to_csr(vg.size(), r.p45);
