@@ -77,3 +77,25 @@ def test_an_x_major_file_of_format_1_extracts_the_same(robot, db20, tmp_path):
         assert np.array_equal(a.blocked, b.blocked) and a.blocked.sum() > b.base.sum()
         assert np.array_equal(np.sort(db20.voxels.ids(old.voxels.index(a.obstacle_voxels))), b.obstacle_voxels)
     old.close()
+
+
+def test_read_runs_cover_the_rows_and_no_other_chunk(rng):
+    from armdb.db.database import read_runs
+    chunk = 16
+    for _ in range(200):
+        n = int(rng.integers(1, 30))
+        lens = rng.integers(1, 40, size=n)
+        gaps = rng.choice([0, 1, 5, 15, 16, 17, 40], size=n)
+        a = np.cumsum(gaps + np.r_[0, lens[:-1]])
+        b = a + lens
+        rs, re = read_runs(a, b, chunk)
+        assert np.all(rs[1:] - re[:-1] >= chunk) and np.all(re > rs)
+        cover = np.zeros(b[-1], bool)
+        for s_, e_ in zip(rs, re):
+            cover[s_:e_] = True
+        rows = np.zeros(b[-1], bool)
+        for s_, e_ in zip(a, b):
+            rows[s_:e_] = True
+        assert np.all(cover[rows])                      # every row is read
+        need = {i // chunk for i in np.flatnonzero(rows)}
+        assert {i // chunk for i in np.flatnonzero(cover)} == need   # and no chunk it does not need

@@ -158,11 +158,9 @@ class Database:
         voxels, a, b = voxels[keep], a[keep], b[keep]
         if not voxels.size:
             return
-        # merge touching rows into runs: one hyperslab union, one read
-        brk = np.flatnonzero(a[1:] != b[:-1]) + 1
-        rs, re = a[np.r_[0, brk]], b[np.r_[brk - 1, len(b) - 1]]
-        total = int(np.sum(re - rs))
         ds = self.f[f"{layer}/ids"]
+        rs, re = read_runs(a, b, ds.chunks[0] if ds.chunks else 1)
+        total = int(np.sum(re - rs))
         space = ds.id.get_space()
         space.select_none()
         for s, e in zip(rs.tolist(), re.tolist()):
@@ -172,10 +170,11 @@ class Database:
             ds.id.read(h5py.h5s.create_simple((total,)), space, out)
         except (OSError, ValueError, RuntimeError) as e:
             raise _err(self.path, f"damaged ({layer}/ids: {first_line(e)})") from None
-        # split back per voxel
-        offs = np.concatenate([[0], np.cumsum(b - a)])
-        for k, v in enumerate(voxels.tolist()):
-            cache[v] = out[offs[k]:offs[k + 1]]
+        # split back per voxel: row k starts at its run's place in out plus its offset in the run
+        run = np.searchsorted(rs, a, side="right") - 1
+        start = (np.concatenate([[0], np.cumsum(re - rs)])[run] + (a - rs[run])).tolist()
+        for v, s, n in zip(voxels.tolist(), start, (b - a).tolist()):
+            cache[v] = out[s:s + n]
 
     # -- extraction ------------------------------------------------------------------------
     def obstacle_voxels(self, obstacles) -> np.ndarray:
@@ -207,6 +206,15 @@ class Database:
         t3 = time.perf_counter()
         return CSpace(self.grid, blocked, self.scqd, self.voxels, vox,
                       {"voxelize": t1 - t0, "read": t2 - t1, "combine": t3 - t2})
+
+
+def read_runs(a: np.ndarray, b: np.ndarray, chunk: int):
+    """Runs (starts, ends) covering the rows [a[i], b[i]) (ascending, not overlapping), for
+    one hyperslab union: rows that touch, or lie less than a chunk apart, share a run. Such
+    a gap holds no whole chunk, so the runs decompress exactly the rows' chunks; fewer
+    hyperslabs matter because libhdf5's cost grows with hyperslabs times chunks."""
+    brk = np.flatnonzero(a[1:] - b[:-1] >= chunk) + 1
+    return a[np.r_[0, brk]], b[np.r_[brk - 1, len(b) - 1]]
 
 
 def open_db(path: str | Path, robot=None) -> Database:
