@@ -143,6 +143,10 @@ class VoxelGrid:
         return spread, pos, 1 << p
 
     @property
+    def morton(self) -> bool:
+        return self.order == "morton"
+
+    @property
     def size(self) -> int:
         """Number of voxel ids (rows of a database layer); the voxels' ids are below it."""
         return self._layout[2]

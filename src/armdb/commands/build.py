@@ -91,7 +91,7 @@ def info_cmd(path, urdf, no_verify):
         click.echo(f"joint grid  step {g.step_deg:g} deg, shape {g.shape} = {g.size:,} configurations")
         for i, vals in enumerate(g.values_deg):
             click.echo(f"  q{i + 1}        {vals[0]:g} .. {vals[-1]:g} deg ({len(vals)} values)")
-        order = "Morton order" if v.order == "morton" else "x-major order"
+        order = "Morton order" if v.morton else "x-major order"
         click.echo(f"voxel grid  edge {v.edge * 1000:g} mm, shape {v.shape} = {v.n_voxels:,} voxels (ids in {order}), "
                    f"origin ({', '.join(f'{x:g}' for x in v.origin)}) m")
         n_scqd = int(f["scqd"].attrs.get("count", db.scqd.sum()))

@@ -26,7 +26,6 @@ from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from .. import _core
@@ -34,7 +33,7 @@ from ..errors import DatabaseError
 from ..exact import make_chain
 from ..grid import JointGrid, VoxelGrid
 from ..progress import Progress
-from .store import FORMAT, READABLE_FORMATS, MemoryPart, file_urdf_sha, write_database, write_database_parts
+from .store import FORMAT, READABLE_FORMATS, MemoryPart, file_attr, file_urdf_sha, write_database, write_database_parts
 
 SCHEMES = {"raster": None, "1-23-45": 0, "1-234-5": 1, "brute": 2}
 
@@ -58,7 +57,7 @@ def raster_task(robot, grid: JointGrid, voxels: VoxelGrid, i1: int, chain=None) 
     """One independent task: every configuration with q1 index i1 (local CSRs + SCQD slice)."""
     chain = chain or make_chain(robot)
     return _core.raster_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape, int(i1),
-                             voxels.order == "morton")
+                             voxels.morton)
 
 
 def merge_tasks(parts: list[dict]):
@@ -73,7 +72,7 @@ def voxel_sets(robot, grid: JointGrid, voxels: VoxelGrid, voxel_ids, scheme: str
     """Voxel-centric collision sets of the given voxels with one of the paper's schemes."""
     chain = chain or make_chain(robot)
     return _core.voxel_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape,
-                            np.asarray(voxel_ids, dtype=np.int64), SCHEMES[scheme], morton=voxels.order == "morton")
+                            np.asarray(voxel_ids, dtype=np.int64), SCHEMES[scheme], morton=voxels.morton)
 
 
 def _threads(threads: int) -> int:
@@ -385,19 +384,9 @@ def ensure_db(robot, step_deg: float = 20, voxel_mm: float = 20, progress: bool 
     """The cached database for these parameters, built on first use, and built again when
     the cached file has an older format (it stays readable, but reads slower)."""
     path = default_db_path(robot, step_deg, voxel_mm)
-    old = path.exists() and _file_format(path) in set(READABLE_FORMATS) - {FORMAT}
+    old = path.exists() and file_attr(path, "format") in set(READABLE_FORMATS) - {FORMAT}
     if old and progress:
         print(f"{path.name}: cached in an older format; building it again", file=sys.stderr, flush=True)
     if old or not path.exists():
         build_database(robot, step_deg, voxel_mm, path, threads=threads, progress=progress)
     return path
-
-
-def _file_format(path: Path):
-    """The ``format`` attribute of an HDF5 file, or None if it cannot be read."""
-    try:
-        with h5py.File(path, "r") as f:
-            v = f.attrs.get("format")
-    except (OSError, ValueError):
-        return None
-    return v.decode(errors="replace") if isinstance(v, bytes) else v

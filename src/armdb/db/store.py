@@ -409,17 +409,23 @@ def content_hash(path, block: int = 1 << 24) -> str:
     return h.hexdigest()
 
 
-def file_urdf_sha(path: Path) -> str | None:
-    """The robot hash of an existing armdb file, or None when it is not one."""
+def file_attr(path: Path, name: str) -> str | None:
+    """A root attribute (as text, "" when absent) of an existing armdb file, or None when it
+    is not one. The heaps are checked before libhdf5 parses the file."""
     if check_heaps(path) is not None:
         return None
     try:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format", None) is None:
                 return None
-            return str(f.attrs.get("urdf_sha256", ""))
+            return str(f.attrs.get(name, ""))
     except (OSError, ValueError, RuntimeError, TypeError):
         return None
+
+
+def file_urdf_sha(path: Path) -> str | None:
+    """The robot hash of an existing armdb file, or None when it is not one."""
+    return file_attr(path, "urdf_sha256")
 
 
 DATASETS = ("grid/q1", "scqd", "layer23/indptr", "layer23/ids", "layer45/indptr", "layer45/ids")
