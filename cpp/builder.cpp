@@ -119,9 +119,12 @@ TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g
   Raster r(c, g, flat);
   r.rec(0, 0, i1);
   if (vg.morton) {
-    const int64_t nz = vg.shape[2], nyz = int64_t(vg.shape[1]) * nz;
+    int i, j, k;
     for (auto* ps : {&r.p23, &r.p45})
-      for (auto& p : *ps) p.first = vg.id(int(p.first / nyz), int(p.first / nz % vg.shape[1]), int(p.first % nz));
+      for (auto& p : *ps) {
+        flat.index(p.first, i, j, k);
+        p.first = vg.id(i, j, k);
+      }
   }
   TaskResult out;
   out.layer23 = pairs_to_csr(vg.size(), r.p23);
