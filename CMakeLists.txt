@@ -11,13 +11,16 @@ find_package(Python 3.10 REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(pybind11 CONFIG REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
 # Debian's libfcl-dev ships a CMake package config; fall back to pkg-config.
 find_package(fcl QUIET CONFIG)
 if(NOT fcl_FOUND)
-  find_package(PkgConfig REQUIRED)
   pkg_check_modules(FCL REQUIRED IMPORTED_TARGET fcl)
   add_library(fcl ALIAS PkgConfig::FCL)
 endif()
+
+# libdeflate: inflates HDF5's deflate chunks about twice as fast as zlib (db/database.py).
+pkg_check_modules(DEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 
 pybind11_add_module(_core
   cpp/bindings.cpp
@@ -25,9 +28,10 @@ pybind11_add_module(_core
   cpp/geometry.cpp
   cpp/exact.cpp
   cpp/builder.cpp
+  cpp/chunks.cpp
   cpp/search.cpp
 )
 target_include_directories(_core PRIVATE cpp)
-target_link_libraries(_core PRIVATE Eigen3::Eigen fcl Threads::Threads)
+target_link_libraries(_core PRIVATE Eigen3::Eigen fcl Threads::Threads PkgConfig::DEFLATE)
 target_compile_options(_core PRIVATE -O3 -Wall)
 install(TARGETS _core DESTINATION armdb)

@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "builder.h"
+#include "chunks.h"
 #include "exact.h"
 #include "geometry.h"
 #include "kinematics.h"
@@ -433,4 +434,49 @@ PYBIND11_MODULE(_core, m) {
     auto b = make_shape(k2, Vector3d(s2.at(0), s2.at(1), s2.at(2)));
     return fcl_distance(a.get(), iso(p1.data()), b.get(), iso(p2.data()));
   });
+
+  py::class_<ChunkCache>(m, "ChunkCache",
+                         "Decoded chunks of a 1-D uint32 dataset, kept; decodes chunks stored with the "
+                         "filters shuffle, deflate, fletcher32.")
+      .def(py::init<int64_t, int64_t>(), py::arg("n"), py::arg("chunk"))
+      .def_property_readonly("n_chunks", &ChunkCache::n_chunks)
+      .def_property_readonly("chunk", &ChunkCache::chunk)
+      .def("missing", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
+        if (a.ndim() != 1 || b.ndim() != 1 || a.size() != b.size()) throw std::invalid_argument("a, b: 1-D, same length");
+        return to_numpy(c.missing(a.data(), b.data(), size_t(a.size())));
+      }, "Chunks the rows [a, b) touch that are not decoded yet.")
+      .def("decode", [](ChunkCache& c, std::vector<int64_t> ks, std::vector<py::bytes> raws, int threads) {
+        std::vector<std::pair<const uint8_t*, size_t>> raw;
+        for (auto& b : raws) {          // raws keeps the bytes alive while the GIL is released
+          char* p;
+          Py_ssize_t n;
+          if (PyBytes_AsStringAndSize(b.ptr(), &p, &n) != 0) throw py::error_already_set();
+          raw.emplace_back(reinterpret_cast<const uint8_t*>(p), size_t(n));
+        }
+        std::vector<std::string> why;
+        std::vector<int64_t> failed;
+        {
+          py::gil_scoped_release nogil;
+          failed = c.decode(ks, raw, threads, &why);
+        }
+        return py::make_tuple(to_numpy(std::move(failed)), why);
+      }, py::arg("chunks"), py::arg("raw"), py::arg("threads") = 2,
+      "Decode chunks from their stored bytes; returns (failed chunks, reasons).")
+      .def("put", [](ChunkCache& c, int64_t k, Arr<uint32_t> v) {
+        if (v.ndim() != 1) throw std::invalid_argument("v: 1-D");
+        c.put(k, v.data(), v.size());
+      }, "Chunk k, decoded elsewhere (libhdf5).")
+      .def("gather", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
+        if (a.ndim() != 1 || b.ndim() != 1 || a.size() != b.size()) throw std::invalid_argument("a, b: 1-D, same length");
+        int64_t total = 0;
+        for (py::ssize_t i = 0; i < a.size(); ++i) total += std::max<int64_t>(0, b.data()[i] - a.data()[i]);
+        py::array_t<uint32_t> out(total);
+        c.gather(a.data(), b.data(), size_t(a.size()), out.mutable_data());
+        return out;
+      }, "The rows' elements [a[i], b[i]), concatenated.")
+      .def("loaded", [](const ChunkCache& c) { return to_numpy(c.loaded()); });
+  m.def("fletcher32", [](py::bytes b) {
+    std::string s = b;
+    return fletcher32(reinterpret_cast<const uint8_t*>(s.data()), s.size());
+  }, "HDF5's Fletcher-32 checksum of the bytes.");
 }

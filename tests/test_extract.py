@@ -22,37 +22,47 @@ def _brute_blocked(path, db, vox):
     return b | db.scqd
 
 
-def test_extract_matches_brute_force_and_reads_only_scene_rows(robot, db20_path, monkeypatch):
+def _touched(db, layer, vox):
+    """Chunks of layer/ids that hold some element of the voxels' rows (by plain loops)."""
+    ip, c = db.indptr[layer], db.f[f"{layer}/ids"].chunks[0]
+    return {k for v in vox for k in range(ip[v] // c, (ip[v + 1] - 1) // c + 1) if ip[v + 1] > ip[v]}
+
+
+def test_extract_matches_brute_force_and_reads_only_scene_chunks(robot, db20_path, monkeypatch):
     db = Database(db20_path, robot)
-    read = []
-    orig = Database._read
+    assert db._decodes == {"layer23": True, "layer45": True}
+    loads = []
+    orig = Database._load
 
-    def counting(self, layer, voxels, cache):
-        read.append((layer, np.asarray(voxels).copy()))
-        return orig(self, layer, voxels, cache)
+    def counting(self, layer, chunks):
+        loads.append((layer, set(chunks.tolist())))
+        return orig(self, layer, chunks)
 
-    monkeypatch.setattr(Database, "_read", counting)
+    monkeypatch.setattr(Database, "_load", counting)
     a = [Obstacle("sphere", np.array([0.35, 0.1, 0.3]), radius=0.06)]
     cs = db.extract(a)
     vox = db.obstacle_voxels(a)
     assert set(cs.obstacle_voxels.tolist()) == set(vox.tolist()) and len(vox) > 20
     np.testing.assert_array_equal(cs.blocked, _brute_blocked(db20_path, db, vox))
-    # only the rows of the scene's voxels came from the file
-    assert {l for l, _ in read} == {"layer23", "layer45"}
-    assert all(set(v.tolist()) <= set(vox.tolist()) for _, v in read)
+    # exactly the chunks holding the scene's rows were decoded
+    seen = {l: set(db._chunks[l].loaded().tolist()) for l in ("layer23", "layer45")}
+    for l in seen:
+        assert seen[l] == _touched(db, l, vox) and seen[l]
+    assert len(seen["layer45"]) < db._chunks["layer45"].n_chunks // 10
 
-    # the obstacle moves a little: only the voxels not seen before are read
-    read.clear()
+    # the obstacle moves a little: only chunks not decoded before are read
+    loads.clear()
     b = [Obstacle("sphere", np.array([0.37, 0.1, 0.3]), radius=0.06)]
     cs2 = db.extract(b)
     vox2 = db.obstacle_voxels(b)
-    new = set(vox2.tolist()) - set(vox.tolist())
-    assert new and all(set(v.tolist()) <= new for _, v in read)
+    assert loads
+    for l, got in loads:
+        assert got == _touched(db, l, vox2) - seen[l]
     np.testing.assert_array_equal(cs2.blocked, _brute_blocked(db20_path, db, vox2))
     # and the same scene again reads nothing
-    read.clear()
+    loads.clear()
     db.extract(b)
-    assert not read
+    assert not loads
     db.close()
 
 
@@ -77,25 +87,3 @@ def test_an_x_major_file_of_format_1_extracts_the_same(robot, db20, tmp_path):
         assert np.array_equal(a.blocked, b.blocked) and a.blocked.sum() > b.base.sum()
         assert np.array_equal(np.sort(db20.voxels.ids(old.voxels.index(a.obstacle_voxels))), b.obstacle_voxels)
     old.close()
-
-
-def test_read_runs_cover_the_rows_and_no_other_chunk(rng):
-    from armdb.db.database import read_runs
-    chunk = 16
-    for _ in range(200):
-        n = int(rng.integers(1, 30))
-        lens = rng.integers(1, 40, size=n)
-        gaps = rng.choice([0, 1, 5, 15, 16, 17, 40], size=n)
-        a = np.cumsum(gaps + np.r_[0, lens[:-1]])
-        b = a + lens
-        rs, re = read_runs(a, b, chunk)
-        assert np.all(rs[1:] - re[:-1] >= chunk) and np.all(re > rs)
-        cover = np.zeros(b[-1], bool)
-        for s_, e_ in zip(rs, re):
-            cover[s_:e_] = True
-        rows = np.zeros(b[-1], bool)
-        for s_, e_ in zip(a, b):
-            rows[s_:e_] = True
-        assert np.all(cover[rows])                      # every row is read
-        need = {i // chunk for i in np.flatnonzero(rows)}
-        assert {i // chunk for i in np.flatnonzero(cover)} == need   # and no chunk it does not need

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 from pathlib import Path
 
@@ -12,7 +14,7 @@ from .. import _core
 from ..errors import DatabaseError, GridError, first_line
 from ..grid import VOXEL_ORDERS, JointGrid, VoxelGrid
 from ..query import CSpace
-from .store import FORMAT, READABLE_FORMATS, check_heaps
+from .store import CHUNK, FORMAT, READABLE_FORMATS, check_heaps
 
 
 def _or_none(make, robot, x):
@@ -34,31 +36,33 @@ def _err(path, what):
 class Database:
     """An open, read-only database. ``extract(scene)`` gives the scene's CSpace.
 
-    Rows read from the file are kept, so extracting again after obstacles move reads only
-    the voxels not seen before.
+    The chunks read from the file are kept, decoded, so extracting again after obstacles
+    move reads only the chunks not read before.
     """
 
-    def __init__(self, path: str | Path, robot=None):
+    def __init__(self, path: str | Path, robot=None, *, direct: bool = True, threads: int | None = None):
         from ..robot import load_robot
         self.path = Path(path)
+        self._direct = direct               # False: every read through libhdf5 (for comparisons)
+        self.threads = threads or min(4, len(os.sched_getaffinity(0)))
         if not self.path.exists():
             raise _err(self.path, "no such database file")
         why = check_heaps(self.path)        # before libhdf5 parses them (see store.py)
         if why is not None:
             raise _err(self.path, why)
         try:
-            self.f = h5py.File(self.path, "r", rdcc_nbytes=64 << 20, rdcc_nslots=40009)
+            self.f = h5py.File(self.path, "r")
         except (OSError, ValueError, RuntimeError):
             raise _err(self.path, "not an HDF5 file or damaged (cannot open)") from None
         try:
             self._check(robot if robot is not None else load_robot())
+            self._open_chunks()
         except DatabaseError:
             self.f.close()
             raise
         except (OSError, KeyError, ValueError, TypeError, RuntimeError, IndexError, AttributeError) as e:
             self.f.close()
             raise _err(self.path, f"damaged ({first_line(e)})") from None
-        self._rows: dict[str, dict[int, np.ndarray]] = {"layer23": {}, "layer45": {}}
 
     _DTYPES = {"scqd": ("u", 1), "layer23/indptr": ("i", 8), "layer23/ids": ("u", 4),
                "layer45/indptr": ("i", 8), "layer45/ids": ("u", 4)}
@@ -139,42 +143,78 @@ class Database:
         self.close()
 
     # -- rows ------------------------------------------------------------------------------
-    def rows(self, layer: str, voxels) -> np.ndarray:
-        """Concatenated ids of the given voxels' rows (unsorted across rows)."""
-        voxels = np.unique(np.asarray(voxels, dtype=np.int64))
-        cache = self._rows[layer]
-        need = np.array([v for v in voxels.tolist() if v not in cache], dtype=np.int64)
-        if need.size:
-            self._read(layer, need, cache)
-        parts = [cache[v] for v in voxels.tolist()]
-        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.uint32)
+    # Rows are read a chunk at a time into per-layer ChunkCaches (C++), which keep what they
+    # decoded. Chunks stored as store._put writes them (shuffle, deflate, fletcher32 on
+    # little-endian uint32) are fetched raw by libhdf5 (read_direct_chunk) and decoded by the
+    # cache on several threads; any other dataset, or a chunk that fails there, is read
+    # through libhdf5, whose verdict on damage stands. libhdf5's own reads cost more in
+    # per-hyperslab and per-chunk bookkeeping than in inflating (BENCHMARKS.md, issue 3).
+    _FILTERS = ((h5py.h5z.FILTER_SHUFFLE, (4,)), (h5py.h5z.FILTER_DEFLATE, None), (h5py.h5z.FILTER_FLETCHER32, ()))
 
-    def _read(self, layer: str, voxels: np.ndarray, cache: dict) -> None:
+    def _open_chunks(self):
+        self._chunks, self._decodes = {}, {}
+        for name in ("layer23", "layer45"):
+            ds = self.f[f"{name}/ids"]
+            self._chunks[name] = _core.ChunkCache(ds.shape[0], ds.chunks[0] if ds.chunks else CHUNK)
+            self._decodes[name] = self._direct and self._decodable(ds)
+
+    def _decodable(self, ds) -> bool:
+        if not ds.chunks or ds.dtype != np.dtype("<u4") or sys.byteorder != "little":
+            return False
+        plist = ds.id.get_create_plist()
+        filters = [plist.get_filter(i) for i in range(plist.get_nfilters())]
+        return len(filters) == 3 and all(f[0] == w[0] and (w[1] is None or tuple(f[2]) == w[1])
+                                         for f, w in zip(filters, self._FILTERS))
+
+    def rows(self, layer: str, voxels) -> np.ndarray:
+        """Concatenated ids of the given voxels' rows (ascending voxels; unsorted across rows)."""
+        voxels = np.unique(np.asarray(voxels, dtype=np.int64))
         ip = self.indptr[layer]
         a, b = ip[voxels], ip[voxels + 1]
-        keep = b > a
-        for v in voxels[~keep].tolist():
-            cache[v] = np.zeros(0, dtype=np.uint32)
-        voxels, a, b = voxels[keep], a[keep], b[keep]
-        if not voxels.size:
+        cache = self._chunks[layer]
+        need = cache.missing(a, b)
+        if need.size:
+            self._load(layer, need)
+        return cache.gather(a, b)
+
+    def _load(self, layer: str, chunks: np.ndarray) -> None:
+        cache = self._chunks[layer]
+        if self._decodes[layer]:
+            ds, c = self.f[f"{layer}/ids"], cache.chunk
+            raws, ks, rest = [], [], []
+            for k in chunks.tolist():
+                try:
+                    mask, raw = ds.id.read_direct_chunk((k * c,))
+                except (OSError, ValueError, RuntimeError, KeyError):
+                    mask, raw = -1, b""
+                (ks if mask == 0 else rest).append(k)
+                if mask == 0:
+                    raws.append(raw)
+            failed, _ = cache.decode(ks, raws, self.threads)
+            chunks = np.sort(np.concatenate([failed, np.array(rest, dtype=np.int64)]))
+        if not chunks.size:
             return
-        ds = self.f[f"{layer}/ids"]
-        rs, re = read_runs(a, b, ds.chunks[0] if ds.chunks else 1)
-        total = int(np.sum(re - rs))
+        # through libhdf5: one hyperslab per run of consecutive chunks
+        ds, c = self.f[f"{layer}/ids"], cache.chunk
+        brk = np.flatnonzero(np.diff(chunks) > 1) + 1
+        first, last = chunks[np.r_[0, brk]], chunks[np.r_[brk - 1, len(chunks) - 1]]
+        n_el = ds.shape[0]
+        starts, ends = first * c, np.minimum((last + 1) * c, n_el)
         space = ds.id.get_space()
         space.select_none()
-        for s, e in zip(rs.tolist(), re.tolist()):
+        for s, e in zip(starts.tolist(), ends.tolist()):
             space.select_hyperslab((s,), (e - s,), op=h5py.h5s.SELECT_OR)
+        total = int(np.sum(ends - starts))
         out = np.empty(total, dtype=np.uint32)
         try:
             ds.id.read(h5py.h5s.create_simple((total,)), space, out)
         except (OSError, ValueError, RuntimeError) as e:
             raise _err(self.path, f"damaged ({layer}/ids: {first_line(e)})") from None
-        # split back per voxel: row k starts at its run's place in out plus its offset in the run
-        run = np.searchsorted(rs, a, side="right") - 1
-        start = (np.concatenate([[0], np.cumsum(re - rs)])[run] + (a - rs[run])).tolist()
-        for v, s, n in zip(voxels.tolist(), start, (b - a).tolist()):
-            cache[v] = out[s:s + n]
+        pos = 0
+        for k in chunks.tolist():
+            m = min(c, n_el - k * c)
+            cache.put(k, out[pos:pos + m])
+            pos += m
 
     # -- extraction ------------------------------------------------------------------------
     def obstacle_voxels(self, obstacles) -> np.ndarray:
@@ -208,14 +248,5 @@ class Database:
                       {"voxelize": t1 - t0, "read": t2 - t1, "combine": t3 - t2})
 
 
-def read_runs(a: np.ndarray, b: np.ndarray, chunk: int):
-    """Runs (starts, ends) covering the rows [a[i], b[i]) (ascending, not overlapping), for
-    one hyperslab union: rows that touch, or lie less than a chunk apart, share a run. Such
-    a gap holds no whole chunk, so the runs decompress exactly the rows' chunks; fewer
-    hyperslabs matter because libhdf5's cost grows with hyperslabs times chunks."""
-    brk = np.flatnonzero(a[1:] - b[:-1] >= chunk) + 1
-    return a[np.r_[0, brk]], b[np.r_[brk - 1, len(b) - 1]]
-
-
-def open_db(path: str | Path, robot=None) -> Database:
-    return Database(path, robot)
+def open_db(path: str | Path, robot=None, **kw) -> Database:
+    return Database(path, robot, **kw)

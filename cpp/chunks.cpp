@@ -1,0 +1,144 @@
+#include "chunks.h"
+
+#include <libdeflate.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstring>
+#include <stdexcept>
+#include <thread>
+
+namespace armdb {
+
+uint32_t fletcher32(const uint8_t* data, size_t n) {
+  uint32_t s1 = 0, s2 = 0;
+  size_t words = n / 2;
+  while (words) {
+    size_t t = std::min<size_t>(words, 360);   // sums stay below 2^32 for 360 words
+    words -= t;
+    for (; t; --t, data += 2) {
+      s1 += (uint32_t(data[0]) << 8) | data[1];
+      s2 += s1;
+    }
+    s1 = (s1 & 0xffff) + (s1 >> 16);
+    s2 = (s2 & 0xffff) + (s2 >> 16);
+  }
+  if (n % 2) {
+    s1 += uint32_t(*data) << 8;
+    s2 += s1;
+    s1 = (s1 & 0xffff) + (s1 >> 16);
+    s2 = (s2 & 0xffff) + (s2 >> 16);
+  }
+  s1 = (s1 & 0xffff) + (s1 >> 16);
+  s2 = (s2 & 0xffff) + (s2 >> 16);
+  return (s2 << 16) | s1;
+}
+
+ChunkCache::ChunkCache(int64_t n, int64_t chunk) : n_(n), chunk_(chunk) {
+  if (n < 0 || chunk <= 0) throw std::invalid_argument("ChunkCache: bad sizes");
+  data_.resize((n + chunk - 1) / chunk);
+}
+
+std::vector<int64_t> ChunkCache::missing(const int64_t* a, const int64_t* b, size_t m) const {
+  std::vector<int64_t> out;
+  for (size_t i = 0; i < m; ++i) {
+    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("ChunkCache: row out of range");
+    if (a[i] == b[i]) continue;
+    for (int64_t c = a[i] / chunk_; c <= (b[i] - 1) / chunk_; ++c)
+      if (!data_[c] && (out.empty() || out.back() != c)) out.push_back(c);
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+bool ChunkCache::decode_one(int64_t k, const uint8_t* raw, size_t size, std::vector<uint8_t>& buf,
+                            void* inflater, std::string* why) {
+  if (size < 5) return *why = "chunk too short", false;
+  buf.resize(size_t(chunk_) * 4);
+  uint8_t* plain = buf.data();
+  size_t body = size - 4;
+  uint32_t stored = uint32_t(raw[body]) | uint32_t(raw[body + 1]) << 8 | uint32_t(raw[body + 2]) << 16 |
+                    uint32_t(raw[body + 3]) << 24;
+  if (fletcher32(raw, body) != stored) return *why = "checksum mismatch", false;
+  size_t want = size_t(chunk_) * 4, out = 0;
+  auto r = libdeflate_zlib_decompress(static_cast<libdeflate_decompressor*>(inflater), raw, body, plain, want, &out);
+  if (r != LIBDEFLATE_SUCCESS || out != want) return *why = "cannot inflate", false;
+  // undo the shuffle filter: byte j of element i was stored at j * chunk + i
+  std::unique_ptr<uint32_t[]> v(new uint32_t[chunk_]);
+  const uint8_t *b0 = plain, *b1 = b0 + chunk_, *b2 = b1 + chunk_, *b3 = b2 + chunk_;
+  for (int64_t i = 0; i < chunk_; ++i)    // the dataset is little-endian uint32 (checked in Python)
+    v[i] = uint32_t(b0[i]) | uint32_t(b1[i]) << 8 | uint32_t(b2[i]) << 16 | uint32_t(b3[i]) << 24;
+  data_[k] = std::move(v);
+  return true;
+}
+
+std::vector<int64_t> ChunkCache::decode(const std::vector<int64_t>& ks,
+                                        const std::vector<std::pair<const uint8_t*, size_t>>& raw, int threads,
+                                        std::vector<std::string>* why) {
+  if (ks.size() != raw.size()) throw std::invalid_argument("ChunkCache: one stored chunk per index");
+  std::vector<int64_t> order(ks);
+  std::sort(order.begin(), order.end());
+  for (size_t i = 0; i < order.size(); ++i)
+    if (order[i] < 0 || order[i] >= n_chunks() || (i && order[i] == order[i - 1]))
+      throw std::invalid_argument("ChunkCache: chunk out of range or repeated");   // threads must not share one
+  std::vector<std::string> reason(ks.size());
+  std::vector<char> ok(ks.size(), 1);
+  // a thread per 8 chunks at most: starting one costs about as much as inflating a chunk
+  int t = int(std::max<int64_t>(1, std::min<int64_t>(std::max(threads, 1), (int64_t(ks.size()) + 7) / 8)));
+  std::atomic<size_t> next{0};
+  auto work = [&] {
+    libdeflate_decompressor* d = libdeflate_alloc_decompressor();
+    std::vector<uint8_t> buf;
+    for (size_t i; (i = next++) < ks.size();) {
+      if (!d) {
+        ok[i] = 0, reason[i] = "out of memory";
+        continue;
+      }
+      ok[i] = decode_one(ks[i], raw[i].first, raw[i].second, buf, d, &reason[i]);
+    }
+    if (d) libdeflate_free_decompressor(d);
+  };
+  std::vector<std::thread> pool;
+  for (int i = 1; i < t; ++i) pool.emplace_back(work);
+  work();
+  for (auto& th : pool) th.join();
+  std::vector<int64_t> failed;
+  for (size_t i = 0; i < ks.size(); ++i)
+    if (!ok[i]) {
+      failed.push_back(ks[i]);
+      if (why) why->push_back(reason[i]);
+    }
+  return failed;
+}
+
+void ChunkCache::put(int64_t k, const uint32_t* v, int64_t len) {
+  if (k < 0 || k >= n_chunks()) throw std::invalid_argument("ChunkCache: chunk out of range");
+  if (len != std::min(chunk_, n_ - k * chunk_)) throw std::invalid_argument("ChunkCache: wrong chunk length");
+  std::unique_ptr<uint32_t[]> p(new uint32_t[chunk_]);
+  std::memcpy(p.get(), v, size_t(len) * 4);
+  std::fill(p.get() + len, p.get() + chunk_, 0u);
+  data_[k] = std::move(p);
+}
+
+void ChunkCache::gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* out) const {
+  for (size_t i = 0; i < m; ++i) {
+    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("ChunkCache: row out of range");
+    for (int64_t p = a[i]; p < b[i];) {
+      int64_t c = p / chunk_, o = p - c * chunk_, len = std::min(b[i] - p, chunk_ - o);
+      if (!data_[c]) throw std::logic_error("ChunkCache: gather from a chunk not loaded");
+      std::memcpy(out, data_[c].get() + o, size_t(len) * 4);
+      out += len;
+      p += len;
+    }
+  }
+}
+
+std::vector<int64_t> ChunkCache::loaded() const {
+  std::vector<int64_t> out;
+  for (int64_t k = 0; k < n_chunks(); ++k)
+    if (data_[k]) out.push_back(k);
+  return out;
+}
+
+}  // namespace armdb

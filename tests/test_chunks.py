@@ -1,0 +1,148 @@
+"""The chunk decoder (_core.ChunkCache): rows equal h5py's reads, HDF5's Fletcher-32 is
+computed as libhdf5 stores it, and damage or an unknown filter pipeline falls back to
+libhdf5, whose verdict stands."""
+
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+
+from armdb import _core
+from armdb.db import open_db
+from armdb.db.store import seal_heaps
+from armdb.errors import DatabaseError
+
+
+def _random_rows(rng, ip, n):
+    v = np.sort(rng.choice(len(ip) - 1, size=n, replace=False))
+    return v, ip[v], ip[v + 1]
+
+
+def test_fletcher32_by_hand_and_as_libhdf5_stores_it(db20_path):
+    # words 0x0102 and 0x0300 (odd last byte as the high byte): s1 = 0x0402, s2 = 0x0102 + 0x0402
+    assert _core.fletcher32(b"\x01\x02\x03") == 0x0504_0402
+    assert _core.fletcher32(b"") == 0
+    # 0xffff words: each sum folds to 0xffff
+    assert _core.fletcher32(b"\xff\xff" * 1000) == 0xffff_ffff
+    with h5py.File(db20_path) as f:
+        d = f["layer45/ids"]
+        for k in (0, 1, d.id.get_num_chunks() // 2, d.id.get_num_chunks() - 1):
+            mask, raw = d.id.read_direct_chunk((k * d.chunks[0],))
+            assert mask == 0 and _core.fletcher32(raw[:-4]) == int.from_bytes(raw[-4:], "little")
+
+
+@pytest.mark.parametrize("threads", [1, 2, 4])
+def test_direct_rows_equal_h5py(db20_path, robot, rng, threads):
+    with h5py.File(db20_path) as f:
+        ids = {l: f[f"{l}/ids"][()] for l in ("layer23", "layer45")}
+    db = open_db(db20_path, robot, threads=threads)
+    try:
+        for _ in range(5):
+            for layer, all_ids in ids.items():
+                ip = db.indptr[layer]
+                v, a, b = _random_rows(rng, ip, 300)
+                got = db.rows(layer, v)
+                assert np.array_equal(got, np.concatenate([all_ids[x:y] for x, y in zip(a, b)]))
+        assert db._decodes["layer45"]
+    finally:
+        db.close()
+
+
+def test_direct_and_libhdf5_reads_agree_on_every_voxel(db20_path, robot):
+    with open_db(db20_path, robot) as fast, open_db(db20_path, robot, direct=False) as slow:
+        assert not slow._decodes["layer45"] and fast._decodes["layer45"]
+        every = np.arange(fast.voxels.size)
+        for layer in ("layer23", "layer45"):
+            assert np.array_equal(fast.rows(layer, every), slow.rows(layer, every))
+            assert len(fast._chunks[layer].loaded()) == fast._chunks[layer].n_chunks
+
+
+def _damaged_copy(src, dst, layer, k, edit):
+    """A copy of src whose chunk k of layer/ids is changed in place by edit(stored bytes)."""
+    shutil.copy(src, dst)
+    with h5py.File(dst) as f:
+        d = f[f"{layer}/ids"]
+        info = d.id.get_chunk_info_by_coord((k * d.chunks[0],))
+    raw = bytearray(dst.read_bytes())
+    chunk = raw[info.byte_offset:info.byte_offset + info.size]
+    edit(chunk)
+    raw[info.byte_offset:info.byte_offset + info.size] = chunk
+    dst.write_bytes(bytes(raw))
+    return dst
+
+
+def _stored(db, layer, ks):
+    d = db.f[f"{layer}/ids"]
+    return [d.id.read_direct_chunk((k * d.chunks[0],))[1] for k in ks]
+
+
+def test_a_damaged_chunk_is_left_to_libhdf5_and_reported(db20_path, robot, tmp_path):
+    k = 7
+
+    def flip(b):
+        b[len(b) // 2] ^= 0x40
+
+    with open_db(_damaged_copy(db20_path, tmp_path / "bad.h5", "layer45", k, flip), robot) as db:
+        cache = db._chunks["layer45"]
+        failed, why = cache.decode([k - 1, k, k + 1], _stored(db, "layer45", [k - 1, k, k + 1]), 2)
+        assert failed.tolist() == [k] and why == ["checksum mismatch"]
+        assert set(cache.loaded().tolist()) == {k - 1, k + 1}
+        c = cache.chunk
+        v = int(np.searchsorted(db.indptr["layer45"], k * c + c // 2, side="right") - 1)
+        with pytest.raises(DatabaseError, match=r"bad\.h5: damaged \(layer45/ids"):
+            db.rows("layer45", [v])
+
+
+def test_a_chunk_that_passes_the_checksum_but_does_not_inflate_fails(db20_path, robot, tmp_path):
+    k = 3
+
+    def garble(b):                      # zeros after the zlib header, then a matching checksum
+        b[2:-4] = bytes(len(b) - 6)
+        b[-4:] = _core.fletcher32(bytes(b[:-4])).to_bytes(4, "little")
+
+    with open_db(_damaged_copy(db20_path, tmp_path / "bad2.h5", "layer23", k, garble), robot) as db:
+        failed, why = db._chunks["layer23"].decode([k], _stored(db, "layer23", [k]), 1)
+        assert failed.tolist() == [k] and why == ["cannot inflate"]
+        with pytest.raises(DatabaseError, match="damaged"):
+            db.rows("layer23", np.arange(db.voxels.size))
+
+
+def test_another_filter_pipeline_is_read_through_libhdf5(db20_path, robot, tmp_path):
+    p = tmp_path / "noshuffle.h5"
+    shutil.copy(db20_path, p)
+    with h5py.File(p, "r+") as f:
+        ids = f["layer23/ids"][()]
+        attrs = dict(f["layer23/ids"].attrs)
+        del f["layer23/ids"]
+        d = f.create_dataset("layer23/ids", data=ids, chunks=(1000,), compression="gzip")   # no shuffle, other chunk
+        d.attrs.update(attrs)
+    seal_heaps(p)
+    with open_db(p, robot) as db, open_db(db20_path, robot) as ref:
+        assert not db._decodes["layer23"] and db._chunks["layer23"].chunk == 1000
+        assert db._decodes["layer45"]
+        every = np.arange(db.voxels.size)
+        assert np.array_equal(db.rows("layer23", every), ref.rows("layer23", every))
+
+
+def test_cache_rejects_rows_out_of_range_and_gathers_only_loaded_chunks():
+    c = _core.ChunkCache(10, 4)
+    assert c.n_chunks == 3 and c.chunk == 4
+    assert c.missing(np.array([0, 5]), np.array([2, 10])).tolist() == [0, 1, 2]
+    with pytest.raises(ValueError):
+        c.missing(np.array([3]), np.array([11]))
+    c.put(0, np.arange(4, dtype=np.uint32))
+    c.put(2, np.array([8, 9], dtype=np.uint32))       # the last chunk holds what is left
+    with pytest.raises(ValueError):
+        c.put(1, np.arange(3, dtype=np.uint32))
+    assert c.gather(np.array([1, 8]), np.array([3, 10])).tolist() == [1, 2, 8, 9]
+    assert c.missing(np.array([1, 8]), np.array([3, 10])).tolist() == []
+    with pytest.raises(RuntimeError, match="not loaded"):
+        c.gather(np.array([2]), np.array([6]))
+    with pytest.raises(ValueError, match="repeated"):
+        c.decode([1, 1], [b"x" * 10, b"x" * 10], 2)
+    failed, why = c.decode([1], [b"\x00" * 3], 1)
+    assert failed.tolist() == [1] and why == ["chunk too short"]
+    failed, why = c.decode([1], [b"\x00" * 16 + b"\x01\x00\x00\x00"], 1)     # zeros sum to 0, not 1
+    assert failed.tolist() == [1] and why == ["checksum mismatch"]
+    assert c.loaded().tolist() == [0, 2]
