@@ -156,3 +156,11 @@ def test_endpoint_errors(robot, grid):
         resolve_endpoint(robot, grid, blocked, everywhere, Endpoint(position=np.array([0.4, 0.1, 0.3])), "start")
     with pytest.raises(PlanningError, match="no free grid configuration"):
         resolve_endpoint(robot, grid, np.ones(grid.shape, bool), ch, Endpoint(joints_deg=np.zeros(5)), "start")
+
+
+def test_dedupe_keeps_the_first_of_equal_rows_in_order():
+    from armdb.plan.ik import _dedupe
+    q = np.array([[3.0, 0, 0, 0, 1], [1.0, 2, 0, 0, 0], [3.0, 0, 0, 0, 1 + 1e-9], [1.0, 2, 0, 0, 0],
+                  [0.0, 0, 0, 0, 0], [1.0, 2, 0, 0, 1e-6]])
+    np.testing.assert_array_equal(_dedupe(q), q[[0, 1, 4, 5]])
+    assert _dedupe(np.zeros((0, 5))).shape == (0, 5)

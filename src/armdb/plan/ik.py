@@ -111,23 +111,22 @@ def analytic_ik(robot, geo: YawPlanarGeometry, p, n_phi: int = 36, q5_values=(0.
     L2, L3 = abs(c2), abs(c3)
     a2, a3 = np.angle(c2), np.angle(c3)
     phi = -np.pi + 2 * np.pi * np.arange(n_phi) / n_phi
-    sols = []
-    for xr in ((xr0, -xr0) if xr0 > 1e-12 else (xr0,)):
-        q1 = np.angle(complex(vx, vy)) - np.angle(complex(xr, geo.d))
-        cT = complex(vz, xr) - geo.p2
-        W = cT - np.exp(1j * phi) * c4
-        D = (np.abs(W) ** 2 - L2 * L2 - L3 * L3) / (2 * L2 * L3)
-        ok = np.abs(D) <= 1 + 1e-12
-        Wk, Dk, phik = W[ok], np.clip(D[ok], -1, 1), phi[ok]
-        for sgn in (1.0, -1.0):
-            t3 = a2 - a3 + sgn * np.arccos(Dk)
-            t2 = np.angle(Wk) - np.angle(c2 + c3 * np.exp(1j * t3))
-            t4 = phik - t2 - t3
-            t = np.stack([t2, t3, t4], axis=1) * geo.s
-            sols.append(np.column_stack([np.full(len(t), q1), t]))
-    if not sols:
+    # all branches at once, ordered (shoulder, elbow, phi): axis 0 the two shoulder
+    # solutions (one when the TCP is on the axis), axis 1 the elbow's sign
+    xr = np.array([xr0, -xr0] if xr0 > 1e-12 else [xr0])
+    q1 = np.angle(vx + 1j * vy) - np.angle(xr + 1j * geo.d)
+    W = (vz + 1j * xr - geo.p2)[:, None] - np.exp(1j * phi)[None, :] * c4
+    D = (np.abs(W) ** 2 - L2 * L2 - L3 * L3) / (2 * L2 * L3)
+    ok = np.abs(D) <= 1 + 1e-12
+    if not ok.any():
         return np.zeros((0, 5))
-    q14 = np.concatenate(sols)
+    acos = np.arccos(np.clip(D, -1, 1))
+    t3 = a2 - a3 + np.array([1.0, -1.0])[None, :, None] * acos[:, None, :]
+    t2 = np.angle(W)[:, None, :] - np.angle(c2 + c3 * np.exp(1j * t3))
+    t4 = phi - t2 - t3
+    sel = np.broadcast_to(ok[:, None, :], t3.shape)
+    q14 = np.column_stack([np.broadcast_to(q1[:, None, None], t3.shape)[sel],
+                           t2[sel] * geo.s[0], t3[sel] * geo.s[1], t4[sel] * geo.s[2]])
     q5 = np.asarray(q5_values, dtype=np.float64)
     q = np.column_stack([np.repeat(q14, len(q5), axis=0), np.tile(q5, len(q14))])
     q = _within(robot, q)
@@ -138,8 +137,10 @@ def _dedupe(q, tol=1e-7):
     if len(q) == 0:
         return q
     key = np.round(q / tol).astype(np.int64)
-    _, idx = np.unique(key, axis=0, return_index=True)
-    return q[np.sort(idx)]
+    order = np.lexsort(key.T[::-1])             # stable: a group's first row comes first
+    k = key[order]
+    first = np.r_[True, np.any(k[1:] != k[:-1], axis=1)]
+    return q[np.sort(order[first])]
 
 
 def numeric_ik(robot, p, n_seeds: int = 32, seed: int = 0, q5_values=None, tol: float = 1e-9) -> np.ndarray:
