@@ -474,7 +474,12 @@ PYBIND11_MODULE(_core, m) {
         c.gather(a.data(), b.data(), size_t(a.size()), out.mutable_data());
         return out;
       }, "The rows' elements [a[i], b[i]), concatenated.")
-      .def("loaded", [](const ChunkCache& c) { return to_numpy(c.loaded()); });
+      .def("loaded", [](const ChunkCache& c) { return to_numpy(c.loaded()); })
+      .def_property_readonly("nbytes", &ChunkCache::nbytes)
+      .def("retain", [](ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
+        if (a.ndim() != 1 || b.ndim() != 1 || a.size() != b.size()) throw std::invalid_argument("a, b: 1-D, same length");
+        c.retain(a.data(), b.data(), size_t(a.size()));
+      }, "Drop the decoded chunks the rows [a, b) do not touch.");
   m.def("fletcher32", [](py::bytes b) {
     std::string s = b;
     return fletcher32(reinterpret_cast<const uint8_t*>(s.data()), s.size());

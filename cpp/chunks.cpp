@@ -83,7 +83,8 @@ std::vector<int64_t> ChunkCache::decode(const std::vector<int64_t>& ks,
     if (order[i] < 0 || order[i] >= n_chunks() || (i && order[i] == order[i - 1]))
       throw std::invalid_argument("ChunkCache: chunk out of range or repeated");   // threads must not share one
   std::vector<std::string> reason(ks.size());
-  std::vector<char> ok(ks.size(), 1);
+  std::vector<char> ok(ks.size(), 1), was(ks.size());
+  for (size_t i = 0; i < ks.size(); ++i) was[i] = bool(data_[ks[i]]);
   // a thread per 8 chunks at most: starting one costs about as much as inflating a chunk
   int t = int(std::max<int64_t>(1, std::min<int64_t>(std::max(threads, 1), (int64_t(ks.size()) + 7) / 8)));
   std::atomic<size_t> next{0};
@@ -108,6 +109,8 @@ std::vector<int64_t> ChunkCache::decode(const std::vector<int64_t>& ks,
     if (!ok[i]) {
       failed.push_back(ks[i]);
       if (why) why->push_back(reason[i]);
+    } else if (!was[i]) {
+      ++n_loaded_;
     }
   return failed;
 }
@@ -118,6 +121,7 @@ void ChunkCache::put(int64_t k, const uint32_t* v, int64_t len) {
   std::unique_ptr<uint32_t[]> p(new uint32_t[chunk_]);
   std::memcpy(p.get(), v, size_t(len) * 4);
   std::fill(p.get() + len, p.get() + chunk_, 0u);
+  if (!data_[k]) ++n_loaded_;
   data_[k] = std::move(p);
 }
 
@@ -132,6 +136,19 @@ void ChunkCache::gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* 
       p += len;
     }
   }
+}
+
+void ChunkCache::retain(const int64_t* a, const int64_t* b, size_t m) {
+  std::vector<char> keep(data_.size(), 0);
+  for (size_t i = 0; i < m; ++i) {
+    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("ChunkCache: row out of range");
+    for (int64_t p = a[i]; p < b[i]; p = (p / chunk_ + 1) * chunk_) keep[p / chunk_] = 1;
+  }
+  for (size_t k = 0; k < data_.size(); ++k)
+    if (data_[k] && !keep[k]) {
+      data_[k].reset();
+      --n_loaded_;
+    }
 }
 
 std::vector<int64_t> ChunkCache::loaded() const {

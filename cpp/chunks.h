@@ -33,12 +33,17 @@ class ChunkCache {
   // The rows' elements, concatenated; every chunk they touch must be decoded.
   void gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* out) const;
   std::vector<int64_t> loaded() const;
+  // Bytes held by decoded chunks.
+  int64_t nbytes() const { return n_loaded_ * chunk_ * 4; }
+  // Drop every decoded chunk except those the rows [a[i], b[i]) touch.
+  void retain(const int64_t* a, const int64_t* b, size_t m);
 
  private:
   bool decode_one(int64_t k, const uint8_t* raw, size_t size, std::vector<uint8_t>& buf, void* inflater,
                   std::string* why);
   int64_t n_, chunk_;
   std::vector<std::unique_ptr<uint32_t[]>> data_;
+  int64_t n_loaded_ = 0;
 };
 
 }  // namespace armdb

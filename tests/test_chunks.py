@@ -145,4 +145,6 @@ def test_cache_rejects_rows_out_of_range_and_gathers_only_loaded_chunks():
     assert failed.tolist() == [1] and why == ["chunk too short"]
     failed, why = c.decode([1], [b"\x00" * 16 + b"\x01\x00\x00\x00"], 1)     # zeros sum to 0, not 1
     assert failed.tolist() == [1] and why == ["checksum mismatch"]
-    assert c.loaded().tolist() == [0, 2]
+    assert c.loaded().tolist() == [0, 2] and c.nbytes == 2 * 4 * 4
+    c.retain(np.array([9]), np.array([10]))
+    assert c.loaded().tolist() == [2] and c.nbytes == 4 * 4

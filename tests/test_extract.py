@@ -66,6 +66,19 @@ def test_extract_matches_brute_force_and_reads_only_scene_chunks(robot, db20_pat
     db.close()
 
 
+def test_past_the_cache_limit_a_read_keeps_only_its_own_chunks(robot, db20_path):
+    a = [Obstacle("sphere", np.array([0.35, 0.1, 0.3]), radius=0.06)]
+    b = [Obstacle("box", np.array([-0.3, -0.2, 0.2]), size=np.array([0.1, 0.1, 0.1]))]
+    with Database(db20_path, robot, cache_mb=0.01) as db:      # less than one chunk
+        db.extract(a)
+        cs = db.extract(b)
+        vox = db.obstacle_voxels(b)
+        for l in ("layer23", "layer45"):
+            assert set(db._chunks[l].loaded().tolist()) == _touched(db, l, vox)
+        np.testing.assert_array_equal(cs.blocked, _brute_blocked(db20_path, db, vox))
+        np.testing.assert_array_equal(db.extract(a).blocked, _brute_blocked(db20_path, db, db.obstacle_voxels(a)))
+
+
 def test_an_x_major_file_of_format_1_extracts_the_same(robot, db20, tmp_path):
     """Files of format armdb.db/1 (x-major voxel ids, before Morton order) are still read,
     and give the same blocked grids as the Morton-ordered default database."""

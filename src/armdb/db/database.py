@@ -37,14 +37,17 @@ class Database:
     """An open, read-only database. ``extract(scene)`` gives the scene's CSpace.
 
     The chunks read from the file are kept, decoded, so extracting again after obstacles
-    move reads only the chunks not read before.
+    move reads only the chunks not read before. Past ``cache_mb`` per layer, a read keeps
+    only its own chunks.
     """
 
-    def __init__(self, path: str | Path, robot=None, *, direct: bool = True, threads: int | None = None):
+    def __init__(self, path: str | Path, robot=None, *, direct: bool = True, threads: int | None = None,
+                 cache_mb: float = 2048):
         from ..robot import load_robot
         self.path = Path(path)
         self._direct = direct               # False: every read through libhdf5 (for comparisons)
         self.threads = threads or min(4, len(os.sched_getaffinity(0)))
+        self.cache_bytes = cache_mb * 2 ** 20   # decoded chunks kept beyond a read's own
         if not self.path.exists():
             raise _err(self.path, "no such database file")
         why = check_heaps(self.path)        # before libhdf5 parses them (see store.py)
@@ -175,7 +178,10 @@ class Database:
         need = cache.missing(a, b)
         if need.size:
             self._load(layer, need)
-        return cache.gather(a, b)
+        out = cache.gather(a, b)
+        if cache.nbytes > self.cache_bytes:
+            cache.retain(a, b)
+        return out
 
     def _load(self, layer: str, chunks: np.ndarray) -> None:
         cache = self._chunks[layer]

@@ -12,7 +12,8 @@
                         obstacle's rows in few chunks; ids that are no voxel have empty rows)
 
 Every dataset is chunked, compressed (shuffle + gzip) and carries HDF5's fletcher32 chunk
-checksums, so a damaged chunk fails on read; each also has a ``sha256`` attribute of its
+checksums, so a damaged chunk fails on read (``Database`` decodes the ids' chunks itself and
+checks the same checksum); each also has a ``sha256`` attribute of its
 whole content, which ``verify`` (``armdb info``) recomputes. Files are written under a
 temporary name and renamed when complete.
 
