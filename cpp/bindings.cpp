@@ -475,6 +475,15 @@ PYBIND11_MODULE(_core, m) {
         return out;
       }, "The rows' elements [a[i], b[i]), concatenated.")
       .def("loaded", [](const ChunkCache& c) { return to_numpy(c.loaded()); })
+      .def("mark", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b, py::array out, int64_t span) {
+        if (a.ndim() != 1 || b.ndim() != 1 || a.size() != b.size()) throw std::invalid_argument("a, b: 1-D, same length");
+        if (!out.dtype().is(py::dtype::of<bool>()) || !(out.flags() & py::array::c_style) || !out.writeable())
+          throw std::invalid_argument("out: a writeable C-contiguous bool array");
+        auto* o = static_cast<uint8_t*>(out.mutable_data());
+        py::gil_scoped_release nogil;
+        return c.mark(a.data(), b.data(), size_t(a.size()), o, int64_t(out.size()), span);
+      }, py::arg("a"), py::arg("b"), py::arg("out"), py::arg("span") = 1,
+      "Set out[id*span : id*span+span] for every id of the rows [a, b); False if an id is out of range.")
       .def_property_readonly("nbytes", &ChunkCache::nbytes)
       .def("retain", [](ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
         if (a.ndim() != 1 || b.ndim() != 1 || a.size() != b.size()) throw std::invalid_argument("a, b: 1-D, same length");

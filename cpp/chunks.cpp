@@ -138,6 +138,33 @@ void ChunkCache::gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* 
   }
 }
 
+bool ChunkCache::mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out,
+                      int64_t span) const {
+  if (span <= 0) throw std::invalid_argument("ChunkCache: span must be positive");
+  const uint64_t n_ids = uint64_t(n_out / span);
+  for (size_t i = 0; i < m; ++i) {
+    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("ChunkCache: row out of range");
+    for (int64_t p = a[i]; p < b[i];) {
+      int64_t c = p / chunk_, o = p - c * chunk_, len = std::min(b[i] - p, chunk_ - o);
+      if (!data_[c]) throw std::logic_error("ChunkCache: mark from a chunk not loaded");
+      const uint32_t* v = data_[c].get() + o;
+      if (span == 1) {
+        for (int64_t j = 0; j < len; ++j) {
+          if (v[j] >= n_ids) return false;
+          out[v[j]] = 1;
+        }
+      } else {
+        for (int64_t j = 0; j < len; ++j) {
+          if (v[j] >= n_ids) return false;
+          std::memset(out + int64_t(v[j]) * span, 1, size_t(span));
+        }
+      }
+      p += len;
+    }
+  }
+  return true;
+}
+
 void ChunkCache::retain(const int64_t* a, const int64_t* b, size_t m) {
   std::vector<char> keep(data_.size(), 0);
   for (size_t i = 0; i < m; ++i) {

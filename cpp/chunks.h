@@ -33,6 +33,9 @@ class ChunkCache {
   // The rows' elements, concatenated; every chunk they touch must be decoded.
   void gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* out) const;
   std::vector<int64_t> loaded() const;
+  // Set out[id * span, id * span + span) to 1 for every element id of the rows [a[i], b[i]);
+  // every chunk they touch must be decoded. False (out partly set) if an id is out of range.
+  bool mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out, int64_t span) const;
   // Bytes held by decoded chunks.
   int64_t nbytes() const { return n_loaded_ * chunk_ * 4; }
   // Drop every decoded chunk except those the rows [a[i], b[i]) touch.

@@ -7,8 +7,10 @@ import shutil
 import h5py
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
 from armdb import _core
+from armdb.cli import main
 from armdb.db import open_db
 from armdb.db.store import seal_heaps
 from armdb.errors import DatabaseError
@@ -44,14 +46,14 @@ def test_direct_rows_equal_h5py(db20_path, robot, rng, threads):
                 v, a, b = _random_rows(rng, ip, 300)
                 got = db.rows(layer, v)
                 assert np.array_equal(got, np.concatenate([all_ids[x:y] for x, y in zip(a, b)]))
-        assert db._decodes["layer45"]
+        assert db.decodes["layer45"]
     finally:
         db.close()
 
 
 def test_direct_and_libhdf5_reads_agree_on_every_voxel(db20_path, robot):
     with open_db(db20_path, robot) as fast, open_db(db20_path, robot, direct=False) as slow:
-        assert not slow._decodes["layer45"] and fast._decodes["layer45"]
+        assert not slow.decodes["layer45"] and fast.decodes["layer45"]
         every = np.arange(fast.voxels.size)
         for layer in ("layer23", "layer45"):
             assert np.array_equal(fast.rows(layer, every), slow.rows(layer, every))
@@ -119,10 +121,15 @@ def test_another_filter_pipeline_is_read_through_libhdf5(db20_path, robot, tmp_p
         d.attrs.update(attrs)
     seal_heaps(p)
     with open_db(p, robot) as db, open_db(db20_path, robot) as ref:
-        assert not db._decodes["layer23"] and db._chunks["layer23"].chunk == 1000
-        assert db._decodes["layer45"]
+        assert not db.decodes["layer23"] and db._chunks["layer23"].chunk == 1000
+        assert db.decodes["layer45"]
         every = np.arange(db.voxels.size)
         assert np.array_equal(db.rows("layer23", every), ref.rows("layer23", every))
+    r = CliRunner().invoke(main, ["info", "--no-verify", str(p)])
+    assert r.exit_code == 0, r.output
+    lines = {l.split()[0]: l for l in r.output.splitlines() if l.startswith("layer")}
+    assert lines["layer23"].endswith("(gzip; rows read through libhdf5)")
+    assert lines["layer45"].endswith("(gzip; rows decoded by armdb)")
 
 
 def test_cache_rejects_rows_out_of_range_and_gathers_only_loaded_chunks():
@@ -148,3 +155,32 @@ def test_cache_rejects_rows_out_of_range_and_gathers_only_loaded_chunks():
     assert c.loaded().tolist() == [0, 2] and c.nbytes == 2 * 4 * 4
     c.retain(np.array([9]), np.array([10]))
     assert c.loaded().tolist() == [2] and c.nbytes == 4 * 4
+
+
+def test_mark_sets_spans_and_refuses_ids_beyond_the_grid():
+    c = _core.ChunkCache(6, 4)
+    c.put(0, np.array([0, 2, 5, 1], dtype=np.uint32))
+    c.put(1, np.array([3, 9], dtype=np.uint32))
+    out = np.zeros(6, bool)
+    assert c.mark(np.array([0, 3]), np.array([2, 5]), out, 1)
+    assert out.tolist() == [True, True, True, True, False, False]       # ids 0, 2, 1, 3
+    out = np.zeros((6, 2), bool)
+    assert c.mark(np.array([1]), np.array([3]), out, 2)                  # ids 2 and 5: whole rows
+    assert out.any(axis=1).tolist() == [False, False, True, False, False, True] and out[[2, 5]].all()
+    assert not c.mark(np.array([5]), np.array([6]), np.zeros(6, bool), 1)   # id 9 beyond 6
+    with pytest.raises(ValueError, match="writeable"):
+        c.mark(np.array([0]), np.array([1]), np.zeros(6, np.uint8), 1)
+
+
+def test_an_id_beyond_the_joint_grid_is_a_damaged_file(db20_path, robot, tmp_path):
+    p = tmp_path / "big_id.h5"
+    shutil.copy(db20_path, p)
+    with h5py.File(p, "r+") as f:                  # rewritten through libhdf5: checksums stay valid
+        ip = f["layer45/indptr"][()]
+        v = int(np.flatnonzero(np.diff(ip) > 0)[0])
+        f["layer45/ids"][ip[v]] = np.uint32(2 ** 31)
+    seal_heaps(p)
+    from armdb.db.database import Database
+    with Database(p, robot) as db:
+        with pytest.raises(DatabaseError, match=r"damaged \(layer45/ids: an id beyond the joint grid\)"):
+            db.ocqd_blocked([], vox=np.array([v]))

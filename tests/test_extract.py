@@ -30,7 +30,7 @@ def _touched(db, layer, vox):
 
 def test_extract_matches_brute_force_and_reads_only_scene_chunks(robot, db20_path, monkeypatch):
     db = Database(db20_path, robot)
-    assert db._decodes == {"layer23": True, "layer45": True}
+    assert db.decodes == {"layer23": True, "layer45": True}
     loads = []
     orig = Database._load
 

@@ -101,7 +101,8 @@ def info_cmd(path, urdf, no_verify):
             ip = db.indptr[name]
             rows = int(((ip[1:] - ip[:-1]) > 0).sum())
             click.echo(f"{name:11s} {ids.shape[0]:,} entries in {rows:,} non-empty voxel rows, "
-                       f"{ids.id.get_storage_size() / 1e6:.2f} MB stored ({ids.compression or 'none'})")
+                       f"{ids.id.get_storage_size() / 1e6:.2f} MB stored ({ids.compression or 'none'}; rows "
+                       f"{'decoded by armdb' if db.decodes[name] else 'read through libhdf5'})")
         if not no_verify:
             status = verify_checksums(f)
             bad = {k: s for k, s in status.items() if s != "ok"}

@@ -155,11 +155,12 @@ class Database:
     _FILTERS = ((h5py.h5z.FILTER_SHUFFLE, (4,)), (h5py.h5z.FILTER_DEFLATE, None), (h5py.h5z.FILTER_FLETCHER32, ()))
 
     def _open_chunks(self):
-        self._chunks, self._decodes = {}, {}
+        # decodes[layer]: True when the layer's chunks are decoded here, False: read by libhdf5
+        self._chunks, self.decodes = {}, {}
         for name in ("layer23", "layer45"):
             ds = self.f[f"{name}/ids"]
             self._chunks[name] = _core.ChunkCache(ds.shape[0], ds.chunks[0] if ds.chunks else CHUNK)
-            self._decodes[name] = self._direct and self._decodable(ds)
+            self.decodes[name] = self._direct and self._decodable(ds)
 
     def _decodable(self, ds) -> bool:
         if not ds.chunks or ds.dtype != np.dtype("<u4") or sys.byteorder != "little":
@@ -171,21 +172,34 @@ class Database:
 
     def rows(self, layer: str, voxels) -> np.ndarray:
         """Concatenated ids of the given voxels' rows (ascending voxels; unsorted across rows)."""
-        voxels = np.unique(np.asarray(voxels, dtype=np.int64))
+        cache, a, b = self._ready(layer, np.unique(np.asarray(voxels, dtype=np.int64)))
+        out = cache.gather(a, b)
+        self._trim(cache, a, b)
+        return out
+
+    def _mark(self, layer: str, voxels: np.ndarray, out: np.ndarray, span: int) -> None:
+        """out.flat[id * span : (id + 1) * span] = True for every id of the voxels' rows."""
+        cache, a, b = self._ready(layer, voxels)
+        if not cache.mark(a, b, out, span):
+            raise _err(self.path, f"damaged ({layer}/ids: an id beyond the joint grid)")
+        self._trim(cache, a, b)
+
+    def _ready(self, layer: str, voxels: np.ndarray):
         ip = self.indptr[layer]
         a, b = ip[voxels], ip[voxels + 1]
         cache = self._chunks[layer]
         need = cache.missing(a, b)
         if need.size:
             self._load(layer, need)
-        out = cache.gather(a, b)
+        return cache, a, b
+
+    def _trim(self, cache, a, b) -> None:
         if cache.nbytes > self.cache_bytes:
             cache.retain(a, b)
-        return out
 
     def _load(self, layer: str, chunks: np.ndarray) -> None:
         cache = self._chunks[layer]
-        if self._decodes[layer]:
+        if self.decodes[layer]:
             ds, c = self.f[f"{layer}/ids"], cache.chunk
             raws, ks, rest = [], [], []
             for k in chunks.tolist():
@@ -231,13 +245,11 @@ class Database:
     def ocqd_blocked(self, obstacles, vox=None) -> np.ndarray:
         """Grid configurations whose bodies share a voxel with the obstacles (no SCQD)."""
         vox = self.obstacle_voxels(obstacles) if vox is None else vox
+        vox = np.asarray(vox, dtype=np.int64)
         shape = self.grid.shape
-        b123 = np.zeros(int(np.prod(shape[:3])), dtype=bool)
-        b123[self.rows("layer23", vox)] = True
-        blocked = np.zeros(self.grid.size, dtype=bool)
-        blocked[self.rows("layer45", vox)] = True
-        blocked = blocked.reshape(shape)
-        blocked |= b123.reshape(shape[:3] + (1,) * (len(shape) - 3))
+        blocked = np.zeros(shape, dtype=bool)
+        self._mark("layer45", vox, blocked, 1)
+        self._mark("layer23", vox, blocked, int(np.prod(shape[3:])))    # all (q4, q5) of a (q1, q2, q3)
         return blocked
 
     def extract(self, scene_or_obstacles) -> CSpace:
