@@ -19,7 +19,7 @@ if(NOT fcl_FOUND)
   add_library(fcl ALIAS PkgConfig::FCL)
 endif()
 
-# libdeflate: inflates HDF5's deflate chunks about twice as fast as zlib (db/database.py).
+# libdeflate: inflates HDF5's deflate chunks about 3x as fast as zlib (db/database.py).
 pkg_check_modules(DEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 
 pybind11_add_module(_core

@@ -51,6 +51,11 @@ void check_shape(const py::array& a, std::vector<py::ssize_t> shape, const char*
     if (shape[i] >= 0 && a.shape(i) != shape[i]) throw std::invalid_argument(std::string(what) + ": wrong shape");
 }
 
+// Row bounds [a[i], b[i]) for ChunkCache: two 1-D arrays of one length.
+void check_rows(const Arr<int64_t>& a, const Arr<int64_t>& b) {
+  if (a.ndim() != 1 || b.ndim() != 1 || a.size() != b.size()) throw std::invalid_argument("a, b: 1-D, same length");
+}
+
 struct PyChain {
   Chain chain;
   std::unique_ptr<ChainShapes> shapes;
@@ -442,7 +447,7 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("n_chunks", &ChunkCache::n_chunks)
       .def_property_readonly("chunk", &ChunkCache::chunk)
       .def("missing", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
-        if (a.ndim() != 1 || b.ndim() != 1 || a.size() != b.size()) throw std::invalid_argument("a, b: 1-D, same length");
+        check_rows(a, b);
         return to_numpy(c.missing(a.data(), b.data(), size_t(a.size())));
       }, "Chunks the rows [a, b) touch that are not decoded yet.")
       .def("decode", [](ChunkCache& c, std::vector<int64_t> ks, std::vector<py::bytes> raws, int threads) {
@@ -467,7 +472,7 @@ PYBIND11_MODULE(_core, m) {
         c.put(k, v.data(), v.size());
       }, "Chunk k, decoded elsewhere (libhdf5).")
       .def("gather", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
-        if (a.ndim() != 1 || b.ndim() != 1 || a.size() != b.size()) throw std::invalid_argument("a, b: 1-D, same length");
+        check_rows(a, b);
         int64_t total = 0;
         for (py::ssize_t i = 0; i < a.size(); ++i) total += std::max<int64_t>(0, b.data()[i] - a.data()[i]);
         py::array_t<uint32_t> out(total);
@@ -476,7 +481,7 @@ PYBIND11_MODULE(_core, m) {
       }, "The rows' elements [a[i], b[i]), concatenated.")
       .def("loaded", [](const ChunkCache& c) { return to_numpy(c.loaded()); })
       .def("mark", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b, py::array out, int64_t span) {
-        if (a.ndim() != 1 || b.ndim() != 1 || a.size() != b.size()) throw std::invalid_argument("a, b: 1-D, same length");
+        check_rows(a, b);
         if (!out.dtype().is(py::dtype::of<bool>()) || !(out.flags() & py::array::c_style) || !out.writeable())
           throw std::invalid_argument("out: a writeable C-contiguous bool array");
         auto* o = static_cast<uint8_t*>(out.mutable_data());
@@ -486,7 +491,7 @@ PYBIND11_MODULE(_core, m) {
       "Set out[id*span : id*span+span] for every id of the rows [a, b); False if an id is out of range.")
       .def_property_readonly("nbytes", &ChunkCache::nbytes)
       .def("retain", [](ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
-        if (a.ndim() != 1 || b.ndim() != 1 || a.size() != b.size()) throw std::invalid_argument("a, b: 1-D, same length");
+        check_rows(a, b);
         c.retain(a.data(), b.data(), size_t(a.size()));
       }, "Drop the decoded chunks the rows [a, b) do not touch.");
   m.def("fletcher32", [](py::bytes b) {

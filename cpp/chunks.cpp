@@ -34,6 +34,26 @@ uint32_t fletcher32(const uint8_t* data, size_t n) {
   return (s2 << 16) | s1;
 }
 
+// Calls f(chunk, offset in it, length) for the pieces of the rows [a[i], b[i]) in order; stops
+// and returns false as soon as f does.
+template <class F>
+bool ChunkCache::each_piece(const int64_t* a, const int64_t* b, size_t m, F f) const {
+  for (size_t i = 0; i < m; ++i) {
+    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("ChunkCache: row out of range");
+    for (int64_t p = a[i]; p < b[i];) {
+      int64_t c = p / chunk_, o = p - c * chunk_, len = std::min(b[i] - p, chunk_ - o);
+      if (!f(c, o, len)) return false;
+      p += len;
+    }
+  }
+  return true;
+}
+
+const uint32_t* ChunkCache::at(int64_t c, int64_t o) const {
+  if (!data_[c]) throw std::logic_error("ChunkCache: read from a chunk not loaded");
+  return data_[c].get() + o;
+}
+
 ChunkCache::ChunkCache(int64_t n, int64_t chunk) : n_(n), chunk_(chunk) {
   if (n < 0 || chunk <= 0) throw std::invalid_argument("ChunkCache: bad sizes");
   data_.resize((n + chunk - 1) / chunk);
@@ -41,12 +61,10 @@ ChunkCache::ChunkCache(int64_t n, int64_t chunk) : n_(n), chunk_(chunk) {
 
 std::vector<int64_t> ChunkCache::missing(const int64_t* a, const int64_t* b, size_t m) const {
   std::vector<int64_t> out;
-  for (size_t i = 0; i < m; ++i) {
-    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("ChunkCache: row out of range");
-    if (a[i] == b[i]) continue;
-    for (int64_t c = a[i] / chunk_; c <= (b[i] - 1) / chunk_; ++c)
-      if (!data_[c] && (out.empty() || out.back() != c)) out.push_back(c);
-  }
+  each_piece(a, b, m, [&](int64_t c, int64_t, int64_t) {
+    if (!data_[c] && (out.empty() || out.back() != c)) out.push_back(c);
+    return true;
+  });
   std::sort(out.begin(), out.end());
   out.erase(std::unique(out.begin(), out.end()), out.end());
   return out;
@@ -126,51 +144,36 @@ void ChunkCache::put(int64_t k, const uint32_t* v, int64_t len) {
 }
 
 void ChunkCache::gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* out) const {
-  for (size_t i = 0; i < m; ++i) {
-    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("ChunkCache: row out of range");
-    for (int64_t p = a[i]; p < b[i];) {
-      int64_t c = p / chunk_, o = p - c * chunk_, len = std::min(b[i] - p, chunk_ - o);
-      if (!data_[c]) throw std::logic_error("ChunkCache: gather from a chunk not loaded");
-      std::memcpy(out, data_[c].get() + o, size_t(len) * 4);
-      out += len;
-      p += len;
-    }
-  }
+  each_piece(a, b, m, [&](int64_t c, int64_t o, int64_t len) {
+    std::memcpy(out, at(c, o), size_t(len) * 4);
+    out += len;
+    return true;
+  });
 }
 
 bool ChunkCache::mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out,
                       int64_t span) const {
   if (span <= 0) throw std::invalid_argument("ChunkCache: span must be positive");
   const uint64_t n_ids = uint64_t(n_out / span);
-  for (size_t i = 0; i < m; ++i) {
-    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("ChunkCache: row out of range");
-    for (int64_t p = a[i]; p < b[i];) {
-      int64_t c = p / chunk_, o = p - c * chunk_, len = std::min(b[i] - p, chunk_ - o);
-      if (!data_[c]) throw std::logic_error("ChunkCache: mark from a chunk not loaded");
-      const uint32_t* v = data_[c].get() + o;
-      if (span == 1) {
-        for (int64_t j = 0; j < len; ++j) {
-          if (v[j] >= n_ids) return false;
-          out[v[j]] = 1;
-        }
-      } else {
-        for (int64_t j = 0; j < len; ++j) {
-          if (v[j] >= n_ids) return false;
-          std::memset(out + int64_t(v[j]) * span, 1, size_t(span));
-        }
-      }
-      p += len;
+  return each_piece(a, b, m, [&](int64_t c, int64_t o, int64_t len) {
+    const uint32_t* v = at(c, o);
+    for (int64_t j = 0; j < len; ++j) {
+      if (v[j] >= n_ids) return false;
+      if (span == 1)
+        out[v[j]] = 1;
+      else
+        std::memset(out + int64_t(v[j]) * span, 1, size_t(span));
     }
-  }
-  return true;
+    return true;
+  });
 }
 
 void ChunkCache::retain(const int64_t* a, const int64_t* b, size_t m) {
   std::vector<char> keep(data_.size(), 0);
-  for (size_t i = 0; i < m; ++i) {
-    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("ChunkCache: row out of range");
-    for (int64_t p = a[i]; p < b[i]; p = (p / chunk_ + 1) * chunk_) keep[p / chunk_] = 1;
-  }
+  each_piece(a, b, m, [&](int64_t c, int64_t, int64_t) {
+    keep[c] = 1;
+    return true;
+  });
   for (size_t k = 0; k < data_.size(); ++k)
     if (data_[k] && !keep[k]) {
       data_[k].reset();

@@ -44,6 +44,9 @@ class ChunkCache {
  private:
   bool decode_one(int64_t k, const uint8_t* raw, size_t size, std::vector<uint8_t>& buf, void* inflater,
                   std::string* why);
+  template <class F>
+  bool each_piece(const int64_t* a, const int64_t* b, size_t m, F f) const;
+  const uint32_t* at(int64_t c, int64_t o) const;   // element o of decoded chunk c
   int64_t n_, chunk_;
   std::vector<std::unique_ptr<uint32_t[]>> data_;
   int64_t n_loaded_ = 0;
