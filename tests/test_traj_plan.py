@@ -169,6 +169,45 @@ def test_unrepairable_collision_raises(robot):
     assert "collision" in str(e.value) and "\n" not in str(e.value)
 
 
+def _fits(monkeypatch):
+    import armdb.traj as traj
+    calls = []
+    real = traj.bs.fit
+    monkeypatch.setattr(traj.bs, "fit", lambda W, *a, **k: calls.append(len(W)) or real(W, *a, **k))
+    return calls
+
+
+def test_overshoot_next_to_a_waypoint_on_the_limit_is_not_subdivided(robot, monkeypatch):
+    """q2 runs along its +120 deg limit: the interpolating spline (scipy's, independently)
+    crosses the limit, and a midpoint of that run lies on the limit too, so no round of
+    subdivision can help: one fit, then the reason, naming the waypoint."""
+    W = np.radians([[0, 0, 0, 0, 0], [40, 120, 0, 0, 0], [80, 120, 0, 0, 0], [120, 0, 0, 0, 0]])
+    assert np.isclose(W[1:3, 1], robot.upper[1]).all()
+    from scipy.interpolate import make_interp_spline
+    from armdb.traj import bspline as bs
+    s = bs.fit(W)                      # the chord-length knots; scipy solves the interpolation
+    rest = [(d, np.zeros(5)) for d in (1, 2, 3)]
+    chord = make_interp_spline(s.params, W, k=5, t=s.knots, bc_type=(rest, rest))
+    assert chord(np.linspace(0, 1, 4001))[:, 1].max() > robot.upper[1] + np.radians(1)
+    calls = _fits(monkeypatch)
+    with pytest.raises(PlanningError) as e:
+        plan_trajectory(robot, W, optimize=False, max_rounds=4)
+    msg = str(e.value)
+    assert "after 0 repair rounds" in msg and "joint 2 leaves its position range at waypoint 1" in msg
+    assert "\n" not in msg and calls == [4]
+
+
+def test_overshoot_next_to_waypoints_inside_the_limit_is_subdivided(robot, monkeypatch):
+    """The same run 1 deg inside the limit: a midpoint pins the spline and it fits."""
+    W = np.radians([[0, 0, 0, 0, 0], [40, 119, 0, 0, 0], [80, 119, 0, 0, 0], [120, 0, 0, 0, 0]])
+    calls = _fits(monkeypatch)
+    r = plan_trajectory(robot, W, optimize=False, max_rounds=4)
+    assert r.rounds >= 1 and len(calls) >= 2 and len(r.waypoints) > len(W)
+    assert _dense(r)[0][:, 1].max() <= robot.upper[1] + 1e-9
+    _assert_within_limits(robot, r)
+    _assert_passes_through(r, W)
+
+
 def test_three_objectives(robot):
     r = plan_trajectory(robot, table4_rad(), objectives=("time", "jerk", "energy"), **SMALL)
     assert r.pareto_F.shape[1] == 3

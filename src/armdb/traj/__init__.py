@@ -13,10 +13,11 @@
    limit on the delivered samples and on REPORT_SAMPLES_PER_SPAN samples per knot span,
    and — with a ``checker`` — no collision on samples at most MAX_CHECK_STEP_DEG apart in
    every joint;
-5. if none passes and a failure is localised (a collision, or leaving the joint range),
-   repair: insert the midpoint of every straight waypoint segment (collision-free by
-   contract) on which the most preferred such solution failed, and go back to 1; at most
-   ``max_rounds`` repair rounds. Otherwise, and in the last round, the plain chord-length
+5. if none passes and a failure is localised (a collision, or leaving the joint range
+   other than next to an interior waypoint that lies on the limit crossed), repair: insert
+   the midpoint of every straight waypoint segment (collision-free by contract) on which
+   the most preferred such solution failed, and go back to 1; at most ``max_rounds``
+   repair rounds. Otherwise, and in the last round, the plain chord-length
    allocation is tried too. Failing all that: PlanningError with the reason.
 
 The "before" of every comparison is the chord-length allocation at the T of step 2.
@@ -159,6 +160,7 @@ class _Check:
     dense: L.Samples | None
     n_checked: int = 0
     max_step_deg: float = 0.0
+    joint: int = -1               # the joint that leaves its range (position failures)
 
 
 def _timed_samples(robot, spline, T, u) -> L.Samples:
@@ -180,7 +182,7 @@ def _final_check(robot, spline, T, dt, checker) -> _Check:
             j = int(np.argmax(r["position"][0]))
             qs = s.q[0, :, j]
             hit = (qs > robot.upper[j] + 1e-12) | (qs < robot.lower[j] - 1e-12)
-            return _Check(False, f"joint {j + 1} leaves its position range", s.u[0][hit], grid, dense)
+            return _Check(False, f"joint {j + 1} leaves its position range", s.u[0][hit], grid, dense, joint=j)
         worst = max(L.LIMIT_KINDS[:4], key=lambda k: r[k][0].max())
         v = r[worst][0]
         if v.max() > 1.0 + 1e-9:
@@ -213,9 +215,29 @@ def _final_check(robot, spline, T, dt, checker) -> _Check:
     return _Check(True, "", np.zeros(0), grid, dense, n_checked, step)
 
 
+def _segments(W, params, bad_u) -> set:
+    return set(np.clip(np.searchsorted(params, bad_u, side="right") - 1, 0, len(W) - 2).tolist())
+
+
+def _held_at_limit(robot, W, params, chk: _Check) -> int | None:
+    """For a position failure: an interior waypoint at the limit the spline crosses, next to
+    every offending segment, or None. The spline passes such a waypoint with some speed, so it
+    overshoots there; subdividing keeps the waypoint and cannot help."""
+    if chk.joint < 0:
+        return None
+    j, lim = chk.joint, (robot.lower[chk.joint], robot.upper[chk.joint])
+    held = None
+    for i in sorted(_segments(W, params, chk.bad_u)):
+        ends = [k for k in (i, i + 1) if 0 < k < len(W) - 1 and np.isclose(W[k, j], lim, rtol=0, atol=1e-9).any()]
+        if not ends:
+            return None
+        held = ends[0] if held is None else held
+    return held
+
+
 def _subdivide(W, params, bad_u) -> np.ndarray:
     """Insert the midpoint of every waypoint segment that holds one of the parameters bad_u."""
-    seg = set(np.clip(np.searchsorted(params, bad_u, side="right") - 1, 0, len(W) - 2).tolist())
+    seg = _segments(W, params, bad_u)
     out = []
     for i in range(len(W) - 1):
         out.append(W[i])
@@ -281,17 +303,21 @@ def plan_trajectory(robot: RobotModel, waypoints_rad, *, checker=None, duration=
                                    timings, rnd, n_checked, rejected, t_start)
                 rejected.append(f"round {rnd} {'chord-length' if idx < 0 else f'front #{idx}'}: {chk.reason}")
                 failures.append((spline, chk))
-            repairable = [f for f in failures if len(f[1].bad_u)]
+            repairable = [f for f in failures if len(f[1].bad_u) and _held_at_limit(robot, W, f[0].params, f[1]) is None]
             if repairable and rnd < max_rounds:
                 break
         if repairable and rnd < max_rounds:
             spline, chk = repairable[0]
             W = _subdivide(W, spline.params, chk.bad_u)
             continue
-        chk = failures[-1][1]                             # the chord-length allocation's
+        spline, chk = failures[-1]                        # the chord-length allocation's
         if not len(chk.bad_u):                            # a limit no subdivision fixes
             hint = "; give a longer duration" if duration is not None else ""
             raise PlanningError(f"no trajectory within the limits at T = {T_ref:.3f} s: {chk.reason}{hint}")
+        k = _held_at_limit(robot, W, spline.params, chk)
+        if k is not None and not repairable:
+            raise PlanningError(f"no safe trajectory after {rnd} repair rounds: {chk.reason} at waypoint {k}, "
+                                "which lies on that limit (no subdivision moves it off)")
         raise PlanningError(f"no safe trajectory after {rnd} repair rounds: {chk.reason}")
 
 
