@@ -174,15 +174,23 @@ EdgeSet edge_set(const Arr<int64_t>& pairs) {
 }
 
 // (K, n4, n5) of a wrist matching problem; throws on inconsistent shapes or indices.
-std::array<int, 3> wrist_shape(const Arr<bool>& maps, const Arr<double>& dist, const Arr<int64_t>& cell,
-                               std::array<int, 2> w, std::array<int, 2> wg) {
-  if (maps.ndim() != 3) throw std::invalid_argument("maps must be (K, n4, n5)");
-  const int K = int(maps.shape(0)), n4 = int(maps.shape(1)), n5 = int(maps.shape(2));
-  check_shape(dist, {K, n4, n5}, "dist");
+// (K, wrist grid) of stacked wrist maps; checks dist, the cell ids and both wrist indices.
+std::pair<int, WristGrid> wrist_shape(const Arr<bool>& maps, const Arr<double>& dist, const Arr<int64_t>& cell,
+                                      const std::vector<int>& w, const std::vector<int>& wg) {
+  if (maps.ndim() < 1) throw std::invalid_argument("maps must be (K, wrist grid...)");
+  const int K = int(maps.shape(0)), m = int(maps.ndim()) - 1;
+  std::vector<int> dims(m);
+  std::vector<py::ssize_t> full{K};
+  for (int i = 0; i < m; ++i) full.push_back(dims[i] = int(maps.shape(i + 1)));
+  if (dist.ndim() != maps.ndim() || !std::equal(full.begin(), full.end(), dist.shape()))
+    throw std::invalid_argument("dist must have the shape of maps");
   check_shape(cell, {K}, "cell ids");
-  for (const auto& x : {w, wg})
-    if (K < 1 || x[0] < 0 || x[0] >= n4 || x[1] < 0 || x[1] >= n5) throw std::invalid_argument("wrist index out of range");
-  return {K, n4, n5};
+  for (const auto& x : {w, wg}) {
+    if (K < 1 || int(x.size()) != m) throw std::invalid_argument("wrist index has the wrong length");
+    for (int i = 0; i < m; ++i)
+      if (x[i] < 0 || x[i] >= dims[i]) throw std::invalid_argument("wrist index out of range");
+  }
+  return {K, WristGrid(dims)};
 }
 
 }  // namespace
@@ -271,46 +279,47 @@ PYBIND11_MODULE(_core, m) {
   }, py::arg("cost"), py::arg("allowed"), py::arg("start"), py::arg("goal"), py::arg("e2"), py::arg("forbidden"),
      "F-optimal 26-connected path (flat ids) on a 3-D grid: entering v costs cost[v] + e2 * step length; None if none.");
 
-  m.def("wrist_greedy", [](Arr<bool> maps, Arr<double> dist, std::array<int, 2> w, std::array<int, 2> wg, double cap,
+  m.def("wrist_greedy", [](Arr<bool> maps, Arr<double> dist, std::vector<int> w, std::vector<int> wg, double cap,
                            Arr<int64_t> cell, Arr<int64_t> forbidden) -> py::object {
-    const auto [K, n4, n5] = wrist_shape(maps, dist, cell, w, wg);
+    const auto [K, grid] = wrist_shape(maps, dist, cell, w, wg);
     const EdgeSet fe = edge_set(forbidden);
     std::vector<int> out;
     bool ok;
     {
       py::gil_scoped_release nogil;
-      ok = wrist_greedy(reinterpret_cast<const uint8_t*>(maps.data()), dist.data(), K, n4, n5, w[0], w[1], wg[0],
-                        wg[1], cap, cell.data(), fe, out);
+      ok = wrist_greedy(reinterpret_cast<const uint8_t*>(maps.data()), dist.data(), K, grid, w.data(), wg.data(),
+                        cap, cell.data(), fe, out);
     }
     if (!ok) return py::none();
-    py::array_t<int64_t> a({py::ssize_t(K), py::ssize_t(2)});
+    py::array_t<int64_t> a({py::ssize_t(K), py::ssize_t(w.size())});
     std::copy(out.begin(), out.end(), a.mutable_data());
     return std::move(a);
   }, py::arg("maps"), py::arg("dist"), py::arg("w_start"), py::arg("w_goal"), py::arg("cap"), py::arg("cell_ids"),
-     py::arg("forbidden"), "Greedy wrist matching: (K, 2) wrist indices, or None at a dead end.");
+     py::arg("forbidden"), "Greedy wrist matching: (K, m) wrist indices, or None at a dead end.");
 
-  m.def("wrist_dp", [](Arr<bool> maps, Arr<double> dist, std::array<int, 2> w, std::array<int, 2> wg, double cap,
+  m.def("wrist_dp", [](Arr<bool> maps, Arr<double> dist, std::vector<int> w, std::vector<int> wg, double cap,
                        Arr<int64_t> cell, Arr<int64_t> forbidden, double pause_cost) {
-    const auto [K, n4, n5] = wrist_shape(maps, dist, cell, w, wg);
+    const auto [K, grid] = wrist_shape(maps, dist, cell, w, wg);
     const EdgeSet fe = edge_set(forbidden);
     std::vector<int> out;
     int kmax = 0;
     bool ok;
     {
       py::gil_scoped_release nogil;
-      ok = wrist_dp(reinterpret_cast<const uint8_t*>(maps.data()), dist.data(), K, n4, n5, w[0], w[1], wg[0], wg[1],
-                    cap, cell.data(), fe, pause_cost, out, kmax);
+      ok = wrist_dp(reinterpret_cast<const uint8_t*>(maps.data()), dist.data(), K, grid, w.data(), wg.data(), cap,
+                    cell.data(), fe, pause_cost, out, kmax);
     }
     py::object seq = py::none();
     if (ok) {
-      py::array_t<int64_t> a({py::ssize_t(out.size() / 3), py::ssize_t(3)});
+      const py::ssize_t width = py::ssize_t(w.size()) + 1;
+      py::array_t<int64_t> a({py::ssize_t(out.size()) / width, width});
       std::copy(out.begin(), out.end(), a.mutable_data());
       seq = std::move(a);
     }
     return py::make_tuple(seq, kmax);
   }, py::arg("maps"), py::arg("dist"), py::arg("w_start"), py::arg("w_goal"), py::arg("cap"), py::arg("cell_ids"),
      py::arg("forbidden"), py::arg("pause_cost"),
-     "Wrist matching over the stacked maps: ((L, 3) states (k, i4, i5) or None, largest reachable k).");
+     "Wrist matching over the stacked maps: ((L, 1 + m) states (k, wrist...) or None, largest reachable k).");
 
   m.def("rrt_grid", [](Arr<bool> blocked, std::vector<int64_t> start, std::vector<int64_t> goal, uint64_t seed,
                        int64_t iterations, double goal_bias, bool axis_steps, Arr<int64_t> forbidden,

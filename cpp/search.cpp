@@ -104,52 +104,97 @@ std::vector<int64_t> astar3(const double* cost, const uint8_t* allowed, const in
   return path;
 }
 
-bool wrist_greedy(const uint8_t* maps, const double* dist, int K, int n4, int n5, int w0, int w1, int g0, int g1,
-                  double cap, const int64_t* cell, const EdgeSet& forbidden, std::vector<int>& out) {
-  // candidate order: stay, then the 8 neighbours in lexicographic order (as OFFSETS2)
-  static const int OFF[9][2] = {{0, 0}, {-1, -1}, {-1, 0}, {-1, 1}, {0, -1}, {0, 1}, {1, -1}, {1, 0}, {1, 1}};
-  const int64_t n45 = int64_t(n4) * n5;
-  out.assign({w0, w1});
-  for (int k = 1; k < K; ++k) {
-    const int left = K - 1 - k;
-    const int64_t base = int64_t(k) * n45;
-    int bi = -1;
-    double bsafe = 0, btogo = 0;
-    for (int o = 0; o < 9; ++o) {
-      const int x = w0 + OFF[o][0], y = w1 + OFF[o][1];
-      if (x < 0 || x >= n4 || y < 0 || y >= n5 || maps[base + int64_t(x) * n5 + y]) continue;
-      if (std::max(std::abs(x - g0), std::abs(y - g1)) > left) continue;
-      if (!forbidden.empty() &&
-          forbidden.has(cell[k - 1] * n45 + int64_t(w0) * n5 + w1, cell[k] * n45 + int64_t(x) * n5 + y))
-        continue;
-      const double safe = std::min(dist[base + int64_t(x) * n5 + y], cap);
-      const double dx = x - g0, dy = y - g1, togo = std::sqrt(dx * dx + dy * dy);
-      // larger clearance first, then nearer the goal; stay (o = 0) and then order break ties
-      if (bi < 0 || safe > bsafe || (safe == bsafe && togo < btogo)) {
-        bi = o;
-        bsafe = safe;
-        btogo = togo;
-      }
-    }
-    if (bi < 0) return false;
-    w0 += OFF[bi][0];
-    w1 += OFF[bi][1];
-    out.push_back(w0);
-    out.push_back(w1);
+WristGrid::WristGrid(const std::vector<int>& d) : dims(d), stride(d.size()) {
+  const int m = int(d.size());
+  size = 1;
+  for (int i = m - 1; i >= 0; --i) {
+    stride[i] = size;
+    size *= d[i];
+  }
+  // every offset in {-1, 0, 1}^m, lexicographic (the first axis slowest)
+  int n_off = 1;
+  for (int i = 0; i < m; ++i) n_off *= 3;
+  for (int o = 0; o < n_off; ++o)
+    for (int i = m - 1, r = o; i >= 0; --i, r /= 3) offsets.push_back(r % 3 - 1);
+  // reorder as: for i, offsets[o * m + i]; the loop above filled each offset's axes last-first
+  for (int o = 0; o < n_off; ++o) std::reverse(offsets.begin() + o * m, offsets.begin() + (o + 1) * m);
+}
+
+bool WristGrid::step(const int* x, int o, int* y) const {
+  const int m = int(dims.size());
+  for (int i = 0; i < m; ++i) {
+    y[i] = x[i] + offsets[o * m + i];
+    if (y[i] < 0 || y[i] >= dims[i]) return false;
   }
   return true;
 }
 
-bool wrist_dp(const uint8_t* maps, const double* dist, int K, int n4, int n5, int w0, int w1, int g0, int g1,
+int64_t WristGrid::flat(const int* x) const {
+  int64_t f = 0;
+  for (size_t i = 0; i < dims.size(); ++i) f += x[i] * stride[i];
+  return f;
+}
+
+void WristGrid::coords(int64_t f, int* x) const {
+  for (size_t i = 0; i < dims.size(); ++i) {
+    x[i] = int(f / stride[i]);
+    f %= stride[i];
+  }
+}
+
+bool wrist_greedy(const uint8_t* maps, const double* dist, int K, const WristGrid& wg, const int* w0, const int* goal,
+                  double cap, const int64_t* cell, const EdgeSet& forbidden, std::vector<int>& out) {
+  // candidates: stay, then the other offsets in lexicographic order
+  const int m = int(wg.dims.size()), n_off = wg.n_offsets(), stay = n_off / 2;
+  const int64_t M = wg.size;
+  std::vector<int> x(w0, w0 + m), y(m), best(m);
+  out.assign(w0, w0 + m);
+  for (int k = 1; k < K; ++k) {
+    const int left = K - 1 - k;
+    const int64_t base = int64_t(k) * M, from = cell[k - 1] * M + wg.flat(x.data());
+    bool found = false;
+    double bsafe = 0, btogo = 0;
+    for (int c = 0; c < n_off; ++c) {
+      const int o = c == 0 ? stay : (c <= stay ? c - 1 : c);
+      if (!wg.step(x.data(), o, y.data())) continue;
+      const int64_t b = wg.flat(y.data());
+      if (maps[base + b]) continue;
+      int cheb = 0;
+      double togo2 = 0;
+      for (int i = 0; i < m; ++i) {
+        const int d = std::abs(y[i] - goal[i]);
+        cheb = std::max(cheb, d);
+        togo2 += double(d) * d;
+      }
+      if (cheb > left) continue;
+      if (!forbidden.empty() && forbidden.has(from, cell[k] * M + b)) continue;
+      const double safe = std::min(dist[base + b], cap), togo = std::sqrt(togo2);
+      // larger clearance first, then nearer the goal; stay and then order break ties
+      if (!found || safe > bsafe || (safe == bsafe && togo < btogo)) {
+        found = true;
+        best = y;
+        bsafe = safe;
+        btogo = togo;
+      }
+    }
+    if (!found) return false;
+    x = best;
+    out.insert(out.end(), x.begin(), x.end());
+  }
+  return true;
+}
+
+bool wrist_dp(const uint8_t* maps, const double* dist, int K, const WristGrid& wg, const int* w0, const int* goal,
               double cap, const int64_t* cell, const EdgeSet& forbidden, double pause_cost, std::vector<int>& out,
               int& kmax) {
-  const int64_t m = int64_t(n4) * n5, N = K * m;
+  const int m = int(wg.dims.size()), n_off = wg.n_offsets(), stay = n_off / 2;
+  const int64_t M = wg.size, N = K * M;
   const double inf = std::numeric_limits<double>::infinity();
   std::vector<double> best(N, inf);
   std::vector<int64_t> pred(N, -1);
   std::vector<uint8_t> done(N, 0);
   auto pen = [&](int64_t st) { return std::max(0.0, cap - std::min(dist[st], cap)); };
-  const int64_t S = int64_t(w0) * n5 + w1, G = (K - 1) * m + int64_t(g0) * n5 + g1;
+  const int64_t S = wg.flat(w0), G = (K - 1) * M + wg.flat(goal);
   using Item = std::pair<double, int64_t>;
   std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
   kmax = 0;
@@ -160,40 +205,40 @@ bool wrist_dp(const uint8_t* maps, const double* dist, int K, int n4, int n5, in
   auto relax = [&](int64_t u, int64_t v, double w, int ku, int kv) {
     if (done[v] || maps[v]) return;
     const double nc = best[u] + w;
-    if (nc < best[v] && (forbidden.empty() || !forbidden.has(cell[ku] * m + u % m, cell[kv] * m + v % m))) {
+    if (nc < best[v] && (forbidden.empty() || !forbidden.has(cell[ku] * M + u % M, cell[kv] * M + v % M))) {
       best[v] = nc;
       pred[v] = u;
       heap.push({nc, v});
     }
   };
+  std::vector<int> x(m), y(m);
   while (!heap.empty()) {
     const int64_t u = heap.top().second;
     heap.pop();
     if (done[u]) continue;
     done[u] = 1;
-    const int k = int(u / m), i = int(u % m / n5), j = int(u % n5);
+    const int k = int(u / M);
+    wg.coords(u % M, x.data());
     kmax = std::max(kmax, k);
     if (u == G) break;
-    for (int di = -1; di <= 1; ++di)
-      for (int dj = -1; dj <= 1; ++dj) {
-        const int x = i + di, y = j + dj;
-        if (x < 0 || x >= n4 || y < 0 || y >= n5) continue;
-        const bool moved = di || dj;
-        const int64_t b = int64_t(x) * n5 + y;
-        if (k + 1 < K) {
-          const int64_t v = (k + 1) * m + b;
-          relax(u, v, pen(v) + (moved ? 1e-3 : 0.0) + 1e-6, k, k + 1);
-        }
-        if (moved) relax(u, k * m + b, pause_cost + pen(k * m + b), k, k);
+    for (int o = 0; o < n_off; ++o) {
+      if (!wg.step(x.data(), o, y.data())) continue;
+      const bool moved = o != stay;
+      const int64_t b = wg.flat(y.data());
+      if (k + 1 < K) {
+        const int64_t v = (k + 1) * M + b;
+        relax(u, v, pen(v) + (moved ? 1e-3 : 0.0) + 1e-6, k, k + 1);
       }
+      if (moved) relax(u, k * M + b, pause_cost + pen(k * M + b), k, k);
+    }
   }
   if (!done[G]) return false;
   std::vector<int64_t> seq;
   for (int64_t v = G; v != -1; v = pred[v]) seq.push_back(v);
   for (auto it = seq.rbegin(); it != seq.rend(); ++it) {
-    out.push_back(int(*it / m));
-    out.push_back(int(*it % m / n5));
-    out.push_back(int(*it % n5));
+    out.push_back(int(*it / M));
+    wg.coords(*it % M, x.data());
+    out.insert(out.end(), x.begin(), x.end());
   }
   return true;
 }

@@ -36,19 +36,35 @@ void point_counts(const uint8_t* blocked, const uint8_t* base, int64_t n123, int
 std::vector<int64_t> astar3(const double* cost, const uint8_t* allowed, const int n[3], int64_t s, int64_t g,
                             double e2, const EdgeSet& forbidden);
 
-// Greedy wrist matching (armdb.plan.wrist.match_greedy): maps (K, n4, n5) colliding points,
-// dist (K, n4, n5) clearance; cell (K) flat (q1,q2,q3) ids for the forbidden 5-D edges
-// (ids cell * n4 * n5 + i4 * n5 + i5). Writes K (i4, i5) pairs; false on a dead end.
-bool wrist_greedy(const uint8_t* maps, const double* dist, int K, int n4, int n5, int w0, int w1, int g0, int g1,
+// The wrist joints' grid (joints 4.. of the arm; two for the paper's arm): C-order flat
+// ids and the 3^m unit offsets in lexicographic order (the centre one, index 3^m / 2,
+// is "stay").
+struct WristGrid {
+  std::vector<int> dims;
+  std::vector<int64_t> stride;
+  int64_t size = 1;
+  std::vector<int> offsets;  // n_offsets() x m
+  explicit WristGrid(const std::vector<int>& dims);
+  int n_offsets() const { return dims.empty() ? 1 : int(offsets.size() / dims.size()); }
+  bool step(const int* x, int o, int* y) const;  // y = x + offset o; false when off the grid
+  int64_t flat(const int* x) const;
+  void coords(int64_t f, int* x) const;
+};
+
+// Greedy wrist matching (armdb.plan.wrist.match_greedy): maps (K, *dims) colliding points,
+// dist (K, *dims) clearance; cell (K) flat (q1,q2,q3) ids for the forbidden full-grid edges
+// (ids cell * wg.size + wrist flat id). Writes K wrist indices (m each); false on a dead end.
+bool wrist_greedy(const uint8_t* maps, const double* dist, int K, const WristGrid& wg, const int* w0, const int* goal,
                   double cap, const int64_t* cell, const EdgeSet& forbidden, std::vector<int>& out);
 
 // The stacked-maps fallback (armdb.plan.wrist.match_dp): shortest path over states
-// (k, i4, i5) from (0, w) to (K-1, g); a move advances one point with the wrist moving at
-// most one step (cost: the next state's clearance penalty max(0, cap - min(dist, cap)),
-// + 1e-3 if the wrist moves, + 1e-6) or stays at the point while the wrist moves one step
-// (pause_cost + penalty). Both states must be free. Writes (k, i4, i5) triples; on
-// failure returns false and sets kmax, the largest k with a reachable state.
-bool wrist_dp(const uint8_t* maps, const double* dist, int K, int n4, int n5, int w0, int w1, int g0, int g1,
+// (k, wrist) from (0, w0) to (K-1, goal); a move advances one point with the wrist moving
+// at most one step in each joint (cost: the next state's clearance penalty
+// max(0, cap - min(dist, cap)), + 1e-3 if the wrist moves, + 1e-6) or stays at the point
+// while the wrist moves so (pause_cost + penalty). Both states must be free. Writes
+// (k, wrist...) tuples; on failure returns false and sets kmax, the largest k with a
+// reachable state.
+bool wrist_dp(const uint8_t* maps, const double* dist, int K, const WristGrid& wg, const int* w0, const int* goal,
               double cap, const int64_t* cell, const EdgeSet& forbidden, double pause_cost, std::vector<int>& out,
               int& kmax);
 

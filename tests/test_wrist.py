@@ -19,6 +19,25 @@ def test_square_map_eq5(rng):
         assert s[i, j] == (n >= 2)
 
 
+@pytest.mark.parametrize("m", [1, 3])
+def test_square_map_in_m_dimensions_counts_half_the_corners(rng, m):
+    """m wrist joints: a cell collides when at least half of its 2^m corners do (Eq. (5) is m = 2)."""
+    shape = (4, 5, 4)[:m]
+    pts = rng.random((3,) + shape) < 0.4
+    s = square_map(pts, m)
+    assert s.shape == (3,) + tuple(n - 1 for n in shape)
+    for idx in itertools.product(*(range(n) for n in s.shape)):
+        k, c = idx[0], np.array(idx[1:])
+        n = sum(int(pts[(k,) + tuple(c + np.array(d))]) for d in itertools.product((0, 1), repeat=m))
+        assert s[idx] == (n >= max(1, 2 ** (m - 1)))
+    corners = square_corners(s, m)
+    for idx in itertools.product(*(range(n) for n in pts.shape)):
+        k, x = idx[0], np.array(idx[1:])
+        ref = any(s[(k,) + tuple(x - np.array(d))] for d in itertools.product((0, 1), repeat=m)
+                  if np.all(x - np.array(d) >= 0) and np.all(x - np.array(d) < np.array(s.shape[1:])))
+        assert corners[idx] == ref
+
+
 def test_boolean_sum_uses_neighbours_except_at_the_ends():
     sq = np.zeros((4, 2, 2), dtype=bool)
     sq[0, 0, 0] = True
@@ -30,36 +49,38 @@ def test_boolean_sum_uses_neighbours_except_at_the_ends():
     assert u[3, 1, 1] and not u[3, 0, 0]          # end: its own only
 
 
-def test_clearance_is_distance_to_nearest_obstacle_square(rng):
-    pts = rng.random((5, 8, 9)) < 0.15
+@pytest.mark.parametrize("shape", [(8, 9), (12,), (5, 6, 4)])
+def test_clearance_is_distance_to_nearest_obstacle_square(rng, shape):
+    m = len(shape)
+    pts = rng.random((5,) + shape) < 0.15
     d = clearance_maps(pts)
-    obst = square_corners(boolean_sum(square_map(pts))) | pts
+    obst = square_corners(boolean_sum(square_map(pts, m)), m) | pts
     for k in range(5):
         o = np.argwhere(obst[k])
-        for i, j in itertools.product(range(8), range(9)):
-            ref = np.inf if len(o) == 0 else np.sqrt(((o - [i, j]) ** 2).sum(axis=1)).min()
-            assert d[k, i, j] == pytest.approx(ref)
+        for x in itertools.product(*(range(n) for n in shape)):
+            ref = np.inf if len(o) == 0 else np.sqrt(((o - np.array(x)) ** 2).sum(axis=1)).min()
+            assert d[(k,) + x] == pytest.approx(ref)
 
 
 def layered_reachable(maps, ws, wg):
     """Independent reference: BFS over (k, w) with advance (Chebyshev <= 1) and pause moves."""
-    K, n4, n5 = maps.shape
+    K, dims = maps.shape[0], maps.shape[1:]
     if maps[0][tuple(ws)]:
         return False
     seen = {(0, tuple(ws))}
     q = deque(seen)
     while q:
-        k, (i, j) = q.popleft()
-        if k == K - 1 and (i, j) == tuple(wg):
+        k, w = q.popleft()
+        if k == K - 1 and w == tuple(wg):
             return True
-        for di, dj in itertools.product((-1, 0, 1), repeat=2):
-            a, b = i + di, j + dj
-            if not (0 <= a < n4 and 0 <= b < n5):
+        for d in itertools.product((-1, 0, 1), repeat=len(dims)):
+            x = tuple(a + b for a, b in zip(w, d))
+            if not all(0 <= a < n for a, n in zip(x, dims)):
                 continue
-            for kk in ((k, k + 1) if (di or dj) else (k + 1,)):
-                if kk < K and not maps[kk, a, b] and (kk, (a, b)) not in seen:
-                    seen.add((kk, (a, b)))
-                    q.append((kk, (a, b)))
+            for kk in ((k, k + 1) if any(d) else (k + 1,)):
+                if kk < K and not maps[(kk,) + x] and (kk, x) not in seen:
+                    seen.add((kk, x))
+                    q.append((kk, x))
     return False
 
 
@@ -74,22 +95,24 @@ def check_wrist_path(res, blocked, path3, ws, wg):
     assert dedup == [tuple(c) for c in path3]
 
 
-@pytest.mark.parametrize("seed", range(25))
-def test_matching_is_complete_and_safe(seed):
+@pytest.mark.parametrize("seed, m", [(s, 2) for s in range(25)] + [(s, 1) for s in range(8)] + [(s, 3) for s in range(8)])
+def test_matching_is_complete_and_safe(seed, m):
+    """m wrist joints (2 for the paper's arm; 1 and 3 for 4- and 6-joint arms)."""
     rng = np.random.default_rng(seed)
     K = int(rng.integers(2, 7))
-    n4, n5 = int(rng.integers(3, 7)), int(rng.integers(3, 7))
+    dims = tuple(int(x) for x in rng.integers(3, 7 if m < 3 else 5, size=m))
     path3 = np.column_stack([np.arange(K), np.zeros(K, int), np.zeros(K, int)])
-    blocked = np.zeros((K, 1, 1, n4, n5), dtype=bool)
-    blocked[:, 0, 0] = rng.random((K, n4, n5)) < rng.uniform(0.1, 0.6)
-    ws = np.array([rng.integers(n4), rng.integers(n5)])
-    wg = np.array([rng.integers(n4), rng.integers(n5)])
+    blocked = np.zeros((K, 1, 1) + dims, dtype=bool)
+    blocked[:, 0, 0] = rng.random((K,) + dims) < rng.uniform(0.1, 0.6)
+    ws = rng.integers(0, dims)
+    wg = rng.integers(0, dims)
     blocked[0, 0, 0][tuple(ws)] = False
     blocked[K - 1, 0, 0][tuple(wg)] = False
     maps = blocked[tuple(path3.T)]
     res = match_wrist(blocked, path3, ws, wg, cap=2.0)
     if layered_reachable(maps, ws, wg):
         assert res.path is not None, res
+        assert res.path.shape[1] == 3 + m
         check_wrist_path(res, blocked, path3, ws, wg)
     else:
         assert res.path is None and res.method == "failed"
@@ -150,56 +173,63 @@ def test_forbidden_edges_are_avoided():
     assert all((ids[i], ids[i + 1]) != (a, b) for i in range(len(ids) - 1))
 
 
-# the greedy matcher's candidate order: stay, then the 8 neighbours in lexicographic order
-OFFSETS2 = np.array([(0, 0)] + [d for d in itertools.product((-1, 0, 1), repeat=2) if any(d)], dtype=np.int64)
 
 
-def random_wrist_problem(rng, k_max, n_max, density):
+def random_wrist_problem(rng, k_max, n_max, density, m=2):
     """Random (maps, clearance, start wrist, goal wrist, cell ids) with free ends."""
-    K, n4, n5 = int(rng.integers(2, k_max)), int(rng.integers(3, n_max)), int(rng.integers(3, n_max))
-    maps = rng.random((K, n4, n5)) < rng.uniform(*density)
-    w0 = tuple(int(x) for x in rng.integers(0, (n4, n5)))
-    wg = tuple(int(x) for x in rng.integers(0, (n4, n5)))
+    K = int(rng.integers(2, k_max))
+    dims = tuple(int(x) for x in rng.integers(3, n_max, size=m))
+    maps = rng.random((K,) + dims) < rng.uniform(*density)
+    w0 = tuple(int(x) for x in rng.integers(0, dims))
+    wg = tuple(int(x) for x in rng.integers(0, dims))
     maps[0][w0] = maps[-1][wg] = False
     return maps, clearance_maps(maps), w0, wg, rng.choice(1000, size=K, replace=False)
 
 
+def offsets(m):
+    """The greedy matcher's candidate order: stay, then the other 3^m - 1 offsets in
+    lexicographic order."""
+    return np.array([(0,) * m] + [d for d in itertools.product((-1, 0, 1), repeat=m) if any(d)],
+                    dtype=np.int64).reshape(-1, m)
+
+
 def greedy_reference(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5):
     """The greedy rule written out in numpy (the module docstring), as an independent check
-    of the C++ matcher: candidates stay + 8 neighbours, free, goal still reachable, edge not
-    forbidden; order by capped clearance (max), distance to the goal (min), staying."""
-    K, n4, n5 = maps.shape
-    n45 = n4 * n5
+    of the C++ matcher: candidates stay + 3^m - 1 neighbours, free, goal still reachable,
+    edge not forbidden; order by capped clearance (max), distance to the goal (min), staying."""
+    K, dims = maps.shape[0], maps.shape[1:]
+    n45 = int(np.prod(dims))
     forb = {(int(a), int(b)) for a, b in forbidden5} | {(int(b), int(a)) for a, b in forbidden5}
     w, wg = np.asarray(w_start), np.asarray(w_goal)
     out = [w]
     for k in range(1, K):
-        c = w + OFFSETS2
-        c = c[(c[:, 0] >= 0) & (c[:, 0] < n4) & (c[:, 1] >= 0) & (c[:, 1] < n5)]
-        c = c[~maps[k, c[:, 0], c[:, 1]]]
+        c = w + offsets(len(dims))
+        c = c[np.all((c >= 0) & (c < np.array(dims)), axis=1)]
+        c = c[~maps[(k,) + tuple(c.T)]]
         c = c[np.max(np.abs(c - wg), axis=1) <= K - 1 - k]
-        a = int(cell_ids[k - 1]) * n45 + int(w[0]) * n5 + int(w[1])
-        c = c[[(a, int(cell_ids[k]) * n45 + int(x[0]) * n5 + int(x[1])) not in forb for x in c]] if len(c) else c
+        a = int(cell_ids[k - 1]) * n45 + int(np.ravel_multi_index(tuple(w), dims))
+        c = c[[(a, int(cell_ids[k]) * n45 + int(np.ravel_multi_index(tuple(x), dims))) not in forb for x in c]] \
+            if len(c) else c
         if len(c) == 0:
             return None
-        safe = np.minimum(dist[k, c[:, 0], c[:, 1]], cap)
+        safe = np.minimum(dist[(k,) + tuple(c.T)], cap)
         togo = np.linalg.norm((c - wg).astype(np.float64), axis=1)
         w = c[np.lexsort((~np.all(c == w, axis=1), togo, -safe))[0]]
         out.append(w)
     return np.asarray(out)
 
 
-@pytest.mark.parametrize("seed", range(20))
-def test_greedy_matches_the_reference_rule(seed):
+@pytest.mark.parametrize("seed, m", [(s, 2) for s in range(20)] + [(s, 1) for s in range(6)] + [(s, 3) for s in range(6)])
+def test_greedy_matches_the_reference_rule(seed, m):
     rng = np.random.default_rng(seed)
-    maps, dist, w0, wg, cells = random_wrist_problem(rng, 12, 10, (0.05, 0.4))
-    K, n4, n5 = maps.shape
-    n45 = n4 * n5
+    maps, dist, w0, wg, cells = random_wrist_problem(rng, 12, 10 if m < 3 else 6, (0.05, 0.4), m)
+    K, dims = maps.shape[0], maps.shape[1:]
+    n45 = int(np.prod(dims))
     cap = float(rng.uniform(0.5, 3))
     forb = []
     free_run = greedy_reference(maps, dist, w0, wg, cap, cells, [])
     if free_run is not None:            # forbid some edges the unconstrained matching uses
-        ids = cells * n45 + free_run[:, 0] * n5 + free_run[:, 1]
+        ids = cells * n45 + np.ravel_multi_index(tuple(free_run.T), dims)
         forb = [(int(ids[k]), int(ids[k + 1])) for k in range(K - 1) if rng.random() < 0.5]
     ref = greedy_reference(maps, dist, w0, wg, cap, cells, forb)
     got = match_greedy(maps, dist, w0, wg, cap, cells, forb)
@@ -211,30 +241,31 @@ def test_greedy_matches_the_reference_rule(seed):
 
 def dp_edges(maps, dist, cap, cell_ids, forbidden5, pause_cost=1.0):
     """The stacked-maps graph written out edge by edge: (src, dst, weight) over states
-    k * n45 + i4 * n5 + i5, with the move costs documented in cpp/search.h."""
-    K, n4, n5 = maps.shape
-    m = n4 * n5
+    k * n45 + (flat wrist id), with the move costs documented in cpp/search.h."""
+    K, dims = maps.shape[0], maps.shape[1:]
+    m = int(np.prod(dims))
     forb = {(int(a), int(b)) for a, b in forbidden5} | {(int(b), int(a)) for a, b in forbidden5}
     pen = np.maximum(0.0, cap - np.minimum(dist, cap))
+    flat = lambda x: int(np.ravel_multi_index(x, dims))            # noqa: E731
     out = []
     for k in range(K):
-        for i in range(n4):
-            for j in range(n5):
-                if maps[k, i, j]:
+        for w in itertools.product(*(range(n) for n in dims)):
+            if maps[(k,) + w]:
+                continue
+            for d in offsets(len(dims)):
+                x = tuple(int(a + b) for a, b in zip(w, d))
+                if not all(0 <= a < n for a, n in zip(x, dims)):
                     continue
-                for di, dj in OFFSETS2:
-                    x, y = i + di, j + dj
-                    if not (0 <= x < n4 and 0 <= y < n5):
+                moved = bool(np.any(d))
+                moves = []
+                if k + 1 < K:
+                    moves.append((k + 1, pen[(k + 1,) + x] + (1e-3 if moved else 0.0) + 1e-6))
+                if moved:
+                    moves.append((k, pause_cost + pen[(k,) + x]))
+                for kk, wt in moves:
+                    if maps[(kk,) + x] or (cell_ids[k] * m + flat(w), cell_ids[kk] * m + flat(x)) in forb:
                         continue
-                    moves = []
-                    if k + 1 < K:
-                        moves.append((k + 1, pen[k + 1, x, y] + (1e-3 if (di or dj) else 0.0) + 1e-6))
-                    if di or dj:
-                        moves.append((k, pause_cost + pen[k, x, y]))
-                    for kk, w in moves:
-                        if maps[kk, x, y] or (cell_ids[k] * m + i * n5 + j, cell_ids[kk] * m + x * n5 + y) in forb:
-                            continue
-                        out.append((k * m + i * n5 + j, kk * m + x * n5 + y, w))
+                    out.append((k * m + flat(w), kk * m + flat(x), wt))
     return out
 
 
@@ -242,26 +273,26 @@ def dp_reference(maps, dist, w0, wg, cap, cell_ids, forbidden5):
     """(shortest cost or None, largest reachable k) by SciPy's Dijkstra on the explicit graph."""
     import scipy.sparse as sp
     from scipy.sparse.csgraph import dijkstra
-    K, n4, n5 = maps.shape
-    m = n4 * n5
+    K, dims = maps.shape[0], maps.shape[1:]
+    m = int(np.prod(dims))
     e = np.array(dp_edges(maps, dist, cap, cell_ids, forbidden5)).reshape(-1, 3)
     G = sp.csr_matrix((e[:, 2], (e[:, 0].astype(int), e[:, 1].astype(int))), shape=(K * m, K * m))
-    s = w0[0] * n5 + w0[1]
+    s = int(np.ravel_multi_index(w0, dims))
     d = dijkstra(G, indices=s) if not maps[0][w0] else np.full(K * m, np.inf)
     d[s] = 0.0
     reach = np.isfinite(d).reshape(K, m).any(axis=1)
-    g = (K - 1) * m + wg[0] * n5 + wg[1]
+    g = (K - 1) * m + int(np.ravel_multi_index(wg, dims))
     return (float(d[g]) if np.isfinite(d[g]) else None), int(np.flatnonzero(reach).max())
 
 
-@pytest.mark.parametrize("seed", range(16))
-def test_dp_is_the_shortest_path_over_the_stacked_maps(seed):
+@pytest.mark.parametrize("seed, m", [(s, 2) for s in range(16)] + [(s, 1) for s in range(5)] + [(s, 3) for s in range(5)])
+def test_dp_is_the_shortest_path_over_the_stacked_maps(seed, m):
     from armdb.plan.wrist import match_dp
     rng = np.random.default_rng(100 + seed)
-    maps, dist, w0, wg, cells = random_wrist_problem(rng, 8, 7, (0.1, 0.6))
-    K, n4, n5 = maps.shape
+    maps, dist, w0, wg, cells = random_wrist_problem(rng, 8, 7 if m < 3 else 5, (0.1, 0.6), m)
+    K, dims = maps.shape[0], maps.shape[1:]
     edges = dp_edges(maps, dist, 2.0, cells, [])
-    m = n4 * n5
+    m = int(np.prod(dims))
     forb = [(int(cells[a // m]) * m + a % m, int(cells[b // m]) * m + b % m)
             for a, b, _ in (edges[i] for i in rng.choice(len(edges), size=len(edges) // 8, replace=False))]
     ref, kref = dp_reference(maps, dist, w0, wg, 2.0, cells, forb)
@@ -272,5 +303,5 @@ def test_dp_is_the_shortest_path_over_the_stacked_maps(seed):
     # a valid walk through the graph with the reference's cost
     assert seq[0] == (0,) + w0 and seq[-1] == (K - 1,) + wg
     w = {(a, b): c for a, b, c in dp_edges(maps, dist, 2.0, cells, forb)}
-    ids = [k * m + i * n5 + j for k, i, j in seq]
+    ids = [s[0] * m + int(np.ravel_multi_index(s[1:], dims)) for s in seq]
     assert sum(w[(a, b)] for a, b in zip(ids[:-1], ids[1:])) == pytest.approx(ref, rel=1e-12, abs=1e-12)

@@ -121,6 +121,9 @@ def _print_options(ctx, _param, value):
 @click.option("--list-options", is_flag=True, expose_value=False, is_eager=True, callback=_print_options,
               help="Print every scene option (the scene file's `options:`) with its default, and exit.")
 @click.argument("scene_file", metavar="SCENE.yaml", type=click.Path(dir_okay=False))
+@click.option("--urdf", type=click.Path(dir_okay=False), default=None,
+              help="Robot URDF (default: the shipped 5-dof arm). Any serial arm of revolute joints with a "
+                   "'tool' link; its default database is built on first use like the shipped arm's.")
 @click.option("--db", "db_path", type=click.Path(dir_okay=False), default=None,
               help="Database file. Default: the per-user cache for --step/--voxel, built on first use.")
 @click.option("--step", type=float, default=20.0, help="Joint grid step (deg) of the default database.")
@@ -154,13 +157,13 @@ def _print_options(ctx, _param, value):
               help="Open the meshcat viewer on the trajectory after planning; serves until Ctrl-C.")
 @click.option("--option", "option_flags", multiple=True, metavar="KEY=VALUE", help=OPTION_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary (JSON) instead of the tables.")
-def query_cmd(scene_file, db_path, step, voxel, planner, seed, out_path, csv_path, path_out, plots_dir,
+def query_cmd(scene_file, urdf, db_path, step, voxel, planner, seed, out_path, csv_path, path_out, plots_dir,
               no_trajectory, no_optimize, duration, objectives, show, option_flags, as_json):
     """Plan the obstacle-avoiding path and the smooth trajectory of SCENE.yaml.
 
     Reads the scene, extracts its OCQD subset from the database, finds start and goal
-    (Step 1), joints 1-3 (Step 2, A*) and joints 4-5 (Step 3) and checks every edge
-    against the exact geometry; then fits the quintic B-spline through the path, reshapes
+    (Step 1), joints 1-3 (Step 2, A*) and the wrist joints (Step 3; joints 4-5 of the
+    shipped arm) and checks every edge against the exact geometry; then fits the quintic B-spline through the path, reshapes
     its knot intervals with NSGA-II (low jerk and acceleration within the joint limits)
     and checks the result exactly again. Prints the path like the paper's Table 4 and
     the trajectory's summary. Nothing is written unless everything succeeded; a
@@ -172,6 +175,8 @@ def query_cmd(scene_file, db_path, step, voxel, planner, seed, out_path, csv_pat
     all. Start equal to goal is an error (there is no motion to plan).
     """
     from ..pipeline import query
+    from ..robot import load_robot
+    robot = load_robot(urdf) if urdf is not None else None
     if no_trajectory:
         bad = [f for f, v in (("--out", out_path), ("--csv", csv_path), ("--show", show), ("--no-optimize", no_optimize),
                               ("--duration", duration), ("--objectives", objectives)) if v]
@@ -179,7 +184,8 @@ def query_cmd(scene_file, db_path, step, voxel, planner, seed, out_path, csv_pat
             raise ArmdbError(f"{bad[0]} needs the trajectory; it cannot go with --no-trajectory "
                              "(the path alone is written with --path-out)")
     overrides = {**parse_option_flags(option_flags), **flag_options(no_optimize, duration, objectives)}
-    q = query(scene_file, out=out_path, plots=plots_dir, seed=seed, db=db_path, options=overrides, planner=planner,
+    q = query(scene_file, out=out_path, plots=plots_dir, seed=seed, db=db_path, robot=robot, options=overrides,
+              planner=planner,
               csv=csv_path, path_out=path_out, trajectory=not no_trajectory, step=step, voxel=voxel, progress=True)
     if as_json:
         click.echo(json.dumps(q.summary))

@@ -1,5 +1,5 @@
-"""The two-stage 3-2 split planner: Step 2 (joints 1-3) + Step 3 (joints 4-5) + lazy
-exact validation, in bounded rounds.
+"""The two-stage 3-2 split planner: Step 2 (joints 1-3) + Step 3 (joints 4-5; for other
+arms every joint after the third, possibly none) + lazy exact validation, in bounded rounds.
 
 Each round: A* over joints 1-3 on the surrogate values, wrist matching along its path,
 then every edge of the resulting path is checked against the real geometry. A colliding
@@ -27,7 +27,7 @@ from .wrist import match_wrist
 
 @dataclass
 class GridPlan:
-    path5: np.ndarray                  # (L, 5) grid indices, merged
+    path5: np.ndarray                  # (L, dof) grid indices, merged
     qs: np.ndarray                     # the validated polyline (rad), exact ends included
     rounds: int
     timings: dict = field(default_factory=dict)
@@ -38,8 +38,10 @@ def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene"
     """start, goal: EndpointChoice (exact q and grid index). Raises PlanningError."""
     grid = cspace.grid
     lazy = LazyConstraints(cspace.blocked)
-    n4, n5 = grid.shape[3], grid.shape[4]
-    n45 = n4 * n5
+    if len(grid.shape) < 3:
+        raise PlanningError(f"{where}: the 3-2 split needs an arm of at least 3 joints; this one has "
+                            f"{len(grid.shape)} (use the rrt planner)")
+    n45 = int(np.prod(grid.shape[3:], dtype=np.int64))      # wrist values per (q1,q2,q3) point
     e1, e2 = float(options["e1"]), float(options["e2"])
     qnum = options["qnum_std"]
     cap = float(options["wrist_clearance"])

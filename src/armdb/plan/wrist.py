@@ -1,25 +1,27 @@
-"""Step 3: joints 4-5 along the (q1,q2,q3) path.
+"""Step 3: the wrist joints (joints 4-5 of the paper's arm; joints 4.. of any arm) along
+the (q1,q2,q3) path.
 
-At each path point k the (q4,q5) collision map M_k = blocked[c_k] (points) becomes a map
-of squares by Eq. (5): the square between four neighbouring grid points collides when at
-least 2 of its 4 corners collide. Except at the start and the end, the squares of the
-previous, current and next points are Boolean-summed. A grid point's distance to the
-nearest obstacle square (``scipy.ndimage.distance_transform_edt`` on the grid points,
-where the corners of colliding squares and the point's own colliding pairs are the
-obstacles) rates it.
+At each path point k the wrist collision map M_k = blocked[c_k] (points) becomes a map of
+squares by Eq. (5): the square between four neighbouring grid points collides when at
+least 2 of its 4 corners collide. With m wrist joints the cells are m-cubes, colliding
+when at least half of their 2^m corners do (Eq. (5) for m = 2). Except at the start and the
+end, the cells of the previous, current and next points are Boolean-summed. A grid point's
+distance to the nearest obstacle cell (``scipy.ndimage.distance_transform_edt`` on the
+grid points, where the corners of colliding cells and the point's own colliding wrist
+values are the obstacles) rates it.
 
-Greedy matching (the paper's rule): from the start's (q4,q5), at each next point the wrist
-keeps its value or moves to one of its 8 neighbours; candidates must be free at that point
-(hard), keep the goal's (q4,q5) reachable in the points left, and not use an edge the
-exact validation rejected. Among them: the largest distance to the nearest obstacle
-square, capped at ``wrist_clearance`` (above it all are equally safe); then the one
-nearest the goal's (q4,q5); then staying.
+Greedy matching (the paper's rule): from the start's wrist, at each next point the wrist
+keeps its value or moves to one of its 3^m - 1 neighbours (8 for the paper's arm);
+candidates must be free at that point (hard), keep the goal's wrist reachable in the
+points left, and not use an edge the exact validation rejected. Among them: the largest
+distance to the nearest obstacle cell, capped at ``wrist_clearance`` (above it all are
+equally safe); then the one nearest the goal's wrist; then staying.
 
 When the greedy choice dead-ends, ``match_dp`` searches the stacked maps: a shortest
-path over (point, q4, q5) whose moves advance one point (wrist moving <= 1 step) or stay at
-a point while the wrist moves one step (an extra waypoint, penalised). It finds a matching
-whenever one exists; when none does it names the (q1,q2,q3) point (or edge) to blame so
-that Step 2 can run again without it.
+path over (point, wrist) whose moves advance one point (wrist moving <= 1 step per joint) or
+stay at a point while the wrist moves one step (an extra waypoint, penalised). It finds a
+matching whenever one exists; when none does it names the (q1,q2,q3) point (or edge) to
+blame so that Step 2 can run again without it.
 """
 
 from __future__ import annotations
@@ -35,21 +37,28 @@ from .validate import id_pairs
 _BIG = 1.0e6
 
 
-def square_map(points: np.ndarray) -> np.ndarray:
-    """Eq. (5): squares (..., n4-1, n5-1) colliding when >= 2 of their 4 corners collide."""
+def _corner_slices(m: int):
+    """The 2^m index tuples that pick each corner of every cell of an m-D grid of points."""
+    return [tuple(slice(1, None) if (c >> i) & 1 else slice(None, -1) for i in range(m))
+            for c in range(2 ** m)]
+
+
+def square_map(points: np.ndarray, m: int = 2) -> np.ndarray:
+    """Eq. (5) over the last m axes: cells (..., n4-1, n5-1, ...) colliding when at least
+    half of their 2^m corners collide (2 of 4 for the paper's two wrist joints)."""
     p = points.astype(np.int8)
-    c = p[..., :-1, :-1] + p[..., 1:, :-1] + p[..., :-1, 1:] + p[..., 1:, 1:]
-    return c >= 2
+    lead = (slice(None),) * (p.ndim - m)
+    c = sum(p[lead + s] for s in _corner_slices(m))
+    return c >= max(1, 2 ** (m - 1))
 
 
-def square_corners(squares: np.ndarray) -> np.ndarray:
-    """Grid points (..., n4, n5) that are a corner of a colliding square."""
-    sh = squares.shape[:-2] + (squares.shape[-2] + 1, squares.shape[-1] + 1)
+def square_corners(squares: np.ndarray, m: int = 2) -> np.ndarray:
+    """Grid points (..., n4, n5, ...) that are a corner of a colliding cell (last m axes)."""
+    sh = squares.shape[:squares.ndim - m] + tuple(n + 1 for n in squares.shape[squares.ndim - m:])
     out = np.zeros(sh, dtype=bool)
-    out[..., :-1, :-1] |= squares
-    out[..., 1:, :-1] |= squares
-    out[..., :-1, 1:] |= squares
-    out[..., 1:, 1:] |= squares
+    lead = (slice(None),) * (squares.ndim - m)
+    for s in _corner_slices(m):
+        out[lead + s] |= squares
     return out
 
 
@@ -62,19 +71,22 @@ def boolean_sum(squares: np.ndarray) -> np.ndarray:
 
 
 def clearance_maps(points: np.ndarray) -> np.ndarray:
-    """(K, n4, n5) distance (grid units) of each (q4,q5) point to the nearest obstacle:
-    the corners of the Boolean-summed colliding squares and the point's own collisions."""
-    obst = square_corners(boolean_sum(square_map(points))) | points
+    """(K, wrist grid) distance (grid units) of each wrist point to the nearest obstacle:
+    the corners of the Boolean-summed colliding cells and the point's own collisions."""
+    m = points.ndim - 1
+    if m == 0:                       # no wrist joints: nothing to choose
+        return np.full(points.shape, np.inf)
+    obst = square_corners(boolean_sum(square_map(points, m)), m) | points
     if not obst.any():
         return np.full(points.shape, np.inf)
-    d = distance_transform_edt(~obst, sampling=(_BIG, 1.0, 1.0))
+    d = distance_transform_edt(~obst, sampling=(_BIG,) + (1.0,) * m)
     d[d >= _BIG * 0.5] = np.inf
     return d
 
 
 @dataclass
 class WristResult:
-    path: np.ndarray | None        # (L, 5) grid indices, or None
+    path: np.ndarray | None        # (L, dof) grid indices, or None
     method: str                    # "greedy", "dp" or "failed"
     blame: tuple | None = None     # ("cell", flat 3-D id) or ("edge", (id_a, id_b)) when failed
 
@@ -83,21 +95,21 @@ def _c_args(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5):
     K = len(maps)
     cells = np.zeros(K, dtype=np.int64) if cell_ids is None else np.asarray(cell_ids, dtype=np.int64)
     return (np.ascontiguousarray(maps, dtype=bool), np.ascontiguousarray(dist, dtype=np.float64),
-            (int(w_start[0]), int(w_start[1])), (int(w_goal[0]), int(w_goal[1])), float(cap), cells,
+            [int(x) for x in w_start], [int(x) for x in w_goal], float(cap), cells,
             id_pairs(forbidden5))
 
 
 def match_greedy(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=()):
     """Greedy matching (the rule in the module docstring, in C++: ``armdb._core.wrist_greedy``):
-    wrist indices (K, 2) or None when it dead-ends. cell_ids: the path's flat (q1,q2,q3)
-    ids, which with the wrist indices make the 5-D ids of ``forbidden5``."""
+    wrist indices (K, m) or None when it dead-ends. cell_ids: the path's flat (q1,q2,q3)
+    ids, which with the wrist indices make the full-grid ids of ``forbidden5``."""
     return _core.wrist_greedy(*_c_args(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5))
 
 
 def match_dp(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=(), pause_cost: float = 1.0):
-    """Shortest path over (point k, q4, q5) (in C++: ``armdb._core.wrist_dp``; the move
-    costs are in cpp/search.h). Returns (list of (k, i4, i5), None) or (None, blame_k), the
-    largest k with a reachable state."""
+    """Shortest path over (point k, wrist) (in C++: ``armdb._core.wrist_dp``; the move
+    costs are in cpp/search.h). Returns (list of (k, i4, i5, ...), None) or (None, blame_k),
+    the largest k with a reachable state."""
     seq, kmax = _core.wrist_dp(*_c_args(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5), float(pause_cost))
     if seq is None:
         return None, int(kmax)
@@ -106,10 +118,10 @@ def match_dp(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=
 
 def match_wrist(blocked: np.ndarray, path3: np.ndarray, w_start, w_goal, cap: float = 2.0,
                 forbidden5=(), use_greedy: bool = True) -> WristResult:
-    """Step 3 along a (q1,q2,q3) path (K, 3): 5-D grid path (L >= K, 5) or the blame."""
+    """Step 3 along a (q1,q2,q3) path (K, 3): full grid path (L >= K, dof) or the blame."""
     path3 = np.asarray(path3, dtype=np.int64)
     K = len(path3)
-    maps = blocked[tuple(path3.T)]                       # (K, n4, n5)
+    maps = blocked[tuple(path3.T)]                       # (K, n4, n5, ...)
     cell_ids = np.ravel_multi_index(tuple(path3.T), blocked.shape[:3])
     dist = clearance_maps(maps)
     if use_greedy:
@@ -119,7 +131,7 @@ def match_wrist(blocked: np.ndarray, path3: np.ndarray, w_start, w_goal, cap: fl
     seq, kmax = match_dp(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5)
     if seq is not None:
         ks = np.array([s[0] for s in seq])
-        ws = np.array([[s[1], s[2]] for s in seq])
+        ws = np.array([s[1:] for s in seq], dtype=np.int64).reshape(len(seq), -1)
         return WristResult(np.column_stack([path3[ks], ws]), "dp")
     # blame: the point that could not be entered from the wrist states reachable so far
     if kmax < K - 1:

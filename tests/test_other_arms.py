@@ -1,0 +1,125 @@
+"""Arms other than the shipped one: a 4-joint arm (one wrist joint) and a 6-joint arm (three
+wrist joints), both without the analytic IK. The numeric IK against pinocchio's forward
+kinematics; the 3-2 split and the grid RRT against python-fcl on the exact geometry; the
+command line with --urdf."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from armdb.cli import main
+from armdb.robot import load_robot
+from oracle import arm_hits
+
+DATA = Path(__file__).parent.parent / "examples" / "robots"
+ARMS = {"arm4": DATA / "arm4.urdf", "arm6": DATA / "arm6.urdf"}
+
+
+@pytest.fixture(scope="module", params=sorted(ARMS))
+def arm(request):
+    return load_robot(ARMS[request.param])
+
+
+@pytest.fixture(scope="module")
+def arm_db(arm, armdb_cache):
+    from armdb.db import ensure_db, open_db
+    db = open_db(ensure_db(arm, 30, 30, progress=False), arm)
+    yield db
+    db.close()
+
+
+def test_the_test_arms_have_no_analytic_ik(arm):
+    from armdb.plan.ik import yaw_planar_geometry
+    assert arm.dof in (4, 6) and yaw_planar_geometry(arm) is None
+
+
+def test_numeric_ik_reaches_the_point_by_pinocchio(arm):
+    import pinocchio as pin
+    from armdb.plan.ik import ik_solutions
+    model = pin.buildModelFromUrdf(str(arm.urdf_path))
+    data = model.createData()
+    tool = model.getFrameId("tool")
+
+    def tcp(q):
+        pin.framesForwardKinematics(model, data, np.asarray(q, dtype=np.float64))
+        return data.oMf[tool].translation.copy()
+
+    rng = np.random.default_rng(7)
+    found = 0
+    for q in arm.lower + (arm.upper - arm.lower) * rng.random((20, arm.dof)):
+        p = tcp(q)
+        sols = ik_solutions(arm, p)
+        found += len(sols) > 0
+        assert np.all(arm.within_limits(sols))
+        for s in sols:
+            assert np.linalg.norm(tcp(s) - p) < 1e-7
+        assert len(np.unique(np.round(sols, 4), axis=0)) == len(sols)       # distinct solutions
+    assert found >= 19
+
+
+def _polyline(W, step=np.radians(1.0)):
+    out = []
+    for a, b in zip(W[:-1], W[1:]):
+        k = max(1, int(np.ceil(np.abs(b - a).max() / step)))
+        out.append(a + np.linspace(0, 1, k + 1)[:-1, None] * (b - a))
+    return np.concatenate(out + [W[-1:]])
+
+
+@pytest.mark.parametrize("planner", ["split", "rrt"])
+def test_planners_give_exactly_free_paths(arm, arm_db, planner):
+    from armdb.pipeline import plan_path
+    from armdb.plan.compare import random_scene
+    rng = np.random.default_rng(3)
+    for i in range(4):
+        scene, cspace = random_scene(arm, arm_db, rng, i)
+        path = plan_path(arm, arm_db, scene, planner=planner, seed=i)
+        assert path.waypoints_rad.shape[1] == arm.dof and path.grid_path.shape[1] == arm.dof
+        assert not cspace.blocked[tuple(path.grid_path.T)].any()       # never through a blocked cell
+        np.testing.assert_allclose(arm.tcp(path.waypoints_rad[[0, -1]]),
+                                   [scene.start.position, scene.goal.position], atol=1e-6)
+        dense = _polyline(path.waypoints_rad)
+        assert not any(arm_hits(arm, q, scene.obstacles) for q in dense[::2])
+
+
+def _scene_6(tmp_path):
+    arm = load_robot(ARMS["arm6"])
+    qa, qb = np.radians([40, 30, 60, 40, 0, 20]), np.radians([-40, 30, 60, 40, 0, -20])
+    mid = arm.tcp((qa + qb) / 2)
+    scene = {"name": "arm6", "obstacles": [{"type": "sphere", "center": [round(float(x), 3) for x in mid],
+                                            "radius": 0.06}],
+             "start": {"position": [round(float(x), 4) for x in arm.tcp(qa)]},
+             "goal": {"joints_deg": [-40, 30, 60, 40, 0, -20]}}
+    p = tmp_path / "arm6.yaml"
+    p.write_text(yaml.safe_dump(scene))
+    return arm, p
+
+
+def test_query_command_plans_for_another_urdf(tmp_path):
+    arm, s = _scene_6(tmp_path)
+    out = tmp_path / "t.json"
+    r = CliRunner().invoke(main, ["query", str(s), "--urdf", str(ARMS["arm6"]), "--step", "30", "--voxel", "30",
+                                  "--out", str(out), "--json", "--option", "generations=8", "--option", "pop_size=12"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)
+    wp = np.array(d["path"]["waypoints_deg"])
+    assert wp.shape[1] == 6 and np.allclose(wp[-1], [-40, 30, 60, 40, 0, -20])
+    from armdb.trajfile import read_trajectory
+    t = read_trajectory(out)
+    assert Path(t.urdf).resolve() == ARMS["arm6"].resolve() and t.q.shape[1] == 6
+
+
+def test_a_database_of_another_arm_is_refused(tmp_path, db20_path):
+    _, s = _scene_6(tmp_path)
+    r = CliRunner().invoke(main, ["query", str(s), "--urdf", str(ARMS["arm6"]), "--db", str(db20_path),
+                                  "--no-trajectory"])
+    assert r.exit_code == 2 and "built for another robot" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_missing_urdf_is_a_one_line_error(tmp_path):
+    _, s = _scene_6(tmp_path)
+    r = CliRunner().invoke(main, ["query", str(s), "--urdf", str(tmp_path / "none.urdf")])
+    assert r.exit_code == 2 and "cannot read URDF" in r.stderr and "Traceback" not in r.output
