@@ -219,6 +219,28 @@ PYBIND11_MODULE(_core, m) {
         }
         return out;
       }, "World frames (N, dof+1, 4, 4) of the bodies for joint angles q (N, dof), rad.")
+      .def("position_ik", [](const PyChain& pc, Arr<double> p, Arr<double> seeds, Arr<double> lo, Arr<double> hi,
+                             double tol, int iterations) {
+        const int n = pc.chain.n;
+        if (seeds.ndim() != 2 || seeds.shape(1) != n) throw std::invalid_argument("seeds must have shape (S, dof)");
+        check_shape(p, {3}, "p");
+        check_shape(lo, {n}, "lo");
+        check_shape(hi, {n}, "hi");
+        const int64_t S = seeds.shape(0);
+        py::array_t<double> q({py::ssize_t(S), py::ssize_t(n)});
+        py::array_t<double> err(S);
+        std::copy(seeds.data(), seeds.data() + S * n, q.mutable_data());
+        double* Q = q.mutable_data();
+        double* E = err.mutable_data();
+        const Vector3d target(p.data()[0], p.data()[1], p.data()[2]);
+        {
+          py::gil_scoped_release nogil;
+          for (int64_t i = 0; i < S; ++i)
+            E[i] = position_ik(pc.chain, target, lo.data(), hi.data(), Q + i * n, iterations, tol);
+        }
+        return py::make_tuple(q, err);
+      }, py::arg("p"), py::arg("seeds"), py::arg("lo"), py::arg("hi"), py::arg("tol"), py::arg("iterations"),
+         "Position IK of the TCP from each seed (S, dof): (q (S, dof), |p - TCP(q)| (S,)).")
       .def("geom_poses", [](const PyChain& pc, Arr<double> q) {
         const int n = pc.chain.n;
         if (q.ndim() != 2 || q.shape(1) != n) throw std::invalid_argument("q must have shape (N, dof)");

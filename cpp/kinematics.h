@@ -32,4 +32,10 @@ struct Chain {
 
 double bounding_radius(int kind, const Eigen::Vector3d& size);
 
+// Position-only IK of the TCP from the seed q (updated in place): damped least squares
+// (Levenberg-Marquardt, analytic Jacobian, every step clipped to [lo, hi]) for at most
+// `iterations` steps or until the error is below tol / 100. Returns |p - TCP(q)|.
+double position_ik(const Chain& c, const Eigen::Vector3d& p, const double* lo, const double* hi, double* q,
+                   int iterations, double tol);
+
 }  // namespace armdb

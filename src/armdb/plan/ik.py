@@ -146,44 +146,18 @@ def _dedupe(q, tol=1e-7):
 def numeric_ik(robot, p, n_seeds: int = 32, seed: int = 0, q5_values=None, tol: float = 1e-7,
                iterations: int = 60) -> np.ndarray:
     """Position IK of any serial arm: damped least squares (Levenberg-Marquardt on the TCP
-    position, analytic Jacobian, steps projected onto the joint limits) from ``n_seeds``
-    random configurations at once. Returns the distinct solutions (M, dof) rad within the
-    limits whose TCP is within ``tol`` m of p."""
+    position, analytic Jacobian, steps clipped to the joint limits; in C++,
+    ``Chain.position_ik``) from ``n_seeds`` random configurations. Returns the distinct
+    solutions (M, dof) rad within the limits whose TCP is within ``tol`` m of p."""
+    from ..exact import make_chain
     rng = np.random.default_rng(seed)
     p = np.asarray(p, dtype=np.float64)
     lo, hi = robot.lower, robot.upper
     q = lo + (hi - lo) * rng.random((n_seeds, robot.dof))
     if q5_values is not None and robot.dof == 5:
         q[:, 4] = np.resize(np.asarray(q5_values, dtype=np.float64), n_seeds)
-    from ..exact import make_chain
-    fk = make_chain(robot).fk                         # the C++ core's forward kinematics
-    err, J = _tcp_error_jacobian(robot, fk, q, p)
-    lam = np.full(n_seeds, 1e-2)
-    eye = np.eye(3)
-    for _ in range(iterations):
-        e2 = np.einsum("ij,ij->i", err, err)
-        live = e2 > (0.01 * tol) ** 2
-        if not live.any():
-            break
-        # dq = J^T (J J^T + lam^2 I)^-1 e: a 3x3 solve per seed
-        A = J @ np.swapaxes(J, 1, 2) + (lam ** 2)[:, None, None] * eye
-        dq = np.einsum("sji,sj->si", J, np.linalg.solve(A, err[..., None])[..., 0])
-        qn = np.clip(q + dq, lo, hi)
-        en, Jn = _tcp_error_jacobian(robot, fk, qn, p)
-        better = live & (np.einsum("ij,ij->i", en, en) < e2)
-        q[better], err[better], J[better] = qn[better], en[better], Jn[better]
-        lam = np.where(better, np.maximum(lam / 3, 1e-6), np.minimum(lam * 4, 1e3))
-    ok = np.linalg.norm(err, axis=1) < tol
-    return _dedupe(q[ok], 1e-5)
-
-
-def _tcp_error_jacobian(robot, fk, q, p):
-    """p - TCP(q) (S, 3) and the TCP position Jacobian (S, 3, dof): column i = a_i x (tcp - o_i)."""
-    F = np.asarray(fk(np.ascontiguousarray(q)))       # (S, n + 1, 4, 4); body i + 1 turns with joint i
-    tcp = (F[:, -1] @ robot.tool)[:, :3, 3]
-    axes = np.einsum("snij,nj->sni", F[:, 1:, :3, :3], robot.joint_axes)
-    J = np.cross(axes, tcp[:, None, :] - F[:, 1:, :3, 3])
-    return p - tcp, np.swapaxes(J, 1, 2)
+    q, err = make_chain(robot).position_ik(p, q, lo, hi, tol, iterations)
+    return _dedupe(q[err < tol], 1e-5)
 
 
 def ik_solutions(robot, p, n_phi: int = 36, q5_values=(0.0,), seed: int = 0) -> np.ndarray:
