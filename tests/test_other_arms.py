@@ -85,6 +85,29 @@ def test_planners_give_exactly_free_paths(arm, arm_db, planner):
         assert not any(arm_hits(arm, q, scene.obstacles) for q in dense[::2])
 
 
+def test_a_three_joint_arm_plans_with_the_rrt_and_the_split_says_why_not(tmp_path, armdb_cache):
+    import re
+    from armdb.db import ensure_db, open_db
+    from armdb.errors import PlanningError
+    from armdb.pipeline import plan_path
+    from armdb.plan.compare import random_scene
+    text = ARMS["arm4"].read_text()
+    text = re.sub(r'  <link name="link4">.*?</link>\n', "", text, flags=re.S)
+    text = re.sub(r'  <joint name="joint4".*?</joint>\n', "", text, flags=re.S).replace(
+        '<parent link="link4"/>\n    <child link="tool"/>', '<parent link="link3"/>\n    <child link="tool"/>')
+    (tmp_path / "arm3.urdf").write_text(text)
+    (tmp_path / "arm3.limits.yaml").write_text("acceleration: [7, 7, 7]\njerk: [8, 8, 8]\n")
+    arm = load_robot(tmp_path / "arm3.urdf")
+    assert arm.dof == 3
+    db = open_db(ensure_db(arm, 30, 30, progress=False), arm)
+    scene, _ = random_scene(arm, db, np.random.default_rng(1))
+    path = plan_path(arm, db, scene, planner="rrt")
+    assert not any(arm_hits(arm, q, scene.obstacles) for q in _polyline(path.waypoints_rad))
+    with pytest.raises(PlanningError, match="needs at least 4 joints.*this arm has 3: use the rrt planner"):
+        plan_path(arm, db, scene, planner="split")
+    db.close()
+
+
 def _scene_6(tmp_path):
     arm = load_robot(ARMS["arm6"])
     qa, qb = np.radians([40, 30, 60, 40, 0, 20]), np.radians([-40, 30, 60, 40, 0, -20])

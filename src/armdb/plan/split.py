@@ -1,5 +1,5 @@
 """The two-stage 3-2 split planner: Step 2 (joints 1-3) + Step 3 (joints 4-5; for other
-arms every joint after the third, possibly none) + lazy exact validation, in bounded rounds.
+arms every joint after the third) + lazy exact validation, in bounded rounds.
 
 Each round: A* over joints 1-3 on the surrogate values, wrist matching along its path,
 then every edge of the resulting path is checked against the real geometry. A colliding
@@ -38,9 +38,9 @@ def plan_split(cspace, checker, start, goal, options: dict, where: str = "scene"
     """start, goal: EndpointChoice (exact q and grid index). Raises PlanningError."""
     grid = cspace.grid
     lazy = LazyConstraints(cspace.blocked)
-    if len(grid.shape) < 3:
-        raise PlanningError(f"{where}: the 3-2 split needs an arm of at least 3 joints; this one has "
-                            f"{len(grid.shape)} (use the rrt planner)")
+    if len(grid.shape) < 4:
+        raise PlanningError(f"{where}: the 3-2 split needs at least 4 joints (3, then the wrist); this arm has "
+                            f"{len(grid.shape)}: use the rrt planner")
     n45 = int(np.prod(grid.shape[3:], dtype=np.int64))      # wrist values per (q1,q2,q3) point
     e1, e2 = float(options["e1"]), float(options["e2"])
     qnum = options["qnum_std"]
