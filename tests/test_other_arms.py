@@ -108,6 +108,21 @@ def test_a_three_joint_arm_plans_with_the_rrt_and_the_split_says_why_not(tmp_pat
     db.close()
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_an_arm_without_a_limits_file_has_no_acceleration_or_jerk_limit(tmp_path):
+    from armdb.traj import plan_trajectory, summary_text
+    (tmp_path / "arm4.urdf").write_text(ARMS["arm4"].read_text())          # no arm4.limits.yaml beside it
+    arm = load_robot(tmp_path / "arm4.urdf")
+    assert np.isinf(arm.acceleration).all() and np.isinf(arm.jerk).all()
+    r = plan_trajectory(arm, np.radians([[40, 30, 60, 40], [0, 40, 50, 20], [-40, 20, 70, 30]]),
+                        pop_size=8, generations=3)
+    m = r.after.margins
+    assert m["acceleration"]["joint"] is None and m["jerk"]["joint"] is None
+    assert 0 < m["velocity"]["rel"] < 1 and m["velocity"]["joint"] in range(1, 5)
+    text = summary_text(r)
+    assert "acceleration  no limit given" in text and "jerk          no limit given" in text and "nan" not in text
+
+
 def _scene_6(tmp_path):
     arm = load_robot(ARMS["arm6"])
     qa, qb = np.radians([40, 30, 60, 40, 0, 20]), np.radians([-40, 30, 60, 40, 0, -20])

@@ -369,6 +369,9 @@ def summary_text(result: TrajectoryResult) -> str:
               "", "smallest margin to each limit (after):"]
     units = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3", "torque": "N m", "position": "rad"}
     for kind, m in a.margins.items():
+        if m["joint"] is None:
+            lines.append(f"  {kind:<13} no limit given")
+            continue
         lines.append(f"  {kind:<13} {m['abs']:9.4f} {units[kind]:<8} ({100 * m['rel']:5.1f}% of the "
                      f"{'range' if kind == 'position' else 'limit'}, joint {m['joint']})")
     if result.rounds or result.rejected:

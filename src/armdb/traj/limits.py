@@ -193,9 +193,14 @@ def margins(robot: RobotModel, pv, pa, pj, pt, qmin, qmax) -> dict:
     out = {}
     for kind, peak, lim in (("velocity", pv, robot.velocity), ("acceleration", pa, robot.acceleration),
                             ("jerk", pj, robot.jerk), ("torque", pt, robot.effort)):
+        fin = np.isfinite(lim)
+        if not fin.any():               # no limit given for any joint (e.g. no <name>.limits.yaml)
+            out[kind] = {"abs": np.inf, "rel": np.inf, "joint": None}
+            continue
         m = lim - peak
-        j = int(np.argmin(m / lim))
-        out[kind] = {"abs": float(m[j]), "rel": float(m[j] / lim[j]), "joint": j + 1}
+        rel = np.where(fin, m / np.where(fin, lim, 1.0), np.inf)
+        j = int(np.argmin(rel))
+        out[kind] = {"abs": float(m[j]), "rel": float(rel[j]), "joint": j + 1}
     m = np.minimum(qmin - robot.lower, robot.upper - qmax)
     rel = m / (robot.upper - robot.lower)
     j = int(np.argmin(rel))
