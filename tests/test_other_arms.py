@@ -108,6 +108,15 @@ def test_a_three_joint_arm_plans_with_the_rrt_and_the_split_says_why_not(tmp_pat
     db.close()
 
 
+def test_info_describes_another_arms_database_by_its_stored_urdf(arm, arm_db):
+    r = CliRunner().invoke(main, ["info", str(arm_db.path), "--no-verify"])
+    assert r.exit_code == 0, r.output
+    assert f"robot       {arm.name}  urdf sha256 {arm.sha256[:16]}" in r.stdout
+    assert f"q{arm.dof}  " in r.stdout and f"q{arm.dof + 1}  " not in r.stdout
+    r = CliRunner().invoke(main, ["info", str(arm_db.path), "--no-verify", "--urdf", str(ARMS["arm6" if arm.dof == 4 else "arm4"])])
+    assert r.exit_code == 2 and "built for another robot" in r.stderr
+
+
 @pytest.mark.filterwarnings("error::RuntimeWarning")
 def test_an_arm_without_a_limits_file_has_no_acceleration_or_jerk_limit(tmp_path):
     from armdb.traj import plan_trajectory, summary_text

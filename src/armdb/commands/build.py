@@ -14,6 +14,21 @@ def _robot(urdf):
     return load_robot(urdf)
 
 
+def _stored_robot(path, tmp: Path):
+    """The robot of the URDF a database stores (/robot/urdf), or the shipped arm when the
+    file has none that loads (opening the database then says what is wrong)."""
+    import h5py
+    from ..errors import RobotError
+    try:
+        with h5py.File(path, "r") as f:
+            text = f["robot/urdf"][()]
+        text = text.decode() if isinstance(text, bytes) else str(text)
+        (tmp / "stored.urdf").write_text(text)
+        return _robot(tmp / "stored.urdf")
+    except (OSError, KeyError, TypeError, ValueError, UnicodeDecodeError, RobotError):
+        return _robot(None)
+
+
 @click.command("build")
 @click.option("--step", "step", type=float, default=20.0, help="Joint grid step in degrees.")
 @click.option("--voxel", "voxel", type=float, default=20.0, help="Voxel edge in millimetres.")
@@ -75,13 +90,17 @@ def _interrupted(robot, step, voxel, out):
 
 @click.command("info")
 @click.argument("path", type=click.Path(dir_okay=False))
-@click.option("--urdf", type=click.Path(dir_okay=False), default=None, help="Robot URDF the database must match.")
+@click.option("--urdf", type=click.Path(dir_okay=False), default=None,
+              help="Robot URDF the database must match. Default: the URDF stored in the database.")
 @click.option("--no-verify", is_flag=True, help="Skip reading every dataset to check its checksums.")
 def info_cmd(path, urdf, no_verify):
     """Describe a database: grid, dataset sizes, entry counts, build time, checksum status."""
+    import tempfile
     from ..db.database import open_db
     from ..db.store import verify_checksums
-    db = open_db(path, _robot(urdf))
+    with tempfile.TemporaryDirectory() as tmp:
+        robot = _robot(urdf) if urdf is not None else _stored_robot(path, Path(tmp))
+        db = open_db(path, robot)
     try:
         a, g, v, f = db.attrs, db.grid, db.voxels, db.f
         click.echo(f"file        {db.path} ({db.path.stat().st_size / 1e6:.2f} MB)")
