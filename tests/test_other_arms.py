@@ -156,7 +156,23 @@ def test_query_command_plans_for_another_urdf(tmp_path):
     assert wp.shape[1] == 6 and np.allclose(wp[-1], [-40, 30, 60, 40, 0, -20])
     from armdb.trajfile import read_trajectory
     t = read_trajectory(out)
-    assert Path(t.urdf).resolve() == ARMS["arm6"].resolve() and t.q.shape[1] == 6
+    assert Path(t.urdf) == ARMS["arm6"].resolve() and t.q.shape[1] == 6
+    # MuJoCo finds the arm by the file's (absolute) URDF path; moved away, it asks for --urdf
+    r = CliRunner().invoke(main, ["verify", str(out)])
+    assert r.exit_code == 0 and "result: ok" in r.stdout, r.output
+    d = json.loads(out.read_text())
+    d["urdf"] = str(tmp_path / "gone" / "arm6.urdf")
+    moved = tmp_path / "moved.json"
+    moved.write_text(json.dumps(d))
+    r = CliRunner().invoke(main, ["verify", str(moved)])
+    assert r.exit_code == 2 and "which is not here" in r.stderr and "give --urdf" in r.stderr
+    r = CliRunner().invoke(main, ["verify", str(moved), "--urdf", str(ARMS["arm6"])])
+    assert r.exit_code == 0 and "result: ok" in r.stdout, r.output
+
+
+def test_urdf_paths_are_kept_absolute(monkeypatch):
+    monkeypatch.chdir(DATA)
+    assert Path(load_robot("arm4.urdf").urdf_path) == ARMS["arm4"].resolve()
 
 
 def test_a_database_of_another_arm_is_refused(tmp_path, db20_path):

@@ -309,7 +309,7 @@ def load_robot(path: str | Path | None = None) -> RobotModel:
             raise RobotError(f"{limits_file}: acceleration and jerk need {n} positive values each")
 
     return RobotModel(
-        name=root.get("name", path.stem), urdf_path=str(path), urdf_text=text,
+        name=root.get("name", path.stem), urdf_path=str(path.resolve()), urdf_text=text,
         joint_names=tuple(jnames), body_names=tuple(body_names),
         joint_origins=np.array(origins), joint_axes=np.array(axes),
         lower=np.array(lo), upper=np.array(hi), velocity=np.array(vel), effort=np.array(eff),

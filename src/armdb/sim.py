@@ -62,13 +62,19 @@ EFFORT_TOL = 1e-6             # relative excess over the effort limit
 def robot_for(traj: TrajectoryFile, robot: RobotModel | None = None) -> RobotModel:
     """The robot a trajectory was planned for: the given one, else the file's URDF if it
     exists here, else the shipped arm. Joint names must match."""
+    missing = None
     if robot is None:
         if traj.urdf and Path(traj.urdf).is_file():
             robot = load_robot(traj.urdf)
         else:
+            missing = traj.urdf
             robot = load_robot()
     if tuple(robot.joint_names) != tuple(traj.joint_names):
-        raise TrajectoryError(f"{traj.source or 'trajectory'}: joint_names {list(traj.joint_names)} do not match "
+        what = traj.source or "trajectory"
+        if missing:
+            raise TrajectoryError(f"{what}: planned for {missing}, which is not here, and its joints "
+                                  f"{list(traj.joint_names)} are not the shipped arm's: give --urdf")
+        raise TrajectoryError(f"{what}: joint_names {list(traj.joint_names)} do not match "
                               f"robot {robot.name!r} {list(robot.joint_names)}")
     return robot
 
@@ -515,7 +521,11 @@ def format_report(rep: VerifyReport, max_contacts: int = 20) -> str:
         for b in rep.breaches:
             lines.append(f"  {b.source} {b.quantity} {b.joint}: {b.peak:.4g} beyond {b.limit:.4g} at t = {b.t:.3f} s")
     else:
-        lines.append("limits: position, velocity, acceleration, jerk and effort all met")
+        kinds = [k for k, lim in (("position", r.upper), ("velocity", r.velocity), ("acceleration", r.acceleration),
+                                  ("jerk", r.jerk), ("effort", r.effort)) if np.isfinite(lim).any()]
+        unset = [k for k in ("acceleration", "jerk") if k not in kinds]
+        lines.append(f"limits: {', '.join(kinds[:-1])} and {kinds[-1]} all met"
+                     + (f" ({' and '.join(unset)}: no limit given)" if unset else ""))
     lines.append("result: " + ("ok" if rep.ok else "FAILED (" + ", ".join(
         x for x, bad in (("contact", not rep.collision_free), ("limit breach", not rep.limits_ok)) if bad) + ")"))
     return "\n".join(lines)

@@ -11,6 +11,8 @@ import click
 
 @click.command("verify")
 @click.argument("trajectory", type=click.Path(dir_okay=False))
+@click.option("--urdf", type=click.Path(dir_okay=False), default=None,
+              help="Robot URDF (default: the one the trajectory file names, if it is here; else the shipped arm).")
 @click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
               help="Scene file whose obstacles to simulate (default: the scene stored in the trajectory).")
 @click.option("--plots", "plots", type=click.Path(file_okay=False), default=None,
@@ -20,7 +22,7 @@ import click
               help="Simulation time step in seconds (at most 0.001).")
 @click.option("--wn", type=float, default=40.0, show_default=True,
               help="Bandwidth of the computed-torque feedback, rad/s (Kp = wn^2, Kd = 2 wn).")
-def verify_cmd(trajectory, scene, plots, as_json, timestep, wn):
+def verify_cmd(trajectory, scene, urdf, plots, as_json, timestep, wn):
     """Simulate TRAJECTORY in MuJoCo among the scene's obstacles and a floor at z = 0.
 
     Reports every contact between the arm and an obstacle or the floor and between
@@ -32,7 +34,9 @@ def verify_cmd(trajectory, scene, plots, as_json, timestep, wn):
     from ..sim import format_report, verify
     if not wn > 0:
         raise ArmdbError(f"--wn {wn}: must be positive")
-    rep = verify(trajectory, scene=scene, timestep=timestep, wn=wn)
+    from ..robot import load_robot
+    robot = load_robot(urdf) if urdf is not None else None
+    rep = verify(trajectory, scene=scene, robot=robot, timestep=timestep, wn=wn)
     written = []
     if plots:
         from ..simplots import write_verify_plots
