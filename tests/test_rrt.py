@@ -122,6 +122,16 @@ def test_no_path_is_a_planning_error(robot):
         plan_path(robot, cs, sc, planner="rrt", checker=ch)
 
 
+def test_default_iteration_cap_grows_with_the_grid(robot):
+    from armdb.plan.rrt import default_iterations
+    assert default_iterations(1000) == 20000 and default_iterations(25 * 10 ** 6) == 10 ** 6
+    grid = grid_of(robot)
+    wall = (np.radians([-30, -200, -200, -200, -200]), np.radians([30, 200, 200, 200, 200]))
+    cs = cspace_from_boxes(grid, [wall])
+    with pytest.raises(PlanningError, match=f"RRT found no path within {max(20000, grid.size // 25)} iterations"):
+        plan_path(robot, cs, _scene([-80, 0, 0, 0, 0], [80, 0, 0, 0, 0]), planner="rrt", checker=BoxChecker([wall]))
+
+
 def test_start_equals_goal(robot):
     grid = grid_of(robot)
     cs = cspace_from_boxes(grid, [])

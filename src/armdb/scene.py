@@ -129,7 +129,9 @@ OPTION_SPECS: dict[str, OptionSpec] = {
                          "+ margin, box edges and cylinder heights + 2 x margin); clearance is reported to the "
                          "obstacles as given", 0.0, 1.0),
     "max_rounds": OptionSpec("int", 100, "rounds of search + lazy exact validation before giving up", 1, 10000),
-    "rrt_iterations": OptionSpec("int", 20000, "RRT baseline: expansion attempts per round", 1, 10 ** 8),
+    "rrt_iterations": OptionSpec("int_or_none", None, "RRT baseline: expansion attempts per round; default: one per "
+                                 "25 grid configurations, at least 20000 (21879 for arm5 at step 20, 582813 at "
+                                 "step 10)", 1, 10 ** 8),
     "rrt_goal_bias": OptionSpec("float", 0.1, "RRT baseline: probability of sampling the goal", 0.0, 1.0),
     "rrt_step": OptionSpec("str", "axis", "RRT baseline: 'axis' moves one joint per step (paper Table 5), "
                            "'diagonal' moves every joint one step toward the sample", choices=("axis", "diagonal")),

@@ -40,21 +40,28 @@ def rrt_grid(blocked: np.ndarray, start, goal, rng: np.random.Generator, iterati
     return np.stack(np.unravel_index(ids, blocked.shape), axis=-1).astype(np.int64), int(used)
 
 
+def default_iterations(n_configurations: int) -> int:
+    """The default cap per round: one expansion attempt per 25 grid configurations, at least
+    20,000 (the goal-biased RRT needs about 100 at step 20; finer grids need more)."""
+    return max(20000, int(n_configurations) // 25)
+
+
 def plan_rrt(cspace, checker, start, goal, options: dict, rng: np.random.Generator, where: str = "scene") -> GridPlan:
     grid = cspace.grid
     lazy = LazyConstraints(cspace.blocked)
+    cap = options["rrt_iterations"]
+    cap = default_iterations(grid.size) if cap is None else int(cap)
     step = np.radians(float(options["check_step_deg"]))
     tm = {"rrt": 0.0, "validate": 0.0}
     info = {"iterations": []}
     for rnd in range(1, int(options["max_rounds"]) + 1):
         t = time.perf_counter()
-        path, used = rrt_grid(lazy.blocked, start.index, goal.index, rng, int(options["rrt_iterations"]),
+        path, used = rrt_grid(lazy.blocked, start.index, goal.index, rng, cap,
                               float(options["rrt_goal_bias"]), options["rrt_step"], lazy.edges5)
         tm["rrt"] += time.perf_counter() - t
         info["iterations"].append(used)
         if path is None:
-            raise PlanningError(f"{where}: RRT found no path within {options['rrt_iterations']} iterations "
-                                f"(options.rrt_iterations)")
+            raise PlanningError(f"{where}: RRT found no path within {cap} iterations (options.rrt_iterations)")
         qs, bad = validate_round(checker, grid, path, start, goal, step, lazy, tm, where)
         if not bad:
             return GridPlan(path, qs, rnd, tm, info)
