@@ -254,6 +254,9 @@ def test_damaged_string_heap_does_not_hang(pristine, work):
     r = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert "string heap" in r.stdout
+    # armdb info reads the stored URDF (a string in such a heap) before opening: guarded too
+    r = subprocess.run([sys.executable, "-m", "armdb", "info", str(path)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "string heap" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
 # ---------------------------------------------------------------------------------------

@@ -17,16 +17,16 @@ def _robot(urdf):
 def _stored_robot(path, tmp: Path):
     """The robot of the URDF a database stores (/robot/urdf), or the shipped arm when the
     file has none that loads (opening the database then says what is wrong)."""
-    import h5py
+    from ..db.store import file_urdf_text
     from ..errors import RobotError
-    try:
-        with h5py.File(path, "r") as f:
-            text = f["robot/urdf"][()]
-        text = text.decode() if isinstance(text, bytes) else str(text)
+    text = file_urdf_text(Path(path))
+    if text is not None:
         (tmp / "stored.urdf").write_text(text)
-        return _robot(tmp / "stored.urdf")
-    except (OSError, KeyError, TypeError, ValueError, UnicodeDecodeError, RobotError):
-        return _robot(None)
+        try:
+            return _robot(tmp / "stored.urdf")
+        except RobotError:
+            pass
+    return _robot(None)
 
 
 @click.command("build")

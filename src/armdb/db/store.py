@@ -410,18 +410,32 @@ def content_hash(path, block: int = 1 << 24) -> str:
     return h.hexdigest()
 
 
-def file_attr(path: Path, name: str) -> str | None:
-    """A root attribute (as text, "" when absent) of an existing armdb file, or None when it
-    is not one. The heaps are checked before libhdf5 parses the file."""
+def _read_armdb_file(path: Path, read):
+    """read(h5py file) of an existing armdb file, or None when it is not one or read fails.
+    The heaps are checked before libhdf5 parses the file."""
     if check_heaps(path) is not None:
         return None
     try:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format", None) is None:
                 return None
-            return str(f.attrs.get(name, ""))
-    except (OSError, ValueError, RuntimeError, TypeError):
+            return read(f)
+    except (OSError, ValueError, RuntimeError, TypeError, KeyError, UnicodeDecodeError):
         return None
+
+
+def file_attr(path: Path, name: str) -> str | None:
+    """A root attribute (as text, "" when absent) of an existing armdb file, or None when it
+    is not one."""
+    return _read_armdb_file(path, lambda f: str(f.attrs.get(name, "")))
+
+
+def file_urdf_text(path: Path) -> str | None:
+    """The URDF an armdb file was built from (/robot/urdf), or None."""
+    def read(f):
+        t = f["robot/urdf"][()]
+        return t.decode() if isinstance(t, bytes) else str(t)
+    return _read_armdb_file(path, read)
 
 
 def file_urdf_sha(path: Path) -> str | None:
