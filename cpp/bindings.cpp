@@ -173,7 +173,6 @@ EdgeSet edge_set(const Arr<int64_t>& pairs) {
   return e;
 }
 
-// (K, n4, n5) of a wrist matching problem; throws on inconsistent shapes or indices.
 // (K, wrist grid) of stacked wrist maps; checks dist, the cell ids and both wrist indices.
 std::pair<int, WristGrid> wrist_shape(const Arr<bool>& maps, const Arr<double>& dist, const Arr<int64_t>& cell,
                                       const std::vector<int>& w, const std::vector<int>& wg) {

@@ -111,13 +111,12 @@ WristGrid::WristGrid(const std::vector<int>& d) : dims(d), stride(d.size()) {
     stride[i] = size;
     size *= d[i];
   }
-  // every offset in {-1, 0, 1}^m, lexicographic (the first axis slowest)
+  // every offset in {-1, 0, 1}^m, lexicographic: offset o's base-3 digits, the first axis
+  // most significant
   int n_off = 1;
   for (int i = 0; i < m; ++i) n_off *= 3;
   for (int o = 0; o < n_off; ++o)
-    for (int i = m - 1, r = o; i >= 0; --i, r /= 3) offsets.push_back(r % 3 - 1);
-  // reorder as: for i, offsets[o * m + i]; the loop above filled each offset's axes last-first
-  for (int o = 0; o < n_off; ++o) std::reverse(offsets.begin() + o * m, offsets.begin() + (o + 1) * m);
+    for (int i = 0, p = n_off / 3; i < m; ++i, p /= 3) offsets.push_back(o / p % 3 - 1);
 }
 
 bool WristGrid::step(const int* x, int o, int* y) const {

@@ -1,5 +1,6 @@
 """Test doubles: a checker with the interface of armdb.exact.Checker whose 'geometry' is a
-set of axis-aligned boxes in joint space (rad), and synthetic CSpaces."""
+set of axis-aligned boxes in joint space (rad), and synthetic CSpaces; and dense samples
+of a joint-space polyline."""
 
 from __future__ import annotations
 
@@ -64,3 +65,14 @@ def cspace_from_boxes(grid, boxes):
     for lo, hi in boxes:
         blocked |= np.all((q >= np.asarray(lo)) & (q <= np.asarray(hi)), axis=-1)
     return CSpace(grid=grid, blocked=blocked)
+
+
+def polyline(W, step):
+    """Samples of the straight segments between the rows of W, at most `step` rad apart in
+    every joint, both ends included."""
+    out = []
+    for a, b in zip(W[:-1], W[1:]):
+        k = max(1, int(np.ceil(np.abs(b - a).max() / step)))
+        out.append(a + np.linspace(0, 1, k + 1)[:-1, None] * (b - a))
+    out.append(W[-1:])
+    return np.concatenate(out)

@@ -13,6 +13,7 @@ from click.testing import CliRunner
 
 from armdb.cli import main
 from armdb.robot import load_robot
+from _planfakes import polyline
 from oracle import arm_hits
 
 DATA = Path(__file__).parent.parent / "examples" / "robots"
@@ -61,14 +62,6 @@ def test_numeric_ik_reaches_the_point_by_pinocchio(arm):
     assert found >= 19
 
 
-def _polyline(W, step=np.radians(1.0)):
-    out = []
-    for a, b in zip(W[:-1], W[1:]):
-        k = max(1, int(np.ceil(np.abs(b - a).max() / step)))
-        out.append(a + np.linspace(0, 1, k + 1)[:-1, None] * (b - a))
-    return np.concatenate(out + [W[-1:]])
-
-
 @pytest.mark.parametrize("planner", ["split", "rrt"])
 def test_planners_give_exactly_free_paths(arm, arm_db, planner):
     from armdb.pipeline import plan_path
@@ -81,7 +74,7 @@ def test_planners_give_exactly_free_paths(arm, arm_db, planner):
         assert not cspace.blocked[tuple(path.grid_path.T)].any()       # never through a blocked cell
         np.testing.assert_allclose(arm.tcp(path.waypoints_rad[[0, -1]]),
                                    [scene.start.position, scene.goal.position], atol=1e-6)
-        dense = _polyline(path.waypoints_rad)
+        dense = polyline(path.waypoints_rad, np.radians(1.0))
         assert not any(arm_hits(arm, q, scene.obstacles) for q in dense[::2])
 
 
@@ -102,7 +95,7 @@ def test_a_three_joint_arm_plans_with_the_rrt_and_the_split_says_why_not(tmp_pat
     db = open_db(ensure_db(arm, 30, 30, progress=False), arm)
     scene, _ = random_scene(arm, db, np.random.default_rng(1))
     path = plan_path(arm, db, scene, planner="rrt")
-    assert not any(arm_hits(arm, q, scene.obstacles) for q in _polyline(path.waypoints_rad))
+    assert not any(arm_hits(arm, q, scene.obstacles) for q in polyline(path.waypoints_rad, np.radians(1.0)))
     with pytest.raises(PlanningError, match="needs at least 4 joints.*this arm has 3: use the rrt planner"):
         plan_path(arm, db, scene, planner="split")
     db.close()

@@ -12,6 +12,7 @@ from armdb.errors import PlanningError, TrajectoryError
 from armdb.plots import write_plots
 from armdb.traj import MAX_CHECK_STEP_DEG, plan_trajectory, summary_text
 from armdb.traj.paper import table4_rad
+from _planfakes import polyline
 
 SMALL = dict(pop_size=12, generations=6, seed=0)
 BIG = 1e3
@@ -50,15 +51,6 @@ def _dense(result, n=40001):
     u = np.linspace(0, 1, n)
     T = result.duration
     return [b(u)] + [b.derivative(d)(u) / T ** d for d in (1, 2, 3)]
-
-
-def _polyline(W, step=np.radians(0.1)):
-    out = []
-    for a, b in zip(W[:-1], W[1:]):
-        k = max(1, int(np.ceil(np.abs(b - a).max() / step)))
-        out.append(a + np.linspace(0, 1, k + 1)[:-1, None] * (b - a))
-    out.append(W[-1:])
-    return np.concatenate(out)
 
 
 def _assert_within_limits(robot, result):
@@ -118,7 +110,7 @@ def test_duration_override_and_too_short(robot):
 def test_collision_is_repaired_by_inserting_waypoints(robot):
     W = table4_rad()
     box = JointBox([-70, -BIG, -BIG, -BIG, -BIG], [-40, BIG, BIG, BIG, BIG])   # under the -58 deg overshoot
-    assert not box.collides(_polyline(W)).any()                               # the path itself is free
+    assert not box.collides(polyline(W, np.radians(0.1))).any()                               # the path itself is free
     n0 = len(box.calls)
     r = plan_trajectory(robot, W, checker=box, optimize=False)
     n_calls = sum(len(c) for c in box.calls[n0:])
@@ -135,7 +127,7 @@ def test_collision_is_repaired_by_inserting_waypoints(robot):
 def test_colliding_front_solutions_are_rejected(robot):
     W = table4_rad()
     box = JointBox([-35, -BIG, -BIG, -BIG, -BIG], [-31, BIG, BIG, BIG, BIG])
-    assert not box.collides(_polyline(W)).any()
+    assert not box.collides(polyline(W, np.radians(0.1))).any()
     r = plan_trajectory(robot, W, checker=box, **SMALL)
     assert r.rejected
     assert not box.collides(_dense(r)[0]).any()
@@ -148,12 +140,12 @@ def test_sphere_obstacle_on_forward_kinematics(robot):
     probe = SphereFK(robot, np.zeros(3), 0.0)
     # the TCP sample of the chord-length spline farthest from every point of the straight path
     tcp = robot.tcp(free.q[::20])
-    path_pts = probe.points(_polyline(W, np.radians(0.5))).reshape(-1, 3)
+    path_pts = probe.points(polyline(W, np.radians(0.5))).reshape(-1, 3)
     gap = np.array([np.linalg.norm(path_pts - p, axis=1).min() for p in tcp])
     k = int(np.argmax(gap))
     assert gap[k] > 0.02
     probe = SphereFK(robot, tcp[k], 0.5 * gap[k])
-    assert not probe.collides(_polyline(W)).any()        # the straight path is free
+    assert not probe.collides(polyline(W, np.radians(0.1))).any()        # the straight path is free
     assert probe.collides(free.q).any()
     r = plan_trajectory(robot, W, checker=probe, optimize=False)
     assert r.rounds >= 1
@@ -280,10 +272,10 @@ def test_with_the_exact_fcl_checker(robot):
     W = table4_rad()
     free = plan_trajectory(robot, W, optimize=False)
     tcp = robot.tcp(free.q[::50])
-    path_tcp = robot.tcp(_polyline(W, np.radians(0.5)))
+    path_tcp = robot.tcp(polyline(W, np.radians(0.5)))
     gap = np.array([np.linalg.norm(path_tcp - p, axis=1).min() for p in tcp])
     k = int(np.argmax(gap))
     checker = exact.Checker(robot, [Obstacle("sphere", tcp[k], radius=0.3 * gap[k])])
-    assert not checker.collides(_polyline(W)).any() and checker.collides(free.q).any()
+    assert not checker.collides(polyline(W, np.radians(0.1))).any() and checker.collides(free.q).any()
     r = plan_trajectory(robot, W, checker=checker, optimize=False)
     assert r.rounds >= 1 and not checker.collides(_dense(r, 20001)[0]).any()

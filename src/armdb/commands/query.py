@@ -163,9 +163,9 @@ def query_cmd(scene_file, urdf, db_path, step, voxel, planner, seed, out_path, c
 
     Reads the scene, extracts its OCQD subset from the database, finds start and goal
     (Step 1), joints 1-3 (Step 2, A*) and the wrist joints (Step 3; joints 4-5 of the
-    shipped arm) and checks every edge against the exact geometry; then fits the quintic B-spline through the path, reshapes
-    its knot intervals with NSGA-II (low jerk and acceleration within the joint limits)
-    and checks the result exactly again. Prints the path like the paper's Table 4 and
+    shipped arm) and checks every edge against the exact geometry; then fits the quintic
+    B-spline through the path, reshapes its knot intervals with NSGA-II (low jerk and
+    acceleration within the joint limits) and checks the result exactly again. Prints the path like the paper's Table 4 and
     the trajectory's summary. Nothing is written unless everything succeeded; a
     trajectory that collides or breaks a limit is never written.
 
@@ -185,8 +185,8 @@ def query_cmd(scene_file, urdf, db_path, step, voxel, planner, seed, out_path, c
                              "(the path alone is written with --path-out)")
     overrides = {**parse_option_flags(option_flags), **flag_options(no_optimize, duration, objectives)}
     q = query(scene_file, out=out_path, plots=plots_dir, seed=seed, db=db_path, robot=robot, options=overrides,
-              planner=planner,
-              csv=csv_path, path_out=path_out, trajectory=not no_trajectory, step=step, voxel=voxel, progress=True)
+              planner=planner, csv=csv_path, path_out=path_out, trajectory=not no_trajectory, step=step,
+              voxel=voxel, progress=True)
     if as_json:
         click.echo(json.dumps(q.summary))
     else:

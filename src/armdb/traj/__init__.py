@@ -302,19 +302,18 @@ def plan_trajectory(robot: RobotModel, waypoints_rad, *, checker=None, duration=
                     return _result(robot, W, W0, spline, T, chord, T_ref, chk, opt, idx, objectives,
                                    timings, rnd, n_checked, rejected, t_start)
                 rejected.append(f"round {rnd} {'chord-length' if idx < 0 else f'front #{idx}'}: {chk.reason}")
-                failures.append((spline, chk))
-            repairable = [f for f in failures if len(f[1].bad_u) and _held_at_limit(robot, W, f[0].params, f[1]) is None]
+                failures.append((spline, chk, _held_at_limit(robot, W, spline.params, chk)))
+            repairable = [f for f in failures if len(f[1].bad_u) and f[2] is None]
             if repairable and rnd < max_rounds:
                 break
         if repairable and rnd < max_rounds:
-            spline, chk = repairable[0]
+            spline, chk, _ = repairable[0]
             W = _subdivide(W, spline.params, chk.bad_u)
             continue
-        spline, chk = failures[-1]                        # the chord-length allocation's
+        _, chk, k = failures[-1]                          # the chord-length allocation's
         if not len(chk.bad_u):                            # a limit no subdivision fixes
             hint = "; give a longer duration" if duration is not None else ""
             raise PlanningError(f"no trajectory within the limits at T = {T_ref:.3f} s: {chk.reason}{hint}")
-        k = _held_at_limit(robot, W, spline.params, chk)
         if k is not None and not repairable:
             raise PlanningError(f"no safe trajectory after {rnd} repair rounds: {chk.reason} at waypoint {k}, "
                                 "which lies on that limit (no subdivision moves it off)")
