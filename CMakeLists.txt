@@ -38,6 +38,8 @@ pybind11_add_module(_core
   cpp/search.cpp
   cpp/mesh.cpp
   cpp/bind_mesh.cpp
+  cpp/points.cpp
+  cpp/bind_points.cpp
 )
 target_include_directories(_core PRIVATE cpp)
 target_link_libraries(_core PRIVATE Eigen3::Eigen fcl Threads::Threads PkgConfig::DEFLATE)

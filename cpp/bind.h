@@ -11,3 +11,4 @@ void bind_builder(pybind11::module_& m);
 void bind_geometry(pybind11::module_& m);
 void bind_chunks(pybind11::module_& m);
 void bind_mesh(pybind11::module_& m);
+void bind_points(pybind11::module_& m);

@@ -174,13 +174,9 @@ double rest_reach(const Chain& c, int body) {
 }
 
 namespace {
+// n unit; a mesh by its bounding sphere (about its pose's origin)
 double extent_along(const Geom& ge, const Vector3d& n) {
-  const Eigen::Matrix3d R = ge.pose.linear();
-  if (ge.kind == SPHERE) return ge.size[0];
-  if (ge.kind == BOX) return 0.5 * (ge.size[0] * std::abs(R.col(0).dot(n)) + ge.size[1] * std::abs(R.col(1).dot(n)) +
-                                    ge.size[2] * std::abs(R.col(2).dot(n)));
-  const double an = std::abs(R.col(2).dot(n));
-  return 0.5 * ge.size[1] * an + ge.size[0] * std::sqrt(std::max(0.0, 1.0 - an * an));
+  return ge.kind == MESH ? ge.bound : half_extent(ge.kind, ge.pose.linear(), ge.size, n);
 }
 }  // namespace
 

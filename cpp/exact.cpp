@@ -3,6 +3,7 @@
 #include <fcl/geometry/shape/box.h>
 #include <fcl/geometry/shape/capsule.h>
 #include <fcl/geometry/shape/cylinder.h>
+#include <fcl/geometry/shape/halfspace.h>
 #include <fcl/geometry/shape/sphere.h>
 #include <fcl/narrowphase/collision.h>
 #include <fcl/narrowphase/distance.h>
@@ -13,12 +14,14 @@
 
 #include "geometry.h"
 #include "mesh.h"
+#include "points.h"
 
 namespace armdb {
 
 std::shared_ptr<fcl::CollisionGeometryd> make_shape(int kind, const Eigen::Vector3d& s) {
   if (kind == SPHERE) return std::make_shared<fcl::Sphered>(s[0]);
   if (kind == BOX) return std::make_shared<fcl::Boxd>(s[0], s[1], s[2]);
+  if (kind == PLANE) return std::make_shared<fcl::Halfspaced>(Eigen::Vector3d::UnitZ(), 0.0);
   return std::make_shared<fcl::Cylinderd>(s[0], s[1]);
 }
 
@@ -29,6 +32,7 @@ void Obstacles::add(int k, const Eigen::Isometry3d& T, const Eigen::Vector3d& s)
   bound.push_back(bounding_radius(k, s));
   shape.push_back(make_shape(k, s));
   mesh.push_back(nullptr);
+  cloud.push_back(nullptr);
   margin.push_back(0.0);
 }
 
@@ -39,7 +43,19 @@ void Obstacles::add_mesh(std::shared_ptr<const Mesh> m, const Eigen::Isometry3d&
   bound.push_back(m->center.norm() + m->radius + std::max(0.0, grow));
   shape.push_back(m->bvh);
   mesh.push_back(std::move(m));
+  cloud.push_back(nullptr);
   margin.push_back(std::max(0.0, grow));
+}
+
+void Obstacles::add_points(std::shared_ptr<const PointCloud> c, const Eigen::Isometry3d& T, double r) {
+  kind.push_back(POINTS);
+  pose.push_back(T);
+  size.push_back(Eigen::Vector3d(r, 0, 0));
+  bound.push_back((0.5 * (c->lo() + c->hi())).norm() + c->radius() + r);
+  shape.push_back(nullptr);
+  mesh.push_back(nullptr);
+  cloud.push_back(std::move(c));
+  margin.push_back(0.0);
 }
 
 bool fcl_collide(const fcl::CollisionGeometryd* a, const Eigen::Isometry3d& Ta,
@@ -80,6 +96,39 @@ bool solids_collide(const Solid& a, const Solid& b) {
   return fcl_collide(a.shape, *a.pose, b.shape, *b.pose);
 }
 
+namespace {
+
+// The smallest n . x over a posed solid (n unit), its margin included.
+double lowest_along(const Solid& s, const Eigen::Vector3d& n) {
+  if (s.mesh) return s.mesh->lowest_along(*s.pose, n) - s.margin;
+  return n.dot(s.pose->translation()) - half_extent(s.kind, s.pose->linear(), *s.size, n) - s.margin;
+}
+
+// The solid as the cloud sees it, posed in the cloud's frame.
+SolidRef cloud_ref(const Solid& s) {
+  return {s.mesh ? MESH : s.kind, s.size ? *s.size : Eigen::Vector3d::Zero(), s.mesh, 0.0};
+}
+
+}  // namespace
+
+bool touches_obstacle(const Solid& s, const Obstacles& obs, size_t o) {
+  const Eigen::Isometry3d& T = obs.pose[o];
+  if (obs.kind[o] == PLANE) return lowest_along(s, plane_normal(T)) <= plane_offset(T) + kTouchTol;
+  if (obs.kind[o] == POINTS)
+    return obs.cloud[o]->meets(cloud_ref(s), T.inverse() * *s.pose, obs.size[o][0] + s.margin);
+  const Solid b{obs.shape[o].get(), obs.mesh[o].get(), &T, obs.margin[o], obs.kind[o], &obs.size[o]};
+  return solids_collide(s, b);
+}
+
+double obstacle_distance(const Solid& s, const Obstacles& obs, size_t o) {
+  const Eigen::Isometry3d& T = obs.pose[o];
+  if (obs.kind[o] == PLANE) return std::max(0.0, lowest_along(s, plane_normal(T)) - plane_offset(T));
+  if (obs.kind[o] == POINTS)
+    return obs.cloud[o]->distance(cloud_ref(s), T.inverse() * *s.pose, obs.size[o][0] + s.margin);
+  if (touches_obstacle(s, obs, o)) return 0.0;
+  return std::max(0.0, fcl_distance(s.shape, *s.pose, obs.shape[o].get(), T) - s.margin - obs.margin[o]);
+}
+
 ChainShapes::ChainShapes(const Chain& c) {
   for (const auto& g : c.geoms) shape.push_back(g.kind == MESH ? g.mesh->bvh : make_shape(g.kind, g.size));
   for (size_t i = 0; i < c.geoms.size(); ++i)
@@ -105,11 +154,11 @@ void geom_poses(const Chain& c, const double* q, std::vector<Eigen::Isometry3d>&
 namespace {
 
 Solid geom_solid(const Chain& c, const ChainShapes& cs, const ChainData& d, size_t g) {
-  return {cs.shape[g].get(), c.geoms[g].mesh.get(), &d.P[g]};
+  return {cs.shape[g].get(), c.geoms[g].mesh.get(), &d.P[g], 0.0, c.geoms[g].kind, &c.geoms[g].size};
 }
 
 Solid obstacle_solid(const Obstacles& obs, size_t o) {
-  return {obs.shape[o].get(), obs.mesh[o].get(), &obs.pose[o], obs.margin[o]};
+  return {obs.shape[o].get(), obs.mesh[o].get(), &obs.pose[o], obs.margin[o], obs.kind[o], &obs.size[o]};
 }
 
 bool below_floor(const Geom& g, const Eigen::Isometry3d& P) {
@@ -127,7 +176,7 @@ bool hits_obstacles(const Chain& c, const ChainShapes& cs, const Obstacles& obs,
     for (size_t o = 0; o < obs.kind.size(); ++o) {
       const double reach = c.geoms[g].bound + obs.bound[o];
       if ((d.P[g].translation() - obs.pose[o].translation()).squaredNorm() > reach * reach) continue;
-      if (solids_collide(geom_solid(c, cs, d, g), obstacle_solid(obs, o))) return true;
+      if (touches_obstacle(geom_solid(c, cs, d, g), obs, o)) return true;
     }
   }
   return false;
@@ -165,8 +214,8 @@ double min_clearance(const Chain& c, const ChainShapes& cs, const Obstacles& obs
     for (size_t o = 0; o < obs.kind.size(); ++o) {
       const double lower = (d.P[g].translation() - obs.pose[o].translation()).norm() - c.geoms[g].bound - obs.bound[o];
       if (lower >= best) continue;
-      if (solids_collide(geom_solid(c, cs, d, g), obstacle_solid(obs, o))) return 0.0;
-      best = std::min(best, fcl_distance(cs.shape[g].get(), d.P[g], obs.shape[o].get(), obs.pose[o]) - obs.margin[o]);
+      best = std::min(best, obstacle_distance(geom_solid(c, cs, d, g), obs, o));
+      if (best <= 0) return 0.0;
     }
   }
   return best;
@@ -197,9 +246,16 @@ double axis_distance_sum(const Chain& c, const Obstacles& obs, const double* q, 
   for (int i = 1; i <= c.n; ++i) {
     const Eigen::Vector3d a = F[i].translation();
     const Eigen::Vector3d b = (i < c.n) ? (F[i] * c.origins[i]).translation() : (F[i] * c.tool).translation();
-    for (size_t o = 0; o < obs.kind.size(); ++o)
-      sum += obs.kind[o] == MESH ? segment_mesh_distance(obs, o, a, b)
-                                 : segment_distance(obs.kind[o], obs.pose[o], obs.size[o], a, b);
+    for (size_t o = 0; o < obs.kind.size(); ++o) {
+      if (obs.kind[o] == MESH) {
+        sum += segment_mesh_distance(obs, o, a, b);
+      } else if (obs.kind[o] == POINTS) {
+        const Eigen::Isometry3d Ti = obs.pose[o].inverse();
+        sum += obs.cloud[o]->segment_distance(Ti * a, Ti * b, obs.size[o][0]);
+      } else {
+        sum += segment_distance(obs.kind[o], obs.pose[o], obs.size[o], a, b);
+      }
+    }
   }
   return sum;
 }

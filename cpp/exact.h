@@ -11,16 +11,25 @@
 
 namespace armdb {
 
+class PointCloud;  // points.h
+
+// Obstacles of a scene. Kinds: primitives (SPHERE, BOX, CYLINDER: FCL shapes), MESH (FCL BVH,
+// containment by mesh.h), PLANE (the half-space z <= 0 of its pose; an fcl::Halfspace is
+// held, but contact and distance are analytic: FCL 0.7 has no half-space distance) and
+// POINTS (balls of radius size[0] about the points of a PointCloud in the pose's frame;
+// no FCL geometry: contact and distance by the cloud's cells, points.h).
 struct Obstacles {
   std::vector<int> kind;
   std::vector<Eigen::Isometry3d> pose;
   std::vector<Eigen::Vector3d> size;
-  std::vector<double> bound;
-  std::vector<std::shared_ptr<fcl::CollisionGeometryd>> shape;
+  std::vector<double> bound;                       // about pose.translation(); inf for planes
+  std::vector<std::shared_ptr<fcl::CollisionGeometryd>> shape;   // null for POINTS
   std::vector<std::shared_ptr<const Mesh>> mesh;   // kind MESH; null otherwise
+  std::vector<std::shared_ptr<const PointCloud>> cloud;   // kind POINTS; null otherwise
   std::vector<double> margin;                      // meshes: every point within it is part of the obstacle
-  void add(int kind, const Eigen::Isometry3d& pose, const Eigen::Vector3d& size);
+  void add(int kind, const Eigen::Isometry3d& pose, const Eigen::Vector3d& size);   // primitives and PLANE
   void add_mesh(std::shared_ptr<const Mesh> m, const Eigen::Isometry3d& pose, double margin = 0.0);
+  void add_points(std::shared_ptr<const PointCloud> c, const Eigen::Isometry3d& pose, double radius);
 };
 
 std::shared_ptr<fcl::CollisionGeometryd> make_shape(int kind, const Eigen::Vector3d& size);
@@ -32,16 +41,24 @@ double fcl_distance(const fcl::CollisionGeometryd* a, const Eigen::Isometry3d& T
                     const fcl::CollisionGeometryd* b, const Eigen::Isometry3d& Tb);
 
 // One posed body for contact tests: its FCL geometry, its mesh when it is one, and a
-// margin (the points within it belong to the body too).
+// margin (the points within it belong to the body too); kind and size for the tests that
+// are not FCL's (half-spaces, point clouds).
 struct Solid {
   const fcl::CollisionGeometryd* shape;
   const Mesh* mesh;
   const Eigen::Isometry3d* pose;
   double margin = 0.0;
+  int kind = -1;
+  const Eigen::Vector3d* size = nullptr;
 };
 // Contact of two posed solids (primitives: fcl_collide; meshes: mesh_collide; with a
 // margin: contact, or FCL's distance within it).
 bool solids_collide(const Solid& a, const Solid& b);
+// Contact and distance of a posed solid (a primitive or a mesh, with kind and size set)
+// with obstacle o, any kind: FCL for primitives and meshes, analytic for half-spaces, the
+// cloud's cells for points. The distance is 0 at contact.
+bool touches_obstacle(const Solid& s, const Obstacles& obs, size_t o);
+double obstacle_distance(const Solid& s, const Obstacles& obs, size_t o);
 
 struct ChainShapes {
   std::vector<std::shared_ptr<fcl::CollisionGeometryd>> shape;  // one per chain geom

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace armdb {
 
@@ -14,12 +15,28 @@ AABB world_aabb(int kind, const Eigen::Isometry3d& T, const Vector3d& s) {
     e.setConstant(s[0]);
   } else if (kind == BOX) {
     e = T.linear().cwiseAbs() * (0.5 * s);
+  } else if (kind == PLANE) {
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    AABB bb{Vector3d::Constant(-inf), Vector3d::Constant(inf)};
+    const Vector3d n = plane_normal(T);
+    for (int i = 0; i < 3; ++i)   // a normal along a world axis bounds that axis
+      if (std::abs(n[i]) == 1.0) (n[i] > 0 ? bb.hi[i] : bb.lo[i]) = c[i];
+    return bb;
   } else {
     const Vector3d a = T.linear().col(2);
     for (int i = 0; i < 3; ++i)
       e[i] = 0.5 * s[1] * std::abs(a[i]) + s[0] * std::sqrt(std::max(0.0, 1.0 - a[i] * a[i]));
   }
   return {c - e, c + e};
+}
+
+double half_extent(int kind, const Eigen::Matrix3d& R, const Vector3d& s, const Vector3d& n) {
+  const Vector3d l = R.transpose() * n;
+  switch (kind) {
+    case SPHERE: return s[0] * n.norm();
+    case BOX: return 0.5 * (s[0] * std::abs(l[0]) + s[1] * std::abs(l[1]) + s[2] * std::abs(l[2]));
+    default: return 0.5 * s[1] * std::abs(l[2]) + s[0] * std::hypot(l[0], l[1]);
+  }
 }
 
 bool sphere_meets_box(const Vector3d& c, double r, const Vector3d& lo, const Vector3d& hi) {
@@ -131,6 +148,10 @@ bool meets_box(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Ve
   switch (kind) {
     case SPHERE: return sphere_meets_box(T.translation(), s[0], lo, hi);
     case BOX: return obb_meets_box(T, 0.5 * s, lo, hi);
+    case PLANE: {   // the box's lowest point along the normal
+      const Vector3d n = plane_normal(T);
+      return n.dot(0.5 * (lo + hi)) - 0.5 * (hi - lo).dot(n.cwiseAbs()) <= plane_offset(T) + kTouchTol;
+    }
     default: return cylinder_meets_box(T, s[0], s[1], lo, hi);
   }
 }
@@ -140,6 +161,7 @@ bool contains_point(int kind, const Eigen::Isometry3d& T, const Vector3d& s, con
   switch (kind) {
     case SPHERE: return l.squaredNorm() <= s[0] * s[0];
     case BOX: return (l.cwiseAbs() - 0.5 * s).maxCoeff() <= 0;
+    case PLANE: return l.z() <= 0;
     default: return std::abs(l.z()) <= 0.5 * s[1] && l.head<2>().squaredNorm() <= s[0] * s[0];
   }
 }
@@ -149,6 +171,7 @@ double point_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, c
   switch (kind) {
     case SPHERE: return std::max(0.0, l.norm() - s[0]);
     case BOX: return (l.cwiseAbs() - 0.5 * s).cwiseMax(0.0).norm();
+    case PLANE: return std::max(0.0, l.z());
     default: {
       const double dr = std::max(0.0, l.head<2>().norm() - s[0]);
       const double dz = std::max(0.0, std::abs(l.z()) - 0.5 * s[1]);
@@ -159,6 +182,7 @@ double point_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, c
 
 double segment_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Vector3d& a, const Vector3d& b) {
   if (kind == SPHERE) return std::max(0.0, point_segment_distance(T.translation(), a, b) - s[0]);
+  if (kind == PLANE) return std::min(point_distance(PLANE, T, s, a), point_distance(PLANE, T, s, b));
   // in the primitive's frame, so each evaluation is a few flops
   const Eigen::Isometry3d Ti = T.inverse();
   const Vector3d la = Ti * a, lb = Ti * b;
@@ -226,8 +250,35 @@ struct BoxAxes {
 
 }  // namespace
 
+namespace {
+
+// The voxels of the half-space n . x <= d: per column, the voxel's lowest point along n,
+// n . centre - e/2 |n|_1, is linear in k, so each column's run is an interval of k.
+void rasterize_halfspace(const Eigen::Isometry3d& T, const VoxelGrid& g, std::vector<int64_t>& out) {
+  const Vector3d n = plane_normal(T);
+  const double e = g.edge, rhs0 = plane_offset(T) + kTouchTol + 0.5 * e * n.cwiseAbs().sum();
+  for (int i = 0; i < g.shape[0]; ++i)
+    for (int j = 0; j < g.shape[1]; ++j) {
+      const Vector3d c0 = g.lo(i, j, 0) + Vector3d::Constant(0.5 * e);   // centre of voxel k = 0
+      const double rhs = rhs0 - n.dot(c0);                              // need n_z e k <= rhs
+      int k0 = 0, k1 = g.shape[2] - 1;
+      if (std::abs(n.z()) < 1e-15) {
+        if (rhs < 0) continue;
+      } else if (n.z() > 0) {
+        k1 = int(std::min<double>(k1, std::floor(rhs / (n.z() * e))));
+      } else {
+        k0 = int(std::max<double>(k0, std::ceil(rhs / (n.z() * e))));
+      }
+      const int64_t base = g.id(i, j, 0);
+      for (int k = k0; k <= k1; ++k) out.push_back(base + g.spread[2][k]);
+    }
+}
+
+}  // namespace
+
 void rasterize(int kind, const Eigen::Isometry3d& T, const Vector3d& s, double bound,
                const VoxelGrid& g, std::vector<int64_t>& out) {
+  if (kind == PLANE) return rasterize_halfspace(T, g, out);
   const AABB bb = world_aabb(kind, T, s);
   int lo[3], hi[3];
   for (int i = 0; i < 3; ++i) {

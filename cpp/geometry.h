@@ -1,5 +1,6 @@
-// Exact analytic tests of a posed primitive (sphere, box, cylinder) against an
-// axis-aligned closed box, and voxel rasterization built on them.
+// Exact analytic tests of a posed primitive (sphere, box, cylinder, and the half-space
+// PLANE: z <= 0 in its pose's frame) against an axis-aligned closed box, and voxel
+// rasterization built on them.
 #pragma once
 #include <Eigen/Geometry>
 #include <cstdint>
@@ -37,7 +38,15 @@ struct VoxelGrid {
 
 struct AABB { Eigen::Vector3d lo, hi; };
 
+// World bounds of a posed primitive (a half-space's are infinite, except along its normal
+// when that is a world axis).
 AABB world_aabb(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size);
+// max over the solid primitive of n . (x - T.translation()), for any vector n (sphere,
+// box, cylinder; the support function about the primitive's centre).
+double half_extent(int kind, const Eigen::Matrix3d& R, const Eigen::Vector3d& size, const Eigen::Vector3d& n);
+// The half-space of a PLANE pose: {x : normal . x <= offset}, normal unit.
+inline Eigen::Vector3d plane_normal(const Eigen::Isometry3d& T) { return T.linear().col(2); }
+inline double plane_offset(const Eigen::Isometry3d& T) { return T.linear().col(2).dot(T.translation()); }
 bool sphere_meets_box(const Eigen::Vector3d& c, double r, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
 bool obb_meets_box(const Eigen::Isometry3d& T, const Eigen::Vector3d& half, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
 bool cylinder_meets_box(const Eigen::Isometry3d& T, double r, double len, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
@@ -51,7 +60,8 @@ double segment_distance(int kind, const Eigen::Isometry3d& T, const Eigen::Vecto
                         const Eigen::Vector3d& a, const Eigen::Vector3d& b);
 double point_segment_distance(const Eigen::Vector3d& x, const Eigen::Vector3d& a, const Eigen::Vector3d& b);
 
-// Append the ids of every voxel the posed primitive meets (closed boxes).
+// Append the ids of every voxel the posed primitive meets (closed boxes). A half-space
+// meets the voxels of the grid on its side: the grid bounds it (it covers the arm's reach).
 void rasterize(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, double bound,
                const VoxelGrid& g, std::vector<int64_t>& out);
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <vector>
 
@@ -13,6 +14,7 @@ double bounding_radius(int kind, const Eigen::Vector3d& s) {
   switch (kind) {
     case SPHERE: return s[0];
     case BOX: return 0.5 * s.norm();
+    case PLANE: return std::numeric_limits<double>::infinity();
     default: return std::hypot(s[0], 0.5 * s[1]);
   }
 }

@@ -7,7 +7,9 @@
 
 namespace armdb {
 
-enum GeomKind { SPHERE = 0, BOX = 1, CYLINDER = 2, MESH = 3 };
+// Robot geometry is one of the first four; PLANE (the half-space z <= 0 of its pose) and
+// POINTS (balls about points, points.h) are obstacles only.
+enum GeomKind { SPHERE = 0, BOX = 1, CYLINDER = 2, MESH = 3, PLANE = 4, POINTS = 5 };
 
 struct Mesh;  // mesh.h
 

@@ -177,11 +177,11 @@ Mesh::Mesh(std::vector<Vector3d> V_, std::vector<std::array<int, 3>> F_, bool cl
   }
 }
 
-double Mesh::lowest(const Isometry3d& T) const {
-  const Vector3d r = T.linear().row(2).transpose();
+double Mesh::lowest_along(const Isometry3d& T, const Vector3d& n) const {
+  const Vector3d r = T.linear().transpose() * n;
   double z = std::numeric_limits<double>::infinity();
   for (const auto& v : support) z = std::min(z, r.dot(v));
-  return z + T.translation().z();
+  return z + T.translation().dot(n);
 }
 
 bool Mesh::contains(const Vector3d& p) const {

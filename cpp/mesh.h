@@ -30,8 +30,9 @@ struct Mesh {
   Mesh(std::vector<Eigen::Vector3d> V, std::vector<std::array<int, 3>> F, bool closed,
        const std::vector<int>& support = {});
 
-  // The lowest world z of the mesh posed by T.
-  double lowest(const Eigen::Isometry3d& T) const;
+  // The lowest world z of the mesh posed by T; lowest_along: the smallest n . x (world n).
+  double lowest(const Eigen::Isometry3d& T) const { return lowest_along(T, Eigen::Vector3d::UnitZ()); }
+  double lowest_along(const Eigen::Isometry3d& T, const Eigen::Vector3d& n) const;
 
   // Closed meshes: is the local point inside (or on) the surface? Parity of the crossings
   // of a perturbed line along local z; the triangles are bucketed over local (x, y).

@@ -5,6 +5,7 @@
 PYBIND11_MODULE(_core, m) {
   m.doc() = "armdb C++ core: kinematics, exact geometry (analytic + FCL), database builders";
   bind_mesh(m);           // Mesh first: Chain and Obstacles take meshes
+  bind_points(m);         // and Obstacles point clouds
   bind_kinematics(m);     // Chain and Obstacles first: the later signatures name them
   bind_exact(m);
   bind_search(m);

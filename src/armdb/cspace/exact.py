@@ -18,6 +18,7 @@ import numpy as np
 
 from .. import _core
 from ..model.robot import RobotModel
+from ..model.shapes import core_obstacles
 
 
 def make_chain(robot: RobotModel):
@@ -29,11 +30,7 @@ class Checker:
     def __init__(self, robot: RobotModel, obstacles=(), threads: int = 0):
         self.robot = robot
         self.chain = robot.chain
-        arr = [o.arrays() for o in obstacles]
-        kinds = np.array([a[0] for a in arr], dtype=np.int32)
-        poses = np.array([a[1] for a in arr], dtype=np.float64).reshape(-1, 4, 4)
-        sizes = np.array([a[2] for a in arr], dtype=np.float64).reshape(-1, 3)
-        self.obstacles = _core.Obstacles(kinds, poses, sizes)
+        self.obstacles = core_obstacles([o.shape for o in obstacles])
         self.threads = threads
         self.n_checks = 0
 

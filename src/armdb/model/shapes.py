@@ -2,9 +2,13 @@
 
 Kinds (codes shared with the C++ core): sphere (size = r, 0, 0), box (full edges),
 cylinder (r, length, 0; axis z of its pose), mesh (``MeshData``: vertices, faces, closed;
-``margin``: the points within it belong to the shape, a grown mesh). A shape's voxels are
-every voxel (closed box) its geometry meets; a closed mesh's interior counts. Its bounds,
-growth by a margin, exact contact with another shape (FCL), and its MuJoCo, meshcat and
+``margin``: the points within it belong to the shape, a grown mesh), and for obstacles only
+plane (the half-space z <= 0 of its pose: the pose's z axis is the outward normal, its
+origin a point of the plane) and points (``PointsData`` in the pose's frame, each point the
+centre of a closed ball of radius size[0]). A shape's voxels are every voxel (closed box)
+its geometry meets; a closed mesh's interior counts, and a half-space meets every voxel of
+the grid on its side (the grid covers the arm's reach, so it bounds the half-space). Its
+bounds, growth by a margin, exact contact with another shape, and its MuJoCo, meshcat and
 matplotlib forms live here, so no caller tests the kind.
 """
 
@@ -22,10 +26,14 @@ import numpy as np
 from .. import _core
 from ..errors import RobotError
 
-KIND_CODES = {"sphere": 0, "box": 1, "cylinder": 2, "mesh": 3}
-SPHERE, BOX, CYLINDER, MESH = 0, 1, 2, 3
+KIND_CODES = {"sphere": 0, "box": 1, "cylinder": 2, "mesh": 3, "plane": 4, "points": 5}
+SPHERE, BOX, CYLINDER, MESH, PLANE, POINTS = 0, 1, 2, 3, 4, 5
 # matplotlib draws meshes with more triangles than this as their convex hull
 PLOT_TRIANGLES = 4000
+# viewers draw a half-space as a square of this half edge (m) about its pose's origin
+PLANE_HALF = 0.6
+# MuJoCo gets a point cloud as at most this many spheres (conservatively merged: downsampled)
+MUJOCO_POINTS = 2000
 # Rx(+90 deg): meshcat (three.js) cylinders run along y, ours along z
 _Y_TO_Z = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=float)
 
@@ -86,6 +94,50 @@ class MeshData:
         self.__dict__.update(state)
 
 
+@dataclass(frozen=True, eq=False)
+class PointsData:
+    """Points (N, 3) in their own frame (m): the centres of a cloud's balls."""
+
+    points: np.ndarray            # (N, 3) float64, finite
+    source: str = ""              # the file it was read from
+    sha256: str = ""              # of the points
+
+    @cached_property
+    def core(self):
+        """The C++ cloud (points sorted into cells); built once, not pickled."""
+        return _core.PointCloud(np.ascontiguousarray(self.points, dtype=np.float64))
+
+    @cached_property
+    def center(self) -> np.ndarray:
+        return 0.5 * (self.points.min(axis=0) + self.points.max(axis=0))
+
+    @cached_property
+    def radius(self) -> float:
+        """Every point lies within this of ``center``."""
+        return float(np.linalg.norm(self.points - self.center, axis=1).max())
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k != "core"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+
+
+def downsample_points(points: np.ndarray, radius: float, cell: float) -> tuple[np.ndarray, float]:
+    """Conservative voxel downsampling: the points binned in cubes of edge ``cell`` (m), each
+    cube's points replaced by the centre of their bounding box, and the radius grown by the
+    largest half-diagonal of those boxes (at most cell * sqrt(3) / 2). Every ball of the
+    original lies inside a ball of the result, so the result blocks every voxel, and touches
+    every body, the original does (and may block a little more). Returns (points, radius)."""
+    key = np.floor(points / cell).astype(np.int64)
+    order = np.lexsort(key.T[::-1])
+    k, p = key[order], points[order]
+    start = np.flatnonzero(np.r_[True, np.any(k[1:] != k[:-1], axis=1)])
+    lo, hi = np.minimum.reduceat(p, start, axis=0), np.maximum.reduceat(p, start, axis=0)
+    grow = float(np.linalg.norm(hi - lo, axis=1).max()) / 2
+    return 0.5 * (lo + hi), float(radius) + grow
+
+
 def load_mesh_file(path: Path, scale, what: str, cache: dict | None = None) -> MeshData:
     """Read a mesh file (STL, OBJ, DAE, ... through trimesh; every part of a scene file
     concatenated in the file's frame) and scale it. ``cache``: {path: (bytes hash, mesh)}
@@ -124,20 +176,24 @@ def _read_mesh(path: Path, what: str):
 @dataclass(frozen=True, eq=False)
 class Shape:
     """A posed shape. size: sphere (r, 0, 0), box (sx, sy, sz), cylinder (r, length, 0)
-    about its pose's z axis; mesh: ``mesh`` in its pose's frame (size unused) and
-    ``margin`` (m) around it."""
+    about its pose's z axis, points (ball radius, 0, 0) with ``cloud`` in the pose's frame;
+    mesh: ``mesh`` in its pose's frame (size unused) and ``margin`` (m) around it; plane:
+    the half-space below the pose's x-y plane (size unused)."""
 
     kind: str
     pose: np.ndarray = field(default_factory=lambda: np.eye(4))
     size: np.ndarray = field(default_factory=lambda: np.zeros(3))
     mesh: MeshData | None = None
     margin: float = 0.0
+    cloud: PointsData | None = None
 
     def __post_init__(self):
         if self.kind not in KIND_CODES:
             raise ValueError(f"unknown shape kind {self.kind!r}")
         if (self.kind == "mesh") != (self.mesh is not None):
             raise ValueError("a mesh shape needs its MeshData, and only a mesh shape has one")
+        if (self.kind == "points") != (self.cloud is not None):
+            raise ValueError("a points shape needs its PointsData, and only a points shape has one")
         object.__setattr__(self, "pose", np.asarray(self.pose, dtype=np.float64))
         object.__setattr__(self, "size", np.asarray(self.size, dtype=np.float64))
 
@@ -150,24 +206,29 @@ class Shape:
         return dataclasses.replace(self, pose=np.asarray(T) @ self.pose)
 
     def grown(self, margin: float) -> "Shape":
-        """The shape grown by ``margin`` (m): spheres and cylinders by margin in radius,
-        boxes and cylinder lengths by 2 x margin (every point within margin of the shape is
-        inside; corners are not rounded), meshes by a margin around them."""
+        """The shape grown by ``margin`` (m): spheres, cylinders and point balls by margin in
+        radius, boxes and cylinder lengths by 2 x margin (every point within margin of the
+        shape is inside; corners are not rounded), a half-space moved out along its normal,
+        meshes by a margin around them."""
         m = float(margin)
         if m == 0.0:
             return self
         s = self.size
-        if self.kind == "sphere":
+        if self.kind in ("sphere", "points"):
             return dataclasses.replace(self, size=np.array([s[0] + m, 0.0, 0.0]))
         if self.kind == "box":
             return dataclasses.replace(self, size=s + 2 * m)
         if self.kind == "cylinder":
             return dataclasses.replace(self, size=np.array([s[0] + m, s[1] + 2 * m, 0.0]))
+        if self.kind == "plane":
+            T = self.pose.copy()
+            T[:3, 3] += m * T[:3, 2]
+            return dataclasses.replace(self, pose=T)
         return dataclasses.replace(self, margin=self.margin + m)
 
     @property
     def bounding_radius(self) -> float:
-        """Every point lies within this of the pose's origin."""
+        """Every point lies within this of the pose's origin (inf for a half-space)."""
         s = self.size
         if self.kind == "sphere":
             return float(s[0])
@@ -175,10 +236,15 @@ class Shape:
             return float(np.linalg.norm(s) / 2)
         if self.kind == "cylinder":
             return float(math.hypot(s[0], s[1] / 2))
+        if self.kind == "plane":
+            return math.inf
+        if self.kind == "points":
+            return float(np.linalg.norm(self.cloud.center) + self.cloud.radius + s[0])
         return float(np.linalg.norm(self.mesh.center) + self.mesh.radius + self.margin)
 
     def aabb(self) -> tuple[np.ndarray, np.ndarray]:
-        """World-axis bounds (lo, hi) of the posed shape."""
+        """World-axis bounds (lo, hi) of the posed shape (a half-space's are infinite, but
+        along its normal when that is a world axis)."""
         R, c, s = self.pose[:3, :3], self.pose[:3, 3], self.size
         if self.kind == "sphere":
             e = np.full(3, s[0])
@@ -187,9 +253,16 @@ class Shape:
         elif self.kind == "cylinder":
             a = R[:, 2]
             e = 0.5 * s[1] * np.abs(a) + s[0] * np.sqrt(np.maximum(0.0, 1.0 - a * a))
+        elif self.kind == "plane":
+            n, lo, hi = R[:, 2], np.full(3, -np.inf), np.full(3, np.inf)
+            for i in np.flatnonzero(np.abs(n) == 1.0):
+                (hi if n[i] > 0 else lo)[i] = c[i]
+            return lo, hi
         else:
-            w = self.mesh.vertices[self.mesh.hull_indices] @ R.T + c
-            return w.min(axis=0) - self.margin, w.max(axis=0) + self.margin
+            pts = self.mesh.vertices[self.mesh.hull_indices] if self.kind == "mesh" else self.cloud.points
+            w = pts @ R.T + c
+            g = self.margin if self.kind == "mesh" else s[0]
+            return w.min(axis=0) - g, w.max(axis=0) + g
         return c - e, c + e
 
     # -- the C++ core -----------------------------------------------------------------------
@@ -197,25 +270,22 @@ class Shape:
         """Sorted ids of the voxels of ``grid`` (armdb.grid.VoxelGrid) the shape meets."""
         if self.kind == "mesh":
             return self.mesh.core.voxelize(self.pose, grid.origin, grid.edge, grid.shape, grid.morton, self.margin)
+        if self.kind == "points":
+            return _core.voxelize_points(self.cloud.points, self.pose, self.size[0], grid.origin, grid.edge,
+                                         grid.shape, grid.morton)
         return _core.voxelize(self.code, self.pose, self.size, grid.origin, grid.edge, grid.shape, grid.morton)
 
     def touches(self, other: "Shape") -> bool:
-        """Exact contact (closed sets, FCL; a closed mesh's interior counts)."""
-        a, b = (self, other) if self.kind == "mesh" or other.kind != "mesh" else (other, self)
-        grow = a.margin + b.margin
-        if a.kind != "mesh":
-            hit = _core.fcl_collide(a.code, a.pose, a.size, b.code, b.pose, b.size)
-            return hit or (grow > 0 and _core.fcl_distance(a.code, a.pose, a.size, b.code, b.pose, b.size) <= grow)
-        if b.kind == "mesh":
-            hit = _core.mesh_mesh_collide(a.mesh.core, a.pose, b.mesh.core, b.pose)
-            return hit or (grow > 0 and _core.mesh_mesh_distance(a.mesh.core, a.pose, b.mesh.core, b.pose) <= grow)
-        hit = _core.mesh_collide(a.mesh.core, a.pose, b.code, b.size, b.pose)
-        return hit or (grow > 0 and _core.mesh_distance(a.mesh.core, a.pose, b.code, b.size, b.pose) <= grow)
+        """Exact contact (closed sets; a closed mesh's interior counts): FCL for primitives
+        and meshes, analytic for half-spaces, the cloud's cells for points."""
+        return _core.obstacles_touch(core_obstacles([self]), 0, core_obstacles([other]), 0)
 
     # -- viewers and the simulator ------------------------------------------------------------
     def add_to_mujoco(self, spec, body, name: str, **attrs):
-        """Add the shape as a geom ``name`` of an MjSpec body (pose relative to the body).
-        A mesh becomes a mesh asset ``name`` (MuJoCo collides it as its convex hull)."""
+        """Add the shape as geom ``name`` of an MjSpec body (pose relative to the body). A
+        mesh becomes a mesh asset ``name`` (MuJoCo collides it as its convex hull); a
+        half-space a plane (MuJoCo collides planes as half-spaces); a point cloud spheres
+        ``name#k``, at most MUJOCO_POINTS (downsample_points)."""
         import mujoco
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, np.ascontiguousarray(self.pose[:3, :3]).ravel())
@@ -228,9 +298,26 @@ class Shape:
             return body.add_geom(type=G.mjGEOM_BOX, size=list(s / 2), **kw)
         if self.kind == "cylinder":
             return body.add_geom(type=G.mjGEOM_CYLINDER, size=[s[0], s[1] / 2, 0], **kw)
+        if self.kind == "plane":
+            return body.add_geom(type=G.mjGEOM_PLANE, size=[PLANE_HALF, PLANE_HALF, 0.05], **kw)
+        if self.kind == "points":
+            pts, r = self._few_points(MUJOCO_POINTS)
+            W = _transform(self.pose, pts)
+            return [body.add_geom(type=G.mjGEOM_SPHERE, size=[r, 0, 0], **{**kw, "name": f"{name}#{k}",
+                                                                           "pos": list(p), "quat": [1, 0, 0, 0]})
+                    for k, p in enumerate(W)]
         spec.add_mesh(name=name, uservert=self.mesh.vertices.ravel().tolist(),
                       userface=self.mesh.faces.ravel().tolist())
         return body.add_geom(type=G.mjGEOM_MESH, meshname=name, **kw)
+
+    def _few_points(self, n: int) -> tuple[np.ndarray, float]:
+        """At most n balls holding every ball of the cloud (downsample_points, doubling the cell)."""
+        pts, r = self.cloud.points, float(self.size[0])
+        cell = max(2 * r, self.cloud.radius / 64, 1e-3)
+        while len(pts) > n:
+            pts, r = downsample_points(self.cloud.points, float(self.size[0]), cell)
+            cell *= 2
+        return pts, r
 
     def meshcat_object(self):
         """(meshcat geometry, 4x4 transform of it relative to the shape's parent frame)."""
@@ -242,12 +329,20 @@ class Shape:
             return mg.Box([float(x) for x in s]), self.pose
         if self.kind == "cylinder":
             return mg.Cylinder(float(s[1]), float(s[0])), self.pose @ _Y_TO_Z
+        if self.kind == "plane":   # a thin slab under the surface
+            T = self.pose @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -0.005], [0, 0, 0, 1]], dtype=float)
+            return mg.Box([2 * PLANE_HALF, 2 * PLANE_HALF, 0.01]), T
+        if self.kind == "points":
+            P = self.cloud.points.T.astype(np.float32)
+            return mg.PointCloud(P, np.tile(np.float32([[0.85], [0.2], [0.2]]), (1, P.shape[1])),
+                                 size=float(2 * s[0])), self.pose
         return mg.TriangularMeshGeometry(self.mesh.vertices, self.mesh.faces), self.pose
 
     def polygons(self, T=None) -> list[np.ndarray]:
         """Polygons (4 vertices each, in the frame T @ pose) for matplotlib: spheres and
         cylinders as quads, meshes as their triangles (their convex hull's when they have
-        more than PLOT_TRIANGLES)."""
+        more than PLOT_TRIANGLES), a half-space as a square of half edge PLANE_HALF, a point
+        cloud as none (``plot_points`` gives its dots)."""
         P = self.pose if T is None else np.asarray(T) @ self.pose
         s = self.size
         if self.kind == "sphere":
@@ -256,9 +351,33 @@ class Shape:
             return _box_polys(P, s)
         if self.kind == "cylinder":
             return _cylinder_polys(P, s[0], s[1])
+        if self.kind == "plane":
+            h = PLANE_HALF
+            return [_transform(P, np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, h, 0]], dtype=float))]
+        if self.kind == "points":
+            return []
         F = self.mesh.faces if len(self.mesh.faces) <= PLOT_TRIANGLES else self.mesh.hull_faces
         W = _transform(P, self.mesh.vertices)
         return list(W[np.concatenate([F, F[:, 2:]], axis=1)])   # the last vertex twice: quads
+
+    def plot_points(self) -> np.ndarray:
+        """World points matplotlib draws as dots (a cloud: at most MUJOCO_POINTS of its merged
+        balls; (0, 3) for the other kinds, which are polygons)."""
+        if self.kind != "points":
+            return np.zeros((0, 3))
+        return _transform(self.pose, self._few_points(MUJOCO_POINTS)[0])
+
+
+def core_obstacles(shapes) -> "_core.Obstacles":
+    """The C++ core's obstacle set of the shapes (any kinds), in their order within each
+    group: primitives and half-spaces, meshes, point clouds."""
+    prim = [s for s in shapes if s.kind not in ("mesh", "points")]
+    kinds = np.array([s.code for s in prim], dtype=np.int32)
+    poses = np.array([s.pose for s in prim], dtype=np.float64).reshape(-1, 4, 4)
+    sizes = np.array([s.size for s in prim], dtype=np.float64).reshape(-1, 3)
+    meshes = [(s.mesh.core, s.pose, s.margin) for s in shapes if s.kind == "mesh"]
+    clouds = [(s.cloud.core, s.pose, float(s.size[0])) for s in shapes if s.kind == "points"]
+    return _core.Obstacles(kinds, poses, sizes, meshes, clouds)
 
 
 # -- polygon forms -------------------------------------------------------------------------

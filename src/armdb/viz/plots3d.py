@@ -52,11 +52,16 @@ def draw_robot(ax, robot: RobotModel, q, colour=(0.25, 0.45, 0.8), alpha=1.0):
 
 
 def draw_obstacles(ax, obstacles, colour=OBSTACLE_COLOUR, alpha=0.45):
+    """Every obstacle's polygons, and a point cloud's dots; returns the points drawn."""
     pts = []
     for ob in obstacles:
         p = obstacle_polys(ob)
         draw_polys(ax, p, colour, alpha, lw=0.0 if len(p) > 100 else 0.3)   # no edges on fine tessellations
-        pts.append(np.concatenate(p))
+        dots = ob.shape.plot_points()
+        if len(dots):
+            ax.scatter(dots[:, 0], dots[:, 1], dots[:, 2], s=2, color=colour, alpha=alpha, depthshade=False)
+        pts += [np.concatenate(p)] if p else []
+        pts.append(dots)
     return np.concatenate(pts) if pts else np.zeros((0, 3))
 
 
