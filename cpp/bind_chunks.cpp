@@ -68,6 +68,29 @@ void bind_chunks(py::module_& m) {
         return c.mark(a.data(), b.data(), size_t(a.size()), o, int64_t(out.size()), span);
       }, py::arg("a"), py::arg("b"), py::arg("out"), py::arg("span") = 1,
       "Set out[id*span : id*span+span] for every id of the rows [a, b); False if an id is out of range.")
+      .def("count", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b, int delta, bool layer23,
+                       py::array c45, py::array c23, py::array scqd, py::array blocked) {
+        check_rows(a, b);
+        auto want = [](const py::array& x, bool i32, const char* what) {
+          const bool ok = i32 ? x.dtype().is(py::dtype::of<int32_t>()) : x.dtype().is(py::dtype::of<bool>());
+          if (!ok || !(x.flags() & py::array::c_style)) throw std::invalid_argument(std::string(what) + ": wrong type");
+        };
+        want(c45, true, "c45");
+        want(c23, true, "c23");
+        want(scqd, false, "scqd");
+        want(blocked, false, "blocked");
+        if (!c45.writeable() || !c23.writeable() || !blocked.writeable()) throw std::invalid_argument("counts: read-only");
+        const int64_t n45 = int64_t(c45.size()), n23 = int64_t(c23.size());
+        if (n23 == 0 || int64_t(scqd.size()) != n45 || int64_t(blocked.size()) != n45 || n45 % n23)
+          throw std::invalid_argument("counts: inconsistent sizes");
+        CountState s{static_cast<int32_t*>(c45.mutable_data()), n45, static_cast<int32_t*>(c23.mutable_data()), n23,
+                     n45 / n23, static_cast<const uint8_t*>(scqd.data()), static_cast<uint8_t*>(blocked.mutable_data())};
+        py::gil_scoped_release nogil;
+        return c.count(a.data(), b.data(), size_t(a.size()), delta, layer23, s);
+      }, py::arg("a"), py::arg("b"), py::arg("delta"), py::arg("layer23"), py::arg("c45"), py::arg("c23"),
+      py::arg("scqd"), py::arg("blocked"),
+      "Add delta to the per-configuration counts of the rows [a, b) (layer23: c23, else c45) and update blocked "
+      "= c45 > 0 | c23 > 0 (over each span) | scqd where a count changed; False if an id is out of range.")
       .def_property_readonly("nbytes", &ChunkCache::nbytes)
       .def("retain", [](ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
         check_rows(a, b);

@@ -168,6 +168,29 @@ bool ChunkCache::mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out
   });
 }
 
+bool ChunkCache::count(const int64_t* a, const int64_t* b, size_t m, int delta, bool layer23, CountState& s) const {
+  if (s.span <= 0 || s.n45 != s.n23 * s.span) throw std::invalid_argument("ChunkCache: inconsistent count sizes");
+  const uint64_t n = uint64_t(layer23 ? s.n23 : s.n45);
+  return each_piece(a, b, m, [&](int64_t c, int64_t o, int64_t len) {
+    const uint32_t* v = at(c, o);
+    for (int64_t j = 0; j < len; ++j) {
+      const uint32_t id = v[j];
+      if (id >= n) return false;
+      if (!layer23) {
+        s.c45[id] += delta;
+        s.blocked[id] = s.c45[id] > 0 || s.c23[id / s.span] > 0 || s.scqd[id];
+        continue;
+      }
+      const bool was = s.c23[id] > 0;
+      s.c23[id] += delta;
+      if (was == (s.c23[id] > 0)) continue;
+      for (int64_t x = int64_t(id) * s.span, e = x + s.span; x < e; ++x)
+        s.blocked[x] = !was || s.c45[x] > 0 || s.scqd[x];
+    }
+    return true;
+  });
+}
+
 void ChunkCache::retain(const int64_t* a, const int64_t* b, size_t m) {
   std::vector<char> keep(data_.size(), 0);
   each_piece(a, b, m, [&](int64_t c, int64_t, int64_t) {

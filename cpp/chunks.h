@@ -15,6 +15,19 @@ namespace armdb {
 // HDF5's Fletcher-32 of n bytes (16-bit big-endian words; an odd last byte is the high byte).
 uint32_t fletcher32(const uint8_t* data, size_t n);
 
+// Per-configuration counts of an open database's incremental extraction: c45[x] counts the
+// occupied voxels whose layer45 row holds full-grid id x, c23[y] those whose layer23 row
+// holds (q1,q2,q3) id y; blocked[x] = c45[x] > 0 || c23[x / span] > 0 || scqd[x].
+struct CountState {
+  int32_t* c45;
+  int64_t n45;
+  int32_t* c23;
+  int64_t n23;
+  int64_t span;          // full-grid ids per (q1,q2,q3) id
+  const uint8_t* scqd;   // n45
+  uint8_t* blocked;      // n45
+};
+
 class ChunkCache {
  public:
   // n: the dataset's elements; chunk: elements per chunk.
@@ -36,6 +49,10 @@ class ChunkCache {
   // Set out[id * span, id * span + span) to 1 for every element id of the rows [a[i], b[i]);
   // every chunk they touch must be decoded. False (out partly set) if an id is out of range.
   bool mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out, int64_t span) const;
+  // Add delta to the counts of every id of the rows [a[i], b[i]) (layer23: s.c23, else
+  // s.c45) and bring s.blocked up to date where a count changed; every chunk they touch
+  // must be decoded. False (counts partly updated) if an id is out of range.
+  bool count(const int64_t* a, const int64_t* b, size_t m, int delta, bool layer23, CountState& s) const;
   // Bytes held by decoded chunks.
   int64_t nbytes() const { return n_loaded_ * chunk_ * 4; }
   // Drop every decoded chunk except those the rows [a[i], b[i]) touch.

@@ -15,6 +15,7 @@ from ..errors import DatabaseError, GridError, first_line
 from ..grid import VOXEL_ORDERS, JointGrid, VoxelGrid
 from ..cspace.cspace import CSpace
 from ..model.robot import load_robot
+from .live import LiveExtraction
 from .store import CHUNK, FORMAT, READABLE_FORMATS, check_heaps
 
 
@@ -48,6 +49,7 @@ class Database:
         self._direct = direct               # False: every read through libhdf5 (for comparisons)
         self.threads = threads or min(4, len(os.sched_getaffinity(0)))
         self.cache_bytes = cache_mb * 2 ** 20   # decoded chunks kept beyond a read's own
+        self._live, self._extracted = None, False   # incremental extraction (extract)
         if not self.path.exists():
             raise _err(self.path, "no such database file")
         why = check_heaps(self.path)        # before libhdf5 parses them (see store.py)
@@ -268,8 +270,15 @@ class Database:
         return blocked
 
     def extract(self, scene_or_obstacles) -> CSpace:
-        """The scene's blocked grid: OCQD rows of the obstacles' voxels, plus the SCQD."""
+        """The scene's blocked grid: OCQD rows of the obstacles' voxels, plus the SCQD. From
+        the second call on, only what changed since the last call is re-extracted
+        (armdb.db.live); the first is a full extraction, which holds no state."""
         obstacles = getattr(scene_or_obstacles, "obstacles", scene_or_obstacles)
+        if self._live is not None or self._extracted:
+            if self._live is None:
+                self._live = LiveExtraction(self)
+            return self._live.extract(obstacles)
+        self._extracted = True
         t0 = time.perf_counter()
         vox = self.obstacle_voxels(obstacles)
         t1 = time.perf_counter()

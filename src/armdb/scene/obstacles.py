@@ -18,6 +18,7 @@ cylinder along world z, a plane's normal +z. Kinds and their keys::
               point blocks what its ball meets); downsample (m, optional: conservative
               voxel downsampling); skip_nonfinite (drop NaN points instead of refusing them)
 
+``motion`` (any kind) gives the obstacle poses over time (armdb.scene.motion).
 """
 
 from __future__ import annotations
@@ -30,11 +31,12 @@ import numpy as np
 from ..errors import ArmdbError, SceneError
 from ..model.shapes import MeshData, PointsData, Shape, downsample_points, load_mesh_file
 from .fields import err, number, rotation, unknown, vector
+from .motion import parse_motion
 from .points import MAX_POINTS, checked_points, read_points
 from .poses import pose_matrix
 
 KINDS = ("sphere", "box", "cylinder", "plane", "mesh", "points")
-_COMMON = ("type", "center", "orientation", "rpy_deg")
+_COMMON = ("type", "center", "orientation", "rpy_deg", "motion")
 _KEYS = {"sphere": ("radius",), "box": ("size",), "cylinder": ("radius", "height", "axis"), "plane": ("normal",),
          "mesh": ("file", "vertices", "faces", "scale"),
          "points": ("file", "points", "radius", "downsample", "skip_nonfinite")}
@@ -49,7 +51,8 @@ class Obstacle:
     (normal: the rotated z; the solid is behind it), the file frame of a mesh or cloud.
     kind: "sphere" (radius), "box" (size = full edges), "cylinder" (radius, height), "plane",
     "mesh" (mesh), "points" (cloud; radius: of each point's ball). ``margin``: the obstacle
-    grown by it (``grown``). Its geometry is ``shape``."""
+    grown by it (``grown``). ``motion``: its poses over time, or None. Its geometry is
+    ``shape``."""
 
     kind: str
     center: np.ndarray
@@ -60,6 +63,7 @@ class Obstacle:
     rotation: np.ndarray | None = None
     mesh: MeshData | None = None
     cloud: PointsData | None = None
+    motion: object = None
 
     @property
     def pose(self) -> np.ndarray:
@@ -187,7 +191,8 @@ def parse_obstacle(d, src: str, f: str, base: Path | None = None) -> Obstacle:
             raise err(src, f"{f}.{k}", f"missing (a {t} needs {need})")
     c = vector(d["center"], 3, src, f"{f}.center") if "center" in d else np.zeros(3)
     R = rotation(d, t, src, f)
-    kw = dict(rotation=R)
+    motion = parse_motion(d["motion"], src, f"{f}.motion") if "motion" in d else None
+    kw = dict(rotation=R, motion=motion)
     if t == "sphere":
         return Obstacle("sphere", c, radius=number(d["radius"], src, f"{f}.radius", True), **kw)
     if t == "box":
