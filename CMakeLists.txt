@@ -24,6 +24,8 @@ pkg_check_modules(DEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 
 pybind11_add_module(_core
   cpp/bindings.cpp
+  cpp/bind_certify.cpp
+  cpp/certify.cpp
   cpp/kinematics.cpp
   cpp/geometry.cpp
   cpp/exact.cpp

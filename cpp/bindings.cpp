@@ -194,8 +194,11 @@ std::pair<int, WristGrid> wrist_shape(const Arr<bool>& maps, const Arr<double>& 
 
 }  // namespace
 
+void bind_certify(py::module_& m);   // bind_certify.cpp
+
 PYBIND11_MODULE(_core, m) {
   m.doc() = "armdb C++ core: kinematics, exact geometry (analytic + FCL), database builders";
+  bind_certify(m);
 
   py::class_<PyChain>(m, "Chain")
       .def(py::init(&make_chain), py::arg("origins"), py::arg("axes"), py::arg("body"), py::arg("kind"),

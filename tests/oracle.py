@@ -1,8 +1,19 @@
-"""Independent oracles for tests: python-fcl on the real geometry."""
+"""Independent oracles for tests.
 
+- python-fcl objects (``obj``, ``link_objects``, ``touches``, ``distance``, ``arm_hits``):
+  contact when coal or either of python-fcl's GJK solvers finds one (each FCL solver
+  alone misses some shallow contacts, tests/test_geometry.py), distances from coal
+  (FCL 0.7's GJK distances overestimate by up to millimetres, tests/test_certify.py).
+- ``PinOracle``: pinocchio's kinematics from the URDF and coal's geometry, for dense
+  checks of paths and trajectories (obstacles, self-collision between non-adjacent
+  bodies, the floor z = 0), sharing no code with armdb.
+"""
+
+import coal
 import fcl
+import numpy as np
 
-REQ = dict(gjk_solver_type=fcl.GJKSolverType.GST_INDEP)
+SOLVERS = (fcl.GJKSolverType.GST_INDEP, fcl.GJKSolverType.GST_LIBCCD)
 
 
 def shape(kind, s):
@@ -13,22 +24,43 @@ def shape(kind, s):
     return fcl.Cylinder(float(s[0]), float(s[1]))
 
 
+def coal_shape(kind, s):
+    if kind == 0:
+        return coal.Sphere(float(s[0]))
+    if kind == 1:
+        return coal.Box(*map(float, s))
+    return coal.Cylinder(float(s[0]), float(s[1]))
+
+
+class Posed:
+    """A posed primitive as python-fcl and coal objects."""
+
+    def __init__(self, kind, s, T):
+        T = np.asarray(T, dtype=np.float64)
+        self.fcl = fcl.CollisionObject(shape(kind, s), fcl.Transform(T[:3, :3], T[:3, 3]))
+        self.coal = coal_shape(kind, s)
+        self.tf = coal.Transform3s(T[:3, :3].copy(), T[:3, 3].copy())
+
+
 def obj(kind, s, T):
-    return fcl.CollisionObject(shape(kind, s), fcl.Transform(T[:3, :3], T[:3, 3]))
+    return Posed(kind, s, T)
 
 
 def link_objects(robot, q):
-    """python-fcl objects of the moving bodies' geometry at configuration q: [(body, obj)]."""
+    """Objects of the moving bodies' geometry at configuration q: [(body, obj)]."""
     F = robot.fk(q)
     return [(g.body, obj(g.kind, g.size, F[g.body] @ g.pose)) for g in robot.geoms if g.body > 0]
 
 
 def touches(a, b) -> bool:
-    return fcl.collide(a, b, fcl.CollisionRequest(**REQ), fcl.CollisionResult()) > 0
+    for solver in SOLVERS:
+        if fcl.collide(a.fcl, b.fcl, fcl.CollisionRequest(gjk_solver_type=solver), fcl.CollisionResult()) > 0:
+            return True
+    return coal.collide(a.coal, a.tf, b.coal, b.tf, coal.CollisionRequest(), coal.CollisionResult()) > 0
 
 
 def distance(a, b) -> float:
-    return fcl.distance(a, b, fcl.DistanceRequest(**REQ), fcl.DistanceResult())
+    return coal.distance(a.coal, a.tf, b.coal, b.tf, coal.DistanceRequest(), coal.DistanceResult())
 
 
 def obstacle_object(o):
@@ -39,3 +71,92 @@ def obstacle_object(o):
 def arm_hits(robot, q, obstacles) -> bool:
     obs = [obstacle_object(o) for o in obstacles]
     return any(touches(a, b) for _, a in link_objects(robot, q) for b in obs)
+
+
+# ----------------------------------------------------------------------------------------
+# pinocchio + coal
+# ----------------------------------------------------------------------------------------
+
+class PinOracle:
+    """Contact and obstacle clearance of configurations, from pinocchio's forward kinematics
+    of the URDF and coal's collision and distance queries. Pairs: every moving geometry vs
+    every obstacle and the floor (a coal half-space z <= 0), and geometries of bodies two or
+    more joints apart (armdb's self-collision pairs)."""
+
+    def __init__(self, urdf_path, obstacles=()):
+        import pinocchio as pin
+        self.pin = pin
+        self.model = pin.buildModelFromUrdf(str(urdf_path))
+        self.geom = pin.buildGeomFromUrdf(self.model, str(urdf_path), pin.GeometryType.COLLISION)
+        arm = list(range(len(self.geom.geometryObjects)))
+        joint = [self.geom.geometryObjects[i].parentJoint for i in arm]
+        obs = []
+        for k, o in enumerate(obstacles):
+            kind, T, s = o.arrays()
+            go = pin.GeometryObject(f"obstacle{k}", 0, pin.SE3(T[:3, :3], T[:3, 3]), coal_shape(kind, s))
+            obs.append(self.geom.addGeometryObject(go))
+        floor = self.geom.addGeometryObject(pin.GeometryObject("floor", 0, pin.SE3.Identity(),
+                                                               coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)))
+        self.kind = []     # per collision pair: "obstacle", "floor", "self"
+        for i in arm:
+            if joint[i] == 0:
+                continue
+            for o in obs:
+                self._pair(i, o, "obstacle")
+            self._pair(i, floor, "floor")
+        for a in arm:
+            for b in arm:
+                if a < b and abs(joint[a] - joint[b]) >= 2:
+                    self._pair(a, b, "self")
+        self.kind = np.array(self.kind)
+        self.data = self.model.createData()
+        self.gdata = pin.GeometryData(self.geom)
+
+    def _pair(self, a, b, kind):
+        self.geom.addCollisionPair(self.pin.CollisionPair(a, b))
+        self.kind.append(kind)
+
+    def evaluate(self, Q):
+        """(contact bool (N,), obstacle clearance (N,) m, inf without obstacles) at the
+        configurations Q (N, dof) rad; contact covers obstacles, self and floor."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=np.float64))
+        obst = self.kind == "obstacle"
+        contact = np.zeros(len(Q), dtype=bool)
+        clear = np.full(len(Q), np.inf)
+        for n, q in enumerate(Q):
+            self.pin.computeDistances(self.model, self.data, self.geom, self.gdata, q)
+            d = np.array([r.min_distance for r in self.gdata.distanceResults])
+            # contact: coal's distance, and its boolean test on every pair within 1 mm
+            contact[n] = bool((d <= 0).any()) or any(
+                self.pin.computeCollision(self.geom, self.gdata, int(k)) for k in np.flatnonzero(d < 1e-3))
+            if obst.any():
+                clear[n] = d[obst].min()
+        return contact, clear
+
+    def polyline(self, qs, max_step_deg=0.25):
+        """evaluate() on samples of the straight edges through qs, every joint at most
+        max_step_deg apart, ends included."""
+        return self.evaluate(polyline_samples(qs, max_step_deg))
+
+
+def polyline_samples(qs, max_step_deg):
+    qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
+    out = [qs[:1]]
+    for a, b in zip(qs[:-1], qs[1:]):
+        k = max(1, int(np.ceil(np.degrees(np.abs(b - a).max()) / max_step_deg)))
+        out.append(a + np.linspace(0, 1, k + 1)[1:, None] * (b - a))
+    return np.concatenate(out)
+
+
+def spline_samples(knots, ctrl, max_step_deg=0.25):
+    """Samples of a B-spline (scipy's evaluation, independent of armdb's) over u in [0, 1],
+    every joint at most max_step_deg apart (by a bound on the speed), ends included."""
+    from scipy.interpolate import BSpline
+    s = BSpline(np.asarray(knots), np.asarray(ctrl), 5)
+    u = np.linspace(0, 1, 20001)
+    speed = np.abs(s.derivative()(u)).max()
+    n = max(2, int(np.ceil(1.5 * speed / np.radians(max_step_deg))) + 1)
+    u = np.linspace(0, 1, n)
+    q = s(u)
+    assert np.degrees(np.abs(np.diff(q, axis=0)).max()) <= max_step_deg + 1e-9
+    return u, q

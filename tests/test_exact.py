@@ -63,15 +63,15 @@ def _lowest(g, T):
     return T[2, 3] - g.size[1] / 2 * az - g.size[0] * np.sqrt(max(0.0, 1 - az * az))
 
 
-def test_clearance_matches_python_fcl(robot, rng):
+def test_clearance_is_a_tight_lower_bound_of_coal_distance(robot, rng):
     obs = random_obstacles(rng, 3)
     ch = Checker(robot, obs)
-    q = rng.uniform(robot.lower, robot.upper, (30, 5))
+    q = rng.uniform(robot.lower, robot.upper, (60, 5))
     got = ch.clearance(q)
     for x, d in zip(q, got):
         objs = [a for _, a in link_objects(robot, x)]
         want = min(0.0 if touches(a, b) else distance(a, b) for a in objs for b in map(obstacle_object, obs))
-        assert abs(d - want) < 1e-5  # FCL GJK distance tolerance
+        assert want - 5e-5 <= d <= want + 1e-9     # certified: never above coal's distance, within 50 um
 
 
 def test_axis_distance_is_eq1_by_sampling(robot, rng):

@@ -1,40 +1,110 @@
 """Exact collision checks on the real geometry (FCL in the C++ core).
 
-``Checker(robot, obstacles)`` answers, for a batch of configurations (N, n) in rad:
-  collides(q)      -> bool (N,): contact with an obstacle, between non-adjacent links, or
+``Checker(robot, obstacles, margin=0.0, mode="certified")`` answers, for a batch of
+configurations (N, n) in rad:
+  collides(q)      -> bool (N,): closer than the margin to an obstacle (certified: free
+                      only when a separating-plane bound proves the margin; margin 0:
+                      contact; mode "sampled": contact with the obstacles grown by the
+                      margin, armdb.scene.grown), contact between non-adjacent links, or
                       any link below the floor z = 0
-  obstacle_hits(q) -> bool (N,): contact with an obstacle only
+  obstacle_hits(q) -> bool (N,): the obstacle part of collides
   self_hits(q)     -> bool (N,): self-collision or floor only
-  clearance(q)     -> float (N,): smallest distance between a link and an obstacle (m)
+  clearance(q)     -> float (N,): smallest distance between a link and an obstacle as given (m;
+                      a separating-plane lower bound, within 0.04 mm of coal's distance in
+                      tests; FCL 0.7's GJK distances overestimate by up to millimetres)
   axis_distance(q) -> float (N,): Eq. (1), sum over links and obstacles of the distance
                       between the link's axis segment and the obstacle (exact, analytic:
                       FCL's capsule-box distance is off by millimetres in some poses)
-Polylines are checked by armdb.plan.validate.path_collisions (one batched call).
+and certifies motions (C++ ``certify.cpp``, conservative advancement: every point of the
+motion is covered by a ball of certified clearance):
+  certify_edges(qa, qb)       -> EdgeCertificates: straight edges qa[i] -> qb[i]
+  certify_spline(knots, ctrl) -> SplineCertificate: a quintic B-spline over u in [0, 1]
+A certified motion keeps at least ``margin`` from every obstacle as given and does not
+touch itself or the floor. ``mode`` says which check the planners use for edges and
+trajectories: "certified", or "sampled" (every joint at most options.check_step_deg
+apart; armdb.plan.validate). Polylines are checked by armdb.plan.validate.path_collisions.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import _core
 from .robot import RobotModel
 
+COLLISION_CHECKS = ("certified", "sampled")
+PAIR_KINDS = ("obstacle", "self", "floor")        # CertPair kinds in the C++ core
+STATUS = ("certified", "too close", "grazing", "evaluation budget spent")
+REPORT_TIGHT_M = 2e-4       # the reported clearance bound is within this of the smallest one found
+
 
 def make_chain(robot: RobotModel):
+    return _core.Chain(*_chain_arrays(robot))
+
+
+def _chain_arrays(robot: RobotModel):
     body, kind, pose, size = robot.geom_arrays()
-    return _core.Chain(np.ascontiguousarray(robot.joint_origins), np.ascontiguousarray(robot.joint_axes),
-                       body, kind, pose, size, robot.tool)
+    return (np.ascontiguousarray(robot.joint_origins), np.ascontiguousarray(robot.joint_axes),
+            body, kind, pose, size, robot.tool)
+
+
+def _obstacles(obstacles):
+    arr = [o.arrays() for o in obstacles]
+    kinds = np.array([a[0] for a in arr], dtype=np.int32)
+    poses = np.array([a[1] for a in arr], dtype=np.float64).reshape(-1, 4, 4)
+    sizes = np.array([a[2] for a in arr], dtype=np.float64).reshape(-1, 3)
+    return _core.Obstacles(kinds, poses, sizes)
+
+
+@dataclass(frozen=True)
+class EdgeCertificates:
+    """Per edge: ``ok`` certified; ``status`` (index into STATUS); ``fail_s`` the edge
+    parameter in [0, 1] where certification failed (nan when ok); ``fail_kind`` (index
+    into PAIR_KINDS, -1 when ok); ``clearance`` a certified lower bound of the obstacle
+    clearance along the edge (m, inf without obstacles; meaningful when ok); ``evals``
+    the configurations evaluated."""
+
+    ok: np.ndarray
+    status: np.ndarray
+    fail_s: np.ndarray
+    fail_kind: np.ndarray
+    clearance: np.ndarray
+    evals: np.ndarray
+
+
+@dataclass(frozen=True)
+class SplineCertificate:
+    """``ok``; ``fails`` every parameter u where certification failed (increasing);
+    ``fail_kind`` of the first; ``clearance`` the certified lower bound of the obstacle
+    clearance (m); ``seen`` the smallest obstacle distance bound at an evaluated
+    configuration; ``evals``."""
+
+    ok: bool
+    status: int
+    fails: np.ndarray
+    fail_kind: int
+    clearance: float
+    seen: float
+    evals: int
 
 
 class Checker:
-    def __init__(self, robot: RobotModel, obstacles=(), threads: int = 0):
+    def __init__(self, robot: RobotModel, obstacles=(), threads: int = 0, margin: float = 0.0,
+                 mode: str = "certified"):
+        from .scene import grown
+        if mode not in COLLISION_CHECKS:
+            raise ValueError(f"mode must be one of {', '.join(COLLISION_CHECKS)}, got {mode!r}")
         self.robot = robot
         self.chain = make_chain(robot)
-        arr = [o.arrays() for o in obstacles]
-        kinds = np.array([a[0] for a in arr], dtype=np.int32)
-        poses = np.array([a[1] for a in arr], dtype=np.float64).reshape(-1, 4, 4)
-        sizes = np.array([a[2] for a in arr], dtype=np.float64).reshape(-1, 3)
-        self.obstacles = _core.Obstacles(kinds, poses, sizes)
+        self.margin = float(margin)
+        self.mode = mode
+        obstacles = tuple(obstacles)
+        self.real = _obstacles(obstacles)
+        self.obstacles = _obstacles(grown(obstacles, self.margin)) if self.margin > 0 else self.real
+        self.n_obstacles = len(obstacles)
+        self.certifier = _core.Certifier(*_chain_arrays(robot), self.real, self.margin)
         self.threads = threads
         self.n_checks = 0
 
@@ -46,16 +116,52 @@ class Checker:
         return q
 
     def collides(self, q) -> np.ndarray:
-        return _core.check_all(self.chain, self.obstacles, self._q(q), self.threads)
+        q = self._q(q)
+        if self.margin > 0 and self.mode == "certified":
+            return _core.check_self(self.chain, q, self.threads) | self.certifier.too_close(q, self.threads)
+        return _core.check_all(self.chain, self.obstacles, q, self.threads)
 
     def obstacle_hits(self, q) -> np.ndarray:
-        return _core.check_obstacles(self.chain, self.obstacles, self._q(q), self.threads)
+        q = self._q(q)
+        if self.margin > 0 and self.mode == "certified":
+            return self.certifier.too_close(q, self.threads)
+        return _core.check_obstacles(self.chain, self.obstacles, q, self.threads)
 
     def self_hits(self, q) -> np.ndarray:
         return _core.check_self(self.chain, self._q(q), self.threads)
 
     def clearance(self, q) -> np.ndarray:
-        return _core.clearance(self.chain, self.obstacles, self._q(q), self.threads)
+        return self.certifier.clearance(self._q(q), self.threads)
 
     def axis_distance(self, q) -> np.ndarray:
         return _core.axis_distance(self.chain, self.obstacles, self._q(q), self.threads)
+
+    def certify_edges(self, qa, qb, tight: float = 0.0) -> EdgeCertificates:
+        """Certify the straight edges qa[i] -> qb[i] (both (E, n) rad). tight > 0 refines
+        until each edge's clearance bound is within ``tight`` (m) of the smallest distance
+        found (for reports; planning needs only the guarantee)."""
+        qa = np.ascontiguousarray(np.atleast_2d(np.asarray(qa, dtype=np.float64)))
+        qb = np.ascontiguousarray(np.atleast_2d(np.asarray(qb, dtype=np.float64)))
+        r = self.certifier.edges(qa, qb, float(tight), self.threads)
+        self.n_checks += int(r["evals"].sum())
+        return EdgeCertificates(r["status"] == 0, r["status"], r["fail_s"], r["fail_kind"], r["clearance"],
+                                r["evals"])
+
+    def certify_spline(self, knots, ctrl, tight: float = 0.0) -> SplineCertificate:
+        """Certify a quintic B-spline (knots (m,), control points (m - 6, n)) over u in [0, 1]."""
+        r = self.certifier.spline(np.ascontiguousarray(knots, dtype=np.float64),
+                                  np.ascontiguousarray(ctrl, dtype=np.float64), float(tight), self.threads)
+        self.n_checks += int(r["evals"])
+        return SplineCertificate(r["status"] == 0, int(r["status"]), np.asarray(r["fails"]), int(r["fail_kind"]),
+                                 float(r["clearance"]), float(r["seen"]), int(r["evals"]))
+
+
+def certifies(checker) -> bool:
+    """Whether a checker certifies motions (an armdb Checker in mode "certified") rather
+    than being sampled (mode "sampled", or a checker with only ``collides``)."""
+    return getattr(checker, "mode", "sampled") == "certified"
+
+
+def scene_checker(robot: RobotModel, obstacles, options: dict, threads: int = 0) -> Checker:
+    """The checker a scene's resolved options ask for (``margin``, ``collision_check``)."""
+    return Checker(robot, obstacles, threads, margin=float(options["margin"]), mode=options["collision_check"])

@@ -10,7 +10,9 @@
   ik        Step 1: start and goal (IK, Eq. 1 choice, snapping to the grid)
   astar     Step 2: joints 1-3 (split planner)      rrt   the RRT baseline (rrt planner)
   wrist     Step 3: joints 4-5 (split planner)      ompl  OMPL's RRTConnect (ompl planner)
-  validate  exact checks of every edge (lazy validation rounds)
+  validate  exact checks of every edge (lazy validation rounds): certified by default
+            (options.collision_check; armdb.plan.validate)
+  path_clearance  the path's clearance report (``path_clearance``)
 
 ``query`` adds the trajectory stage (``armdb.traj.plan_trajectory``: quintic B-spline,
 NSGA-II, exact check with the scene's Checker) and its stages
@@ -40,7 +42,8 @@ from .errors import ArmdbError, PlanningError
 from .plan.ik import EndpointChoice, resolve_endpoint
 from .plan.rrt import plan_rrt
 from .plan.split import plan_split
-from .plan.validate import tcp_path_length
+from .exact import REPORT_TIGHT_M, certifies
+from .plan.validate import edge_samples, tcp_path_length
 from .scene import Scene, check_scene, grown, resolve_options
 from .trajfile import plain
 
@@ -62,6 +65,7 @@ class PathResult:
     options: dict
     scene: Scene
     info: dict = field(default_factory=dict)
+    clearance: dict = field(default_factory=dict)   # path_clearance: certified bound, sampled minimum
 
     @property
     def waypoints_deg(self) -> np.ndarray:
@@ -87,6 +91,7 @@ class PathResult:
             "ee_path_length_m": round(float(self.ee_length), 6),
             "rounds": int(self.rounds),
             "options": plain(self.options),
+            "clearance": plain(self.clearance),
             "info": plain(self.info),
         }
 
@@ -115,8 +120,9 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
     options: overrides of the scene's options (same keys, see armdb.scene.OPTION_SPECS);
     limit_points "avoid" blocks the grid configurations with a joint at a limit
     (``joint_limit_mask``), "auto" and "allow" do not (``query`` retries "auto" avoiding them).
-    checker: the exact checker to use (default ``armdb.exact.Checker`` of the scene's obstacles grown
-    by the ``margin`` option, ``armdb.scene.grown``); a given CSpace must come from those too.
+    checker: the exact checker to use (default ``armdb.exact.scene_checker``: the scene's obstacles
+    with the ``margin`` and ``collision_check`` options); a given CSpace must come from the
+    obstacles grown by the margin (``armdb.scene.grown``).
     Raises SceneError / PlanningError (ArmdbError) with a one-line reason.
     """
     if planner not in PLANNERS:
@@ -140,8 +146,8 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
         base = None if cspace.base is None else cspace.base | mask
         cspace = dataclasses.replace(cspace, blocked=cspace.blocked | mask, base=base)
     if checker is None:
-        from .exact import Checker
-        checker = Checker(robot, obstacles)
+        from .exact import scene_checker
+        checker = scene_checker(robot, scene.obstacles, opts)
     n0 = checker.n_checks
     step = np.radians(float(opts["check_step_deg"]))
 
@@ -154,7 +160,7 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
     except ArmdbError as e:
         if not opts["margin"]:
             raise
-        raise type(e)(f"{e} (with the obstacles grown by options.margin = {opts['margin']:g} m)") from None
+        raise type(e)(f"{e} (keeping options.margin = {opts['margin']:g} m from every obstacle)") from None
     timings["ik"] = time.perf_counter() - t
 
     info: dict = {}
@@ -174,9 +180,16 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
     timings.update(gp.timings)
     info.update(gp.info)
     ee = tcp_path_length(robot, gp.qs, step, getattr(checker, "chain", None))
+    n_checks = checker.n_checks - n0
+    t = time.perf_counter()
+    clear = path_clearance(checker, gp.qs)
+    timings["path_clearance"] = time.perf_counter() - t
+    if certifies(checker) and not clear["certified"]:
+        raise PlanningError(f"{where}: the validated path could not be certified again (edge "
+                            f"{clear['uncertified_edge']}); not returned")
     timings["total"] = time.perf_counter() - t_all
-    return PathResult(gp.qs, gp.path5, planner, seed, start, goal, timings, checker.n_checks - n0,
-                      ee, gp.rounds, opts, scene, info)
+    return PathResult(gp.qs, gp.path5, planner, seed, start, goal, timings, n_checks,
+                      ee, gp.rounds, opts, scene, info, clear)
 
 
 # ----------------------------------------------------------------------------------------
@@ -245,6 +258,48 @@ def clearance_along(checker, t, q, max_step_deg: float = CLEARANCE_STEP_DEG) -> 
             "clearance_samples": int(len(idx)), "clearance_max_step_deg": step}
 
 
+def path_clearance(checker, qs, max_step_deg: float = CLEARANCE_STEP_DEG) -> dict:
+    """The obstacle clearance along the polyline qs: ``certified_m`` a certified lower bound
+    (each edge refined to within REPORT_TIGHT_M of the closest distance found; None without
+    obstacles or when an edge is not certified, ``certified`` False and ``uncertified_edge``
+    its index then) and ``sampled_min_m`` the smallest distance at samples at most
+    max_step_deg apart in every joint (an upper bound of the true minimum). ``evaluations``:
+    the configurations evaluated for it."""
+    qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
+    n0 = checker.n_checks
+    out = {"certified": None, "certified_m": None, "uncertified_edge": None, "sampled_min_m": None,
+           "samples": 0, "margin_m": float(getattr(checker, "margin", 0.0))}
+    has_obstacles = getattr(checker, "n_obstacles", 1) > 0
+    if len(qs) > 1 and hasattr(checker, "certify_edges"):
+        c = checker.certify_edges(qs[:-1], qs[1:], tight=REPORT_TIGHT_M)
+        out["certified"] = bool(c.ok.all())
+        if not out["certified"]:
+            out["uncertified_edge"] = int(np.argmin(c.ok))
+        elif has_obstacles:
+            out["certified_m"] = float(c.clearance.min())
+    if len(qs) > 1 and has_obstacles:
+        s, _ = edge_samples(qs[:-1], qs[1:], np.radians(max_step_deg))
+        out["sampled_min_m"] = float(np.min(checker.clearance(s)))
+        out["samples"] = int(len(s))
+    out["evaluations"] = int(checker.n_checks - n0)
+    return out
+
+
+def trajectory_clearance(checker, tr) -> dict:
+    """``clearance_along`` the trajectory's samples, plus the certified lower bound of its
+    clearance over the whole spline (``certified_clearance_m``, None when not certified or
+    without a certifying checker; ``certified`` says which) and ``clearance_evaluations``."""
+    n0 = checker.n_checks
+    out = clearance_along(checker, tr.t, tr.q)
+    out["certified"] = out["certified_clearance_m"] = None
+    if hasattr(checker, "certify_spline"):
+        c = checker.certify_spline(tr.knots, tr.ctrl, tight=REPORT_TIGHT_M)
+        out["certified"] = bool(c.ok)
+        out["certified_clearance_m"] = float(c.clearance) if c.ok and np.isfinite(c.clearance) else None
+    out["clearance_evaluations"] = int(checker.n_checks - n0)
+    return out
+
+
 def interior_limit_points(robot, waypoints_rad) -> bool:
     """Whether a waypoint other than the first and last has a joint exactly at a limit."""
     w = np.asarray(waypoints_rad)[1:-1]
@@ -300,8 +355,7 @@ def query(scene, out=None, plots=None, seed: int = 0, db=None, robot=None, optio
                                                       ("path", path_out, "--path-out")) if v is not None}
     plot_dir = _prepare_dir(plots) if plots is not None else None
 
-    checker = exact.Checker(robot, grown(sc.obstacles, opts["margin"]))
-    truth = exact.Checker(robot, sc.obstacles) if opts["margin"] > 0 else checker   # for the clearance report
+    checker = exact.scene_checker(robot, sc.obstacles, opts)
     if not trajectory or opts["limit_points"] != "auto":
         attempts = ["avoid" if opts["limit_points"] == "avoid" else "allow"]
     else:
@@ -324,7 +378,7 @@ def query(scene, out=None, plots=None, seed: int = 0, db=None, robot=None, optio
             if not trajectory:
                 break
             try:
-                tr, metrics = _plan_trajectory(robot, sc, path, checker, truth, tkw, seed, where, timings)
+                tr, metrics = _plan_trajectory(robot, sc, path, checker, tkw, seed, where, timings)
                 break
             except PlanningError as e:
                 errors.append(str(e))
@@ -349,9 +403,10 @@ def query(scene, out=None, plots=None, seed: int = 0, db=None, robot=None, optio
             metrics["rejected_paths"] = errors
         timings["total"] = time.perf_counter() - t_all
         metrics["timings"] = dict(timings)
-        shared = metrics["clearance_evaluations"] if truth is checker else 0
-        metrics["exact_checks"] = int(checker.n_checks - shared)   # all attempts, clearance not counted
+        reports = metrics["clearance_evaluations"] + path.clearance.get("evaluations", 0)
+        metrics["exact_checks"] = int(checker.n_checks - reports)   # all attempts, clearance reports not counted
         metrics["margin_m"] = float(opts["margin"])
+        metrics["collision_check"] = opts["collision_check"]
         data = _trajectory_data(tr, robot, sc, metrics)
         summary["metrics"] = data["metrics"]
     else:
@@ -376,7 +431,7 @@ def _add(total: dict, part: dict) -> None:
         total[k] = total.get(k, 0.0) + float(v)
 
 
-def _plan_trajectory(robot, sc, path, checker, truth, tkw, seed, where, timings):
+def _plan_trajectory(robot, sc, path, checker, tkw, seed, where, timings):
     from .traj import plan_trajectory
     if len(path.waypoints_rad) < 2:
         raise PlanningError(f"{where}: start and goal are the same configuration; there is no motion to plan")
@@ -390,15 +445,17 @@ def _plan_trajectory(robot, sc, path, checker, truth, tkw, seed, where, timings)
     n_traj = checker.n_checks - n0
     _add(timings, {k: float(tr.timings.get(k, 0.0)) for k in ("fit", "duration", "optimize", "check", "metrics")})
     t = time.perf_counter()
-    n0 = truth.n_checks
-    clear = clearance_along(truth, tr.t, tr.q) if len(sc.obstacles) else {
-        "min_clearance_m": None, "min_clearance_t_s": None, "clearance_samples": 0, "clearance_max_step_deg": None}
+    clear = trajectory_clearance(checker, tr) if len(sc.obstacles) else {
+        "min_clearance_m": None, "min_clearance_t_s": None, "clearance_samples": 0, "clearance_max_step_deg": None,
+        "certified": None, "certified_clearance_m": None, "clearance_evaluations": 0}
     _add(timings, {"clearance": time.perf_counter() - t})
-    n_clear = truth.n_checks - n0
+    # the trajectory stage checked it exactly; touching here, or failing certification when the
+    # stage certified it, is a bug, never a result
     if clear["min_clearance_m"] is not None and not clear["min_clearance_m"] > 0:
-        # the trajectory stage checked every sample exactly; touching here is a bug, never a result
         raise PlanningError(f"{where}: the trajectory touches an obstacle at t = {clear['min_clearance_t_s']:.3f} s "
                             "although it passed the exact check (not written)")
+    if certifies(checker) and clear["certified"] is False:
+        raise PlanningError(f"{where}: the trajectory could not be certified again (not written)")
     metrics = {
         "planner": path.planner, "seed": int(seed),
         "path_points": int(len(path.waypoints_rad)),
@@ -408,7 +465,6 @@ def _plan_trajectory(robot, sc, path, checker, truth, tkw, seed, where, timings)
         "trajectory_ee_length_m": float(np.linalg.norm(np.diff(robot.tcp(tr.q), axis=0), axis=1).sum()),
         "exact_checks_path": int(path.n_checks),
         "exact_checks_trajectory": int(n_traj),
-        "clearance_evaluations": int(n_clear),
         **clear,
         "optimize_eval_s": float(tr.timings.get("nsga2_eval", 0.0)),
         "path": {k: v for k, v in path.to_dict().items()

@@ -112,6 +112,11 @@ class OptionSpec:
     gt: float | None = None          # exclusive lower bound for numbers
 
 
+# 1 cm: MoveIt's own padding defaults are 0 (planning_scene_monitor: default_robot_padding,
+# default_object_padding), and 1 cm is the padding its configurations commonly set and the
+# default_robot_padding of its predecessor, arm_navigation (README, "Safety margin").
+DEFAULT_MARGIN_M = 0.01
+
 # Planner options. Other stages add theirs with ``register_option`` in a module listed in
 # STAGE_OPTION_MODULES, imported the first time the full set of options is needed.
 OPTION_SPECS: dict[str, OptionSpec] = {
@@ -124,10 +129,18 @@ OPTION_SPECS: dict[str, OptionSpec] = {
     "wrist_clearance": OptionSpec("float", 2.0, "Step 3: distances to the nearest obstacle square above this "
                                   "(grid units) count as safe; then the wrist heads for the goal", 0.0),
     "ik_phi_samples": OptionSpec("int", 36, "Step 1: samples of the approach pitch q2+q3+q4 over a full turn", 4, 3600),
-    "check_step_deg": OptionSpec("float", 1.0, "exact edge checks sample every joint at most this often (deg)", 0.01, 1.0),
-    "margin": OptionSpec("float", 0.0, "safety margin (m): obstacles are planned and checked grown by it (radii "
-                         "+ margin, box edges and cylinder heights + 2 x margin); clearance is reported to the "
-                         "obstacles as given", 0.0, 1.0),
+    "collision_check": OptionSpec("str", "certified", "exact checks of edges and trajectories: 'certified' "
+                                  "(conservative advancement: every point of the motion keeps the margin from the "
+                                  "obstacles as given and does not touch itself or the floor) or 'sampled' (the "
+                                  "obstacles grown by the margin, checked at samples check_step_deg apart; nothing "
+                                  "between them is checked)", choices=("certified", "sampled")),
+    "check_step_deg": OptionSpec("float", 1.0, "collision_check sampled: exact edge checks sample every joint at "
+                                 "most this often (deg)", 0.01, 1.0),
+    "margin": OptionSpec("float", DEFAULT_MARGIN_M, "safety margin (m) from every obstacle: the database extraction "
+                         "and the configuration checks use the obstacles grown by it (radii + margin, box edges "
+                         "and cylinder heights + 2 x margin), certified motions keep it from the obstacles as "
+                         "given, and clearance is reported to those; 0 plans to contact (README: the default)",
+                         0.0, 1.0),
     "max_rounds": OptionSpec("int", 100, "rounds of search + lazy exact validation before giving up", 1, 10000),
     "rrt_iterations": OptionSpec("int_or_none", None, "RRT baseline: expansion attempts per round; default: one per "
                                  "25 grid configurations, at least 20000 (21879 for arm5 at step 20, 582813 at "

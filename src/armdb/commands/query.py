@@ -19,26 +19,42 @@ def format_table(result) -> str:
     return "\n".join(lines)
 
 
-PATH_STAGES = ("extract", "ik", "astar", "wrist", "rrt", "ompl", "validate")
+PATH_STAGES = ("extract", "ik", "astar", "wrist", "rrt", "ompl", "validate", "path_clearance")
+
+
+def format_clearance(certified_m, certified, sampled_m, margin_m, where: str = "") -> str:
+    """'>= 9.6 mm certified (sampled minimum 10.4 mm); margin 10 mm' and its variants."""
+    if sampled_m is None and certified_m is None:
+        text = "no obstacles"
+    else:
+        first = (f">= {certified_m * 1e3:.1f} mm certified" if certified_m is not None else
+                 "not certified" if certified is False else "not certified (no certifying checker)")
+        text = first + (f" (sampled minimum {sampled_m * 1e3:.1f} mm{where})" if sampled_m is not None else "")
+    return text + (f"; margin {margin_m * 1e3:g} mm" if margin_m else "; margin 0 (planned to contact)")
 
 
 def format_summary(result) -> str:
     t = result.timings
     stages = [k for k in PATH_STAGES if k in t]
     parts = ", ".join(f"{k} {t[k] * 1e3:.2f}" for k in stages)
-    return (f"time: {t['total'] * 1e3:.2f} ms ({parts} ms)\n"
-            f"exact collision checks: {result.n_checks}   rounds: {result.rounds}\n"
-            f"end-effector path length: {result.ee_length:.4f} m")
+    c = result.clearance
+    lines = [f"time: {t['total'] * 1e3:.2f} ms ({parts} ms)",
+             f"exact collision checks: {result.n_checks} ({result.options['collision_check']})   "
+             f"rounds: {result.rounds}",
+             f"end-effector path length: {result.ee_length:.4f} m"]
+    if c:
+        lines.append("path clearance: " + format_clearance(c["certified_m"], c["certified"], c["sampled_min_m"],
+                                                           c["margin_m"]))
+    return "\n".join(lines)
 
 
 def format_trajectory_extras(metrics: dict) -> str:
     """What the pipeline adds to the trajectory summary: lengths, clearance, checks, time."""
     c = metrics.get("min_clearance_m")
-    clear = ("no obstacles" if c is None else
-             f"{c * 1e3:.1f} mm at t = {metrics['min_clearance_t_s']:.3f} s "
-             f"({metrics['clearance_samples']} samples <= {metrics['clearance_max_step_deg']:.2f} deg apart)")
-    if c is not None and metrics.get("margin_m"):
-        clear += f"; planned with a {metrics['margin_m'] * 1e3:g} mm margin"
+    where = ("" if c is None else f" at t = {metrics['min_clearance_t_s']:.3f} s, {metrics['clearance_samples']} "
+             f"samples <= {metrics['clearance_max_step_deg']:.2f} deg apart")
+    clear = format_clearance(metrics.get("certified_clearance_m"), metrics.get("certified"), c,
+                             metrics.get("margin_m", 0.0), where)
     tm = metrics["timings"]
     plan = sum(v for k, v in tm.items() if k in PATH_STAGES)
     traj = sum(v for k, v in tm.items() if k not in PATH_STAGES and k != "total")

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from ..errors import ArmdbError
-from ..scene import check_scene, grown, parse_scene, resolve_options
+from ..scene import DEFAULT_MARGIN_M, check_scene, grown, parse_scene, resolve_options
 
 CUBE_EDGE = (0.05, 0.15)       # m
 SPHERE_RADIUS = (0.03, 0.08)   # m
@@ -35,7 +35,8 @@ def _r4(x):
     return [round(float(v), 4) for v in x]
 
 
-def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: int = 1, margin: float = 0.0):
+def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: int = 1, margin: float = DEFAULT_MARGIN_M,
+                 collision_check: str = "certified"):
     """(scene, cspace) of a random feasible scene.
 
     Start and end are the TCP positions of two random configurations (z >= 3 cm, >= 20 cm
@@ -44,7 +45,8 @@ def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: in
     those configurations (at random fractions 0.25-0.75, shifted by up to 3 cm), so that a
     scene needs avoidance rather than being solved by the straight move. A scene is kept
     when Step 1 succeeds for both ends (collision-free IK solutions that snap to free grid
-    points). With a ``margin`` (m) the CSpace and that check use the grown obstacles.
+    points). With a ``margin`` (m) the CSpace and that check use the grown obstacles
+    (the snapping edges keep the margin; collision_check: how they are checked).
     """
     from ..exact import Checker
     from .ik import resolve_endpoint
@@ -67,9 +69,8 @@ def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: in
             check_scene(robot, scene)
         except ArmdbError:
             continue
-        obstacles = grown(scene.obstacles, margin)
-        cspace = db.extract(obstacles)
-        checker = Checker(robot, obstacles)
+        cspace = db.extract(grown(scene.obstacles, margin))
+        checker = Checker(robot, scene.obstacles, margin=margin, mode=collision_check)
         try:
             resolve_endpoint(robot, cspace.grid, cspace.blocked, checker, scene.start, "start")
             resolve_endpoint(robot, cspace.grid, cspace.blocked, checker, scene.goal, "goal")
@@ -83,18 +84,20 @@ def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=("split"
                 pairs: int = 1, options: dict | None = None) -> dict:
     """Run the experiment; returns a JSON-ready dict (``summary`` per planner, ``scenes``).
     options: planner options (scene options) for every scene and planner."""
-    from ..exact import Checker
+    from ..exact import scene_checker
     from ..pipeline import plan_path
     options = dict(options or {})
-    margin = resolve_options(options, where="options")["margin"]
+    opts = resolve_options(options, where="options")
+    margin = opts["margin"]
     rng = np.random.default_rng(seed)
     rows = []
 
     def checker(scene):
-        return Checker(robot, grown(scene.obstacles, margin))
+        return scene_checker(robot, scene.obstacles, opts)
 
     for i in range(n_scenes):
-        scene, cspace = random_scene(robot, db, rng, i, pairs=pairs, margin=margin)
+        scene, cspace = random_scene(robot, db, rng, i, pairs=pairs, margin=margin,
+                                     collision_check=opts["collision_check"])
         row = {"scene": scene.raw}
         if i == 0:      # warm-up, untimed: one-time imports and caches are not a planner's cost
             for pl in planners:

@@ -198,21 +198,22 @@ def _snap_options(grid, q, radius: int):
 
 def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = 6):
     """The nearest free grid index whose straight segment from q is exactly free, or None.
-    Tries the nearest free one first, then the next few in one batch."""
+    Tries the nearest free one first, then the next few in one batch; when none of those
+    within one more grid layer is free, every other free one there in one batch (next to
+    a joint limit or an obstacle, the nearest few are often all blocked or too close)."""
     from .validate import edges_collide
     for radius in (0, 1):
-        opts = _snap_options(grid, q, radius)
-        opts = opts[~blocked[tuple(opts.T)]][:tries]
-        if len(opts) == 0:
-            continue
-        qg = grid.config_rad(opts)
-        if not edges_collide(checker, q[None], qg[:1], max_step_rad)[0]:
-            return opts[0]
-        if len(opts) > 1:
-            bad = edges_collide(checker, np.repeat(q[None], len(opts) - 1, axis=0), qg[1:], max_step_rad)
+        free = _snap_options(grid, q, radius)
+        free = free[~blocked[tuple(free.T)]]
+        chunks = ((0, 1), (1, tries)) + (((tries, len(free)),) if radius == 1 else ())
+        for lo, hi in chunks:
+            opts = free[lo:hi]
+            if len(opts) == 0:
+                continue
+            bad = edges_collide(checker, np.repeat(q[None], len(opts), axis=0), grid.config_rad(opts), max_step_rad)
             ok = np.flatnonzero(~bad)
             if len(ok):
-                return opts[1 + ok[0]]
+                return opts[ok[0]]
     return None
 
 

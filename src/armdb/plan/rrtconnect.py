@@ -2,10 +2,13 @@
 
 No database and no grid: states are joint vectors within the limits, a state is valid
 when the exact checker (armdb.exact.Checker: obstacles, self-collision, floor) finds no
-contact, and OMPL's motion validator samples every edge at most ``check_step_deg`` apart
-(OMPL spaces its samples by the Euclidean joint distance, so no joint moves more). The
-path from Step 1's exact start to its exact goal is then checked again the way the grid
-planners' paths are (armdb.plan.validate.path_collisions). Needs the ``ompl`` package
+contact, and a motion is valid when the checker certifies it (a custom OMPL
+MotionValidator calling ``Checker.certify_edges``; with options.collision_check sampled,
+OMPL's own validator samples every edge at most ``check_step_deg`` apart: it spaces its
+samples by the Euclidean joint distance, so no joint moves more). The path from Step 1's
+exact start to its exact goal is then checked again the way the grid planners' paths are
+(armdb.plan.validate.path_collisions); a path that fails is an error, not repaired.
+Needs the ``ompl`` package
 (pip install ompl); OMPL's random seed can be set once per process only, so repeated
 plans in one process draw fresh seeds from the first.
 """
@@ -18,6 +21,7 @@ import numpy as np
 
 from ..errors import ArmdbError, PlanningError
 from .split import GridPlan
+from ..exact import certifies
 from .validate import path_collisions
 
 _seeded = False
@@ -63,8 +67,9 @@ def plan_rrtconnect(robot, checker, start, goal, options: dict, seed: int = 0, w
     edges, vert = path_collisions(checker, qs, step)
     tm["validate"] = time.perf_counter() - t
     if edges.any() or vert.any():
-        raise PlanningError(f"{where}: the OMPL path collides between OMPL's own motion checks "
-                            f"(edge {int(np.flatnonzero(edges | vert[:-1])[0])}); try a smaller options.check_step_deg")
+        raise PlanningError(f"{where}: the OMPL path is not exactly collision-free "
+                            f"(edge {int(np.flatnonzero(edges | vert[:-1])[0])}); try a smaller options.check_step_deg "
+                            "or options.collision_check certified")
     return GridPlan(np.zeros((0, n), dtype=np.int64), qs, 1, tm, info)
 
 
@@ -87,6 +92,8 @@ def _solve(ob, og, robot, checker, q0, q1, step, time_limit, simplify, n):
     ss.setStateValidityChecker(valid)
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(step / space.getMaximumExtent())
+    if certifies(checker):
+        si.setMotionValidator(_certified_validator(ob, si, checker, n))
     a, b = space.allocState(), space.allocState()
     for i in range(n):
         a[i] = float(np.clip(q0[i], robot.lower[i], robot.upper[i]))
@@ -103,3 +110,17 @@ def _solve(ob, og, robot, checker, q0, q1, step, time_limit, simplify, n):
     qs = np.array([[p.getState(k)[i] for i in range(n)] for k in range(p.getStateCount())], dtype=np.float64)
     qs[0], qs[-1] = q0, q1
     return qs, {"ompl_states": int(raw), "ompl_simplified": bool(simplify)}
+
+
+def _certified_validator(ob, si, checker, n):
+    """An OMPL MotionValidator: a motion is valid when the checker certifies the straight
+    edge (which covers its end state too)."""
+    qa, qb = np.empty((1, n)), np.empty((1, n))
+
+    class Certified(ob.MotionValidator):
+        def checkMotion(self, s1, s2):
+            for i in range(n):
+                qa[0, i], qb[0, i] = s1[i], s2[i]
+            return bool(checker.certify_edges(qa, qb).ok[0])
+
+    return Certified(si)

@@ -1,8 +1,12 @@
 """Exact validation of discrete joint paths against the real geometry.
 
-Every edge is sampled so that no joint moves more than ``max_step_rad`` between samples,
-and all samples of a path go to the checker in one batched call. ``collides`` covers
-obstacles, self-collision and the floor.
+With a checker in mode "certified" (armdb.exact.Checker, the default) every edge is
+certified: covered by balls of certified clearance (the margin from the obstacles as given,
+no contact with itself or the floor); an edge that cannot be certified counts as
+colliding. In mode "sampled" (and for checkers without ``certify_edges``) every edge is
+sampled so that no joint moves more than ``max_step_rad`` between samples, and all samples
+of a path go to the checker in one batched call. ``collides`` covers obstacles,
+self-collision and the floor; vertices are always checked with it.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ import time
 import numpy as np
 
 from ..errors import PlanningError
+from ..exact import certifies
 
 
 def _steps(d: np.ndarray, max_step_rad: float) -> np.ndarray:
@@ -36,10 +41,13 @@ def edge_samples(qa: np.ndarray, qb: np.ndarray, max_step_rad: float):
 
 
 def edges_collide(checker, qa, qb, max_step_rad: float) -> np.ndarray:
-    """bool (E,): whether each straight edge qa[i] -> qb[i] touches anything (exact)."""
+    """bool (E,): whether each straight edge qa[i] -> qb[i] touches anything (exact; with a
+    certifying checker: is not certified)."""
     qa = np.atleast_2d(np.asarray(qa, dtype=np.float64))
     if len(qa) == 0:
         return np.zeros(0, dtype=bool)
+    if certifies(checker):
+        return ~checker.certify_edges(qa, qb).ok
     s, edge = edge_samples(qa, qb, max_step_rad)
     hit = np.asarray(checker.collides(s), dtype=bool)
     out = np.zeros(len(qa), dtype=bool)
@@ -66,7 +74,8 @@ def tcp_path_length(robot, qs, max_step_rad: float = np.radians(1.0), chain=None
 
 def path_collisions(checker, qs, max_step_rad: float, todo=None):
     """(edges bool (M-1,), vertices bool (M,)) of the polyline qs, from one batched call.
-    An edge is marked when any of its samples, endpoints included, collides.
+    An edge is marked when it is not certified (or any of its samples collides), or an
+    endpoint collides.
 
     todo: indices of the edges to check (default all); the others, and the vertices that
     touch none of them, are left False (the caller knows them to be free).
@@ -82,6 +91,11 @@ def path_collisions(checker, qs, max_step_rad: float, todo=None):
     if len(todo) == 0:
         return edges, vert
     vs = np.unique(np.concatenate([todo, todo + 1]))
+    if certifies(checker):
+        vert[vs] = np.asarray(checker.collides(qs[vs]), dtype=bool)
+        edges[todo] = ~checker.certify_edges(qs[todo], qs[todo + 1]).ok
+        edges |= vert[:-1] | vert[1:]
+        return edges, vert
     d = qs[todo + 1] - qs[todo]
     n = _steps(d, max_step_rad)
     e = np.repeat(np.arange(len(todo)), n - 1)                  # interior samples only

@@ -11,8 +11,9 @@
 4. take the front in preference order (knee point, or the weighted choice; at most
    ``max_candidates``) and accept the first solution that passes the final check: every
    limit on the delivered samples and on REPORT_SAMPLES_PER_SPAN samples per knot span,
-   and — with a ``checker`` — no collision on samples at most MAX_CHECK_STEP_DEG apart in
-   every joint;
+   and — with a ``checker`` — certified collision-free (armdb.exact.Checker.certify_spline:
+   the whole spline, not samples of it), or with a sampling checker no collision on samples
+   at most MAX_CHECK_STEP_DEG apart in every joint;
 5. if none passes and a failure is localised (a collision, or leaving the joint range
    other than next to an interior waypoint that lies on the limit crossed), repair: insert
    the midpoint of every straight waypoint segment (collision-free by contract) on which
@@ -34,6 +35,7 @@ import numpy as np
 
 from ..dynamics import inverse_dynamics
 from ..errors import PlanningError, TrajectoryError
+from ..exact import certifies
 from ..robot import RobotModel
 from . import bspline as bs
 from . import limits as L
@@ -190,6 +192,13 @@ def _final_check(robot, spline, T, dt, checker) -> _Check:
             return _Check(False, f"joint {j + 1} {worst} reaches {100 * v[j]:.1f}% of its limit "
                           f"on the {name}", np.zeros(0), grid, dense)
     n_checked, step = 0, 0.0
+    if checker is not None and certifies(checker):
+        cert = checker.certify_spline(spline.knots, spline.ctrl)
+        if not cert.ok:
+            what = ("an obstacle (contact or closer than the margin)", "self-collision", "the floor")[cert.fail_kind]
+            return _Check(False, f"not certified collision-free at t = {cert.fails[0] * T:.3f} s: {what}",
+                          cert.fails, grid, dense, cert.evals)
+        return _Check(True, "", np.zeros(0), grid, dense, cert.evals)
     if checker is not None:
         vpeak = max(np.abs(grid.qd).max(), np.abs(dense.qd).max())
         lim = np.radians(MAX_CHECK_STEP_DEG)
@@ -254,7 +263,8 @@ def plan_trajectory(robot: RobotModel, waypoints_rad, *, checker=None, duration=
                     max_rounds=4, max_candidates=8) -> TrajectoryResult:
     """Plan a rest-to-rest trajectory through waypoints (N, dof) in rad; see the module doc.
 
-    checker: object with ``collides(q (M, dof)) -> bool (M,)`` (e.g. armdb.exact.Checker).
+    checker: armdb.exact.Checker (certifies the spline in its mode "certified"), or any
+    object with ``collides(q (M, dof)) -> bool (M,)`` (checked on samples).
     duration: fixed T in s (default: the shortest feasible chord-length T x slack).
     weights: per objective, to choose from the front instead of the knee point.
     Raises TrajectoryError for bad inputs, PlanningError when no trajectory is found."""

@@ -1,0 +1,554 @@
+#include "certify.h"
+
+#include <fcl/narrowphase/distance.h>
+
+#include <Eigen/LU>
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <thread>
+
+#include "geometry.h"
+
+namespace armdb {
+
+using Eigen::Isometry3d;
+using Eigen::Vector3d;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// ---------------------------------------------------------------------------------------
+// distance lower bounds
+// ---------------------------------------------------------------------------------------
+
+double support(int kind, const Isometry3d& T, const Vector3d& s, const Vector3d& v) {
+  const Vector3d l = T.linear().transpose() * v;
+  const double h = T.translation().dot(v);
+  switch (kind) {
+    case SPHERE: return h + s[0] * v.norm();
+    case BOX: return h + 0.5 * (s[0] * std::abs(l[0]) + s[1] * std::abs(l[1]) + s[2] * std::abs(l[2]));
+    default: return h + 0.5 * s[1] * std::abs(l[2]) + s[0] * std::hypot(l[0], l[1]);
+  }
+}
+
+double gap_along(int ka, const Isometry3d& Ta, const Vector3d& sa, int kb, const Isometry3d& Tb, const Vector3d& sb,
+                 const Vector3d& v) {
+  const double n = v.norm();
+  if (!(n > 0) || !std::isfinite(n)) return -kInf;
+  const Vector3d u = v / n;
+  return -support(kb, Tb, sb, -u) - support(ka, Ta, sa, u);
+}
+
+namespace {
+
+// Exact distance when one of the two is a sphere (the point distance is analytic), else
+// the separating gap along the centre-to-centre direction. Sets `exact`.
+double cheap_bound(int ka, const Isometry3d& Ta, const Vector3d& sa, int kb, const Isometry3d& Tb,
+                   const Vector3d& sb, bool& exact) {
+  exact = ka == SPHERE || kb == SPHERE;
+  if (ka == SPHERE) return point_distance(kb, Tb, sb, Ta.translation()) - sa[0];
+  if (kb == SPHERE) return point_distance(ka, Ta, sa, Tb.translation()) - sb[0];
+  return gap_along(ka, Ta, sa, kb, Tb, sb, Tb.translation() - Ta.translation());
+}
+
+// The gap along the direction between FCL's witness points; -inf when FCL reports contact.
+double witness_gap(const fcl::CollisionGeometryd* a, int ka, const Isometry3d& Ta, const Vector3d& sa,
+                   const fcl::CollisionGeometryd* b, int kb, const Isometry3d& Tb, const Vector3d& sb,
+                   fcl::GJKSolverType solver, double& dist) {
+  fcl::DistanceRequestd req;
+  req.enable_nearest_points = true;
+  req.gjk_solver_type = solver;
+  fcl::DistanceResultd res;
+  fcl::distance(a, Ta, b, Tb, req, res);
+  dist = res.min_distance;
+  if (!(dist > 0)) return -kInf;
+  return gap_along(ka, Ta, sa, kb, Tb, sb, res.nearest_points[1] - res.nearest_points[0]);
+}
+
+}  // namespace
+
+PairDistance pair_distance(int ka, const Isometry3d& Ta, const Vector3d& sa, int kb, const Isometry3d& Tb,
+                           const Vector3d& sb) {
+  auto A = make_shape(ka, sa), B = make_shape(kb, sb);
+  PairDistance out{};
+  bool exact;
+  double lower = cheap_bound(ka, Ta, sa, kb, Tb, sb, exact);
+  out.cheap = lower;
+  out.gap_indep = witness_gap(A.get(), ka, Ta, sa, B.get(), kb, Tb, sb, fcl::GST_INDEP, out.fcl_indep);
+  out.gap_libccd = witness_gap(A.get(), ka, Ta, sa, B.get(), kb, Tb, sb, fcl::GST_LIBCCD, out.fcl_libccd);
+  out.lower = exact ? lower : std::max({lower, out.gap_indep, out.gap_libccd});
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------
+// motion rates
+// ---------------------------------------------------------------------------------------
+
+namespace {
+
+// Corners of a box geometry in its body frame.
+template <class F>
+void box_corners(const Geom& g, F f) {
+  for (int c = 0; c < 8; ++c) {
+    const Vector3d e(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
+    f(g.pose * Vector3d(e.cwiseProduct(g.size)));
+  }
+}
+
+// Largest distance of the geometry's points (body frame) from the point p.
+double reach_point(const Geom& g, const Vector3d& p) {
+  const Vector3d c = g.pose.translation() - p;
+  if (g.kind == SPHERE) return c.norm() + g.size[0];
+  double best = 0.0;
+  if (g.kind == BOX) {
+    box_corners(g, [&](const Vector3d& x) { best = std::max(best, (x - p).norm()); });
+    return best;
+  }
+  const Vector3d a = g.pose.linear().col(2);
+  const double r = g.size[0];
+  for (double sg : {-0.5, 0.5}) {            // the rim circles: |v + r w|, w unit, w . a = 0
+    const Vector3d v = c + sg * g.size[1] * a;
+    const double perp = (v - v.dot(a) * a).norm();
+    best = std::max(best, std::sqrt(v.squaredNorm() + r * r + 2 * r * perp));
+  }
+  return best;
+}
+
+// Largest distance of the geometry's points (body frame) from the line through the origin
+// along the unit vector u (an upper bound for cylinders: rim centre distance + radius).
+double reach_line(const Geom& g, const Vector3d& u) {
+  auto perp = [&](const Vector3d& x) { return (x - x.dot(u) * u).norm(); };
+  const Vector3d c = g.pose.translation();
+  if (g.kind == SPHERE) return perp(c) + g.size[0];
+  double best = 0.0;
+  if (g.kind == BOX) {
+    box_corners(g, [&](const Vector3d& x) { best = std::max(best, perp(x)); });
+    return best;
+  }
+  const Vector3d a = g.pose.linear().col(2);
+  for (double sg : {-0.5, 0.5}) best = std::max(best, perp(c + sg * g.size[1] * a) + g.size[0]);
+  return best;
+}
+
+}  // namespace
+
+Certifier::Certifier(const Chain& c, const Obstacles& o, double m) : chain(c), shapes(c), obs(o), margin(m) {
+  const int n = chain.n, G = int(chain.geoms.size());
+  geom_rate.assign(size_t(G) * n, 0.0);
+  for (int g = 0; g < G; ++g) {
+    const Geom& ge = chain.geoms[g];
+    const int B = ge.body;
+    for (int i = 0; i < B; ++i) {            // joint i moves bodies i + 1 .. n
+      double r;
+      if (i == B - 1) {
+        r = reach_line(ge, chain.axes[i]);
+      } else {
+        const Vector3d t = chain.origins[i + 1].translation();      // fixed in body i + 1
+        r = (t - t.dot(chain.axes[i]) * chain.axes[i]).norm();
+        for (int k = i + 2; k < B; ++k) r += chain.origins[k].translation().norm();
+        r += reach_point(ge, Vector3d::Zero());
+      }
+      geom_rate[size_t(g) * n + i] = r;
+    }
+  }
+  auto add = [&](int kind, int a, int b, double clear, int j_lo, double first_joint_scale) {
+    pairs.push_back({kind, a, b, clear});
+    for (int j = 0; j < n; ++j)
+      rate.push_back(j < j_lo ? 0.0 : geom_rate[size_t(a) * n + j] * (j == 0 ? first_joint_scale : 1.0));
+  };
+  // joint 1's axis is fixed in the world: it moves a point vertically only by its tilt
+  const Vector3d a0 = chain.origins[0].linear() * chain.axes[0];
+  const double tilt = a0.cross(Vector3d::UnitZ()).norm();
+  for (int g = 0; g < G; ++g) {
+    if (chain.geoms[g].body == 0) continue;            // the fixed base: exempt, as in hits_obstacles
+    for (int k = 0; k < int(obs.kind.size()); ++k) add(PAIR_OBSTACLE, g, k, margin, 0, 1.0);
+    add(PAIR_FLOOR, g, -1, 0.0, 0, tilt);
+  }
+  for (auto [i, j] : shapes.self_pairs) {
+    if (chain.geoms[i].body > chain.geoms[j].body) std::swap(i, j);   // j on the later body moves
+    add(PAIR_SELF, j, i, 0.0, chain.geoms[i].body, 1.0);
+  }
+}
+
+double Certifier::bound(int p, const Isometry3d* P, int level, bool& final) const {
+  const CertPair& pr = pairs[p];
+  const Geom& ga = chain.geoms[pr.a];
+  if (pr.kind == PAIR_FLOOR) {
+    final = true;
+    return world_aabb(ga.kind, P[pr.a], ga.size).lo.z();
+  }
+  int kb;
+  const Isometry3d* Tb;
+  const Vector3d* sb;
+  const fcl::CollisionGeometryd* B;
+  if (pr.kind == PAIR_OBSTACLE) {
+    kb = obs.kind[pr.b], Tb = &obs.pose[pr.b], sb = &obs.size[pr.b], B = obs.shape[pr.b].get();
+  } else {
+    const Geom& gb = chain.geoms[pr.b];
+    kb = gb.kind, Tb = &P[pr.b], sb = &gb.size, B = shapes.shape[pr.b].get();
+  }
+  double d = cheap_bound(ga.kind, P[pr.a], ga.size, kb, *Tb, *sb, final);
+  if (!final && level >= 2) {
+    // each GJK solver's witness direction is off by centimetres in some poses; the better
+    // of the two came within 35 um of coal's distance in 17,000 random pairs
+    double dist;
+    for (auto solver : {fcl::GST_INDEP, fcl::GST_LIBCCD})
+      d = std::max(d, witness_gap(shapes.shape[pr.a].get(), ga.kind, P[pr.a], ga.size, B, kb, *Tb, *sb, solver, dist));
+    final = true;
+  }
+  return d;
+}
+
+namespace {
+void poses_at(const Chain& c, const double* q, std::vector<Isometry3d>& F, std::vector<Isometry3d>& P) {
+  F.resize(size_t(c.n) + 1);
+  P.resize(c.geoms.size());
+  c.fk(q, F.data());
+  for (size_t g = 0; g < P.size(); ++g) P[g] = F[c.geoms[g].body] * c.geoms[g].pose;
+}
+}  // namespace
+
+bool Certifier::too_close(const double* q, std::vector<Isometry3d>& F, std::vector<Isometry3d>& P) const {
+  poses_at(chain, q, F, P);
+  for (int p = 0; p < int(pairs.size()); ++p) {
+    if (pairs[p].kind != PAIR_OBSTACLE) continue;
+    bool fin;
+    if (bound(p, P.data(), 1, fin) - kDistanceTol >= margin) continue;
+    if (fin || bound(p, P.data(), 2, fin) - kDistanceTol < margin) return true;
+  }
+  return false;
+}
+
+double Certifier::clearance(const double* q, std::vector<Isometry3d>& F, std::vector<Isometry3d>& P) const {
+  poses_at(chain, q, F, P);
+  double best = kInf;
+  for (int p = 0; p < int(pairs.size()); ++p) {
+    if (pairs[p].kind != PAIR_OBSTACLE) continue;
+    bool fin;
+    double d = bound(p, P.data(), 1, fin) - kDistanceTol;
+    if (d >= best) continue;                  // a lower bound already above the best
+    if (!fin) d = bound(p, P.data(), 2, fin) - kDistanceTol;
+    best = std::min(best, d);
+  }
+  return std::max(best, 0.0);
+}
+
+// ---------------------------------------------------------------------------------------
+// paths: a straight edge, a B-spline span
+// ---------------------------------------------------------------------------------------
+
+namespace {
+
+struct EdgePath {
+  const double *qa, *qb;
+  int n;
+  void eval(double s, double* q) const {
+    for (int j = 0; j < n; ++j) q[j] = qa[j] + s * (qb[j] - qa[j]);
+  }
+  void rates(double, double, double* w) const {
+    for (int j = 0; j < n; ++j) w[j] = std::abs(qb[j] - qa[j]);
+  }
+};
+
+// Nonzero basis functions N[0..deg] of degree deg at u on knot span `span` (Piegl and
+// Tiller, A2.2); knots[span] <= u <= knots[span + 1].
+void basis(const double* knots, int deg, int span, double u, double* N) {
+  double left[8], right[8];
+  N[0] = 1.0;
+  for (int j = 1; j <= deg; ++j) {
+    left[j] = u - knots[span + 1 - j];
+    right[j] = knots[span + j] - u;
+    double saved = 0.0;
+    for (int r = 0; r < j; ++r) {
+      const double tmp = N[r] / (right[r + 1] + left[j - r]);
+      N[r] = saved + right[r + 1] * tmp;
+      saved = left[j - r] * tmp;
+    }
+    N[j] = saved;
+  }
+}
+
+// The spline on one knot span at a time (set `span`): values by de Boor, joint-speed bounds
+// on a sub-interval from the Bernstein form of the derivative's polynomial piece.
+struct SplinePath {
+  const SplineData& sp;
+  int span = 0;
+  std::vector<double> dq;     // derivative control points (n_ctrl - 1) x dof
+  std::vector<double> dpow;   // per span: p coefficients x dof of C'(a + h tau), tau in [0, 1]
+
+  explicit SplinePath(const SplineData& s) : sp(s) {
+    const int p = sp.p, J = sp.dof, nc = sp.n_ctrl;
+    dq.assign(size_t(std::max(nc - 1, 0)) * J, 0.0);
+    for (int i = 0; i + 1 < nc; ++i) {
+      const double den = sp.knots[i + p + 1] - sp.knots[i + 1];
+      for (int j = 0; j < J; ++j)
+        dq[size_t(i) * J + j] = den > 0 ? p * (sp.ctrl[size_t(i + 1) * J + j] - sp.ctrl[size_t(i) * J + j]) / den : 0.0;
+    }
+    // C' on a span is a polynomial of degree p - 1: interpolate it at p points
+    Eigen::MatrixXd V(p, p);
+    for (int k = 0; k < p; ++k)
+      for (int e = 0; e < p; ++e) V(k, e) = std::pow(double(k) / std::max(p - 1, 1), e);
+    const Eigen::PartialPivLU<Eigen::MatrixXd> lu(V);
+    dpow.assign(size_t(sp.knots.size()) * p * J, 0.0);
+    Eigen::MatrixXd vals(p, J);
+    double N[8];
+    for (int s = p; s < nc; ++s) {
+      const double a = sp.knots[s], h = sp.knots[s + 1] - a;
+      if (!(h > 0)) continue;
+      for (int k = 0; k < p; ++k) {
+        basis(sp.knots.data() + 1, p - 1, s - 1, a + h * k / std::max(p - 1, 1), N);
+        for (int j = 0; j < J; ++j) {
+          double v = 0.0;
+          for (int r = 0; r < p; ++r) v += N[r] * dq[size_t(s - p + r) * J + j];
+          vals(k, j) = v;
+        }
+      }
+      const Eigen::MatrixXd c = lu.solve(vals);
+      for (int e = 0; e < p; ++e)
+        for (int j = 0; j < J; ++j) dpow[(size_t(s) * p + e) * J + j] = c(e, j);
+    }
+  }
+  void eval(double u, double* q) const {
+    const int p = sp.p, J = sp.dof;
+    double N[8];
+    basis(sp.knots.data(), p, span, u, N);
+    for (int j = 0; j < J; ++j) q[j] = 0.0;
+    for (int r = 0; r <= p; ++r)
+      for (int j = 0; j < J; ++j) q[j] += N[r] * sp.ctrl[size_t(span - p + r) * J + j];
+  }
+  void rates(double u0, double u1, double* w) const {
+    const int p = sp.p, J = sp.dof, deg = p - 1;
+    const double a = sp.knots[span], h = sp.knots[span + 1] - a;
+    const double t0 = (u0 - a) / h, dt = (u1 - u0) / h;
+    double binom[8][8];
+    for (int i = 0; i <= deg; ++i) {
+      binom[i][0] = binom[i][i] = 1.0;
+      for (int k = 1; k < i; ++k) binom[i][k] = binom[i - 1][k - 1] + binom[i - 1][k];
+    }
+    for (int j = 0; j < J; ++j) {
+      double c[8];
+      for (int e = 0; e <= deg; ++e) c[e] = dpow[(size_t(span) * p + e) * J + j];
+      for (int i = 0; i < deg; ++i)              // Taylor shift: coefficients of C'(t0 + x)
+        for (int k = deg - 1; k >= i; --k) c[k] += t0 * c[k + 1];
+      double sc = 1.0;
+      for (int e = 0; e <= deg; ++e, sc *= dt) c[e] *= sc;   // x = dt * t, t in [0, 1]
+      double m = 0.0;
+      for (int i = 0; i <= deg; ++i) {          // Bernstein coefficients bound the polynomial
+        double b = 0.0;
+        for (int k = 0; k <= i; ++k) b += binom[i][k] / binom[deg][k] * c[k];
+        m = std::max(m, std::abs(b));
+      }
+      w[j] = m * (1.0 + 1e-9) + 1e-12;
+    }
+  }
+};
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------
+// the covering recursion
+// ---------------------------------------------------------------------------------------
+
+CertScratch::CertScratch(const Certifier& c, int depth) {
+  const size_t np = c.pairs.size(), ng = c.chain.geoms.size();
+  nodes.resize(size_t(depth) + 3);
+  for (auto& nd : nodes) {
+    nd.q.assign(c.chain.n, 0.0);
+    nd.P.resize(ng);
+    nd.bnd.assign(np, 0.0);
+    nd.stamp.assign(np, 0);
+    nd.final.assign(np, 0);
+  }
+  lists.assign(size_t(depth) + 2, std::vector<int>(np));
+  all.resize(np);
+  for (size_t p = 0; p < np; ++p) all[p] = int(p);
+  F.resize(size_t(c.chain.n) + 1);
+  P.resize(ng);
+  w.assign(c.chain.n, 0.0);
+}
+
+namespace {
+
+template <class Path>
+struct CertRun {
+  const Certifier& C;
+  const CertSettings& S;
+  const Path& path;
+  CertScratch& W;
+  CertResult& R;
+  bool collect;   // keep going after a failure (trajectories)
+
+  void eval(CertNode& nd, double s) {
+    nd.s = s;
+    nd.failed = false;
+    if (++nd.gen == 0) {                  // wrapped: invalidate explicitly
+      std::fill(nd.stamp.begin(), nd.stamp.end(), 0);
+      nd.gen = 1;
+    }
+    path.eval(s, nd.q.data());
+    C.chain.fk(nd.q.data(), W.F.data());
+    for (size_t g = 0; g < nd.P.size(); ++g) nd.P[g] = W.F[C.chain.geoms[g].body] * C.chain.geoms[g].pose;
+    ++R.evals;
+  }
+
+  double get(CertNode& nd, int p, int level) {
+    const bool have = nd.stamp[p] == nd.gen;
+    if (have && (nd.final[p] || level < 2)) return nd.bnd[p];
+    bool fin;
+    const double d = C.bound(p, nd.P.data(), level, fin) - S.tol;
+    nd.bnd[p] = have ? std::max(nd.bnd[p], d) : d;
+    nd.stamp[p] = nd.gen;
+    nd.final[p] = fin;
+    if (fin && C.pairs[p].kind == PAIR_OBSTACLE) R.seen = std::min(R.seen, nd.bnd[p]);
+    return nd.bnd[p];
+  }
+
+  // Record a failure at s; returns whether to go on.
+  bool fail(double s, int kind, int status) {
+    if (R.status == CERT_OK) {
+      R.status = status;
+      R.fail_kind = kind;
+      R.fail_s = s;
+    }
+    if (collect && (R.fails.empty() || R.fails.back() != s)) R.fails.push_back(s);
+    return collect;
+  }
+
+  // Cover [a, b] for the pairs act[0..na); false: stop (a failure, not collecting).
+  bool interval(CertNode& a, CertNode& b, const int* act, int na, int depth) {
+    if (a.failed || b.failed) return collect;
+    const int n = C.chain.n;
+    const double ds = b.s - a.s;
+    path.rates(a.s, b.s, W.w.data());
+    int* U = W.lists[depth].data();
+    int nu = 0, first_uncovered = -1;
+    bool grazing = false;
+    for (int k = 0; k < na; ++k) {
+      const int p = act[k];
+      const CertPair& pr = C.pairs[p];
+      double L = 0.0;
+      for (int j = 0; j < n; ++j) L += W.w[j] * C.rate[size_t(p) * n + j];
+      L *= ds;
+      const double c = pr.clear;
+      const bool tight = S.tight > 0 && pr.kind == PAIR_OBSTACLE;
+      for (;;) {
+        const double da = get(a, p, 1), db = get(b, p, 1);
+        for (CertNode* e : {&a, &b})
+          if (e->bnd[p] < c && e->final[p]) {
+            e->failed = true;
+            return fail(e->s, pr.kind, CERT_TOO_CLOSE);
+          }
+        const double lb = 0.5 * (da + db - L);
+        const bool safe = da >= c && db >= c && da + db - 2 * c >= L;
+        if (safe && !(tight && lb < R.seen - S.tight && L > S.min_motion)) {
+          if (pr.kind == PAIR_OBSTACLE) R.clearance = std::min(R.clearance, lb);
+          break;
+        }
+        CertNode* up = nullptr;              // refine the nearer end that is not final yet
+        if (!a.final[p] && (b.final[p] || da <= db)) up = &a;
+        else if (!b.final[p]) up = &b;
+        if (up) {
+          get(*up, p, 2);
+          continue;
+        }
+        if (!safe) {
+          if (first_uncovered < 0) first_uncovered = pr.kind;
+          if (L < S.min_motion) grazing = true;
+          U[nu++] = p;
+        } else if (depth + 1 < S.max_depth && R.evals < S.max_evals) {
+          U[nu++] = p;                         // safe; refined for a tighter bound only
+        } else {
+          R.clearance = std::min(R.clearance, lb);
+        }
+        break;
+      }
+    }
+    if (nu == 0) return true;
+    const double sm = 0.5 * (a.s + b.s);
+    if (first_uncovered >= 0) {
+      if (grazing || depth + 1 >= S.max_depth) return fail(sm, first_uncovered, CERT_GRAZING);
+      if (R.evals >= S.max_evals) return fail(sm, first_uncovered, CERT_BUDGET);
+    }
+    CertNode& m = W.nodes[size_t(depth) + 2];
+    eval(m, sm);
+    if (!interval(a, m, U, nu, depth + 1)) return false;
+    return interval(m, b, U, nu, depth + 1);
+  }
+};
+
+}  // namespace
+
+CertResult Certifier::edge(const double* qa, const double* qb, const CertSettings& s, CertScratch& w) const {
+  CertResult r;
+  const EdgePath path{qa, qb, chain.n};
+  CertRun<EdgePath> run{*this, s, path, w, r, false};
+  run.eval(w.nodes[0], 0.0);
+  run.eval(w.nodes[1], 1.0);
+  run.interval(w.nodes[0], w.nodes[1], w.all.data(), int(w.all.size()), 0);
+  return r;
+}
+
+CertResult Certifier::spline(const SplineData& sp, int first, int last, const CertSettings& s,
+                             CertScratch& w) const {
+  CertResult r;
+  SplinePath path(sp);
+  CertRun<SplinePath> run{*this, s, path, w, r, true};
+  CertNode *a = &w.nodes[0], *b = &w.nodes[1];
+  bool have_a = false;
+  for (int k = std::max(first, sp.p); k < std::min(last, sp.n_ctrl); ++k) {
+    if (!(sp.knots[k + 1] > sp.knots[k])) continue;
+    path.span = k;
+    if (!have_a) run.eval(*a, sp.knots[k]);
+    run.eval(*b, sp.knots[k + 1]);
+    run.interval(*a, *b, w.all.data(), int(w.all.size()), 0);
+    std::swap(a, b);
+    have_a = true;
+  }
+  return r;
+}
+
+Certifier::Certifier(Certifier&& o) noexcept
+    : chain(std::move(o.chain)), shapes(std::move(o.shapes)), obs(std::move(o.obs)), margin(o.margin),
+      pairs(std::move(o.pairs)), geom_rate(std::move(o.geom_rate)), rate(std::move(o.rate)), pool_(std::move(o.pool_)) {}
+
+Certifier::~Certifier() = default;
+
+std::unique_ptr<CertScratch> Certifier::acquire(int depth) const {
+  {
+    std::lock_guard<std::mutex> lock(pool_mutex_);
+    for (size_t i = 0; i < pool_.size(); ++i)
+      if (int(pool_[i]->lists.size()) >= depth + 2) {
+        auto w = std::move(pool_[i]);
+        pool_.erase(pool_.begin() + long(i));
+        return w;
+      }
+  }
+  return std::make_unique<CertScratch>(*this, depth);
+}
+
+void Certifier::release(std::unique_ptr<CertScratch> w) const {
+  std::lock_guard<std::mutex> lock(pool_mutex_);
+  pool_.push_back(std::move(w));
+}
+
+void certify_tasks(const Certifier& c, const CertSettings& s, int64_t N, int threads, int64_t per_thread,
+                   const std::function<void(int64_t, CertScratch&)>& f) {
+  int T = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  T = int(std::min<int64_t>(T, (N + per_thread - 1) / std::max<int64_t>(per_thread, 1)));
+  if (T <= 1) {
+    auto w = c.acquire(s.max_depth);
+    for (int64_t i = 0; i < N; ++i) f(i, *w);
+    c.release(std::move(w));
+    return;
+  }
+  std::atomic<int64_t> next{0};
+  std::vector<std::thread> pool;
+  for (int t = 0; t < T; ++t)
+    pool.emplace_back([&] {
+      auto w = c.acquire(s.max_depth);
+      for (int64_t i; (i = next.fetch_add(1)) < N;) f(i, *w);
+      c.release(std::move(w));
+    });
+  for (auto& th : pool) th.join();
+}
+
+}  // namespace armdb

@@ -1,0 +1,146 @@
+// Certified motion (conservative advancement): a straight joint-space edge or a quintic
+// B-spline is accepted only when balls of certified clearance cover it.
+//
+// Motion bound. For geometry g on body b and joint j <= b, rate(g, j) bounds the distance
+// of any point of g from joint j's axis over all configurations, so a joint move of
+// |dq_j| moves every point of g by at most sum_j |dq_j| rate(g, j). A pair (g vs an
+// obstacle, g vs the floor, g vs a non-adjacent body's geometry) gets the rates of the
+// joints that move them apart. On an interval [s0, s1] of a path whose joint speeds are
+// bounded by w_j, the pair's distance changes at most L = sum_j w_j rate_j per unit s, and
+// the interval is covered when (d(s0) - c) + (d(s1) - c) >= L (s1 - s0), c the clearance
+// required; then d >= (d(s0) + d(s1) - L (s1 - s0)) / 2 >= c on all of it.
+//
+// Distance lower bounds. Every distance is a separating-plane certificate: for a unit
+// direction v, d(A, B) >= min_B v.x - max_A v.x, computed from the exact support
+// functions of the primitives, so it never exceeds the true distance (FCL 0.7's GJK
+// distances overestimate by up to millimetres; tests/test_certify.py measures it). The
+// cheap level uses the centre-to-centre direction (exact for pairs with a sphere, whose
+// distance is computed analytically); the full level takes FCL's witness points for v.
+// Only uncovered pairs are refined, and only uncovered intervals bisected.
+#pragma once
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <limits>
+#include <vector>
+
+#include "exact.h"
+
+namespace armdb {
+
+enum PairKind { PAIR_OBSTACLE = 0, PAIR_SELF = 1, PAIR_FLOOR = 2 };
+enum CertStatus { CERT_OK = 0, CERT_TOO_CLOSE = 1, CERT_GRAZING = 2, CERT_BUDGET = 3 };
+
+struct CertPair {
+  int kind;      // PairKind
+  int a, b;      // geometry a; obstacle index (obstacle), geometry (self), unused (floor)
+  double clear;  // clearance required
+};
+
+constexpr double kDistanceTol = 1e-9;   // m, subtracted from every distance bound (rounding)
+
+struct CertSettings {
+  double tol = kDistanceTol;
+  double min_motion = 1e-7;   // m: an interval still uncovered when it moves a pair less than this fails
+  int max_depth = 48;         // bisection levels below a top-level interval
+  int64_t max_evals = 100000; // configurations per edge, or per trajectory
+  double tight = 0.0;         // > 0: refine obstacle pairs until the bound is within this of the smallest seen
+};
+
+struct CertResult {
+  int status = CERT_OK;
+  int fail_kind = -1;         // PairKind of the first failure
+  double fail_s = std::numeric_limits<double>::quiet_NaN();
+  double clearance = std::numeric_limits<double>::infinity();  // certified lower bound, obstacles
+  double seen = std::numeric_limits<double>::infinity();       // smallest obstacle bound at a configuration
+  int64_t evals = 0;
+  std::vector<double> fails;  // every failing parameter (trajectories), increasing
+};
+
+struct CertScratch;
+
+// A quintic (or any degree) clamped B-spline over u in [0, 1]: knots (m), control points
+// (m - p - 1) x n, row-major.
+struct SplineData {
+  int p = 5, n_ctrl = 0, dof = 0;
+  std::vector<double> knots, ctrl;
+};
+
+// What a certification needs, built once per scene: the chain, its geometry shapes, the
+// real obstacles, the pairs to keep apart and their motion rates.
+struct Certifier {
+  Chain chain;
+  ChainShapes shapes;
+  Obstacles obs;
+  double margin;                 // clearance required from obstacles
+  std::vector<CertPair> pairs;
+  std::vector<double> geom_rate; // geoms x n: rate(g, j), 0 for joints that do not move g
+  std::vector<double> rate;      // pairs x n
+
+  Certifier(const Chain& chain, const Obstacles& obstacles, double margin);
+  Certifier(Certifier&& o) noexcept;
+  ~Certifier();
+  CertResult edge(const double* qa, const double* qb, const CertSettings& s, CertScratch& w) const;
+  // The spline's knot spans [first, last) (knot indices), every failure collected.
+  CertResult spline(const SplineData& sp, int first, int last, const CertSettings& s, CertScratch& w) const;
+  // Whether the configuration q comes closer than the margin to an obstacle (certified:
+  // false only when every obstacle is provably at least the margin away).
+  bool too_close(const double* q, std::vector<Eigen::Isometry3d>& F, std::vector<Eigen::Isometry3d>& P) const;
+  // Lower bound of the smallest obstacle distance at q (0 at contact, inf without obstacles).
+  double clearance(const double* q, std::vector<Eigen::Isometry3d>& F, std::vector<Eigen::Isometry3d>& P) const;
+  // Lower bound of pair p's distance at the world geometry poses P: level 1 (cheap) or 2
+  // (FCL's direction); `final` is set when no higher level can do better.
+  double bound(int p, const Eigen::Isometry3d* P, int level, bool& final) const;
+
+  // Scratch kept for later calls (one per thread that used it), so that a call allocates
+  // nothing once warm.
+  std::unique_ptr<CertScratch> acquire(int depth) const;
+  void release(std::unique_ptr<CertScratch> w) const;
+
+ private:
+  mutable std::mutex pool_mutex_;
+  mutable std::vector<std::unique_ptr<CertScratch>> pool_;
+};
+
+// One evaluated configuration of a bisection: its geometry poses and per-pair bounds.
+struct CertNode {
+  double s = 0.0;
+  bool failed = false;
+  uint32_t gen = 0;
+  std::vector<double> q;
+  std::vector<Eigen::Isometry3d> P;
+  std::vector<double> bnd;
+  std::vector<uint32_t> stamp;   // bnd[p] is valid when stamp[p] == gen
+  std::vector<uint8_t> final;
+};
+
+// Work buffers of one thread: allocated once, reused by every edge and span it certifies.
+struct CertScratch {
+  std::vector<CertNode> nodes;            // two ends + one midpoint per depth
+  std::vector<std::vector<int>> lists;    // pairs still to cover, per depth
+  std::vector<int> all;
+  std::vector<Eigen::Isometry3d> F, P;
+  std::vector<double> w;
+  CertScratch(const Certifier& c, int depth);
+};
+
+// Run f(i, scratch) for i in [0, N) on up to `threads` threads (0 = all cores), one
+// scratch per thread, at least `per_thread` tasks per thread started.
+void certify_tasks(const Certifier& c, const CertSettings& s, int64_t N, int threads, int64_t per_thread,
+                   const std::function<void(int64_t, CertScratch&)>& f);
+
+// Separating-plane lower bound of the distance between two posed primitives along v (any
+// length), and the distance found from FCL's witness points (both solvers tried).
+double support(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, const Eigen::Vector3d& v);
+double gap_along(int ka, const Eigen::Isometry3d& Ta, const Eigen::Vector3d& sa, int kb, const Eigen::Isometry3d& Tb,
+                 const Eigen::Vector3d& sb, const Eigen::Vector3d& v);
+struct PairDistance {
+  double fcl_indep, fcl_libccd;      // FCL's distances, GJK solvers GST_INDEP and GST_LIBCCD
+  double gap_indep, gap_libccd;      // separating gaps along each solver's witness direction
+  double cheap, lower;               // level-1 bound; the best certified bound
+};
+PairDistance pair_distance(int ka, const Eigen::Isometry3d& Ta, const Eigen::Vector3d& sa, int kb,
+                           const Eigen::Isometry3d& Tb, const Eigen::Vector3d& sb);
+
+}  // namespace armdb

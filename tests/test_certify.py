@@ -1,0 +1,373 @@
+"""Certified motion (conservative advancement, cpp/certify.cpp): motion bounds by hand,
+distance bounds against coal, edges and trajectories against an independent oracle
+(pinocchio + coal, tests/oracle.py), thin obstacles a sampled check steps over, and the
+narrow-shelf scenes of issue 16 end to end."""
+
+import numpy as np
+import pytest
+
+from armdb.errors import ArmdbError, PlanningError
+from armdb.exact import Checker
+from armdb.plan.validate import edge_samples, edges_collide
+from armdb.robot import load_robot
+from armdb.scene import Obstacle, parse_scene
+
+from oracle import PinOracle, coal_shape, polyline_samples, spline_samples
+
+TWO_LINK = """<?xml version="1.0"?>
+<robot name="two">
+  <link name="base"><collision><origin xyz="0 0 0.025"/><geometry><cylinder radius="0.04" length="0.05"/></geometry></collision></link>
+  <link name="l1"><collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.05" length="0.2"/></geometry></collision></link>
+  <link name="l2">
+    <collision><origin xyz="0 0 0.3"/><geometry><sphere radius="0.02"/></geometry></collision>
+    <collision><origin xyz="0.05 0 0.1"/><geometry><box size="0.02 0.04 0.1"/></geometry></collision>
+  </link>
+  <link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.03 0 0.2"/><axis xyz="0 1 0"/>
+    <limit lower="-2" upper="2" velocity="1" effort="1"/></joint>
+  <joint name="t" type="fixed"><parent link="l2"/><child link="tool"/><origin xyz="0 0 0.35"/></joint>
+</robot>
+"""
+
+
+@pytest.fixture(scope="module")
+def two_link(tmp_path_factory):
+    p = tmp_path_factory.mktemp("two") / "two.urdf"
+    p.write_text(TWO_LINK)
+    return load_robot(p)
+
+
+def test_motion_rates_of_a_two_link_arm_by_hand(two_link):
+    """rate(g, j): the largest distance of geometry g's points from joint j's axis, over all
+    configurations (geometry order: base cylinder, link-1 cylinder, link-2 sphere, box)."""
+    box_j2 = np.hypot(0.06, 0.15)                     # farthest box corner from joint 2's y axis
+    box_j1 = 0.03 + np.sqrt(0.06 ** 2 + 0.02 ** 2 + 0.15 ** 2)   # joint 2's offset from z, + corner radius
+    want = np.array([[0, 0],                           # the base does not move
+                     [0.05, 0],                        # coaxial cylinder: its radius
+                     [0.03 + 0.32, 0.32],              # sphere at 0.3 of joint 2, radius 0.02
+                     [box_j1, box_j2]])
+    ch = Checker(two_link, [Obstacle("sphere", np.array([0.5, 0.0, 0.3]), radius=0.05)])
+    np.testing.assert_allclose(ch.certifier.geom_rates, want, atol=1e-12)
+    pairs, rates = ch.certifier.pairs, ch.certifier.pair_rates
+    kinds = {tuple(p): r for p, r in zip(pairs.tolist(), rates)}
+    np.testing.assert_allclose(kinds[(0, 3, 0)], want[3])          # box vs the obstacle: both joints
+    np.testing.assert_allclose(kinds[(2, 2, -1)], [0.0, 0.32])     # sphere vs floor: joint 1 is vertical
+    np.testing.assert_allclose(kinds[(1, 2, 0)], want[2])          # sphere vs the base: both joints
+    assert sorted(k for k in kinds if k[0] == 1) == [(1, 2, 0), (1, 3, 0)]   # link 1 is adjacent to both
+
+
+def _surface_points(robot, q):
+    """Per geometry, points on its surface in the world frame: box corners, cylinder rims,
+    sphere great circles (48 each)."""
+    F = robot.fk(q)
+    u = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    out = []
+    for g in robot.geoms:
+        T = F[g.body] @ g.pose
+        if g.kind == 1:
+            e = np.array([[(c & 1) - 0.5, ((c >> 1) & 1) - 0.5, ((c >> 2) & 1) - 0.5] for c in range(8)] * 6) * g.size
+        elif g.kind == 2:
+            rim = np.stack([g.size[0] * np.cos(u), g.size[0] * np.sin(u), np.zeros(16)], 1)
+            e = np.concatenate([rim + [0, 0, s * g.size[1] / 2] for s in (-1, 0, 1)])
+        else:
+            v = np.stack([np.cos(u), np.sin(u), np.zeros(16)], 1)
+            e = g.size[0] * np.concatenate([v, v[:, [2, 0, 1]], v[:, [1, 2, 0]]])
+        out.append(e @ T[:3, :3].T + T[:3, 3])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("arm", ["two", "arm5"])
+def test_no_point_moves_farther_than_its_motion_bound(arm, two_link, robot, rng):
+    r = two_link if arm == "two" else robot
+    R = Checker(r).certifier.geom_rates
+    worst = 0.0
+    for _ in range(300):
+        q0 = rng.uniform(r.lower, r.upper)
+        q1 = np.clip(q0 + rng.normal(0, 0.3, r.dof), r.lower, r.upper)
+        moved = np.linalg.norm(_surface_points(r, q1) - _surface_points(r, q0), axis=2).max(axis=1)
+        bound = R @ np.abs(q1 - q0)
+        assert np.all(moved <= bound + 1e-12)
+        worst = max(worst, float((moved / np.maximum(bound, 1e-12)).max()))
+    assert worst > 0.5      # the bounds are not vacuous
+
+
+def test_distance_lower_bounds_against_coal(rng):
+    """The certified bound never exceeds coal's distance and stays within 0.1 mm of it; FCL
+    0.7's own GJK distance (GST_INDEP) is reported for the record (it overestimates)."""
+    import coal
+    from scipy.spatial.transform import Rotation
+
+    from armdb import _core
+    worst_fcl, worst_gap = 0.0, 0.0
+    for _ in range(3000):
+        k = rng.integers(0, 3, 2)
+        s = [np.array([rng.uniform(0.005, 0.1), 0, 0]) if x == 0 else rng.uniform(0.002, 0.3, 3) if x == 1 else
+             np.array([rng.uniform(0.002, 0.06), rng.uniform(0.002, 0.4), 0]) for x in k]
+        T = []
+        for _ in range(2):
+            M = np.eye(4)
+            M[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+            M[:3, 3] = rng.uniform(-0.2, 0.2, 3)
+            T.append(M)
+        want = coal.distance(coal_shape(k[0], s[0]), coal.Transform3s(T[0][:3, :3], T[0][:3, 3]),
+                             coal_shape(k[1], s[1]), coal.Transform3s(T[1][:3, :3], T[1][:3, 3]),
+                             coal.DistanceRequest(), coal.DistanceResult())
+        if want <= 0:
+            continue
+        d = _core.pair_distance(int(k[0]), T[0], s[0], int(k[1]), T[1], s[1])
+        assert want - 1e-4 <= d["lower"] <= want + 1e-7
+        worst_gap = max(worst_gap, want - d["lower"])
+        worst_fcl = max(worst_fcl, d["fcl_indep"] - want)
+    print(f"FCL GST_INDEP overestimates by up to {worst_fcl * 1e3:.3f} mm; certified bound within "
+          f"{worst_gap * 1e6:.1f} um below coal")
+
+
+def random_obstacles(rng, n):
+    out = []
+    for _ in range(n):
+        c = rng.uniform([0.2, -0.5, 0.1], [0.7, 0.5, 0.7])
+        k = rng.integers(3)
+        if k == 0:
+            out.append(Obstacle("sphere", c, radius=rng.uniform(0.03, 0.1)))
+        elif k == 1:
+            out.append(Obstacle("box", c, size=rng.uniform(0.02, 0.2, 3)))
+        else:
+            out.append(Obstacle("cylinder", c, radius=rng.uniform(0.02, 0.08), height=rng.uniform(0.05, 0.3)))
+    return out
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.01])
+def test_certified_edge_clearance_never_exceeds_the_oracle_minimum(robot, margin):
+    """Random edges among random obstacles: a certified edge's clearance bound is at least
+    the margin, at most the oracle's minimum over samples 0.05 deg apart, and with tightening
+    within 1 mm of it; the oracle finds contact on some of the edges that are not certified."""
+    rng = np.random.default_rng(7)
+    certified = contact = tight_near = 0
+    for _ in range(8):
+        obs = random_obstacles(rng, 5)
+        ch = Checker(robot, obs, margin=margin)
+        oracle = PinOracle(robot.urdf_path, obs)
+        qa = rng.uniform(robot.lower, robot.upper, (60, 5))
+        qb = np.clip(qa + rng.normal(0, np.radians(25), qa.shape), robot.lower, robot.upper)
+        keep = ~(ch.collides(qa) | ch.collides(qb))
+        qa, qb = qa[keep], qb[keep]
+        loose = ch.certify_edges(qa, qb)
+        tight = ch.certify_edges(qa, qb, tight=2e-4)
+        np.testing.assert_array_equal(loose.ok, tight.ok)
+        for i in np.flatnonzero(loose.ok)[:5]:
+            hit, clear = oracle.polyline([qa[i], qb[i]], 0.05)
+            assert not hit.any()
+            certified += 1
+            assert margin - 1e-9 <= loose.clearance[i] <= tight.clearance[i] + 1e-12
+            assert tight.clearance[i] <= clear.min() + 1e-9
+            tight_near += tight.clearance[i] >= clear.min() - 1e-3
+        for i in np.flatnonzero(~loose.ok)[:3]:
+            contact += oracle.polyline([qa[i], qb[i]], 0.05)[0].any()
+    assert certified >= 30 and contact >= 3
+    assert tight_near >= 0.9 * certified
+
+
+# -- thin obstacles a sampled check steps over -----------------------------------------------
+
+def _finger_corners(robot, q):
+    F = robot.fk(q)
+    pts = []
+    for g in robot.geoms:
+        if g.body == robot.dof and g.kind == 1:
+            T = F[g.body] @ g.pose
+            for c in range(8):
+                e = np.array([(c & 1) - 0.5, ((c >> 1) & 1) - 0.5, ((c >> 2) & 1) - 0.5]) * g.size
+                pts.append(T[:3, :3] @ e + T[:3, 3])
+    return np.array(pts)
+
+
+def place_thin_obstacle(robot, samples, dense, kind, thickness, points=_finger_corners, side=0.012):
+    """An obstacle `thickness` thin along the motion (a box plate, or a vertical wire across a
+    horizontal motion) around one of the arm's `points` midway between two consecutive sampled
+    configurations, touching none of the samples (armdb's sampled check, then the oracle);
+    None if there is none. samples: the configurations a sampled check looks at, along the
+    dense ones."""
+    idx = [int(np.argmin(np.abs(dense - q).max(axis=1))) for q in samples]
+    oracle = None
+    for a, b in zip(idx[:-1], idx[1:]):
+        m = (a + b) // 2
+        motion = points(robot, dense[m + 1]) - points(robot, dense[m - 1])
+        for p, t in zip(points(robot, dense[m]), motion):
+            axis = int(np.argmax(np.abs(t)))
+            if kind == "plate":
+                size = np.full(3, side)
+                size[axis] = thickness
+                ob = Obstacle("box", p, size=size)
+            elif axis != 2:
+                ob = Obstacle("cylinder", p, radius=thickness / 2, height=side)
+            else:
+                continue
+            if Checker(robot, [ob], margin=0.0, mode="sampled").collides(samples).any():
+                continue
+            oracle = PinOracle(robot.urdf_path, [ob])
+            if not oracle.evaluate(samples)[0].any():
+                return ob
+    return None
+
+
+THIN = [("plate", 0.002, [0, 40, 40, 20, 0], [0, 50, 50, 30, 0]),       # the fingers sweep down and out
+        ("wire", 0.001, [0, -10, 20, 20, 0], [0, 0, 30, 30, 0])]         # ... and across, near the top
+
+
+@pytest.mark.parametrize("kind,thickness,a,b", THIN)
+def test_thin_obstacle_on_an_edge(robot, kind, thickness, a, b):
+    """A 2 mm plate or a 1 mm wire between two 1-degree samples of an edge: the sampled check
+    calls the edge free, the certified one does not, and the oracle at 0.01 deg finds contact."""
+    qa, qb = np.radians(a), np.radians(b)
+    samples, _ = edge_samples(qa[None], qb[None], np.radians(1.0))
+    dense = polyline_samples([qa, qb], 0.01)
+    ob = place_thin_obstacle(robot, samples, dense, kind, thickness)
+    assert ob is not None
+    sampled = Checker(robot, [ob], margin=0.0, mode="sampled")
+    assert not edges_collide(sampled, qa[None], qb[None], np.radians(1.0))[0]
+    cert = Checker(robot, [ob], margin=0.0)
+    assert edges_collide(cert, qa[None], qb[None], np.radians(1.0))[0]
+    r = cert.certify_edges(qa[None], qb[None])
+    assert r.fail_kind[0] == 0 and 0 < r.fail_s[0] < 1
+    assert PinOracle(robot.urdf_path, [ob]).evaluate(dense)[0].any()
+
+
+class Recording:
+    """A sampled-mode Checker that records the configurations it is asked about."""
+
+    mode = "sampled"
+
+    def __init__(self, checker):
+        self.checker, self.asked = checker, []
+
+    def collides(self, q):
+        self.asked.append(np.array(q))
+        return self.checker.collides(q)
+
+
+TIP_ARM = """<?xml version="1.0"?>
+<robot name="tip">
+  <link name="base"/>
+  <link name="l1"><collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.03" length="0.2"/></geometry></collision></link>
+  <link name="l2"><collision><origin xyz="0 0 0.9"/><geometry><sphere radius="0.0015"/></geometry></collision></link>
+  <link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" velocity="3" effort="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>
+    <limit lower="-2" upper="2" velocity="3" effort="1"/></joint>
+  <joint name="t" type="fixed"><parent link="l2"/><child link="tool"/><origin xyz="0 0 0.9"/></joint>
+</robot>
+"""
+
+
+@pytest.mark.parametrize("kind,thickness", [("plate", 0.002), ("wire", 0.001)])
+def test_thin_obstacle_on_a_trajectory(tmp_path, kind, thickness):
+    """The same for a trajectory, on an arm whose tool is a 3 mm ball 0.9 m out (arm5's jerk
+    limit makes its trajectories slow enough that the 5 ms samples are about 0.2 deg apart):
+    the sampled final check (samples <= 0.5 deg apart) accepts the spline through the plate or
+    wire, certification rejects it, the oracle (scipy's spline at 0.01 deg) finds contact there."""
+    from armdb.traj import plan_trajectory
+    (tmp_path / "tip.urdf").write_text(TIP_ARM)
+    arm = load_robot(tmp_path / "tip.urdf")
+    W = np.radians([[-30, 90], [30, 90]])
+    free = Recording(Checker(arm, [], mode="sampled"))
+    tr = plan_trajectory(arm, W, checker=free, optimize=False, max_rounds=0)
+    u, dense = spline_samples(tr.knots, tr.ctrl, 0.01)
+    ob = place_thin_obstacle(arm, free.asked[-1], dense, kind, thickness, points=lambda r, q: r.tcp(q)[None])
+    assert ob is not None
+    again = plan_trajectory(arm, W, checker=Recording(Checker(arm, [ob], margin=0.0, mode="sampled")),
+                            optimize=False, max_rounds=0)
+    np.testing.assert_allclose(again.ctrl, tr.ctrl)              # accepted: the same spline
+    cert = Checker(arm, [ob], margin=0.0)
+    c = cert.certify_spline(tr.knots, tr.ctrl)
+    assert not c.ok and c.fail_kind == 0
+    with pytest.raises(PlanningError, match="not certified collision-free"):
+        plan_trajectory(arm, W, checker=cert, optimize=False, max_rounds=0)
+    hit, _ = PinOracle(arm.urdf_path, [ob]).evaluate(dense)
+    assert hit.any() and np.abs(u[hit][:, None] - c.fails[None]).min() < 0.02
+
+
+def test_certified_trajectory_clearance_never_exceeds_the_oracle_minimum(robot):
+    from armdb.traj import plan_trajectory
+    W = np.radians([[-40, 30, 60, 20, 0], [0, 50, 40, 10, 30], [40, 20, 70, 30, 0]])
+    mid = robot.tcp(W[1])
+    obs = [Obstacle("sphere", mid + [0.0, 0.0, 0.12], radius=0.06),         # 19 mm from the polyline
+           Obstacle("box", mid + [0.12, 0.0, -0.05], size=np.array([0.05, 0.2, 0.05]))]
+    ch = Checker(robot, obs, margin=0.005)
+    tr = plan_trajectory(robot, W, checker=ch, optimize=False)
+    c = ch.certify_spline(tr.knots, tr.ctrl, tight=2e-4)
+    _, q = spline_samples(tr.knots, tr.ctrl, 0.05)
+    hit, clear = PinOracle(robot.urdf_path, obs).evaluate(q)
+    assert c.ok and not hit.any()
+    assert 0.005 <= c.clearance <= clear.min() + 1e-9 and c.clearance >= clear.min() - 1e-3
+
+
+# -- the narrow-shelf scenes of issue 16 ---------------------------------------------------------
+
+def shelf_scene(seed: int) -> dict:
+    """Two boards of a shelf 0.15-0.2 m apart in front of the arm (horizontal, or upright side
+    boards), start and goal on either side of a board or between them."""
+    rng = np.random.default_rng(seed)
+    gap, th = rng.uniform(0.15, 0.20), rng.uniform(0.003, 0.008)
+    x0, depth, width = rng.uniform(0.35, 0.45), 0.25, 0.5
+    y0, z0 = rng.uniform(-0.2, 0.2), rng.uniform(0.12, 0.3)
+    upright = bool(seed % 2)
+    if upright:      # side boards at y0 +- gap/2, z0 is their centre height
+        z0 += 0.1
+        boards = [{"type": "box", "center": [x0 + depth / 2, y0 + s * (gap + th) / 2, z0], "size": [depth, th, 0.4]}
+                  for s in (-1, 1)]
+    else:            # boards at heights z0 and z0 + gap
+        boards = [{"type": "box", "center": [x0 + depth / 2, y0, z0 + s * (gap + th) / 2], "size": [depth, width, th]}
+                  for s in (-1, 1)]
+
+    def spot(kind):
+        inward = x0 + rng.uniform(0.02, 0.12)
+        if kind == "between":
+            off = gap * rng.uniform(-0.25, 0.25)
+            return [inward, y0 + off, z0 + rng.uniform(-0.1, 0.1)] if upright else \
+                   [inward, y0 + rng.uniform(-0.15, 0.15), z0 + off]
+        s = rng.choice([-1.0, 1.0])
+        out = gap / 2 + th + rng.uniform(0.05, 0.12)
+        return [inward, y0 + s * out, z0 + rng.uniform(-0.1, 0.1)] if upright else \
+               [inward, y0 + rng.uniform(-0.15, 0.15), z0 + s * out]
+
+    a, b = ("between", "outside") if rng.random() < 0.7 else ("outside", "between")
+    if rng.random() < 0.3:
+        a = b = "between"
+    return {"name": f"shelf-{seed}", "obstacles": boards,
+            "start": {"position": [round(float(v), 4) for v in spot(a)]},
+            "goal": {"position": [round(float(v), 4) for v in spot(b)]}, "options": {"generations": 15}}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("planner", ["split", "rrt", "ompl"])
+def test_narrow_shelf_scenes_are_collision_free_by_the_oracle(request, robot, planner):
+    """Issue 16: on 20 seeded narrow-shelf scenes every path and trajectory `armdb query`
+    returns is free by the oracle at <= 0.25 deg, keeps the default margin, and its reported
+    certified clearance is at most the oracle's sampled minimum."""
+    if planner == "ompl":
+        pytest.importorskip("ompl.geometric")
+    from armdb.pipeline import query
+    db = request.getfixturevalue("db20")
+    solved = 0
+    for seed in range(20):
+        scene = parse_scene(shelf_scene(seed), f"shelf-{seed}")
+        try:
+            q = query(scene, db=db, robot=robot, planner=planner, seed=seed)
+        except ArmdbError as e:
+            assert "\n" not in str(e)
+            continue
+        solved += 1
+        oracle = PinOracle(robot.urdf_path, scene.obstacles)
+        hit, clear = oracle.polyline(q.path.waypoints_rad, 0.25)
+        assert not hit.any(), f"seed {seed}: the path collides"
+        path_bound = q.path.clearance["certified_m"]
+        assert 0.01 - 1e-9 <= path_bound <= clear.min() + 1e-9, seed
+        _, tq = spline_samples(q.trajectory.knots, q.trajectory.ctrl, 0.25)
+        hit, clear = oracle.evaluate(tq)
+        assert not hit.any(), f"seed {seed}: the trajectory collides"
+        m = q.summary["metrics"]
+        assert 0.01 - 1e-9 <= m["certified_clearance_m"] <= clear.min() + 1e-9, seed
+    assert solved >= 10
