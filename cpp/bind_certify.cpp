@@ -1,55 +1,19 @@
 // Bindings of the certified motion checks (certify.h): armdb._core.Certifier and
 // pair_distance. Work runs without the GIL, edges and knot spans split over threads.
-#include <pybind11/numpy.h>
-#include <pybind11/pybind11.h>
-
 #include <algorithm>
 #include <cmath>
-#include <stdexcept>
 
+#include "bind.h"
+#include "bind_common.h"
 #include "certify.h"
 
-namespace py = pybind11;
 using namespace armdb;
-using Eigen::Isometry3d;
-using Eigen::Vector3d;
+using namespace armdb::pyb;
 
 namespace {
 
-template <class T>
-using Arr = py::array_t<T, py::array::c_style | py::array::forcecast>;
-
-Isometry3d pose_of(const double* m) {
-  Isometry3d T = Isometry3d::Identity();
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 4; ++c) T.matrix()(r, c) = m[r * 4 + c];
-  return T;
-}
-
 void need(bool ok, const char* what) {
   if (!ok) throw std::invalid_argument(what);
-}
-
-// The chain from the arrays of armdb.exact.make_chain (the same ones _core.Chain takes).
-Chain chain_of(const Arr<double>& origins, const Arr<double>& axes, const Arr<int>& body, const Arr<int>& kind,
-               const Arr<double>& pose, const Arr<double>& size, const Arr<double>& tool) {
-  Chain c;
-  c.n = int(origins.shape(0));
-  const int m = int(body.size());
-  need(origins.ndim() == 3 && axes.ndim() == 2 && axes.shape(0) == c.n && axes.shape(1) == 3, "origins/axes: (n, 4, 4), (n, 3)");
-  need(kind.size() == m && pose.size() == 16 * m && size.size() == 3 * m && tool.size() == 16, "geometry arrays disagree");
-  for (int j = 0; j < c.n; ++j) {
-    c.origins.push_back(pose_of(origins.data() + 16 * j));
-    c.axes.push_back(Vector3d(axes.at(j, 0), axes.at(j, 1), axes.at(j, 2)).normalized());
-  }
-  for (int g = 0; g < m; ++g) {
-    need(body.at(g) >= 0 && body.at(g) <= c.n && kind.at(g) >= 0 && kind.at(g) <= 2, "geometry body or kind out of range");
-    c.geoms.push_back({body.at(g), kind.at(g), pose_of(pose.data() + 16 * g),
-                       Vector3d(size.data()[3 * g], size.data()[3 * g + 1], size.data()[3 * g + 2]), 0.0});
-  }
-  c.tool = pose_of(tool.data());
-  c.finalize();
-  return c;
 }
 
 CertSettings settings(double tight, int64_t max_evals) {
@@ -154,13 +118,11 @@ void bind_certify(py::module_& m) {
   py::class_<Certifier>(m, "Certifier",
                         "Certified (conservative-advancement) checks of edges and quintic B-splines against the "
                         "real obstacles with `margin` clearance, self-collision and the floor.")
-      .def(py::init([](Arr<double> origins, Arr<double> axes, Arr<int> body, Arr<int> kind, Arr<double> pose,
-                       Arr<double> size, Arr<double> tool, const Obstacles& obs, double margin) {
+      .def(py::init([](const PyChain& pc, const Obstacles& obs, double margin) {
              need(margin >= 0 && std::isfinite(margin), "margin must be a finite number >= 0");
-             return Certifier(chain_of(origins, axes, body, kind, pose, size, tool), obs, margin);
+             return Certifier(pc.chain, obs, margin);
            }),
-           py::arg("origins"), py::arg("axes"), py::arg("body"), py::arg("kind"), py::arg("pose"), py::arg("size"),
-           py::arg("tool"), py::arg("obstacles"), py::arg("margin"))
+           py::arg("chain"), py::arg("obstacles"), py::arg("margin"))
       .def_readonly("margin", &Certifier::margin)
       .def_property_readonly("geom_rates", [](const Certifier& c) { return matrix(c.geom_rate, c.chain.n); },
                              "(geoms, dof): bound of any point's distance from each joint's axis (m per rad)")
@@ -203,8 +165,8 @@ void bind_certify(py::module_& m) {
 
   m.def("pair_distance", [](int ka, Arr<double> pa, Arr<double> sa, int kb, Arr<double> pb, Arr<double> sb) {
     need(pa.size() == 16 && pb.size() == 16 && sa.size() == 3 && sb.size() == 3, "poses (4, 4), sizes (3,)");
-    const auto d = pair_distance(ka, pose_of(pa.data()), Vector3d(sa.data()[0], sa.data()[1], sa.data()[2]), kb,
-                                 pose_of(pb.data()), Vector3d(sb.data()[0], sb.data()[1], sb.data()[2]));
+    const auto d = pair_distance(ka, iso(pa.data()), Vector3d(sa.data()[0], sa.data()[1], sa.data()[2]), kb,
+                                 iso(pb.data()), Vector3d(sb.data()[0], sb.data()[1], sb.data()[2]));
     py::dict r;
     r["fcl_indep"] = d.fcl_indep, r["fcl_libccd"] = d.fcl_libccd, r["gap_indep"] = d.gap_indep;
     r["gap_libccd"] = d.gap_libccd, r["cheap"] = d.cheap, r["lower"] = d.lower;

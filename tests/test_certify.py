@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from armdb.errors import ArmdbError, PlanningError
-from armdb.exact import Checker
+from armdb.cspace.exact import Checker
 from armdb.plan.validate import edge_samples, edges_collide
-from armdb.robot import load_robot
+from armdb.model.robot import load_robot
 from armdb.scene import Obstacle, parse_scene
 
 from oracle import PinOracle, coal_shape, polyline_samples, spline_samples

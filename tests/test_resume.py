@@ -14,7 +14,8 @@ from click.testing import CliRunner
 
 from _dbcompare import assert_same_database
 from armdb.cli import main
-from armdb.db.build import build, build_database, compute, raster_task
+from armdb.db.build import build, build_database, compute
+from armdb.db.tasks import raster_task
 from armdb.db.shards import BuildSpec, ShardDir, write_shard
 from armdb.db.store import MemoryPart, content_hash, write_database, write_database_parts
 from armdb.errors import DatabaseError
@@ -143,8 +144,8 @@ def test_damage_after_verification_is_caught_at_assembly(robot, small, tmp_path,
     _, sd = _all_shards(robot, g, v, out)
     with h5py.File(sd.path(4), "r+") as f:
         f["layer45/ids"].attrs["sha256"] = "0" * 64
-    import armdb.db.shards as shards
-    monkeypatch.setattr(shards, "check_shard", lambda *a, **k: None)
+    import armdb.db.build as build_mod
+    monkeypatch.setattr(build_mod, "check_shard", lambda *a, **k: None)     # the resume check passes it
     with pytest.raises(DatabaseError, match=r"q1-0004.h5: layer45/ids content does not match its checksum") as e:
         build(robot, STEP, VOXEL, out, threads=1, progress=False, resume=True)
     assert "\n" not in str(e.value)

@@ -32,20 +32,30 @@ blocked and fits that path.
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from . import db as dbmod
+from ._version import __version__
+from .cspace.exact import REPORT_TIGHT_M, certifies, scene_checker
 from .errors import ArmdbError, PlanningError
+from .model.robot import load_robot
 from .plan.ik import EndpointChoice, resolve_endpoint
+from .plan.ompl import plan_rrtconnect
 from .plan.rrt import plan_rrt
 from .plan.split import plan_split
-from .exact import REPORT_TIGHT_M, certifies
 from .plan.validate import edge_samples, tcp_path_length
-from .scene import Scene, check_scene, grown, resolve_options
-from .trajfile import plain
+from .scene import Scene, check_scene, grown, load_scene
+from .settings import resolve_options
+from .traj import plan_trajectory
+from .traj.settings import trajectory_kwargs
+from .traj.trajfile import atomic_write, plain, trajectory_dict, validate_trajectory, write_csv
+from .viz.plots import write_plots
+from .viz.plots3d import write_scene_png
 
 PLANNERS = ("split", "rrt", "ompl")
 
@@ -72,7 +82,6 @@ class PathResult:
         return np.degrees(self.waypoints_rad)
 
     def to_dict(self) -> dict:
-        from . import __version__
         return {
             "format": "armdb.path/1",
             "armdb_version": __version__,
@@ -120,7 +129,7 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
     options: overrides of the scene's options (same keys, see armdb.scene.OPTION_SPECS);
     limit_points "avoid" blocks the grid configurations with a joint at a limit
     (``joint_limit_mask``), "auto" and "allow" do not (``query`` retries "auto" avoiding them).
-    checker: the exact checker to use (default ``armdb.exact.scene_checker``: the scene's obstacles
+    checker: the exact checker to use (default ``armdb.cspace.exact.scene_checker``: the scene's obstacles
     with the ``margin`` and ``collision_check`` options); a given CSpace must come from the
     obstacles grown by the margin (``armdb.scene.grown``).
     Raises SceneError / PlanningError (ArmdbError) with a one-line reason.
@@ -146,7 +155,6 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
         base = None if cspace.base is None else cspace.base | mask
         cspace = dataclasses.replace(cspace, blocked=cspace.blocked | mask, base=base)
     if checker is None:
-        from .exact import scene_checker
         checker = scene_checker(robot, scene.obstacles, opts)
     n0 = checker.n_checks
     step = np.radians(float(opts["check_step_deg"]))
@@ -175,7 +183,6 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
     elif planner == "rrt":
         gp = plan_rrt(cspace, checker, start, goal, opts, np.random.default_rng(seed), where)
     else:
-        from .plan.rrtconnect import plan_rrtconnect
         gp = plan_rrtconnect(robot, checker, start, goal, opts, seed, where)
     timings.update(gp.timings)
     info.update(gp.info)
@@ -222,7 +229,6 @@ def open_database(robot, db=None, step: float = 20.0, voxel: float = 20.0, progr
     else the per-user cache for step/voxel (built on first use)."""
     if db is not None and hasattr(db, "extract"):
         return db, False
-    from . import db as dbmod
     if db is None:
         db = dbmod.ensure_db(robot, step_deg=step, voxel_mm=voxel, progress=progress)
     return dbmod.open_db(db, robot), True
@@ -337,9 +343,6 @@ def query(scene, out=None, plots=None, seed: int = 0, db=None, robot=None, optio
     Every output is written atomically, and only after everything was planned and
     checked; a failure raises ArmdbError (one line) and writes nothing.
     """
-    from . import exact
-    from .robot import load_robot
-    from .scene import load_scene
     t_all = time.perf_counter()
     robot = robot if robot is not None else load_robot()
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
@@ -347,7 +350,6 @@ def query(scene, out=None, plots=None, seed: int = 0, db=None, robot=None, optio
     check_scene(robot, sc)
     opts = resolve_options(sc.options, options, where=f"{where}: options")
     if trajectory:
-        from .traj.options import trajectory_kwargs
         tkw = trajectory_kwargs(opts, where=f"{where}: options")
     elif out is not None or csv is not None:
         raise ArmdbError("a trajectory file or CSV needs the trajectory stage (it was turned off)")
@@ -355,7 +357,7 @@ def query(scene, out=None, plots=None, seed: int = 0, db=None, robot=None, optio
                                                       ("path", path_out, "--path-out")) if v is not None}
     plot_dir = _prepare_dir(plots) if plots is not None else None
 
-    checker = exact.scene_checker(robot, sc.obstacles, opts)
+    checker = scene_checker(robot, sc.obstacles, opts)
     if not trajectory or opts["limit_points"] != "auto":
         attempts = ["avoid" if opts["limit_points"] == "avoid" else "allow"]
     else:
@@ -432,7 +434,6 @@ def _add(total: dict, part: dict) -> None:
 
 
 def _plan_trajectory(robot, sc, path, checker, tkw, seed, where, timings):
-    from .traj import plan_trajectory
     if len(path.waypoints_rad) < 2:
         raise PlanningError(f"{where}: start and goal are the same configuration; there is no motion to plan")
     n0 = checker.n_checks
@@ -474,7 +475,6 @@ def _plan_trajectory(robot, sc, path, checker, tkw, seed, where, timings):
 
 
 def _trajectory_data(tr, robot, sc, metrics) -> dict:
-    from .trajfile import trajectory_dict, validate_trajectory
     d = trajectory_dict(tr, robot, scene=plain(sc.raw) if sc.raw else None, metrics=metrics)
     validate_trajectory(d, "trajectory")
     return d
@@ -483,8 +483,6 @@ def _trajectory_data(tr, robot, sc, metrics) -> dict:
 def _write_outputs(robot, sc, path, tr, data, targets, plot_dir) -> dict:
     """Figures first and the trajectory file last: when anything fails there is no
     trajectory file (and every file that is written is complete)."""
-    import json
-    from .trajfile import atomic_write, write_csv
     files: dict = {}
     if plot_dir is not None:
         files["plots"] = write_figures(robot, sc, path, tr, plot_dir)
@@ -504,9 +502,6 @@ def _write_outputs(robot, sc, path, tr, data, targets, plot_dir) -> dict:
 def write_figures(robot, sc, path, tr, directory) -> list[Path]:
     """The trajectory figures (armdb.plots.write_plots; none without a trajectory) and
     scene.png: the arm at a few poses along the motion, the obstacles, the TCP path."""
-    from .plan.validate import edge_samples
-    from .plots import write_plots
-    from .plots3d import write_scene_png
     d = Path(directory)
     written = []
     try:

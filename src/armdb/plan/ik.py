@@ -21,7 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..cspace.exact import make_chain
 from ..errors import PlanningError, SceneError
+from .validate import edges_collide
 
 
 # --------------------------------------------------------------------------------------
@@ -149,7 +151,6 @@ def numeric_ik(robot, p, n_seeds: int = 32, seed: int = 0, q5_values=None, tol: 
     position, analytic Jacobian, steps clipped to the joint limits; in C++,
     ``Chain.position_ik``) from ``n_seeds`` random configurations. Returns the distinct
     solutions (M, dof) rad within the limits whose TCP is within ``tol`` m of p."""
-    from ..exact import make_chain
     rng = np.random.default_rng(seed)
     p = np.asarray(p, dtype=np.float64)
     lo, hi = robot.lower, robot.upper
@@ -201,7 +202,6 @@ def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = 6):
     Tries the nearest free one first, then the next few in one batch; when none of those
     within one more grid layer is free, every other free one there in one batch (next to
     a joint limit or an obstacle, the nearest few are often all blocked or too close)."""
-    from .validate import edges_collide
     for radius in (0, 1):
         free = _snap_options(grid, q, radius)
         free = free[~blocked[tuple(free.T)]]

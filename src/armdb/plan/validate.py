@@ -1,6 +1,6 @@
 """Exact validation of discrete joint paths against the real geometry.
 
-With a checker in mode "certified" (armdb.exact.Checker, the default) every edge is
+With a checker in mode "certified" (armdb.cspace.exact.Checker, the default) every edge is
 certified: covered by balls of certified clearance (the margin from the obstacles as given,
 no contact with itself or the floor); an edge that cannot be certified counts as
 colliding. In mode "sampled" (and for checkers without ``certify_edges``) every edge is
@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from ..errors import PlanningError
-from ..exact import certifies
+from ..cspace.exact import certifies
 
 
 def _steps(d: np.ndarray, max_step_rad: float) -> np.ndarray:
@@ -63,7 +63,7 @@ def path_is_free(checker, qs, max_step_rad: float) -> bool:
 
 def tcp_path_length(robot, qs, max_step_rad: float = np.radians(1.0), chain=None) -> float:
     """Length (m) of the TCP's path along the joint polyline qs, sampled <= max_step_rad.
-    chain: the robot's C++ chain (``armdb.exact.make_chain``, e.g. a Checker's), for speed."""
+    chain: the robot's C++ chain (``armdb.cspace.exact.make_chain``, e.g. a Checker's), for speed."""
     qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
     if len(qs) < 2:
         return 0.0

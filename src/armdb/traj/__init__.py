@@ -11,7 +11,7 @@
 4. take the front in preference order (knee point, or the weighted choice; at most
    ``max_candidates``) and accept the first solution that passes the final check: every
    limit on the delivered samples and on REPORT_SAMPLES_PER_SPAN samples per knot span,
-   and — with a ``checker`` — certified collision-free (armdb.exact.Checker.certify_spline:
+   and — with a ``checker`` — certified collision-free (armdb.cspace.exact.Checker.certify_spline:
    the whole spline, not samples of it), or with a sampling checker no collision on samples
    at most MAX_CHECK_STEP_DEG apart in every joint;
 5. if none passes and a failure is localised (a collision, or leaving the joint range
@@ -33,10 +33,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..dynamics import inverse_dynamics
+from ..cspace.exact import certifies
 from ..errors import PlanningError, TrajectoryError
-from ..exact import certifies
-from ..robot import RobotModel
+from ..model.dynamics import inverse_dynamics
+from ..model.robot import RobotModel
+from ..settings import MAX_DT
 from . import bspline as bs
 from . import limits as L
 from .limits import DEFAULT_SLACK, Metrics
@@ -44,7 +45,6 @@ from .optimize import (DEFAULT_GENERATIONS, DEFAULT_POP, OptimizationResult, che
                        check_weights, optimize_knots)
 
 MAX_CHECK_STEP_DEG = 0.5
-MAX_DT = 0.005
 
 __all__ = ["plan_trajectory", "summary_text", "TrajectoryResult", "DEFAULT_POP", "DEFAULT_GENERATIONS",
            "DEFAULT_SLACK", "MAX_CHECK_STEP_DEG"]
@@ -263,7 +263,7 @@ def plan_trajectory(robot: RobotModel, waypoints_rad, *, checker=None, duration=
                     max_rounds=4, max_candidates=8) -> TrajectoryResult:
     """Plan a rest-to-rest trajectory through waypoints (N, dof) in rad; see the module doc.
 
-    checker: armdb.exact.Checker (certifies the spline in its mode "certified"), or any
+    checker: armdb.cspace.exact.Checker (certifies the spline in its mode "certified"), or any
     object with ``collides(q (M, dof)) -> bool (M,)`` (checked on samples).
     duration: fixed T in s (default: the shortest feasible chord-length T x slack).
     weights: per objective, to choose from the front instead of the knee point.

@@ -1,7 +1,7 @@
 """Optional baseline: OMPL's RRTConnect in continuous joint space with exact checks.
 
 No database and no grid: states are joint vectors within the limits, a state is valid
-when the exact checker (armdb.exact.Checker: obstacles, self-collision, floor) finds no
+when the exact checker (armdb.cspace.exact.Checker: obstacles, self-collision, floor) finds no
 contact, and a motion is valid when the checker certifies it (a custom OMPL
 MotionValidator calling ``Checker.certify_edges``; with options.collision_check sampled,
 OMPL's own validator samples every edge at most ``check_step_deg`` apart: it spaces its
@@ -19,9 +19,9 @@ import time
 
 import numpy as np
 
+from ..cspace.exact import certifies
 from ..errors import ArmdbError, PlanningError
 from .split import GridPlan
-from ..exact import certifies
 from .validate import path_collisions
 
 _seeded = False

@@ -31,8 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _core
-from .robot import RobotModel
+from .. import _core
+from ..model.robot import RobotModel
+from ..scene import grown
 
 COLLISION_CHECKS = ("certified", "sampled")
 PAIR_KINDS = ("obstacle", "self", "floor")        # CertPair kinds in the C++ core
@@ -41,13 +42,9 @@ REPORT_TIGHT_M = 2e-4       # the reported clearance bound is within this of the
 
 
 def make_chain(robot: RobotModel):
-    return _core.Chain(*_chain_arrays(robot))
-
-
-def _chain_arrays(robot: RobotModel):
     body, kind, pose, size = robot.geom_arrays()
-    return (np.ascontiguousarray(robot.joint_origins), np.ascontiguousarray(robot.joint_axes),
-            body, kind, pose, size, robot.tool)
+    return _core.Chain(np.ascontiguousarray(robot.joint_origins), np.ascontiguousarray(robot.joint_axes),
+                       body, kind, pose, size, robot.tool)
 
 
 def _obstacles(obstacles):
@@ -93,7 +90,6 @@ class SplineCertificate:
 class Checker:
     def __init__(self, robot: RobotModel, obstacles=(), threads: int = 0, margin: float = 0.0,
                  mode: str = "certified"):
-        from .scene import grown
         if mode not in COLLISION_CHECKS:
             raise ValueError(f"mode must be one of {', '.join(COLLISION_CHECKS)}, got {mode!r}")
         self.robot = robot
@@ -104,7 +100,7 @@ class Checker:
         self.real = _obstacles(obstacles)
         self.obstacles = _obstacles(grown(obstacles, self.margin)) if self.margin > 0 else self.real
         self.n_obstacles = len(obstacles)
-        self.certifier = _core.Certifier(*_chain_arrays(robot), self.real, self.margin)
+        self.certifier = _core.Certifier(self.chain, self.real, self.margin)
         self.threads = threads
         self.n_checks = 0
 
