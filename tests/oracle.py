@@ -81,62 +81,77 @@ class PinOracle:
     """Contact and obstacle clearance of configurations, from pinocchio's forward kinematics
     of the URDF and coal's collision and distance queries. Pairs: every moving geometry vs
     every obstacle and the floor (a coal half-space z <= 0), and geometries of bodies two or
-    more joints apart (armdb's self-collision pairs)."""
+    more joints apart (armdb's self-collision pairs). Obstacles are visited nearest bounding
+    sphere first, so that thousands of them stay cheap; the minimum is still exact."""
 
     def __init__(self, urdf_path, obstacles=()):
         import pinocchio as pin
         self.pin = pin
         self.model = pin.buildModelFromUrdf(str(urdf_path))
         self.geom = pin.buildGeomFromUrdf(self.model, str(urdf_path), pin.GeometryType.COLLISION)
-        arm = list(range(len(self.geom.geometryObjects)))
-        joint = [self.geom.geometryObjects[i].parentJoint for i in arm]
-        obs = []
-        for k, o in enumerate(obstacles):
-            kind, T, s = o.arrays()
-            go = pin.GeometryObject(f"obstacle{k}", 0, pin.SE3(T[:3, :3], T[:3, 3]), coal_shape(kind, s))
-            obs.append(self.geom.addGeometryObject(go))
-        floor = self.geom.addGeometryObject(pin.GeometryObject("floor", 0, pin.SE3.Identity(),
-                                                               coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)))
-        self.kind = []     # per collision pair: "obstacle", "floor", "self"
-        for i in arm:
-            if joint[i] == 0:
-                continue
-            for o in obs:
-                self._pair(i, o, "obstacle")
-            self._pair(i, floor, "floor")
-        for a in arm:
-            for b in arm:
-                if a < b and abs(joint[a] - joint[b]) >= 2:
-                    self._pair(a, b, "self")
-        self.kind = np.array(self.kind)
         self.data = self.model.createData()
         self.gdata = pin.GeometryData(self.geom)
-
-    def _pair(self, a, b, kind):
-        self.geom.addCollisionPair(self.pin.CollisionPair(a, b))
-        self.kind.append(kind)
+        objs = self.geom.geometryObjects
+        self.joint = [o.parentJoint for o in objs]
+        self.shapes = [o.geometry for o in objs]
+        self.radius = [_bounding_radius(o.geometry) for o in objs]
+        self.pairs = [(a, b) for a in range(len(objs)) for b in range(a + 1, len(objs))
+                      if abs(self.joint[a] - self.joint[b]) >= 2]
+        self.obstacles = []
+        for o in obstacles:
+            kind, T, size = o.arrays()
+            sh = coal_shape(kind, size)
+            self.obstacles.append((sh, coal.Transform3s(T[:3, :3].copy(), T[:3, 3].copy())))
+        self.centers = np.array([t.getTranslation() for _, t in self.obstacles]).reshape(-1, 3)
+        self.obstacle_radius = np.array([_bounding_radius(sh) for sh, _ in self.obstacles])
+        self.floor = (coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0), coal.Transform3s())
 
     def evaluate(self, Q):
         """(contact bool (N,), obstacle clearance (N,) m, inf without obstacles) at the
         configurations Q (N, dof) rad; contact covers obstacles, self and floor."""
         Q = np.atleast_2d(np.asarray(Q, dtype=np.float64))
-        obst = self.kind == "obstacle"
         contact = np.zeros(len(Q), dtype=bool)
         clear = np.full(len(Q), np.inf)
         for n, q in enumerate(Q):
-            self.pin.computeDistances(self.model, self.data, self.geom, self.gdata, q)
-            d = np.array([r.min_distance for r in self.gdata.distanceResults])
-            # contact: coal's distance, and its boolean test on every pair within 1 mm
-            contact[n] = bool((d <= 0).any()) or any(
-                self.pin.computeCollision(self.geom, self.gdata, int(k)) for k in np.flatnonzero(d < 1e-3))
-            if obst.any():
-                clear[n] = d[obst].min()
+            self.pin.updateGeometryPlacements(self.model, self.data, self.geom, self.gdata, q)
+            tf = [coal.Transform3s(M.rotation.copy(), M.translation.copy()) for M in self.gdata.oMg]
+            at = [M.translation for M in self.gdata.oMg]
+            r = self.radius
+            hit = any(_touch(self.shapes[a], tf[a], self.shapes[b], tf[b]) for a, b in self.pairs
+                      if np.linalg.norm(at[a] - at[b]) <= r[a] + r[b])           # bounding spheres meet
+            moving = [i for i in range(len(tf)) if self.joint[i] > 0]
+            hit = hit or any(_touch(self.shapes[i], tf[i], *self.floor) for i in moving if at[i][2] <= r[i])
+            best = np.inf
+            for i in moving:
+                c = tf[i].getTranslation()
+                lower = np.linalg.norm(self.centers - c, axis=1) - self.obstacle_radius - self.radius[i]
+                for k in np.argsort(lower):
+                    if lower[k] >= best:
+                        break
+                    sh, t = self.obstacles[k]
+                    d = coal.distance(self.shapes[i], tf[i], sh, t, coal.DistanceRequest(), coal.DistanceResult())
+                    if d <= 0 or (d < 1e-3 and _touch(self.shapes[i], tf[i], sh, t)):
+                        hit, d = True, min(d, 0.0)
+                    best = min(best, d)
+            contact[n], clear[n] = hit, best
         return contact, clear
 
     def polyline(self, qs, max_step_deg=0.25):
         """evaluate() on samples of the straight edges through qs, every joint at most
         max_step_deg apart, ends included."""
         return self.evaluate(polyline_samples(qs, max_step_deg))
+
+
+def _bounding_radius(shape) -> float:
+    if isinstance(shape, coal.Sphere):
+        return float(shape.radius)
+    if isinstance(shape, coal.Box):
+        return float(np.linalg.norm(shape.halfSide))
+    return float(np.hypot(shape.radius, shape.halfLength))
+
+
+def _touch(a, ta, b, tb) -> bool:
+    return coal.collide(a, ta, b, tb, coal.CollisionRequest(), coal.CollisionResult()) > 0
 
 
 def polyline_samples(qs, max_step_deg):

@@ -6,6 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from armdb.scene import grown
+
 SCENES = Path(__file__).resolve().parent.parent / "examples" / "scenes"
 
 PAPER_SCENES = ("paper_table2", "paper_exp1", "paper_exp2", "paper_exp3", "paper_exp4")
@@ -23,13 +25,16 @@ def test_scene_files_parse():
 @pytest.mark.parametrize("name", PAPER_SCENES)
 @pytest.mark.parametrize("planner", ["split", "rrt", "ompl"])
 def test_paper_scene_plans(request, robot, name, planner):
+    """Each paper scene plans with its margin (the default 1 cm; paper_exp1 says why it keeps
+    0.5 mm), and the path is free by the independent oracle (pinocchio + coal) at 0.25 deg,
+    keeps the margin, and its certified clearance is at most the oracle's minimum."""
     pytest.importorskip("armdb._core")
     pytest.importorskip("armdb.db")
     if planner == "ompl":
         pytest.importorskip("ompl.geometric")
-    from armdb.cspace.exact import Checker
     from armdb.pipeline import plan_path
     from armdb.scene import load_scene
+    from oracle import PinOracle
     db = request.getfixturevalue("db20")
     scene = load_scene(SCENES / f"{name}.yaml")
     res = plan_path(robot, db, scene, planner=planner, seed=0)
@@ -37,13 +42,12 @@ def test_paper_scene_plans(request, robot, name, planner):
     assert np.abs(robot.tcp(wp[0]) - scene.start.position).max() < 1e-6
     assert np.abs(robot.tcp(wp[-1]) - scene.goal.position).max() < 1e-6
     assert np.all(robot.within_limits(wp))
-    # independent exact re-check at 0.25 deg
-    ch = Checker(robot, scene.obstacles)
-    for a, b in zip(wp[:-1], wp[1:]):
-        n = max(2, int(np.ceil(np.abs(b - a).max() / np.radians(0.25))) + 1)
-        s = a + np.linspace(0, 1, n)[:, None] * (b - a)
-        assert not ch.collides(s).any()
-    cs = db.extract(scene)
+    margin = res.options["margin"]
+    assert margin == (0.0005 if name == "paper_exp1" else 0.01)
+    hit, clear = PinOracle(robot.urdf_path, scene.obstacles).polyline(wp, 0.25)
+    assert not hit.any()
+    assert margin - 1e-9 <= res.clearance["certified_m"] <= clear.min() + 1e-9
+    cs = db.extract(grown(scene.obstacles, margin))
     assert not cs.blocked[tuple(res.grid_path.T)].any()
 
 
@@ -96,31 +100,41 @@ def test_reported_tcp_path_length_against_pinocchio(request, robot):
 
 
 def test_margin_keeps_the_path_that_far_from_the_obstacles(request, robot):
-    """options.margin: every exactly checked sample of the path keeps at least the margin
-    from the obstacles as given (FCL clearance), where without it the path comes closer."""
+    """options.margin: the path keeps at least the margin from the obstacles as given (by the
+    oracle at 0.25 deg), where with margin 0 it comes closer."""
     pytest.importorskip("armdb._core")
-    from armdb.cspace.exact import Checker
     from armdb.pipeline import plan_path
-    from armdb.plan.validate import edge_samples
     from armdb.scene import load_scene
+    from oracle import PinOracle
     db = request.getfixturevalue("db20")
     scene = load_scene(SCENES / "paper_exp3.yaml")
-    ch = Checker(robot, scene.obstacles)
+    oracle = PinOracle(robot.urdf_path, scene.obstacles)
 
     def closest(res):
-        s, _ = edge_samples(res.waypoints_rad[:-1], res.waypoints_rad[1:], np.radians(1.0))
-        return float(ch.clearance(s).min())
+        hit, clear = oracle.polyline(res.waypoints_rad, 0.25)
+        assert not hit.any()
+        return float(clear.min())
 
-    margin = round(closest(plan_path(robot, db, scene)) + 0.005, 4)     # more than the path keeps without it
+    margin = round(closest(plan_path(robot, db, scene, options={"margin": 0.0})) + 0.005, 4)
     res = plan_path(robot, db, scene, options={"margin": margin})
     assert closest(res) >= margin - 1e-9
     assert res.options["margin"] == margin
 
 
 def test_query_reports_clearance_to_the_obstacles_as_given(request, robot):
+    """With a 2 cm margin the reported clearances (path and trajectory: certified bound and
+    sampled minimum) are measured to the obstacles as given: at least the margin, the
+    certified ones at most the oracle's minimum."""
     pytest.importorskip("armdb._core")
     from armdb.pipeline import query
+    from oracle import PinOracle, spline_samples
     db = request.getfixturevalue("db20")
-    q = query(SCENES / "paper_exp3.yaml", db=db, robot=robot, options={"margin": 0.01, "generations": 10})
+    q = query(SCENES / "paper_exp3.yaml", db=db, robot=robot, options={"margin": 0.02, "generations": 10})
     m = q.data["metrics"]
-    assert m["margin_m"] == 0.01 and m["min_clearance_m"] >= 0.01 - 1e-9
+    oracle = PinOracle(robot.urdf_path, q.scene.obstacles)
+    _, clear = oracle.evaluate(spline_samples(q.trajectory.knots, q.trajectory.ctrl, 0.25)[1])
+    assert m["margin_m"] == 0.02 and m["collision_check"] == "certified"
+    assert 0.02 - 1e-9 <= m["certified_clearance_m"] <= clear.min() + 1e-9
+    assert clear.min() <= m["min_clearance_m"] + 1e-6          # denser samples find no more room
+    path = q.summary["path"]["clearance"]
+    assert 0.02 - 1e-9 <= path["certified_m"] <= path["sampled_min_m"] and path["margin_m"] == 0.02

@@ -368,16 +368,38 @@ def test_load_scene_garbage_text(work, text):
 
 
 def _query(scene_path, db_path, *extra, trajectory=False):
-    args = ["query", str(scene_path), "--db", str(db_path), *extra] + ([] if trajectory else ["--no-trajectory"])
+    """Run `armdb query` on a scene file: (0, result) after checking the returned path, or
+    (2, the one error line). A returned path must be free by the pinocchio + coal oracle at
+    0.25 deg and keep the margin from the obstacles."""
+    out = scene_path.with_suffix(".path.json")
+    out.unlink(missing_ok=True)
+    args = ["query", str(scene_path), "--db", str(db_path), "--path-out", str(out), *extra] + \
+        ([] if trajectory else ["--no-trajectory"])
     r = CliRunner().invoke(main, args)
     _clean(r)
     if currently_in_test_context():
         event(f"exit {r.exit_code}")
     if r.exit_code == 0:
         assert "path points" in r.output, r.output
+        _check_returned_path(scene_path, out)
         return 0, r
     assert r.exit_code == 2, r.output
+    assert not out.exists()
     return 2, _one_error_line(r.stderr)
+
+
+def _check_returned_path(scene_path, path_file):
+    import json
+
+    from armdb.model.robot import load_robot
+    from armdb.scene import load_scene
+    from oracle import PinOracle
+    d = json.loads(path_file.read_text())
+    scene = load_scene(scene_path)
+    q = np.radians(np.array(d["waypoints_deg"]))
+    hit, clear = PinOracle(load_robot().urdf_path, scene.obstacles).polyline(q, 0.25)
+    assert not hit.any(), f"the returned path collides: {scene_path.read_text()}"
+    assert clear.min() >= d["options"]["margin"] - 1e-9
 
 
 @settings(FUZZ, max_examples=25)

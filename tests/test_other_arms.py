@@ -1,7 +1,7 @@
 """Arms other than the shipped one: a 4-joint arm (one wrist joint) and a 6-joint arm (three
 wrist joints), both without the analytic IK. The numeric IK against pinocchio's forward
-kinematics; the 3-2 split and the grid RRT against python-fcl on the exact geometry; the
-command line with --urdf."""
+kinematics; the 3-2 split and the grid RRT against the pinocchio + coal oracle at 0.25 deg;
+the command line with --urdf."""
 
 import json
 from pathlib import Path
@@ -13,8 +13,7 @@ from click.testing import CliRunner
 
 from armdb.cli import main
 from armdb.model.robot import load_robot
-from _planfakes import polyline
-from oracle import arm_hits
+from oracle import PinOracle
 
 DATA = Path(__file__).parent.parent / "examples" / "robots"
 ARMS = {"arm4": DATA / "arm4.urdf", "arm6": DATA / "arm6.urdf"}
@@ -74,8 +73,8 @@ def test_planners_give_exactly_free_paths(arm, arm_db, planner):
         assert not cspace.blocked[tuple(path.grid_path.T)].any()       # never through a blocked cell
         np.testing.assert_allclose(arm.tcp(path.waypoints_rad[[0, -1]]),
                                    [scene.start.position, scene.goal.position], atol=1e-6)
-        dense = polyline(path.waypoints_rad, np.radians(1.0))
-        assert not any(arm_hits(arm, q, scene.obstacles) for q in dense[::2])
+        hit, clear = PinOracle(arm.urdf_path, scene.obstacles).polyline(path.waypoints_rad, 0.25)
+        assert not hit.any() and clear.min() >= path.options["margin"] - 1e-9
 
 
 def test_a_three_joint_arm_plans_with_the_rrt_and_the_split_says_why_not(tmp_path, armdb_cache):
@@ -95,7 +94,8 @@ def test_a_three_joint_arm_plans_with_the_rrt_and_the_split_says_why_not(tmp_pat
     db = open_db(ensure_db(arm, 30, 30, progress=False), arm)
     scene, _ = random_scene(arm, db, np.random.default_rng(1))
     path = plan_path(arm, db, scene, planner="rrt")
-    assert not any(arm_hits(arm, q, scene.obstacles) for q in polyline(path.waypoints_rad, np.radians(1.0)))
+    hit, clear = PinOracle(arm.urdf_path, scene.obstacles).polyline(path.waypoints_rad, 0.25)
+    assert not hit.any() and clear.min() >= path.options["margin"] - 1e-9
     with pytest.raises(PlanningError, match="needs at least 4 joints.*this arm has 3: use the rrt planner"):
         plan_path(arm, db, scene, planner="split")
     db.close()

@@ -31,7 +31,7 @@ def fake_env(monkeypatch, robot):
     import armdb.pipeline as pipeline
     db = FakeDB(cspace_from_boxes(grid_of(robot), [WALL]))
     monkeypatch.setattr(pipeline, "open_database", lambda *a, **k: (db, False))
-    monkeypatch.setattr(exact, "Checker", lambda robot, obstacles=(), threads=0: BoxChecker([WALL]))
+    monkeypatch.setattr(exact, "Checker", lambda robot, obstacles=(), threads=0, **kw: BoxChecker([WALL]))
     return db
 
 
@@ -113,7 +113,7 @@ def test_missing_file_and_no_path(fake_env, tmp_path, monkeypatch):
     import armdb.cspace.exact as exact
     full = (np.radians([-30, -200, -200, -200, -200]), np.radians([30, 200, 200, 200, 200]))
     fake_env.cspace = cspace_from_boxes(fake_env.cspace.grid, [full])
-    monkeypatch.setattr(exact, "Checker", lambda robot, obstacles=(), threads=0: BoxChecker([full]))
+    monkeypatch.setattr(exact, "Checker", lambda robot, obstacles=(), threads=0, **kw: BoxChecker([full]))
     r = run(write_scene(tmp_path, SCENE))
     assert r.exit_code == 2 and "error: " in r.stderr and "not connected" in r.stderr
 
@@ -163,7 +163,8 @@ def test_compare_command(request, tmp_path):
     for row in d["scenes"]:
         kinds = sorted(o["type"] for o in row["scene"]["obstacles"])
         assert kinds == ["box", "sphere"]
-    assert 0 <= d["summary"]["split"]["success_rate"] <= 1
+    ok = [row["split"]["ok"] for row in d["scenes"]]
+    assert d["summary"]["split"]["success_rate"] == pytest.approx(np.mean(ok)) and sum(ok) >= 2
     assert "RRT algorithm" in r.stdout and "path length ratio" in r.stdout
     # seeded: same scenes again
     r2 = CliRunner().invoke(main, ["compare", "--scenes", "3", "--seed", "1", "--db", str(db20_path),
@@ -193,37 +194,38 @@ def test_compare_command(request, tmp_path):
 
 def test_compare_options_reach_every_plan(request, tmp_path):
     """--option sets the planners' options: each scene's RRT run is the one plan_path gives
-    with those options, and with a margin every split path keeps that clearance (FCL)."""
+    with those options, and with a margin every split path keeps that clearance (by the
+    pinocchio + coal oracle at 0.25 deg)."""
     pytest.importorskip("armdb._core")
     db20_path = request.getfixturevalue("db20_path")
     from armdb.db import open_db
     from armdb.cspace.exact import Checker
     from armdb.pipeline import plan_path
     from armdb.experiments.compare import random_scene
-    from armdb.plan.validate import edge_samples
     from armdb.model.robot import load_robot
-    from armdb.scene import grown, parse_scene
+    from armdb.scene import parse_scene
+    from oracle import PinOracle
     out = tmp_path / "c.json"
     r = CliRunner().invoke(main, ["compare", "--scenes", "3", "--seed", "2", "--db", str(db20_path), "--out", str(out),
-                                  "--option", "rrt_goal_bias=0.3", "--option", "margin=0.01"])
+                                  "--option", "rrt_goal_bias=0.3", "--option", "margin=0.02"])
     assert r.exit_code == 0, r.output
     d = json.loads(out.read_text())
-    assert d["options"] == {"rrt_goal_bias": 0.3, "margin": 0.01}
-    assert "options rrt_goal_bias=0.3, margin=0.01" in r.stdout and "split stages (mean ms): ik " in r.stdout
+    assert d["options"] == {"rrt_goal_bias": 0.3, "margin": 0.02}
+    assert "options rrt_goal_bias=0.3, margin=0.02" in r.stdout and "split stages (mean ms): ik " in r.stdout
     robot = load_robot()
     db = open_db(db20_path, robot)
     rng = np.random.default_rng(2)
-    opts = {"rrt_goal_bias": 0.3, "margin": 0.01}
+    opts = {"rrt_goal_bias": 0.3, "margin": 0.02}
     for i, row in enumerate(d["scenes"]):
-        scene, cspace = random_scene(robot, db, rng, i, margin=0.01)
+        scene, cspace = random_scene(robot, db, rng, i, margin=0.02)
         assert scene.raw == row["scene"]
-        ch = Checker(robot, grown(scene.obstacles, 0.01))
+        ch = Checker(robot, scene.obstacles, margin=0.02)
         res = plan_path(robot, cspace, scene, opts, planner="rrt", seed=2 + i, checker=ch)
         assert row["rrt"]["iterations"] == sum(res.info["iterations"])
         assert row["rrt"]["n_checks"] == res.n_checks
         split = plan_path(robot, cspace, parse_scene(row["scene"], "s"), opts, checker=ch)
-        s, _ = edge_samples(split.waypoints_rad[:-1], split.waypoints_rad[1:], np.radians(1.0))
-        assert Checker(robot, scene.obstacles).clearance(s).min() >= 0.01 - 1e-9
+        hit, clear = PinOracle(robot.urdf_path, scene.obstacles).polyline(split.waypoints_rad, 0.25)
+        assert not hit.any() and clear.min() >= 0.02 - 1e-9
     n = d["summary"]["split"]
     assert n["mean_checks"] == pytest.approx(np.mean([x["split"]["n_checks"] for x in d["scenes"]]))
     assert sum(n["mean_stages_s"].values()) == pytest.approx(n["mean_time_s"])
@@ -374,7 +376,7 @@ def test_path_along_a_limit_is_planned_again_off_the_limits(fake_env, tmp_path, 
     import armdb.cspace.exact as exact
     wall = (np.radians([-30, -100, -200, -200, -200]), np.radians([30, 100, 200, 200, 200]))
     fake_env.cspace = cspace_from_boxes(fake_env.cspace.grid, [wall])
-    monkeypatch.setattr(exact, "Checker", lambda robot, obstacles=(), threads=0: BoxChecker([wall]))
+    monkeypatch.setattr(exact, "Checker", lambda robot, obstacles=(), threads=0, **kw: BoxChecker([wall]))
     s = write_scene(tmp_path, SCENE)
     r = run(s, "--no-trajectory", "--json")
     wp = np.array(json.loads(r.stdout)["path"]["waypoints_deg"])
@@ -411,4 +413,4 @@ def test_list_options_names_every_scene_option():
     assert r.exit_code == 0, r.output
     default_options()
     names = [line.split(" (default ")[0] for line in r.output.splitlines() if not line.startswith(" ")]
-    assert names == list(OPTION_SPECS) and "margin (default 0.0)" in r.output
+    assert names == list(OPTION_SPECS) and "margin (default 0.01)" in r.output

@@ -188,15 +188,22 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
     info.update(gp.info)
     ee = tcp_path_length(robot, gp.qs, step, getattr(checker, "chain", None))
     n_checks = checker.n_checks - n0
+    clear = _reported_clearance(checker, gp.qs, where, timings)
+    timings["total"] = time.perf_counter() - t_all
+    return PathResult(gp.qs, gp.path5, planner, seed, start, goal, timings, n_checks,
+                      ee, gp.rounds, opts, scene, info, clear)
+
+
+def _reported_clearance(checker, qs, where: str, timings: dict) -> dict:
+    """path_clearance of the planned polyline, timed as "path_clearance"; a path that a
+    certifying checker validated but cannot certify again is an error (a bug), not a result."""
     t = time.perf_counter()
-    clear = path_clearance(checker, gp.qs)
+    clear = path_clearance(checker, qs)
     timings["path_clearance"] = time.perf_counter() - t
     if certifies(checker) and not clear["certified"]:
         raise PlanningError(f"{where}: the validated path could not be certified again (edge "
                             f"{clear['uncertified_edge']}); not returned")
-    timings["total"] = time.perf_counter() - t_all
-    return PathResult(gp.qs, gp.path5, planner, seed, start, goal, timings, n_checks,
-                      ee, gp.rounds, opts, scene, info, clear)
+    return clear
 
 
 # ----------------------------------------------------------------------------------------
