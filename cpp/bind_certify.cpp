@@ -16,11 +16,12 @@ void need(bool ok, const char* what) {
   if (!ok) throw std::invalid_argument(what);
 }
 
-CertSettings settings(double tight, int64_t max_evals) {
+CertSettings settings(double tight, int64_t max_evals, double cap = std::numeric_limits<double>::infinity()) {
   CertSettings s;
   need(tight >= 0 && max_evals > 0, "tight must be >= 0 and max_evals > 0");
   s.tight = tight;
   s.max_evals = max_evals;
+  s.cap = cap;
   return s;
 }
 
@@ -45,11 +46,12 @@ py::array_t<R> per_config(const Certifier& c, const Arr<double>& q, int threads,
   return out;
 }
 
-py::dict edges(const Certifier& c, Arr<double> qa, Arr<double> qb, double tight, int threads, int64_t max_evals) {
+py::dict edges(const Certifier& c, Arr<double> qa, Arr<double> qb, double tight, int threads, int64_t max_evals,
+               double cap) {
   const int n = c.chain.n;
   need(qa.ndim() == 2 && qa.shape(1) == n && qb.ndim() == 2 && qb.shape(1) == n && qa.shape(0) == qb.shape(0),
        "qa, qb must both have shape (E, dof)");
-  const CertSettings s = settings(tight, max_evals);
+  const CertSettings s = settings(tight, max_evals, cap);
   const int64_t E = qa.shape(0);
   std::vector<CertResult> res(E);
   {
@@ -135,29 +137,34 @@ void bind_certify(py::module_& m) {
         return a;
       }, "(pairs, 3): kind (0 obstacle, 1 self, 2 floor), geometry, obstacle or second geometry")
       .def("bounds", [](const Certifier& c, Arr<double> q, int level) {
-        need(q.ndim() == 1 && q.shape(0) == c.chain.n && (level == 1 || level == 2), "q (dof,), level 1 or 2");
+        need(q.ndim() == 1 && q.shape(0) == c.chain.n && level >= 1 && level <= kFullLevel, "q (dof,), level 1, 2 or 3");
         std::vector<Isometry3d> F(size_t(c.chain.n) + 1), P(c.chain.geoms.size());
         c.chain.fk(q.data(), F.data());
         for (size_t g = 0; g < P.size(); ++g) P[g] = F[c.chain.geoms[g].body] * c.chain.geoms[g].pose;
         py::array_t<double> out(py::ssize_t(c.pairs.size()));
         for (size_t p = 0; p < c.pairs.size(); ++p) {
           bool fin;
-          out.mutable_data()[p] = c.bound(int(p), P.data(), level, fin);
+          double upper;
+          out.mutable_data()[p] = c.bound(int(p), P.data(), level, fin, upper);
         }
         return out;
-      }, py::arg("q"), py::arg("level") = 2, "Per pair: the distance lower bound at q (m).")
-      .def("too_close", [](const Certifier& c, Arr<double> q, int threads) {
-        return per_config<bool>(c, q, threads, [&](const double* x, CertScratch& w) { return c.too_close(x, w.F, w.P); });
-      }, py::arg("q"), py::arg("threads") = 0,
-         "Per configuration: not provably at least the margin away from every obstacle.")
+      }, py::arg("q"), py::arg("level") = kFullLevel, "Per pair: the distance lower bound at q (m).")
+      .def("violates", [](const Certifier& c, Arr<double> q, bool obstacles_only, int threads) {
+        return per_config<bool>(c, q, threads, [&](const double* x, CertScratch& w) {
+          return c.violates(x, w.F, w.P, obstacles_only);
+        });
+      }, py::arg("q"), py::arg("obstacles_only") = false, py::arg("threads") = 0,
+         "Per configuration: some pair is not provably its clearance apart (obstacles: the margin; self, floor: "
+         "contact); obstacles_only: the obstacle pairs alone.")
       .def("clearance", [](const Certifier& c, Arr<double> q, int threads) {
         return per_config<double>(c, q, threads, [&](const double* x, CertScratch& w) { return c.clearance(x, w.F, w.P); });
       }, py::arg("q"), py::arg("threads") = 0,
          "Per configuration: a lower bound of the smallest obstacle distance (m; 0 at contact).")
       .def("edges", &edges, py::arg("qa"), py::arg("qb"), py::arg("tight") = 0.0, py::arg("threads") = 0,
-           py::arg("max_evals") = 100000,
+           py::arg("max_evals") = 100000, py::arg("cap") = std::numeric_limits<double>::infinity(),
            "Certify the straight edges qa[i] -> qb[i]: dict of arrays status (0 certified, 1 too close, 2 grazing, "
-           "3 budget), fail_kind, fail_s, clearance (certified lower bound, obstacles), seen, evals.")
+           "3 budget), fail_kind, fail_s, clearance (certified lower bound, obstacles; with tight > 0 within tight "
+           "of min(seen, cap)), seen (the smallest arm-obstacle point distance found), evals.")
       .def("spline", &spline, py::arg("knots"), py::arg("ctrl"), py::arg("tight") = 0.0, py::arg("threads") = 0,
            py::arg("max_evals") = 100000,
            "Certify a quintic B-spline over u in [0, 1]: dict status, fail_kind, fail_u, fails (every failing "
@@ -169,8 +176,9 @@ void bind_certify(py::module_& m) {
                                  iso(pb.data()), Vector3d(sb.data()[0], sb.data()[1], sb.data()[2]));
     py::dict r;
     r["fcl_indep"] = d.fcl_indep, r["fcl_libccd"] = d.fcl_libccd, r["gap_indep"] = d.gap_indep;
-    r["gap_libccd"] = d.gap_libccd, r["cheap"] = d.cheap, r["lower"] = d.lower;
+    r["gap_libccd"] = d.gap_libccd, r["cheap"] = d.cheap, r["lower"] = d.lower, r["upper"] = d.upper;
     return r;
   }, "Two posed primitives: FCL's distances (fcl_indep, fcl_libccd), the separating gaps along each solver's "
-     "witness direction (gap_*), the centre-direction or exact-sphere bound (cheap) and the certified bound (lower).");
+     "witness direction (gap_*), the level-1 bound (cheap), the certified bound (lower) and the distance between "
+     "two points of the solids found (upper).");
 }

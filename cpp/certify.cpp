@@ -40,20 +40,51 @@ double gap_along(int ka, const Isometry3d& Ta, const Vector3d& sa, int kb, const
 
 namespace {
 
-// Exact distance when one of the two is a sphere (the point distance is analytic), else
-// the separating gap along the centre-to-centre direction. Sets `exact`.
+// The point of the solid primitive nearest to x (x itself inside).
+Vector3d project(int kind, const Isometry3d& T, const Vector3d& s, const Vector3d& x) {
+  Vector3d l = T.linear().transpose() * (x - T.translation());
+  if (kind == SPHERE) {
+    const double n = l.norm();
+    if (n > s[0]) l *= s[0] / n;
+  } else if (kind == BOX) {
+    l = l.cwiseMax(-0.5 * s).cwiseMin(0.5 * s);
+  } else {
+    l.z() = std::clamp(l.z(), -0.5 * s[1], 0.5 * s[1]);
+    const double n = std::hypot(l.x(), l.y());
+    if (n > s[0]) l.x() *= s[0] / n, l.y() *= s[0] / n;
+  }
+  return T * l;
+}
+
+// A cheap lower bound of the distance: exact when one of the two is a sphere (the point
+// distance is analytic); else the better of the separating gaps along the centre-to-centre
+// direction and along the direction a few alternating projections between the two solids
+// arrive at (they converge to a closest pair). Sets `exact`, and `upper` to the distance
+// between two points of the solids (an upper bound of their distance).
 double cheap_bound(int ka, const Isometry3d& Ta, const Vector3d& sa, int kb, const Isometry3d& Tb,
-                   const Vector3d& sb, bool& exact) {
+                   const Vector3d& sb, bool& exact, double& upper) {
   exact = ka == SPHERE || kb == SPHERE;
-  if (ka == SPHERE) return point_distance(kb, Tb, sb, Ta.translation()) - sa[0];
-  if (kb == SPHERE) return point_distance(ka, Ta, sa, Tb.translation()) - sb[0];
-  return gap_along(ka, Ta, sa, kb, Tb, sb, Tb.translation() - Ta.translation());
+  if (exact) {
+    const double d = ka == SPHERE ? point_distance(kb, Tb, sb, Ta.translation()) - sa[0]
+                                  : point_distance(ka, Ta, sa, Tb.translation()) - sb[0];
+    upper = std::max(d, 0.0);
+    return d;
+  }
+  double d = gap_along(ka, Ta, sa, kb, Tb, sb, Tb.translation() - Ta.translation());
+  Vector3d x = Ta.translation(), y = Tb.translation();
+  for (int it = 0; it < 6; ++it) {
+    y = project(kb, Tb, sb, x);
+    x = project(ka, Ta, sa, y);
+  }
+  upper = (y - x).norm();
+  return std::max(d, gap_along(ka, Ta, sa, kb, Tb, sb, y - x));
 }
 
 // The gap along the direction between FCL's witness points; -inf when FCL reports contact.
+// `upper` is lowered to the distance between the witness points projected onto the solids.
 double witness_gap(const fcl::CollisionGeometryd* a, int ka, const Isometry3d& Ta, const Vector3d& sa,
                    const fcl::CollisionGeometryd* b, int kb, const Isometry3d& Tb, const Vector3d& sb,
-                   fcl::GJKSolverType solver, double& dist) {
+                   fcl::GJKSolverType solver, double& dist, double& upper) {
   fcl::DistanceRequestd req;
   req.enable_nearest_points = true;
   req.gjk_solver_type = solver;
@@ -61,6 +92,8 @@ double witness_gap(const fcl::CollisionGeometryd* a, int ka, const Isometry3d& T
   fcl::distance(a, Ta, b, Tb, req, res);
   dist = res.min_distance;
   if (!(dist > 0)) return -kInf;
+  const Vector3d pa = project(ka, Ta, sa, res.nearest_points[0]), pb = project(kb, Tb, sb, res.nearest_points[1]);
+  upper = std::min(upper, (pb - pa).norm());
   return gap_along(ka, Ta, sa, kb, Tb, sb, res.nearest_points[1] - res.nearest_points[0]);
 }
 
@@ -71,10 +104,10 @@ PairDistance pair_distance(int ka, const Isometry3d& Ta, const Vector3d& sa, int
   auto A = make_shape(ka, sa), B = make_shape(kb, sb);
   PairDistance out{};
   bool exact;
-  double lower = cheap_bound(ka, Ta, sa, kb, Tb, sb, exact);
+  double lower = cheap_bound(ka, Ta, sa, kb, Tb, sb, exact, out.upper);
   out.cheap = lower;
-  out.gap_indep = witness_gap(A.get(), ka, Ta, sa, B.get(), kb, Tb, sb, fcl::GST_INDEP, out.fcl_indep);
-  out.gap_libccd = witness_gap(A.get(), ka, Ta, sa, B.get(), kb, Tb, sb, fcl::GST_LIBCCD, out.fcl_libccd);
+  out.gap_indep = witness_gap(A.get(), ka, Ta, sa, B.get(), kb, Tb, sb, fcl::GST_INDEP, out.fcl_indep, out.upper);
+  out.gap_libccd = witness_gap(A.get(), ka, Ta, sa, B.get(), kb, Tb, sb, fcl::GST_LIBCCD, out.fcl_libccd, out.upper);
   out.lower = exact ? lower : std::max({lower, out.gap_indep, out.gap_libccd});
   return out;
 }
@@ -169,12 +202,14 @@ Certifier::Certifier(const Chain& c, const Obstacles& o, double m) : chain(c), s
   }
 }
 
-double Certifier::bound(int p, const Isometry3d* P, int level, bool& final) const {
+double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, double& upper) const {
   const CertPair& pr = pairs[p];
   const Geom& ga = chain.geoms[pr.a];
   if (pr.kind == PAIR_FLOOR) {
     final = true;
-    return world_aabb(ga.kind, P[pr.a], ga.size).lo.z();
+    const double z = world_aabb(ga.kind, P[pr.a], ga.size).lo.z();
+    upper = std::max(z, 0.0);
+    return z;
   }
   int kb;
   const Isometry3d* Tb;
@@ -186,15 +221,19 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final) cons
     const Geom& gb = chain.geoms[pr.b];
     kb = gb.kind, Tb = &P[pr.b], sb = &gb.size, B = shapes.shape[pr.b].get();
   }
-  double d = cheap_bound(ga.kind, P[pr.a], ga.size, kb, *Tb, *sb, final);
-  if (!final && level >= 2) {
-    // each GJK solver's witness direction is off by centimetres in some poses; the better
-    // of the two came within 35 um of coal's distance in 17,000 random pairs
-    double dist;
-    for (auto solver : {fcl::GST_INDEP, fcl::GST_LIBCCD})
-      d = std::max(d, witness_gap(shapes.shape[pr.a].get(), ga.kind, P[pr.a], ga.size, B, kb, *Tb, *sb, solver, dist));
-    final = true;
-  }
+  double d = cheap_bound(ga.kind, P[pr.a], ga.size, kb, *Tb, *sb, final, upper);
+  if (final) return d;
+  // each GJK solver's witness direction is off by centimetres in some poses; the better of
+  // the two came within 35 um of coal's distance in 17,000 random pairs: level 2 asks GJK_INDEP,
+  // level 3 both
+  double dist;
+  if (level >= 2)
+    d = std::max(d, witness_gap(shapes.shape[pr.a].get(), ga.kind, P[pr.a], ga.size, B, kb, *Tb, *sb,
+                                fcl::GST_INDEP, dist, upper));
+  if (level >= 3)
+    d = std::max(d, witness_gap(shapes.shape[pr.a].get(), ga.kind, P[pr.a], ga.size, B, kb, *Tb, *sb,
+                                fcl::GST_LIBCCD, dist, upper));
+  final = level >= 3;
   return d;
 }
 
@@ -207,13 +246,16 @@ void poses_at(const Chain& c, const double* q, std::vector<Isometry3d>& F, std::
 }
 }  // namespace
 
-bool Certifier::too_close(const double* q, std::vector<Isometry3d>& F, std::vector<Isometry3d>& P) const {
+bool Certifier::violates(const double* q, std::vector<Isometry3d>& F, std::vector<Isometry3d>& P,
+                         bool obstacles_only) const {
   poses_at(chain, q, F, P);
   for (int p = 0; p < int(pairs.size()); ++p) {
-    if (pairs[p].kind != PAIR_OBSTACLE) continue;
+    if (obstacles_only && pairs[p].kind != PAIR_OBSTACLE) continue;
+    const double c = pairs[p].clear;
     bool fin;
-    if (bound(p, P.data(), 1, fin) - kDistanceTol >= margin) continue;
-    if (fin || bound(p, P.data(), 2, fin) - kDistanceTol < margin) return true;
+    double up;
+    if (bound(p, P.data(), 1, fin, up) - kDistanceTol >= c) continue;
+    if (fin || bound(p, P.data(), kFullLevel, fin, up) - kDistanceTol < c) return true;
   }
   return false;
 }
@@ -224,9 +266,10 @@ double Certifier::clearance(const double* q, std::vector<Isometry3d>& F, std::ve
   for (int p = 0; p < int(pairs.size()); ++p) {
     if (pairs[p].kind != PAIR_OBSTACLE) continue;
     bool fin;
-    double d = bound(p, P.data(), 1, fin) - kDistanceTol;
+    double up;
+    double d = bound(p, P.data(), 1, fin, up) - kDistanceTol;
     if (d >= best) continue;                  // a lower bound already above the best
-    if (!fin) d = bound(p, P.data(), 2, fin) - kDistanceTol;
+    if (!fin) d = bound(p, P.data(), kFullLevel, fin, up) - kDistanceTol;
     best = std::min(best, d);
   }
   return std::max(best, 0.0);
@@ -357,6 +400,7 @@ CertScratch::CertScratch(const Certifier& c, int depth) {
     nd.bnd.assign(np, 0.0);
     nd.stamp.assign(np, 0);
     nd.final.assign(np, 0);
+    nd.level.assign(np, 0);
   }
   lists.assign(size_t(depth) + 2, std::vector<int>(np));
   all.resize(np);
@@ -392,13 +436,15 @@ struct CertRun {
 
   double get(CertNode& nd, int p, int level) {
     const bool have = nd.stamp[p] == nd.gen;
-    if (have && (nd.final[p] || level < 2)) return nd.bnd[p];
+    if (have && (nd.final[p] || level <= nd.level[p])) return nd.bnd[p];
     bool fin;
-    const double d = C.bound(p, nd.P.data(), level, fin) - S.tol;
+    double upper;
+    const double d = C.bound(p, nd.P.data(), level, fin, upper) - S.tol;
     nd.bnd[p] = have ? std::max(nd.bnd[p], d) : d;
     nd.stamp[p] = nd.gen;
+    nd.level[p] = uint8_t(level);
     nd.final[p] = fin;
-    if (fin && C.pairs[p].kind == PAIR_OBSTACLE) R.seen = std::min(R.seen, nd.bnd[p]);
+    if (C.pairs[p].kind == PAIR_OBSTACLE) R.seen = std::min(R.seen, upper);
     return nd.bnd[p];
   }
 
@@ -439,7 +485,8 @@ struct CertRun {
           }
         const double lb = 0.5 * (da + db - L);
         const bool safe = da >= c && db >= c && da + db - 2 * c >= L;
-        if (safe && !(tight && lb < R.seen - S.tight && L > S.min_motion)) {
+        const bool loose = tight && lb < std::min(R.seen, S.cap) - S.tight;     // a report wants it tighter
+        if (safe && !loose) {
           if (pr.kind == PAIR_OBSTACLE) R.clearance = std::min(R.clearance, lb);
           break;
         }
@@ -447,15 +494,15 @@ struct CertRun {
         if (!a.final[p] && (b.final[p] || da <= db)) up = &a;
         else if (!b.final[p]) up = &b;
         if (up) {
-          get(*up, p, 2);
+          get(*up, p, up->level[p] + 1);
           continue;
         }
         if (!safe) {
           if (first_uncovered < 0) first_uncovered = pr.kind;
           if (L < S.min_motion) grazing = true;
           U[nu++] = p;
-        } else if (depth + 1 < S.max_depth && R.evals < S.max_evals) {
-          U[nu++] = p;                         // safe; refined for a tighter bound only
+        } else if (L > S.min_motion && depth + 1 < S.max_depth && R.evals < S.max_evals) {
+          U[nu++] = p;                         // safe; bisected for a tighter bound only
         } else {
           R.clearance = std::min(R.clearance, lb);
         }

@@ -39,13 +39,15 @@ struct CertPair {
 };
 
 constexpr double kDistanceTol = 1e-9;   // m, subtracted from every distance bound (rounding)
+constexpr int kFullLevel = 3;           // Certifier::bound's last level
 
 struct CertSettings {
   double tol = kDistanceTol;
   double min_motion = 1e-7;   // m: an interval still uncovered when it moves a pair less than this fails
   int max_depth = 48;         // bisection levels below a top-level interval
   int64_t max_evals = 100000; // configurations per edge, or per trajectory
-  double tight = 0.0;         // > 0: refine obstacle pairs until the bound is within this of the smallest seen
+  double tight = 0.0;         // > 0: refine obstacle pairs until the bound is within this of `seen`
+  double cap = std::numeric_limits<double>::infinity();  // ... or of this (a distance known elsewhere)
 };
 
 struct CertResult {
@@ -53,7 +55,7 @@ struct CertResult {
   int fail_kind = -1;         // PairKind of the first failure
   double fail_s = std::numeric_limits<double>::quiet_NaN();
   double clearance = std::numeric_limits<double>::infinity();  // certified lower bound, obstacles
-  double seen = std::numeric_limits<double>::infinity();       // smallest obstacle bound at a configuration
+  double seen = std::numeric_limits<double>::infinity();       // smallest arm-obstacle point distance found
   int64_t evals = 0;
   std::vector<double> fails;  // every failing parameter (trajectories), increasing
 };
@@ -84,14 +86,18 @@ struct Certifier {
   CertResult edge(const double* qa, const double* qb, const CertSettings& s, CertScratch& w) const;
   // The spline's knot spans [first, last) (knot indices), every failure collected.
   CertResult spline(const SplineData& sp, int first, int last, const CertSettings& s, CertScratch& w) const;
-  // Whether the configuration q comes closer than the margin to an obstacle (certified:
-  // false only when every obstacle is provably at least the margin away).
-  bool too_close(const double* q, std::vector<Eigen::Isometry3d>& F, std::vector<Eigen::Isometry3d>& P) const;
+  // Whether the configuration q cannot be certified: some pair is not provably at least its
+  // clearance apart (obstacles: the margin; self and floor: contact). obstacles_only: the
+  // obstacle pairs alone. An edge between two configurations that pass never fails at its ends.
+  bool violates(const double* q, std::vector<Eigen::Isometry3d>& F, std::vector<Eigen::Isometry3d>& P,
+                bool obstacles_only) const;
   // Lower bound of the smallest obstacle distance at q (0 at contact, inf without obstacles).
   double clearance(const double* q, std::vector<Eigen::Isometry3d>& F, std::vector<Eigen::Isometry3d>& P) const;
-  // Lower bound of pair p's distance at the world geometry poses P: level 1 (cheap) or 2
-  // (FCL's direction); `final` is set when no higher level can do better.
-  double bound(int p, const Eigen::Isometry3d* P, int level, bool& final) const;
+  // Lower bound of pair p's distance at the world geometry poses P: level 1 (cheap: centre
+  // and face directions, capsules; exact with a sphere), 2 (+ GJK_INDEP's witness direction)
+  // or 3 = kFullLevel (+ GJK_LIBCCD's); `final` is set when no higher level can do better.
+  // `upper` is set to the distance between two points of the pair's solids found on the way.
+  double bound(int p, const Eigen::Isometry3d* P, int level, bool& final, double& upper) const;
 
   // Scratch kept for later calls (one per thread that used it), so that a call allocates
   // nothing once warm.
@@ -112,7 +118,8 @@ struct CertNode {
   std::vector<Eigen::Isometry3d> P;
   std::vector<double> bnd;
   std::vector<uint32_t> stamp;   // bnd[p] is valid when stamp[p] == gen
-  std::vector<uint8_t> final;
+  std::vector<uint8_t> level;    // the bound level computed (Certifier::bound)
+  std::vector<uint8_t> final;    // no higher level can do better
 };
 
 // Work buffers of one thread: allocated once, reused by every edge and span it certifies.
@@ -139,6 +146,7 @@ struct PairDistance {
   double fcl_indep, fcl_libccd;      // FCL's distances, GJK solvers GST_INDEP and GST_LIBCCD
   double gap_indep, gap_libccd;      // separating gaps along each solver's witness direction
   double cheap, lower;               // level-1 bound; the best certified bound
+  double upper;                      // the distance between two points of the solids found
 };
 PairDistance pair_distance(int ka, const Eigen::Isometry3d& Ta, const Eigen::Vector3d& sa, int kb,
                            const Eigen::Isometry3d& Tb, const Eigen::Vector3d& sb);

@@ -137,4 +137,5 @@ def test_query_reports_clearance_to_the_obstacles_as_given(request, robot):
     assert 0.02 - 1e-9 <= m["certified_clearance_m"] <= clear.min() + 1e-9
     assert clear.min() <= m["min_clearance_m"] + 1e-6          # denser samples find no more room
     path = q.summary["path"]["clearance"]
-    assert 0.02 - 1e-9 <= path["certified_m"] <= path["sampled_min_m"] and path["margin_m"] == 0.02
+    assert 0.02 - 1e-9 <= path["certified_m"] <= path["closest_m"] <= path["certified_m"] + 5e-4
+    assert path["margin_m"] == 0.02

@@ -271,29 +271,30 @@ def clearance_along(checker, t, q, max_step_deg: float = CLEARANCE_STEP_DEG) -> 
             "clearance_samples": int(len(idx)), "clearance_max_step_deg": step}
 
 
-def path_clearance(checker, qs, max_step_deg: float = CLEARANCE_STEP_DEG) -> dict:
-    """The obstacle clearance along the polyline qs: ``certified_m`` a certified lower bound
-    (each edge refined to within REPORT_TIGHT_M of the closest distance found; None without
-    obstacles or when an edge is not certified, ``certified`` False and ``uncertified_edge``
-    its index then) and ``sampled_min_m`` the smallest distance at samples at most
-    max_step_deg apart in every joint (an upper bound of the true minimum). ``evaluations``:
-    the configurations evaluated for it."""
+def path_clearance(checker, qs) -> dict:
+    """The obstacle clearance along the polyline qs (M, n): ``certified_m`` a certified
+    lower bound (each edge refined to within REPORT_TIGHT_M of the closest distance found;
+    None without obstacles or when an edge is not certified: ``certified`` False and
+    ``uncertified_edge`` its index then) and ``closest_m`` the smallest distance at a
+    configuration the certification evaluated (an upper bound of the true minimum, to
+    0.04 mm). ``evaluations``: the configurations evaluated for it. All None for a checker
+    that cannot certify."""
     qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
     n0 = checker.n_checks
-    out = {"certified": None, "certified_m": None, "uncertified_edge": None, "sampled_min_m": None,
-           "samples": 0, "margin_m": float(getattr(checker, "margin", 0.0))}
-    has_obstacles = getattr(checker, "n_obstacles", 1) > 0
+    out = {"certified": None, "certified_m": None, "closest_m": None, "uncertified_edge": None,
+           "margin_m": float(getattr(checker, "margin", 0.0))}
     if len(qs) > 1 and hasattr(checker, "certify_edges"):
-        c = checker.certify_edges(qs[:-1], qs[1:], tight=REPORT_TIGHT_M)
+        c = checker.certify_edges(qs[:-1], qs[1:])
         out["certified"] = bool(c.ok.all())
         if not out["certified"]:
             out["uncertified_edge"] = int(np.argmin(c.ok))
-        elif has_obstacles:
-            out["certified_m"] = float(c.clearance.min())
-    if len(qs) > 1 and has_obstacles:
-        s, _ = edge_samples(qs[:-1], qs[1:], np.radians(max_step_deg))
-        out["sampled_min_m"] = float(np.min(checker.clearance(s)))
-        out["samples"] = int(len(s))
+        elif checker.n_obstacles:
+            # only the edges that may hold the path's minimum are refined, to the closest distance found
+            cap = float(c.seen.min())
+            low = np.flatnonzero(c.clearance < cap - REPORT_TIGHT_M)
+            t = checker.certify_edges(qs[low], qs[low + 1], tight=REPORT_TIGHT_M, cap=cap)
+            out["certified_m"] = float(min(np.delete(c.clearance, low).min(initial=np.inf), t.clearance.min(initial=np.inf)))
+            out["closest_m"] = float(min(cap, t.seen.min(initial=np.inf)))
     out["evaluations"] = int(checker.n_checks - n0)
     return out
 
@@ -455,7 +456,7 @@ def _plan_trajectory(robot, sc, path, checker, tkw, seed, where, timings):
     t = time.perf_counter()
     clear = trajectory_clearance(checker, tr) if len(sc.obstacles) else {
         "min_clearance_m": None, "min_clearance_t_s": None, "clearance_samples": 0, "clearance_max_step_deg": None,
-        "certified": None, "certified_clearance_m": None, "clearance_evaluations": 0}
+        "certified": certifies(checker), "certified_clearance_m": None, "clearance_evaluations": 0}
     _add(timings, {"clearance": time.perf_counter() - t})
     # the trajectory stage checked it exactly; touching here, or failing certification when the
     # stage certified it, is a bug, never a result

@@ -22,14 +22,13 @@ def format_table(result) -> str:
 PATH_STAGES = ("extract", "ik", "astar", "wrist", "rrt", "ompl", "validate", "path_clearance")
 
 
-def format_clearance(certified_m, certified, sampled_m, margin_m, where: str = "") -> str:
+def format_clearance(certified_m, certified, sampled_m, margin_m, where: str = "", what="sampled minimum") -> str:
     """'>= 9.6 mm certified (sampled minimum 10.4 mm); margin 10 mm' and its variants."""
-    if sampled_m is None and certified_m is None:
-        text = "no obstacles"
+    if sampled_m is None and certified_m is None and certified is not False:
+        text = "no obstacles" if certified else "not certified (no certifying checker)"
     else:
-        first = (f">= {certified_m * 1e3:.1f} mm certified" if certified_m is not None else
-                 "not certified" if certified is False else "not certified (no certifying checker)")
-        text = first + (f" (sampled minimum {sampled_m * 1e3:.1f} mm{where})" if sampled_m is not None else "")
+        first = f">= {certified_m * 1e3:.1f} mm certified" if certified_m is not None else "not certified"
+        text = first + (f" ({what} {sampled_m * 1e3:.1f} mm{where})" if sampled_m is not None else "")
     return text + (f"; margin {margin_m * 1e3:g} mm" if margin_m else "; margin 0 (planned to contact)")
 
 
@@ -43,8 +42,8 @@ def format_summary(result) -> str:
              f"rounds: {result.rounds}",
              f"end-effector path length: {result.ee_length:.4f} m"]
     if c:
-        lines.append("path clearance: " + format_clearance(c["certified_m"], c["certified"], c["sampled_min_m"],
-                                                           c["margin_m"]))
+        lines.append("path clearance: " + format_clearance(c["certified_m"], c["certified"], c["closest_m"],
+                                                           c["margin_m"], what="closest found"))
     return "\n".join(lines)
 
 

@@ -2,11 +2,12 @@
 
 ``Checker(robot, obstacles, margin=0.0, mode="certified")`` answers, for a batch of
 configurations (N, n) in rad:
-  collides(q)      -> bool (N,): closer than the margin to an obstacle (certified: free
-                      only when a separating-plane bound proves the margin; margin 0:
-                      contact; mode "sampled": contact with the obstacles grown by the
-                      margin, armdb.scene.grown), contact between non-adjacent links, or
-                      any link below the floor z = 0
+  collides(q)      -> bool (N,): closer than the margin to an obstacle, contact between
+                      non-adjacent links, or any link below the floor z = 0. Mode
+                      "certified": free only when separating-plane bounds prove every
+                      pair apart (the margin from obstacles), and FCL (both GJK solvers)
+                      finds no self or floor contact; mode "sampled": FCL's contact test
+                      against the obstacles grown by the margin (armdb.scene.grown)
   obstacle_hits(q) -> bool (N,): the obstacle part of collides
   self_hits(q)     -> bool (N,): self-collision or floor only
   clearance(q)     -> float (N,): smallest distance between a link and an obstacle as given (m;
@@ -38,7 +39,7 @@ from ..scene import grown
 COLLISION_CHECKS = ("certified", "sampled")
 PAIR_KINDS = ("obstacle", "self", "floor")        # CertPair kinds in the C++ core
 STATUS = ("certified", "too close", "grazing", "evaluation budget spent")
-REPORT_TIGHT_M = 2e-4       # the reported clearance bound is within this of the smallest one found
+REPORT_TIGHT_M = 5e-4       # reported clearance bounds are within this of the smallest distance found
 
 
 def make_chain(robot: RobotModel):
@@ -60,14 +61,16 @@ class EdgeCertificates:
     """Per edge: ``ok`` certified; ``status`` (index into STATUS); ``fail_s`` the edge
     parameter in [0, 1] where certification failed (nan when ok); ``fail_kind`` (index
     into PAIR_KINDS, -1 when ok); ``clearance`` a certified lower bound of the obstacle
-    clearance along the edge (m, inf without obstacles; meaningful when ok); ``evals``
-    the configurations evaluated."""
+    clearance along the edge (m, inf without obstacles; meaningful when ok); ``seen`` the
+    smallest obstacle distance bound at a configuration it evaluated (an upper bound of the
+    edge's minimum to 0.04 mm); ``evals`` the configurations evaluated."""
 
     ok: np.ndarray
     status: np.ndarray
     fail_s: np.ndarray
     fail_kind: np.ndarray
     clearance: np.ndarray
+    seen: np.ndarray
     evals: np.ndarray
 
 
@@ -113,14 +116,14 @@ class Checker:
 
     def collides(self, q) -> np.ndarray:
         q = self._q(q)
-        if self.margin > 0 and self.mode == "certified":
-            return _core.check_self(self.chain, q, self.threads) | self.certifier.too_close(q, self.threads)
+        if self.mode == "certified":     # FCL's contact test (both solvers) on self and floor, and certified
+            return _core.check_self(self.chain, q, self.threads) | self.certifier.violates(q, False, self.threads)
         return _core.check_all(self.chain, self.obstacles, q, self.threads)
 
     def obstacle_hits(self, q) -> np.ndarray:
         q = self._q(q)
-        if self.margin > 0 and self.mode == "certified":
-            return self.certifier.too_close(q, self.threads)
+        if self.mode == "certified":
+            return self.certifier.violates(q, True, self.threads)
         return _core.check_obstacles(self.chain, self.obstacles, q, self.threads)
 
     def self_hits(self, q) -> np.ndarray:
@@ -132,16 +135,16 @@ class Checker:
     def axis_distance(self, q) -> np.ndarray:
         return _core.axis_distance(self.chain, self.obstacles, self._q(q), self.threads)
 
-    def certify_edges(self, qa, qb, tight: float = 0.0) -> EdgeCertificates:
+    def certify_edges(self, qa, qb, tight: float = 0.0, cap: float = np.inf) -> EdgeCertificates:
         """Certify the straight edges qa[i] -> qb[i] (both (E, n) rad). tight > 0 refines
         until each edge's clearance bound is within ``tight`` (m) of the smallest distance
-        found (for reports; planning needs only the guarantee)."""
+        found on it, or of ``cap`` (for reports; planning needs only the guarantee)."""
         qa = np.ascontiguousarray(np.atleast_2d(np.asarray(qa, dtype=np.float64)))
         qb = np.ascontiguousarray(np.atleast_2d(np.asarray(qb, dtype=np.float64)))
-        r = self.certifier.edges(qa, qb, float(tight), self.threads)
+        r = self.certifier.edges(qa, qb, float(tight), self.threads, cap=float(cap))
         self.n_checks += int(r["evals"].sum())
         return EdgeCertificates(r["status"] == 0, r["status"], r["fail_s"], r["fail_kind"], r["clearance"],
-                                r["evals"])
+                                r["seen"], r["evals"])
 
     def certify_spline(self, knots, ctrl, tight: float = 0.0) -> SplineCertificate:
         """Certify a quintic B-spline (knots (m,), control points (m - 6, n)) over u in [0, 1]."""
