@@ -78,9 +78,6 @@ void bind_exact(py::module_& m) {
     return batch<bool>(pc, q, threads, [&](const double* x) { return hits_self(pc.chain, *pc.shapes, x); });
   }, py::arg("chain"), py::arg("q"), py::arg("threads") = 0,
      "FCL: contact between non-adjacent bodies, or a moving body below z = 0, per configuration.");
-  m.def("clearance", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
-    return batch<double>(pc, q, threads, [&](const double* x) { return min_clearance(pc.chain, *pc.shapes, obs, x); });
-  }, py::arg("chain"), py::arg("obstacles"), py::arg("q"), py::arg("threads") = 0);
   m.def("axis_distance", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
     return batch<double>(pc, q, threads, [&](const double* x) { return axis_distance_sum(pc.chain, obs, x); });
   }, py::arg("chain"), py::arg("obstacles"), py::arg("q"), py::arg("threads") = 0,

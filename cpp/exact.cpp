@@ -8,7 +8,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
 #include "geometry.h"
 
@@ -92,22 +91,6 @@ bool hits_self(const Chain& c, const ChainShapes& cs, const double* q) {
     if (fcl_collide(cs.shape[i].get(), P[i], cs.shape[j].get(), P[j])) return true;
   }
   return false;
-}
-
-double min_clearance(const Chain& c, const ChainShapes& cs, const Obstacles& obs, const double* q) {
-  std::vector<Eigen::Isometry3d> P;
-  geom_poses(c, q, P);
-  double best = std::numeric_limits<double>::infinity();
-  for (size_t g = 0; g < P.size(); ++g) {
-    if (c.geoms[g].body == 0) continue;
-    for (size_t o = 0; o < obs.kind.size(); ++o) {
-      const double lower = (P[g].translation() - obs.pose[o].translation()).norm() - c.geoms[g].bound - obs.bound[o];
-      if (lower >= best) continue;
-      if (fcl_collide(cs.shape[g].get(), P[g], obs.shape[o].get(), obs.pose[o])) return 0.0;
-      best = std::min(best, fcl_distance(cs.shape[g].get(), P[g], obs.shape[o].get(), obs.pose[o]));
-    }
-  }
-  return best;
 }
 
 double axis_distance_sum(const Chain& c, const Obstacles& obs, const double* q) {

@@ -1,5 +1,5 @@
-// Exact checks on the real geometry with FCL: arm vs obstacles, self-collision, floor,
-// clearance and the link-axis distances of the paper's Eq. (1).
+// Exact checks on the real geometry with FCL: arm vs obstacles, self-collision, floor
+// and the link-axis distances of the paper's Eq. (1) (clearances: certify.h).
 #pragma once
 #include <fcl/geometry/collision_geometry.h>
 
@@ -38,7 +38,6 @@ void geom_poses(const Chain& c, const double* q, std::vector<Eigen::Isometry3d>&
 
 bool hits_obstacles(const Chain& c, const ChainShapes& cs, const Obstacles& obs, const double* q);
 bool hits_self(const Chain& c, const ChainShapes& cs, const double* q);
-double min_clearance(const Chain& c, const ChainShapes& cs, const Obstacles& obs, const double* q);
 double axis_distance_sum(const Chain& c, const Obstacles& obs, const double* q);
 
 }  // namespace armdb

@@ -13,6 +13,7 @@ from armdb.model.robot import load_robot
 from armdb.scene import Obstacle, parse_scene
 
 from oracle import PinOracle, coal_shape, polyline_samples, spline_samples
+from test_exact import random_obstacles
 
 TWO_LINK = """<?xml version="1.0"?>
 <robot name="two">
@@ -122,20 +123,6 @@ def test_distance_lower_bounds_against_coal(rng):
         worst_fcl = max(worst_fcl, d["fcl_indep"] - want)
     print(f"FCL GST_INDEP overestimates by up to {worst_fcl * 1e3:.3f} mm; certified bound within "
           f"{worst_gap * 1e6:.1f} um below coal")
-
-
-def random_obstacles(rng, n):
-    out = []
-    for _ in range(n):
-        c = rng.uniform([0.2, -0.5, 0.1], [0.7, 0.5, 0.7])
-        k = rng.integers(3)
-        if k == 0:
-            out.append(Obstacle("sphere", c, radius=rng.uniform(0.03, 0.1)))
-        elif k == 1:
-            out.append(Obstacle("box", c, size=rng.uniform(0.02, 0.2, 3)))
-        else:
-            out.append(Obstacle("cylinder", c, radius=rng.uniform(0.02, 0.08), height=rng.uniform(0.05, 0.3)))
-    return out
 
 
 @pytest.mark.parametrize("margin", [0.0, 0.01])
