@@ -87,6 +87,7 @@ py::dict spline(const Certifier& c, Arr<double> knots, Arr<double> ctrl, double 
   sp.knots.assign(knots.data(), knots.data() + knots.size());
   sp.ctrl.assign(ctrl.data(), ctrl.data() + ctrl.size());
   for (size_t i = 1; i < sp.knots.size(); ++i) need(sp.knots[i] >= sp.knots[i - 1], "knots must not decrease");
+  sp.prepare();
   const CertSettings s = settings(tight, max_evals);
   const int spans = sp.n_ctrl - sp.p;
   std::vector<CertResult> res(spans);

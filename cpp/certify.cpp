@@ -310,46 +310,50 @@ void basis(const double* knots, int deg, int span, double u, double* N) {
   }
 }
 
+}  // namespace
+
+void SplineData::prepare() {
+  const int J = dof, nc = n_ctrl;
+  std::vector<double> dq(size_t(std::max(nc - 1, 0)) * J, 0.0);   // derivative control points
+  for (int i = 0; i + 1 < nc; ++i) {
+    const double den = knots[i + p + 1] - knots[i + 1];
+    for (int j = 0; j < J; ++j)
+      dq[size_t(i) * J + j] = den > 0 ? p * (ctrl[size_t(i + 1) * J + j] - ctrl[size_t(i) * J + j]) / den : 0.0;
+  }
+  // C' on a span is a polynomial of degree p - 1: interpolate it at p points
+  Eigen::MatrixXd V(p, p);
+  for (int k = 0; k < p; ++k)
+    for (int e = 0; e < p; ++e) V(k, e) = std::pow(double(k) / std::max(p - 1, 1), e);
+  const Eigen::PartialPivLU<Eigen::MatrixXd> lu(V);
+  dpow.assign(size_t(knots.size()) * p * J, 0.0);
+  Eigen::MatrixXd vals(p, J);
+  double N[8];
+  for (int s = p; s < nc; ++s) {
+    const double a = knots[s], h = knots[s + 1] - a;
+    if (!(h > 0)) continue;
+    for (int k = 0; k < p; ++k) {
+      basis(knots.data() + 1, p - 1, s - 1, a + h * k / std::max(p - 1, 1), N);
+      for (int j = 0; j < J; ++j) {
+        double v = 0.0;
+        for (int r = 0; r < p; ++r) v += N[r] * dq[size_t(s - p + r) * J + j];
+        vals(k, j) = v;
+      }
+    }
+    const Eigen::MatrixXd c = lu.solve(vals);
+    for (int e = 0; e < p; ++e)
+      for (int j = 0; j < J; ++j) dpow[(size_t(s) * p + e) * J + j] = c(e, j);
+  }
+}
+
+namespace {
+
 // The spline on one knot span at a time (set `span`): values by de Boor, joint-speed bounds
 // on a sub-interval from the Bernstein form of the derivative's polynomial piece.
 struct SplinePath {
   const SplineData& sp;
   int span = 0;
-  std::vector<double> dq;     // derivative control points (n_ctrl - 1) x dof
-  std::vector<double> dpow;   // per span: p coefficients x dof of C'(a + h tau), tau in [0, 1]
 
-  explicit SplinePath(const SplineData& s) : sp(s) {
-    const int p = sp.p, J = sp.dof, nc = sp.n_ctrl;
-    dq.assign(size_t(std::max(nc - 1, 0)) * J, 0.0);
-    for (int i = 0; i + 1 < nc; ++i) {
-      const double den = sp.knots[i + p + 1] - sp.knots[i + 1];
-      for (int j = 0; j < J; ++j)
-        dq[size_t(i) * J + j] = den > 0 ? p * (sp.ctrl[size_t(i + 1) * J + j] - sp.ctrl[size_t(i) * J + j]) / den : 0.0;
-    }
-    // C' on a span is a polynomial of degree p - 1: interpolate it at p points
-    Eigen::MatrixXd V(p, p);
-    for (int k = 0; k < p; ++k)
-      for (int e = 0; e < p; ++e) V(k, e) = std::pow(double(k) / std::max(p - 1, 1), e);
-    const Eigen::PartialPivLU<Eigen::MatrixXd> lu(V);
-    dpow.assign(size_t(sp.knots.size()) * p * J, 0.0);
-    Eigen::MatrixXd vals(p, J);
-    double N[8];
-    for (int s = p; s < nc; ++s) {
-      const double a = sp.knots[s], h = sp.knots[s + 1] - a;
-      if (!(h > 0)) continue;
-      for (int k = 0; k < p; ++k) {
-        basis(sp.knots.data() + 1, p - 1, s - 1, a + h * k / std::max(p - 1, 1), N);
-        for (int j = 0; j < J; ++j) {
-          double v = 0.0;
-          for (int r = 0; r < p; ++r) v += N[r] * dq[size_t(s - p + r) * J + j];
-          vals(k, j) = v;
-        }
-      }
-      const Eigen::MatrixXd c = lu.solve(vals);
-      for (int e = 0; e < p; ++e)
-        for (int j = 0; j < J; ++j) dpow[(size_t(s) * p + e) * J + j] = c(e, j);
-    }
-  }
+  explicit SplinePath(const SplineData& s) : sp(s) {}
   void eval(double u, double* q) const {
     const int p = sp.p, J = sp.dof;
     double N[8];
@@ -369,7 +373,7 @@ struct SplinePath {
     }
     for (int j = 0; j < J; ++j) {
       double c[8];
-      for (int e = 0; e <= deg; ++e) c[e] = dpow[(size_t(span) * p + e) * J + j];
+      for (int e = 0; e <= deg; ++e) c[e] = sp.dpow[(size_t(span) * p + e) * J + j];
       for (int i = 0; i < deg; ++i)              // Taylor shift: coefficients of C'(t0 + x)
         for (int k = deg - 1; k >= i; --k) c[k] += t0 * c[k + 1];
       double sc = 1.0;

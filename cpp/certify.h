@@ -67,6 +67,8 @@ struct CertScratch;
 struct SplineData {
   int p = 5, n_ctrl = 0, dof = 0;
   std::vector<double> knots, ctrl;
+  std::vector<double> dpow;   // per span: p coefficients x dof of C'(a + h tau), tau in [0, 1]
+  void prepare();             // dpow from knots and ctrl, once before certifying
 };
 
 // What a certification needs, built once per scene: the chain, its geometry shapes, the
