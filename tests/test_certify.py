@@ -156,6 +156,15 @@ def test_certified_edge_clearance_never_exceeds_the_oracle_minimum(robot, margin
     assert tight_near >= 0.9 * certified
 
 
+def test_collision_check_option_is_checked_like_the_others():
+    from armdb.errors import SceneError
+    from armdb.settings import check_option, resolve_options
+    assert resolve_options()["collision_check"] == "certified" and resolve_options()["margin"] == 0.01
+    assert check_option("collision_check", "sampled") == "sampled"
+    with pytest.raises(SceneError, match=r"options.collision_check: must be one of certified, sampled"):
+        check_option("collision_check", "exact")
+
+
 # -- thin obstacles a sampled check steps over -----------------------------------------------
 
 def _finger_corners(robot, q):

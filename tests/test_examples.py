@@ -139,3 +139,8 @@ def test_query_reports_clearance_to_the_obstacles_as_given(request, robot):
     path = q.summary["path"]["clearance"]
     assert 0.02 - 1e-9 <= path["certified_m"] <= path["closest_m"] <= path["certified_m"] + 5e-4
     assert path["margin_m"] == 0.02
+    from armdb.commands.query import format_summary, format_trajectory_extras
+    assert (f"minimum clearance: >= {m['certified_clearance_m'] * 1e3:.1f} mm certified (sampled minimum "
+            f"{m['min_clearance_m'] * 1e3:.1f} mm at t = ") in format_trajectory_extras(m)
+    assert (f"path clearance: >= {path['certified_m'] * 1e3:.1f} mm certified (closest found "
+            f"{path['closest_m'] * 1e3:.1f} mm); margin 20 mm") in format_summary(q.path)

@@ -79,7 +79,7 @@ class TrajectoryResult:
     timings: dict                 # seconds per stage
     rounds: int = 0               # repair rounds used
     n_checked: int = 0            # configurations sent to the exact checker
-    max_check_step_deg: float = 0.0
+    max_check_step_deg: float = 0.0   # sampled checks: their largest joint step (0 when certified)
     rejected: list = field(default_factory=list)   # one-line reasons of rejected candidates
     optimization: OptimizationResult | None = None
 
