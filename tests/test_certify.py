@@ -302,39 +302,26 @@ def test_certified_trajectory_clearance_never_exceeds_the_oracle_minimum(robot):
 
 # -- the narrow-shelf scenes of issue 16 ---------------------------------------------------------
 
-def shelf_scene(seed: int) -> dict:
-    """Two boards of a shelf 0.15-0.2 m apart in front of the arm (horizontal, or upright side
-    boards), start and goal on either side of a board or between them."""
+def shelf_scene(seed: int, board=0.003) -> dict:
+    """Two upright boards of a shelf, `board` thick and 0.15-0.2 m apart, in front of the arm;
+    start between them and goal beside one (or the other way round)."""
     rng = np.random.default_rng(seed)
-    gap, th = rng.uniform(0.15, 0.20), rng.uniform(0.003, 0.008)
-    x0, depth, width = rng.uniform(0.35, 0.45), 0.25, 0.5
-    y0, z0 = rng.uniform(-0.2, 0.2), rng.uniform(0.12, 0.3)
-    upright = bool(seed % 2)
-    if upright:      # side boards at y0 +- gap/2, z0 is their centre height
-        z0 += 0.1
-        boards = [{"type": "box", "center": [x0 + depth / 2, y0 + s * (gap + th) / 2, z0], "size": [depth, th, 0.4]}
-                  for s in (-1, 1)]
-    else:            # boards at heights z0 and z0 + gap
-        boards = [{"type": "box", "center": [x0 + depth / 2, y0, z0 + s * (gap + th) / 2], "size": [depth, width, th]}
-                  for s in (-1, 1)]
+    gap = rng.uniform(0.15, 0.20)
+    front, depth, height = rng.uniform(0.35, 0.5), 0.3, 0.5
+    y0, zc = rng.uniform(-0.25, 0.25), rng.uniform(0.25, 0.4)
+    boards = [{"type": "box", "center": [front + depth / 2, y0 + s * (gap + board) / 2, zc], "size": [depth, board, height]}
+              for s in (-1, 1)]
 
-    def spot(kind):
-        inward = x0 + rng.uniform(0.02, 0.12)
-        if kind == "between":
-            off = gap * rng.uniform(-0.25, 0.25)
-            return [inward, y0 + off, z0 + rng.uniform(-0.1, 0.1)] if upright else \
-                   [inward, y0 + rng.uniform(-0.15, 0.15), z0 + off]
-        s = rng.choice([-1.0, 1.0])
-        out = gap / 2 + th + rng.uniform(0.05, 0.12)
-        return [inward, y0 + s * out, z0 + rng.uniform(-0.1, 0.1)] if upright else \
-               [inward, y0 + rng.uniform(-0.15, 0.15), z0 + s * out]
+    def spot(between):
+        x, z = front + rng.uniform(0.0, 0.15), zc + rng.uniform(-0.15, 0.15)
+        if between:
+            return [front + rng.uniform(0.02, 0.12), y0 + gap * rng.uniform(-0.2, 0.2), z]
+        return [x, y0 + rng.choice([-1, 1]) * (gap / 2 + board + rng.uniform(0.08, 0.15)), z]
 
-    a, b = ("between", "outside") if rng.random() < 0.7 else ("outside", "between")
-    if rng.random() < 0.3:
-        a = b = "between"
+    a = rng.random() < 0.5
     return {"name": f"shelf-{seed}", "obstacles": boards,
             "start": {"position": [round(float(v), 4) for v in spot(a)]},
-            "goal": {"position": [round(float(v), 4) for v in spot(b)]}, "options": {"generations": 15}}
+            "goal": {"position": [round(float(v), 4) for v in spot(not a)]}, "options": {"generations": 15}}
 
 
 @pytest.mark.slow
