@@ -17,7 +17,8 @@
 ``query`` adds the trajectory stage (``armdb.traj.plan_trajectory``: quintic B-spline,
 NSGA-II, exact check with the scene's Checker) and its stages
   fit, duration, optimize, check, metrics   (see armdb.traj)
-  clearance  the smallest obstacle distance along the trajectory
+  clearance  the trajectory's clearance report (``trajectory_clearance``: the certified
+             bound and the sampled minimum)
   optimize_rejected  trajectory attempts that found nothing (see below)
 then writes what was asked for: the trajectory file (armdb.trajectory/1), a CSV, the
 figures and the discrete path. ``armdb query`` and ``armdb experiments`` both run it.
