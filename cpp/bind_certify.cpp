@@ -123,7 +123,7 @@ void bind_certify(py::module_& m) {
                         "real obstacles with `margin` clearance, self-collision and the floor.")
       .def(py::init([](const PyChain& pc, const Obstacles& obs, double margin) {
              need(margin >= 0 && std::isfinite(margin), "margin must be a finite number >= 0");
-             return Certifier(pc.chain, obs, margin);
+             return Certifier(pc.chain, *pc.shapes, obs, margin);
            }),
            py::arg("chain"), py::arg("obstacles"), py::arg("margin"))
       .def_readonly("margin", &Certifier::margin)
@@ -139,7 +139,7 @@ void bind_certify(py::module_& m) {
       }, "(pairs, 3): kind (0 obstacle, 1 self, 2 floor), geometry, obstacle or second geometry")
       .def("bounds", [](const Certifier& c, Arr<double> q, int level) {
         need(q.ndim() == 1 && q.shape(0) == c.chain.n && level >= 1 && level <= kFullLevel, "q (dof,), level 1, 2 or 3");
-        std::vector<Isometry3d> F(size_t(c.chain.n) + 1), P(c.chain.geoms.size());
+        std::vector<Isometry3d> F(c.chain.bodies()), P(c.chain.geoms.size());
         c.chain.fk(q.data(), F.data());
         for (size_t g = 0; g < P.size(); ++g) P[g] = F[c.chain.geoms[g].body] * c.chain.geoms[g].pose;
         py::array_t<double> out(py::ssize_t(c.pairs.size()));

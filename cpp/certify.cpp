@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "geometry.h"
+#include "mesh.h"
 
 namespace armdb {
 
@@ -20,81 +21,104 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // distance lower bounds
 // ---------------------------------------------------------------------------------------
 
-double support(int kind, const Isometry3d& T, const Vector3d& s, const Vector3d& v) {
-  const Vector3d l = T.linear().transpose() * v;
-  const double h = T.translation().dot(v);
-  switch (kind) {
+namespace {
+
+// One posed solid of a pair: a primitive, or a mesh (bounded by its convex hull's
+// vertices), grown by `grow` (a mesh obstacle's margin).
+struct Part {
+  int kind;
+  const Isometry3d& T;
+  const Vector3d& size;
+  const Mesh* mesh;
+  const fcl::CollisionGeometryd* fcl;
+  double grow = 0.0;
+};
+
+double support(const Part& p, const Vector3d& v) {
+  const Vector3d l = p.T.linear().transpose() * v;
+  const Vector3d& s = p.size;
+  double h = p.T.translation().dot(v);
+  switch (p.kind) {
     case SPHERE: return h + s[0] * v.norm();
     case BOX: return h + 0.5 * (s[0] * std::abs(l[0]) + s[1] * std::abs(l[1]) + s[2] * std::abs(l[2]));
-    default: return h + 0.5 * s[1] * std::abs(l[2]) + s[0] * std::hypot(l[0], l[1]);
+    case CYLINDER: return h + 0.5 * s[1] * std::abs(l[2]) + s[0] * std::hypot(l[0], l[1]);
+    default: {
+      double m = -kInf;
+      for (const auto& x : p.mesh->support) m = std::max(m, x.dot(l));
+      return h + m;
+    }
   }
 }
 
-double gap_along(int ka, const Isometry3d& Ta, const Vector3d& sa, int kb, const Isometry3d& Tb, const Vector3d& sb,
-                 const Vector3d& v) {
+// The separating gap along v: a lower bound of the distance of any two sets whose points
+// have v . x at most support(a) and at least -support(b, -v).
+double gap_along(const Part& a, const Part& b, const Vector3d& v) {
   const double n = v.norm();
   if (!(n > 0) || !std::isfinite(n)) return -kInf;
   const Vector3d u = v / n;
-  return -support(kb, Tb, sb, -u) - support(ka, Ta, sa, u);
+  return -support(b, -u) - support(a, u) - a.grow - b.grow;
 }
 
-namespace {
+Vector3d centre(const Part& p) { return p.kind == MESH ? Vector3d(p.T * p.mesh->center) : p.T.translation(); }
 
-// The point of the solid primitive nearest to x (x itself inside).
-Vector3d project(int kind, const Isometry3d& T, const Vector3d& s, const Vector3d& x) {
-  Vector3d l = T.linear().transpose() * (x - T.translation());
-  if (kind == SPHERE) {
+// The point of a solid primitive nearest to x (x itself inside).
+Vector3d project(const Part& p, const Vector3d& x) {
+  Vector3d l = p.T.linear().transpose() * (x - p.T.translation());
+  const Vector3d& s = p.size;
+  if (p.kind == SPHERE) {
     const double n = l.norm();
     if (n > s[0]) l *= s[0] / n;
-  } else if (kind == BOX) {
+  } else if (p.kind == BOX) {
     l = l.cwiseMax(-0.5 * s).cwiseMin(0.5 * s);
   } else {
     l.z() = std::clamp(l.z(), -0.5 * s[1], 0.5 * s[1]);
     const double n = std::hypot(l.x(), l.y());
     if (n > s[0]) l.x() *= s[0] / n, l.y() *= s[0] / n;
   }
-  return T * l;
+  return p.T * l;
 }
 
-// A cheap lower bound of the distance: exact when one of the two is a sphere (the point
+// A cheap lower bound of the distance: exact between a sphere and a primitive (the point
 // distance is analytic); else the better of the separating gaps along the centre-to-centre
-// direction and along the direction a few alternating projections between the two solids
-// arrive at (they converge to a closest pair). Sets `exact`, and `upper` to the distance
-// between two points of the solids (an upper bound of their distance).
-double cheap_bound(int ka, const Isometry3d& Ta, const Vector3d& sa, int kb, const Isometry3d& Tb,
-                   const Vector3d& sb, bool& exact, double& upper) {
-  exact = ka == SPHERE || kb == SPHERE;
+// direction and, between primitives, along the direction a few alternating projections
+// between them arrive at (they converge to a closest pair). Sets `exact`, and `upper` to
+// the distance between two points of the solids (an upper bound of their distance).
+double cheap_bound(const Part& a, const Part& b, bool& exact, double& upper) {
+  const bool meshes = a.kind == MESH || b.kind == MESH;
+  exact = !meshes && (a.kind == SPHERE || b.kind == SPHERE);
   if (exact) {
-    const double d = ka == SPHERE ? point_distance(kb, Tb, sb, Ta.translation()) - sa[0]
-                                  : point_distance(ka, Ta, sa, Tb.translation()) - sb[0];
+    const double d = a.kind == SPHERE ? point_distance(b.kind, b.T, b.size, a.T.translation()) - a.size[0]
+                                      : point_distance(a.kind, a.T, a.size, b.T.translation()) - b.size[0];
     upper = std::max(d, 0.0);
     return d;
   }
-  double d = gap_along(ka, Ta, sa, kb, Tb, sb, Tb.translation() - Ta.translation());
-  Vector3d x = Ta.translation(), y = Tb.translation();
+  const double d = gap_along(a, b, centre(b) - centre(a));
+  upper = kInf;
+  if (meshes) return d;
+  Vector3d x = a.T.translation(), y = b.T.translation();
   for (int it = 0; it < 6; ++it) {
-    y = project(kb, Tb, sb, x);
-    x = project(ka, Ta, sa, y);
+    y = project(b, x);
+    x = project(a, y);
   }
   upper = (y - x).norm();
-  return std::max(d, gap_along(ka, Ta, sa, kb, Tb, sb, y - x));
+  return std::max(d, gap_along(a, b, y - x));
 }
 
 // The gap along the direction between FCL's witness points; -inf when FCL reports contact.
-// `upper` is lowered to the distance between the witness points projected onto the solids.
-double witness_gap(const fcl::CollisionGeometryd* a, int ka, const Isometry3d& Ta, const Vector3d& sa,
-                   const fcl::CollisionGeometryd* b, int kb, const Isometry3d& Tb, const Vector3d& sb,
-                   fcl::GJKSolverType solver, double& dist, double& upper) {
+// `upper` is lowered to the distance between the witness points (projected onto primitives;
+// FCL's points on a mesh lie on its triangles), less the grown margins.
+double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, double& dist, double& upper) {
   fcl::DistanceRequestd req;
   req.enable_nearest_points = true;
   req.gjk_solver_type = solver;
   fcl::DistanceResultd res;
-  fcl::distance(a, Ta, b, Tb, req, res);
+  fcl::distance(a.fcl, a.T, b.fcl, b.T, req, res);
   dist = res.min_distance;
   if (!(dist > 0)) return -kInf;
-  const Vector3d pa = project(ka, Ta, sa, res.nearest_points[0]), pb = project(kb, Tb, sb, res.nearest_points[1]);
-  upper = std::min(upper, (pb - pa).norm());
-  return gap_along(ka, Ta, sa, kb, Tb, sb, res.nearest_points[1] - res.nearest_points[0]);
+  const Vector3d pa = a.kind == MESH ? res.nearest_points[0] : project(a, res.nearest_points[0]);
+  const Vector3d pb = b.kind == MESH ? res.nearest_points[1] : project(b, res.nearest_points[1]);
+  upper = std::min(upper, std::max(0.0, (pb - pa).norm() - a.grow - b.grow));
+  return gap_along(a, b, res.nearest_points[1] - res.nearest_points[0]);
 }
 
 }  // namespace
@@ -102,12 +126,13 @@ double witness_gap(const fcl::CollisionGeometryd* a, int ka, const Isometry3d& T
 PairDistance pair_distance(int ka, const Isometry3d& Ta, const Vector3d& sa, int kb, const Isometry3d& Tb,
                            const Vector3d& sb) {
   auto A = make_shape(ka, sa), B = make_shape(kb, sb);
+  const Part a{ka, Ta, sa, nullptr, A.get()}, b{kb, Tb, sb, nullptr, B.get()};
   PairDistance out{};
   bool exact;
-  double lower = cheap_bound(ka, Ta, sa, kb, Tb, sb, exact, out.upper);
+  double lower = cheap_bound(a, b, exact, out.upper);
   out.cheap = lower;
-  out.gap_indep = witness_gap(A.get(), ka, Ta, sa, B.get(), kb, Tb, sb, fcl::GST_INDEP, out.fcl_indep, out.upper);
-  out.gap_libccd = witness_gap(A.get(), ka, Ta, sa, B.get(), kb, Tb, sb, fcl::GST_LIBCCD, out.fcl_libccd, out.upper);
+  out.gap_indep = witness_gap(a, b, fcl::GST_INDEP, out.fcl_indep, out.upper);
+  out.gap_libccd = witness_gap(a, b, fcl::GST_LIBCCD, out.fcl_libccd, out.upper);
   out.lower = exact ? lower : std::max({lower, out.gap_indep, out.gap_libccd});
   return out;
 }
@@ -118,9 +143,14 @@ PairDistance pair_distance(int ka, const Isometry3d& Ta, const Vector3d& sa, int
 
 namespace {
 
-// Corners of a box geometry in its body frame.
+// Points of a box or mesh geometry, in its body frame, whose hull holds it: the corners,
+// the convex hull's vertices.
 template <class F>
-void box_corners(const Geom& g, F f) {
+void hull_points(const Geom& g, F f) {
+  if (g.kind == MESH) {
+    for (const auto& x : g.mesh->support) f(g.pose * x);
+    return;
+  }
   for (int c = 0; c < 8; ++c) {
     const Vector3d e(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
     f(g.pose * Vector3d(e.cwiseProduct(g.size)));
@@ -132,8 +162,8 @@ double reach_point(const Geom& g, const Vector3d& p) {
   const Vector3d c = g.pose.translation() - p;
   if (g.kind == SPHERE) return c.norm() + g.size[0];
   double best = 0.0;
-  if (g.kind == BOX) {
-    box_corners(g, [&](const Vector3d& x) { best = std::max(best, (x - p).norm()); });
+  if (g.kind != CYLINDER) {
+    hull_points(g, [&](const Vector3d& x) { best = std::max(best, (x - p).norm()); });
     return best;
   }
   const Vector3d a = g.pose.linear().col(2);
@@ -153,8 +183,8 @@ double reach_line(const Geom& g, const Vector3d& u) {
   const Vector3d c = g.pose.translation();
   if (g.kind == SPHERE) return perp(c) + g.size[0];
   double best = 0.0;
-  if (g.kind == BOX) {
-    box_corners(g, [&](const Vector3d& x) { best = std::max(best, perp(x)); });
+  if (g.kind != CYLINDER) {
+    hull_points(g, [&](const Vector3d& x) { best = std::max(best, perp(x)); });
     return best;
   }
   const Vector3d a = g.pose.linear().col(2);
@@ -162,43 +192,66 @@ double reach_line(const Geom& g, const Vector3d& u) {
   return best;
 }
 
-}  // namespace
+// Bound, over all configurations, of the distance of g's points from the axis u through
+// the origin of body x (an ancestor of g's body, or its body), u in x's frame.
+double axis_reach(const Chain& c, const Geom& g, int x, const Vector3d& u) {
+  if (g.body == x) return reach_line(g, u);
+  if (g.body <= c.n) {                       // along the chain: the next offset is fixed in x
+    const Vector3d t = c.origins[x].translation();
+    double r = (t - t.dot(u) * u).norm();
+    for (int k = x + 1; k < g.body; ++k) r += c.origins[k].translation().norm();
+    return r + reach_point(g, Vector3d::Zero());
+  }
+  return c.frame_distance(x, g.body) + reach_point(g, Vector3d::Zero());
+}
 
-Certifier::Certifier(const Chain& c, const Obstacles& o, double m) : chain(c), shapes(c), obs(o), margin(m) {
-  const int n = chain.n, G = int(chain.geoms.size());
-  geom_rate.assign(size_t(G) * n, 0.0);
-  for (int g = 0; g < G; ++g) {
-    const Geom& ge = chain.geoms[g];
-    const int B = ge.body;
-    for (int i = 0; i < B; ++i) {            // joint i moves bodies i + 1 .. n
-      double r;
-      if (i == B - 1) {
-        r = reach_line(ge, chain.axes[i]);
-      } else {
-        const Vector3d t = chain.origins[i + 1].translation();      // fixed in body i + 1
-        r = (t - t.dot(chain.axes[i]) * chain.axes[i]).norm();
-        for (int k = i + 2; k < B; ++k) r += chain.origins[k].translation().norm();
-        r += reach_point(ge, Vector3d::Zero());
-      }
-      geom_rate[size_t(g) * n + i] = r;
+// rate(g, j): how fast any point of g moves per unit of joint j: the rotation about joint
+// j's axis when it carries g, and every mimic joint on g's path that follows joint j.
+double geom_rate_of(const Chain& c, const Geom& g, int j, bool& mimicked) {
+  double r = 0.0;
+  for (int x = g.body; x > 0; x = c.parent(x)) {
+    if (x == j + 1) r += axis_reach(c, g, x, c.axes[j]);
+    if (x > c.n && c.mimic[x - c.n - 1].leader == j) {
+      const MimicBody& m = c.mimic[x - c.n - 1];
+      r += std::abs(m.multiplier) * (m.prismatic ? 1.0 : axis_reach(c, g, x, m.axis));
+      mimicked = true;
     }
   }
-  auto add = [&](int kind, int a, int b, double clear, int j_lo, double first_joint_scale) {
-    pairs.push_back({kind, a, b, clear});
-    for (int j = 0; j < n; ++j)
-      rate.push_back(j < j_lo ? 0.0 : geom_rate[size_t(a) * n + j] * (j == 0 ? first_joint_scale : 1.0));
-  };
-  // joint 1's axis is fixed in the world: it moves a point vertically only by its tilt
+  return r;
+}
+
+}  // namespace
+
+Certifier::Certifier(const Chain& c, const ChainShapes& cs, const Obstacles& o, double m)
+    : chain(c), shapes(cs), obs(o), margin(m) {
+  const int n = chain.n, G = int(chain.geoms.size());
+  geom_rate.assign(size_t(G) * n, 0.0);
+  std::vector<uint8_t> mimic0(G, 0);        // a mimic joint following joint 1 moves it
+  for (int g = 0; g < G; ++g)
+    for (int j = 0; j < n; ++j) {
+      bool mimicked = false;
+      geom_rate[size_t(g) * n + j] = geom_rate_of(chain, chain.geoms[g], j, mimicked);
+      if (j == 0 && mimicked) mimic0[g] = 1;
+    }
+  auto row = [&](int g, int j) { return geom_rate[size_t(g) * n + j]; };
+  // joint 1's axis is fixed in the world: turning about it moves a point vertically only by its tilt
   const Vector3d a0 = chain.origins[0].linear() * chain.axes[0];
   const double tilt = a0.cross(Vector3d::UnitZ()).norm();
   for (int g = 0; g < G; ++g) {
     if (chain.geoms[g].body == 0) continue;            // the fixed base: exempt, as in hits_obstacles
-    for (int k = 0; k < int(obs.kind.size()); ++k) add(PAIR_OBSTACLE, g, k, margin, 0, 1.0);
-    add(PAIR_FLOOR, g, -1, 0.0, 0, tilt);
+    for (int k = 0; k < int(obs.kind.size()); ++k) {
+      pairs.push_back({PAIR_OBSTACLE, g, k, margin});
+      for (int j = 0; j < n; ++j) rate.push_back(row(g, j));
+    }
+    pairs.push_back({PAIR_FLOOR, g, -1, 0.0});
+    for (int j = 0; j < n; ++j) rate.push_back(row(g, j) * (j == 0 && !mimic0[g] ? tilt : 1.0));
   }
-  for (auto [i, j] : shapes.self_pairs) {
-    if (chain.geoms[i].body > chain.geoms[j].body) std::swap(i, j);   // j on the later body moves
-    add(PAIR_SELF, j, i, 0.0, chain.geoms[i].body, 1.0);
+  for (auto [i, k] : shapes.self_pairs) {
+    if (chain.geoms[i].body > chain.geoms[k].body) std::swap(i, k);
+    const int A = chain.geoms[i].body, B = chain.geoms[k].body;
+    pairs.push_back({PAIR_SELF, k, i, 0.0});
+    for (int j = 0; j < n; ++j)   // along the chain: the joints between them move k's body; else both move
+      rate.push_back(B <= n ? (j >= A && j < B ? row(k, j) : 0.0) : row(i, j) + row(k, j));
   }
 }
 
@@ -207,39 +260,30 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
   const Geom& ga = chain.geoms[pr.a];
   if (pr.kind == PAIR_FLOOR) {
     final = true;
-    const double z = world_aabb(ga.kind, P[pr.a], ga.size).lo.z();
+    const double z = ga.kind == MESH ? ga.mesh->lowest(P[pr.a]) : world_aabb(ga.kind, P[pr.a], ga.size).lo.z();
     upper = std::max(z, 0.0);
     return z;
   }
-  int kb;
-  const Isometry3d* Tb;
-  const Vector3d* sb;
-  const fcl::CollisionGeometryd* B;
-  if (pr.kind == PAIR_OBSTACLE) {
-    kb = obs.kind[pr.b], Tb = &obs.pose[pr.b], sb = &obs.size[pr.b], B = obs.shape[pr.b].get();
-  } else {
-    const Geom& gb = chain.geoms[pr.b];
-    kb = gb.kind, Tb = &P[pr.b], sb = &gb.size, B = shapes.shape[pr.b].get();
-  }
-  double d = cheap_bound(ga.kind, P[pr.a], ga.size, kb, *Tb, *sb, final, upper);
+  const Part a{ga.kind, P[pr.a], ga.size, ga.mesh.get(), shapes.shape[pr.a].get()};
+  const Geom* gb = pr.kind == PAIR_SELF ? &chain.geoms[pr.b] : nullptr;
+  const Part b = gb ? Part{gb->kind, P[pr.b], gb->size, gb->mesh.get(), shapes.shape[pr.b].get()}
+                    : Part{obs.kind[pr.b], obs.pose[pr.b], obs.size[pr.b], obs.mesh[pr.b].get(),
+                           obs.shape[pr.b].get(), obs.margin[pr.b]};
+  double d = cheap_bound(a, b, final, upper);
   if (final) return d;
   // each GJK solver's witness direction is off by centimetres in some poses; the better of
   // the two came within 35 um of coal's distance in 17,000 random pairs: level 2 asks GJK_INDEP,
   // level 3 both
   double dist;
-  if (level >= 2)
-    d = std::max(d, witness_gap(shapes.shape[pr.a].get(), ga.kind, P[pr.a], ga.size, B, kb, *Tb, *sb,
-                                fcl::GST_INDEP, dist, upper));
-  if (level >= 3)
-    d = std::max(d, witness_gap(shapes.shape[pr.a].get(), ga.kind, P[pr.a], ga.size, B, kb, *Tb, *sb,
-                                fcl::GST_LIBCCD, dist, upper));
+  if (level >= 2) d = std::max(d, witness_gap(a, b, fcl::GST_INDEP, dist, upper));
+  if (level >= 3) d = std::max(d, witness_gap(a, b, fcl::GST_LIBCCD, dist, upper));
   final = level >= 3;
   return d;
 }
 
 namespace {
 void poses_at(const Chain& c, const double* q, std::vector<Isometry3d>& F, std::vector<Isometry3d>& P) {
-  F.resize(size_t(c.n) + 1);
+  F.resize(c.bodies());
   P.resize(c.geoms.size());
   c.fk(q, F.data());
   for (size_t g = 0; g < P.size(); ++g) P[g] = F[c.geoms[g].body] * c.geoms[g].pose;
@@ -409,7 +453,7 @@ CertScratch::CertScratch(const Certifier& c, int depth) {
   lists.assign(size_t(depth) + 2, std::vector<int>(np));
   all.resize(np);
   for (size_t p = 0; p < np; ++p) all[p] = int(p);
-  F.resize(size_t(c.chain.n) + 1);
+  F.resize(c.chain.bodies());
   P.resize(ng);
   w.assign(c.chain.n, 0.0);
 }

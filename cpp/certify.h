@@ -82,7 +82,7 @@ struct Certifier {
   std::vector<double> geom_rate; // geoms x n: rate(g, j), 0 for joints that do not move g
   std::vector<double> rate;      // pairs x n
 
-  Certifier(const Chain& chain, const Obstacles& obstacles, double margin);
+  Certifier(const Chain& chain, const ChainShapes& shapes, const Obstacles& obstacles, double margin);
   Certifier(Certifier&& o) noexcept;
   ~Certifier();
   CertResult edge(const double* qa, const double* qb, const CertSettings& s, CertScratch& w) const;
@@ -139,11 +139,7 @@ struct CertScratch {
 void certify_tasks(const Certifier& c, const CertSettings& s, int64_t N, int threads, int64_t per_thread,
                    const std::function<void(int64_t, CertScratch&)>& f);
 
-// Separating-plane lower bound of the distance between two posed primitives along v (any
-// length), and the distance found from FCL's witness points (both solvers tried).
-double support(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, const Eigen::Vector3d& v);
-double gap_along(int ka, const Eigen::Isometry3d& Ta, const Eigen::Vector3d& sa, int kb, const Eigen::Isometry3d& Tb,
-                 const Eigen::Vector3d& sb, const Eigen::Vector3d& v);
+// Distances of two posed primitives, for tests: FCL's and the certified bounds.
 struct PairDistance {
   double fcl_indep, fcl_libccd;      // FCL's distances, GJK solvers GST_INDEP and GST_LIBCCD
   double gap_indep, gap_libccd;      // separating gaps along each solver's witness direction

@@ -9,6 +9,8 @@
   bodies, the floor z = 0), sharing no code with armdb.
 """
 
+from pathlib import Path
+
 import coal
 import fcl
 import numpy as np
@@ -87,8 +89,9 @@ class PinOracle:
     def __init__(self, urdf_path, obstacles=()):
         import pinocchio as pin
         self.pin = pin
-        self.model = pin.buildModelFromUrdf(str(urdf_path))
-        self.geom = pin.buildGeomFromUrdf(self.model, str(urdf_path), pin.GeometryType.COLLISION)
+        self.model = pin.buildModelFromUrdf(str(urdf_path), mimic=True)
+        self.geom = pin.buildGeomFromUrdf(self.model, str(urdf_path), pin.GeometryType.COLLISION,
+                                          package_dirs=[str(Path(urdf_path).parent)])
         self.data = self.model.createData()
         self.gdata = pin.GeometryData(self.geom)
         objs = self.geom.geometryObjects
@@ -147,7 +150,10 @@ def _bounding_radius(shape) -> float:
         return float(shape.radius)
     if isinstance(shape, coal.Box):
         return float(np.linalg.norm(shape.halfSide))
-    return float(np.hypot(shape.radius, shape.halfLength))
+    if isinstance(shape, coal.Cylinder):
+        return float(np.hypot(shape.radius, shape.halfLength))
+    shape.computeLocalAABB()               # a mesh: its bounding sphere about the frame origin
+    return float(np.linalg.norm(shape.aabb_center) + shape.aabb_radius)
 
 
 def _touch(a, ta, b, tb) -> bool:

@@ -27,10 +27,37 @@ TWO_LINK = """<?xml version="1.0"?>
   <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
     <limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
   <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.03 0 0.2"/><axis xyz="0 1 0"/>
-    <limit lower="-2" upper="2" velocity="1" effort="1"/></joint>
+    <limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
   <joint name="t" type="fixed"><parent link="l2"/><child link="tool"/><origin xyz="0 0 0.35"/></joint>
 </robot>
-"""
+"""      # the link-2 sphere swings down to the base beyond |q2| = 2.6: the ACM keeps that pair
+
+
+TREE = """<?xml version="1.0"?>
+<robot name="tree">
+  <link name="base"/>
+  <link name="l1"><collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.04" length="0.2"/></geometry></collision></link>
+  <link name="l2"><collision><origin xyz="0.02 0 0.25" rpy="0.3 0.2 0.1"/><geometry><mesh filename="part.stl"/></geometry></collision></link>
+  <link name="finger"><collision><origin xyz="0 0 0.02"/><geometry><box size="0.01 0.02 0.04"/></geometry></collision></link>
+  <link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.03 0 0.2"/><axis xyz="0 1 0"/>
+    <limit lower="-2" upper="2" velocity="1" effort="1"/></joint>
+  <joint name="slide" type="prismatic"><parent link="l2"/><child link="finger"/><origin xyz="0.05 0 0.4"/>
+    <axis xyz="1 0 0"/><limit lower="-0.1" upper="0.1" velocity="1" effort="1"/><mimic joint="j2" multiplier="0.05"/></joint>
+  <joint name="t" type="fixed"><parent link="l2"/><child link="tool"/><origin xyz="0 0 0.45"/></joint>
+</robot>
+"""      # a mesh link and a finger that a prismatic mimic joint slides with joint 2
+
+
+@pytest.fixture(scope="module")
+def tree_arm(tmp_path_factory):
+    import trimesh
+    d = tmp_path_factory.mktemp("tree")
+    trimesh.creation.icosphere(subdivisions=1, radius=1.0).apply_scale([0.03, 0.02, 0.12]).export(d / "part.stl")
+    (d / "tree.urdf").write_text(TREE)
+    return load_robot(d / "tree.urdf")
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +94,9 @@ def _surface_points(robot, q):
     out = []
     for g in robot.geoms:
         T = F[g.body] @ g.pose
-        if g.kind == 1:
+        if g.kind == 3:
+            e = g.mesh.vertices
+        elif g.kind == 1:
             e = np.array([[(c & 1) - 0.5, ((c >> 1) & 1) - 0.5, ((c >> 2) & 1) - 0.5] for c in range(8)] * 6) * g.size
         elif g.kind == 2:
             rim = np.stack([g.size[0] * np.cos(u), g.size[0] * np.sin(u), np.zeros(16)], 1)
@@ -76,18 +105,23 @@ def _surface_points(robot, q):
             v = np.stack([np.cos(u), np.sin(u), np.zeros(16)], 1)
             e = g.size[0] * np.concatenate([v, v[:, [2, 0, 1]], v[:, [1, 2, 0]]])
         out.append(e @ T[:3, :3].T + T[:3, 3])
-    return np.array(out)
+    return out
 
 
-@pytest.mark.parametrize("arm", ["two", "arm5"])
-def test_no_point_moves_farther_than_its_motion_bound(arm, two_link, robot, rng):
-    r = two_link if arm == "two" else robot
+@pytest.mark.parametrize("arm", ["two", "tree", "arm5"])
+def test_no_point_moves_farther_than_its_motion_bound(arm, two_link, tree_arm, robot, rng):
+    """Over random joint moves, no point of any geometry (box corners, cylinder rims, sphere
+    circles, mesh vertices; a mimic body's too) moves farther than sum_j |dq_j| rate(g, j)."""
+    r = {"two": two_link, "tree": tree_arm, "arm5": robot}[arm]
+    if arm == "tree":
+        assert r.dof == 2 and [g.kind for g in r.geoms] == [2, 3, 1] and r.geoms[2].body == 3   # finger: mimic body
     R = Checker(r).certifier.geom_rates
     worst = 0.0
     for _ in range(300):
         q0 = rng.uniform(r.lower, r.upper)
         q1 = np.clip(q0 + rng.normal(0, 0.3, r.dof), r.lower, r.upper)
-        moved = np.linalg.norm(_surface_points(r, q1) - _surface_points(r, q0), axis=2).max(axis=1)
+        moved = np.array([np.linalg.norm(b - a, axis=1).max()
+                          for a, b in zip(_surface_points(r, q0), _surface_points(r, q1))])
         bound = R @ np.abs(q1 - q0)
         assert np.all(moved <= bound + 1e-12)
         worst = max(worst, float((moved / np.maximum(bound, 1e-12)).max()))
@@ -163,6 +197,22 @@ def test_collision_check_option_is_checked_like_the_others():
     assert check_option("collision_check", "sampled") == "sampled"
     with pytest.raises(SceneError, match=r"options.collision_check: must be one of certified, sampled"):
         check_option("collision_check", "exact")
+
+
+def test_certified_edges_of_a_mesh_link_and_a_mimic_finger_against_the_oracle(tree_arm):
+    """A mesh link (bounded by its convex hull) and a finger on a prismatic mimic joint, near a
+    board: certified edges are free by the oracle (coal's BVH meshes, pinocchio's mimic
+    joints) and their clearance bound is at most, and within 1 mm of, the oracle's minimum."""
+    obs = [Obstacle("box", np.array([0.25, 0.0, 0.45]), size=np.array([0.05, 0.3, 0.05]))]
+    ch, oracle = Checker(tree_arm, obs), PinOracle(tree_arm.urdf_path, obs)
+    rng = np.random.default_rng(0)
+    qa = rng.uniform(tree_arm.lower, tree_arm.upper, (40, 2))
+    qb = np.clip(qa + rng.normal(0, 0.4, qa.shape), tree_arm.lower, tree_arm.upper)
+    c = ch.certify_edges(qa, qb, tight=2e-4)
+    assert 20 <= c.ok.sum() < 40
+    for i in np.flatnonzero(c.ok):
+        hit, clear = oracle.polyline([qa[i], qb[i]], 0.05)
+        assert not hit.any() and clear.min() - 1e-3 <= c.clearance[i] <= clear.min() + 1e-9
 
 
 # -- thin obstacles a sampled check steps over -----------------------------------------------

@@ -43,9 +43,8 @@ REPORT_TIGHT_M = 5e-4       # reported clearance bounds are within this of the s
 
 
 def make_chain(robot: RobotModel):
-    body, kind, pose, size = robot.geom_arrays()
-    return _core.Chain(np.ascontiguousarray(robot.joint_origins), np.ascontiguousarray(robot.joint_axes),
-                       body, kind, pose, size, robot.tool)
+    """The robot's compiled chain (made once per model)."""
+    return robot.chain
 
 
 def _obstacles(obstacles):
@@ -96,7 +95,7 @@ class Checker:
         if mode not in COLLISION_CHECKS:
             raise ValueError(f"mode must be one of {', '.join(COLLISION_CHECKS)}, got {mode!r}")
         self.robot = robot
-        self.chain = make_chain(robot)
+        self.chain = robot.chain
         self.margin = float(margin)
         self.mode = mode
         obstacles = tuple(obstacles)
