@@ -11,6 +11,7 @@ from armdb.cspace.exact import Checker
 from armdb.plan.validate import edge_samples, edges_collide
 from armdb.model.robot import load_robot
 from armdb.scene import Obstacle, parse_scene
+from armdb.settings import TrajectorySettings
 
 from oracle import PinOracle, coal_shape, polyline_samples, spline_samples
 from test_exact import random_obstacles
@@ -308,6 +309,9 @@ TIP_ARM = """<?xml version="1.0"?>
 """
 
 
+ONCE = TrajectorySettings(optimize=False, repair_rounds=0)      # the chord-length spline, no repair
+
+
 @pytest.mark.parametrize("kind,thickness", [("plate", 0.002), ("wire", 0.001)])
 def test_thin_obstacle_on_a_trajectory(tmp_path, kind, thickness):
     """The same for a trajectory, on an arm whose tool is a 3 mm ball 0.9 m out (arm5's jerk
@@ -319,18 +323,17 @@ def test_thin_obstacle_on_a_trajectory(tmp_path, kind, thickness):
     arm = load_robot(tmp_path / "tip.urdf")
     W = np.radians([[-30, 90], [30, 90]])
     free = Recording(Checker(arm, [], mode="sampled"))
-    tr = plan_trajectory(arm, W, checker=free, optimize=False, max_rounds=0)
+    tr = plan_trajectory(arm, W, ONCE, checker=free)
     u, dense = spline_samples(tr.knots, tr.ctrl, 0.01)
     ob = place_thin_obstacle(arm, free.asked[-1], dense, kind, thickness, points=lambda r, q: r.tcp(q)[None])
     assert ob is not None
-    again = plan_trajectory(arm, W, checker=Recording(Checker(arm, [ob], margin=0.0, mode="sampled")),
-                            optimize=False, max_rounds=0)
+    again = plan_trajectory(arm, W, ONCE, checker=Recording(Checker(arm, [ob], margin=0.0, mode="sampled")))
     np.testing.assert_allclose(again.ctrl, tr.ctrl)              # accepted: the same spline
     cert = Checker(arm, [ob], margin=0.0)
     c = cert.certify_spline(tr.knots, tr.ctrl)
     assert not c.ok and c.fail_kind == 0
     with pytest.raises(PlanningError, match="not certified collision-free"):
-        plan_trajectory(arm, W, checker=cert, optimize=False, max_rounds=0)
+        plan_trajectory(arm, W, ONCE, checker=cert)
     hit, _ = PinOracle(arm.urdf_path, [ob]).evaluate(dense)
     assert hit.any() and np.abs(u[hit][:, None] - c.fails[None]).min() < 0.02
 
@@ -342,7 +345,7 @@ def test_certified_trajectory_clearance_never_exceeds_the_oracle_minimum(robot):
     obs = [Obstacle("sphere", mid + [0.0, 0.0, 0.12], radius=0.06),         # 19 mm from the polyline
            Obstacle("box", mid + [0.12, 0.0, -0.05], size=np.array([0.05, 0.2, 0.05]))]
     ch = Checker(robot, obs, margin=0.005)
-    tr = plan_trajectory(robot, W, checker=ch, optimize=False)
+    tr = plan_trajectory(robot, W, TrajectorySettings(optimize=False), checker=ch)
     c = ch.certify_spline(tr.knots, tr.ctrl, tight=2e-4)
     _, q = spline_samples(tr.knots, tr.ctrl, 0.05)
     hit, clear = PinOracle(robot.urdf_path, obs).evaluate(q)
@@ -382,13 +385,13 @@ def test_narrow_shelf_scenes_are_collision_free_by_the_oracle(request, robot, pl
     certified clearance is at most the oracle's sampled minimum."""
     if planner == "ompl":
         pytest.importorskip("ompl.geometric")
-    from armdb.pipeline import query
+    from armdb.pipeline import DatabaseSource, QueryRequest, query
     db = request.getfixturevalue("db20")
     solved = 0
     for seed in range(20):
         scene = parse_scene(shelf_scene(seed), f"shelf-{seed}")
         try:
-            q = query(scene, db=db, robot=robot, planner=planner, seed=seed)
+            q = query(scene, QueryRequest(planner=planner, seed=seed, database=DatabaseSource(db=db)), robot=robot)
         except ArmdbError as e:
             assert "\n" not in str(e)
             continue

@@ -115,8 +115,8 @@ def test_margin_keeps_the_path_that_far_from_the_obstacles(request, robot):
         assert not hit.any()
         return float(clear.min())
 
-    margin = round(closest(plan_path(robot, db, scene, options={"margin": 0.0})) + 0.005, 4)
-    res = plan_path(robot, db, scene, options={"margin": margin})
+    margin = round(closest(plan_path(robot, db, scene, {"margin": 0.0})) + 0.005, 4)
+    res = plan_path(robot, db, scene, {"margin": margin})
     assert closest(res) >= margin - 1e-9
     assert res.options["margin"] == margin
 
@@ -126,10 +126,11 @@ def test_query_reports_clearance_to_the_obstacles_as_given(request, robot):
     sampled minimum) are measured to the obstacles as given: at least the margin, the
     certified ones at most the oracle's minimum."""
     pytest.importorskip("armdb._core")
-    from armdb.pipeline import query
+    from armdb.pipeline import DatabaseSource, QueryRequest, query
     from oracle import PinOracle, spline_samples
     db = request.getfixturevalue("db20")
-    q = query(SCENES / "paper_exp3.yaml", db=db, robot=robot, options={"margin": 0.02, "generations": 10})
+    q = query(SCENES / "paper_exp3.yaml", QueryRequest(options={"margin": 0.02, "generations": 10},
+                                                       database=DatabaseSource(db=db)), robot=robot)
     m = q.data["metrics"]
     oracle = PinOracle(robot.urdf_path, q.scene.obstacles)
     _, clear = oracle.evaluate(spline_samples(q.trajectory.knots, q.trajectory.ctrl, 0.25)[1])

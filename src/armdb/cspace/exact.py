@@ -160,6 +160,6 @@ def certifies(checker) -> bool:
     return getattr(checker, "mode", "sampled") == "certified"
 
 
-def scene_checker(robot: RobotModel, obstacles, options: dict, threads: int = 0) -> Checker:
-    """The checker a scene's resolved options ask for (``margin``, ``collision_check``)."""
-    return Checker(robot, obstacles, threads, margin=float(options["margin"]), mode=options["collision_check"])
+def scene_checker(robot: RobotModel, obstacles, check, threads: int = 0) -> Checker:
+    """The checker a scene's armdb.settings.CheckSettings ask for (``margin_m``, ``mode``)."""
+    return Checker(robot, obstacles, threads, margin=float(check.margin_m), mode=check.mode)

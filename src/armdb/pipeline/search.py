@@ -1,0 +1,171 @@
+"""The search stage: scene -> discrete joint path with the planner chosen by name.
+
+``plan_path`` runs extract (when the planner searches the grid), Step 1 (``ik``), the
+planner (armdb.plan.registry) and the path's clearance report (``path_clearance``), all on
+one StageClock: ``PathResult.timings`` and ``n_checks`` are its report (the clearance
+report's evaluations not counted in ``n_checks``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._version import __version__
+from ..clock import StageClock
+from ..cspace import exact
+from ..errors import PlanningError
+from ..plan import registry
+from ..plan.ik import EndpointChoice
+from ..plan.problem import PlanningProblem
+from ..plan.validate import tcp_path_length
+from ..scene import Scene, check_scene, grown
+from ..settings import Settings
+from ..traj.trajfile import plain
+from .endpoints import resolve_endpoints
+from .extract import is_cspace, scene_cspace
+
+PATH_STAGES = ("extract", "ik") + registry.stage_names() + ("path_clearance",)   # what a path's clock can report
+
+
+def scene_label(scene: Scene) -> str:
+    """How error messages name a scene."""
+    return scene.source or scene.name or "scene"
+
+
+@dataclass
+class PathResult:
+    waypoints_rad: np.ndarray          # (N, dof) the discrete path, exact start and goal included
+    grid_path: np.ndarray              # (L, dof) grid indices of its grid points ((0, dof) off the grid)
+    planner: str
+    seed: int
+    start: EndpointChoice
+    goal: EndpointChoice
+    clock: StageClock                  # seconds and exact checks per stage of this call
+    ee_length: float                   # TCP path length (m) along the joint polyline
+    rounds: int
+    settings: Settings
+    scene: Scene
+    info: dict = field(default_factory=dict)
+    clearance: dict = field(default_factory=dict)   # path_clearance: the certified bound, the closest found
+
+    @property
+    def timings(self) -> dict:
+        return self.clock.timings()
+
+    @property
+    def n_checks(self) -> int:
+        return self.clock.n_checks(exclude=("path_clearance",))
+
+    @property
+    def options(self) -> dict:
+        return self.settings.options
+
+    @property
+    def waypoints_deg(self) -> np.ndarray:
+        return np.degrees(self.waypoints_rad)
+
+    def to_dict(self) -> dict:
+        """The path file's content (format armdb.path/1, degrees)."""
+        return {
+            "format": "armdb.path/1",
+            "armdb_version": __version__,
+            "scene": self.scene.raw,
+            "scene_name": self.scene.name,
+            "planner": self.planner,
+            "seed": self.seed,
+            "waypoints_deg": np.round(self.waypoints_deg, 6).tolist(),
+            "grid_path": self.grid_path.tolist(),
+            "start": _endpoint_dict(self.start),
+            "goal": _endpoint_dict(self.goal),
+            "timings_ms": {k: round(v * 1e3, 4) for k, v in self.timings.items()},
+            "n_exact_checks": int(self.n_checks),
+            "ee_path_length_m": round(float(self.ee_length), 6),
+            "rounds": int(self.rounds),
+            "options": plain(self.options),
+            "clearance": plain(self.clearance),
+            "info": plain(self.info),
+        }
+
+
+def _deg(q):
+    return None if q is None else np.round(np.degrees(q), 6).tolist()
+
+
+def _endpoint_dict(e: EndpointChoice) -> dict:
+    eq1 = float(e.dis)
+    return {"joints_deg": _deg(e.q), "grid_deg": _deg(e.q_grid), "eq1": round(eq1, 6) if np.isfinite(eq1) else None}
+
+
+def plan_path(robot, db_or_cspace, scene: Scene, settings: Settings | dict | None = None,
+              planner: str = registry.DEFAULT, seed: int = 0, checker=None) -> PathResult:
+    """Plan the obstacle-avoiding discrete joint path of a scene.
+
+    db_or_cspace: an open database (anything with ``extract(obstacles) -> CSpace``), a
+    CSpace, or None (planners that do not search the grid only). settings: armdb.settings
+    Settings, or a dict of overrides of the scene's options (same keys,
+    armdb.settings.OPTION_SPECS). checker: the exact checker (default
+    armdb.cspace.exact.scene_checker: the scene's obstacles with the margin and the
+    collision check of settings.check); a given CSpace must come from the obstacles grown
+    by the margin (armdb.scene.grown). A path a certifying checker validated but cannot
+    certify again is an error, not a result.
+    Raises SceneError / PlanningError (ArmdbError) with a one-line reason.
+    """
+    where = scene_label(scene)
+    entry = registry.get(planner)
+    check_scene(robot, scene)
+    if not isinstance(settings, Settings):
+        settings = Settings.build(scene.options, settings, where=f"{where}: options")
+    obstacles = grown(scene.obstacles, settings.check.margin_m)
+    checker = checker if checker is not None else exact.scene_checker(robot, scene.obstacles, settings.check)
+    clock = StageClock(checker)
+    cspace = None
+    if db_or_cspace is not None and (entry.needs_database or is_cspace(db_or_cspace)):
+        cspace = scene_cspace(robot, db_or_cspace, obstacles, settings.search, clock)
+    elif entry.needs_database:
+        raise PlanningError(f"{where}: the {entry.short} planner searches the joint grid; it needs a database")
+    with clock.stage("ik"):
+        start, goal = resolve_endpoints(robot, cspace, checker, scene, settings, where)
+    if np.max(np.abs(start.q - goal.q)) < 1e-9:          # start equals goal: nothing to plan
+        grid_path = start.index[None].copy() if start.index is not None else np.zeros((0, robot.dof), np.int64)
+        return PathResult(start.q[None].copy(), grid_path, planner, seed, start, goal, clock.stop(), 0.0, 0,
+                          settings, scene, {"start_equals_goal": True})
+    problem = PlanningProblem(robot.lower, robot.upper, start, goal, checker, settings.check.step_rad,
+                              cspace if entry.needs_database else None, seed, where)
+    result = entry.solve(problem, settings.get(entry.settings))
+    clock.merge(result.clock)
+    ee = tcp_path_length(robot, result.qs, settings.check.step_rad, getattr(checker, "chain", None))
+    with clock.stage("path_clearance"):
+        clear = path_clearance(checker, result.qs)
+    if exact.certifies(checker) and not clear["certified"]:
+        raise PlanningError(f"{where}: the validated path could not be certified again (edge "
+                            f"{clear['uncertified_edge']}); not returned")
+    return PathResult(result.qs, result.grid_path, planner, seed, start, goal, clock.stop(), ee, result.rounds,
+                      settings, scene, dict(result.info), clear)
+
+
+def path_clearance(checker, qs) -> dict:
+    """The obstacle clearance along the polyline qs (M, n): ``certified_m`` a certified
+    lower bound (each edge refined to within REPORT_TIGHT_M of the closest distance found;
+    None without obstacles or when an edge is not certified: ``certified`` False and
+    ``uncertified_edge`` its index then) and ``closest_m`` the smallest distance between the
+    arm and an obstacle the certification found (an upper bound of the true minimum: the
+    two are within REPORT_TIGHT_M of it). All None for a checker that cannot certify."""
+    qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
+    out = {"certified": None, "certified_m": None, "closest_m": None, "uncertified_edge": None,
+           "margin_m": float(getattr(checker, "margin", 0.0))}
+    if len(qs) < 2 or not hasattr(checker, "certify_edges"):
+        return out
+    c = checker.certify_edges(qs[:-1], qs[1:])
+    out["certified"] = bool(c.ok.all())
+    if not out["certified"]:
+        out["uncertified_edge"] = int(np.argmin(c.ok))
+    elif checker.n_obstacles:
+        # only the edges that may hold the path's minimum are refined, to the closest distance found
+        cap = float(c.seen.min())
+        low = np.flatnonzero(c.clearance < cap - exact.REPORT_TIGHT_M)
+        t = checker.certify_edges(qs[low], qs[low + 1], tight=exact.REPORT_TIGHT_M, cap=cap)
+        out["certified_m"] = float(min(np.delete(c.clearance, low).min(initial=np.inf), t.clearance.min(initial=np.inf)))
+        out["closest_m"] = float(min(cap, t.seen.min(initial=np.inf)))
+    return out
