@@ -21,4 +21,4 @@ def resolve_endpoints(robot, cspace, checker, scene, settings: Settings,
         margin = settings.check.margin_m
         if not margin:
             raise
-        raise type(e)(f"{e} (with the obstacles grown by options.margin = {margin:g} m)") from None
+        raise type(e)(f"{e} (keeping options.margin = {margin:g} m from every obstacle)") from None
