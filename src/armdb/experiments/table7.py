@@ -1,14 +1,23 @@
 """The paper's four simulation experiments (Table 7) end to end (``armdb experiments``).
 
 For each of examples/scenes/paper_exp1..4.yaml: plan (``armdb.pipeline.run_query``: path,
-trajectory, optimisation), verify in MuJoCo (``armdb.verify.sim.verify``), then print a summary
-table and write the figures of the paper's simulation section:
+trajectory, optimisation), verify in MuJoCo (``armdb.verify.sim.verify``; PD servos with the
+analytic torque fed forward unless --control says otherwise, see below), then print a summary
+table, the peak reductions of each trajectory against the uniform, chord-length and
+centripetal "befores" at its T (the paper's Figs. 12-13 figures, from the trajectory's
+metrics), and write the figures of the paper's simulation section:
 
     fig16_exp1.png … fig19_exp4.png   joint positions, velocities, torques, end-effector path
     fig20_torque_expK.png             each joint's torque, MuJoCo vs analytic (paper: exp. 4)
     fig21_rms.png                     RMS torque error per joint over the four experiments
     expK/scene.png                    the arm along its path among the obstacles
     summary.json, summary.txt
+
+Control: the paper checks its planned motions in CoppeliaSim; here a PD servo with feed-
+forward (servo-ff) follows them to about 1e-6 rad, and its torques are the analytic
+ones plus the feedback that MuJoCo's dynamics make necessary. ``--control servo`` (armdb
+verify's default) drops the feed-forward: the arm then sags by tau / Kp (up to ~1.4 deg
+on the wrist), enough to touch where a plan leaves less than a millimetre.
 
 Planning and optimisation times come from the query's summary: ``summary["timings"]`` maps
 stage names to seconds; stages whose name contains "optim" or "nsga" count as
@@ -26,8 +35,9 @@ import click
 from .. import scene as scene_mod
 from ..errors import ArmdbError
 from ..pipeline import run_query
+from ..traj.befores import BEFORES, LABELS
 from ..verify.plots import write_experiment_figure, write_rms_figure, write_torque_comparison
-from ..verify.sim import verify
+from ..verify.sim import Control, verify
 from ..viz.plots3d import write_scene_png
 
 EXPERIMENTS = ("paper_exp1", "paper_exp2", "paper_exp3", "paper_exp4")
@@ -71,11 +81,13 @@ def stage_times(summary: dict | None, metrics: dict | None = None) -> tuple[floa
     return None, None
 
 
-def run_experiments(out, scenes=None, seed: int = 0, runner=None, echo=click.echo) -> list[dict]:
-    """Plan, verify and draw each experiment. Returns one row per experiment."""
+def run_experiments(out, scenes=None, seed: int = 0, runner=None, echo=click.echo, control=None) -> list[dict]:
+    """Plan, verify (``control``: armdb.verify.sim.Control, default servo-ff) and draw each
+    experiment. Returns one row per experiment."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     scenes = [Path(s) for s in (scenes if scenes is not None else find_scenes())]
+    control = control or Control("servo-ff")
     runner = runner or default_runner()
     rows, reports = [], []
     for k, scene_path in enumerate(scenes, 1):
@@ -100,16 +112,17 @@ def run_experiments(out, scenes=None, seed: int = 0, runner=None, echo=click.ech
         row["planned"] = True
         row["trajectory"] = str(traj_path)
         echo(f"[{k}/{len(scenes)}] verifying {traj_path} in MuJoCo ...")
-        rep = verify(traj_path)                  # among the obstacles of the scene the planner read
+        rep = verify(traj_path, control=control)     # among the obstacles of the scene the planner read
         if not rep.obstacles and hasattr(scene_mod, "load_scene"):
-            rep = verify(traj_path, scene=scene_path)
+            rep = verify(traj_path, scene=scene_path, control=control)
         reports.append(rep)
         row["plan_s"], row["optimize_s"] = stage_times(summary if isinstance(summary, dict) else None,
                                                       rep.traj.metrics)
         s = rep.summary()
         row.update(collision_free=s["collision_free"], limits_ok=s["limits_ok"],
                    torque_rms_error_Nm=s["torque_rms_error_Nm"], duration_s=s["duration_s"],
-                   contacts=s["contacts"], breaches=s["breaches"], tracking_max_rad=s["tracking_max_rad"])
+                   contacts=s["contacts"], breaches=s["breaches"], tracking_max_rad=s["tracking_max_rad"],
+                   control=s["control"]["type"], reductions=reductions_of(rep.traj.metrics))
         title = f"Experiment {k} ({Path(scene_path).stem})"
         fig = f"fig{15 + k}_{name}.png" if k <= 4 else f"fig_{name}.png"
         figs = [write_experiment_figure(rep, out / fig, title=title),
@@ -119,12 +132,41 @@ def run_experiments(out, scenes=None, seed: int = 0, runner=None, echo=click.ech
     done = [(r, rep) for r, rep in zip(rows, reports) if rep is not None and rep.tau_rms is not None]
     if done:
         p = write_rms_figure([f"exp {r['experiment']}" for r, _ in done], [rep.tau_rms for _, rep in done],
-                             list(done[0][1].robot.joint_names), out / "fig21_rms.png")
+                             list(done[0][1].robot.joint_names), out / "fig21_rms.png",
+                             title=f"RMS torque error per joint, MuJoCo ({control.mode}) vs analytic RNEA")
         for r, _ in done:
             r["figures"].append(str(p))
     (out / "summary.json").write_text(json.dumps(rows, indent=2))
     (out / "summary.txt").write_text(summary_table(rows) + "\n")
     return rows
+
+
+def reductions_of(metrics) -> dict | None:
+    """{before: {"T_s", "acc", "jerk"}} from a trajectory file's metrics (armdb.traj.befores)."""
+    b = (metrics or {}).get("befores") if isinstance(metrics, dict) else None
+    if not b:
+        return None
+    return {k: {"T_s": v["duration_s"], "acc": v["acc_reduction_pct"], "jerk": v["jerk_reduction_pct"]}
+            for k, v in b.items()}
+
+
+def reduction_table(rows) -> list[str]:
+    """The paper's Figs. 12-13 figures per experiment: peak reductions against each before."""
+    done = [r for r in rows if r.get("reductions")]
+    if not done:
+        return []
+    n = len(next(iter(done[0]["reductions"].values()))["acc"])
+    js = " ".join(f"{f'J{j + 1}':>6}" for j in range(n))
+    lines = ["peak reduction % after NSGA-II (paper Figs. 12-13), against each before at the experiment's T",
+             f"{'exp':>3}  {'before':<19} {'T s':>7}  acc {js}   jerk {js}"]
+    for r in done:
+        for k in BEFORES:
+            v = r["reductions"].get(k)
+            if v is not None:
+                lines.append(f"{r['experiment']:>3}  {LABELS[k]:<19} {v['T_s']:7.2f}      "
+                             + " ".join(f"{x:6.1f}" for x in v["acc"]) + "        "
+                             + " ".join(f"{x:6.1f}" for x in v["jerk"]))
+    return lines
 
 
 def _yn(v):
@@ -140,7 +182,7 @@ def summary_table(rows) -> str:
     for r in rows:
         rms = r["torque_rms_error_Nm"] or [None] * n
         cells = [str(r["experiment"]), _yn(r["planned"]), _yn(r["collision_free"]), _yn(r["limits_ok"])]
-        cells += ["-" if v is None else f"{v:.4f}" for v in rms]
+        cells += ["-" if v is None else f"{v:.3g}" for v in rms]
         cells += ["-" if r[k] is None else f"{r[k]:.2f}" for k in ("plan_s", "optimize_s", "duration_s")]
         body.append(cells)
     w = [max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(head)]
@@ -155,8 +197,11 @@ def summary_table(rows) -> str:
         for b in r["breaches"][:5]:
             lines.append(f"exp {r['experiment']}: {b['source']} {b['quantity']} {b['joint']} "
                          f"{b['peak']:.4g} beyond {b['limit']:.4g}")
-    lines.append("RMS tau: MuJoCo vs analytic joint torques, N m (paper Fig. 21)")
-    return "\n".join(lines)
+    ctl = sorted({r["control"] for r in rows if r.get("control")})
+    lines.append(f"RMS tau: MuJoCo{' (' + ', '.join(ctl) + ' control)' if ctl else ''} vs analytic joint torques, "
+                 "N m (paper Fig. 21)")
+    red = reduction_table(rows)
+    return "\n".join(lines + ([""] + red if red else []))
 
 
 def all_ok(rows) -> bool:
