@@ -110,9 +110,8 @@ def test_occupancy_has_no_false_negatives_at_step_20(robot, db20, rng):
     solver) is in the voxel's row: zero false negatives, in both layers. Row entries FCL
     does not confirm are false positives: reported, and all within touching distance."""
     import fcl
-    from armdb.cspace.exact import make_chain
     g, v = db20.grid, db20.voxels
-    chain = make_chain(robot)
+    chain = robot.chain
     n45 = g.shape[3] * g.shape[4]
     layers = {"layer45": [i for i, geo in enumerate(robot.geoms) if geo.body >= 4],
               "layer23": [i for i, geo in enumerate(robot.geoms) if 1 <= geo.body <= 3]}

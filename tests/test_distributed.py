@@ -46,13 +46,15 @@ def test_scheduler_build_equals_single_process(tmp_path, db20_path):
 
 
 def test_worker_task_needs_only_picklable_inputs(robot, tmp_path):
-    """A worker that cannot see the client's URDF file builds from the text in the spec."""
+    """A worker gets the model itself (pickled, its compiled chain left behind), no file."""
     from armdb.db import distributed as dist
     from armdb.db.tasks import raster_task
     from armdb.grid import JointGrid, VoxelGrid
     g, v = JointGrid.for_robot(robot, 40), VoxelGrid.for_robot(robot, 60)
     spec = BuildSpec.of(robot, g, v, 60)
-    spec = pickle.loads(pickle.dumps(dataclasses.replace(spec, urdf_path=str(tmp_path / "elsewhere" / "arm5.urdf"))))
+    robot.chain                                   # compiled here: must not travel
+    spec = pickle.loads(pickle.dumps(spec))
+    assert "_chain" not in spec.robot.__dict__
     dist._CTX.clear()
     p = tmp_path / "q1-0003.h5"
     summary = dist.shard_task(spec, 3, str(p))

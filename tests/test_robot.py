@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from armdb.errors import RobotError
-from armdb.cspace.exact import make_chain
 from armdb.model.robot import load_robot
 
 # start and end points of the paper's Tables 2 and 7 (m)
@@ -54,7 +53,7 @@ def test_cpp_fk_matches_pinocchio(robot, rng):
     pin = pytest.importorskip("pinocchio")
     model = pin.buildModelFromUrdf(robot.urdf_path)
     data = model.createData()
-    chain = make_chain(robot)
+    chain = robot.chain
     q = rng.uniform(robot.lower, robot.upper, size=(200, 5))
     F = chain.fk(q)
     tool_id = model.getFrameId("tool")

@@ -1,2 +1,2 @@
 """The configuration space: CSpace (the scene's blocked joint grid) and the exact checks
-on the real geometry (Checker, make_chain: the compiled FCL chain)."""
+on the real geometry (Checker, on the model's compiled FCL chain)."""

@@ -20,11 +20,6 @@ from .. import _core
 from ..model.robot import RobotModel
 
 
-def make_chain(robot: RobotModel):
-    """The robot's compiled chain (made once per model)."""
-    return robot.chain
-
-
 class Checker:
     def __init__(self, robot: RobotModel, obstacles=(), threads: int = 0):
         self.robot = robot

@@ -29,7 +29,6 @@ from pathlib import Path
 import numpy as np
 
 from .. import _core
-from ..cspace.exact import make_chain
 from ..errors import DatabaseError
 from ..grid import JointGrid, VoxelGrid
 from ..progress import Progress
@@ -71,7 +70,6 @@ def compute(robot, grid: JointGrid, voxels: VoxelGrid, scheme: str = "raster", t
     """Compute (layer23, layer45, scqd) in memory."""
     if scheme not in SCHEMES:
         raise DatabaseError(f"--scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
-    chain = make_chain(robot)
     T = _threads(threads)
     if scheme == "raster":
         n1 = grid.shape[0]
@@ -79,7 +77,7 @@ def compute(robot, grid: JointGrid, voxels: VoxelGrid, scheme: str = "raster", t
 
         def keep(i, part, _seconds):
             parts[i] = part
-        _run_threads(lambda i: raster_task(robot, grid, voxels, i, chain), range(n1), T, keep,
+        _run_threads(lambda i: raster_task(robot, grid, voxels, i), range(n1), T, keep,
                      Progress(n1, "build (q1 slices)", progress))
         return merge_tasks(parts)
     # voxel-centric: chunks of voxels, rows in voxel order
@@ -90,11 +88,11 @@ def compute(robot, grid: JointGrid, voxels: VoxelGrid, scheme: str = "raster", t
     def keep(k, part, _seconds):
         parts[k] = part
     _run_threads(lambda k: voxel_sets(robot, grid, voxels, np.arange(starts[k], min(starts[k] + chunk, voxels.size)),
-                                      scheme, chain),
+                                      scheme),
                  range(len(starts)), T, keep, Progress(len(starts), f"build ({scheme}, voxel chunks)", progress))
     l23 = _stack_rows([(p["layer23_indptr"], p["layer23_ids"]) for p in parts])
     l45 = _stack_rows([(p["layer45_indptr"], p["layer45_ids"]) for p in parts])
-    scqd = self_collision(robot, grid, chain, T)
+    scqd = self_collision(robot, grid, T)
     return l23, l45, scqd
 
 
@@ -106,8 +104,8 @@ def _stack_rows(parts):
     return indptr, ids
 
 
-def self_collision(robot, grid: JointGrid, chain=None, threads: int = 0) -> np.ndarray:
-    chain = chain or make_chain(robot)
+def self_collision(robot, grid: JointGrid, threads: int = 0) -> np.ndarray:
+    chain = robot.chain
     idx = np.stack(np.meshgrid(*[np.arange(n) for n in grid.shape], indexing="ij"), -1).reshape(-1, len(grid.shape))
     return _core.check_self(chain, np.ascontiguousarray(grid.config_rad(idx)), _threads(threads))
 
@@ -265,8 +263,7 @@ def _build_raster(robot, grid, voxels, voxel_mm, path, threads, progress, worker
             run_on_cluster(spec, todo, shards.path, scheduler=scheduler, workers=workers,
                            on_done=lambda s: bar.advance())
         else:
-            chain = make_chain(robot)
-            _run_threads(lambda i: raster_task(robot, grid, voxels, i, chain), todo, _threads(threads), col, bar)
+            _run_threads(lambda i: raster_task(robot, grid, voxels, i), todo, _threads(threads), col, bar)
         rep.sharded = shards.locked
         if shards.locked:
             parts = []

@@ -1,8 +1,8 @@
 """Build tasks on a Dask cluster: an existing one (``--scheduler tcp://HOST:PORT``) or a
 local one started for the build (``--workers N``: processes, one thread each).
 
-Each task gets only plain data (a ``BuildSpec``: URDF text, step, voxel edge, build key),
-builds its RobotModel, grids and FCL chain on the worker (once per worker process), runs
+Each task gets plain data (a ``BuildSpec``: the RobotModel, step, voxel edge, build key),
+makes its grids and compiles the chain on the worker (once per worker process), runs
 the q1 slice and writes its shard into the shard directory. The workers therefore need
 armdb installed and the shard directory on a filesystem they share with the client (for a
 local cluster it is the same machine). A worker that dies is replaced and its task rerun
@@ -12,19 +12,15 @@ error and leaves the finished shards for ``--resume``.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import os
 import socket
-import tempfile
 import time
 import uuid
 from pathlib import Path
 
-from ..cspace.exact import make_chain
 from ..errors import ArmdbError, first_line
 from ..grid import JointGrid, VoxelGrid
-from ..model.robot import load_robot
 from .shards import BuildSpec, build_key, write_shard
 from .tasks import raster_task
 
@@ -37,36 +33,26 @@ _CTX: dict[str, tuple] = {}
 
 
 def _context(spec: BuildSpec):
-    """(robot, grid, voxels, chain) for a spec, built once per worker process."""
+    """(robot, grid, voxels) for a spec, made once per worker process (the robot's chain
+    is compiled on first use and kept with it)."""
     ctx = _CTX.get(spec.key)
     if ctx is not None:
         return ctx
-    p = Path(spec.urdf_path)
-    try:
-        same = p.is_file() and hashlib.sha256(p.read_text().encode()).hexdigest() == spec.urdf_sha256
-    except OSError:
-        same = False
-    if same:
-        robot = load_robot(p)
-    else:                       # another machine: the URDF text is all it needs
-        d = tempfile.mkdtemp(prefix="armdb-urdf-")
-        p = Path(d) / spec.urdf_name
-        p.write_text(spec.urdf_text)
-        robot = load_robot(p)
+    robot = spec.robot
     if robot.sha256 != spec.urdf_sha256:
-        raise ArmdbError("worker: the URDF text does not match its hash")
+        raise ArmdbError("worker: the model does not match its key")
     grid, voxels = JointGrid.for_robot(robot, spec.step_deg), VoxelGrid.for_robot(robot, spec.voxel_mm)
     if build_key(robot.sha256, grid, voxels) != spec.key:
         raise ArmdbError("worker: computes other grids than the client (different armdb or numpy version?)")
-    ctx = _CTX[spec.key] = (robot, grid, voxels, make_chain(robot))
+    ctx = _CTX[spec.key] = (robot, grid, voxels)
     return ctx
 
 
 def shard_task(spec: BuildSpec, task: int, shard_path: str) -> dict:
     """Run one build task on a worker and write its shard. Returns a small summary."""
-    robot, grid, voxels, chain = _context(spec)
+    robot, grid, voxels = _context(spec)
     t0 = time.perf_counter()
-    part = raster_task(robot, grid, voxels, task, chain)
+    part = raster_task(robot, grid, voxels, task)
     secs = time.perf_counter() - t0
     write_shard(Path(shard_path), spec, voxels, task, part, secs)
     return {"task": task, "seconds": secs, "entries": int(len(part["layer45_ids"]) + len(part["layer23_ids"])),

@@ -62,10 +62,8 @@ def build_key(urdf_sha256: str, grid, voxels) -> str:
 class BuildSpec:
     """Everything a worker needs to run a task, as plain picklable data."""
 
-    urdf_text: str
-    urdf_name: str          # file name of the URDF (its limits file is not needed to build)
-    urdf_path: str          # where the client read it; used on the worker if it holds the same text
-    urdf_sha256: str
+    robot: object           # the RobotModel (picklable; the worker compiles its own chain)
+    urdf_sha256: str        # the model key
     step_deg: float
     voxel_mm: float
     key: str                # build_key of the client's grids; the worker checks it gets the same
@@ -73,8 +71,7 @@ class BuildSpec:
 
     @classmethod
     def of(cls, robot, grid, voxels, voxel_mm: float) -> "BuildSpec":
-        return cls(robot.urdf_text, Path(robot.urdf_path).name, str(robot.urdf_path), robot.sha256,
-                   float(grid.step_deg), float(voxel_mm), build_key(robot.sha256, grid, voxels), grid.shape[0])
+        return cls(robot, robot.sha256, float(grid.step_deg), float(voxel_mm), build_key(robot.sha256, grid, voxels), grid.shape[0])
 
 
 def _sha(a: np.ndarray) -> str:

@@ -8,21 +8,20 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _core
-from ..cspace.exact import make_chain
 from ..grid import JointGrid, VoxelGrid
+from ..model.compile import build_chain
 
 SCHEMES = {"raster": None, "1-23-45": 0, "1-234-5": 1, "brute": 2}
 
 
-def raster_task(robot, grid: JointGrid, voxels: VoxelGrid, i1: int, chain=None) -> dict:
-    """One independent task: every configuration with q1 index i1 (local CSRs + SCQD slice)."""
-    chain = chain or make_chain(robot)
-    return _core.raster_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape, int(i1),
+def raster_task(robot, grid: JointGrid, voxels: VoxelGrid, i1: int) -> dict:
+    """One independent task: every configuration with q1 index i1 (local CSRs + SCQD slice),
+    with the robot's chain for this voxel edge (model.compile.build_chain, made once)."""
+    return _core.raster_task(build_chain(robot, voxels.edge), list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape, int(i1),
                              voxels.morton)
 
 
-def voxel_sets(robot, grid: JointGrid, voxels: VoxelGrid, voxel_ids, scheme: str, chain=None) -> dict:
+def voxel_sets(robot, grid: JointGrid, voxels: VoxelGrid, voxel_ids, scheme: str) -> dict:
     """Voxel-centric collision sets of the given voxels with one of the paper's schemes."""
-    chain = chain or make_chain(robot)
-    return _core.voxel_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape,
+    return _core.voxel_task(build_chain(robot, voxels.edge), list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape,
                             np.asarray(voxel_ids, dtype=np.int64), SCHEMES[scheme], morton=voxels.morton)

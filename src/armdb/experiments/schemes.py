@@ -8,7 +8,6 @@ import time
 import numpy as np
 
 from .. import _core
-from ..cspace.exact import make_chain
 from ..db.tasks import voxel_sets
 from ..grid import JointGrid, VoxelGrid
 
@@ -52,13 +51,13 @@ def compare_schemes(robot, step_deg: float = 20, voxel_mm: float = 20, n_voxels:
     rng = np.random.default_rng(seed)
     pool = reachable_voxels(robot, voxels)
     pick = np.sort(rng.choice(pool, size=min(n_voxels, pool.size), replace=False))
-    chain = make_chain(robot)
+    chain = robot.chain
     times = {s: np.zeros(pick.size) for s in schemes}
     sets = {s: [] for s in schemes}
     for k, v in enumerate(pick):
         for s in schemes:
             t0 = time.perf_counter()
-            d = voxel_sets(robot, grid, voxels, [v], s, chain)
+            d = voxel_sets(robot, grid, voxels, [v], s)
             times[s][k] = time.perf_counter() - t0
             sets[s].append((d["layer23_ids"], d["layer45_ids"]))
         if progress:

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..cspace.exact import make_chain
 from ..errors import PlanningError, SceneError
 from .validate import edges_collide
 
@@ -157,7 +156,7 @@ def numeric_ik(robot, p, n_seeds: int = 32, seed: int = 0, q5_values=None, tol: 
     q = lo + (hi - lo) * rng.random((n_seeds, robot.dof))
     if q5_values is not None and robot.dof == 5:
         q[:, 4] = np.resize(np.asarray(q5_values, dtype=np.float64), n_seeds)
-    q, err = make_chain(robot).position_ik(p, q, lo, hi, tol, iterations)
+    q, err = robot.chain.position_ik(p, q, lo, hi, tol, iterations)
     return _dedupe(q[err < tol], 1e-5)
 
 
