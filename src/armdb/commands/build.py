@@ -6,27 +6,37 @@ from pathlib import Path
 
 import click
 
+import numpy as np
+
 from ..errors import ArmdbError, DatabaseError
+from .model_options import robot_options
 
 
-def _robot(urdf):
-    from ..model.robot import load_robot
-    return load_robot(urdf)
-
-
-def _stored_robot(path, tmp: Path):
-    """The robot of the URDF a database stores (/robot/urdf), or the shipped arm when the
-    file has none that loads (opening the database then says what is wrong)."""
-    from ..db.store import file_urdf_text
+def _stored_robot(path):
+    """The model a database was built for (its stored description: URDF path, choices,
+    ACM), or, for files without one, the robot of the URDF text it stores; the shipped arm
+    when neither loads (opening the database then says what is wrong)."""
+    import json
+    import tempfile
+    from ..db.store import file_attr, file_urdf_text
     from ..errors import RobotError
+    from ..model.robot import load_described, load_robot
+    desc = file_attr(Path(path), "model")
+    if desc:
+        try:
+            return load_described(json.loads(desc))
+        except (RobotError, ValueError, KeyError, TypeError) as e:
+            raise DatabaseError(f"{path}: cannot load the robot it was built for ({e}); give --urdf and its "
+                                f"options") from None
     text = file_urdf_text(Path(path))
     if text is not None:
-        (tmp / "stored.urdf").write_text(text)
-        try:
-            return _robot(tmp / "stored.urdf")
-        except RobotError:
-            pass
-    return _robot(None)
+        with tempfile.TemporaryDirectory() as tmp:
+            (Path(tmp) / "stored.urdf").write_text(text)
+            try:
+                return load_robot(Path(tmp) / "stored.urdf")
+            except RobotError:
+                pass
+    return load_robot(None)
 
 
 @click.command("build")
@@ -46,10 +56,10 @@ def _stored_robot(path, tmp: Path):
               help="Build through shards in OUT.shards/ and reuse the valid ones an interrupted build left there. "
                    "Give it on the first run as well to make an in-process build resumable "
                    "(--workers/--scheduler builds always keep their shards until the file is assembled).")
-@click.option("--urdf", type=click.Path(dir_okay=False), default=None, help="Robot URDF (default: the shipped 5-dof arm).")
+@robot_options
 @click.option("--force", is_flag=True, help="Overwrite an existing file even if it is not this robot's database.")
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, urdf, force, quiet):
+def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, robot, force, quiet):
     """Build the obstacle (OCQD) and self-collision (SCQD) databases into one HDF5 file.
 
     Tasks finished by a --resume, --workers or --scheduler build are kept as shards in
@@ -62,7 +72,7 @@ def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, urd
         raise ArmdbError(f"--threads must be >= 0, got {threads}")
     if workers < 0:
         raise ArmdbError(f"--workers must be >= 0, got {workers}")
-    robot = _robot(urdf)
+    robot = robot.load()
     t0 = time.perf_counter()
     try:
         rep = build(robot, step, voxel, out, scheme=scheme, threads=threads, progress=not quiet, force=force,
@@ -73,6 +83,23 @@ def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, urd
     path = rep.path
     extra = f"; {rep.reused} of {rep.n_tasks} tasks reused from shards" if rep.reused else ""
     click.echo(f"wrote {path} ({Path(path).stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.2f} s{extra}")
+
+
+def _echo_model(robot):
+    from ..model.compile import link_pairs
+    from ..model.acm import acm_summary
+    c = robot.choices
+    click.echo(f"chain       {robot.dof} joints, root -> tool link {robot.tool_link!r}"
+               + (f", {len(robot.mimic)} mimic bodies" if robot.mimic else ""))
+    if robot.held:
+        held = ", ".join(f"{k}={v:g}" for k, v in robot.held)
+        click.echo(f"held        {held} (rad; m for prismatic joints)")
+    if c.ranges:
+        click.echo("ranges      " + ", ".join(f"{k}={np.degrees(a):g}:{np.degrees(b):g} deg" for k, a, b in c.ranges))
+    meshes = sum(1 for g in robot.geoms if g.mesh is not None)
+    if meshes:
+        click.echo(f"geometry    {len(robot.geoms)} shapes, {meshes} meshes; database occupancy {c.occupancy}")
+    click.echo(f"acm         {acm_summary(robot.acm, len(link_pairs(robot)))}" + (" + SRDF" if c.srdf else ""))
 
 
 def _interrupted(robot, step, voxel, out):
@@ -90,22 +117,22 @@ def _interrupted(robot, step, voxel, out):
 
 @click.command("info")
 @click.argument("path", type=click.Path(dir_okay=False))
-@click.option("--urdf", type=click.Path(dir_okay=False), default=None,
-              help="Robot URDF the database must match. Default: the URDF stored in the database.")
+@robot_options
 @click.option("--no-verify", is_flag=True, help="Skip reading every dataset to check its checksums.")
-def info_cmd(path, urdf, no_verify):
-    """Describe a database: grid, dataset sizes, entry counts, build time, checksum status."""
-    import tempfile
+def info_cmd(path, robot, no_verify):
+    """Describe a database: robot model (tool, held joints, ranges, allowed-collision
+    matrix), grid, dataset sizes, entry counts, build time, checksum status. The robot is
+    the one stored in the database unless the robot options name another."""
     from ..db.database import open_db
     from ..db.store import verify_checksums
-    with tempfile.TemporaryDirectory() as tmp:
-        robot = _robot(urdf) if urdf is not None else _stored_robot(path, Path(tmp))
-        db = open_db(path, robot)
+    robot = robot.load() if not robot.is_default else _stored_robot(path)
+    db = open_db(path, robot)
     try:
         a, g, v, f = db.attrs, db.grid, db.voxels, db.f
         click.echo(f"file        {db.path} ({db.path.stat().st_size / 1e6:.2f} MB)")
         click.echo(f"format      {a['format']}  (armdb {a['armdb_version']}, created {a['created']})")
-        click.echo(f"robot       {a['robot_name']}  urdf sha256 {a['urdf_sha256'][:16]}…")
+        click.echo(f"robot       {a['robot_name']}  model key {a['urdf_sha256'][:16]}…  ({robot.urdf_path})")
+        _echo_model(robot)
         click.echo(f"scheme      {a['scheme']}, built in {a['build_seconds']:.2f} s")
         click.echo(f"joint grid  step {g.step_deg:g} deg, shape {g.shape} = {g.size:,} configurations")
         for i, vals in enumerate(g.values_deg):

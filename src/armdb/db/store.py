@@ -27,6 +27,7 @@ file from per-q1 parts in blocks of voxel rows (the merged CSR is never in memor
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import time
 from contextlib import contextmanager
@@ -39,6 +40,7 @@ from .. import _core
 from .._version import __version__
 from ..errors import DatabaseError, first_line
 from ..grid import JointGrid, VoxelGrid
+from ..model.robot import describe
 
 FORMAT = "armdb.db/2"          # /2: grid/voxels has an ``order`` (the voxel ids' order)
 READABLE_FORMATS = ("armdb.db/1", FORMAT)   # /1: x-major voxel ids
@@ -163,7 +165,8 @@ def _write_header(f: h5py.File, robot, grid: JointGrid, voxels: VoxelGrid, schem
     f.attrs.update(format=FORMAT, armdb_version=__version__,
                    created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                    robot_name=robot.name, urdf_sha256=robot.sha256, step_deg=grid.step_deg,
-                   voxel_m=voxels.edge, scheme=scheme, build_seconds=float(build_seconds))
+                   voxel_m=voxels.edge, scheme=scheme, build_seconds=float(build_seconds),
+                   model=json.dumps(describe(robot)))
     f.create_group("robot").create_dataset("urdf", data=robot.urdf_text)
     g = f.create_group("grid")
     for i, v in enumerate(grid.values_deg):

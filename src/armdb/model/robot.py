@@ -8,6 +8,7 @@ hang from, so body ``i`` (``0`` = base) is the body moved by joint ``i``. The to
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -103,6 +104,7 @@ class RobotModel:
     choices: ModelChoices = field(default_factory=ModelChoices)
     acm: ACM = field(default_factory=ACM)
     urdf_sha256: str = ""                # of the URDF text alone
+    package_paths: tuple[str, ...] = ()  # where its package:// URIs were looked up
 
     @property
     def dof(self) -> int:
@@ -231,11 +233,39 @@ def load_robot(path: str | Path | None = None, choices: ModelChoices | None = No
     except OSError as e:
         raise RobotError(f"{path}: cannot read URDF ({e.strerror})") from None
     parsed = parse_urdf(text, str(path))
-    meshes = load_meshes(parsed, path, PackageResolver(tuple(str(p) for p in package_paths)))
+    package_paths = tuple(str(p) for p in package_paths)
+    meshes = load_meshes(parsed, path, PackageResolver(package_paths))
     arm = build_arm(parsed, meshes, choices, str(path))
     extra = _extra_limits(path, arm.joint_names)
-    robot = robot_from_arm(arm, text, path, extra, choices)
+    robot = dataclasses.replace(robot_from_arm(arm, text, path, extra, choices), package_paths=package_paths)
     return with_acm(robot, acm, list(arm.joints))
+
+
+def urdf_joint_types(path) -> dict[str, str]:
+    """{joint name: URDF type} of a URDF file (to read command-line values in its units)."""
+    try:
+        text = Path(path).read_text()
+    except OSError as e:
+        raise RobotError(f"{path}: cannot read URDF ({e.strerror})") from None
+    return {j.name: j.type for j in parse_urdf(text, str(path)).joints}
+
+
+def describe(robot: RobotModel) -> dict:
+    """What it takes to load this model again (stored with databases and trajectories)."""
+    c = robot.choices
+    return {"urdf": robot.urdf_path, "key": robot.sha256, "tool": c.tool, "hold": [list(h) for h in c.hold],
+            "ranges": [list(r) for r in c.ranges], "srdf": c.srdf, "acm_samples": c.acm_samples,
+            "occupancy": c.occupancy, "package_paths": list(robot.package_paths),
+            "tool_link": robot.tool_link, "held": [list(h) for h in robot.held], "acm": robot.acm.as_json()}
+
+
+def load_described(d: dict, urdf=None) -> RobotModel:
+    """The model ``describe`` described (its URDF at ``urdf`` if given), with its ACM."""
+    choices = ModelChoices(tool=d.get("tool"), hold=tuple(tuple(h) for h in d.get("hold", ())),
+                           ranges=tuple(tuple(r) for r in d.get("ranges", ())), srdf=d.get("srdf"),
+                           acm_samples=int(d.get("acm_samples", 10000)), occupancy=d.get("occupancy", "auto"))
+    acm = ACM.from_json(d["acm"]) if "acm" in d else None
+    return load_robot(urdf or d["urdf"], choices, d.get("package_paths", ()), acm=acm)
 
 
 def _extra_limits(path: Path, names) -> tuple[np.ndarray, np.ndarray]:
