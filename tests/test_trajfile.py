@@ -123,7 +123,8 @@ def test_writer_refuses_non_finite_samples(tmp_path, result, robot):
 
 def test_dict_has_exactly_the_format_keys(result, robot):
     d = trajectory_dict(result, robot)
-    assert set(d) == set(KEYS)
+    assert set(d) == set(KEYS) | {"model"}
+    assert d["model"]["urdf"] == robot.urdf_path and d["model"]["key"] == robot.sha256
     assert d["scene"] is None
     json.dumps(d, allow_nan=False)
 

@@ -182,7 +182,7 @@ def plan_path(robot, db_or_cspace, scene: Scene, options: dict | None = None, pl
         gp = plan_rrtconnect(robot, checker, start, goal, opts, seed, where)
     timings.update(gp.timings)
     info.update(gp.info)
-    ee = tcp_path_length(robot, gp.qs, step, getattr(checker, "chain", None))
+    ee = tcp_path_length(robot, gp.qs, step, robot.chain)
     timings["total"] = time.perf_counter() - t_all
     return PathResult(gp.qs, gp.path5, planner, seed, start, goal, timings, checker.n_checks - n0,
                       ee, gp.rounds, opts, scene, info)

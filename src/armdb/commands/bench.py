@@ -7,6 +7,7 @@ import json
 import click
 
 from ..errors import ArmdbError
+from .model_options import robot_options
 
 
 @click.group("bench")
@@ -19,17 +20,16 @@ def bench_group():
 @click.option("--seed", type=int, default=0, help="Seed of the voxel sample.")
 @click.option("--step", type=float, default=20.0, help="Joint grid step in degrees.")
 @click.option("--voxel", type=float, default=20.0, help="Voxel edge in millimetres.")
-@click.option("--urdf", type=click.Path(dir_okay=False), default=None, help="Robot URDF (default: the shipped arm).")
+@robot_options
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None, help="Also write the raw timings here.")
-def schemes_cmd(n_voxels, seed, step, voxel, urdf, json_out):
+def schemes_cmd(n_voxels, seed, step, voxel, robot, json_out):
     """Figure 7: time per voxel of the 1-23-45 and 1-234-5 schemes and brute force (FCL)."""
     from ..experiments.schemes import TOUCH_TOL, VOXEL_SCHEMES, compare_schemes
     from ..grid import JointGrid, VoxelGrid
     from ..progress import Progress
-    from ..model.robot import load_robot
     if n_voxels < 1:
         raise ArmdbError(f"--voxels must be at least 1, got {n_voxels}")
-    robot = load_robot(urdf)
+    robot = robot.load()
     JointGrid.for_robot(robot, step), VoxelGrid.for_robot(robot, voxel)  # validate first
     r = compare_schemes(robot, step, voxel, n_voxels, seed, progress=Progress(n_voxels, "voxels"))
     click.echo(f"{len(r['voxels'])} random voxels within reach (seed {seed}), step {step:g} deg, voxel {voxel:g} mm; "

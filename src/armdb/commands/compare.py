@@ -7,6 +7,8 @@ import sys
 
 import click
 
+from .model_options import robot_options
+
 
 @click.command("compare")
 @click.option("--scenes", "n_scenes", type=click.IntRange(1, 100000), default=100, help="Number of random scenes.")
@@ -15,8 +17,7 @@ import click
               help="Comma-separated among split, rrt, ompl (OMPL's RRTConnect; needs the ompl package).")
 @click.option("--pairs", type=click.IntRange(1, 20), default=1,
               help="Cubes (and as many spheres) per scene; the paper's experiment has one of each.")
-@click.option("--urdf", type=click.Path(dir_okay=False), default=None,
-              help="Robot URDF (default: the shipped 5-dof arm).")
+@robot_options
 @click.option("--db", "db_path", type=click.Path(dir_okay=False), default=None,
               help="Database file. Default: the per-user cache for --step/--voxel, built on first use.")
 @click.option("--step", type=float, default=20.0, help="Joint grid step (deg) of the default database.")
@@ -26,7 +27,7 @@ import click
                    "YAML). `armdb query --list-options` lists them.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default="compare.json",
               help="JSON file with the summary and every scene's results.")
-def compare_cmd(n_scenes, seed, planners, pairs, urdf, db_path, step, voxel, option_flags, out_path):
+def compare_cmd(n_scenes, seed, planners, pairs, robot, db_path, step, voxel, option_flags, out_path):
     """Compare the 3-2 split planner with the grid RRT (paper Table 6): mean and median
     time, success rate and the mean end-effector path-length ratio RRT / 3-2 split.
     --planners split,rrt,ompl adds OMPL's RRTConnect (continuous joint space, exact checks)."""
@@ -44,9 +45,8 @@ def compare_cmd(n_scenes, seed, planners, pairs, urdf, db_path, step, voxel, opt
     from ..settings import PLANNER_OPTIONS
     from .query import parse_option_flags
     options = parse_option_flags(option_flags, allowed=PLANNER_OPTIONS)
-    from ..model.robot import load_robot
     from ..traj.trajfile import atomic_write
-    robot = load_robot(urdf)
+    robot = robot.load()
     db, _ = open_database(robot, db_path, step, voxel, progress=True)
     tty = sys.stderr.isatty()
 

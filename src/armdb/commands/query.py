@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import ArmdbError
+from .model_options import robot_options
 
 
 def format_table(result) -> str:
@@ -121,9 +122,7 @@ def _print_options(ctx, _param, value):
 @click.option("--list-options", is_flag=True, expose_value=False, is_eager=True, callback=_print_options,
               help="Print every scene option (the scene file's `options:`) with its default, and exit.")
 @click.argument("scene_file", metavar="SCENE.yaml", type=click.Path(dir_okay=False))
-@click.option("--urdf", type=click.Path(dir_okay=False), default=None,
-              help="Robot URDF (default: the shipped 5-dof arm). Any serial arm of revolute joints with a "
-                   "'tool' link; its default database is built on first use like the shipped arm's.")
+@robot_options
 @click.option("--db", "db_path", type=click.Path(dir_okay=False), default=None,
               help="Database file. Default: the per-user cache for --step/--voxel, built on first use.")
 @click.option("--step", type=float, default=20.0, help="Joint grid step (deg) of the default database.")
@@ -157,7 +156,7 @@ def _print_options(ctx, _param, value):
               help="Open the meshcat viewer on the trajectory after planning; serves until Ctrl-C.")
 @click.option("--option", "option_flags", multiple=True, metavar="KEY=VALUE", help=OPTION_HELP)
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary (JSON) instead of the tables.")
-def query_cmd(scene_file, urdf, db_path, step, voxel, planner, seed, out_path, csv_path, path_out, plots_dir,
+def query_cmd(scene_file, robot, db_path, step, voxel, planner, seed, out_path, csv_path, path_out, plots_dir,
               no_trajectory, no_optimize, duration, objectives, show, option_flags, as_json):
     """Plan the obstacle-avoiding path and the smooth trajectory of SCENE.yaml.
 
@@ -175,8 +174,7 @@ def query_cmd(scene_file, urdf, db_path, step, voxel, planner, seed, out_path, c
     all. Start equal to goal is an error (there is no motion to plan).
     """
     from ..pipeline import query
-    from ..model.robot import load_robot
-    robot = load_robot(urdf) if urdf is not None else None
+    robot = robot.load() if not robot.is_default else None
     if no_trajectory:
         bad = [f for f, v in (("--out", out_path), ("--csv", csv_path), ("--show", show), ("--no-optimize", no_optimize),
                               ("--duration", duration), ("--objectives", objectives)) if v]

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import click
 
+from .model_options import robot_options
+
 
 @click.command("show")
 @click.argument("trajectory", type=click.Path(dir_okay=False))
-@click.option("--urdf", type=click.Path(dir_okay=False), default=None,
-              help="Robot URDF (default: the one the trajectory file names, if it is here; else the shipped arm).")
+@robot_options
 @click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
               help="Scene file whose obstacles to draw (default: the scene stored in the trajectory).")
 @click.option("--voxels", is_flag=True, default=False,
@@ -18,7 +19,7 @@ import click
 @click.option("--port", type=int, default=None, help="Web port of the viewer (default: the first free one from 7000).")
 @click.option("--fps", type=int, default=30, show_default=True, help="Frames per second of the animation.")
 @click.option("--loop", is_flag=True, default=False, help="Repeat the animation instead of playing it once.")
-def show_cmd(trajectory, scene, urdf, voxels, voxel, port, fps, loop):
+def show_cmd(trajectory, scene, robot, voxels, voxel, port, fps, loop):
     """Show TRAJECTORY in a meshcat viewer: the arm (from its URDF primitives), the
     obstacles, the end-effector path and the waypoints, with the motion as an animation.
     Prints the web address and serves until Ctrl-C."""
@@ -30,8 +31,7 @@ def show_cmd(trajectory, scene, urdf, voxels, voxel, port, fps, loop):
         raise ArmdbError(f"--fps {fps}: must be positive")
     if port is not None and not 0 < port < 65536:
         raise ArmdbError(f"--port {port}: must be between 1 and 65535")
-    from ..model.robot import load_robot
-    robot = load_robot(urdf) if urdf is not None else None
+    robot = robot.load() if not robot.is_default else None
     show(trajectory, scene=scene, block=True, voxel_mm=voxel if voxels else None, port=port, fps=fps, robot=robot,
          repetitions=1_000_000 if loop else 1, echo=click.echo)
 

@@ -9,6 +9,7 @@ import sys
 import click
 
 from ..errors import ArmdbError
+from .model_options import robot_options
 from ..verify.sim import CONTROLS, DEFAULT_BANDWIDTH_HZ, DEFAULT_DAMPING_RATIO
 
 
@@ -23,8 +24,7 @@ def _gains(value, flag):
 
 @click.command("verify")
 @click.argument("trajectory", type=click.Path(dir_okay=False))
-@click.option("--urdf", type=click.Path(dir_okay=False), default=None,
-              help="Robot URDF (default: the one the trajectory file names, if it is here; else the shipped arm).")
+@robot_options
 @click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
               help="Scene file whose obstacles to simulate (default: the scene stored in the trajectory).")
 @click.option("--plots", "plots", type=click.Path(file_okay=False), default=None,
@@ -45,7 +45,7 @@ def _gains(value, flag):
 @click.option("--kp", default=None, metavar="LIST", help="Servo Kp per joint, N m/rad, comma-separated (overrides).")
 @click.option("--kd", default=None, metavar="LIST",
               help="Servo Kd per joint, N m s/rad, comma-separated (default with --kp: 2 zeta sqrt(Kp I)).")
-def verify_cmd(trajectory, scene, urdf, plots, as_json, timestep, control, bandwidth, damping_ratio, kp, kd):
+def verify_cmd(trajectory, scene, robot, plots, as_json, timestep, control, bandwidth, damping_ratio, kp, kd):
     """Simulate TRAJECTORY in MuJoCo among the scene's obstacles and a floor at z = 0.
 
     The joints are driven by position/velocity servos (PD gains from the inertia and
@@ -55,10 +55,9 @@ def verify_cmd(trajectory, scene, urdf, plots, as_json, timestep, control, bandw
     the file's analytic ones, the time spent at the torque limit, and any limit breach.
     Exits 1 when a contact or a breach is found, 0 when the trajectory is clean.
     """
-    from ..model.robot import load_robot
     from ..verify.sim import Control, format_report, verify
     ctl = Control(control, bandwidth, damping_ratio, _gains(kp, "--kp"), _gains(kd, "--kd"))
-    robot = load_robot(urdf) if urdf is not None else None
+    robot = robot.load() if not robot.is_default else None
     rep = verify(trajectory, scene=scene, robot=robot, timestep=timestep, control=ctl)
     written = []
     if plots:

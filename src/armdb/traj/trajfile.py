@@ -1,8 +1,9 @@
 """Trajectory files: format ``armdb.trajectory/1`` (JSON) and a CSV export.
 
-JSON keys (all required):
+JSON keys (all required but model):
   format          "armdb.trajectory/1"
   armdb_version   version of armdb that wrote it
+  model           (optional) the robot model: URDF, tool link, held joints, ranges, ACM
   urdf            path of the URDF the trajectory was planned for
   joint_names     [n names]
   scene           the scene as read (object) or null
@@ -31,6 +32,7 @@ import numpy as np
 
 from .._version import __version__
 from ..errors import TrajectoryError
+from ..model.robot import describe
 
 FORMAT = "armdb.trajectory/1"
 MAX_STEP = 0.005          # s
@@ -57,6 +59,7 @@ class TrajectoryFile:
     tau: np.ndarray
     metrics: dict
     source: str = ""
+    model: dict | None = None     # the robot model's description (armdb.model.robot.describe)
 
     @property
     def duration(self) -> float:
@@ -101,6 +104,7 @@ def trajectory_dict(result, robot, *, scene=None, metrics=None) -> dict:
         "format": FORMAT,
         "armdb_version": __version__,
         "urdf": str(robot.urdf_path),
+        "model": describe(robot),
         "joint_names": list(robot.joint_names),
         "scene": scene,
         "waypoints_deg": np.degrees(result.waypoints),
@@ -244,4 +248,5 @@ def validate_trajectory(d, what: str = "trajectory", source: str | None = None) 
         arrays[k] = a
     return TrajectoryFile(format=d["format"], armdb_version=d["armdb_version"], urdf=d["urdf"],
                           joint_names=tuple(names), scene=d["scene"], waypoints_deg=wp, t=t,
-                          metrics=d["metrics"], source=what if source is None else source, **arrays)
+                          metrics=d["metrics"], source=what if source is None else source,
+                          model=d.get("model") if isinstance(d.get("model"), dict) else None, **arrays)

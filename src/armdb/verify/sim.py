@@ -57,7 +57,7 @@ import numpy as np
 from .. import scene as scenes
 from ..errors import ArmdbError, SceneError, TrajectoryError
 from ..model.dynamics import inverse_dynamics
-from ..model.robot import RobotModel, load_robot
+from ..model.robot import RobotModel, load_described, load_robot
 from ..scene import Obstacle, parse_obstacles
 from ..traj.trajfile import TrajectoryFile, read_trajectory
 
@@ -76,7 +76,9 @@ def robot_for(traj: TrajectoryFile, robot: RobotModel | None = None) -> RobotMod
     exists here, else the shipped arm. Joint names must match."""
     missing = None
     if robot is None:
-        if traj.urdf and Path(traj.urdf).is_file():
+        if traj.model and Path(traj.model.get("urdf", "")).is_file():
+            robot = load_described(traj.model)
+        elif traj.urdf and Path(traj.urdf).is_file():
             robot = load_robot(traj.urdf)
         else:
             missing = traj.urdf
