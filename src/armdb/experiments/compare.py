@@ -111,6 +111,7 @@ def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=("split"
                 row[pl] = {"ok": True, "time_s": dt, "search_s": dt - res.timings.get("ik", 0.0),
                            "stages_s": {k: v for k, v in res.timings.items() if k not in ("total", "extract")},
                            "ee_length_m": res.ee_length, "points": len(res.waypoints_rad),
+                           "waypoints_deg": np.degrees(res.waypoints_rad).round(9).tolist(),
                            "n_checks": res.n_checks, "rounds": res.rounds}
                 if "iterations" in res.info:
                     row[pl]["iterations"] = int(sum(res.info["iterations"]))

@@ -1,0 +1,70 @@
+"""An independent mesh oracle for the published arms: pinocchio's FK of the URDF and coal's
+BVH contact tests on the original mesh files as pinocchio loads them (assimp), not armdb's
+parser, meshes or checker."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class MeshOracle:
+    def __init__(self, urdf, package_dirs, robot):
+        import coal
+        import pinocchio as pin
+        self.pin, self.coal = pin, coal
+        self.model = pin.buildModelFromUrdf(str(urdf))
+        self.geom = pin.buildGeomFromUrdf(self.model, str(urdf), pin.GeometryType.COLLISION,
+                                          package_dirs=[str(d) for d in package_dirs])
+        self.data, self.gdata = self.model.createData(), self.geom.createData()
+        self.robot = robot
+        # pinocchio's joint of each geometry; the fixed base (universe) has index 0
+        self.moving = [i for i, g in enumerate(self.geom.geometryObjects) if g.parentJoint != 0]
+        links = [g.name.rsplit("_", 1)[0] for g in self.geom.geometryObjects]
+        self.links = links
+        self.req = coal.CollisionRequest()
+
+    def q_of(self, q_chain) -> np.ndarray:
+        """pinocchio's configuration vector: the chain joints, held joints at the model's values."""
+        pin = self.pin
+        v = pin.neutral(self.model)
+        for name, x in list(zip(self.robot.joint_names, q_chain)) + list(self.robot.held):
+            jm = self.model.joints[self.model.getJointId(name)]
+            if jm.nq == 2:
+                v[jm.idx_q:jm.idx_q + 2] = [np.cos(x), np.sin(x)]
+            else:
+                v[jm.idx_q] = x
+        return v
+
+    def pose(self, q_chain):
+        self.pin.forwardKinematics(self.model, self.data, self.q_of(q_chain))
+        self.pin.updateGeometryPlacements(self.model, self.data, self.geom, self.gdata)
+        return [self.coal.Transform3s(M.rotation, M.translation) for M in self.gdata.oMg]
+
+    def obstacle(self, ob):
+        """(coal geometry, transform) of a scene obstacle."""
+        s = ob.shape
+        coal = self.coal
+        g = {"sphere": lambda: coal.Sphere(s.size[0]), "box": lambda: coal.Box(*s.size),
+             "cylinder": lambda: coal.Cylinder(s.size[0], s.size[1])}[s.kind]()
+        return g, coal.Transform3s(s.pose[:3, :3], s.pose[:3, 3])
+
+    def hits(self, q_chain, obstacles) -> bool:
+        """Does a moving link's mesh touch an obstacle at q?"""
+        T = self.pose(q_chain)
+        obs = [self.obstacle(o) for o in obstacles]
+        for i in self.moving:
+            for g, To in obs:
+                res = self.coal.CollisionResult()
+                if self.coal.collide(self.geom.geometryObjects[i].geometry, T[i], g, To, self.req, res):
+                    return True
+        return False
+
+    def hits_path(self, waypoints_rad, obstacles, max_step_rad=np.radians(0.5)) -> bool:
+        """Does any configuration along the polyline, sampled at most max_step apart, hit?"""
+        W = np.asarray(waypoints_rad)
+        for a, b in zip(W[:-1], W[1:]):
+            k = max(1, int(np.ceil(np.abs(b - a).max() / max_step_rad)))
+            for t in np.linspace(0, 1, k + 1):
+                if self.hits(a + t * (b - a), obstacles):
+                    return True
+        return False
