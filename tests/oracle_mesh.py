@@ -22,6 +22,7 @@ class MeshOracle:
         links = [g.name.rsplit("_", 1)[0] for g in self.geom.geometryObjects]
         self.links = links
         self.req = coal.CollisionRequest()
+        self.vertices = [np.asarray(g.geometry.vertices()) for g in self.geom.geometryObjects]
 
     def q_of(self, q_chain) -> np.ndarray:
         """pinocchio's configuration vector: the chain joints, held joints at the model's values."""
@@ -39,6 +40,11 @@ class MeshOracle:
         self.pin.forwardKinematics(self.model, self.data, self.q_of(q_chain))
         self.pin.updateGeometryPlacements(self.model, self.data, self.geom, self.gdata)
         return [self.coal.Transform3s(M.rotation, M.translation) for M in self.gdata.oMg]
+
+    def below_floor(self, T) -> bool:
+        """Is a moving link's mesh (its vertices, as coal loaded them) below z = 0?"""
+        return any((self.vertices[i] @ T[i].getRotation()[2] + T[i].getTranslation()[2]).min() < -1e-9
+                   for i in self.moving)
 
     def obstacle(self, ob):
         """(coal geometry, transform) of a scene obstacle."""

@@ -1,0 +1,152 @@
+"""The arms of example-robot-data as published, end to end: their databases against an
+independent mesh oracle (tests/oracle_mesh.py: pinocchio's FK, coal's BVH on the original
+mesh files), armdb compare and armdb query with every path checked by that oracle at
+0.5 deg, and armdb verify in MuJoCo with the meshes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from armdb.cli import main
+from armdb.db.build import build_database
+from armdb.db.database import open_db
+from armdb.model.robot import load_robot
+from armdb.model.urdf import ModelChoices
+from armdb.scene import Obstacle
+
+from oracle_mesh import MeshOracle
+from test_urdf_model import PUBLISHED, erd
+
+# a small grid per arm (tests; BENCHMARKS.md has the full ones)
+GRIDS = {"so101": (40, 20), "ur5": (90, 40), "panda": (90, 40)}
+ACM_SAMPLES = 2000
+
+
+@pytest.fixture(scope="module", params=["so101", pytest.param("ur5", marks=pytest.mark.slow),
+                                        pytest.param("panda", marks=pytest.mark.slow)])
+def arm(request, tmp_path_factory):
+    rel, tool, _, _ = PUBLISHED[request.param]
+    urdf = erd() / rel
+    choices = ModelChoices(tool=tool, acm_samples=ACM_SAMPLES)
+    robot = load_robot(urdf, choices)
+    step, voxel = GRIDS[request.param]
+    path = tmp_path_factory.mktemp(request.param) / "db.h5"
+    build_database(robot, step, voxel, path, progress=False)
+    db = open_db(path, robot)
+    oracle = MeshOracle(urdf, [erd().parent.parent], robot)      # the share/ folder holding the package
+    yield request.param, urdf, robot, db, oracle, path
+    db.close()
+
+
+def _obstacles_near_the_arm(robot, db, rng, n):
+    """Spheres and boxes of 1-4 cm centred near a link surface at random grid configurations."""
+    out = []
+    for _ in range(n):
+        idx = np.array([rng.integers(k) for k in db.grid.shape])
+        q = db.grid.config_rad(idx)
+        F = robot.fk(q)
+        g = robot.geoms[rng.integers(len(robot.geoms))]
+        lo, hi = g.shape.posed(F[g.body]).aabb()
+        c = rng.uniform(lo, hi)
+        if rng.random() < 0.5:
+            out.append((Obstacle("sphere", c, radius=float(rng.uniform(0.01, 0.04))), idx))
+        else:
+            out.append((Obstacle("box", c, size=rng.uniform(0.02, 0.08, 3)), idx))
+    return out
+
+
+def test_database_has_no_false_negatives(arm, rng):
+    name, _, robot, db, oracle, _ = arm
+    pairs = fn = fp = hits = 0
+    for ob, idx in _obstacles_near_the_arm(robot, db, rng, 40):
+        blocked = db.ocqd_blocked([ob])
+        # configurations around the one the obstacle was put at, and random ones
+        near = idx + rng.integers(-1, 2, size=(200, len(idx)))
+        near = np.clip(near, 0, np.array(db.grid.shape) - 1)
+        far = np.stack([rng.integers(0, k, 60) for k in db.grid.shape], axis=1)
+        for k in np.concatenate([near, far]):
+            truth = oracle.hits(db.grid.config_rad(k), [ob])
+            ours = bool(blocked[tuple(k)])
+            pairs += 1
+            hits += truth
+            fn += truth and not ours
+            fp += ours and not truth
+    print(f"{name}: {pairs} (configuration, obstacle) pairs, {hits} in contact by the oracle, "
+          f"{fn} false negatives, {fp} false positives ({100 * fp / max(pairs - hits, 1):.1f} % of the free ones)")
+    assert pairs >= 10_000 and hits > 500
+    assert fn == 0
+
+
+def test_self_collision_has_no_false_negatives(arm, rng):
+    """SCQD against the oracle's contacts of the link pairs the ACM checks, and the floor."""
+    name, _, robot, db, oracle, _ = arm
+    checked = [(a, b) for a, b in _link_pairs(robot) if not robot.acm.allows(a, b)]
+    geo = oracle.geom.geometryObjects
+    ids = np.stack([rng.integers(0, k, 3000) for k in db.grid.shape], axis=1)
+    fn = hits = 0
+    for k in ids:
+        T = oracle.pose(db.grid.config_rad(k))
+        hit = oracle.below_floor(T)
+        for i, gi in enumerate(geo):
+            for j, gj in enumerate(geo):
+                if i < j and (min(oracle.links[i], oracle.links[j]), max(oracle.links[i], oracle.links[j])) in checked:
+                    res = oracle.coal.CollisionResult()
+                    hit |= bool(oracle.coal.collide(gi.geometry, T[i], gj.geometry, T[j], oracle.req, res))
+        hits += hit
+        fn += hit and not db.scqd[tuple(k)]
+    print(f"{name}: 3000 configurations, {hits} in self-collision or below the floor by the oracle, {fn} missed")
+    assert fn == 0
+
+
+def _link_pairs(robot):
+    from armdb.model.compile import link_pairs
+    return link_pairs(robot)
+
+
+def _robot_args(name, urdf):
+    return ["--urdf", str(urdf), "--tool", PUBLISHED[name][1], "--acm-samples", str(ACM_SAMPLES)]
+
+
+def test_compare_paths_are_collision_free(arm, tmp_path):
+    name, urdf, robot, db, oracle, path = arm
+    out = tmp_path / "compare.json"
+    r = CliRunner().invoke(main, ["compare", "--scenes", "4", "--db", str(path), "--out", str(out),
+                                  *_robot_args(name, urdf)])
+    assert r.exit_code == 0, r.output
+    res = json.loads(out.read_text())
+    found = 0
+    for row in res["scenes"]:
+        obstacles = [Obstacle(o["type"], np.array(o["center"]), radius=o.get("radius", 0.0),
+                              size=np.broadcast_to(np.asarray(o.get("size", 0.0), dtype=float), 3).copy())
+                     for o in row["scene"]["obstacles"]]
+        for pl in ("split", "rrt"):
+            if row[pl]["ok"]:
+                found += 1
+                assert not oracle.hits_path(np.radians(row[pl]["waypoints_deg"]), obstacles), (name, pl)
+    assert found >= 4
+
+
+def test_query_and_verify_end_to_end(arm, tmp_path):
+    name, urdf, robot, db, oracle, path = arm
+    rng = np.random.default_rng(7)
+    free = np.argwhere(~db.scqd)
+    inner = free[np.all((free > 0) & (free < np.array(db.grid.shape) - 1), axis=1)]   # off the joint limits
+    a, b = inner[rng.integers(len(inner))], inner[rng.integers(len(inner))]
+    qa, qb = np.degrees(db.grid.config_rad(a)), np.degrees(db.grid.config_rad(b))
+    scene = tmp_path / "scene.yaml"
+    scene.write_text(json.dumps({"name": f"{name}-free", "obstacles": [],
+                                 "start": {"joints_deg": qa.tolist()}, "goal": {"joints_deg": qb.tolist()}}))
+    traj, wp = tmp_path / "traj.json", tmp_path / "path.json"
+    r = CliRunner().invoke(main, ["query", str(scene), "--db", str(path), "--out", str(traj), "--path-out", str(wp),
+                                  "--no-optimize", *_robot_args(name, urdf)])
+    assert r.exit_code == 0, r.output
+    d = json.loads(traj.read_text())
+    assert d["model"]["tool_link"] == PUBLISHED[name][1]
+    assert not oracle.hits_path(np.radians(json.loads(wp.read_text())["waypoints_deg"]), [])
+    r = CliRunner().invoke(main, ["verify", str(traj)])
+    assert r.exit_code == 0, r.output
+    assert "contacts: none" in r.output and "result: ok" in r.output
