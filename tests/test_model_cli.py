@@ -1,0 +1,89 @@
+"""Bad robot input on the command line (issue #13 part 9): one line naming the problem,
+exit code 2, nothing written; and armdb info shows the model a database was built for."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from armdb.cli import main
+
+from test_urdf_model import ARM5, MIMIC, PUBLISHED, _mesh_arm, erd
+
+
+def _run(args):
+    return CliRunner().invoke(main, args)
+
+
+def _bad(tmp_path, name):
+    """A URDF file for each kind of bad input."""
+    p = tmp_path / f"{name}.urdf"
+    if name == "missing-mesh":
+        p.write_text(_mesh_arm("meshes/none.stl"))
+    elif name == "unknown-package":
+        p.write_text(_mesh_arm("package://no_such_pkg/x.stl"))
+    elif name == "no-triangles":
+        (tmp_path / "empty.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+        p.write_text(_mesh_arm("empty.obj"))
+    else:
+        p.write_text(MIMIC)
+    return p
+
+
+@pytest.mark.parametrize("name, extra, msg", [
+    ("missing-mesh", [], r"mesh file .*none.stl \(meshes/none.stl\) does not exist"),
+    ("unknown-package", [], r"unknown package 'no_such_pkg'"),
+    ("no-triangles", [], r"empty.obj has no triangles"),
+    ("tree", ["--tool", "nowhere"], r"--tool 'nowhere': no such link in the tree"),
+    ("tree", ["--hold", "j2=10"], r"--hold j2: joint 'j2' is on the planned chain"),
+    ("tree", ["--hold", "nope=10"], r"--hold nope: no joint named 'nope'"),
+    ("tree", ["--hold", "s=abc"], r"--hold s=abc: 'abc' is not a number"),
+    ("tree", ["--range", "j2=10"], r"--range j2=10: expected NAME=LO:HI in degrees"),
+])
+def test_bad_robot_input_is_one_line_exit_2_nothing_written(tmp_path, name, extra, msg):
+    out = tmp_path / "db.h5"
+    r = _run(["build", "--urdf", str(_bad(tmp_path, name)), "--step", "60", "--voxel", "60", "--out", str(out),
+              "--quiet", *extra])
+    assert r.exit_code == 2, r.output
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ")
+    import re
+    assert re.search(msg, lines[0]), lines[0]
+    assert not out.exists() and not list(tmp_path.glob(".db.h5*"))
+
+
+def test_prismatic_chain_joint_on_the_command_line(tmp_path):
+    out = tmp_path / "db.h5"
+    r = _run(["build", "--urdf", str(erd() / PUBLISHED["panda"][0]), "--tool", "panda_leftfinger", "--out", str(out)])
+    assert r.exit_code == 2 and "is prismatic" in r.output and len(r.output.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_info_shows_the_model(tmp_path):
+    p = tmp_path / "tree.urdf"
+    p.write_text(MIMIC)
+    out = tmp_path / "db.h5"
+    r = _run(["build", "--urdf", str(p), "--step", "60", "--voxel", "40", "--out", str(out), "--quiet",
+              "--hold", "s=40", "--range", "j2=-90:120", "--acm-samples", "300"])
+    assert r.exit_code == 0, r.output
+    r = _run(["info", str(out), "--no-verify"])
+    assert r.exit_code == 0, r.output
+    text = r.output
+    assert "chain       3 joints, root -> tool link 'tool', 1 mimic bodies" in text
+    assert f"held        s={np.radians(40):g}" in text
+    assert "ranges      j2=-90:120 deg" in text
+    assert "'never' over 300 random configurations" in text
+    # the same model is the database's: another --hold is another model, refused
+    r = _run(["info", str(out), "--no-verify", "--urdf", str(p), "--hold", "s=50", "--range", "j2=-90:120",
+              "--acm-samples", "300"])
+    assert r.exit_code == 2 and "built for another robot" in r.output
+
+
+def test_robot_options_are_on_every_command():
+    for cmd in ("build", "info", "query", "compare", "verify", "show"):
+        flat = " ".join(_run([cmd, "--help"]).output.split())
+        for opt in ("--urdf", "--tool", "--hold", "--range", "--package-path", "--srdf", "--acm-samples",
+                    "--mesh-occupancy"):
+            assert opt in flat, (cmd, opt)
+    assert ARM5.is_file()
