@@ -22,7 +22,7 @@ class MeshOracle:
         links = [g.name.rsplit("_", 1)[0] for g in self.geom.geometryObjects]
         self.links = links
         self.req = coal.CollisionRequest()
-        self.vertices = [np.asarray(g.geometry.vertices()) for g in self.geom.geometryObjects]
+        self.vertices = [self._points(g.geometry) for g in self.geom.geometryObjects]
 
     def q_of(self, q_chain) -> np.ndarray:
         """pinocchio's configuration vector: the chain joints, held joints at the model's values."""
@@ -41,10 +41,23 @@ class MeshOracle:
         self.pin.updateGeometryPlacements(self.model, self.data, self.geom, self.gdata)
         return [self.coal.Transform3s(M.rotation, M.translation) for M in self.gdata.oMg]
 
+    def _points(self, g):
+        """(points, radius): the lowest point of the geometry is the lowest point less radius."""
+        if hasattr(g, "vertices"):
+            return np.asarray(g.vertices()), 0.0
+        if isinstance(g, self.coal.Box):
+            h = np.asarray(g.halfSide)
+            return np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h, 0.0
+        if isinstance(g, self.coal.Sphere):
+            return np.zeros((1, 3)), float(g.radius)
+        a = np.linspace(0, 2 * np.pi, 721)          # cylinder rims, 0.5 deg apart (a lower bound within 4e-5 r)
+        rim = np.stack([g.radius * np.cos(a), g.radius * np.sin(a), np.zeros_like(a)], axis=1)
+        return np.concatenate([rim + [0, 0, g.halfLength], rim - [0, 0, g.halfLength]]), 0.0
+
     def below_floor(self, T) -> bool:
-        """Is a moving link's mesh (its vertices, as coal loaded them) below z = 0?"""
-        return any((self.vertices[i] @ T[i].getRotation()[2] + T[i].getTranslation()[2]).min() < -1e-9
-                   for i in self.moving)
+        """Is a moving link's geometry (as coal loaded it) below z = 0?"""
+        return any((P @ T[i].getRotation()[2] + T[i].getTranslation()[2]).min() - r < -1e-9
+                   for i in self.moving for P, r in [self.vertices[i]])
 
     def obstacle(self, ob):
         """(coal geometry, transform) of a scene obstacle."""
