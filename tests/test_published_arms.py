@@ -61,22 +61,25 @@ def _obstacles_near_the_arm(robot, db, rng, n):
 
 def test_database_has_no_false_negatives(arm, rng):
     name, _, robot, db, oracle, _ = arm
-    pairs = fn = fp = hits = 0
+    pairs = fn = fp = hits = free_ok = 0
     for ob, idx in _obstacles_near_the_arm(robot, db, rng, 40):
-        blocked = db.ocqd_blocked([ob])
+        ocqd = db.ocqd_blocked([ob])
+        blocked = ocqd | db.scqd                           # what a query blocks (links below the floor: SCQD)
         # configurations around the one the obstacle was put at, and random ones
         near = idx + rng.integers(-1, 2, size=(200, len(idx)))
         near = np.clip(near, 0, np.array(db.grid.shape) - 1)
         far = np.stack([rng.integers(0, k, 60) for k in db.grid.shape], axis=1)
         for k in np.concatenate([near, far]):
             truth = oracle.hits(db.grid.config_rad(k), [ob])
-            ours = bool(blocked[tuple(k)])
             pairs += 1
             hits += truth
-            fn += truth and not ours
-            fp += ours and not truth
+            fn += truth and not blocked[tuple(k)]
+            if not db.scqd[tuple(k)]:                      # the occupancy's own false positives
+                free_ok += not truth
+                fp += ocqd[tuple(k)] and not truth
     print(f"{name}: {pairs} (configuration, obstacle) pairs, {hits} in contact by the oracle, "
-          f"{fn} false negatives, {fp} false positives ({100 * fp / max(pairs - hits, 1):.1f} % of the free ones)")
+          f"{fn} false negatives; OCQD false positives {fp} = {100 * fp / max(free_ok, 1):.1f} % of the "
+          f"{free_ok} free pairs outside the SCQD")
     assert pairs >= 10_000 and hits > 500
     assert fn == 0
 
@@ -134,7 +137,9 @@ def test_query_and_verify_end_to_end(arm, tmp_path):
     name, urdf, robot, db, oracle, path = arm
     rng = np.random.default_rng(7)
     free = np.argwhere(~db.scqd)
-    inner = free[np.all((free > 0) & (free < np.array(db.grid.shape) - 1), axis=1)]   # off the joint limits
+    q = db.grid.config_rad(free)
+    m = np.radians(5)                                   # off the joint limits (the servo deflects)
+    inner = free[np.all((q > robot.lower + m) & (q < robot.upper - m), axis=1)]
     a, b = inner[rng.integers(len(inner))], inner[rng.integers(len(inner))]
     qa, qb = np.degrees(db.grid.config_rad(a)), np.degrees(db.grid.config_rad(b))
     scene = tmp_path / "scene.yaml"

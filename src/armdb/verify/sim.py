@@ -169,7 +169,8 @@ def _robot_spec(robot: RobotModel):
         q = np.zeros(4)
         mujoco.mju_mat2Quat(q, np.ascontiguousarray(T[:3, :3]).ravel())
         return list(q)
-    bodies = [spec.worldbody.add_body(name=robot.body_names[0])]
+    base = robot.body_names[0]
+    bodies = [spec.worldbody.add_body(name=base if base != "world" else "world_base")]   # MuJoCo's own is 'world'
     for i in range(robot.dof):
         T = robot.joint_origins[i]
         b = bodies[i].add_body(name=robot.body_names[i + 1], pos=list(T[:3, 3]), quat=quat(T))
