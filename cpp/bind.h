@@ -4,6 +4,7 @@
 
 #include <pybind11/pybind11.h>
 
+void bind_grids(pybind11::module_& m);
 void bind_kinematics(pybind11::module_& m);
 void bind_exact(pybind11::module_& m);
 void bind_search(pybind11::module_& m);

@@ -12,7 +12,10 @@ namespace {
 
 JointGrid make_grid(const std::vector<Arr<double>>& values) {
   JointGrid g;
-  for (const auto& v : values) g.values.emplace_back(v.data(), v.data() + v.size());
+  for (const auto& v : values) {
+    if (v.ndim() != 1 || v.size() < 1) throw std::invalid_argument("joint grid: one non-empty 1-D array per joint");
+    g.values.emplace_back(v.data(), v.data() + v.size());
+  }
   return g;
 }
 
@@ -25,11 +28,28 @@ py::dict csr_dict(CSR&& c, const char* prefix) {
 
 }  // namespace
 
+void bind_grids(py::module_& m) {
+  py::class_<JointGrid>(m, "JointGrid", "Joint values (rad) per joint; configuration ids C-order, q1 slowest.")
+      .def(py::init(&make_grid), py::arg("values"))
+      .def_property_readonly("shape", [](const JointGrid& g) {
+        std::vector<size_t> s;
+        for (const auto& v : g.values) s.push_back(v.size());
+        return s;
+      })
+      .def_property_readonly("size", &JointGrid::size);
+  py::class_<VoxelGrid>(m, "VoxelGrid", "Cubic voxels of edge `edge` from `origin`; x-major or Morton ids.")
+      .def(py::init([](Arr<double> origin, double edge, std::array<int, 3> shape, bool morton) {
+        check_shape(origin, {3}, "voxel grid origin");
+        if (!(edge > 0)) throw std::invalid_argument("voxel edge must be positive");
+        return make_vox(origin, edge, shape, morton);
+      }), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("morton") = false)
+      .def_property_readonly("size", &VoxelGrid::size)
+      .def_readonly("edge", &VoxelGrid::edge)
+      .def_readonly("morton", &VoxelGrid::morton);
+}
+
 void bind_builder(py::module_& m) {
-  m.def("raster_task", [](const PyChain& pc, std::vector<Arr<double>> values, Arr<double> origin, double edge,
-                          std::array<int, 3> shape, int i1, bool morton) {
-    const JointGrid g = make_grid(values);
-    const VoxelGrid vg = make_vox(origin, edge, shape, morton);
+  m.def("raster_task", [](const PyChain& pc, const JointGrid& g, const VoxelGrid& vg, int i1) {
     if (int(g.values.size()) != pc.chain.n) throw std::invalid_argument("one value array per joint is needed");
     if (i1 < 0 || i1 >= int(g.values[0].size())) throw std::invalid_argument("q1 index out of range");
     TaskResult r;
@@ -41,14 +61,11 @@ void bind_builder(py::module_& m) {
     for (auto item : csr_dict(std::move(r.layer45), "layer45")) d[item.first] = item.second;
     d["self"] = to_numpy(std::move(r.self));
     return d;
-  }, py::arg("chain"), py::arg("values"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("i1"),
-     py::arg("morton") = false, "Configuration-centric build of the configurations with q1 index i1: local CSRs over all voxels.");
+  }, py::arg("chain"), py::arg("grid"), py::arg("voxels"), py::arg("i1"),
+     "Configuration-centric build of the configurations with q1 index i1: local CSRs over all voxels.");
 
-  m.def("voxel_task", [](const PyChain& pc, std::vector<Arr<double>> values, Arr<double> origin, double edge,
-                         std::array<int, 3> shape, Arr<int64_t> voxels, int scheme, int q1_lo, int q1_hi,
-                         bool morton) {
-    const JointGrid g = make_grid(values);
-    const VoxelGrid vg = make_vox(origin, edge, shape, morton);
+  m.def("voxel_task", [](const PyChain& pc, const JointGrid& g, const VoxelGrid& vg, Arr<int64_t> voxels, int scheme,
+                         int q1_lo, int q1_hi) {
     if (int(g.values.size()) != pc.chain.n) throw std::invalid_argument("one value array per joint is needed");
     if (scheme < 0 || scheme > 2) throw std::invalid_argument("scheme must be 0 (1-23-45), 1 (1-234-5) or 2 (brute)");
     std::vector<int64_t> vox(voxels.data(), voxels.data() + voxels.size());
@@ -63,8 +80,8 @@ void bind_builder(py::module_& m) {
     py::dict d = csr_dict(std::move(r.layer23), "layer23");
     for (auto item : csr_dict(std::move(r.layer45), "layer45")) d[item.first] = item.second;
     return d;
-  }, py::arg("chain"), py::arg("values"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("voxels"),
-     py::arg("scheme"), py::arg("q1_lo") = 0, py::arg("q1_hi") = 1 << 30, py::arg("morton") = false,
+  }, py::arg("chain"), py::arg("grid"), py::arg("voxels"), py::arg("voxel_ids"), py::arg("scheme"),
+     py::arg("q1_lo") = 0, py::arg("q1_hi") = 1 << 30,
      "Voxel-centric collision sets of the given voxels (rows in the order given; ids that are no voxel: empty).");
 
   m.def("merge_csr", [](std::vector<std::pair<Arr<int64_t>, Arr<uint32_t>>> parts) {

@@ -9,14 +9,13 @@ using namespace armdb;
 using namespace armdb::pyb;
 
 void bind_geometry(py::module_& m) {
-  m.def("voxelize", [](int kind, Arr<double> pose, Arr<double> size, Arr<double> origin, double edge,
-                       std::array<int, 3> shape, bool morton) {
+  m.def("voxelize", [](int kind, Arr<double> pose, Arr<double> size, const VoxelGrid& vg) {
     check_shape(pose, {4, 4}, "pose");
-    auto ids = voxelize(kind, iso(pose.data()), Vector3d(size.at(0), size.at(1), size.at(2)),
-                        make_vox(origin, edge, shape, morton));
+    if (kind < 0 || kind > 2) throw std::invalid_argument("primitive kind must be 0, 1 or 2");
+    auto ids = voxelize(kind, iso(pose.data()), Vector3d(size.at(0), size.at(1), size.at(2)), vg);
     return to_numpy(std::move(ids));
-  }, py::arg("kind"), py::arg("pose"), py::arg("size"), py::arg("origin"), py::arg("edge"), py::arg("shape"),
-     py::arg("morton") = false, "Sorted ids of the voxels (closed boxes) a posed primitive meets.");
+  }, py::arg("kind"), py::arg("pose"), py::arg("size"), py::arg("grid"),
+     "Sorted ids of the voxels (closed boxes) of grid a posed primitive meets.");
 
   m.def("meets_box", [](int kind, Arr<double> pose, Arr<double> size, Arr<double> lo, Arr<double> hi) {
     return meets_box(kind, iso(pose.data()), Vector3d(size.at(0), size.at(1), size.at(2)),

@@ -56,11 +56,8 @@ void bind_mesh(py::module_& m) {
       })
       .def_property_readonly("radius", [](const Mesh& x) { return x.radius; },
                              "Every vertex lies within this of the centre of the bounds.")
-      .def("voxelize", [](const Mesh& x, Arr<double> pose, Arr<double> origin, double edge, std::array<int, 3> shape,
-                          bool morton, double margin) {
+      .def("voxelize", [](const Mesh& x, Arr<double> pose, const VoxelGrid& g, double margin) {
         const Isometry3d T = pose_of(pose, "pose");
-        if (!(edge > 0)) throw std::invalid_argument("voxel edge must be positive");
-        const VoxelGrid g = make_vox(origin, edge, shape, morton);
         std::vector<int64_t> ids;
         {
           py::gil_scoped_release nogil;
@@ -69,8 +66,7 @@ void bind_mesh(py::module_& m) {
           std::sort(ids.begin(), ids.end());
         }
         return py::array_t<int64_t>(py::ssize_t(ids.size()), ids.data());
-      }, py::arg("pose"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("morton") = false,
-         py::arg("margin") = 0.0,
+      }, py::arg("pose"), py::arg("grid"), py::arg("margin") = 0.0,
          "Sorted ids of the voxels (closed boxes) the posed mesh meets: surface, and interior when closed; "
          "margin: the voxels grown by it on each side.")
       .def("contains", [](const Mesh& x, Arr<double> pts, Arr<double> pose) {

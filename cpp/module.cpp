@@ -4,7 +4,8 @@
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "armdb C++ core: kinematics, exact geometry (analytic + FCL), database builders";
-  bind_mesh(m);           // Mesh first: Chain and Obstacles take meshes
+  bind_grids(m);          // the grids and Mesh first: later signatures name them
+  bind_mesh(m);
   bind_kinematics(m);     // Chain and Obstacles first: the later signatures name them
   bind_exact(m);
   bind_search(m);

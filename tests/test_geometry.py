@@ -102,7 +102,7 @@ def test_voxelize_equals_brute_force_over_boxes(rng):
             T, s, _, _ = sample(rng, kind)
             T[:3, 3] += [0, 0, 0.15]
             s = s * 2
-            ids = _core.voxelize(kind, T, s, origin, edge, shape)
+            ids = _core.voxelize(kind, T, s, _core.VoxelGrid(origin, edge, shape))
             want = [k for k, ijk in enumerate(ii)
                     if _core.meets_box(kind, T, s, origin + ijk * edge, origin + (ijk + 1) * edge)]
             assert ids.tolist() == want
@@ -139,8 +139,8 @@ def test_cpp_morton_voxelize_is_the_python_order(rng):
             T, s, _, _ = sample(rng, kind)
             T[:3, 3] += [0, 0, 0.12]
             s = s * 3
-            xm = _core.voxelize(kind, T, s, gx.origin, gx.edge, gx.shape, False)
-            mo = _core.voxelize(kind, T, s, gm.origin, gm.edge, gm.shape, True)
+            xm = _core.voxelize(kind, T, s, gx.core)
+            mo = _core.voxelize(kind, T, s, gm.core)
             assert len(xm) > 0 and np.all(np.diff(mo) > 0)
             assert mo.tolist() == np.sort(gm.ids(gx.index(xm))).tolist()
             assert np.array_equal(gm.centers(mo), np.asarray(gx.centers(gx.ids(gm.index(mo)))))

@@ -13,6 +13,7 @@ from scipy.spatial.transform import Rotation
 from armdb import _core
 
 BOX = 1
+VG = _core.VoxelGrid
 
 
 def core_mesh(m: trimesh.Trimesh):
@@ -84,7 +85,7 @@ def test_tetrahedron_matches_the_hand_computed_voxel_set():
     tet = trimesh.Trimesh([[0, 0, 0], [a, 0, 0], [0, a, 0], [0, 0, a]], [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
     assert tet.is_watertight
     e, origin, shape = 0.01, np.full(3, -0.02), (7, 7, 7)
-    ids = core_mesh(tet).voxelize(np.eye(4), origin, e, shape)
+    ids = core_mesh(tet).voxelize(np.eye(4), VG(origin, e, shape))
     # the closed box [lo, lo + e] meets {x, y, z >= 0, x + y + z <= a} iff lo + e >= 0 and
     # the sum of max(lo, 0) is at most a
     want = []
@@ -103,14 +104,14 @@ def test_posed_cube_matches_the_analytic_box_rasterizer(rng):
     origin, e, shape = np.full(3, -0.1), 0.01, (20, 20, 20)
     for _ in range(100):
         T = random_pose(rng, 0.03)
-        np.testing.assert_array_equal(cube.voxelize(T, origin, e, shape),
-                                      _core.voxelize(BOX, T, size, origin, e, shape))
+        np.testing.assert_array_equal(cube.voxelize(T, VG(origin, e, shape)),
+                                      _core.voxelize(BOX, T, size, VG(origin, e, shape)))
 
 
 def test_axis_aligned_cube_on_voxel_faces_meets_the_neighbours():
     # faces exactly on voxel faces: closed boxes, so the layer beyond each face counts too
     cube = core_mesh(trimesh.creation.box([0.04, 0.04, 0.04]))
-    ids = cube.voxelize(np.eye(4), np.full(3, -0.05), 0.01, (10, 10, 10))
+    ids = cube.voxelize(np.eye(4), VG(np.full(3, -0.05), 0.01, (10, 10, 10)))
     assert len(ids) == 6 ** 3
 
 
@@ -130,7 +131,7 @@ def test_columns_through_vertices_and_edges():
     # voxel centres on the lines x, y in {-0.02, -0.01, 0, 0.01, 0.02}: through the apexes and edges
     e = 0.01
     origin = np.full(3, -0.065)
-    ids = M.voxelize(np.eye(4), origin, e, (13, 13, 13))
+    ids = M.voxelize(np.eye(4), VG(origin, e, (13, 13, 13)))
     centres = origin + (np.stack(np.unravel_index(ids, (13, 13, 13)), -1) + 0.5) * e
     inside = np.abs(centres).sum(axis=1) <= r
     grid_centres = origin + (np.stack(np.unravel_index(np.arange(13 ** 3), (13, 13, 13)), -1) + 0.5) * e
@@ -171,7 +172,7 @@ def _oracle_compare(m, rng, n_points, pose_spread=0.0):
     for p, e, offset in _boxes_near_surface(m, rng, n_points, k):
         T = random_pose(rng, pose_spread) if pose_spread else np.eye(4)
         origin = T[:3, :3] @ p + T[:3, 3] + offset      # the block straddles the posed surface
-        ids = set(M.voxelize(T, origin, e, (k, k, k)).tolist())
+        ids = set(M.voxelize(T, VG(origin, e, (k, k, k))).tolist())
         idx = np.stack(np.unravel_index(np.arange(k ** 3), (k, k, k)), -1)
         centres = origin + (idx + 0.5) * e
         local = (centres - T[:3, 3]) @ T[:3, :3]
@@ -217,7 +218,7 @@ def test_interior_voxels_match_trimesh_contains(rng):
     e, origin, shape = 0.004, np.full(3, -0.06), (30, 30, 30)
     for _ in range(3):
         T = random_pose(rng, 0.005)
-        ids = M.voxelize(T, origin, e, shape)
+        ids = M.voxelize(T, VG(origin, e, shape))
         all_ids = np.arange(np.prod(shape))
         centres = origin + (np.stack(np.unravel_index(all_ids, shape), -1) + 0.5) * e
         posed = trimesh.Trimesh(m.vertices @ T[:3, :3].T + T[:3, 3], m.faces, process=False)
@@ -262,10 +263,10 @@ def test_cover_boxes_contain_the_mesh_occupancy(rng):
     extra = []
     for _ in range(20):
         T = random_pose(rng, 0.01)
-        exact = set(M.voxelize(T, origin, e, shape).tolist())
+        exact = set(M.voxelize(T, VG(origin, e, shape)).tolist())
         cov = set()
         for P, s in zip(poses, sizes):
-            cov.update(_core.voxelize(BOX, T @ P, s, origin, e, shape).tolist())
+            cov.update(_core.voxelize(BOX, T @ P, s, VG(origin, e, shape)).tolist())
         assert exact <= cov
         extra.append(len(cov - exact) / len(exact))
     # each cover cell meets the mesh: its boxes reach at most h*sqrt(3) beyond it

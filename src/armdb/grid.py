@@ -13,6 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
+from . import _core
 from .errors import GridError
 
 MIN_STEP_DEG = 1.0
@@ -57,6 +58,17 @@ class JointGrid:
     @property
     def values_rad(self) -> tuple[np.ndarray, ...]:
         return tuple(np.radians(v) for v in self.values_deg)
+
+    @cached_property
+    def core(self):
+        """The grid in the C++ core (made once; not pickled)."""
+        return _core.JointGrid(list(self.values_rad))
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k != "core"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
     def ids(self, index) -> np.ndarray:
         """Flat ids of integer grid indices (..., k) over the first k axes."""
@@ -145,6 +157,18 @@ class VoxelGrid:
     @property
     def morton(self) -> bool:
         return self.order == "morton"
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k != "core"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+
+    @cached_property
+    def core(self):
+        """The grid in the C++ core (made once; not pickled)."""
+        return _core.VoxelGrid(np.asarray(self.origin, dtype=np.float64), float(self.edge), tuple(int(x) for x in self.shape),
+                               self.morton)
 
     @property
     def size(self) -> int:

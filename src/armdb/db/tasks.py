@@ -17,11 +17,10 @@ SCHEMES = {"raster": None, "1-23-45": 0, "1-234-5": 1, "brute": 2}
 def raster_task(robot, grid: JointGrid, voxels: VoxelGrid, i1: int) -> dict:
     """One independent task: every configuration with q1 index i1 (local CSRs + SCQD slice),
     with the robot's chain for this voxel edge (model.compile.build_chain, made once)."""
-    return _core.raster_task(build_chain(robot, voxels.edge), list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape, int(i1),
-                             voxels.morton)
+    return _core.raster_task(build_chain(robot, voxels.edge), grid.core, voxels.core, int(i1))
 
 
 def voxel_sets(robot, grid: JointGrid, voxels: VoxelGrid, voxel_ids, scheme: str) -> dict:
     """Voxel-centric collision sets of the given voxels with one of the paper's schemes."""
-    return _core.voxel_task(build_chain(robot, voxels.edge), list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape,
-                            np.asarray(voxel_ids, dtype=np.int64), SCHEMES[scheme], morton=voxels.morton)
+    return _core.voxel_task(build_chain(robot, voxels.edge), grid.core, voxels.core,
+                            np.asarray(voxel_ids, dtype=np.int64), SCHEMES[scheme])

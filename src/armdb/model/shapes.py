@@ -196,8 +196,8 @@ class Shape:
     def voxelize(self, grid) -> np.ndarray:
         """Sorted ids of the voxels of ``grid`` (armdb.grid.VoxelGrid) the shape meets."""
         if self.kind == "mesh":
-            return self.mesh.core.voxelize(self.pose, grid.origin, grid.edge, grid.shape, grid.morton, self.margin)
-        return _core.voxelize(self.code, self.pose, self.size, grid.origin, grid.edge, grid.shape, grid.morton)
+            return self.mesh.core.voxelize(self.pose, grid.core, self.margin)
+        return _core.voxelize(self.code, self.pose, self.size, grid.core)
 
     def touches(self, other: "Shape") -> bool:
         """Exact contact (closed sets, FCL; a closed mesh's interior counts)."""
