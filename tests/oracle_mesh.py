@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from armdb.scene import Obstacle
+
 
 class MeshOracle:
     def __init__(self, urdf, package_dirs, robot):
@@ -87,3 +89,42 @@ class MeshOracle:
                 if self.hits(a + t * (b - a), obstacles):
                     return True
         return False
+
+
+def obstacles_near_the_arm(robot, db, rng, n):
+    """Spheres and boxes of 1-4 cm centred near a link at random grid configurations, with
+    the grid index of that configuration."""
+    out = []
+    for _ in range(n):
+        idx = np.array([rng.integers(k) for k in db.grid.shape])
+        F = robot.fk(db.grid.config_rad(idx))
+        g = robot.geoms[rng.integers(len(robot.geoms))]
+        lo, hi = g.shape.posed(F[g.body]).aabb()
+        c = rng.uniform(lo, hi)
+        if rng.random() < 0.5:
+            out.append((Obstacle("sphere", c, radius=float(rng.uniform(0.01, 0.04))), idx))
+        else:
+            out.append((Obstacle("box", c, size=rng.uniform(0.02, 0.08, 3)), idx))
+    return out
+
+
+def compare_database(db, oracle, robot, rng, n_obstacles=40, near=200, far=60) -> dict:
+    """(configuration, obstacle) pairs around obstacles near the arm: the database blocks a
+    configuration when its OCQD or its SCQD does (links below the floor meet obstacles under
+    z = 0, where the voxel grid has none); false positives are the OCQD's own, counted
+    outside the SCQD."""
+    pairs = fn = fp = hits = free = 0
+    for ob, idx in obstacles_near_the_arm(robot, db, rng, n_obstacles):
+        ocqd = db.ocqd_blocked([ob])
+        ks = np.clip(idx + rng.integers(-1, 2, size=(near, len(idx))), 0, np.array(db.grid.shape) - 1)
+        ks = np.concatenate([ks, np.stack([rng.integers(0, k, far) for k in db.grid.shape], axis=1)])
+        for k in map(tuple, ks):
+            truth = oracle.hits(db.grid.config_rad(np.array(k)), [ob])
+            pairs += 1
+            hits += truth
+            fn += truth and not (ocqd[k] or db.scqd[k])
+            if not db.scqd[k]:
+                free += not truth
+                fp += ocqd[k] and not truth
+    return {"pairs": pairs, "oracle_contacts": hits, "false_negatives": fn, "false_positives": fp,
+            "free_outside_scqd": free, "fp_rate": fp / max(free, 1)}

@@ -18,7 +18,7 @@ from armdb.model.robot import load_robot
 from armdb.model.urdf import ModelChoices
 from armdb.scene import Obstacle
 
-from oracle_mesh import MeshOracle
+from oracle_mesh import MeshOracle, compare_database
 from test_urdf_model import PUBLISHED, erd
 
 # a small grid per arm (tests; BENCHMARKS.md has the full ones)
@@ -42,46 +42,14 @@ def arm(request, tmp_path_factory):
     db.close()
 
 
-def _obstacles_near_the_arm(robot, db, rng, n):
-    """Spheres and boxes of 1-4 cm centred near a link surface at random grid configurations."""
-    out = []
-    for _ in range(n):
-        idx = np.array([rng.integers(k) for k in db.grid.shape])
-        q = db.grid.config_rad(idx)
-        F = robot.fk(q)
-        g = robot.geoms[rng.integers(len(robot.geoms))]
-        lo, hi = g.shape.posed(F[g.body]).aabb()
-        c = rng.uniform(lo, hi)
-        if rng.random() < 0.5:
-            out.append((Obstacle("sphere", c, radius=float(rng.uniform(0.01, 0.04))), idx))
-        else:
-            out.append((Obstacle("box", c, size=rng.uniform(0.02, 0.08, 3)), idx))
-    return out
-
-
 def test_database_has_no_false_negatives(arm, rng):
     name, _, robot, db, oracle, _ = arm
-    pairs = fn = fp = hits = free_ok = 0
-    for ob, idx in _obstacles_near_the_arm(robot, db, rng, 40):
-        ocqd = db.ocqd_blocked([ob])
-        blocked = ocqd | db.scqd                           # what a query blocks (links below the floor: SCQD)
-        # configurations around the one the obstacle was put at, and random ones
-        near = idx + rng.integers(-1, 2, size=(200, len(idx)))
-        near = np.clip(near, 0, np.array(db.grid.shape) - 1)
-        far = np.stack([rng.integers(0, k, 60) for k in db.grid.shape], axis=1)
-        for k in np.concatenate([near, far]):
-            truth = oracle.hits(db.grid.config_rad(k), [ob])
-            pairs += 1
-            hits += truth
-            fn += truth and not blocked[tuple(k)]
-            if not db.scqd[tuple(k)]:                      # the occupancy's own false positives
-                free_ok += not truth
-                fp += ocqd[tuple(k)] and not truth
-    print(f"{name}: {pairs} (configuration, obstacle) pairs, {hits} in contact by the oracle, "
-          f"{fn} false negatives; OCQD false positives {fp} = {100 * fp / max(free_ok, 1):.1f} % of the "
-          f"{free_ok} free pairs outside the SCQD")
-    assert pairs >= 10_000 and hits > 500
-    assert fn == 0
+    r = compare_database(db, oracle, robot, rng)
+    print(f"{name}: {r['pairs']} (configuration, obstacle) pairs, {r['oracle_contacts']} in contact by the oracle, "
+          f"{r['false_negatives']} false negatives; OCQD false positives {r['false_positives']} = "
+          f"{100 * r['fp_rate']:.1f} % of the {r['free_outside_scqd']} free pairs outside the SCQD")
+    assert r["pairs"] >= 10_000 and r["oracle_contacts"] > 500
+    assert r["false_negatives"] == 0
 
 
 def test_self_collision_has_no_false_negatives(arm, rng):
