@@ -126,5 +126,5 @@ def compare_database(db, oracle, robot, rng, n_obstacles=40, near=200, far=60) -
             if not db.scqd[k]:
                 free += not truth
                 fp += ocqd[k] and not truth
-    return {"pairs": pairs, "oracle_contacts": hits, "false_negatives": fn, "false_positives": fp,
-            "free_outside_scqd": free, "fp_rate": fp / max(free, 1)}
+    return {"pairs": int(pairs), "oracle_contacts": int(hits), "false_negatives": int(fn),
+            "false_positives": int(fp), "free_outside_scqd": int(free), "fp_rate": float(fp / max(free, 1))}
