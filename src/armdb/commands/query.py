@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import ArmdbError
+from .model_options import robot_options
 from .options import database_options, list_options_option, output_options, override_options, planner_option
 
 
@@ -96,9 +97,7 @@ def _echo_tables(q, scene_file, plots_dir) -> None:
 @click.command("query")
 @list_options_option
 @click.argument("scene_file", metavar="SCENE.yaml", type=click.Path(dir_okay=False))
-@click.option("--urdf", type=click.Path(dir_okay=False), default=None,
-              help="Robot URDF (default: the shipped 5-dof arm). Any serial arm of revolute joints with a "
-                   "'tool' link; its default database is built on first use like the shipped arm's.")
+@robot_options
 @database_options
 @planner_option
 @click.option("--seed", type=int, default=0, help="Seed of the RRT baseline and of NSGA-II.")
@@ -109,7 +108,7 @@ def _echo_tables(q, scene_file, plots_dir) -> None:
 @click.option("--show", is_flag=True, default=False,
               help="Open the meshcat viewer on the trajectory after planning; serves until Ctrl-C.")
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary (JSON) instead of the tables.")
-def query_cmd(scene_file, urdf, database, planner, seed, outputs, no_trajectory, overrides, show, as_json):
+def query_cmd(scene_file, robot, database, planner, seed, outputs, no_trajectory, overrides, show, as_json):
     """Plan the obstacle-avoiding path and the smooth trajectory of SCENE.yaml.
 
     Reads the scene, extracts its OCQD subset from the database, finds start and goal
@@ -125,10 +124,9 @@ def query_cmd(scene_file, urdf, database, planner, seed, outputs, no_trajectory,
     objectives, duration, pop_size, generations: `armdb query --list-options` lists them
     all. Start equal to goal is an error (there is no motion to plan).
     """
-    from ..model.robot import load_robot
     from ..pipeline import QueryRequest, query
     from ..plan.registry import DEFAULT
-    robot = load_robot(urdf) if urdf is not None else None
+    robot = robot.load() if not robot.is_default else None
     if no_trajectory:
         _check_no_trajectory(outputs, show, overrides)
     request = QueryRequest(planner or DEFAULT, seed, not no_trajectory, overrides.options, outputs, database)

@@ -42,11 +42,6 @@ STATUS = ("certified", "too close", "grazing", "evaluation budget spent")
 REPORT_TIGHT_M = 5e-4       # reported clearance bounds are within this of the smallest distance found
 
 
-def make_chain(robot: RobotModel):
-    """The robot's compiled chain (made once per model)."""
-    return robot.chain
-
-
 def _obstacles(obstacles):
     arr = [o.arrays() for o in obstacles]
     kinds = np.array([a[0] for a in arr], dtype=np.int32)

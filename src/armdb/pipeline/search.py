@@ -135,7 +135,7 @@ def plan_path(robot, db_or_cspace, scene: Scene, settings: Settings | dict | Non
                               cspace if entry.needs_database else None, seed, where)
     result = entry.solve(problem, settings.get(entry.settings))
     clock.merge(result.clock)
-    ee = tcp_path_length(robot, result.qs, settings.check.step_rad, getattr(checker, "chain", None))
+    ee = tcp_path_length(robot, result.qs, settings.check.step_rad, robot.chain)
     with clock.stage("path_clearance"):
         clear = path_clearance(checker, result.qs)
     if exact.certifies(checker) and not clear["certified"]:
