@@ -75,7 +75,7 @@ def _geom_centres(chain, geoms, q, chunk=20000):
 def _fcl_touching(fcl, geo, T, box) -> bool:
     """python-fcl on the URDF primitive at pose T against the voxel box: contact if either
     GJK solver finds one (each misses some shallow contacts, tests/test_geometry.py)."""
-    o = oracle.obj(geo.kind, geo.size, T)
+    o = oracle.obj(geo.kind, geo.size, T).fcl
     return any(fcl.collide(o, box, fcl.CollisionRequest(gjk_solver_type=s), fcl.CollisionResult())
                for s in (fcl.GJKSolverType.GST_LIBCCD, fcl.GJKSolverType.GST_INDEP))
 
@@ -83,7 +83,7 @@ def _fcl_touching(fcl, geo, T, box) -> bool:
 def _fcl_gap(fcl, geo, T, box) -> float:
     """python-fcl's distance between the primitive at T and the box (smaller of both solvers;
     -1 in contact)."""
-    o = oracle.obj(geo.kind, geo.size, T)
+    o = oracle.obj(geo.kind, geo.size, T).fcl
     return min(fcl.distance(o, box, fcl.DistanceRequest(gjk_solver_type=s), fcl.DistanceResult())
                for s in (fcl.GJKSolverType.GST_LIBCCD, fcl.GJKSolverType.GST_INDEP))
 
