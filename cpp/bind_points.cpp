@@ -1,4 +1,5 @@
 // armdb._core bindings of point clouds (points.h): the cloud, its voxels, contact and distance.
+#include <cmath>
 #include <stdexcept>
 
 #include "bind.h"
@@ -34,13 +35,10 @@ SolidRef primitive(int kind, const Arr<double>& size) {
 }  // namespace
 
 void bind_points(py::module_& m) {
-  m.def("voxelize_points", [](Arr<double> pts, Arr<double> pose, double r, Arr<double> origin, double edge,
-                              std::array<int, 3> shape, bool morton) {
+  m.def("voxelize_points", [](Arr<double> pts, Arr<double> pose, double r, const VoxelGrid& g) {
     if (pts.ndim() != 2 || pts.shape(1) != 3) throw std::invalid_argument("points: need shape (N, 3)");
     const Isometry3d T = pose_arg(pose);
-    if (!(edge > 0)) throw std::invalid_argument("voxel edge must be positive");
     if (!(r >= 0) || !std::isfinite(r)) throw std::invalid_argument("point radius must be finite and >= 0");
-    const VoxelGrid g = make_vox(origin, edge, shape, morton);
     std::vector<int64_t> ids;
     {
       py::gil_scoped_release nogil;
@@ -48,9 +46,8 @@ void bind_points(py::module_& m) {
       rasterize_balls(pts.data(), size_t(pts.shape(0)), T, r, g, mark, ids);
     }
     return to_numpy(std::move(ids));
-  }, py::arg("points"), py::arg("pose"), py::arg("radius"), py::arg("origin"), py::arg("edge"), py::arg("shape"),
-     py::arg("morton") = false,
-     "Sorted ids of the voxels (closed boxes) the balls about the points (N, 3) posed by pose meet; "
+  }, py::arg("points"), py::arg("pose"), py::arg("radius"), py::arg("grid"),
+     "Sorted ids of the voxels (closed boxes) of grid the balls about the points (N, 3) posed by pose meet; "
      "the points must be finite (no cloud is built).");
 
   py::class_<PointCloud, std::shared_ptr<PointCloud>>(

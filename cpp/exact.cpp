@@ -10,7 +10,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
 #include "geometry.h"
 #include "mesh.h"
@@ -204,21 +203,6 @@ void pair_contacts(const Chain& c, const ChainShapes& cs, const std::vector<std:
     out[k] = (d.P[i].translation() - d.P[j].translation()).squaredNorm() <= reach * reach &&
              solids_collide(geom_solid(c, cs, d, i), geom_solid(c, cs, d, j));
   }
-}
-
-double min_clearance(const Chain& c, const ChainShapes& cs, const Obstacles& obs, const double* q, ChainData& d) {
-  geom_poses(c, q, d);
-  double best = std::numeric_limits<double>::infinity();
-  for (size_t g = 0; g < d.P.size(); ++g) {
-    if (c.geoms[g].body == 0) continue;
-    for (size_t o = 0; o < obs.kind.size(); ++o) {
-      const double lower = (d.P[g].translation() - obs.pose[o].translation()).norm() - c.geoms[g].bound - obs.bound[o];
-      if (lower >= best) continue;
-      best = std::min(best, obstacle_distance(geom_solid(c, cs, d, g), obs, o));
-      if (best <= 0) return 0.0;
-    }
-  }
-  return best;
 }
 
 namespace {

@@ -1,5 +1,5 @@
-// Exact checks on the real geometry with FCL: arm vs obstacles, self-collision, floor,
-// clearance and the link-axis distances of the paper's Eq. (1). Meshes are FCL
+// Exact checks on the real geometry with FCL: arm vs obstacles, self-collision, floor
+// and the link-axis distances of the paper's Eq. (1) (clearances: certify.h). Meshes are FCL
 // BVHModel<OBBRSS> objects (mesh.h), contact including containment.
 #pragma once
 #include <fcl/geometry/collision_geometry.h>
@@ -78,7 +78,6 @@ void geom_poses(const Chain& c, const double* q, std::vector<Eigen::Isometry3d>&
 
 bool hits_obstacles(const Chain& c, const ChainShapes& cs, const Obstacles& obs, const double* q, ChainData& d);
 bool hits_self(const Chain& c, const ChainShapes& cs, const double* q, ChainData& d);
-double min_clearance(const Chain& c, const ChainShapes& cs, const Obstacles& obs, const double* q, ChainData& d);
 double axis_distance_sum(const Chain& c, const Obstacles& obs, const double* q, ChainData& d);
 // Per self pair, whether it is in contact at q (out: one byte per pair of `pairs`).
 void pair_contacts(const Chain& c, const ChainShapes& cs, const std::vector<std::pair<int, int>>& pairs,

@@ -75,7 +75,7 @@ def _geom_centres(chain, geoms, q, chunk=20000):
 def _fcl_touching(fcl, geo, T, box) -> bool:
     """python-fcl on the URDF primitive at pose T against the voxel box: contact if either
     GJK solver finds one (each misses some shallow contacts, tests/test_geometry.py)."""
-    o = oracle.obj(geo.kind, geo.size, T)
+    o = oracle.obj(geo.kind, geo.size, T).fcl
     return any(fcl.collide(o, box, fcl.CollisionRequest(gjk_solver_type=s), fcl.CollisionResult())
                for s in (fcl.GJKSolverType.GST_LIBCCD, fcl.GJKSolverType.GST_INDEP))
 
@@ -83,7 +83,7 @@ def _fcl_touching(fcl, geo, T, box) -> bool:
 def _fcl_gap(fcl, geo, T, box) -> float:
     """python-fcl's distance between the primitive at T and the box (smaller of both solvers;
     -1 in contact)."""
-    o = oracle.obj(geo.kind, geo.size, T)
+    o = oracle.obj(geo.kind, geo.size, T).fcl
     return min(fcl.distance(o, box, fcl.DistanceRequest(gjk_solver_type=s), fcl.DistanceResult())
                for s in (fcl.GJKSolverType.GST_LIBCCD, fcl.GJKSolverType.GST_INDEP))
 
@@ -110,9 +110,8 @@ def test_occupancy_has_no_false_negatives_at_step_20(robot, db20, rng):
     solver) is in the voxel's row: zero false negatives, in both layers. Row entries FCL
     does not confirm are false positives: reported, and all within touching distance."""
     import fcl
-    from armdb.cspace.exact import make_chain
     g, v = db20.grid, db20.voxels
-    chain = make_chain(robot)
+    chain = robot.chain
     n45 = g.shape[3] * g.shape[4]
     layers = {"layer45": [i for i, geo in enumerate(robot.geoms) if geo.body >= 4],
               "layer23": [i for i, geo in enumerate(robot.geoms) if 1 <= geo.body <= 3]}

@@ -11,7 +11,14 @@ from armdb.errors import SceneError
 from armdb.grid import VoxelGrid
 from armdb.scene import parse_obstacles
 
-from oracle import link_objects, touches
+from oracle import SOLVERS, link_objects
+
+
+def touches(a, b) -> bool:
+    """python-fcl contact by either GJK solver (each alone misses some shallow contacts)."""
+    a, b = getattr(a, "fcl", a), getattr(b, "fcl", b)
+    return any(fcl.collide(a, b, fcl.CollisionRequest(gjk_solver_type=s), fcl.CollisionResult()) > 0
+               for s in SOLVERS)
 
 GRID = VoxelGrid(np.array([-0.2, -0.2, -0.2]), 0.025, (16, 16, 16))
 TOL = 2e-6
@@ -82,12 +89,14 @@ def test_mesh_checks_match_python_fcl(robot, rng, tmp_path):
                                   "orientation": [float(x) for x in rng.normal(size=4)]}])
         tm, surf = _world(ob)
         q = rng.uniform(robot.lower, robot.upper, (30, robot.dof))
-        got = Checker(robot, [ob]).obstacle_hits(q)
+        got = Checker(robot, [ob], mode="sampled").obstacle_hits(q)
         F = [robot.fk(x) for x in q]
         want = [any(touches(a, surf) for _, a in link_objects(robot, x)) or
                 tm.contains([(f[g.body] @ g.pose)[:3, 3] for g in robot.geoms if g.body > 0]).any()
                 for x, f in zip(q, F)]
         np.testing.assert_array_equal(got, want)
+        # the certified check bounds a mesh by its convex hull: conservative
+        assert np.all(Checker(robot, [ob]).obstacle_hits(q)[want])
         hits += int(np.sum(want))
     assert 3 < hits < 117
 

@@ -1,8 +1,7 @@
 """Point-cloud obstacles (type: points): files (PLY, PCD, NPY, inline), sensor pose, voxels
-against a scipy KD-tree, exact checks against python-fcl spheres, downsampling, cropping to
+against a scipy KD-tree, exact checks against python-fcl/coal spheres, downsampling, cropping to
 the reach, and bad input."""
 
-import fcl
 import numpy as np
 import pytest
 import trimesh
@@ -15,7 +14,7 @@ from armdb.model.shapes import downsample_points
 from armdb.scene import fit_scene, parse_obstacles, parse_scene
 from armdb.scene.points import MAX_POINTS
 
-from oracle import REQ, link_objects, touches
+from oracle import distance, link_objects, obj, touches
 
 GRID = VoxelGrid(np.array([-0.2, -0.2, -0.2]), 0.02, (20, 20, 20))
 
@@ -63,7 +62,9 @@ def test_files_and_inline_agree(tmp_path, rng):
 
 
 def _ball(p, r):
-    return fcl.CollisionObject(fcl.Sphere(r), fcl.Transform(np.eye(3), p))
+    T = np.eye(4)
+    T[:3, 3] = p
+    return obj(0, [r, 0, 0], T)
 
 
 def test_point_checks_match_python_fcl(robot, rng):
@@ -77,12 +78,14 @@ def test_point_checks_match_python_fcl(robot, rng):
         q = rng.uniform(robot.lower, robot.upper, (25, robot.dof))
         ch = Checker(robot, [ob])
         got, clear = ch.obstacle_hits(q), ch.clearance(q)
+        np.testing.assert_array_equal(Checker(robot, [ob], mode="sampled").obstacle_hits(q), got)
+        grown = Checker(robot, [ob], margin=0.01).obstacle_hits(q)
+        assert np.all(grown[got]) and np.all(grown == (clear <= 0.01))
         for x, g, d in zip(q, got, clear):
             links = [a for _, a in link_objects(robot, x)]
             want = any(touches(a, b) for a in links for b in balls)
             assert g == want
-            dist = 0.0 if want else min(fcl.distance(a, b, fcl.DistanceRequest(**REQ), fcl.DistanceResult())
-                                        for a in links for b in balls)
+            dist = 0.0 if want else min(distance(a, b) for a in links for b in balls)
             assert abs(d - dist) < 1e-6
             hits += want
     assert 3 < hits < 97
@@ -145,3 +148,24 @@ def test_bad_inline_points():
                               "skip_nonfinite": True}])
     assert len(ob.cloud.points) == 1
     assert MAX_POINTS < 10 ** 7
+
+
+@pytest.mark.parametrize("make, msg", [
+    (lambda d: (d / "c.ply").write_bytes(_ply_header(10_000_000).encode() + b"\0" * 64), "more than armdb reads"),
+    (lambda d: np.save(d / "c.npy", np.array([[0.3, 0, 0.3], [np.inf, 0, 0]])), "not finite"),
+    (lambda d: np.save(d / "c.npy", np.zeros((0, 3))), "no points"),
+])
+def test_query_refuses_bad_clouds_and_writes_nothing(tmp_path, make, msg):
+    import yaml
+    from click.testing import CliRunner
+    from armdb.cli import main
+    make(tmp_path)
+    name = next(p.name for p in tmp_path.iterdir())
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump({"obstacles": [{"type": "points", "file": name, "radius": 0.01}],
+                                                     "start": {"joints_deg": [0, 0, 0, 0, 0]},
+                                                     "goal": {"joints_deg": [30, 0, 0, 0, 0]}}))
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["query", str(tmp_path / "s.yaml"), "--out", str(out / "t.json"),
+                                  "--path-out", str(out / "p.json")])
+    assert r.exit_code == 2 and msg in r.output and len(r.output.strip().splitlines()) == 1
+    assert not out.exists()

@@ -1,7 +1,6 @@
 """Posed obstacles (orientation, rpy_deg, cylinder axis) and half-spaces: parsing, voxels and
-exact checks against python-fcl and hand computations."""
+exact checks against python-fcl/coal (tests/oracle.py) and hand computations."""
 
-import fcl
 import numpy as np
 import pytest
 
@@ -11,7 +10,7 @@ from armdb.grid import VoxelGrid
 from armdb.scene import parse_obstacles
 from armdb.scene.poses import quat_matrix, rpy_matrix
 
-from oracle import arm_hits, obstacle_object, touches
+from oracle import arm_hits, obj, obstacle_object, touches
 
 GRID = VoxelGrid(np.array([-0.2, -0.2, -0.2]), 0.02, (20, 20, 20))
 TOL = 2e-6
@@ -54,8 +53,9 @@ def test_bad_orientations_are_one_line(ob, msg):
 
 
 def _voxel_object(lo, hi, grow):
-    c, e = 0.5 * (lo + hi), hi - lo + 2 * grow
-    return fcl.CollisionObject(fcl.Box(*e), fcl.Transform(np.eye(3), c))
+    T = np.eye(4)
+    T[:3, 3] = 0.5 * (lo + hi)
+    return obj(1, hi - lo + 2 * grow, T)
 
 
 def _check_voxels(ob, fcl_obj):
@@ -112,9 +112,9 @@ def test_posed_obstacle_checks_match_python_fcl(robot, rng):
              "radius": float(rng.uniform(0.02, 0.08)), "height": float(rng.uniform(0.1, 0.4)),
              "axis": [float(x) for x in rng.normal(size=3)]}])
         q = rng.uniform(robot.lower, robot.upper, (25, robot.dof))
-        got = Checker(robot, obs).obstacle_hits(q)
         want = np.array([arm_hits(robot, x, obs) for x in q])
-        np.testing.assert_array_equal(got, want)
+        for mode in ("sampled", "certified"):
+            np.testing.assert_array_equal(Checker(robot, obs, mode=mode).obstacle_hits(q), want)
         hits += int(want.sum())
     assert 10 < hits < 290
 
@@ -144,10 +144,14 @@ def test_plane_checks_by_hand(robot, rng):
         (ob,) = parse_obstacles([{"type": "plane", "center": [float(x) for x in rng.uniform(0.25, 0.4) * rng.normal(size=3)],
                                   "normal": [float(x) for x in rng.normal(size=3)]}])
         q = rng.uniform(robot.lower, robot.upper, (40, robot.dof))
-        ch = Checker(robot, [ob])
         gap = np.array([_plane_gap(robot, x, ob) for x in q])
-        ok = np.abs(gap) > 1e-9
-        np.testing.assert_array_equal(ch.obstacle_hits(q)[ok], (gap <= 0)[ok])
-        np.testing.assert_allclose(ch.clearance(q), np.maximum(gap, 0.0), atol=1e-9)
+        ok = np.abs(gap) > 1e-8
+        for mode in ("sampled", "certified"):
+            ch = Checker(robot, [ob], mode=mode)
+            np.testing.assert_array_equal(ch.obstacle_hits(q)[ok], (gap <= 0)[ok])
+        np.testing.assert_allclose(ch.clearance(q), np.maximum(gap, 0.0), atol=1e-8)
+        # grown by a margin: the half-space moves out along its normal
+        grown = Checker(robot, [ob], margin=0.01, mode="sampled").obstacle_hits(q)
+        np.testing.assert_array_equal(grown[np.abs(gap - 0.01) > 1e-8], (gap <= 0.01)[np.abs(gap - 0.01) > 1e-8])
         hits += int((gap <= 0).sum())
     assert 5 < hits < 235

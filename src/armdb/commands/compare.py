@@ -7,6 +7,7 @@ import sys
 
 import click
 
+from .model_options import robot_options
 from .options import database_options, parse_planners, planners_option
 
 
@@ -24,28 +25,26 @@ def _progress(i, n, tty=None):
 @planners_option
 @click.option("--pairs", type=click.IntRange(1, 20), default=1,
               help="Cubes (and as many spheres) per scene; the paper's experiment has one of each.")
-@click.option("--urdf", type=click.Path(dir_okay=False), default=None,
-              help="Robot URDF (default: the shipped 5-dof arm).")
+@robot_options
 @database_options
 @click.option("--option", "option_flags", multiple=True, metavar="KEY=VALUE",
               help="A planner option for every scene, e.g. --option rrt_goal_bias=0.02 (repeatable; the value is "
                    "YAML). `armdb query --list-options` lists them.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default="compare.json",
               help="JSON file with the summary and every scene's results.")
-def compare_cmd(n_scenes, seed, planners, pairs, urdf, database, option_flags, out_path):
+def compare_cmd(n_scenes, seed, planners, pairs, robot, database, option_flags, out_path):
     """Compare the 3-2 split planner with the grid RRT (paper Table 6): mean and median
     time, success rate and the mean end-effector path-length ratio of each other planner /
     3-2 split. --planners adds others from `armdb query --help` (OMPL's RRTConnect and
     AORRTC in continuous joint space with exact checks)."""
     from ..experiments.compare import format_compare, run_compare
-    from ..model.robot import load_robot
     from ..pipeline import open_database
     from ..settings import PLANNER_OPTIONS
     from ..traj.trajfile import atomic_write
     from .options import parse_option_flags
     names = parse_planners(planners)
     options = parse_option_flags(option_flags, allowed=PLANNER_OPTIONS)
-    robot = load_robot(urdf)
+    robot = robot.load()
     db, _ = open_database(robot, database)
     out = run_compare(robot, db, n_scenes, seed, names, progress=_progress, pairs=pairs, options=options)
     if out_path:

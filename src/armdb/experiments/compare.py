@@ -15,13 +15,13 @@ import time
 
 import numpy as np
 
-from ..cspace.exact import Checker
+from ..cspace.exact import Checker, scene_checker
 from ..errors import ArmdbError
 from ..pipeline import plan_path
 from ..plan import registry
 from ..plan.ik import resolve_endpoint
 from ..scene import check_scene, grown, parse_scene
-from ..settings import Settings
+from ..settings import DEFAULT_MARGIN_M, Settings
 
 CUBE_EDGE = (0.05, 0.15)       # m
 SPHERE_RADIUS = (0.03, 0.08)   # m
@@ -40,7 +40,8 @@ def _r4(x):
     return [round(float(v), 4) for v in x]
 
 
-def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: int = 1, margin: float = 0.0):
+def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: int = 1, margin: float = DEFAULT_MARGIN_M,
+                 collision_check: str = "certified"):
     """(scene, cspace) of a random feasible scene.
 
     Start and end are the TCP positions of two random configurations (z >= 3 cm, >= 20 cm
@@ -49,7 +50,8 @@ def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: in
     those configurations (at random fractions 0.25-0.75, shifted by up to 3 cm), so that a
     scene needs avoidance rather than being solved by the straight move. A scene is kept
     when Step 1 succeeds for both ends (collision-free IK solutions that snap to free grid
-    points). With a ``margin`` (m) the CSpace and that check use the grown obstacles.
+    points). With a ``margin`` (m) the CSpace and that check use the grown obstacles
+    (the snapping edges keep the margin; collision_check: how they are checked).
     """
     for _ in range(max_tries):
         qa, pa = _random_config(robot, rng)
@@ -70,9 +72,8 @@ def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: in
             check_scene(robot, scene)
         except ArmdbError:
             continue
-        obstacles = grown(scene.obstacles, margin)
-        cspace = db.extract(obstacles)
-        checker = Checker(robot, obstacles)
+        cspace = db.extract(grown(scene.obstacles, margin))
+        checker = Checker(robot, scene.obstacles, margin=margin, mode=collision_check)
         try:
             resolve_endpoint(robot, cspace.grid, cspace.blocked, checker, scene.start, "start")
             resolve_endpoint(robot, cspace.grid, cspace.blocked, checker, scene.goal, "goal")
@@ -87,15 +88,17 @@ def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=(registr
     """Run the experiment; returns a JSON-ready dict (``summary`` per planner, ``scenes``).
     options: planner options (scene options) for every scene and planner."""
     options = dict(options or {})
-    margin = Settings.build(options).check.margin_m
+    check = Settings.build(options).check
+    margin = check.margin_m
     rng = np.random.default_rng(seed)
     rows = []
 
     def checker(scene):
-        return Checker(robot, grown(scene.obstacles, margin))
+        return scene_checker(robot, scene.obstacles, check)
 
     for i in range(n_scenes):
-        scene, cspace = random_scene(robot, db, rng, i, pairs=pairs, margin=margin)
+        scene, cspace = random_scene(robot, db, rng, i, pairs=pairs, margin=margin,
+                                     collision_check=check.mode)
         row = {"scene": scene.raw}
         if i == 0:      # warm-up, untimed: one-time imports and caches are not a planner's cost
             for pl in planners:
@@ -112,6 +115,7 @@ def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=(registr
                 row[pl] = {"ok": True, "time_s": dt, "search_s": dt - res.timings.get("ik", 0.0),
                            "stages_s": {k: v for k, v in res.timings.items() if k not in ("total", "extract")},
                            "ee_length_m": res.ee_length, "points": len(res.waypoints_rad),
+                           "waypoints_deg": np.degrees(res.waypoints_rad).round(9).tolist(),
                            "n_checks": res.n_checks, "rounds": res.rounds}
                 if "iterations" in res.info:
                     row[pl]["iterations"] = int(sum(res.info["iterations"]))

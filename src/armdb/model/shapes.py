@@ -269,11 +269,10 @@ class Shape:
     def voxelize(self, grid) -> np.ndarray:
         """Sorted ids of the voxels of ``grid`` (armdb.grid.VoxelGrid) the shape meets."""
         if self.kind == "mesh":
-            return self.mesh.core.voxelize(self.pose, grid.origin, grid.edge, grid.shape, grid.morton, self.margin)
+            return self.mesh.core.voxelize(self.pose, grid.core, self.margin)
         if self.kind == "points":
-            return _core.voxelize_points(self.cloud.points, self.pose, self.size[0], grid.origin, grid.edge,
-                                         grid.shape, grid.morton)
-        return _core.voxelize(self.code, self.pose, self.size, grid.origin, grid.edge, grid.shape, grid.morton)
+            return _core.voxelize_points(self.cloud.points, self.pose, self.size[0], grid.core)
+        return _core.voxelize(self.code, self.pose, self.size, grid.core)
 
     def touches(self, other: "Shape") -> bool:
         """Exact contact (closed sets; a closed mesh's interior counts): FCL for primitives

@@ -5,12 +5,14 @@ OMPL's PathLengthOptimizationObjective, never satisfied early).
 
 No database and no grid: states are joint vectors within the limits, a state is valid
 when the exact checker (armdb.cspace.exact.Checker: obstacles, self-collision, floor) finds
-no contact, and OMPL's motion validator samples every edge at most ``check_step_rad``
-apart (OMPL spaces its samples by the Euclidean joint distance, so no joint moves more).
-The path from Step 1's exact start to its exact goal is then checked again the way the
-grid planners' paths are (armdb.plan.validate.path_collisions). Needs the ``ompl``
-package (pip install ompl); OMPL's random seed can be set once per process only, so
-repeated plans in one process draw fresh seeds from the first.
+no contact, and a motion is valid when the checker certifies it (a custom OMPL
+MotionValidator calling ``Checker.certify_edges``; with options.collision_check sampled,
+OMPL's own validator samples every edge at most ``check_step_rad`` apart: it spaces its
+samples by the Euclidean joint distance, so no joint moves more). The path from Step 1's
+exact start to its exact goal is then checked again the way the grid planners' paths are
+(armdb.plan.validate.path_collisions); a path that fails is an error, not repaired. Needs
+the ``ompl`` package (pip install ompl); OMPL's random seed can be set once per process
+only, so repeated plans in one process draw fresh seeds from the first.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..clock import StageClock
+from ..cspace.exact import certifies
 from ..errors import ArmdbError, PlanningError
 from ..settings import AORRTCSettings, OMPLSettings
 from .problem import PlanningProblem
@@ -73,8 +76,9 @@ def _plan(problem: PlanningProblem, planner: str, time_s: float, time_option: st
     with clock.stage("validate"):
         edges, vert = path_collisions(problem.checker, qs, problem.check_step_rad)
     if edges.any() or vert.any():
-        raise PlanningError(f"{where}: the OMPL path collides between OMPL's own motion checks "
-                            f"(edge {int(np.flatnonzero(edges | vert[:-1])[0])}); try a smaller options.check_step_deg")
+        raise PlanningError(f"{where}: the OMPL path is not exactly collision-free "
+                            f"(edge {int(np.flatnonzero(edges | vert[:-1])[0])}); try a smaller options.check_step_deg "
+                            "or options.collision_check certified")
     return PlanResult(qs, np.zeros((0, n), dtype=np.int64), 1, clock.stop(), info)
 
 
@@ -99,6 +103,8 @@ def _solve(ob, og, problem, planner_class, time_limit, simplify, optimal):
     ss.setStateValidityChecker(valid)
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(problem.check_step_rad / space.getMaximumExtent())
+    if certifies(checker):
+        si.setMotionValidator(_certified_validator(ob, si, checker, n))
     q0, q1 = problem.start.q, problem.goal.q
     a, b = space.allocState(), space.allocState()
     for i in range(n):
@@ -120,3 +126,17 @@ def _solve(ob, og, problem, planner_class, time_limit, simplify, optimal):
     qs = np.array([[p.getState(k)[i] for i in range(n)] for k in range(p.getStateCount())], dtype=np.float64)
     qs[0], qs[-1] = q0, q1
     return qs, {"ompl_states": int(raw), "ompl_simplified": bool(simplify)}
+
+
+def _certified_validator(ob, si, checker, n):
+    """An OMPL MotionValidator: a motion is valid when the checker certifies the straight
+    edge (which covers its end state too)."""
+    qa, qb = np.empty((1, n)), np.empty((1, n))
+
+    class Certified(ob.MotionValidator):
+        def checkMotion(self, s1, s2):
+            for i in range(n):
+                qa[0, i], qb[0, i] = s1[i], s2[i]
+            return bool(checker.certify_edges(qa, qb).ok[0])
+
+    return Certified(si)

@@ -12,8 +12,9 @@
 4. take the front in preference order (knee point, or the weighted choice; at most
    ``max_candidates``) and accept the first solution that passes the final check: every
    limit on the delivered samples and on REPORT_SAMPLES_PER_SPAN samples per knot span,
-   and — with a ``checker`` — no collision on samples at most MAX_CHECK_STEP_RAD apart in
-   every joint;
+   and — with a ``checker`` — certified collision-free (armdb.cspace.exact.Checker.certify_spline:
+   the whole spline, not samples of it), or with a sampling checker no collision on samples
+   at most MAX_CHECK_STEP_RAD apart in every joint;
 5. if none passes and a failure is localised (a collision, or leaving the joint range
    other than next to an interior waypoint that lies on the limit crossed), repair: insert
    the midpoint of every straight waypoint segment (collision-free by contract) on which
@@ -35,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..clock import StageClock
+from ..cspace.exact import certifies
 from ..errors import PlanningError, TrajectoryError
 from ..model.robot import RobotModel
 from ..settings import TrajectorySettings
@@ -77,7 +79,7 @@ class TrajectoryResult:
     history: dict                 # per generation: n_gen, n_eval, n_feasible, F_min, F_mean
     clock: StageClock             # seconds per stage; configurations sent to the exact checker
     rounds: int = 0               # repair rounds used
-    max_check_step_rad: float = 0.0
+    max_check_step_rad: float = 0.0   # sampled checks: their largest joint step (0 when certified)
     rejected: list = field(default_factory=list)   # one-line reasons of rejected candidates
     optimization: OptimizationResult | None = None
     befores: dict = field(default_factory=dict)    # kind -> befores.Before, all at duration_before
@@ -194,6 +196,13 @@ def _final_check(robot, spline, T, dt, checker) -> _Check:
             return _Check(False, f"joint {j + 1} {worst} reaches {100 * v[j]:.1f}% of its limit "
                           f"on the {name}", np.zeros(0), grid, dense)
     n_checked, step = 0, 0.0
+    if checker is not None and certifies(checker):
+        cert = checker.certify_spline(spline.knots, spline.ctrl)
+        if not cert.ok:
+            what = ("an obstacle (contact or closer than the margin)", "self-collision", "the floor")[cert.fail_kind]
+            return _Check(False, f"not certified collision-free at t = {cert.fails[0] * T:.3f} s: {what}",
+                          cert.fails, grid, dense, cert.evals)
+        return _Check(True, "", np.zeros(0), grid, dense, cert.evals)
     if checker is not None:
         vpeak = max(np.abs(grid.qd).max(), np.abs(dense.qd).max())
         lim = MAX_CHECK_STEP_RAD
@@ -256,8 +265,9 @@ def plan_trajectory(robot: RobotModel, waypoints_rad, settings: TrajectorySettin
                     checker=None, seed: int = 0) -> TrajectoryResult:
     """Plan a rest-to-rest trajectory through waypoints (N, dof) in rad; see the module doc.
 
-    settings: armdb.settings.TrajectorySettings (checked when made). checker: object with
-    ``collides(q (M, dof)) -> bool (M,)`` (e.g. armdb.cspace.exact.Checker).
+    settings: armdb.settings.TrajectorySettings (checked when made). checker:
+    armdb.cspace.exact.Checker (certifies the spline in its mode "certified"), or any object
+    with ``collides(q (M, dof)) -> bool (M,)`` (checked on samples).
     Raises TrajectoryError for bad waypoints, PlanningError when no trajectory is found."""
     run = _Run(robot, settings, checker, seed, _waypoints(robot, waypoints_rad))
     W = run.W0
