@@ -108,7 +108,11 @@ def _echo_tables(q, scene_file, plots_dir) -> None:
 @click.option("--show", is_flag=True, default=False,
               help="Open the meshcat viewer on the trajectory after planning; serves until Ctrl-C.")
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary (JSON) instead of the tables.")
-def query_cmd(scene_file, robot, database, planner, seed, outputs, no_trajectory, overrides, show, as_json):
+@click.option("--scene", "moveit_scene", type=click.Path(dir_okay=False), default=None,
+              help="A MoveIt planning scene (YAML); SCENE.yaml is then a MoveIt motion-plan request "
+                   "(start_state, goal_constraints.joint_constraints).")
+def query_cmd(scene_file, robot, database, planner, seed, outputs, no_trajectory, overrides, show, as_json,
+              moveit_scene):
     """Plan the obstacle-avoiding path and the smooth trajectory of SCENE.yaml.
 
     Reads the scene, extracts its OCQD subset from the database, finds start and goal
@@ -123,6 +127,9 @@ def query_cmd(scene_file, robot, database, planner, seed, outputs, no_trajectory
     same way; --option KEY=VALUE and the flags below override them), e.g. margin, e1, e2, max_rounds, optimize,
     objectives, duration, pop_size, generations: `armdb query --list-options` lists them
     all. Start equal to goal is an error (there is no motion to plan).
+
+    With --scene MOVEIT_SCENE.yaml, SCENE.yaml is a MoveIt motion-plan request: its
+    start_state and first goal's joint_constraints, by joint name (armdb.scene.moveit).
     """
     from ..pipeline import QueryRequest, query
     from ..plan.registry import DEFAULT
@@ -130,7 +137,12 @@ def query_cmd(scene_file, robot, database, planner, seed, outputs, no_trajectory
     if no_trajectory:
         _check_no_trajectory(outputs, show, overrides)
     request = QueryRequest(planner or DEFAULT, seed, not no_trajectory, overrides.options, outputs, database)
-    q = query(scene_file, request, robot)
+    scene = scene_file
+    if moveit_scene is not None:
+        from ..model.robot import load_robot
+        from ..scene.moveit import load_moveit
+        scene = load_moveit(scene_file, moveit_scene, robot if robot is not None else load_robot())
+    q = query(scene, request, robot)
     if as_json:
         click.echo(json.dumps(q.summary))
     else:
