@@ -64,3 +64,13 @@ def test_incremental_extraction_equals_full(robot, db20_path, rng):
     assert live.extract([]).blocked.sum() == live.scqd.sum()
     live.close()
     fresh.close()
+
+
+def test_query_refuses_a_moving_scene(tmp_path):
+    import yaml
+    from click.testing import CliRunner
+    from armdb.cli import main
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump({"obstacles": [MOVING], "start": {"joints_deg": [0] * 5},
+                                                     "goal": {"joints_deg": [30, 0, 0, 0, 0]}}))
+    r = CliRunner().invoke(main, ["query", str(tmp_path / "s.yaml"), "--no-trajectory"])
+    assert r.exit_code == 2 and "obstacles[0].motion" in r.output and len(r.output.strip().splitlines()) == 1

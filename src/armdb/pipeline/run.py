@@ -10,7 +10,8 @@ from ..cspace import exact
 from ..errors import PlanningError
 from ..model.robot import load_robot
 from ..plan import registry
-from ..scene import Scene, check_scene, load_scene
+from ..scene import Scene, fit_scene, load_scene
+from ..scene.motion import check_static
 from ..settings import Settings
 from ..traj.trajfile import plain
 from .extract import DatabaseSource, open_database
@@ -66,8 +67,9 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
     robot = robot if robot is not None else load_robot()
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
     where = scene_label(sc)
-    check_scene(robot, sc)
     settings = Settings.build(sc.options, request.options, where=f"{where}: options")
+    sc = fit_scene(robot, sc, settings.check.margin_m)     # check_scene, clouds cropped to the reach
+    check_static(sc)
     entry = registry.get(request.planner)
     targets = request.outputs.targets(request.trajectory)
     checker = exact.scene_checker(robot, sc.obstacles, settings.check)

@@ -87,3 +87,12 @@ def motion_end(scene_or_obstacles) -> float:
     """The last keyframe time of any obstacle (0 when nothing moves)."""
     obstacles = getattr(scene_or_obstacles, "obstacles", scene_or_obstacles)
     return max([o.motion.end for o in obstacles if o.motion is not None], default=0.0)
+
+
+def check_static(scene) -> None:
+    """SceneError naming the first obstacle with a motion: planning a path takes a still
+    scene (a moving one is extracted per time, ``obstacles_at``, through the Python API)."""
+    for i, o in enumerate(scene.obstacles):
+        if o.motion is not None:
+            raise SceneError(f"{scene.source or scene.name or 'scene'}: obstacles[{i}].motion: a path is planned "
+                             "in a still scene; extract obstacles_at(scene, t) per time through the Python API")
