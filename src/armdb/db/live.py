@@ -65,7 +65,8 @@ class LiveExtraction:
         t1 = time.perf_counter()
         removed, added = self._apply(changes)
         if removed.size or added.size:
-            occupied = np.union1d(np.setdiff1d(self.occupied, removed, assume_unique=True), added)
+            kept = np.delete(self.occupied, np.searchsorted(self.occupied, removed))   # sorted, disjoint
+            occupied = np.insert(kept, np.searchsorted(kept, added), added)
             if removed.size + added.size <= occupied.size:
                 self._count(removed, -1)
                 self._count(added, +1)
