@@ -112,3 +112,13 @@ def test_query_plans_a_moveit_request(robot, tmp_path, db20_path):
     path = np.radians(json.loads(r.output)["path"]["waypoints_deg"])
     np.testing.assert_allclose(path[0], start, atol=1e-6)
     np.testing.assert_allclose(path[-1], goal, atol=1e-6)
+
+
+def test_example_files(robot):
+    from pathlib import Path
+    d = Path(__file__).resolve().parent.parent / "examples" / "moveit"
+    scene = load_moveit(d / "motion_plan_request.yaml", d / "planning_scene.yaml", robot)
+    assert [o.kind for o in scene.obstacles] == ["box", "cylinder"]
+    np.testing.assert_allclose(scene.obstacles[0].pose[:3, :3],
+                               Rotation.from_quat([0, 0, 0.0998, 0.9950]).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(scene.start.joints_rad, [-1.0, 0.5, 0.4, 0.0, 0.0])
