@@ -15,7 +15,7 @@ from ..errors import DatabaseError, GridError, first_line
 from ..grid import VOXEL_ORDERS, JointGrid, VoxelGrid
 from ..cspace.cspace import CSpace
 from ..model.robot import load_robot
-from .live import LiveExtraction
+from .live import MAX_CONFIGS, LiveExtraction
 from .store import CHUNK, FORMAT, READABLE_FORMATS, check_heaps
 
 
@@ -272,9 +272,10 @@ class Database:
     def extract(self, scene_or_obstacles) -> CSpace:
         """The scene's blocked grid: OCQD rows of the obstacles' voxels, plus the SCQD. From
         the second call on, only what changed since the last call is re-extracted
-        (armdb.db.live); the first is a full extraction, which holds no state."""
+        (armdb.db.live; grids of at most live.MAX_CONFIGS configurations); the first is a
+        full extraction, which holds no state."""
         obstacles = getattr(scene_or_obstacles, "obstacles", scene_or_obstacles)
-        if self._live is not None or self._extracted:
+        if self._live is not None or (self._extracted and self.grid.size <= MAX_CONFIGS):
             if self._live is None:
                 self._live = LiveExtraction(self)
             return self._live.extract(obstacles)

@@ -19,6 +19,9 @@ import numpy as np
 from ..cspace.cspace import CSpace
 from ..errors import DatabaseError
 
+# the counts take 4 bytes a configuration: grids larger than this extract in full each time
+MAX_CONFIGS = 50_000_000
+
 
 def _key(shape) -> tuple:
     return (shape.kind, shape.pose.tobytes(), shape.size.tobytes(), float(shape.margin),
