@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SceneError
+from ..model.robot import urdf_joint_types
 from .fields import number
 from .format import Endpoint, Scene, parse_scene
 from .poses import quat_matrix
@@ -160,7 +161,6 @@ def planning_scene_obstacles(data, src: str) -> list[dict]:
 
 def _joints(names, values, robot, src, f) -> np.ndarray:
     """Joint values in the order of the robot's chain; SceneError naming what is wrong."""
-    from ..model.robot import urdf_joint_types
     if not isinstance(names, list) or not isinstance(values, list) or len(names) != len(values):
         raise _err(src, f, "needs lists name and position of one length")
     known = set(urdf_joint_types(robot.urdf_path)) if robot.urdf_path else set(robot.joint_names)
