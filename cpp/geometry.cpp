@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace armdb {
 
@@ -157,13 +158,55 @@ double point_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, c
   }
 }
 
+namespace {
+
+// Distance from the segment la + t d, t in [0, 1], to the box |x_k| <= h_k (box frame):
+// the squared distance is convex and quadratic between the t where a coordinate crosses a
+// face plane, so each piece's minimum is closed-form.
+double segment_box_distance(const Vector3d& la, const Vector3d& d, const Vector3d& h) {
+  double cut[8] = {0.0, 1.0};
+  int nc = 2;
+  for (int k = 0; k < 3; ++k) {
+    if (d[k] == 0.0) continue;
+    for (double side : {-h[k], h[k]}) {
+      const double t = (side - la[k]) / d[k];
+      if (t > 0.0 && t < 1.0) cut[nc++] = t;
+    }
+  }
+  std::sort(cut, cut + nc);
+  double best = std::numeric_limits<double>::infinity();
+  for (int i = 0; i + 1 < nc; ++i) {
+    const double t0 = cut[i], t1 = cut[i + 1], tm = 0.5 * (t0 + t1);
+    double A = 0.0, B = 0.0, C = 0.0;          // g(t) = A t^2 + B t + C on [t0, t1]
+    for (int k = 0; k < 3; ++k) {
+      const double x = la[k] + tm * d[k];
+      if (std::abs(x) <= h[k]) continue;
+      const double c = la[k] - (x > 0 ? h[k] : -h[k]);
+      A += d[k] * d[k], B += 2 * c * d[k], C += c * c;
+    }
+    auto g = [&](double t) { return (A * t + B) * t + C; };
+    double m = std::min(g(t0), g(t1));
+    if (A > 0) {
+      const double t = -B / (2 * A);
+      if (t > t0 && t < t1) m = std::min(m, g(t));
+    }
+    best = std::min(best, m);
+  }
+  return std::sqrt(std::max(best, 0.0));
+}
+
+}  // namespace
+
 double segment_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Vector3d& a, const Vector3d& b) {
   if (kind == SPHERE) return std::max(0.0, point_segment_distance(T.translation(), a, b) - s[0]);
   // in the primitive's frame, so each evaluation is a few flops
   const Eigen::Isometry3d Ti = T.inverse();
   const Vector3d la = Ti * a, lb = Ti * b;
-  const Eigen::Isometry3d I = Eigen::Isometry3d::Identity();
-  auto f = [&](double t) { return point_distance(kind, I, s, la + t * (lb - la)); };
+  if (kind == BOX) return segment_box_distance(la, lb - la, 0.5 * s);
+  auto f = [&](double t) {                  // the cylinder's point distance, convex along the segment
+    const Vector3d l = la + t * (lb - la);
+    return std::hypot(std::max(0.0, l.head<2>().norm() - s[0]), std::max(0.0, std::abs(l.z()) - 0.5 * s[1]));
+  };
   const double g = 0.5 * (std::sqrt(5.0) - 1.0);
   double lo = 0.0, hi = 1.0, x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = f(x1), f2 = f(x2);
   for (int it = 0; it < 60; ++it) {   // 0.618^60 ~ 3e-13 of the segment

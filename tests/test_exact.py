@@ -105,6 +105,41 @@ def test_axis_distance_is_eq1_by_sampling(robot, rng):
         assert abs(ch.axis_distance(x[None])[0] - total) < 1e-4
 
 
+class _PosedBox:
+    """A box at any pose (scene obstacles are axis-aligned), for the core's segment distance."""
+
+    def __init__(self, T, size):
+        self.T, self.size = T, np.asarray(size, dtype=np.float64)
+
+    def arrays(self):
+        return 1, self.T, self.size
+
+
+def test_axis_distance_to_rotated_boxes_matches_scipy(robot, rng):
+    """Eq. (1) against boxes at random poses, some crossing the links: each segment's
+    distance by scipy's bounded minimisation of the (convex) point-box distance."""
+    from scipy.optimize import minimize_scalar
+    from scipy.spatial.transform import Rotation
+
+    def seg_box(a, b, T, size):
+        la, lb = (T[:3, :3].T @ (p - T[:3, 3]) for p in (a, b))
+        f = lambda t: np.linalg.norm(np.maximum(np.abs(la + t * (lb - la)) - size / 2, 0))   # noqa: E731
+        r = minimize_scalar(f, bounds=(0, 1), method="bounded", options={"xatol": 1e-12})
+        return min(r.fun, f(0.0), f(1.0))
+
+    for x in rng.uniform(robot.lower, robot.upper, (12, 5)):
+        F = robot.fk(x)
+        pts = [(F[i - 1] @ robot.joint_origins[i - 1])[:3, 3] for i in range(1, 6)] + [(F[5] @ robot.tool)[:3, 3]]
+        boxes = []
+        for _ in range(3):
+            T = np.eye(4)
+            T[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+            T[:3, 3] = pts[int(rng.integers(1, 6))] + rng.uniform(-0.15, 0.15, 3)
+            boxes.append(_PosedBox(T, rng.uniform(0.02, 0.2, 3)))
+        want = sum(seg_box(pts[i], pts[i + 1], o.T, o.size) for i in range(5) for o in boxes)
+        assert abs(Checker(robot, boxes).axis_distance(x[None])[0] - want) < 1e-8
+
+
 def test_path_collisions_finds_the_edge(robot):
     from armdb.plan.validate import path_collisions
     q0 = np.zeros(5)

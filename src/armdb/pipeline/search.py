@@ -137,7 +137,7 @@ def plan_path(robot, db_or_cspace, scene: Scene, settings: Settings | dict | Non
     clock.merge(result.clock)
     ee = tcp_path_length(robot, result.qs, settings.check.step_rad, robot.chain)
     with clock.stage("path_clearance"):
-        clear = path_clearance(checker, result.qs)
+        clear = path_clearance(checker, result.qs, result.certificates)
     if exact.certifies(checker) and not clear["certified"]:
         raise PlanningError(f"{where}: the validated path could not be certified again (edge "
                             f"{clear['uncertified_edge']}); not returned")
@@ -145,27 +145,35 @@ def plan_path(robot, db_or_cspace, scene: Scene, settings: Settings | dict | Non
                       settings, scene, dict(result.info), clear)
 
 
-def path_clearance(checker, qs) -> dict:
+def path_clearance(checker, qs, known=None) -> dict:
     """The obstacle clearance along the polyline qs (M, n): ``certified_m`` a certified
     lower bound (each edge refined to within REPORT_TIGHT_M of the closest distance found;
     None without obstacles or when an edge is not certified: ``certified`` False and
     ``uncertified_edge`` its index then) and ``closest_m`` the smallest distance between the
     arm and an obstacle the certification found (an upper bound of the true minimum: the
-    two are within REPORT_TIGHT_M of it). All None for a checker that cannot certify."""
+    two are within REPORT_TIGHT_M of it). All None for a checker that cannot certify.
+    known: (2, M-1) the certified clearance and closest distance seen of every edge, from
+    the validation by the same checker (PlanResult.certificates): the edges are not
+    certified a second time then, only the ones that may hold the minimum refined."""
     qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
     out = {"certified": None, "certified_m": None, "closest_m": None, "uncertified_edge": None,
            "margin_m": float(getattr(checker, "margin", 0.0))}
     if len(qs) < 2 or not hasattr(checker, "certify_edges"):
         return out
-    c = checker.certify_edges(qs[:-1], qs[1:])
-    out["certified"] = bool(c.ok.all())
-    if not out["certified"]:
-        out["uncertified_edge"] = int(np.argmin(c.ok))
-    elif checker.n_obstacles:
+    if known is not None and np.shape(known) == (2, len(qs) - 1) and not np.isnan(known).any():
+        clearance, seen = known[0], known[1]
+    else:
+        c = checker.certify_edges(qs[:-1], qs[1:])
+        clearance, seen = c.clearance, c.seen
+        if not c.ok.all():
+            out["certified"], out["uncertified_edge"] = False, int(np.argmin(c.ok))
+            return out
+    out["certified"] = True
+    if checker.n_obstacles:
         # only the edges that may hold the path's minimum are refined, to the closest distance found
-        cap = float(c.seen.min())
-        low = np.flatnonzero(c.clearance < cap - exact.REPORT_TIGHT_M)
+        cap = float(seen.min())
+        low = np.flatnonzero(clearance < cap - exact.REPORT_TIGHT_M)
         t = checker.certify_edges(qs[low], qs[low + 1], tight=exact.REPORT_TIGHT_M, cap=cap)
-        out["certified_m"] = float(min(np.delete(c.clearance, low).min(initial=np.inf), t.clearance.min(initial=np.inf)))
+        out["certified_m"] = float(min(np.delete(clearance, low).min(initial=np.inf), t.clearance.min(initial=np.inf)))
         out["closest_m"] = float(min(cap, t.seen.min(initial=np.inf)))
     return out

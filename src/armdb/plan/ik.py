@@ -247,8 +247,11 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     m = len(candidates)
     if m == 0:
         return None, "unreachable"
-    dis = np.full(m, np.nan)
-    hit0 = np.asarray(checker.collides(candidates), dtype=bool)
+    # Eq. (1) ignores the roll and collisions: one call for every candidate, so that the
+    # collision checks can follow the ranking and stop at the first that snaps
+    dis = np.asarray(checker.axis_distance(candidates), dtype=np.float64)
+    hit0 = np.zeros(m, dtype=bool)
+    checked = np.zeros(m, dtype=bool)
 
     def take(q, i, g):
         return _choice(grid, q, g, float(dis[i]), candidates, dis)
@@ -257,24 +260,25 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     # cannot linger at a limit, and the planner may have to keep off limit cells
     margin = grid.step_rad / 2 if grid is not None else 0.0
     near_limit = np.min(np.minimum(candidates - robot.lower, robot.upper - candidates), axis=1) < margin
-
-    def order(idx):
-        return idx[np.lexsort((-dis[idx], near_limit[idx]))]
-
+    ranked = np.lexsort((-dis, near_limit))
+    tried = 0
+    for i in _free_in_order(checker, candidates, ranked, hit0, checked):
+        g = _snap(grid, blocked, checker, candidates[i], max_step_rad)
+        if g is not None:
+            return take(candidates[i], i, g), ""
+        tried += 1
+        if tried == max_snaps:
+            break
+    todo = np.flatnonzero(~checked)
+    if len(todo):
+        hit0[todo] = np.asarray(checker.collides(candidates[todo]), dtype=bool)
     f0 = np.flatnonzero(~hit0)
-    if len(f0):
-        dis[f0] = np.asarray(checker.axis_distance(candidates[f0]), dtype=np.float64)
-        for i in order(f0)[:max_snaps]:
-            g = _snap(grid, blocked, checker, candidates[i], max_step_rad)
-            if g is not None:
-                return take(candidates[i], i, g), ""
     rest = np.flatnonzero(hit0)
     any_free = len(f0) > 0
     if q5_values is not None and len(q5_values) > 1 and len(rest):
         rest, rolls = _free_rolls(checker, candidates, rest, q5_values[1:])
         if len(rest):
             any_free = True
-            dis[rest] = np.asarray(checker.axis_distance(candidates[rest]), dtype=np.float64)
             for r in np.lexsort((-dis[rest], near_limit[rest]))[:max_snaps]:
                 q = candidates[rest[r]].copy()
                 q[-1] = rolls[r]
@@ -284,6 +288,19 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     if not any_free:
         return None, "collides"
     return None, "no free grid configuration near any collision-free solution"
+
+
+def _free_in_order(checker, candidates, order, hit, checked, first: int = 4):
+    """The candidates ``order`` that do not collide, in that order, checked in batches of
+    growing size (``first``, then 4 times as many, ...); ``hit`` and ``checked`` record
+    what was checked."""
+    lo, n = 0, first
+    while lo < len(order):
+        part = order[lo:lo + n]
+        hit[part] = np.asarray(checker.collides(candidates[part]), dtype=bool)
+        checked[part] = True
+        yield from part[~hit[part]]
+        lo, n = lo + n, 4 * n
 
 
 def _free_rolls(checker, candidates, idx, q5_values):

@@ -16,3 +16,4 @@ class PlanResult:
     rounds: int                        # search + validation rounds used
     clock: StageClock                  # seconds and exact checks per stage of the planner
     info: dict = field(default_factory=dict)
+    certificates: np.ndarray | None = None   # (2, N-1) per edge of qs: certified clearance, closest seen

@@ -66,6 +66,6 @@ def solve(problem: PlanningProblem, settings: RRTSettings) -> PlanResult:
             raise PlanningError(f"{where}: RRT found no path within {cap} iterations (options.rrt_iterations)")
         qs, bad = validate_round(problem, path, lazy, clock)
         if not bad:
-            return PlanResult(qs, path, rnd, clock.stop(), info)
+            return PlanResult(qs, path, rnd, clock.stop(), info, lazy.certs)
     raise PlanningError(f"{where}: no exactly collision-free RRT path within {settings.validation_rounds} rounds "
                         f"(options.max_rounds)")

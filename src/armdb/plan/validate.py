@@ -70,13 +70,15 @@ def tcp_path_length(robot, qs, max_step_rad: float = np.radians(1.0), chain=None
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
 
 
-def path_collisions(checker, qs, max_step_rad: float, todo=None):
+def path_collisions(checker, qs, max_step_rad: float, todo=None, certs=None):
     """(edges bool (M-1,), vertices bool (M,)) of the polyline qs, from one batched call.
     An edge is marked when it is not certified (or any of its samples collides), or an
     endpoint collides.
 
     todo: indices of the edges to check (default all); the others, and the vertices that
     touch none of them, are left False (the caller knows them to be free).
+    certs: a (2, M-1) array that gets each checked edge's certified obstacle clearance and
+    closest distance seen (EdgeCertificates ``clearance``, ``seen``; certifying checkers only).
     """
     qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
     m = len(qs)
@@ -91,7 +93,10 @@ def path_collisions(checker, qs, max_step_rad: float, todo=None):
     vs = np.unique(np.concatenate([todo, todo + 1]))
     if certifies(checker):
         vert[vs] = np.asarray(checker.collides(qs[vs]), dtype=bool)
-        edges[todo] = ~checker.certify_edges(qs[todo], qs[todo + 1]).ok
+        c = checker.certify_edges(qs[todo], qs[todo + 1])
+        edges[todo] = ~c.ok
+        if certs is not None:
+            certs[0, todo], certs[1, todo] = c.clearance, c.seen
         edges |= vert[:-1] | vert[1:]
         return edges, vert
     d = qs[todo + 1] - qs[todo]
@@ -129,13 +134,16 @@ class LazyConstraints:
     """What exact validation has found so far: grid configurations found colliding
     (``blocked`` is copied on first change; ``log`` lists them), 5-D grid edges found
     colliding (``edges5``, pairs of flat ids) and grid edges found free (``free5``, pairs
-    (smaller id, larger id), not checked again)."""
+    (smaller id, larger id), not checked again; with a certifying checker ``cert5`` keeps
+    their (clearance, seen), and ``certs`` those of the edges of the last path checked)."""
 
     def __init__(self, blocked):
         self.blocked = blocked
         self._own = False
         self.edges5: set[tuple[int, int]] = set()
         self.free5: set[tuple[int, int]] = set()
+        self.cert5: dict[tuple[int, int], np.ndarray] = {}
+        self.certs: np.ndarray | None = None
         self.log: list[tuple] = []          # grid configurations blocked here, in order
 
     def block(self, index5):
@@ -171,7 +179,8 @@ def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: L
     for i, pr in enumerate(pairs):
         if pr in lazy.free5:
             todo[i + off] = False
-    edges, vert = path_collisions(checker, qs, max_step_rad, np.flatnonzero(todo))
+    certs = np.full((2, len(qs) - 1), np.nan) if certifies(checker) else None
+    edges, vert = path_collisions(checker, qs, max_step_rad, np.flatnonzero(todo), certs)
     ends_ok = True
     if off and edges[0] and not vert[1]:
         ends_ok = False
@@ -190,7 +199,28 @@ def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: L
                 lazy.forbid(ids[i], ids[i + 1])
         elif todo[i + off]:
             lazy.free5.add(pairs[i])
+            if certs is not None:
+                lazy.cert5[pairs[i]] = certs[:, i + off]
+        elif certs is not None and pairs[i] in lazy.cert5:
+            certs[:, i + off] = lazy.cert5[pairs[i]]
+    lazy.certs = certs
     return qs, bad, ends_ok
+
+
+def merged_certificates(certs, keep, n_points: int, off: int):
+    """The (clearance, seen) of the edges of the polyline through path points ``keep`` (of
+    ``n_points`` grid points; exact start segment first when off = 1, exact goal segment
+    last when certs has one more edge), from ``certs`` (2, E) of the full polyline: a merged
+    edge runs through the points it drops, so it is the union of the edges it replaces and
+    their smallest bounds hold for it. None when some edge has none."""
+    if certs is None or len(keep) == 0 or np.isnan(certs).any():
+        return None
+    goal_seg = certs.shape[1] > off + n_points - 1
+    starts = np.concatenate([[0] * off, np.asarray(keep[:-1], dtype=np.int64) + off,
+                             [off + n_points - 1] * goal_seg]).astype(np.int64)
+    if len(starts) == 0:
+        return np.zeros((2, 0))
+    return np.minimum.reduceat(certs, starts, axis=1)
 
 
 def validate_round(problem, path5, lazy: LazyConstraints, clock):
