@@ -271,7 +271,7 @@ def _scene_api():
 
 
 def _query_available():
-    if "query" not in main.commands:
+    if main.get_command(None, "query") is None:
         pytest.skip("armdb query is not written yet")
 
 

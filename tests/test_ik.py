@@ -113,6 +113,28 @@ def test_choice_is_the_eq1_maximiser(robot, grid):
     assert np.array_equal(choice.index, grid.nearest_index(choice.q))
 
 
+def test_collision_checks_follow_the_eq1_ranking(robot, grid):
+    """Eq. (1) once for every candidate, then collision checks in its order until one snaps:
+    the Eq. (1) maximiser (Table 6's scene 4 start, whose best two are the mirror shoulder
+    solutions: equal Eq. (1) but for rounding) after a few checks, not one per candidate."""
+    from armdb.cspace.exact import Checker
+    from armdb.scene import Obstacle
+    obs = [Obstacle("box", np.array([0.5791, -0.3345, 0.9046]), size=np.full(3, 0.0645)),
+           Obstacle("sphere", np.array([0.7742, -0.1306, 0.8515]), radius=0.0503)]
+    cands = ik_solutions(robot, np.array([0.0399, -0.3098, 0.6262]), 36, (0.0,))
+    d = Checker(robot, obs).axis_distance(cands)
+    inside = np.min(np.minimum(cands - robot.lower, robot.upper - cands), axis=1) >= grid.step_rad / 2
+    i, j = np.argsort(-np.where(inside, d, -np.inf))[:2]
+    assert abs(d[i] - d[j]) < 1e-9 and abs(cands[i, 0] - cands[j, 0]) > np.radians(90)   # a mirror pair
+    ch = BoxChecker(dis_fn=lambda q: d[[int(np.flatnonzero((cands == x).all(1))[0]) for x in q]])
+    blocked = np.zeros(grid.shape, dtype=bool)
+    choice, why = choose_configuration(robot, grid, blocked, ch, cands, (0.0,), np.radians(1))
+    assert choice is not None, why
+    assert np.allclose(choice.q, cands[i]) or np.allclose(choice.q, cands[j])
+    # collision checks (the candidates' and the snap's samples) beside Eq. (1)'s len(cands)
+    assert ch.n_checks - len(cands) < len(cands) // 2
+
+
 def test_snapping_avoids_blocked_grid_points(robot, grid):
     q = np.radians([-5.0, 3.0, 2.0, 1.0, 0.0])
     blocked = np.zeros(grid.shape, dtype=bool)

@@ -12,6 +12,19 @@ from .errors import ArmdbError
 
 
 class _Group(click.Group):
+    """The command group: each command's module is imported when it is asked for."""
+
+    def list_commands(self, ctx):
+        from .commands import MODULES
+        return sorted(set(self.commands) | set(MODULES))
+
+    def get_command(self, ctx, name):
+        if name not in self.commands:
+            from .commands import load
+            for cmd in load(name):
+                self.add_command(cmd)
+        return self.commands.get(name)
+
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
@@ -33,10 +46,3 @@ def main():
     plans a path and trajectory. `armdb verify` and `armdb show` check and display it.
     """
 
-
-def _register():
-    from .commands import register
-    register(main)
-
-
-_register()
