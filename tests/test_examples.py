@@ -51,6 +51,37 @@ def test_paper_scene_plans(request, robot, name, planner):
     assert not cs.blocked[tuple(res.grid_path.T)].any()
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("planner", ["split", "rrt"])
+def test_validation_certificates_bound_each_returned_edge(request, robot, planner):
+    """The grid planners return each edge's certified clearance and closest distance from
+    their validation (merged straight runs: the smallest of the edges they replace): per
+    edge, at least the margin and at most the edge's smallest distance by the independent
+    oracle (pinocchio + coal) at 0.25 deg."""
+    pytest.importorskip("armdb._core")
+    from armdb.cspace.exact import Checker
+    from armdb.pipeline.endpoints import resolve_endpoints
+    from armdb.plan import registry
+    from armdb.plan.problem import PlanningProblem
+    from armdb.scene import load_scene
+    from armdb.settings import Settings
+    from oracle import PinOracle
+    scene = load_scene(SCENES / "paper_table2.yaml")
+    st = Settings.build(scene.options)
+    ch = Checker(robot, scene.obstacles, margin=st.check.margin_m)
+    cs = request.getfixturevalue("db20").extract(grown(scene.obstacles, st.check.margin_m))
+    start, goal = resolve_endpoints(robot, cs, ch, scene, st, "test")
+    entry = registry.get(planner)
+    r = entry.solve(PlanningProblem(robot.lower, robot.upper, start, goal, ch, st.check.step_rad, cs, 0, "test"),
+                    st.get(entry.settings))
+    assert r.certificates.shape == (2, len(r.qs) - 1)
+    oracle = PinOracle(robot.urdf_path, scene.obstacles)
+    for k, (clear, seen) in enumerate(r.certificates.T):
+        hit, d = oracle.polyline(r.qs[k:k + 2], 0.25)
+        assert not hit.any()
+        assert st.check.margin_m - 1e-9 <= clear <= min(d.min(), seen) + 1e-9, k
+
+
 def test_straight_runs_merge_through_obstacle_free_points(request, robot):
     """Step 2's merging (the paper: intermediate points of value 0 on a straight run) fires
     on the paper's scenes, and every merged-away grid point lies on its segment, is free
