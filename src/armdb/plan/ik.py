@@ -239,7 +239,7 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     candidates: (M, 5) solutions with the preferred roll q5 = q5_values[0] (None: the last
     joint is not a free roll; candidates are used as they are). Pass 1 ranks the
     candidates that are free with the preferred roll by Eq. (1) and takes the first that
-    snaps. Pass 2, only if pass 1 finds none, gives the other candidates the other roll
+    snaps (collisions checked in that order, only as far as needed). Pass 2, only if pass 1 finds none, gives the other candidates the other roll
     values (nearest the preferred first). Eq. (1) measures the links' axis segments, which
     J5's roll leaves in place, so it is evaluated once per candidate.
     Returns (EndpointChoice or None, reason when None).
