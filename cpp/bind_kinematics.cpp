@@ -1,4 +1,4 @@
-// armdb._core bindings: the compiled chain (forward kinematics, position IK, geometry poses,
+// armdb._core bindings: the compiled chain (forward kinematics, TCP pose IK, geometry poses,
 // contacts of geometry pairs).
 #include <tuple>
 #include <vector>
@@ -100,13 +100,21 @@ void bind_kinematics(py::module_& m) {
         }
         return out;
       }, "World frames (N, bodies, 4, 4) of the bodies (chain, then mimic) for joint angles q (N, dof), rad.")
-      .def("position_ik", [](const PyChain& pc, Arr<double> p, Arr<double> seeds, Arr<double> lo, Arr<double> hi,
-                             double tol, int iterations) {
+      .def("tcp_ik", [](const PyChain& pc, Arr<double> p, Arr<double> seeds, Arr<double> lo, Arr<double> hi,
+                        double tol, int iterations, py::object rotation, double w) {
         const int n = pc.chain.n;
         if (seeds.ndim() != 2 || seeds.shape(1) != n) throw std::invalid_argument("seeds must have shape (S, dof)");
         check_shape(p, {3}, "p");
         check_shape(lo, {n}, "lo");
         check_shape(hi, {n}, "hi");
+        Eigen::Matrix3d R;
+        const bool oriented = !rotation.is_none();
+        if (oriented) {
+          const auto r = rotation.cast<Arr<double>>();
+          check_shape(r, {3, 3}, "rotation");
+          for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b) R(a, b) = r.at(a, b);
+        }
         const int64_t S = seeds.shape(0);
         py::array_t<double> q({py::ssize_t(S), py::ssize_t(n)});
         py::array_t<double> err(S);
@@ -117,11 +125,14 @@ void bind_kinematics(py::module_& m) {
         {
           py::gil_scoped_release nogil;
           for (int64_t i = 0; i < S; ++i)
-            E[i] = position_ik(pc.chain, target, lo.data(), hi.data(), Q + i * n, iterations, tol);
+            E[i] = pose_ik(pc.chain, target, oriented ? &R : nullptr, w, lo.data(), hi.data(), Q + i * n,
+                           iterations, tol);
         }
         return py::make_tuple(q, err);
       }, py::arg("p"), py::arg("seeds"), py::arg("lo"), py::arg("hi"), py::arg("tol"), py::arg("iterations"),
-         "Position IK of the TCP from each seed (S, dof): (q (S, dof), |p - TCP(q)| (S,)).")
+         py::arg("rotation") = py::none(), py::arg("w") = 0.1,
+         "IK of the TCP from each seed (S, dof): position p, and orientation `rotation` (3x3) when given, its "
+         "error weighted by w (m per rad). Returns (q (S, dof), error norm (S,)).")
       .def("geom_poses", [](const PyChain& pc, Arr<double> q) {
         const int n = pc.chain.n;
         if (q.ndim() != 2 || q.shape(1) != n) throw std::invalid_argument("q must have shape (N, dof)");

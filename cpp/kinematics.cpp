@@ -87,33 +87,48 @@ double Chain::frame_distance(int a, int b) const {
 
 namespace {
 
-// e = p - TCP(q) and the TCP position Jacobian (3 x n): column j = a_j x (tcp - o_j).
-void tcp_error(const Chain& c, const Eigen::Vector3d& p, const double* q, std::vector<Eigen::Isometry3d>& F,
-               Eigen::Vector3d& e, Eigen::Matrix3Xd& J) {
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+using Matrix6Xd = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+
+// The TCP's error (p - TCP(q); with R, w * the rotation vector of R * R(q)^T) and its
+// Jacobian: column j = (a_j x (tcp - o_j), w * a_j). Without R the last three rows are 0.
+void tcp_error(const Chain& c, const Eigen::Vector3d& p, const Eigen::Matrix3d* R, double w, const double* q,
+               std::vector<Eigen::Isometry3d>& F, Vector6d& e, Matrix6Xd& J) {
   c.fk(q, F.data());
-  const Eigen::Vector3d tcp = (F[c.n] * c.tool).translation();
-  e = p - tcp;
-  for (int j = 0; j < c.n; ++j)
-    J.col(j) = (F[j + 1].linear() * c.axes[j]).cross(tcp - F[j + 1].translation());
+  const Eigen::Isometry3d T = F[c.n] * c.tool;
+  const Eigen::Vector3d tcp = T.translation();
+  e.head<3>() = p - tcp;
+  e.tail<3>().setZero();
+  J.bottomRows<3>().setZero();
+  if (R) {
+    const Eigen::AngleAxisd d(*R * T.linear().transpose());
+    e.tail<3>() = w * d.angle() * d.axis();
+  }
+  for (int j = 0; j < c.n; ++j) {
+    const Eigen::Vector3d a = F[j + 1].linear() * c.axes[j];
+    J.col(j).head<3>() = a.cross(tcp - F[j + 1].translation());
+    if (R) J.col(j).tail<3>() = w * a;
+  }
 }
 
 }  // namespace
 
-double position_ik(const Chain& c, const Eigen::Vector3d& p, const double* lo, const double* hi, double* q,
-                   int iterations, double tol) {
+double pose_ik(const Chain& c, const Eigen::Vector3d& p, const Eigen::Matrix3d* R, double w, const double* lo,
+               const double* hi, double* q, int iterations, double tol) {
   const int n = c.n;
   std::vector<Eigen::Isometry3d> F(c.bodies());
-  Eigen::Vector3d e, en;
-  Eigen::Matrix3Xd J(3, n), Jn(3, n);
+  Vector6d e, en;
+  Matrix6Xd J(6, n), Jn(6, n);
   std::vector<double> qn(n);
-  tcp_error(c, p, q, F, e, J);
+  tcp_error(c, p, R, w, q, F, e, J);
   double lam = 1e-2;
   const double stop = (0.01 * tol) * (0.01 * tol);
   for (int it = 0; it < iterations && e.squaredNorm() > stop; ++it) {
-    const Eigen::Matrix3d A = J * J.transpose() + lam * lam * Eigen::Matrix3d::Identity();
+    Eigen::Matrix<double, 6, 6> A = J * J.transpose();
+    A.diagonal().array() += lam * lam;
     const Eigen::VectorXd dq = J.transpose() * A.ldlt().solve(e);
     for (int j = 0; j < n; ++j) qn[j] = std::clamp(q[j] + dq[j], lo[j], hi[j]);
-    tcp_error(c, p, qn.data(), F, en, Jn);
+    tcp_error(c, p, R, w, qn.data(), F, en, Jn);
     if (en.squaredNorm() < e.squaredNorm()) {
       std::copy(qn.begin(), qn.end(), q);
       e = en;

@@ -64,10 +64,12 @@ struct Chain {
 
 double bounding_radius(int kind, const Eigen::Vector3d& size);
 
-// Position-only IK of the TCP from the seed q (updated in place): damped least squares
-// (Levenberg-Marquardt, analytic Jacobian, every step clipped to [lo, hi]) for at most
-// `iterations` steps or until the error is below tol / 100. Returns |p - TCP(q)|.
-double position_ik(const Chain& c, const Eigen::Vector3d& p, const double* lo, const double* hi, double* q,
-                   int iterations, double tol);
+// IK of the TCP from the seed q (updated in place): damped least squares (Levenberg-
+// Marquardt, analytic Jacobian, every step clipped to [lo, hi]) for at most `iterations`
+// steps or until the error is below tol / 100. R: the TCP's orientation too (nullptr:
+// position only), its error a rotation vector weighted by w (m per rad). Returns the
+// error's norm, sqrt(|p - TCP(q)|^2 + w^2 angle^2).
+double pose_ik(const Chain& c, const Eigen::Vector3d& p, const Eigen::Matrix3d* R, double w, const double* lo,
+               const double* hi, double* q, int iterations, double tol);
 
 }  // namespace armdb

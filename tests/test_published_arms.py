@@ -123,3 +123,32 @@ def test_query_and_verify_end_to_end(arm, tmp_path):
     r = CliRunner().invoke(main, ["verify", str(traj)])
     assert r.exit_code == 0, r.output
     assert "contacts: none" in r.output and "result: ok" in r.output
+
+
+def test_query_reaches_an_oriented_goal(arm, tmp_path):
+    """A goal with its TCP orientation (the pose pinocchio gives a free grid configuration):
+    the trajectory ends there by pinocchio's FK (1e-6 m, 1e-5 rad), Step 3 matched every
+    joint after the third, and the path is free by the oracle."""
+    from test_orientation import angle_between
+    from test_urdf_model import pin_tcp
+    name, urdf, robot, db, oracle, path = arm
+    rng = np.random.default_rng(11)
+    free = np.argwhere(~db.scqd)
+    a, b = free[rng.integers(len(free))], free[rng.integers(len(free))]
+    T = pin_tcp(urdf, robot, db.grid.config_rad(b)[None], PUBLISHED[name][1])[0]
+    wxyz = np.roll(oracle.pin.Quaternion(T[:3, :3]).coeffs(), 1)     # pinocchio's (x, y, z, w)
+    scene = tmp_path / "scene.yaml"
+    scene.write_text(json.dumps({"name": f"{name}-oriented", "obstacles": [],
+                                 "start": {"joints_deg": np.degrees(db.grid.config_rad(a)).tolist()},
+                                 "goal": {"position": T[:3, 3].tolist(), "orientation": {"wxyz": wxyz.tolist()}}}))
+    traj, wp = tmp_path / "traj.json", tmp_path / "path.json"
+    r = CliRunner().invoke(main, ["query", str(scene), "--db", str(path), "--out", str(traj), "--path-out", str(wp),
+                                  "--no-optimize", *_robot_args(name, urdf)])
+    assert r.exit_code == 0, r.output
+    p = json.loads(wp.read_text())
+    assert np.asarray(p["grid_path"]).shape[1] == robot.dof
+    q_end = np.array(json.loads(traj.read_text())["q"][-1])          # rad
+    Te = pin_tcp(urdf, robot, q_end[None], PUBLISHED[name][1])[0]
+    assert np.linalg.norm(Te[:3, 3] - T[:3, 3]) < 1e-6
+    assert angle_between(Te[:3, :3], T[:3, :3]) < 1e-5
+    assert not oracle.hits_path(np.radians(p["waypoints_deg"]), [])

@@ -1,6 +1,7 @@
 """Step 1: start and goal configurations.
 
-Position-only inverse kinematics of the TCP over all solution branches, then the choice
+Inverse kinematics of the TCP (its position; its orientation too when the scene gives
+one) over all solution branches, then the choice
 the paper makes: among the solutions within the limits and free of collision, the one
 whose links are farthest from the obstacles by Eq. (1) (``checker.axis_distance``). The
 choice is snapped to the nearest free grid configuration (the paper's "standard point
@@ -145,27 +146,32 @@ def _dedupe(q, tol=1e-7):
 
 
 def numeric_ik(robot, p, n_seeds: int = 32, seed: int = 0, q5_values=None, tol: float = 1e-7,
-               iterations: int = 60) -> np.ndarray:
-    """Position IK of any serial arm: damped least squares (Levenberg-Marquardt on the TCP
-    position, analytic Jacobian, steps clipped to the joint limits; in C++,
-    ``Chain.position_ik``) from ``n_seeds`` random configurations. Returns the distinct
-    solutions (M, dof) rad within the limits whose TCP is within ``tol`` m of p."""
+               iterations: int = 60, rotation=None, w: float = 0.1) -> np.ndarray:
+    """IK of any serial arm: damped least squares (Levenberg-Marquardt on the TCP position,
+    and on its orientation when ``rotation`` (3x3) is given, its error a rotation vector
+    weighted by w m/rad; analytic Jacobian, steps clipped to the joint limits; in C++,
+    ``Chain.tcp_ik``) from ``n_seeds`` random configurations. Returns the distinct solutions
+    (M, dof) rad within the limits whose error is below ``tol`` (m)."""
     rng = np.random.default_rng(seed)
     p = np.asarray(p, dtype=np.float64)
     lo, hi = robot.lower, robot.upper
     q = lo + (hi - lo) * rng.random((n_seeds, robot.dof))
     if q5_values is not None and robot.dof == 5:
         q[:, 4] = np.resize(np.asarray(q5_values, dtype=np.float64), n_seeds)
-    q, err = robot.chain.position_ik(p, q, lo, hi, tol, iterations)
+    if rotation is not None:
+        rotation = np.asarray(rotation, dtype=np.float64)
+        iterations = max(iterations, 100)
+    q, err = robot.chain.tcp_ik(p, q, lo, hi, tol, iterations, rotation, w)
     return _dedupe(q[err < tol], 1e-5)
 
 
-def ik_solutions(robot, p, n_phi: int = 36, q5_values=(0.0,), seed: int = 0) -> np.ndarray:
-    """Configurations (M, dof) rad within the limits whose TCP is at p."""
-    geo = yaw_planar_geometry(robot)
+def ik_solutions(robot, p, n_phi: int = 36, q5_values=(0.0,), seed: int = 0, rotation=None) -> np.ndarray:
+    """Configurations (M, dof) rad within the limits whose TCP is at p (and has the
+    orientation ``rotation``, 3x3, when given: numerically)."""
+    geo = yaw_planar_geometry(robot) if rotation is None else None
     if geo is not None:
         return analytic_ik(robot, geo, p, n_phi, q5_values)
-    return numeric_ik(robot, p, n_seeds=max(8, n_phi), seed=seed, q5_values=q5_values)
+    return numeric_ik(robot, p, n_seeds=max(8, n_phi), seed=seed, q5_values=q5_values, rotation=rotation)
 
 
 # --------------------------------------------------------------------------------------
@@ -323,27 +329,28 @@ def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str 
         return _choice(grid, q, idx)
     p = np.asarray(ep.position, dtype=np.float64)
     pos = "[" + ", ".join(f"{x:g}" for x in p) + "]"
-    # sample the approach angle coarsely first; only when every solution collides, finely
+    what = f"{field}.position: {pos}" + (f" with {field}.orientation" if ep.orientation is not None else "")
+    geo = yaw_planar_geometry(robot) if ep.orientation is None else None
+    # sample the approach angle (seeds) coarsely first; only when every solution collides, finely
     for n in (n_phi, 4 * n_phi):
         q5v = q5_samples(robot, grid)
-        if yaw_planar_geometry(robot) is None:      # generic arm: the last joint may move the TCP
-            cands, q5v = ik_solutions(robot, p, n_phi=n, q5_values=None), None
+        if geo is None:      # generic arm or an orientation: the last joint may move the TCP
+            cands, q5v = ik_solutions(robot, p, n_phi=n, q5_values=None, rotation=ep.orientation), None
         else:
             cands = ik_solutions(robot, p, n_phi=n, q5_values=q5v[:1])
         if len(cands) == 0:
-            geo = yaw_planar_geometry(robot)
-            any_branch = geo is not None and len(_raw_reach(robot, geo, p, n)) > 0
-            if any_branch:
-                raise SceneError(f"{where}: {field}.position: {pos} is reachable only outside the joint limits")
-            raise SceneError(f"{where}: {field}.position: {pos} is out of the arm's reach")
+            if geo is not None and len(_raw_reach(robot, geo, p, n)) > 0:
+                raise SceneError(f"{where}: {what} is reachable only outside the joint limits")
+            raise SceneError(f"{where}: {what} is out of the arm's reach"
+                             + (" (or outside the joint limits)" if geo is None else ""))
         choice, why = choose_configuration(robot, grid, blocked, checker, cands, q5v, max_step_rad)
         if choice is not None or why != "collides":
             break
     if choice is None:
         if why == "collides":
-            raise SceneError(f"{where}: {field}.position: {pos}: the arm collides there in every "
+            raise SceneError(f"{where}: {what}: the arm collides there in every "
                              f"inverse-kinematics solution ({len(cands)} tried)")
-        raise PlanningError(f"{where}: {field}.position: {pos}: {why} (step {grid.step_deg:g} deg)")
+        raise PlanningError(f"{where}: {what}: {why} (step {grid.step_deg:g} deg)")
     return choice
 
 

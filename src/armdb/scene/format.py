@@ -10,6 +10,8 @@ Format (YAML, metres, degrees only in ``joints_deg``)::
       - {type: box,      center: [0.30, 0.10, 0.10], size: [0.1, 0.1, 0.1]}   # or size: 0.1 (cube)
       - {type: cylinder, center: [0.35, 0.30, 0.20], radius: 0.05, height: 0.15}
     start: {position: [0.460, 0.088, 0.076]}   # TCP position, or {joints_deg: [q1, ..., q5]}
+    # a position may add the TCP's orientation: {wxyz: [w, x, y, z]} or {rpy_deg: [r, p, y]}
+    # start: {position: [0.4, 0.1, 0.3], orientation: {rpy_deg: [180, 0, 90]}}
     goal:  {position: [0.200, 0.400, 0.100]}
     options: {e1: 1.0}            # see armdb.settings.OPTION_SPECS; all optional
 
@@ -77,10 +79,12 @@ def grown(obstacles, margin: float) -> tuple[Obstacle, ...]:
 @dataclass(frozen=True)
 class Endpoint:
     """A start or goal: exactly one of position (m, TCP) or joint angles (rad; the file's
-    ``joints_deg``)."""
+    ``joints_deg``). orientation: the TCP frame's rotation in the world (3x3), with a
+    position only; None: any."""
 
     position: np.ndarray | None = None
     joints_rad: np.ndarray | None = None
+    orientation: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -156,14 +160,32 @@ def _obstacle(d, src, f) -> Obstacle:
                     height=_number(d["height"], src, f"{f}.height", True))
 
 
+def orientation_matrix(d, src, f) -> np.ndarray:
+    """The rotation (3x3) of an endpoint's ``orientation``: {wxyz: [w, x, y, z]} (a non-zero
+    quaternion, normalised) or {rpy_deg: [roll, pitch, yaw]} (URDF's rpy: about the fixed
+    x, then y, then z axis)."""
+    from scipy.spatial.transform import Rotation
+    if not isinstance(d, dict) or len(d) != 1 or next(iter(d)) not in ("wxyz", "rpy_deg"):
+        raise _err(src, f, "must be {wxyz: [w, x, y, z]} or {rpy_deg: [roll, pitch, yaw]}")
+    if "rpy_deg" in d:
+        return Rotation.from_euler("xyz", _vector(d["rpy_deg"], 3, src, f"{f}.rpy_deg"), degrees=True).as_matrix()
+    w = _vector(d["wxyz"], 4, src, f"{f}.wxyz")
+    if np.linalg.norm(w) < 1e-9:
+        raise _err(src, f"{f}.wxyz", "must not be zero")
+    return Rotation.from_quat(np.roll(w, -1)).as_matrix()
+
+
 def _endpoint(d, src, f) -> Endpoint:
     if not isinstance(d, dict):
         raise _err(src, f, "must be a mapping with position or joints_deg")
-    _unknown(d, ("position", "joints_deg"), src, f)
+    _unknown(d, ("position", "joints_deg", "orientation"), src, f)
     if ("position" in d) == ("joints_deg" in d):
         raise _err(src, f, "give exactly one of position (m) or joints_deg")
     if "position" in d:
-        return Endpoint(position=_vector(d["position"], 3, src, f"{f}.position"))
+        rot = orientation_matrix(d["orientation"], src, f"{f}.orientation") if "orientation" in d else None
+        return Endpoint(position=_vector(d["position"], 3, src, f"{f}.position"), orientation=rot)
+    if "orientation" in d:
+        raise _err(src, f"{f}.orientation", "goes with a position, not with joints_deg")
     j = d["joints_deg"]
     if not isinstance(j, (list, tuple)) or len(j) == 0:
         raise _err(src, f"{f}.joints_deg", "must be a list of joint angles in degrees")
