@@ -94,3 +94,35 @@ def test_draw_scene_draws_the_requested_poses():
     np.testing.assert_allclose(tcp, ROBOT.tcp(W))
     # one collection per obstacle and one per drawn pose
     assert len(ax.collections) - 2 == len(OBSTACLES) + 3     # + start and goal markers
+
+
+def test_so101_png_draws_its_meshes(tmp_path):
+    """The SO-101's PNG: every mesh is drawn (its triangles, or its convex hull's above
+    PLOT_TRIANGLES, a light one of extreme vertices), so each link's polygons lie in the
+    world box of the meshes pinocchio loads and poses and span it to within 1 mm; the
+    picture holds the arm."""
+    from PIL import Image
+    from oracle_mesh import MeshOracle
+    from test_urdf_model import PUBLISHED, erd
+    from armdb.model.urdf import ModelChoices
+    rel, tool, _, _ = PUBLISHED["so101"]
+    robot = load_robot(erd() / rel, ModelChoices(tool=tool, acm_samples=200))
+    oracle = MeshOracle(erd() / rel, [erd().parent.parent], robot)
+    q = np.radians([20, -30, 40, 25, -60])
+    polys, bodies = plots3d.robot_polys(robot, q)
+    T = oracle.pose(q)
+    for b in range(robot.dof + 1):
+        ours = np.concatenate([p for p, k in zip(polys, bodies) if k == b])
+        links = {g.link for g in robot.geoms if g.body == b}
+        theirs = np.concatenate([oracle.vertices[i][0] @ T[i].getRotation().T + T[i].getTranslation()
+                                 for i in range(len(T)) if oracle.links[i] in links])
+        lo, hi = theirs.min(axis=0), theirs.max(axis=0)
+        assert np.all(ours.min(axis=0) >= lo - 1e-6) and np.all(ours.max(axis=0) <= hi + 1e-6)   # float32 STL
+        assert np.all(ours.min(axis=0) - lo < 1e-3) and np.all(hi - ours.max(axis=0) < 1e-3), robot.body_names[b]
+    path = q + np.linspace(0, 1, 10)[:, None] * (np.radians([-40, 10, -20, 60, 90]) - q)
+    ob = Obstacle("sphere", np.array([0.25, -0.15, 0.1]), radius=0.04)
+    f = plots3d.write_scene_png(robot, path, [ob], tmp_path / "so101.png", n_poses=3, title="SO-101")
+    img = np.asarray(Image.open(f).convert("RGB")).astype(int)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    assert np.sum(b - r > 25) > 20000                       # the arm (blues, light to dark)
+    assert np.sum((r - g > 60) & (r - b > 60)) > 1000       # the obstacle (red)

@@ -242,3 +242,56 @@ def test_show_help_lists_options():
     r = CliRunner().invoke(main, ["show", "--help"])
     flat = " ".join(r.output.split())
     assert r.exit_code == 0 and "--voxels" in flat and "[default: 20.0]" in flat and "--port" in flat
+
+
+# -- a published arm with meshes ---------------------------------------------------------
+
+def test_so101_meshes_are_sent_where_pinocchio_puts_them(tmp_path):
+    """The SO-101's collision meshes in the scene tree: one mesh object per geometry, and
+    per link the world bounding box of what is sent (vertices posed by the body's and the
+    geometry's transforms) equals that of the meshes pinocchio loads (assimp) posed by its
+    own FK."""
+    from oracle_mesh import MeshOracle
+    from test_urdf_model import PUBLISHED, erd
+    from armdb.model.urdf import ModelChoices
+    rel, tool, _, _ = PUBLISHED["so101"]
+    robot = load_robot(erd() / rel, ModelChoices(tool=tool, acm_samples=200))
+    oracle = MeshOracle(erd() / rel, [erd().parent.parent], robot)
+    q = np.radians([[20, -30, 40, 25, -60], [-40, 10, -20, 60, 90]])
+    ts = np.linspace(0.0, 1.0, 201)                    # 5 ms samples of a straight joint motion
+    qs = q[0] + ts[:, None] * (q[1] - q[0])
+    t = {"format": "armdb.trajectory/1", "armdb_version": "test", "urdf": robot.urdf_path,
+         "joint_names": list(robot.joint_names), "scene": None, "waypoints_deg": np.degrees(q).tolist(),
+         "t": ts.tolist(), "q": qs.tolist(), **{k: np.zeros_like(qs).tolist() for k in ("qd", "qdd", "qddd", "tau")},
+         "metrics": {}}
+    url = viz.show(t, block=False, robot=robot, obstacles=[], echo=None)
+    v = viz.viewer_for(url)
+    try:
+        cmds = scene_commands(v.static_html())
+    finally:
+        v.close()
+    pre = "/meshcat/armdb/robot"
+    objects = {c["path"]: c["object"] for c in cmds if c["type"] == "set_object" and c["path"].startswith(pre)}
+    transforms = {c["path"]: np.array(c["matrix"], dtype=float).reshape(4, 4).T
+                  for c in cmds if c["type"] == "set_transform"}
+    assert len(objects) == len(robot.geoms) == len(oracle.geom.geometryObjects)
+    ours: dict[str, list] = {}
+    for path, obj in objects.items():
+        body, k = path[len(pre) + 1:].rsplit("/", 1)
+        g = [x for x in robot.geoms if robot.body_names[x.body] == body][int(k)]
+        geom = obj["geometries"][0]
+        assert geom["type"] == "BufferGeometry"          # a triangle mesh, not a primitive
+        V = np.frombuffer(geom["data"]["attributes"]["position"]["array"].data, dtype=np.float32).reshape(-1, 3)
+        assert len(V) == len(g.shape.mesh.vertices)
+        T = transforms[f"{pre}/{body}"] @ transforms[path]
+        ours.setdefault(g.link, []).append(V @ T[:3, :3].T + T[:3, 3])
+    T = oracle.pose(q[0])
+    theirs: dict[str, list] = {}
+    for i, go in enumerate(oracle.geom.geometryObjects):
+        P = oracle.vertices[i][0]
+        theirs.setdefault(oracle.links[i], []).append(P @ T[i].getRotation().T + T[i].getTranslation())
+    assert set(ours) == set(theirs)
+    for link in ours:
+        a, b = np.concatenate(ours[link]), np.concatenate(theirs[link])
+        np.testing.assert_allclose([a.min(axis=0), a.max(axis=0)], [b.min(axis=0), b.max(axis=0)], atol=2e-6,
+                                   err_msg=link)

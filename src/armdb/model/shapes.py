@@ -24,7 +24,7 @@ from ..errors import RobotError
 
 KIND_CODES = {"sphere": 0, "box": 1, "cylinder": 2, "mesh": 3}
 SPHERE, BOX, CYLINDER, MESH = 0, 1, 2, 3
-# matplotlib draws meshes with more triangles than this as their convex hull
+# matplotlib draws meshes with more triangles than this as a light convex hull (plot_faces)
 PLOT_TRIANGLES = 4000
 # Rx(+90 deg): meshcat (three.js) cylinders run along y, ours along z
 _Y_TO_Z = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=float)
@@ -71,11 +71,18 @@ class MeshData:
             return np.arange(len(self.vertices), dtype=np.int64)
 
     @cached_property
-    def hull_faces(self) -> np.ndarray:
-        """Triangles (vertex indices) of the convex hull."""
+    def plot_faces(self) -> np.ndarray:
+        """Triangles (vertex indices) of a light convex hull for pictures: the hull of the
+        vertices farthest along 200 directions and the six axis directions (the mesh's
+        bounding box is kept)."""
         from scipy.spatial import ConvexHull, QhullError
+        k = np.arange(200) + 0.5
+        z, a = 1 - 2 * k / 200, np.pi * (1 + 5 ** 0.5) * k
+        d = np.column_stack([np.sqrt(1 - z * z) * np.cos(a), np.sqrt(1 - z * z) * np.sin(a), z])
+        d = np.concatenate([d, np.eye(3), -np.eye(3)])
+        idx = np.unique(np.argmax(self.vertices @ d.T, axis=0))
         try:
-            return np.asarray(ConvexHull(self.vertices).simplices, dtype=np.int64)
+            return idx[np.asarray(ConvexHull(self.vertices[idx]).simplices, dtype=np.int64)]
         except (QhullError, ValueError):
             return self.faces
 
@@ -246,8 +253,8 @@ class Shape:
 
     def polygons(self, T=None) -> list[np.ndarray]:
         """Polygons (4 vertices each, in the frame T @ pose) for matplotlib: spheres and
-        cylinders as quads, meshes as their triangles (their convex hull's when they have
-        more than PLOT_TRIANGLES)."""
+        cylinders as quads, meshes as their triangles (a light convex hull's, plot_faces,
+        when they have more than PLOT_TRIANGLES)."""
         P = self.pose if T is None else np.asarray(T) @ self.pose
         s = self.size
         if self.kind == "sphere":
@@ -256,7 +263,7 @@ class Shape:
             return _box_polys(P, s)
         if self.kind == "cylinder":
             return _cylinder_polys(P, s[0], s[1])
-        F = self.mesh.faces if len(self.mesh.faces) <= PLOT_TRIANGLES else self.mesh.hull_faces
+        F = self.mesh.faces if len(self.mesh.faces) <= PLOT_TRIANGLES else self.mesh.plot_faces
         W = _transform(P, self.mesh.vertices)
         return list(W[np.concatenate([F, F[:, 2:]], axis=1)])   # the last vertex twice: quads
 

@@ -2,7 +2,8 @@
 
 Scene tree (all under ``/meshcat/armdb``)::
 
-    robot/<body>/<k>        the arm's collision primitives (from the URDF), animated per body
+    robot/<body>/<k>        the arm's collision geometry (primitives and meshes, from the
+                            URDF), animated per body
     obstacles/<i>_<kind>    the scene's obstacles
     voxels/<i>              optional: the voxels each obstacle occupies (cubes, one mesh)
     ee_path                 end-effector (TCP) path, polyline
@@ -171,7 +172,8 @@ def _material(colour, opacity=1.0):
 
 
 def draw_robot(vis, robot: RobotModel, q):
-    """The arm's primitives under robot/<body>/<k>; body transforms at q."""
+    """The arm's collision geometry (primitives, meshes) under robot/<body>/<k>; body
+    transforms at q."""
     F = robot.fk(np.asarray(q, dtype=float))
     counts: dict[int, int] = {}
     for g in robot.geoms:
@@ -232,7 +234,7 @@ def animate(vis, robot: RobotModel, t, q, fps: int = 30, repetitions: int = 1):
     anim = Animation(default_framerate=fps)
     for i in range(n_frames):
         with anim.at_frame(vis, i) as frame:
-            for b in range(1, robot.dof + 1):
+            for b in range(1, len(robot.body_names)):       # the chain's bodies, then mimic bodies
                 frame[f"{ROOT}/robot/{robot.body_names[b]}"].set_transform(F[i, b])
     vis.set_animation(anim, play=True, repetitions=repetitions)
     return n_frames
