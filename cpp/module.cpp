@@ -7,6 +7,7 @@ PYBIND11_MODULE(_core, m) {
   bind_grids(m);          // the grids and Mesh first: later signatures name them
   bind_mesh(m);
   bind_kinematics(m);     // Chain and Obstacles first: the later signatures name them
+  bind_certify(m);
   bind_exact(m);
   bind_search(m);
   bind_builder(m);

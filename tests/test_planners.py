@@ -78,7 +78,7 @@ def test_a_planner_added_to_the_registry_reaches_the_pipeline_and_the_cli(straig
     assert res.clock.checks["straight"] == 161 and "straight" in res.timings      # 160 deg, a sample per degree
     assert res.n_checks == res.clock.checks["ik"] + 161 and res.clock.checks["ik"] == 2    # each end collides()
     assert res.start.index is None and res.to_dict()["start"]["grid_deg"] is None        # no grid, no snapping
-    monkeypatch.setattr(exact, "Checker", lambda robot, obstacles=(), threads=0: BoxChecker())
+    monkeypatch.setattr(exact, "Checker", lambda robot, obstacles=(), threads=0, **kw: BoxChecker())
     monkeypatch.setattr(run, "open_database", lambda *a, **k: pytest.fail("a planner off the grid opened the database"))
     s = tmp_path / "s.yaml"
     s.write_text(yaml.safe_dump({"start": {"joints_deg": [-80, 0, 0, 0, 0]}, "goal": {"joints_deg": [80, 0, 0, 0, 0]}}))

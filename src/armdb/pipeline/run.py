@@ -10,7 +10,7 @@ from ..cspace import exact
 from ..errors import PlanningError
 from ..model.robot import load_robot
 from ..plan import registry
-from ..scene import Scene, check_scene, grown, load_scene
+from ..scene import Scene, check_scene, load_scene
 from ..settings import Settings
 from ..traj.trajfile import plain
 from .extract import DatabaseSource, open_database
@@ -70,11 +70,10 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
     settings = Settings.build(sc.options, request.options, where=f"{where}: options")
     entry = registry.get(request.planner)
     targets = request.outputs.targets(request.trajectory)
-    checker = exact.Checker(robot, grown(sc.obstacles, settings.check.margin_m))
-    truth = exact.Checker(robot, sc.obstacles) if settings.check.margin_m > 0 else checker   # clearance report
+    checker = exact.scene_checker(robot, sc.obstacles, settings.check)
     dbh, opened = open_database(robot, request.database) if entry.needs_database else (None, False)
     try:
-        path, tr, metrics, rejected = _attempts(robot, sc, dbh, settings, request, (checker, truth), clock)
+        path, tr, metrics, rejected = _attempts(robot, sc, dbh, settings, request, checker, clock)
     finally:
         if opened:
             dbh.close()
@@ -87,8 +86,9 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
         metrics.update(path_attempts=len(rejected) + 1, limit_points=path.options["limit_points"])
         if rejected:
             metrics["rejected_paths"] = rejected
-        metrics.update(timings=clock.timings(), exact_checks=clock.n_checks(exclude=("clearance",)),
-                       margin_m=float(settings.check.margin_m))    # all attempts, the clearance report not counted
+        metrics.update(timings=clock.timings(), exact_checks=clock.n_checks(exclude=("clearance", "path_clearance")),
+                       margin_m=float(settings.check.margin_m), collision_check=settings.check.mode)
+        # exact_checks: all attempts, the clearance reports not counted
         data = trajectory_data(tr, robot, sc, metrics)
         summary["metrics"] = data["metrics"]
     summary["timings"] = clock.timings()
@@ -97,7 +97,7 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
     return QueryResult(robot, sc, path, tr, data, plain(summary), files)
 
 
-def _attempts(robot, sc, dbh, settings: Settings, request: QueryRequest, checkers, clock: StageClock):
+def _attempts(robot, sc, dbh, settings: Settings, request: QueryRequest, checker, clock: StageClock):
     """The path, then its trajectory; with ``limit_points: auto`` a second path off the
     joint limits when no trajectory fits the first. Returns (path, trajectory or None,
     metrics or None, the reasons paths were rejected)."""
@@ -108,7 +108,7 @@ def _attempts(robot, sc, dbh, settings: Settings, request: QueryRequest, checker
     for mode in modes:
         try:
             path = plan_path(robot, dbh, sc, settings.with_options(f"{where}: options", limit_points=mode),
-                             request.planner, request.seed, checkers[0])
+                             request.planner, request.seed, checker)
         except PlanningError as e:
             if not errors:
                 raise
@@ -118,7 +118,7 @@ def _attempts(robot, sc, dbh, settings: Settings, request: QueryRequest, checker
         if not request.trajectory:
             return path, None, None, errors
         try:
-            tr, metrics = trajectory_stage(robot, sc, path, checkers, settings.trajectory, request.seed, where, clock)
+            tr, metrics = trajectory_stage(robot, sc, path, checker, settings.trajectory, request.seed, where, clock)
             return path, tr, metrics, errors
         except PlanningError as e:
             errors.append(str(e))
