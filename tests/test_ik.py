@@ -7,8 +7,8 @@ import pytest
 
 from armdb.errors import PlanningError, SceneError
 from armdb.grid import JointGrid
-from armdb.plan.ik import (analytic_ik, choose_configuration, ik_solutions, numeric_ik, resolve_endpoint,
-                           yaw_planar_geometry)
+from armdb.plan.ik import (analytic_ik, choose_configuration, ik_solutions, numeric_ik, resolve_endpoint, snap,
+                           snappable, yaw_planar_geometry)
 from armdb.model.robot import load_robot
 from armdb.scene import Endpoint
 
@@ -111,6 +111,54 @@ def test_choice_is_the_eq1_maximiser(robot, grid):
     assert np.abs(robot.tcp(choice.q) - p).max() < 1e-9
     # the snapped grid configuration is the nearest grid point
     assert np.array_equal(choice.index, grid.nearest_index(choice.q))
+
+
+def test_snappable_is_where_snap_can_succeed(robot, grid, rng):
+    """Brute force: a configuration is snappable when a free grid point lies within one
+    layer around its floor/ceil box; where it is not, snap (with a free-everywhere checker)
+    returns None, and where it is, snap finds a point."""
+    blocked = rng.random(grid.shape) < 0.997
+    q = robot.lower + (robot.upper - robot.lower) * rng.random((300, robot.dof))
+    got = snappable(grid, blocked, q)
+    v0 = np.array([g[0] for g in grid.values_rad])
+    for qk, ok in zip(q, got):
+        f = (qk - v0) / grid.step_rad
+        lo = np.maximum(np.floor(f + 1e-9).astype(int) - 1, 0)
+        hi = np.minimum(np.ceil(f - 1e-9).astype(int) + 1, np.array(grid.shape) - 1)
+        box = blocked[tuple(slice(a, b + 1) for a, b in zip(lo, hi))]
+        assert ok == (not box.all())
+        assert (snap(grid, blocked, BoxChecker(), qk, np.radians(1)) is not None) == ok
+    assert 0 < got.sum() < len(got)
+
+
+def test_screened_choice_is_the_brute_force_one(robot, grid, rng):
+    """Pass 1 with the database's screen and lazy exact checks chooses what checking every
+    candidate exactly first would choose, with fewer exact checks."""
+    rng = np.random.default_rng(3)
+    w = rng.normal(size=5)
+    dis_fn = lambda q: q[:, :4] @ w[:4]
+    blocked = rng.random(grid.shape) < 0.6
+    for p in np.array([[0.45, 0.1, 0.3], [0.3, -0.25, 0.2], [0.2, 0.35, 0.4]]):
+        cands = ik_solutions(robot, p, 36, (0.0,))
+        dis = dis_fn(cands)
+        boxes = [(c - 1e-6, c + 1e-6) for c in cands[rng.random(len(cands)) < 0.4]]
+        ch = BoxChecker([(np.r_[b[0][:4], -10], np.r_[b[1][:4], 10]) for b in boxes], dis_fn=dis_fn)
+        rows = []
+        collides = ch.collides
+        ch.collides = lambda q: (rows.append(len(q)), collides(q))[1]
+        choice, why = choose_configuration(robot, grid, blocked, ch, cands, None, np.radians(1))
+        free = ~collides(cands)
+        margin = grid.step_rad / 2
+        near = np.min(np.minimum(cands - robot.lower, robot.upper - cands), axis=1) < margin
+        want = None
+        for i in np.lexsort((-dis, near)):
+            if free[i] and snap(grid, blocked, ch, cands[i], np.radians(1)) is not None:
+                want = i
+                break
+        assert (choice is None) == (want is None), why
+        if want is not None:
+            np.testing.assert_array_equal(choice.q, cands[want])
+            assert rows[0] <= 4 < len(cands)          # a first batch, not every candidate
 
 
 def test_snapping_avoids_blocked_grid_points(robot, grid):

@@ -84,7 +84,8 @@ def test_ik_reaches_the_pose_by_pinocchio(arm, rng):
         assert np.linalg.norm(Tq[:3, 3] - T[:3, 3]) < POS_TOL
         assert angle_between(Tq[:3, :3], T[:3, :3]) < ANGLE_TOL, name
         # Step 1's choice: the Eq. (1) maximiser among the free solutions found
-        assert c.dis == np.nanmax(c.candidate_dis)
+        free = ~np.asarray(checker.collides(c.candidates), dtype=bool)
+        assert c.dis == np.max(c.candidate_dis[free])
 
 
 def test_ik_without_orientation_leaves_it_free(arm, rng):

@@ -185,7 +185,7 @@ class EndpointChoice:
     q_grid: np.ndarray | None  # its joint angles (rad)
     dis: float               # Eq. (1) of q (nan for joints_deg endpoints)
     candidates: np.ndarray   # IK candidates within limits (rad), one per branch and phi sample
-    candidate_dis: np.ndarray  # Eq. (1) of each candidate
+    candidate_dis: np.ndarray  # Eq. (1) of each candidate (colliding ones too)
 
 
 def _snap_options(grid, q, radius: int):
@@ -236,25 +236,43 @@ def _choice(grid, q, g, dis=float("nan"), candidates=None, candidate_dis=None) -
                           candidate_dis=candidate_dis)
 
 
+def snappable(grid, blocked, qs) -> np.ndarray:
+    """bool (M,): whether each configuration has a free grid point within ``snap``'s reach
+    (the floor/ceil box around it and one more layer); ``snap`` fails for the others."""
+    v0 = np.array([g[0] for g in grid.values_rad])
+    f = (np.atleast_2d(qs) - v0) / grid.step_rad
+    lo = np.clip(np.floor(f + 1e-9).astype(np.int64) - 1, 0, np.array(grid.shape) - 1)
+    n = len(grid.shape)
+    off = np.stack(np.meshgrid(*[np.arange(4)] * n, indexing="ij"), axis=-1).reshape(-1, n)
+    hi = np.clip(np.ceil(f - 1e-9).astype(np.int64) + 1, 0, np.array(grid.shape) - 1)
+    out = np.zeros(len(f), dtype=bool)
+    step = max(1, 2 ** 16 // len(off))                                 # candidates per chunk
+    for a in range(0, len(f), step):
+        idx = np.minimum(lo[a:a + step, None, :] + off[None], hi[a:a + step, None, :])   # repeats are harmless
+        out[a:a + step] = ~np.all(blocked[tuple(np.moveaxis(idx, -1, 0))], axis=1)
+    return out
+
+
 def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, max_step_rad: float,
-                         max_snaps: int = 24):
+                         max_snaps: int = 24, batch: int = 4):
     """Step 1's choice: the Eq. (1) maximiser among the collision-free IK solutions that
     snap to a free grid configuration, preferring solutions at least half a grid step
     inside every joint limit.
 
     candidates: (M, 5) solutions with the preferred roll q5 = q5_values[0] (None: the last
-    joint is not a free roll; candidates are used as they are). Pass 1 ranks the
-    candidates that are free with the preferred roll by Eq. (1) and takes the first that
-    snaps. Pass 2, only if pass 1 finds none, gives the other candidates the other roll
-    values (nearest the preferred first). Eq. (1) measures the links' axis segments, which
-    J5's roll leaves in place, so it is evaluated once per candidate.
-    Returns (EndpointChoice or None, reason when None).
+    joint is not a free roll; candidates are used as they are). Pass 1 ranks all
+    candidates by Eq. (1) (cheap: the links' axis segments), drops those with no free grid
+    point to snap to (``snappable``: the database screens them, no exact check), and
+    checks the rest exactly in that order, ``batch`` at a time, until one is free and
+    snaps: the same choice as checking them all first. Pass 2, only if pass 1 finds none,
+    gives the candidates that are not free the other roll values (nearest the preferred
+    first). Eq. (1) measures the links' axis segments, which J5's roll leaves in place, so
+    it is evaluated once per candidate. Returns (EndpointChoice or None, reason when None).
     """
     m = len(candidates)
     if m == 0:
         return None, "unreachable"
-    dis = np.full(m, np.nan)
-    hit0 = np.asarray(checker.collides(candidates), dtype=bool)
+    dis = np.asarray(checker.axis_distance(candidates), dtype=np.float64)
 
     def take(q, i, g):
         return _choice(grid, q, g, float(dis[i]), candidates, dis)
@@ -263,24 +281,33 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     # cannot linger at a limit, and the planner may have to keep off limit cells
     margin = grid.step_rad / 2 if grid is not None else 0.0
     near_limit = np.min(np.minimum(candidates - robot.lower, robot.upper - candidates), axis=1) < margin
-
-    def order(idx):
-        return idx[np.lexsort((-dis[idx], near_limit[idx]))]
-
-    f0 = np.flatnonzero(~hit0)
-    if len(f0):
-        dis[f0] = np.asarray(checker.axis_distance(candidates[f0]), dtype=np.float64)
-        for i in order(f0)[:max_snaps]:
+    order = np.lexsort((-dis, near_limit))
+    if grid is not None:
+        order = order[snappable(grid, blocked, candidates[order])]
+    free = np.zeros(m, dtype=bool)
+    unchecked = np.ones(m, dtype=bool)
+    snaps = 0
+    for k in range(0, len(order), batch):
+        idx = order[k:k + batch]
+        free[idx], unchecked[idx] = ~np.asarray(checker.collides(candidates[idx]), dtype=bool), False
+        for i in idx[free[idx]]:
             g = _snap(grid, blocked, checker, candidates[i], max_step_rad)
             if g is not None:
                 return take(candidates[i], i, g), ""
-    rest = np.flatnonzero(hit0)
-    any_free = len(f0) > 0
+            snaps += 1
+            if snaps >= max_snaps:
+                break
+        if snaps >= max_snaps:
+            break
+    if not free.any() and unchecked.any():          # failing: tell "collides" from "cannot snap"
+        u = np.flatnonzero(unchecked)
+        free[u] = ~np.asarray(checker.collides(candidates[u]), dtype=bool)
+    rest = np.flatnonzero(~free)
+    any_free = bool(free.any())
     if q5_values is not None and len(q5_values) > 1 and len(rest):
         rest, rolls = _free_rolls(checker, candidates, rest, q5_values[1:])
         if len(rest):
             any_free = True
-            dis[rest] = np.asarray(checker.axis_distance(candidates[rest]), dtype=np.float64)
             for r in np.lexsort((-dis[rest], near_limit[rest]))[:max_snaps]:
                 q = candidates[rest[r]].copy()
                 q[-1] = rolls[r]
