@@ -1,6 +1,7 @@
 """Step 1: start and goal configurations.
 
-Position-only inverse kinematics of the TCP over all solution branches, then the choice
+Inverse kinematics of the TCP (its position; its orientation too when the scene gives
+one) over all solution branches, then the choice
 the paper makes: among the solutions within the limits and free of collision, the one
 whose links are farthest from the obstacles by Eq. (1) (``checker.axis_distance``). The
 choice is snapped to the nearest free grid configuration (the paper's "standard point
@@ -145,27 +146,32 @@ def _dedupe(q, tol=1e-7):
 
 
 def numeric_ik(robot, p, n_seeds: int = 32, seed: int = 0, q5_values=None, tol: float = 1e-7,
-               iterations: int = 60) -> np.ndarray:
-    """Position IK of any serial arm: damped least squares (Levenberg-Marquardt on the TCP
-    position, analytic Jacobian, steps clipped to the joint limits; in C++,
-    ``Chain.position_ik``) from ``n_seeds`` random configurations. Returns the distinct
-    solutions (M, dof) rad within the limits whose TCP is within ``tol`` m of p."""
+               iterations: int = 60, rotation=None, w: float = 0.1) -> np.ndarray:
+    """IK of any serial arm: damped least squares (Levenberg-Marquardt on the TCP position,
+    and on its orientation when ``rotation`` (3x3) is given, its error a rotation vector
+    weighted by w m/rad; analytic Jacobian, steps clipped to the joint limits; in C++,
+    ``Chain.tcp_ik``) from ``n_seeds`` random configurations. Returns the distinct solutions
+    (M, dof) rad within the limits whose error is below ``tol`` (m)."""
     rng = np.random.default_rng(seed)
     p = np.asarray(p, dtype=np.float64)
     lo, hi = robot.lower, robot.upper
     q = lo + (hi - lo) * rng.random((n_seeds, robot.dof))
     if q5_values is not None and robot.dof == 5:
         q[:, 4] = np.resize(np.asarray(q5_values, dtype=np.float64), n_seeds)
-    q, err = robot.chain.position_ik(p, q, lo, hi, tol, iterations)
+    if rotation is not None:
+        rotation = np.asarray(rotation, dtype=np.float64)
+        iterations = max(iterations, 100)
+    q, err = robot.chain.tcp_ik(p, q, lo, hi, tol, iterations, rotation, w)
     return _dedupe(q[err < tol], 1e-5)
 
 
-def ik_solutions(robot, p, n_phi: int = 36, q5_values=(0.0,), seed: int = 0) -> np.ndarray:
-    """Configurations (M, dof) rad within the limits whose TCP is at p."""
-    geo = yaw_planar_geometry(robot)
+def ik_solutions(robot, p, n_phi: int = 36, q5_values=(0.0,), seed: int = 0, rotation=None) -> np.ndarray:
+    """Configurations (M, dof) rad within the limits whose TCP is at p (and has the
+    orientation ``rotation``, 3x3, when given: numerically)."""
+    geo = yaw_planar_geometry(robot) if rotation is None else None
     if geo is not None:
         return analytic_ik(robot, geo, p, n_phi, q5_values)
-    return numeric_ik(robot, p, n_seeds=max(8, n_phi), seed=seed, q5_values=q5_values)
+    return numeric_ik(robot, p, n_seeds=max(8, n_phi), seed=seed, q5_values=q5_values, rotation=rotation)
 
 
 # --------------------------------------------------------------------------------------
@@ -179,7 +185,7 @@ class EndpointChoice:
     q_grid: np.ndarray | None  # its joint angles (rad)
     dis: float               # Eq. (1) of q (nan for joints_deg endpoints)
     candidates: np.ndarray   # IK candidates within limits (rad), one per branch and phi sample
-    candidate_dis: np.ndarray  # Eq. (1) of each candidate
+    candidate_dis: np.ndarray  # Eq. (1) of each candidate (colliding ones too)
 
 
 def _snap_options(grid, q, radius: int):
@@ -230,28 +236,43 @@ def _choice(grid, q, g, dis=float("nan"), candidates=None, candidate_dis=None) -
                           candidate_dis=candidate_dis)
 
 
+def snappable(grid, blocked, qs) -> np.ndarray:
+    """bool (M,): whether each configuration has a free grid point within ``snap``'s reach
+    (the floor/ceil box around it and one more layer); ``snap`` fails for the others."""
+    v0 = np.array([g[0] for g in grid.values_rad])
+    f = (np.atleast_2d(qs) - v0) / grid.step_rad
+    lo = np.clip(np.floor(f + 1e-9).astype(np.int64) - 1, 0, np.array(grid.shape) - 1)
+    n = len(grid.shape)
+    off = np.stack(np.meshgrid(*[np.arange(4)] * n, indexing="ij"), axis=-1).reshape(-1, n)
+    hi = np.clip(np.ceil(f - 1e-9).astype(np.int64) + 1, 0, np.array(grid.shape) - 1)
+    out = np.zeros(len(f), dtype=bool)
+    step = max(1, 2 ** 16 // len(off))                                 # candidates per chunk
+    for a in range(0, len(f), step):
+        idx = np.minimum(lo[a:a + step, None, :] + off[None], hi[a:a + step, None, :])   # repeats are harmless
+        out[a:a + step] = ~np.all(blocked[tuple(np.moveaxis(idx, -1, 0))], axis=1)
+    return out
+
+
 def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, max_step_rad: float,
-                         max_snaps: int = 24):
+                         max_snaps: int = 24, batch: int = 4):
     """Step 1's choice: the Eq. (1) maximiser among the collision-free IK solutions that
     snap to a free grid configuration, preferring solutions at least half a grid step
     inside every joint limit.
 
     candidates: (M, 5) solutions with the preferred roll q5 = q5_values[0] (None: the last
-    joint is not a free roll; candidates are used as they are). Pass 1 ranks the
-    candidates that are free with the preferred roll by Eq. (1) and takes the first that
-    snaps (collisions checked in that order, only as far as needed). Pass 2, only if pass 1 finds none, gives the other candidates the other roll
-    values (nearest the preferred first). Eq. (1) measures the links' axis segments, which
-    J5's roll leaves in place, so it is evaluated once per candidate.
-    Returns (EndpointChoice or None, reason when None).
+    joint is not a free roll; candidates are used as they are). Pass 1 ranks all
+    candidates by Eq. (1) (cheap: the links' axis segments), drops those with no free grid
+    point to snap to (``snappable``: the database screens them, no exact check), and
+    checks the rest exactly in that order, ``batch`` at a time, until one is free and
+    snaps: the same choice as checking them all first. Pass 2, only if pass 1 finds none,
+    gives the candidates that are not free the other roll values (nearest the preferred
+    first). Eq. (1) measures the links' axis segments, which J5's roll leaves in place, so
+    it is evaluated once per candidate. Returns (EndpointChoice or None, reason when None).
     """
     m = len(candidates)
     if m == 0:
         return None, "unreachable"
-    # Eq. (1) ignores the roll and collisions: one call for every candidate, so that the
-    # collision checks can follow the ranking and stop at the first that snaps
     dis = np.asarray(checker.axis_distance(candidates), dtype=np.float64)
-    hit0 = np.zeros(m, dtype=bool)
-    checked = np.zeros(m, dtype=bool)
 
     def take(q, i, g):
         return _choice(grid, q, g, float(dis[i]), candidates, dis)
@@ -260,21 +281,29 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     # cannot linger at a limit, and the planner may have to keep off limit cells
     margin = grid.step_rad / 2 if grid is not None else 0.0
     near_limit = np.min(np.minimum(candidates - robot.lower, robot.upper - candidates), axis=1) < margin
-    ranked = np.lexsort((-dis, near_limit))
-    tried = 0
-    for i in _free_in_order(checker, candidates, ranked, hit0, checked):
-        g = _snap(grid, blocked, checker, candidates[i], max_step_rad)
-        if g is not None:
-            return take(candidates[i], i, g), ""
-        tried += 1
-        if tried == max_snaps:
+    order = np.lexsort((-dis, near_limit))
+    if grid is not None:
+        order = order[snappable(grid, blocked, candidates[order])]
+    free = np.zeros(m, dtype=bool)
+    unchecked = np.ones(m, dtype=bool)
+    snaps = 0
+    for k in range(0, len(order), batch):
+        idx = order[k:k + batch]
+        free[idx], unchecked[idx] = ~np.asarray(checker.collides(candidates[idx]), dtype=bool), False
+        for i in idx[free[idx]]:
+            g = _snap(grid, blocked, checker, candidates[i], max_step_rad)
+            if g is not None:
+                return take(candidates[i], i, g), ""
+            snaps += 1
+            if snaps >= max_snaps:
+                break
+        if snaps >= max_snaps:
             break
-    todo = np.flatnonzero(~checked)
-    if len(todo):
-        hit0[todo] = np.asarray(checker.collides(candidates[todo]), dtype=bool)
-    f0 = np.flatnonzero(~hit0)
-    rest = np.flatnonzero(hit0)
-    any_free = len(f0) > 0
+    if not free.any() and unchecked.any():          # failing: tell "collides" from "cannot snap"
+        u = np.flatnonzero(unchecked)
+        free[u] = ~np.asarray(checker.collides(candidates[u]), dtype=bool)
+    rest = np.flatnonzero(~free)
+    any_free = bool(free.any())
     if q5_values is not None and len(q5_values) > 1 and len(rest):
         rest, rolls = _free_rolls(checker, candidates, rest, q5_values[1:])
         if len(rest):
@@ -288,19 +317,6 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     if not any_free:
         return None, "collides"
     return None, "no free grid configuration near any collision-free solution"
-
-
-def _free_in_order(checker, candidates, order, hit, checked, first: int = 4):
-    """The candidates ``order`` that do not collide, in that order, checked in batches of
-    growing size (``first``, then 4 times as many, ...); ``hit`` and ``checked`` record
-    what was checked."""
-    lo, n = 0, first
-    while lo < len(order):
-        part = order[lo:lo + n]
-        hit[part] = np.asarray(checker.collides(candidates[part]), dtype=bool)
-        checked[part] = True
-        yield from part[~hit[part]]
-        lo, n = lo + n, 4 * n
 
 
 def _free_rolls(checker, candidates, idx, q5_values):
@@ -341,27 +357,28 @@ def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str 
         return _choice(grid, q, idx)
     p = np.asarray(ep.position, dtype=np.float64)
     pos = "[" + ", ".join(f"{x:g}" for x in p) + "]"
-    # sample the approach angle coarsely first; only when every solution collides, finely
+    what = f"{field}.position: {pos}" + (f" with {field}.orientation" if ep.orientation is not None else "")
+    geo = yaw_planar_geometry(robot) if ep.orientation is None else None
+    # sample the approach angle (seeds) coarsely first; only when every solution collides, finely
     for n in (n_phi, 4 * n_phi):
         q5v = q5_samples(robot, grid)
-        if yaw_planar_geometry(robot) is None:      # generic arm: the last joint may move the TCP
-            cands, q5v = ik_solutions(robot, p, n_phi=n, q5_values=None), None
+        if geo is None:      # generic arm or an orientation: the last joint may move the TCP
+            cands, q5v = ik_solutions(robot, p, n_phi=n, q5_values=None, rotation=ep.orientation), None
         else:
             cands = ik_solutions(robot, p, n_phi=n, q5_values=q5v[:1])
         if len(cands) == 0:
-            geo = yaw_planar_geometry(robot)
-            any_branch = geo is not None and len(_raw_reach(robot, geo, p, n)) > 0
-            if any_branch:
-                raise SceneError(f"{where}: {field}.position: {pos} is reachable only outside the joint limits")
-            raise SceneError(f"{where}: {field}.position: {pos} is out of the arm's reach")
+            if geo is not None and len(_raw_reach(robot, geo, p, n)) > 0:
+                raise SceneError(f"{where}: {what} is reachable only outside the joint limits")
+            raise SceneError(f"{where}: {what} is out of the arm's reach"
+                             + (" (or outside the joint limits)" if geo is None else ""))
         choice, why = choose_configuration(robot, grid, blocked, checker, cands, q5v, max_step_rad)
         if choice is not None or why != "collides":
             break
     if choice is None:
         if why == "collides":
-            raise SceneError(f"{where}: {field}.position: {pos}: the arm collides there in every "
+            raise SceneError(f"{where}: {what}: the arm collides there in every "
                              f"inverse-kinematics solution ({len(cands)} tried)")
-        raise PlanningError(f"{where}: {field}.position: {pos}: {why} (step {grid.step_deg:g} deg)")
+        raise PlanningError(f"{where}: {what}: {why} (step {grid.step_deg:g} deg)")
     return choice
 
 

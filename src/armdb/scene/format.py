@@ -13,6 +13,8 @@ Format (YAML, metres, degrees only in ``joints_deg`` and ``rpy_deg``)::
       - {type: mesh,     file: part.stl, scale: 0.001, center: [0.3, 0, 0], orientation: [1, 0, 0, 0]}
       - {type: points,   file: cloud.ply, radius: 0.005}
     start: {position: [0.460, 0.088, 0.076]}   # TCP position, or {joints_deg: [q1, ..., q5]}
+    # a position may add the TCP's orientation, written as an obstacle's:
+    # start: {position: [0.4, 0.1, 0.3], rpy_deg: [180, 0, 90]}   # or orientation: [w, x, y, z]
     goal:  {position: [0.200, 0.400, 0.100]}
     options: {e1: 1.0}            # see armdb.settings.OPTION_SPECS; all optional
 
@@ -34,7 +36,7 @@ import numpy as np
 
 from ..errors import SceneError
 from ..settings import check_option
-from .fields import number, unknown, vector
+from .fields import number, rotation, unknown, vector
 from .obstacles import Obstacle, parse_obstacle
 from .points import reach_mask
 
@@ -52,10 +54,12 @@ def grown(obstacles, margin: float) -> tuple[Obstacle, ...]:
 @dataclass(frozen=True)
 class Endpoint:
     """A start or goal: exactly one of position (m, TCP) or joint angles (rad; the file's
-    ``joints_deg``)."""
+    ``joints_deg``). orientation: the TCP frame's rotation in the world (3x3), with a
+    position only; None: any."""
 
     position: np.ndarray | None = None
     joints_rad: np.ndarray | None = None
+    orientation: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -87,11 +91,16 @@ def _err(src: str, field_: str, msg: str) -> SceneError:
 def _endpoint(d, src, f) -> Endpoint:
     if not isinstance(d, dict):
         raise _err(src, f, "must be a mapping with position or joints_deg")
-    unknown(d, ("position", "joints_deg"), src, f)
+    unknown(d, ("position", "joints_deg", "orientation", "rpy_deg"), src, f)
     if ("position" in d) == ("joints_deg" in d):
         raise _err(src, f, "give exactly one of position (m) or joints_deg")
     if "position" in d:
-        return Endpoint(position=vector(d["position"], 3, src, f"{f}.position"))
+        # the TCP's orientation, written as an obstacle's: orientation [w, x, y, z] or rpy_deg
+        return Endpoint(position=vector(d["position"], 3, src, f"{f}.position"),
+                        orientation=rotation(d, "", src, f))
+    for k in ("orientation", "rpy_deg"):
+        if k in d:
+            raise _err(src, f"{f}.{k}", "goes with a position, not with joints_deg")
     j = d["joints_deg"]
     if not isinstance(j, (list, tuple)) or len(j) == 0:
         raise _err(src, f"{f}.joints_deg", "must be a list of joint angles in degrees")
