@@ -1,4 +1,4 @@
-// armdb._core bindings: the database build tasks and CSR merging.
+// armdb._core bindings: the database build tasks, their cancellation, and CSR merging.
 
 #include "bind.h"
 #include "bind_common.h"
@@ -16,6 +16,15 @@ JointGrid make_grid(const std::vector<Arr<double>>& values) {
   return g;
 }
 
+// A task's q1 index and q2 index range [lo, hi) (hi < 0: to the end), checked.
+void check_slice(const PyChain& pc, const JointGrid& g, int i1, std::array<int, 2>& q2) {
+  if (int(g.values.size()) != pc.chain.n) throw std::invalid_argument("one value array per joint is needed");
+  if (i1 < 0 || i1 >= int(g.values[0].size())) throw std::invalid_argument("q1 index out of range");
+  const int n2 = g.values.size() > 1 ? int(g.values[1].size()) : 1;
+  if (q2[1] < 0) q2[1] = n2;
+  if (q2[0] < 0 || q2[0] > q2[1] || q2[1] > n2) throw std::invalid_argument("q2 index range out of range");
+}
+
 py::dict csr_dict(CSR&& c, const char* prefix) {
   py::dict d;
   d[(std::string(prefix) + "_indptr").c_str()] = to_numpy(std::move(c.indptr));
@@ -26,27 +35,51 @@ py::dict csr_dict(CSR&& c, const char* prefix) {
 }  // namespace
 
 void bind_builder(py::module_& m) {
+  py::register_exception<Cancelled>(m, "Cancelled");
+  py::class_<Cancel>(m, "Cancel", "A flag that running build tasks poll; set() makes them raise Cancelled.")
+      .def(py::init<>())
+      .def("set", [](Cancel& c) { c.set.store(true); })
+      .def_property_readonly("is_set", [](const Cancel& c) { return c.set.load(); })
+      .def_property("hold", [](const Cancel& c) { return c.hold.load(); }, [](Cancel& c, bool v) { c.hold.store(v); },
+                    "Test hook: a task's first poll waits until the flag is set.");
+
   m.def("raster_task", [](const PyChain& pc, std::vector<Arr<double>> values, Arr<double> origin, double edge,
-                          std::array<int, 3> shape, int i1, bool morton) {
+                          std::array<int, 3> shape, int i1, bool morton, std::array<int, 2> q2, bool self,
+                          const Cancel* cancel) {
     const JointGrid g = make_grid(values);
     const VoxelGrid vg = make_vox(origin, edge, shape, morton);
-    if (int(g.values.size()) != pc.chain.n) throw std::invalid_argument("one value array per joint is needed");
-    if (i1 < 0 || i1 >= int(g.values[0].size())) throw std::invalid_argument("q1 index out of range");
+    check_slice(pc, g, i1, q2);
     TaskResult r;
     {
       py::gil_scoped_release nogil;
-      r = raster_task(pc.chain, *pc.shapes, g, vg, i1);
+      r = raster_task(pc.chain, *pc.shapes, g, vg, i1, q2[0], q2[1], self, cancel);
     }
     py::dict d = csr_dict(std::move(r.layer23), "layer23");
     for (auto item : csr_dict(std::move(r.layer45), "layer45")) d[item.first] = item.second;
     d["self"] = to_numpy(std::move(r.self));
     return d;
   }, py::arg("chain"), py::arg("values"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("i1"),
-     py::arg("morton") = false, "Configuration-centric build of the configurations with q1 index i1: local CSRs over all voxels.");
+     py::arg("morton") = false, py::arg("q2") = std::array<int, 2>{0, -1}, py::arg("self") = true,
+     py::arg("cancel") = nullptr,
+     "Configuration-centric build of the configurations with q1 index i1 and q2 index in q2 = [lo, hi) "
+     "(hi -1: all): local CSRs over all voxels (full-grid ids), and their SCQD flags when self.");
+
+  m.def("self_task", [](const PyChain& pc, std::vector<Arr<double>> values, int i1, std::array<int, 2> q2,
+                        const Cancel* cancel) {
+    const JointGrid g = make_grid(values);
+    check_slice(pc, g, i1, q2);
+    std::vector<uint8_t> out;
+    {
+      py::gil_scoped_release nogil;
+      out = self_task(pc.chain, *pc.shapes, g, i1, q2[0], q2[1], cancel);
+    }
+    return to_numpy(std::move(out));
+  }, py::arg("chain"), py::arg("values"), py::arg("i1"), py::arg("q2") = std::array<int, 2>{0, -1},
+     py::arg("cancel") = nullptr, "SCQD flags (uint8, C order) of the configurations with q1 index i1, q2 in [lo, hi).");
 
   m.def("voxel_task", [](const PyChain& pc, std::vector<Arr<double>> values, Arr<double> origin, double edge,
                          std::array<int, 3> shape, Arr<int64_t> voxels, int scheme, int q1_lo, int q1_hi,
-                         bool morton) {
+                         bool morton, const Cancel* cancel) {
     const JointGrid g = make_grid(values);
     const VoxelGrid vg = make_vox(origin, edge, shape, morton);
     if (int(g.values.size()) != pc.chain.n) throw std::invalid_argument("one value array per joint is needed");
@@ -58,13 +91,14 @@ void bind_builder(py::module_& m) {
     VoxelSets r;
     {
       py::gil_scoped_release nogil;
-      r = voxel_task(pc.chain, *pc.shapes, g, vg, vox, scheme, std::max(0, q1_lo), q1_hi);
+      r = voxel_task(pc.chain, *pc.shapes, g, vg, vox, scheme, std::max(0, q1_lo), q1_hi, cancel);
     }
     py::dict d = csr_dict(std::move(r.layer23), "layer23");
     for (auto item : csr_dict(std::move(r.layer45), "layer45")) d[item.first] = item.second;
     return d;
   }, py::arg("chain"), py::arg("values"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("voxels"),
      py::arg("scheme"), py::arg("q1_lo") = 0, py::arg("q1_hi") = 1 << 30, py::arg("morton") = false,
+     py::arg("cancel") = nullptr,
      "Voxel-centric collision sets of the given voxels (rows in the order given; ids that are no voxel: empty).");
 
   m.def("merge_csr", [](std::vector<std::pair<Arr<int64_t>, Arr<uint32_t>>> parts) {

@@ -67,9 +67,13 @@ struct Raster {
   std::vector<std::vector<int64_t>> lists;  // voxels of each body at the current prefix
   std::vector<int64_t> u;
   std::vector<std::pair<int64_t, uint32_t>> p23, p45;
+  int lo[2], hi[2];         // index ranges of joints 1 and 2; the others run over all values
+  const Cancel* cancel;
 
-  Raster(const Chain& c_, const JointGrid& g_, const VoxelGrid& vg_)
-      : c(c_), g(g_), vg(vg_), n(c_.n), n23(std::min(3, c_.n)), F(c_.n + 1), lists(c_.n + 1) {
+  Raster(const Chain& c_, const JointGrid& g_, const VoxelGrid& vg_, int i1, int q2_lo, int q2_hi,
+         const Cancel* cancel_)
+      : c(c_), g(g_), vg(vg_), n(c_.n), n23(std::min(3, c_.n)), F(c_.n + 1), lists(c_.n + 1),
+        lo{i1, q2_lo}, hi{i1 + 1, q2_hi}, cancel(cancel_) {
     F[0] = Isometry3d::Identity();
   }
 
@@ -81,10 +85,11 @@ struct Raster {
     }
   }
 
-  void rec(int d, int64_t prefix, int only) {
+  void rec(int d, int64_t prefix) {
     const int nk = int(g.values[d].size());
-    for (int k = 0; k < nk; ++k) {
-      if (only >= 0 && k != only) continue;
+    const int k0 = d < 2 ? lo[d] : 0, k1 = d < 2 ? std::min(hi[d], nk) : nk;
+    for (int k = k0; k < k1; ++k) {
+      if (d + 2 < n) poll(cancel);
       F[d + 1] = c.step(F[d], d, g.values[d][k]);
       body(d + 1);
       const int64_t id = prefix * nk + k;
@@ -102,7 +107,7 @@ struct Raster {
           for (int64_t v : u) p45.emplace_back(v, uint32_t(id));
         }
       } else {
-        rec(d + 1, id, -1);
+        rec(d + 1, id);
       }
     }
   }
@@ -110,14 +115,15 @@ struct Raster {
 
 }  // namespace
 
-TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, const VoxelGrid& vg, int i1) {
+TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, const VoxelGrid& vg, int i1,
+                       int q2_lo, int q2_hi, bool self, const Cancel* cancel) {
   // Rasterize with x-major ids (each body's voxels come out sorted, which keeps the
   // per-configuration unions cheap), then renumber the pairs into vg's ids.
   VoxelGrid flat = vg;
   flat.morton = false;
   flat.finalize();
-  Raster r(c, g, flat);
-  r.rec(0, 0, i1);
+  Raster r(c, g, flat, i1, q2_lo, q2_hi, cancel);
+  r.rec(0, 0);
   if (vg.morton) {
     int i, j, k;
     for (auto* ps : {&r.p23, &r.p45})
@@ -129,19 +135,22 @@ TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g
   TaskResult out;
   out.layer23 = pairs_to_csr(vg.size(), r.p23);
   out.layer45 = pairs_to_csr(vg.size(), r.p45);
-  out.self = self_task(c, cs, g, i1);
+  if (self) out.self = self_task(c, cs, g, i1, q2_lo, q2_hi, cancel);
   return out;
 }
 
-std::vector<uint8_t> self_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, int i1) {
+std::vector<uint8_t> self_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, int i1, int q2_lo,
+                               int q2_hi, const Cancel* cancel) {
   const int n = c.n;
-  const int64_t m = g.size_from(1);
+  const int64_t per_q2 = n > 1 ? g.size_from(2) : 1;
+  const int64_t first = n > 1 ? int64_t(q2_lo) * per_q2 : 0;
+  const int64_t m = n > 1 ? int64_t(std::max(0, q2_hi - q2_lo)) * per_q2 : 1;
   std::vector<uint8_t> out(m, 0);
   std::vector<double> q(n);
-  std::vector<int> idx(n, 0);
   q[0] = g.values[0][i1];
   for (int64_t t = 0; t < m; ++t) {
-    int64_t r = t;
+    if ((t & 1023) == 0) poll(cancel);
+    int64_t r = first + t;
     for (int j = n - 1; j >= 1; --j) {
       const int64_t s = int64_t(g.values[j].size());
       q[j] = g.values[j][r % s];
@@ -220,9 +229,11 @@ struct VoxelSearch {
   std::vector<int64_t> t23, t45;  // touched
   std::vector<Isometry3d> F;
   std::vector<int> idx;
+  const Cancel* cancel;
 
-  VoxelSearch(const Chain& c_, const ChainShapes& cs_, const JointGrid& g_, int scheme_, double edge)
-      : c(c_), cs(cs_), g(g_), n(c_.n), scheme(scheme_), F(c_.n + 1), idx(c_.n, 0) {
+  VoxelSearch(const Chain& c_, const ChainShapes& cs_, const JointGrid& g_, int scheme_, double edge,
+              const Cancel* cancel_)
+      : c(c_), cs(cs_), g(g_), n(c_.n), scheme(scheme_), F(c_.n + 1), idx(c_.n, 0), cancel(cancel_) {
     std::vector<int> a, b2, b3;
     const int split = (scheme == S_1_234_5) ? 4 : 3;
     groups.push_back({0});
@@ -317,6 +328,7 @@ struct VoxelSearch {
   void brute(int d, int q1_lo, int q1_hi) {
     const int lo_k = d == 0 ? q1_lo : 0, hi_k = d == 0 ? q1_hi : int(g.values[d].size());
     for (int k = lo_k; k < hi_k; ++k) {
+      if (d < 2) poll(cancel);
       idx[d] = k;
       F[d + 1] = c.step(F[d], d, g.values[d][k]);
       if (d + 1 < n) { brute(d + 1, q1_lo, q1_hi); continue; }
@@ -345,10 +357,11 @@ struct VoxelSearch {
 }  // namespace
 
 VoxelSets voxel_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, const VoxelGrid& vg,
-                     const std::vector<int64_t>& voxels, int scheme, int q1_lo, int q1_hi) {
-  VoxelSearch s(c, cs, g, scheme, vg.edge);
+                     const std::vector<int64_t>& voxels, int scheme, int q1_lo, int q1_hi, const Cancel* cancel) {
+  VoxelSearch s(c, cs, g, scheme, vg.edge, cancel);
   std::vector<std::pair<int64_t, uint32_t>> p23, p45;
   for (size_t r = 0; r < voxels.size(); ++r) {
+    poll(cancel);
     int i, j, k;
     if (!vg.index(voxels[r], i, j, k)) continue;   // a Morton id that is no voxel: empty row
     s.run(vg.lo(i, j, k), vg.edge, q1_lo, q1_hi);

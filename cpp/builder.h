@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "cancel.h"
 #include "exact.h"
 #include "geometry.h"
 #include "kinematics.h"
@@ -32,9 +33,11 @@ struct TaskResult {
   std::vector<uint8_t> self;  // one byte per config of the q1 slice
 };
 
-// Configuration-centric ("raster"): every configuration with q1 = values[0][i1]
-// enumerates the voxels its bodies meet.
-TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, const VoxelGrid& vg, int i1);
+// Configuration-centric ("raster"): every configuration with q1 = values[0][i1] and q2 index
+// in [q2_lo, q2_hi) enumerates the voxels its bodies meet; ids are full-grid ids. `self`:
+// also the SCQD flags of those configurations. Polls `cancel` (may be null).
+TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, const VoxelGrid& vg, int i1,
+                       int q2_lo, int q2_hi, bool self, const Cancel* cancel);
 
 enum Scheme { S_1_23_45 = 0, S_1_234_5 = 1, S_BRUTE = 2 };
 
@@ -42,10 +45,12 @@ enum Scheme { S_1_23_45 = 0, S_1_234_5 = 1, S_BRUTE = 2 };
 // (row r = voxels[r]); only configurations with q1 index in [q1_lo, q1_hi).
 struct VoxelSets { CSR layer23, layer45; };
 VoxelSets voxel_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, const VoxelGrid& vg,
-                     const std::vector<int64_t>& voxels, int scheme, int q1_lo, int q1_hi);
+                     const std::vector<int64_t>& voxels, int scheme, int q1_lo, int q1_hi, const Cancel* cancel);
 
-// Self-collision and floor flags of the configs with q1 = values[0][i1].
-std::vector<uint8_t> self_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, int i1);
+// Self-collision and floor flags of the configs with q1 = values[0][i1] and q2 index in
+// [q2_lo, q2_hi), in C order.
+std::vector<uint8_t> self_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, int i1, int q2_lo,
+                               int q2_hi, const Cancel* cancel);
 
 // Voxels a posed primitive meets.
 std::vector<int64_t> voxelize(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, const VoxelGrid& vg);

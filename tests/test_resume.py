@@ -1,5 +1,5 @@
-"""Resumable builds: shards survive SIGKILL / SIGINT, --resume does only what is missing or
-bad, and the final file's content equals an uninterrupted build's."""
+"""Resumable builds: shards survive SIGKILL (SIGINT and SIGTERM: test_interrupt.py), --resume
+does only what is missing or bad, and the final file's content equals an uninterrupted build's."""
 
 import os
 import shutil
@@ -81,17 +81,6 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, db20_path):
     assert_same_database(out, db20_path)
     assert not sd.dir.exists()
     assert [x.name for x in tmp_path.iterdir()] == ["k.h5"]     # no temporary files left
-
-
-def test_sigint_keeps_shards_with_one_line_error(tmp_path):
-    out = tmp_path / "i.h5"
-    sd, code, err = _interrupted_build(out, 2, signal.SIGINT)
-    assert code == 2, err
-    assert "Traceback" not in err
-    assert err.rstrip().splitlines()[-1] == "error: interrupted"
-    assert "shards kept in" in err and "--resume" in err
-    assert sd.existing() and not out.exists()
-    assert not [x for x in tmp_path.iterdir() if x.name.startswith(".")]
 
 
 def _all_shards(robot, g, v, out):

@@ -19,8 +19,9 @@ class _Group(click.Group):
             msg = " ".join(str(e).split())          # one line, whatever the message holds
             click.echo(f"error: {msg}", err=True)
             sys.exit(2)
-        except KeyboardInterrupt:
-            click.echo("error: interrupted", err=True)
+        except KeyboardInterrupt as e:       # errors.Interrupted says which signal and what was kept
+            msg = " ".join(str(e).split()) or "interrupted"
+            click.echo(f"error: {msg}", err=True)
             sys.exit(2)
 
 

@@ -34,3 +34,8 @@ class PlanningError(ArmdbError):
 
 class TrajectoryError(ArmdbError):
     """A trajectory file is malformed or a trajectory breaks a limit."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Long work stopped on SIGINT or SIGTERM; the message says what was kept. A
+    KeyboardInterrupt, so that callers who catch Ctrl-C catch it too."""

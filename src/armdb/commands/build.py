@@ -64,28 +64,11 @@ def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, urd
         raise ArmdbError(f"--workers must be >= 0, got {workers}")
     robot = _robot(urdf)
     t0 = time.perf_counter()
-    try:
-        rep = build(robot, step, voxel, out, scheme=scheme, threads=threads, progress=not quiet, force=force,
-                    workers=workers, scheduler=scheduler, resume=resume)
-    except KeyboardInterrupt:
-        _interrupted(robot, step, voxel, out)
-        raise
+    rep = build(robot, step, voxel, out, scheme=scheme, threads=threads, progress=not quiet, force=force,
+                workers=workers, scheduler=scheduler, resume=resume)
     path = rep.path
     extra = f"; {rep.reused} of {rep.n_tasks} tasks reused from shards" if rep.reused else ""
     click.echo(f"wrote {path} ({Path(path).stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.2f} s{extra}")
-
-
-def _interrupted(robot, step, voxel, out):
-    """After Ctrl-C: say what was kept, then let the group print 'error: interrupted'."""
-    try:
-        from ..db.build import default_db_path
-        from ..db.shards import ShardDir
-        p = Path(out) if out is not None else default_db_path(robot, step, voxel)
-        n = len(ShardDir(p).existing())
-    except Exception:  # noqa: BLE001 - only a hint
-        return
-    if n:
-        click.echo(f"{n} finished shards kept in {ShardDir(p).dir}; rerun with --resume to continue", err=True)
 
 
 @click.command("info")

@@ -20,9 +20,10 @@ Where task results go (raster scheme):
 from __future__ import annotations
 
 import os
+import queue
 import sys
+import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,13 +31,14 @@ import numpy as np
 
 from .. import _core
 from ..cspace.exact import make_chain
-from ..errors import DatabaseError
+from ..errors import DatabaseError, Interrupted
 from ..grid import JointGrid, VoxelGrid
 from ..progress import Progress
 from .distributed import check_scheduler, run_on_cluster
+from .interrupt import Interrupt, hold_tasks, interruptible, trace
 from .shards import BuildSpec, ShardDir, ShardPart, check_shard, slice_size, write_shard
 from .store import FORMAT, READABLE_FORMATS, MemoryPart, file_attr, file_urdf_sha, write_database, write_database_parts
-from .tasks import SCHEMES, raster_task, voxel_sets
+from .tasks import SCHEMES, raster_task, self_task, voxel_sets
 
 
 def cache_dir() -> Path:
@@ -67,10 +69,11 @@ def _threads(threads: int) -> int:
 
 
 def compute(robot, grid: JointGrid, voxels: VoxelGrid, scheme: str = "raster", threads: int = 0,
-            progress: bool = True):
+            progress: bool = True, intr: Interrupt | None = None):
     """Compute (layer23, layer45, scqd) in memory."""
     if scheme not in SCHEMES:
         raise DatabaseError(f"--scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
+    intr = intr or Interrupt()
     chain = make_chain(robot)
     T = _threads(threads)
     if scheme == "raster":
@@ -79,8 +82,8 @@ def compute(robot, grid: JointGrid, voxels: VoxelGrid, scheme: str = "raster", t
 
         def keep(i, part, _seconds):
             parts[i] = part
-        _run_threads(lambda i: raster_task(robot, grid, voxels, i, chain), range(n1), T, keep,
-                     Progress(n1, "build (q1 slices)", progress))
+        _run_threads(lambda i, cancel: raster_task(robot, grid, voxels, i, chain, cancel), range(n1), T, keep,
+                     Progress(n1, "build (q1 slices)", progress), intr)
         return merge_tasks(parts)
     # voxel-centric: chunks of voxels, rows in voxel order
     chunk = 256
@@ -89,12 +92,12 @@ def compute(robot, grid: JointGrid, voxels: VoxelGrid, scheme: str = "raster", t
 
     def keep(k, part, _seconds):
         parts[k] = part
-    _run_threads(lambda k: voxel_sets(robot, grid, voxels, np.arange(starts[k], min(starts[k] + chunk, voxels.size)),
-                                      scheme, chain),
-                 range(len(starts)), T, keep, Progress(len(starts), f"build ({scheme}, voxel chunks)", progress))
+    _run_threads(lambda k, cancel: voxel_sets(robot, grid, voxels, np.arange(starts[k], min(starts[k] + chunk, voxels.size)),
+                                              scheme, chain, cancel),
+                 range(len(starts)), T, keep, Progress(len(starts), f"build ({scheme}, voxel chunks)", progress), intr)
     l23 = _stack_rows([(p["layer23_indptr"], p["layer23_ids"]) for p in parts])
     l45 = _stack_rows([(p["layer45_indptr"], p["layer45_ids"]) for p in parts])
-    scqd = self_collision(robot, grid, chain, T)
+    scqd = self_collision(robot, grid, chain, T, intr)
     return l23, l45, scqd
 
 
@@ -106,10 +109,16 @@ def _stack_rows(parts):
     return indptr, ids
 
 
-def self_collision(robot, grid: JointGrid, chain=None, threads: int = 0) -> np.ndarray:
+def self_collision(robot, grid: JointGrid, chain=None, threads: int = 0, intr: Interrupt | None = None) -> np.ndarray:
+    """The SCQD (bool, flat over the grid in C order), one q1 slice per task."""
     chain = chain or make_chain(robot)
-    idx = np.stack(np.meshgrid(*[np.arange(n) for n in grid.shape], indexing="ij"), -1).reshape(-1, len(grid.shape))
-    return _core.check_self(chain, np.ascontiguousarray(grid.config_rad(idx)), _threads(threads))
+    out = np.zeros(grid.shape, dtype=bool)
+
+    def keep(i, flags, _seconds):
+        out[i] = flags.reshape(grid.shape[1:]).astype(bool)
+    _run_threads(lambda i, cancel: self_task(robot, grid, i, chain, cancel), range(grid.shape[0]), _threads(threads),
+                 keep, Progress(grid.shape[0], "self-collision (q1 slices)", False), intr or Interrupt())
+    return out.ravel()
 
 
 @dataclass
@@ -160,12 +169,18 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
     path = Path(out) if out is not None else default_db_path(robot, step_deg, voxel_mm)
     check_target(path, robot, force)
     t0 = time.perf_counter()
-    if scheme != "raster":
-        l23, l45, scqd = compute(robot, grid, voxels, scheme, threads, progress)
-        write_database(path, robot, grid, voxels, l23, l45, scqd, scheme, time.perf_counter() - t0)
-        return BuildReport(path, seconds=time.perf_counter() - t0)
-    rep = _build_raster(robot, grid, voxels, voxel_mm, path, threads, progress, workers, scheduler, resume,
-                        memory_budget_default() if memory_budget is None else memory_budget, t0)
+    with interruptible() as intr:
+        if scheme != "raster":
+            try:
+                l23, l45, scqd = compute(robot, grid, voxels, scheme, threads, progress, intr)
+                intr.check()
+            except Interrupted as e:
+                raise Interrupted(f"{e}; nothing was kept (voxel-centric schemes build in memory)") from None
+            write_database(path, robot, grid, voxels, l23, l45, scqd, scheme, time.perf_counter() - t0)
+            return BuildReport(path, seconds=time.perf_counter() - t0)
+        job = _Job(robot, grid, voxels, voxel_mm, path, _threads(threads), progress, workers, scheduler, resume,
+                   memory_budget_default() if memory_budget is None else memory_budget, t0, intr)
+        rep = _build_raster(job)
     rep.seconds = time.perf_counter() - t0
     return rep
 
@@ -192,13 +207,31 @@ def _note(msg: str, progress: bool) -> None:
         sys.stderr.flush()
 
 
+@dataclass
+class _Job:
+    """One raster build: what to build, where, and how."""
+    robot: object
+    grid: JointGrid
+    voxels: VoxelGrid
+    voxel_mm: float
+    path: Path
+    threads: int
+    progress: bool
+    workers: int
+    scheduler: str | None
+    resume: bool
+    budget: int
+    t0: float
+    intr: Interrupt
+
+
 class _Collector:
     """Receives finished task results in the client: keeps them in memory, or writes
     shards (from the start, or once the memory budget would be exceeded)."""
 
-    def __init__(self, spec, voxels, shards, budget: int, n_tasks: int, progress: bool):
-        self.spec, self.voxels, self.shards, self.budget = spec, voxels, shards, budget
-        self.n_tasks, self.progress = n_tasks, progress
+    def __init__(self, spec, job: _Job, shards):
+        self.spec, self.voxels, self.shards, self.budget = spec, job.voxels, shards, job.budget
+        self.n_tasks, self.progress, self.intr = job.grid.shape[0], job.progress, job.intr
         self.mem: dict[int, MemoryPart] = {}
         self.bytes = 0
         self.seen = 0
@@ -217,81 +250,109 @@ class _Collector:
                 _note(f"note: the task results would take about {est / 1e9:.1f} GB (budget {self.budget / 1e9:.1f} GB); "
                       f"building through shards in {self.shards.dir} (resumable with --resume)", self.progress)
                 for j, p in sorted(self.mem.items()):
-                    write_shard(self.shards.path(j), self.spec, self.voxels, j, p.as_dict(), 0.0)
-                self.mem.clear()
+                    write_shard(self.shards.path(j), self.spec, self.voxels, j, p.as_dict(), 0.0, self.intr)
+                    del self.mem[j]
                 self.bytes = 0
             else:
                 self.mem[i] = mp
                 self.bytes += nb
                 return
-        write_shard(self.shards.path(i), self.spec, self.voxels, i, part, seconds)
+        write_shard(self.shards.path(i), self.spec, self.voxels, i, part, seconds, self.intr)
 
 
-def _build_raster(robot, grid, voxels, voxel_mm, path, threads, progress, workers, scheduler, resume, budget, t0):
-    spec = BuildSpec.of(robot, grid, voxels, voxel_mm)
-    n1 = grid.shape[0]
-    rep = BuildReport(path, n_tasks=n1)
-    shards = ShardDir(path)
+def _build_raster(job: _Job) -> BuildReport:
+    spec = BuildSpec.of(job.robot, job.grid, job.voxels, job.voxel_mm)
+    n1 = job.grid.shape[0]
+    rep = BuildReport(job.path, n_tasks=n1)
+    shards = ShardDir(job.path)
     rep.shard_dir = shards.dir
-    kept: dict[int, Path] = {}
     try:
-        if workers or scheduler or resume:
+        kept = {}
+        if job.workers or job.scheduler or job.resume:
             shards.lock()
-            if resume:
-                old = shards.existing()
-                rep.redone = {}
-                if old:
-                    bar = Progress(len(old), "verify shards", progress)
-                    for i, p in sorted(old.items()):
-                        why = check_shard(p, spec.key, i, voxels.size, slice_size(grid)) if i < n1 else "out of range"
-                        if why is None:
-                            kept[i] = p
-                        else:
-                            rep.redone[i] = why
-                            p.unlink(missing_ok=True)
-                        bar.advance()
-                msg = f"resume: {len(kept)} of {n1} shards in {shards.dir} are valid, {n1 - len(kept)} tasks to run"
-                if rep.redone:
-                    why = "; ".join(f"q1-{i:04d} {w}" for i, w in sorted(rep.redone.items())[:3])
-                    msg += f" ({len(rep.redone)} rejected: {why}{' …' if len(rep.redone) > 3 else ''})"
-                _note(msg, progress)
+            if job.resume:
+                kept = _verify_shards(job, spec, shards, rep)
             else:
                 shards.clear()
         todo = [i for i in range(n1) if i not in kept]
         rep.reused, rep.computed = len(kept), len(todo)
-        col = _Collector(spec, voxels, shards, budget, n1, progress)
-        bar = Progress(len(todo), "build (q1 slices)", progress)
-        if workers or scheduler:
-            run_on_cluster(spec, todo, shards.path, scheduler=scheduler, workers=workers,
-                           on_done=lambda s: bar.advance())
+        col = _Collector(spec, job, shards)
+        bar = Progress(len(todo), "build (q1 slices)", job.progress)
+        if job.workers or job.scheduler:
+            run_on_cluster(spec, todo, shards.path, scheduler=job.scheduler, workers=job.workers,
+                           on_done=lambda s: bar.advance(), intr=job.intr,
+                           cancel_marker=shards.cancel_marker)
         else:
-            chain = make_chain(robot)
-            _run_threads(lambda i: raster_task(robot, grid, voxels, i, chain), todo, _threads(threads), col, bar)
+            chain = make_chain(job.robot)
+            _run_threads(lambda i, cancel: raster_task(job.robot, job.grid, job.voxels, i, chain, cancel), todo,
+                         job.threads, col, bar, job.intr)
         rep.sharded = shards.locked
         if shards.locked:
-            parts = []
-            try:
-                for i in range(n1):
-                    p = shards.path(i)
-                    if not p.exists():
-                        raise DatabaseError(f"shard {p} is missing after its task finished; rerun with --resume")
-                    parts.append(ShardPart(p))
-                _assemble(robot, grid, voxels, path, parts, t0, progress)
-            finally:
-                for p in parts:
-                    p.close()
-            shards.remove()
+            _assemble_shards(job, shards)
         else:
-            _assemble(robot, grid, voxels, path, [col.mem[i] for i in range(n1)], t0, progress)
+            _assemble(job, [col.mem[i] for i in range(n1)])
             col.mem.clear()
-            _discard_stale_shards(path)
+            _discard_stale_shards(job.path)
+    except Interrupted as e:
+        raise Interrupted(f"{e}; {_what_was_kept(shards)}") from None
     finally:
         shards.unlock()
     return rep
 
 
-def _assemble(robot, grid, voxels, path, parts, t0, progress):
-    bar = Progress(2 * voxels.size, "assemble (voxel rows)", progress)
+def _what_was_kept(shards: ShardDir) -> str:
+    n = len(shards.existing()) if shards.locked else 0
+    if n:
+        return f"{n} finished shards kept in {shards.dir}; rerun with --resume to continue"
+    if shards.locked:
+        return "no task had finished; rerun with --resume to continue"
+    return "nothing was kept (an in-memory build: give --resume to keep finished tasks as shards)"
+
+
+def _verify_shards(job: _Job, spec, shards: ShardDir, rep: BuildReport) -> dict[int, Path]:
+    """The valid shards an earlier build left (the others are deleted, the reasons kept in rep.redone)."""
+    n1 = job.grid.shape[0]
+    old = shards.existing()
+    kept: dict[int, Path] = {}
+    rep.redone = {}
+    if old:
+        job.intr.pause("verify")
+        bar = Progress(len(old), "verify shards", job.progress)
+        for i, p in sorted(old.items()):
+            job.intr.check()
+            why = (check_shard(p, spec.key, i, job.voxels.size, slice_size(job.grid), poll=job.intr.check)
+                   if i < n1 else "out of range")
+            if why is None:
+                kept[i] = p
+            else:
+                rep.redone[i] = why
+                p.unlink(missing_ok=True)
+            bar.advance()
+    msg = f"resume: {len(kept)} of {n1} shards in {shards.dir} are valid, {n1 - len(kept)} tasks to run"
+    if rep.redone:
+        why = "; ".join(f"q1-{i:04d} {w}" for i, w in sorted(rep.redone.items())[:3])
+        msg += f" ({len(rep.redone)} rejected: {why}{' …' if len(rep.redone) > 3 else ''})"
+    _note(msg, job.progress)
+    return kept
+
+
+def _assemble_shards(job: _Job, shards: ShardDir) -> None:
+    parts = []
+    try:
+        for i in range(job.grid.shape[0]):
+            p = shards.path(i)
+            if not p.exists():
+                raise DatabaseError(f"shard {p} is missing after its task finished; rerun with --resume")
+            parts.append(ShardPart(p))
+        _assemble(job, parts)
+    finally:
+        for p in parts:
+            p.close()
+    shards.remove()
+
+
+def _assemble(job: _Job, parts) -> None:
+    bar = Progress(2 * job.voxels.size, "assemble (voxel rows)", job.progress)
 
     def check():
         for p in parts:
@@ -301,8 +362,15 @@ def _assemble(robot, grid, voxels, path, parts, t0, progress):
                 p.path.unlink(missing_ok=True)
                 raise DatabaseError(f"shard {p.path}: {why}; it was removed, rerun with --resume to rebuild it")
 
-    write_database_parts(path, robot, grid, voxels, parts, "raster", time.perf_counter() - t0,
-                         on_block=lambda layer, n: bar.advance(n), before_commit=check)
+    def block(layer, n):
+        bar.advance(n)
+        trace(f"assembled {layer} block of {n} rows")
+        job.intr.pause("assemble")
+        job.intr.check()
+
+    job.intr.check()
+    write_database_parts(job.path, job.robot, job.grid, job.voxels, parts, "raster", time.perf_counter() - job.t0,
+                         on_block=block, before_commit=check)
 
 
 def _discard_stale_shards(path: Path) -> None:
@@ -317,29 +385,75 @@ def _discard_stale_shards(path: Path) -> None:
     sd.remove()
 
 
-def _run_threads(fn, todo, T, collect, bar):
-    """Run fn(i) for i in todo on T threads (the C++ core releases the GIL), at most T + 1
-    results waiting at a time, handing each finished result to ``collect(i, part, seconds)``
-    in the calling thread."""
-    def task(i):
-        t = time.perf_counter()
-        return i, fn(i), time.perf_counter() - t
+def _run_threads(fn, todo, T, collect, bar, intr: Interrupt) -> None:
+    """Run fn(i, cancel) for i in todo on T threads (the C++ core releases the GIL and polls
+    the _core.Cancel ``cancel``), at most T + 1 results computed and not yet collected,
+    handing each to ``collect(i, part, seconds)`` in the calling thread, which checks
+    ``intr`` between results. However it ends, the running tasks are cancelled and their
+    threads joined: queue.SimpleQueue and a private flag, not concurrent.futures, whose
+    locks a KeyboardInterrupt can leave held (see interrupt.py)."""
+    todo = list(todo)
+    cancel = _core.Cancel()
+    hold_tasks(cancel)
+    jobs, results = queue.SimpleQueue(), queue.SimpleQueue()
+    for i in todo:
+        jobs.put(i)
+    slots = threading.Semaphore(T + 1)
+    threads = [threading.Thread(target=_worker, args=(fn, jobs, results, slots, cancel), daemon=True,
+                                name=f"armdb-build-{k}") for k in range(min(T, len(todo)))]
+    for t in threads:
+        t.start()
+    try:
+        for _ in todo:
+            i, part, seconds, err = _next_result(results, threads, intr)
+            if err is not None:
+                raise err
+            collect(i, part, seconds)
+            bar.advance()
+            slots.release()
+        intr.check()
+    finally:
+        cancel.set()
+        for _ in threads:
+            slots.release()
+        for t in threads:
+            t.join(timeout=30)
 
-    pending = list(todo)
-    with ThreadPoolExecutor(T) as ex:
-        running = set()
+
+def _worker(fn, jobs, results, slots, cancel) -> None:
+    while True:
+        slots.acquire()
+        if cancel.is_set:
+            return
         try:
-            while pending or running:
-                while pending and len(running) < T + 1:
-                    running.add(ex.submit(task, pending.pop(0)))
-                done, running = wait(running, timeout=0.2, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    collect(*fut.result())
-                    bar.advance()
-        except BaseException:
-            for f in running:
-                f.cancel()
-            raise
+            i = jobs.get_nowait()
+        except queue.Empty:
+            return
+        t = time.perf_counter()
+        trace(f"task {i} start")
+        try:
+            part = fn(i, cancel)
+        except _core.Cancelled:
+            trace(f"task {i} cancelled after {time.perf_counter() - t:.2f} s")
+            return
+        except BaseException as e:  # noqa: BLE001 - handed to the calling thread, which raises it
+            results.put((i, None, 0.0, e))
+            return
+        trace(f"task {i} done")
+        results.put((i, part, time.perf_counter() - t, None))
+
+
+def _next_result(results, threads, intr: Interrupt):
+    while True:
+        intr.check()
+        try:
+            return results.get(timeout=0.1)
+        except queue.Empty:
+            if not any(t.is_alive() for t in threads):
+                try:
+                    return results.get_nowait()
+                except queue.Empty:
+                    raise DatabaseError("the build threads stopped before finishing their tasks") from None
 
 
 def check_target(path: Path, robot, force: bool) -> None:

@@ -5,6 +5,7 @@ Layout: the shards of ``<out>`` live in the directory ``<out>.shards/`` beside i
 
     <out>.shards/.lock          held (flock) by the build using the directory
     <out>.shards/q1-0007.h5     the result of task i1 = 7, format ``armdb.shard/1``
+    <out>.shards/.cancel-TOKEN  written when a cluster build is interrupted: its tasks stop
 
 A shard holds the task's local CSRs over all voxels and its SCQD slice::
 
@@ -41,12 +42,13 @@ import numpy as np
 
 from .._version import __version__
 from ..errors import DatabaseError, first_line
+from .interrupt import trace
 from .store import LAYERS, LIBVER, USERBLOCK, atomic_path, check_heaps, seal_heaps
 
 SHARD_FORMAT = "armdb.shard/1"
 SHARD_CHUNK = 1 << 16
 _NAME = re.compile(r"^q1-(\d{4,})\.h5$")
-_TMP = re.compile(r"^\.q1-\d{4,}\.h5\.tmp-\d+$")
+_TMP = re.compile(r"^\.q1-\d{4,}\.h5\.tmp-\d+$|^\.cancel-[0-9a-f]+$")     # killed writers', cancel markers
 
 
 def build_key(urdf_sha256: str, grid, voxels) -> str:
@@ -81,17 +83,27 @@ def _sha(a: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
 
 
-def _put(group, name, data):
+WRITE_BLOCK = 1 << 23          # elements written between two polls
+
+
+def _put(group, name, data, poll=None):
     data = np.ascontiguousarray(data)
-    kw = {}
-    if data.size:
-        kw = dict(chunks=(min(SHARD_CHUNK, data.size),), fletcher32=True, compression="lzf", shuffle=True)
-    d = group.create_dataset(name, data=data, **kw)
+    if not data.size:
+        d = group.create_dataset(name, data=data)
+    else:
+        d = group.create_dataset(name, shape=data.shape, dtype=data.dtype, chunks=(min(SHARD_CHUNK, data.size),),
+                                 fletcher32=True, compression="lzf", shuffle=True)
+        for a in range(0, data.size, WRITE_BLOCK):
+            if poll is not None:
+                poll()
+            d[a:a + WRITE_BLOCK] = data[a:a + WRITE_BLOCK]
     d.attrs["sha256"] = _sha(data)
 
 
-def write_shard(path: Path, spec: BuildSpec, voxels, task: int, part: dict, seconds: float) -> None:
-    """Write one task's result atomically."""
+def write_shard(path: Path, spec: BuildSpec, voxels, task: int, part: dict, seconds: float, intr=None) -> None:
+    """Write one task's result atomically. ``intr`` (an interrupt.Interrupt) is checked
+    between blocks; an interrupted write leaves nothing behind."""
+    poll = intr.check if intr is not None else None
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w", libver=LIBVER, userblock_size=USERBLOCK) as f:
             f.attrs.update(format=SHARD_FORMAT, build_key=spec.key, task=int(task), n_tasks=int(spec.n_tasks),
@@ -102,19 +114,24 @@ def write_shard(path: Path, spec: BuildSpec, voxels, task: int, part: dict, seco
                            host=socket.gethostname(), pid=os.getpid())
             for layer in LAYERS:
                 g = f.create_group(layer)
-                _put(g, "indptr", np.asarray(part[f"{layer}_indptr"], dtype=np.int64))
-                _put(g, "ids", np.asarray(part[f"{layer}_ids"], dtype=np.uint32))
-            _put(f, "self", np.asarray(part["self"], dtype=np.uint8))
+                _put(g, "indptr", np.asarray(part[f"{layer}_indptr"], dtype=np.int64), poll)
+                _put(g, "ids", np.asarray(part[f"{layer}_ids"], dtype=np.uint32), poll)
+            if intr is not None:
+                intr.pause("shard")
+            _put(f, "self", np.asarray(part["self"], dtype=np.uint8), poll)
         seal_heaps(tmp)
+    trace(f"shard {task} written")
 
 
 _DTYPES = {"layer23/indptr": np.int64, "layer23/ids": np.uint32, "layer45/indptr": np.int64,
            "layer45/ids": np.uint32, "self": np.uint8}
 
 
-def check_shard(path: Path, key: str, task: int, n_rows: int, slice_size: int, full: bool = True) -> str | None:
+def check_shard(path: Path, key: str, task: int, n_rows: int, slice_size: int, full: bool = True,
+                poll=None) -> str | None:
     """None if ``path`` is a complete, intact shard of task ``task`` of the build ``key``;
-    otherwise what is wrong. ``full`` also reads every dataset to check its sha256."""
+    otherwise what is wrong. ``full`` also reads every dataset to check its sha256;
+    ``poll()`` runs between the blocks it reads (and may raise to stop)."""
     why = check_heaps(path)
     if why is not None:
         return why
@@ -149,6 +166,8 @@ def check_shard(path: Path, key: str, task: int, n_rows: int, slice_size: int, f
                     h = hashlib.sha256()
                     step = 1 << 24
                     for s in range(0, d.shape[0], step):
+                        if poll is not None:
+                            poll()
                         h.update(np.ascontiguousarray(d[s:s + step]).tobytes())
                     if h.hexdigest() != d.attrs["sha256"]:
                         return f"{name} content does not match its checksum"
@@ -242,6 +261,10 @@ class ShardDir:
 
     def path(self, task: int) -> Path:
         return self.dir / f"q1-{task:04d}.h5"
+
+    def cancel_marker(self, token: str) -> Path:
+        """The file whose appearance tells the cluster's running tasks of build ``token`` to stop."""
+        return self.dir / f".cancel-{token}"
 
     def exists(self) -> bool:
         return self.dir.is_dir()

@@ -14,15 +14,26 @@ from ..grid import JointGrid, VoxelGrid
 SCHEMES = {"raster": None, "1-23-45": 0, "1-234-5": 1, "brute": 2}
 
 
-def raster_task(robot, grid: JointGrid, voxels: VoxelGrid, i1: int, chain=None) -> dict:
-    """One independent task: every configuration with q1 index i1 (local CSRs + SCQD slice)."""
+def raster_task(robot, grid: JointGrid, voxels: VoxelGrid, i1: int, chain=None, cancel=None, q2=(0, -1),
+                self: bool = True) -> dict:
+    """One independent task: every configuration with q1 index i1 and q2 index in
+    q2 = [lo, hi) (hi -1: all) - local CSRs over all voxels (full-grid ids) and, when
+    ``self``, the SCQD flags of those configurations. ``cancel`` (a _core.Cancel): set it
+    from another thread to make the task raise _core.Cancelled."""
     chain = chain or make_chain(robot)
     return _core.raster_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape, int(i1),
-                             voxels.morton)
+                             voxels.morton, tuple(int(x) for x in q2), self, cancel)
 
 
-def voxel_sets(robot, grid: JointGrid, voxels: VoxelGrid, voxel_ids, scheme: str, chain=None) -> dict:
+def self_task(robot, grid: JointGrid, i1: int, chain=None, cancel=None, q2=(0, -1)) -> np.ndarray:
+    """SCQD flags (uint8, C order) of the configurations with q1 index i1, q2 index in q2."""
+    chain = chain or make_chain(robot)
+    return _core.self_task(chain, list(grid.values_rad), int(i1), tuple(int(x) for x in q2), cancel)
+
+
+def voxel_sets(robot, grid: JointGrid, voxels: VoxelGrid, voxel_ids, scheme: str, chain=None, cancel=None) -> dict:
     """Voxel-centric collision sets of the given voxels with one of the paper's schemes."""
     chain = chain or make_chain(robot)
     return _core.voxel_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape,
-                            np.asarray(voxel_ids, dtype=np.int64), SCHEMES[scheme], morton=voxels.morton)
+                            np.asarray(voxel_ids, dtype=np.int64), SCHEMES[scheme], morton=voxels.morton,
+                            cancel=cancel)
