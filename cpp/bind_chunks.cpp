@@ -68,6 +68,26 @@ void bind_chunks(py::module_& m) {
         return c.mark(a.data(), b.data(), size_t(a.size()), o, int64_t(out.size()), span);
       }, py::arg("a"), py::arg("b"), py::arg("out"), py::arg("span") = 1,
       "Set out[id*span : id*span+span] for every id of the rows [a, b); False if an id is out of range.")
+      .def("mark_groups", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b, Arr<int64_t> groups, py::array out,
+                             int64_t span) {
+        check_rows(a, b);
+        if (!out.dtype().is(py::dtype::of<bool>()) || !(out.flags() & py::array::c_style) || !out.writeable() ||
+            out.ndim() < 1)
+          throw std::invalid_argument("out: a writeable C-contiguous bool array");
+        const int64_t n = out.shape(0), stride = n ? int64_t(out.size()) / n : 0;
+        if (groups.ndim() != 1 || groups.size() != n + 1 || groups.at(0) != 0 || groups.at(n) != a.size())
+          throw std::invalid_argument("groups: n + 1 row offsets from 0 to len(a), n = len(out)");
+        for (int64_t g = 0; g < n; ++g)
+          if (groups.at(g + 1) < groups.at(g)) throw std::invalid_argument("groups: not ascending");
+        auto* o = static_cast<uint8_t*>(out.mutable_data());
+        py::gil_scoped_release nogil;
+        for (int64_t g = 0; g < n; ++g) {
+          const int64_t r0 = groups.data()[g], r1 = groups.data()[g + 1];
+          if (!c.mark(a.data() + r0, b.data() + r0, size_t(r1 - r0), o + g * stride, stride, span)) return false;
+        }
+        return true;
+      }, py::arg("a"), py::arg("b"), py::arg("groups"), py::arg("out"), py::arg("span") = 1,
+      "mark() per group: the rows [groups[g], groups[g + 1]) into out[g]; False if an id is out of range.")
       .def_property_readonly("nbytes", &ChunkCache::nbytes)
       .def("retain", [](ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
         check_rows(a, b);

@@ -1,5 +1,7 @@
 // armdb._core bindings: tests on single posed primitives (voxelization, box contact, FCL pairs).
 
+#include <algorithm>
+
 #include "bind.h"
 #include "bind_common.h"
 #include "builder.h"
@@ -17,6 +19,35 @@ void bind_geometry(py::module_& m) {
     return to_numpy(std::move(ids));
   }, py::arg("kind"), py::arg("pose"), py::arg("size"), py::arg("origin"), py::arg("edge"), py::arg("shape"),
      py::arg("morton") = false, "Sorted ids of the voxels (closed boxes) a posed primitive meets.");
+
+  m.def("voxelize_turned", [](Arr<int> kinds, Arr<double> poses, Arr<double> sizes, Arr<double> turns,
+                              Arr<double> origin, double edge, std::array<int, 3> shape, bool morton) {
+    const py::ssize_t m = kinds.size(), n = turns.ndim() == 3 ? turns.shape(0) : 0;
+    check_shape(poses, {m, 4, 4}, "poses");
+    check_shape(sizes, {m, 3}, "sizes");
+    check_shape(turns, {n, 4, 4}, "turns");
+    const VoxelGrid vg = make_vox(origin, edge, shape, morton);
+    std::vector<int64_t> indptr(1, 0), ids, one;
+    {
+      py::gil_scoped_release nogil;
+      for (py::ssize_t t = 0; t < n; ++t) {
+        one.clear();
+        const Isometry3d W = iso(turns.data() + 16 * t);
+        for (py::ssize_t i = 0; i < m; ++i) {
+          const Vector3d s(sizes.at(i, 0), sizes.at(i, 1), sizes.at(i, 2));
+          rasterize(kinds.at(i), W * iso(poses.data() + 16 * i), s, bounding_radius(kinds.at(i), s), vg, one);
+        }
+        std::sort(one.begin(), one.end());
+        one.erase(std::unique(one.begin(), one.end()), one.end());
+        ids.insert(ids.end(), one.begin(), one.end());
+        indptr.push_back(int64_t(ids.size()));
+      }
+    }
+    return py::make_tuple(to_numpy(std::move(indptr)), to_numpy(std::move(ids)));
+  }, py::arg("kinds"), py::arg("poses"), py::arg("sizes"), py::arg("turns"), py::arg("origin"), py::arg("edge"),
+     py::arg("shape"), py::arg("morton") = false,
+     "Per turn W_t (n, 4, 4): the sorted ids of the voxels the primitives posed W_t * pose meet, as a CSR "
+     "(indptr (n + 1), ids).");
 
   m.def("meets_box", [](int kind, Arr<double> pose, Arr<double> size, Arr<double> lo, Arr<double> hi) {
     return meets_box(kind, iso(pose.data()), Vector3d(size.at(0), size.at(1), size.at(2)),

@@ -61,7 +61,8 @@ def test_build_then_info(tmp_path):
     assert code == 0 and "wrote" in out
     code, out = run("info", str(p))
     assert code == 0, out
-    for word in ("armdb.db/2", "ids in Morton order", "step 60 deg", "edge 50 mm", "layer23", "layer45", "scqd", "checksums   ok", "built in"):
+    for word in ("armdb.db/3", "layout      full", "ids in Morton order", "step 60 deg", "edge 50 mm", "layer23", "layer45", "scqd",
+                 "checksums   ok", "built in"):
         assert word in out
     code, out = run("info", str(tmp_path / "missing.h5"))
     assert code == 2 and "no such database file" in out

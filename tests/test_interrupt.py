@@ -34,8 +34,20 @@ def ref(robot, tmp_path_factory):
     return out
 
 
+@pytest.fixture(autouse=True)
+def _no_stray_builds():
+    """A build a failed test left paused is killed."""
+    yield
+    for b in Build.started:
+        if b.p.poll() is None:
+            b.p.kill()
+            b.p.wait()
+    Build.started.clear()
+
+
 class Build:
     """``armdb build`` in a subprocess whose stderr is read line by line."""
+    started: list = []
 
     def __init__(self, out, *extra, pause=None, step=STEP, voxel=VOXEL, session=False):
         env = dict(os.environ, PYTHONUNBUFFERED="1", ARMDB_BUILD_TRACE="1")
@@ -46,6 +58,7 @@ class Build:
                "--out", str(out), *extra]
         self.p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                                   start_new_session=session)
+        Build.started.append(self)
         self.err, self.lines = [], queue.Queue()
         self.reader = threading.Thread(target=self._read, daemon=True)
         self.reader.start()

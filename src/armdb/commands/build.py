@@ -46,10 +46,14 @@ def _stored_robot(path, tmp: Path):
               help="Build through shards in OUT.shards/ and reuse the valid ones an interrupted build left there. "
                    "Give it on the first run as well to make an in-process build resumable "
                    "(--workers/--scheduler builds always keep their shards until the file is assembled).")
+@click.option("--layout", type=click.Choice(["full", "q1-slice"]), default=None,
+              help="OCQD layout: every configuration (full), or one q1 slice that queries turn the obstacles "
+                   "into (q1-slice: joint 1's symmetry, a fraction of the size and build time). "
+                   "Default: the cache's layout (see README).")
 @click.option("--urdf", type=click.Path(dir_okay=False), default=None, help="Robot URDF (default: the shipped 5-dof arm).")
 @click.option("--force", is_flag=True, help="Overwrite an existing file even if it is not this robot's database.")
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, urdf, force, quiet):
+def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, layout, urdf, force, quiet):
     """Build the obstacle (OCQD) and self-collision (SCQD) databases into one HDF5 file.
 
     Tasks finished by a --resume, --workers or --scheduler build are kept as shards in
@@ -57,7 +61,7 @@ def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, urd
     build continues with --resume. Builds too big for memory go through shards by themselves.
     """
     import time
-    from ..db.build import build
+    from ..db.build import DEFAULT_LAYOUT, build
     if threads < 0:
         raise ArmdbError(f"--threads must be >= 0, got {threads}")
     if workers < 0:
@@ -65,10 +69,20 @@ def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, urd
     robot = _robot(urdf)
     t0 = time.perf_counter()
     rep = build(robot, step, voxel, out, scheme=scheme, threads=threads, progress=not quiet, force=force,
-                workers=workers, scheduler=scheduler, resume=resume)
+                workers=workers, scheduler=scheduler, resume=resume, layout=layout or DEFAULT_LAYOUT)
     path = rep.path
     extra = f"; {rep.reused} of {rep.n_tasks} tasks reused from shards" if rep.reused else ""
     click.echo(f"wrote {path} ({Path(path).stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.2f} s{extra}")
+
+
+def _layout_line(db) -> str:
+    lay = db.layout
+    if not lay.sliced:
+        return "full (the OCQD of every configuration)"
+    q1 = db.grid.values_deg[0][lay.slice]
+    scqd = "for that slice (q1-invariant)" if lay.scqd_invariant else "for every configuration"
+    return (f"q1-slice (the OCQD of q1 = {q1:g} deg, index {lay.slice}; queries turn the obstacles into it; "
+            f"SCQD {scqd})")
 
 
 @click.command("info")
@@ -90,13 +104,14 @@ def info_cmd(path, urdf, no_verify):
         click.echo(f"format      {a['format']}  (armdb {a['armdb_version']}, created {a['created']})")
         click.echo(f"robot       {a['robot_name']}  urdf sha256 {a['urdf_sha256'][:16]}…")
         click.echo(f"scheme      {a['scheme']}, built in {a['build_seconds']:.2f} s")
+        click.echo(f"layout      {_layout_line(db)}")
         click.echo(f"joint grid  step {g.step_deg:g} deg, shape {g.shape} = {g.size:,} configurations")
         for i, vals in enumerate(g.values_deg):
             click.echo(f"  q{i + 1}        {vals[0]:g} .. {vals[-1]:g} deg ({len(vals)} values)")
         order = "Morton order" if v.morton else "x-major order"
         click.echo(f"voxel grid  edge {v.edge * 1000:g} mm, shape {v.shape} = {v.n_voxels:,} voxels (ids in {order}), "
                    f"origin ({', '.join(f'{x:g}' for x in v.origin)}) m")
-        n_scqd = int(f["scqd"].attrs.get("count", db.scqd.sum()))
+        n_scqd = int(db.scqd.sum())
         click.echo(f"scqd        {n_scqd:,} of {g.size:,} configurations ({100 * n_scqd / g.size:.1f} %) in self-collision or below the floor")
         for name in ("layer23", "layer45"):
             ids = f[f"{name}/ids"]

@@ -36,9 +36,9 @@ from ..grid import JointGrid, VoxelGrid
 from ..progress import Progress
 from .distributed import check_scheduler, run_on_cluster
 from .interrupt import Interrupt, hold_tasks, interruptible, trace
-from .shards import BuildSpec, ShardDir, ShardPart, check_shard, slice_size, write_shard
+from .shards import BuildSpec, ShardDir, ShardPart, check_shard, write_shard
 from .store import FORMAT, READABLE_FORMATS, MemoryPart, file_attr, file_urdf_sha, write_database, write_database_parts
-from .tasks import SCHEMES, raster_task, self_task, voxel_sets
+from .tasks import LAYOUTS, SCHEMES, Layout, raster_task, self_task, voxel_sets
 
 
 def cache_dir() -> Path:
@@ -52,8 +52,12 @@ def _fmt(x: float) -> str:
     return f"{x:g}"
 
 
-def default_db_path(robot, step_deg: float = 20, voxel_mm: float = 20) -> Path:
-    return cache_dir() / f"{robot.sha256[:12]}-s{_fmt(step_deg)}-v{_fmt(voxel_mm)}.h5"
+DEFAULT_LAYOUT = "full"
+
+
+def default_db_path(robot, step_deg: float = 20, voxel_mm: float = 20, layout: str = DEFAULT_LAYOUT) -> Path:
+    tag = "" if layout == DEFAULT_LAYOUT else f"-{layout}"
+    return cache_dir() / f"{robot.sha256[:12]}-s{_fmt(step_deg)}-v{_fmt(voxel_mm)}{tag}.h5"
 
 
 def merge_tasks(parts: list[dict]):
@@ -138,22 +142,30 @@ def build_database(robot, step_deg: float = 20, voxel_mm: float = 20, out: str |
                    **kw) -> Path:
     """Build the OCQD and SCQD of ``robot`` and write them to ``out`` (default: the cache).
 
-    Keywords of ``build``: workers, scheduler, resume, memory_budget, voxel_order."""
+    Keywords of ``build``: workers, scheduler, resume, memory_budget, voxel_order, layout, slice_index."""
     return build(robot, step_deg, voxel_mm, out, scheme, threads, progress, force, **kw).path
 
 
 def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | None = None,
           scheme: str = "raster", threads: int = 0, progress: bool = True, force: bool = False,
           workers: int = 0, scheduler: str | None = None, resume: bool = False,
-          memory_budget: int | None = None, voxel_order: str = "morton") -> BuildReport:
+          memory_budget: int | None = None, voxel_order: str = "morton", layout: str = DEFAULT_LAYOUT,
+          slice_index: int | None = None) -> BuildReport:
     """``build_database`` with a report. workers > 0: a local Dask cluster of that many
     processes; scheduler: the address of an existing Dask scheduler; resume: build through
     shards and reuse the valid ones already there; memory_budget: bytes of task results
     kept in memory before switching to shards (default: ``memory_budget_default()``);
     voxel_order: "morton" (default) or "xyz", the x-major ids of format armdb.db/1 (for
-    comparisons: the file is still written as armdb.db/2)."""
+    comparisons: the file is still written in the current format); layout: "full" or
+    "q1-slice" (tasks.Layout; slice_index: the q1 index stored, default the middle one)."""
     grid = JointGrid.for_robot(robot, step_deg)
     voxels = VoxelGrid.for_robot(robot, voxel_mm, voxel_order)
+    if layout not in LAYOUTS:
+        raise DatabaseError(f"--layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
+    if layout != "full" and scheme != "raster":
+        raise DatabaseError(f"--layout {layout} builds with --scheme raster only")
+    if slice_index is not None and not 0 <= slice_index < grid.shape[0]:
+        raise DatabaseError(f"the q1 slice index must be in 0..{grid.shape[0] - 1}, got {slice_index}")
     if voxel_order != "morton" and (workers or scheduler):
         raise DatabaseError("--workers and --scheduler build with Morton voxel ids only")
     if scheme not in SCHEMES:
@@ -166,7 +178,7 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
         raise DatabaseError("--resume, --workers and --scheduler build per q1 slice and need --scheme raster")
     if scheduler:
         check_scheduler(scheduler)
-    path = Path(out) if out is not None else default_db_path(robot, step_deg, voxel_mm)
+    path = Path(out) if out is not None else default_db_path(robot, step_deg, voxel_mm, layout)
     check_target(path, robot, force)
     t0 = time.perf_counter()
     with interruptible() as intr:
@@ -179,7 +191,8 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
             write_database(path, robot, grid, voxels, l23, l45, scqd, scheme, time.perf_counter() - t0)
             return BuildReport(path, seconds=time.perf_counter() - t0)
         job = _Job(robot, grid, voxels, voxel_mm, path, _threads(threads), progress, workers, scheduler, resume,
-                   memory_budget_default() if memory_budget is None else memory_budget, t0, intr)
+                   memory_budget_default() if memory_budget is None else memory_budget, t0, intr,
+                   Layout.choose(layout, robot, grid, slice_index))
         rep = _build_raster(job)
     rep.seconds = time.perf_counter() - t0
     return rep
@@ -223,6 +236,20 @@ class _Job:
     budget: int
     t0: float
     intr: Interrupt
+    layout: Layout
+
+    @property
+    def n_tasks(self) -> int:
+        return self.layout.n_tasks(self.grid)
+
+    def task(self, chain):
+        """fn(t, cancel) computing task t in this process."""
+        return lambda t, cancel: self.layout.run(self.robot, self.grid, self.voxels, t, chain, cancel)
+
+    def label(self) -> str:
+        if self.layout.sliced:
+            return f"build (q2 rows of the q1 = {self.grid.values_deg[0][self.layout.slice]:g} deg slice)"
+        return "build (q1 slices)"
 
 
 class _Collector:
@@ -231,7 +258,7 @@ class _Collector:
 
     def __init__(self, spec, job: _Job, shards):
         self.spec, self.voxels, self.shards, self.budget = spec, job.voxels, shards, job.budget
-        self.n_tasks, self.progress, self.intr = job.grid.shape[0], job.progress, job.intr
+        self.n_tasks, self.progress, self.intr = job.n_tasks, job.progress, job.intr
         self.mem: dict[int, MemoryPart] = {}
         self.bytes = 0
         self.seen = 0
@@ -261,10 +288,10 @@ class _Collector:
 
 
 def _build_raster(job: _Job) -> BuildReport:
-    spec = BuildSpec.of(job.robot, job.grid, job.voxels, job.voxel_mm)
-    n1 = job.grid.shape[0]
+    spec = BuildSpec.of(job.robot, job.grid, job.voxels, job.voxel_mm, job.layout)
+    n1 = job.n_tasks
     rep = BuildReport(job.path, n_tasks=n1)
-    shards = ShardDir(job.path)
+    shards = ShardDir(job.path, job.layout.task_axis)
     rep.shard_dir = shards.dir
     try:
         kept = {}
@@ -277,15 +304,13 @@ def _build_raster(job: _Job) -> BuildReport:
         todo = [i for i in range(n1) if i not in kept]
         rep.reused, rep.computed = len(kept), len(todo)
         col = _Collector(spec, job, shards)
-        bar = Progress(len(todo), "build (q1 slices)", job.progress)
+        bar = Progress(len(todo), job.label(), job.progress)
         if job.workers or job.scheduler:
             run_on_cluster(spec, todo, shards.path, scheduler=job.scheduler, workers=job.workers,
                            on_done=lambda s: bar.advance(), intr=job.intr,
                            cancel_marker=shards.cancel_marker)
         else:
-            chain = make_chain(job.robot)
-            _run_threads(lambda i, cancel: raster_task(job.robot, job.grid, job.voxels, i, chain, cancel), todo,
-                         job.threads, col, bar, job.intr)
+            _run_threads(job.task(make_chain(job.robot)), todo, job.threads, col, bar, job.intr)
         rep.sharded = shards.locked
         if shards.locked:
             _assemble_shards(job, shards)
@@ -311,7 +336,7 @@ def _what_was_kept(shards: ShardDir) -> str:
 
 def _verify_shards(job: _Job, spec, shards: ShardDir, rep: BuildReport) -> dict[int, Path]:
     """The valid shards an earlier build left (the others are deleted, the reasons kept in rep.redone)."""
-    n1 = job.grid.shape[0]
+    n1 = job.n_tasks
     old = shards.existing()
     kept: dict[int, Path] = {}
     rep.redone = {}
@@ -320,7 +345,7 @@ def _verify_shards(job: _Job, spec, shards: ShardDir, rep: BuildReport) -> dict[
         bar = Progress(len(old), "verify shards", job.progress)
         for i, p in sorted(old.items()):
             job.intr.check()
-            why = (check_shard(p, spec.key, i, job.voxels.size, slice_size(job.grid), poll=job.intr.check)
+            why = (check_shard(p, spec.key, i, job.voxels.size, job.layout.self_size(job.grid), poll=job.intr.check)
                    if i < n1 else "out of range")
             if why is None:
                 kept[i] = p
@@ -330,7 +355,7 @@ def _verify_shards(job: _Job, spec, shards: ShardDir, rep: BuildReport) -> dict[
             bar.advance()
     msg = f"resume: {len(kept)} of {n1} shards in {shards.dir} are valid, {n1 - len(kept)} tasks to run"
     if rep.redone:
-        why = "; ".join(f"q1-{i:04d} {w}" for i, w in sorted(rep.redone.items())[:3])
+        why = "; ".join(f"{shards.path(i).stem} {w}" for i, w in sorted(rep.redone.items())[:3])
         msg += f" ({len(rep.redone)} rejected: {why}{' …' if len(rep.redone) > 3 else ''})"
     _note(msg, job.progress)
     return kept
@@ -339,7 +364,7 @@ def _verify_shards(job: _Job, spec, shards: ShardDir, rep: BuildReport) -> dict[
 def _assemble_shards(job: _Job, shards: ShardDir) -> None:
     parts = []
     try:
-        for i in range(job.grid.shape[0]):
+        for i in range(job.n_tasks):
             p = shards.path(i)
             if not p.exists():
                 raise DatabaseError(f"shard {p} is missing after its task finished; rerun with --resume")
@@ -370,7 +395,7 @@ def _assemble(job: _Job, parts) -> None:
 
     job.intr.check()
     write_database_parts(job.path, job.robot, job.grid, job.voxels, parts, "raster", time.perf_counter() - job.t0,
-                         on_block=block, before_commit=check)
+                         on_block=block, before_commit=check, layout=job.layout)
 
 
 def _discard_stale_shards(path: Path) -> None:

@@ -15,7 +15,9 @@ from ..errors import DatabaseError, GridError, first_line
 from ..grid import VOXEL_ORDERS, JointGrid, VoxelGrid
 from ..cspace.cspace import CSpace
 from ..model.robot import load_robot
-from .store import CHUNK, FORMAT, READABLE_FORMATS, check_heaps
+from .store import CHUNK, READABLE_FORMATS, check_heaps
+from .symmetry import scqd_q1_invariant, turn_about_j1
+from .tasks import LAYOUTS, Layout
 
 
 def _or_none(make, robot, x):
@@ -106,7 +108,7 @@ class Database:
         order = v.get("order")
         if isinstance(order, bytes):
             order = order.decode(errors="replace")
-        if (fmt == FORMAT) != (order is not None):     # /2 names the order, /1 (x-major) does not
+        if (fmt != "armdb.db/1") != (order is not None):     # /2 on name the order, /1 (x-major) does not
             raise _err(self.path, f"format {fmt!r} does not match grid/voxels ("
                                   f"{'no voxel order' if order is None else 'it names a voxel order'})")
         order = "xyz" if order is None else order
@@ -126,15 +128,34 @@ class Database:
             if ip.shape != (self.voxels.size + 1,) or ip[0] != 0 or ip[-1] != n_ids or np.any(np.diff(ip) < 0):
                 raise _err(self.path, f"damaged ({name}/indptr is inconsistent)")
             self.indptr[name] = ip
+        self._check_layout(robot, a)
+        shape = self.layout.scqd_shape(self.grid)
+        n = int(np.prod(shape))
         bits = f["scqd"][()]
-        if bits.size != (self.grid.size + 7) // 8:
+        if bits.size != (n + 7) // 8:
             raise _err(self.path, "damaged (scqd has the wrong size)")
-        self.scqd = np.unpackbits(bits, count=self.grid.size).astype(bool).reshape(self.grid.shape)
-        self.scqd.setflags(write=False)
+        scqd = np.unpackbits(bits, count=n).astype(bool).reshape(shape)
         count = f["scqd"].attrs.get("count")
-        if count is not None and int(count) != int(self.scqd.sum()):
+        if count is not None and int(count) != int(scqd.sum()):
             raise _err(self.path, "damaged (scqd count attribute does not match its content)")
+        self.scqd = np.broadcast_to(scqd, self.grid.shape)      # a view over q1 when stored for one slice
+        self.scqd.setflags(write=False)
         self.attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in a.items()}
+
+    def _check_layout(self, robot, a) -> None:
+        """self.layout from the root attributes (files before armdb.db/3: "full"), and for a
+        q1 slice the turns W_k that bring the obstacles into it (symmetry.py)."""
+        self.layout = Layout.from_attrs(a)
+        if self.layout.kind not in LAYOUTS:
+            raise _err(self.path, f"damaged (unknown layout {_printable(repr(self.layout.kind), 20)})")
+        if not self.layout.sliced:
+            return
+        q1 = self.grid.values_rad[0]
+        if not 0 <= self.layout.slice < len(q1):
+            raise _err(self.path, f"damaged (q1 slice index {self.layout.slice} outside the joint grid)")
+        if self.layout.scqd_invariant and not scqd_q1_invariant(robot)[0]:
+            raise _err(self.path, "damaged (scqd stored for one q1 slice, but this robot's SCQD depends on q1)")
+        self._turns = turn_about_j1(robot, q1[self.layout.slice] - q1)
 
     def close(self):
         self.f.close()
@@ -244,12 +265,39 @@ class Database:
 
     def ocqd_blocked(self, obstacles, vox=None) -> np.ndarray:
         """Grid configurations whose bodies share a voxel with the obstacles (no SCQD)."""
+        if self.layout.sliced:
+            return self._ocqd_sliced(obstacles)
         vox = self.obstacle_voxels(obstacles) if vox is None else vox
         vox = np.asarray(vox, dtype=np.int64)
         shape = self.grid.shape
         blocked = np.zeros(shape, dtype=bool)
         self._mark("layer45", vox, blocked, 1)
         self._mark("layer23", vox, blocked, int(np.prod(shape[3:])))    # all (q4, q5) of a (q1, q2, q3)
+        return blocked
+
+    def _ocqd_sliced(self, obstacles) -> np.ndarray:
+        """The q1-slice layout: blocked[k] is the stored slice's rows of the voxels of the
+        obstacles turned by W_k = W(q1_slice - q1_k) (exact voxelization of each turned
+        primitive: a contact at q1_k is a contact of the slice with the turned obstacle)."""
+        shape, vg = self.grid.shape, self.voxels
+        blocked = np.zeros(shape, dtype=bool)
+        arrays = [o.arrays() for o in obstacles]
+        if not arrays:
+            return blocked
+        kinds = np.array([a[0] for a in arrays], dtype=np.int32)
+        poses = np.array([a[1] for a in arrays], dtype=np.float64).reshape(-1, 4, 4)
+        sizes = np.array([a[2] for a in arrays], dtype=np.float64).reshape(-1, 3)
+        groups, vox = _core.voxelize_turned(kinds, poses, sizes, self._turns, vg.origin, vg.edge, vg.shape, vg.morton)
+        for layer, span in (("layer45", 1), ("layer23", int(np.prod(shape[3:])))):
+            ip = self.indptr[layer]
+            a, b = ip[vox], ip[vox + 1]
+            cache = self._chunks[layer]
+            need = cache.missing(a, b)
+            if need.size:
+                self._load(layer, need)     # every chunk any turn needs, decoded in one batch
+            if not cache.mark_groups(a, b, groups, blocked, span):
+                raise _err(self.path, f"damaged ({layer}/ids: an id beyond the joint grid)")
+            self._trim(cache, a, b)
         return blocked
 
     def extract(self, scene_or_obstacles) -> CSpace:

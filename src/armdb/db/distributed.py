@@ -30,7 +30,6 @@ from ..grid import JointGrid, VoxelGrid
 from ..model.robot import load_robot
 from .interrupt import Interrupt, hold_tasks, trace
 from .shards import BuildSpec, build_key, write_shard
-from .tasks import raster_task
 
 
 class ClusterError(ArmdbError):
@@ -60,7 +59,7 @@ def _context(spec: BuildSpec):
     if robot.sha256 != spec.urdf_sha256:
         raise ArmdbError("worker: the URDF text does not match its hash")
     grid, voxels = JointGrid.for_robot(robot, spec.step_deg), VoxelGrid.for_robot(robot, spec.voxel_mm)
-    if build_key(robot.sha256, grid, voxels) != spec.key:
+    if build_key(robot.sha256, grid, voxels, spec.layout) != spec.key:
         raise ArmdbError("worker: computes other grids than the client (different armdb or numpy version?)")
     ctx = _CTX[spec.key] = (robot, grid, voxels, make_chain(robot))
     return ctx
@@ -78,7 +77,7 @@ def shard_task(spec: BuildSpec, task: int, shard_path: str, cancel_marker: str |
         threading.Thread(target=_watch, args=(Path(cancel_marker), cancel, done), daemon=True).start()
     trace(f"task {task} start on pid {os.getpid()}")
     try:
-        part = raster_task(robot, grid, voxels, task, chain, cancel)
+        part = spec.layout.run(robot, grid, voxels, task, chain, cancel)
     except _core.Cancelled:
         trace(f"task {task} cancelled after {time.perf_counter() - t0:.2f} s")
         return {"task": task, "cancelled": True, "pid": os.getpid(), "host": socket.gethostname()}
@@ -123,7 +122,7 @@ def check_scheduler(address: str) -> str:
 def run_on_cluster(spec: BuildSpec, tasks: list[int], shard_path, scheduler: str | None = None,
                    workers: int = 0, on_done=None, connect_timeout: float = 20.0, intr: Interrupt | None = None,
                    cancel_marker=None) -> None:
-    """Run ``tasks`` (q1 indices) on a cluster; ``shard_path(i)`` is where task i writes;
+    """Run ``tasks`` (q1 indices, or q2 indices of a q1 slice: spec.layout) on a cluster; ``shard_path(i)`` is where task i writes;
     ``on_done(summary)`` is called in the client as each finishes. ``intr`` is checked while
     waiting; on any early exit the file ``cancel_marker(token)`` is written, which stops the
     tasks still running on the workers."""
@@ -156,12 +155,12 @@ def run_on_cluster(spec: BuildSpec, tasks: list[int], shard_path, scheduler: str
         for i in tasks:
             futs[client.submit(shard_task, spec, i, str(shard_path(i)), str(marker) if marker else None,
                                key=f"armdb-shard-{token}-{i:04d}", pure=False)] = i
-        _collect(futs, shard_path, on_done, intr)
+        _collect(futs, shard_path, on_done, intr, spec.layout.task_axis)
     finally:
         _shut_down(client, cluster, futs, marker)
 
 
-def _collect(futs: dict, shard_path, on_done, intr: Interrupt) -> None:
+def _collect(futs: dict, shard_path, on_done, intr: Interrupt, axis: str) -> None:
     """Wait for the futures, checking ``intr`` every 0.1 s (a blocking wait would not return
     to it until a task finishes); an interruption wins over whatever the workers report."""
     from distributed import as_completed
@@ -179,25 +178,25 @@ def _collect(futs: dict, shard_path, on_done, intr: Interrupt) -> None:
                 summary = fut.result()
             except BaseException as e:  # noqa: BLE001 - any worker-side failure becomes one line
                 intr.check()
-                raise _task_error(i, e, KilledWorker) from None
+                raise _task_error(f"task {axis} index {i}", e, KilledWorker) from None
             intr.check()
             if not Path(shard_path(i)).exists():
-                raise ClusterError(f"task q1 index {i} wrote {shard_path(i)} on {summary.get('host')}, but it is not "
+                raise ClusterError(f"task {axis} index {i} wrote {shard_path(i)} on {summary.get('host')}, but it is not "
                                    f"visible here: the workers must share the output directory's filesystem")
             if on_done is not None:
                 on_done(summary)
             del futs[fut]
 
 
-def _task_error(i: int, e: BaseException, killed) -> BaseException:
+def _task_error(task: str, e: BaseException, killed) -> BaseException:
     if isinstance(e, killed):
-        return ClusterError(f"task q1 index {i} killed its workers ({_line(e)}); the finished shards are "
+        return ClusterError(f"{task} killed its workers ({_line(e)}); the finished shards are "
                             f"kept, rerun with --resume")
     if isinstance(e, ArmdbError):
-        return ClusterError(f"task q1 index {i} failed on the cluster: {e}")
+        return ClusterError(f"{task} failed on the cluster: {e}")
     if not isinstance(e, Exception):
         return e
-    return ClusterError(f"task q1 index {i} failed on the cluster: {_line(e)}; "
+    return ClusterError(f"{task} failed on the cluster: {_line(e)}; "
                         f"the finished shards are kept, rerun with --resume")
 
 

@@ -5,6 +5,7 @@ Layout: the shards of ``<out>`` live in the directory ``<out>.shards/`` beside i
 
     <out>.shards/.lock          held (flock) by the build using the directory
     <out>.shards/q1-0007.h5     the result of task i1 = 7, format ``armdb.shard/1``
+                                (layout "q1-slice": q2-0007.h5, q2 index 7 of the slice)
     <out>.shards/.cancel-TOKEN  written when a cluster build is interrupted: its tasks stop
 
 A shard holds the task's local CSRs over all voxels and its SCQD slice::
@@ -15,6 +16,7 @@ A shard holds the task's local CSRs over all voxels and its SCQD slice::
     /layer23/{indptr,ids}   CSR: voxel -> sorted (q1,q2,q3) ids (q1 = task) whose bodies 1-3 meet it
     /layer45/{indptr,ids}   CSR: voxel -> sorted full-grid ids whose bodies 4..n meet it
     /self                   uint8 per configuration of the q1 slice: self-collision or floor
+                            (ids and flags as the layout's tasks give them: tasks.Layout)
 
 Datasets are chunked, LZF + shuffle compressed (fast: shards are temporary), with
 fletcher32 chunk checksums and a ``sha256`` attribute of their content. A shard is written
@@ -29,7 +31,6 @@ from __future__ import annotations
 import fcntl
 import hashlib
 import json
-import math
 import os
 import re
 import socket
@@ -44,19 +45,22 @@ from .._version import __version__
 from ..errors import DatabaseError, first_line
 from .interrupt import trace
 from .store import LAYERS, LIBVER, USERBLOCK, atomic_path, check_heaps, seal_heaps
+from .tasks import Layout
 
 SHARD_FORMAT = "armdb.shard/1"
 SHARD_CHUNK = 1 << 16
-_NAME = re.compile(r"^q1-(\d{4,})\.h5$")
-_TMP = re.compile(r"^\.q1-\d{4,}\.h5\.tmp-\d+$|^\.cancel-[0-9a-f]+$")     # killed writers', cancel markers
+_NAME = re.compile(r"^(q[12])-(\d{4,})\.h5$")
+_TMP = re.compile(r"^\.q[12]-\d{4,}\.h5\.tmp-\d+$|^\.cancel-[0-9a-f]+$")     # killed writers', cancel markers
 
 
-def build_key(urdf_sha256: str, grid, voxels) -> str:
+def build_key(urdf_sha256: str, grid, voxels, layout: Layout = Layout()) -> str:
     """Hash of everything a task's result depends on."""
     desc = {"format": SHARD_FORMAT, "armdb_version": __version__, "urdf_sha256": urdf_sha256, "scheme": "raster",
             "step_deg": float(grid.step_deg), "q_deg": [np.asarray(v, dtype=np.float64).tolist() for v in grid.values_deg],
             "voxel_origin": np.asarray(voxels.origin, dtype=np.float64).tolist(), "voxel_edge": float(voxels.edge),
             "voxel_shape": [int(x) for x in voxels.shape], "voxel_order": voxels.order}
+    if layout.sliced:
+        desc["layout"] = [layout.kind, int(layout.slice), bool(layout.scqd_invariant)]
     return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()
 
 
@@ -72,11 +76,13 @@ class BuildSpec:
     voxel_mm: float
     key: str                # build_key of the client's grids; the worker checks it gets the same
     n_tasks: int
+    layout: Layout = Layout()
 
     @classmethod
-    def of(cls, robot, grid, voxels, voxel_mm: float) -> "BuildSpec":
+    def of(cls, robot, grid, voxels, voxel_mm: float, layout: Layout = Layout()) -> "BuildSpec":
         return cls(robot.urdf_text, Path(robot.urdf_path).name, str(robot.urdf_path), robot.sha256,
-                   float(grid.step_deg), float(voxel_mm), build_key(robot.sha256, grid, voxels), grid.shape[0])
+                   float(grid.step_deg), float(voxel_mm), build_key(robot.sha256, grid, voxels, layout),
+                   layout.n_tasks(grid), layout)
 
 
 def _sha(a: np.ndarray) -> str:
@@ -127,7 +133,7 @@ _DTYPES = {"layer23/indptr": np.int64, "layer23/ids": np.uint32, "layer45/indptr
            "layer45/ids": np.uint32, "self": np.uint8}
 
 
-def check_shard(path: Path, key: str, task: int, n_rows: int, slice_size: int, full: bool = True,
+def check_shard(path: Path, key: str, task: int, n_rows: int, self_size: int, full: bool = True,
                 poll=None) -> str | None:
     """None if ``path`` is a complete, intact shard of task ``task`` of the build ``key``;
     otherwise what is wrong. ``full`` also reads every dataset to check its sha256;
@@ -158,8 +164,8 @@ def check_shard(path: Path, key: str, task: int, n_rows: int, slice_size: int, f
                     return f"{layer}/indptr has {ip.shape[0]} entries, expected {n_rows + 1}"
                 if ip[0] != 0 or ip[-1] != ids.shape[0]:
                     return f"{layer}/indptr does not match {layer}/ids"
-            if f["self"].shape != (slice_size,):
-                return f"self has {f['self'].shape[0]} entries, expected {slice_size}"
+            if f["self"].shape != (self_size,):
+                return f"self has {f['self'].shape[0]} entries, expected {self_size}"
             if full:
                 for name in _DTYPES:
                     d = f[name]
@@ -253,14 +259,14 @@ class ShardPart:
 class ShardDir:
     """The shard directory of one output file, locked while a build uses it."""
 
-    def __init__(self, out: Path):
+    def __init__(self, out: Path, axis: str = "q1"):
         out = Path(out)
-        self.out = out
+        self.out, self.axis = out, axis         # axis: the joint whose index names a task (tasks.Layout)
         self.dir = out.with_name(out.name + ".shards")
         self._lock = None
 
     def path(self, task: int) -> Path:
-        return self.dir / f"q1-{task:04d}.h5"
+        return self.dir / f"{self.axis}-{task:04d}.h5"
 
     def cancel_marker(self, token: str) -> Path:
         """The file whose appearance tells the cluster's running tasks of build ``token`` to stop."""
@@ -329,13 +335,16 @@ class ShardDir:
         if self.dir.is_dir():
             for p in self.dir.iterdir():
                 m = _NAME.match(p.name)
-                if m:
-                    out[int(m.group(1))] = p
+                if m and m.group(1) == self.axis:
+                    out[int(m.group(2))] = p
         return out
 
     def clear(self) -> None:
-        for p in self.existing().values():
-            p.unlink(missing_ok=True)
+        """Delete every shard (of either task axis: a build of the other layout left them)."""
+        if self.dir.is_dir():
+            for p in self.dir.iterdir():
+                if _NAME.match(p.name):
+                    p.unlink(missing_ok=True)
 
     def remove(self) -> None:
         """Delete the shards and the directory (other files in it are left alone)."""
@@ -361,7 +370,3 @@ def _alive(pid: int) -> bool:
     except PermissionError:
         return True
     return True
-
-
-def slice_size(grid) -> int:
-    return int(math.prod(grid.shape[1:]))

@@ -1,16 +1,24 @@
-"""HDF5 database file, format ``armdb.db/2`` (``armdb.db/1``, x-major voxel ids, is still read).
+"""HDF5 database file, format ``armdb.db/3`` (``armdb.db/2`` and ``/1`` are still read).
 
 /                       attrs: format, armdb_version, created, robot_name, urdf_sha256,
-                        step_deg, voxel_m, scheme, build_seconds
+                        step_deg, voxel_m, scheme, build_seconds, layout ("full" or
+                        "q1-slice"; a file without one is "full"), and for "q1-slice":
+                        q1_slice (the q1 index stored), q1_slice_deg, scqd_layout
 /robot/urdf             the URDF text it was built from
 /grid/q1 … /grid/qn     joint values, degrees
 /grid/voxels            attrs origin (m), edge (m), shape, order ("morton": see armdb.grid.VoxelGrid)
-/scqd                   self-collision and floor configurations, packed bits (np.packbits, C order)
+/scqd                   self-collision and floor configurations, packed bits (np.packbits, C order),
+                        over the whole grid, or over the stored slice (q2..qn) when
+                        scqd_layout is "slice" (the SCQD does not depend on q1: db/symmetry.py)
 /layer23/{indptr,ids}   CSR: voxel id -> sorted (q1,q2,q3) ids whose bodies 1-3 meet it
 /layer45/{indptr,ids}   CSR: voxel id -> sorted full-grid ids whose bodies 4..n meet it
                         (a row per voxel id, in id order: Morton order keeps a compact
                         obstacle's rows in few chunks; ids that are no voxel have empty rows)
+                        "q1-slice": only the configurations of the stored q1 slice, their ids
+                        over (q2, q3), resp. (q2..qn); a query turns the obstacles into that
+                        slice once per q1 value (db/database.py)
 
+Formats: /1 x-major voxel ids; /2 the ids' order in grid/voxels; /3 the layout attributes.
 Every dataset is chunked, compressed (shuffle + gzip) and carries HDF5's fletcher32 chunk
 checksums, so a damaged chunk fails on read (``Database`` decodes the ids' chunks itself and
 checks the same checksum); each also has a ``sha256`` attribute of its
@@ -20,7 +28,7 @@ temporary name and renamed when complete.
 Files use the HDF5 1.10 format (checksummed metadata) and start with a 4 KiB user block
 listing their string heaps, which readers check before libhdf5 parses them (see
 ``check_heaps``); neither changes what h5py reads. ``write_database_parts`` assembles a
-file from per-q1 parts in blocks of voxel rows (the merged CSR is never in memory);
+file from the tasks' parts in blocks of voxel rows (the merged CSR is never in memory);
 ``content_hash`` hashes a file's content without its timing attributes.
 """
 
@@ -39,9 +47,10 @@ from .. import _core
 from .._version import __version__
 from ..errors import DatabaseError, first_line
 from ..grid import JointGrid, VoxelGrid
+from .tasks import Layout
 
-FORMAT = "armdb.db/2"          # /2: grid/voxels has an ``order`` (the voxel ids' order)
-READABLE_FORMATS = ("armdb.db/1", FORMAT)   # /1: x-major voxel ids
+FORMAT = "armdb.db/3"          # /3: the layout attributes
+READABLE_FORMATS = ("armdb.db/1", "armdb.db/2", FORMAT)   # /1: x-major voxel ids; /2: full layout
 # HDF5 1.10 file format: superblock v3, object headers v2 and chunk indexes carry checksums,
 # so damaged metadata (attributes included) fails to read instead of misleading the reader
 # or crashing libhdf5. Readable by any HDF5 >= 1.10 (h5py >= 2.10).
@@ -159,11 +168,11 @@ def atomic_path(path: Path):
 
 
 def _write_header(f: h5py.File, robot, grid: JointGrid, voxels: VoxelGrid, scheme: str,
-                  build_seconds: float) -> None:
+                  build_seconds: float, layout: Layout) -> None:
     f.attrs.update(format=FORMAT, armdb_version=__version__,
                    created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                    robot_name=robot.name, urdf_sha256=robot.sha256, step_deg=grid.step_deg,
-                   voxel_m=voxels.edge, scheme=scheme, build_seconds=float(build_seconds))
+                   voxel_m=voxels.edge, scheme=scheme, build_seconds=float(build_seconds), **layout.attrs(grid))
     f.create_group("robot").create_dataset("urdf", data=robot.urdf_text)
     g = f.create_group("grid")
     for i, v in enumerate(grid.values_deg):
@@ -177,7 +186,7 @@ def write_database(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, layer2
     """Write a complete database atomically. layer23/layer45: (indptr, ids); scqd: bool over the grid."""
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w", libver=LIBVER, userblock_size=USERBLOCK) as f:
-            _write_header(f, robot, grid, voxels, scheme, build_seconds)
+            _write_header(f, robot, grid, voxels, scheme, build_seconds, Layout())
             _put(f, "scqd", np.packbits(np.asarray(scqd, dtype=bool).ravel()))
             f["scqd"].attrs["count"] = int(np.count_nonzero(scqd))
             for name, (indptr, ids) in (("layer23", layer23), ("layer45", layer45)):
@@ -188,7 +197,7 @@ def write_database(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, layer2
 
 
 # -- streamed assembly ------------------------------------------------------------------------
-# A database is the row-by-row concatenation, in q1 order, of per-q1 parts (local CSRs over
+# A database is the row-by-row concatenation, in task order, of the tasks' parts (local CSRs over
 # all voxels). ``write_database_parts`` writes it without ever holding the merged CSR: the
 # merged indptr is the sum of the parts' indptrs; the ids are merged and written in blocks
 # of voxel rows. The result is the same file content as ``write_database`` of the merged arrays.
@@ -316,7 +325,7 @@ def block_bounds(indptr: np.ndarray, block_entries: int = BLOCK_ENTRIES,
 
 
 def merge_layer(group, layer: str, parts, n_rows: int, block_entries: int = BLOCK_ENTRIES, on_block=None) -> None:
-    """Write ``layer/indptr`` and ``layer/ids`` of the row-wise concatenation of parts (q1 order)."""
+    """Write ``layer/indptr`` and ``layer/ids`` of the row-wise concatenation of parts (task order)."""
     indptr = np.zeros(n_rows + 1, dtype=np.int64)
     for p in parts:
         ip = p.indptr(layer)
@@ -344,19 +353,21 @@ def merge_layer(group, layer: str, parts, n_rows: int, block_entries: int = BLOC
 
 def write_database_parts(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, parts, scheme: str,
                          build_seconds: float, block_entries: int = BLOCK_ENTRIES, on_block=None,
-                         before_commit=None) -> None:
-    """Assemble per-q1 parts (objects with ``indptr(layer, lo, hi)``, ``ids(layer, a, b)``,
-    ``self_slice()``, in q1 order) into a database file, atomically, streaming voxel blocks.
+                         before_commit=None, layout: Layout = Layout()) -> None:
+    """Assemble the tasks' parts (objects with ``indptr(layer, lo, hi)``, ``ids(layer, a, b)``,
+    ``self_slice()``, in task order: q1, or q2 of a q1 slice) into a database file,
+    atomically, streaming voxel blocks.
 
     ``before_commit()`` runs after everything is written and before the rename (e.g. to
     check the parts' checksums); raising there leaves no file.
     """
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w", libver=LIBVER, userblock_size=USERBLOCK) as f:
-            _write_header(f, robot, grid, voxels, scheme, build_seconds)
-            scqd = np.concatenate([np.asarray(p.self_slice(), dtype=bool).ravel() for p in parts])
-            if scqd.size != grid.size:
-                raise DatabaseError(f"assembly: parts cover {scqd.size} configurations, the grid has {grid.size}")
+            _write_header(f, robot, grid, voxels, scheme, build_seconds, layout)
+            scqd = layout.assemble_scqd(grid, [p.self_slice() for p in parts])
+            want = int(np.prod(layout.scqd_shape(grid)))
+            if scqd.size != want:
+                raise DatabaseError(f"assembly: parts cover {scqd.size} configurations, the SCQD has {want}")
             _put(f, "scqd", np.packbits(scqd))
             f["scqd"].attrs["count"] = int(np.count_nonzero(scqd))
             del scqd
