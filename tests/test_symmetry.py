@@ -211,7 +211,7 @@ def test_scqd_of_an_asymmetric_base_is_kept_per_configuration(tmp_path):
     layout stores the SCQD of every configuration - the full layout's."""
     r = _robot_with_base(tmp_path, '<box size="0.3 0.3 0.1"/>', origin="0.2 0 0.05")
     ok, why = scqd_q1_invariant(r)
-    assert not ok and "base primitive" in why
+    assert not ok and "base shape" in why
     a = open_db(build_database(r, 40, 60, tmp_path / "a.h5", progress=False), r)
     b = open_db(build_database(r, 40, 60, tmp_path / "b.h5", progress=False, layout="q1-slice"), r)
     assert not b.layout.scqd_invariant and b.f["scqd"].attrs["count"] == a.f["scqd"].attrs["count"]
@@ -249,3 +249,36 @@ def test_slice_layout_builds_through_shards_and_resumes(robot, pair, tmp_path):
     assert rep.sharded and rep.n_tasks == sl.grid.shape[1]
     from armdb.db.store import content_hash
     assert content_hash(out) == content_hash(sl.path)
+
+
+def _robot_with_mimic(tmp_path, parent, leader):
+    """The shipped arm with a small fin on ``parent`` turned by a mimic of ``leader``."""
+    import shutil
+    from pathlib import Path
+    shipped = load_robot()
+    fin = (f'<link name="fin"><collision><origin xyz="0.12 0 0.05" rpy="0 0 0"/><geometry><box size="0.02 0.02 0.02"/>'
+           f'</geometry></collision></link><joint name="fin_joint" type="revolute"><parent link="{parent}"/>'
+           f'<child link="fin"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>'
+           f'<limit lower="-3" upper="3" velocity="1" effort="1"/><mimic joint="{leader}"/></joint></robot>')
+    p = tmp_path / "arm5.urdf"
+    p.write_text(shipped.urdf_text.replace("</robot>", fin))
+    shutil.copy(Path(shipped.urdf_path).with_suffix(".limits.yaml"), tmp_path / "arm5.limits.yaml")
+    return load_robot(p)
+
+
+@pytest.mark.parametrize("parent,leader,why", [("base_link", "joint1", "follows joint 1"),
+                                               ("base_link", "joint2", "moves a body on the base"),
+                                               ("link1", "joint2", None)])
+def test_the_slice_layout_needs_joint_1_to_turn_every_moving_body(tmp_path, parent, leader, why):
+    from armdb.db.symmetry import slice_applies
+    from armdb.errors import DatabaseError
+    r = _robot_with_mimic(tmp_path, parent, leader)
+    assert len(r.mimic) == 1
+    ok, reason = slice_applies(r)
+    if why is None:
+        assert ok
+        return
+    assert not ok and why in reason
+    with pytest.raises(DatabaseError, match="--layout q1-slice does not apply to this robot") as e:
+        build(r, 60, 100, tmp_path / "x.h5", progress=False, layout="q1-slice")
+    assert "\n" not in str(e.value) and not (tmp_path / "x.h5").exists()

@@ -38,7 +38,7 @@ from .distributed import check_scheduler, run_on_cluster
 from .interrupt import Interrupt, hold_tasks, interruptible, trace
 from .shards import BuildSpec, ShardDir, ShardPart, check_shard, write_shard
 from .store import FORMAT, READABLE_FORMATS, MemoryPart, file_attr, file_urdf_sha, write_database, write_database_parts
-from .tasks import LAYOUTS, SCHEMES, Layout, raster_task, self_task, voxel_sets
+from .tasks import SCHEMES, Layout, raster_task, self_task, voxel_sets
 
 
 def cache_dir() -> Path:
@@ -160,12 +160,9 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
     "q1-slice" (tasks.Layout; slice_index: the q1 index stored, default the middle one)."""
     grid = JointGrid.for_robot(robot, step_deg)
     voxels = VoxelGrid.for_robot(robot, voxel_mm, voxel_order)
-    if layout not in LAYOUTS:
-        raise DatabaseError(f"--layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
-    if layout != "full" and scheme != "raster":
+    lay = Layout.choose(layout, robot, grid, slice_index)
+    if lay.sliced and scheme != "raster":
         raise DatabaseError(f"--layout {layout} builds with --scheme raster only")
-    if slice_index is not None and not 0 <= slice_index < grid.shape[0]:
-        raise DatabaseError(f"the q1 slice index must be in 0..{grid.shape[0] - 1}, got {slice_index}")
     if voxel_order != "morton" and (workers or scheduler):
         raise DatabaseError("--workers and --scheduler build with Morton voxel ids only")
     if scheme not in SCHEMES:
@@ -191,8 +188,7 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
             write_database(path, robot, grid, voxels, l23, l45, scqd, scheme, time.perf_counter() - t0)
             return BuildReport(path, seconds=time.perf_counter() - t0)
         job = _Job(robot, grid, voxels, voxel_mm, path, _threads(threads), progress, workers, scheduler, resume,
-                   memory_budget_default() if memory_budget is None else memory_budget, t0, intr,
-                   Layout.choose(layout, robot, grid, slice_index))
+                   memory_budget_default() if memory_budget is None else memory_budget, t0, intr, lay)
         rep = _build_raster(job)
     rep.seconds = time.perf_counter() - t0
     return rep

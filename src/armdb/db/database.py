@@ -260,7 +260,7 @@ class Database:
     # -- extraction ------------------------------------------------------------------------
     def obstacle_voxels(self, obstacles) -> np.ndarray:
         vg = self.voxels
-        ids = [_core.voxelize(*o.arrays(), vg.origin, vg.edge, vg.shape, vg.morton) for o in obstacles]
+        ids = [o.shape.voxelize(vg) for o in obstacles]
         return np.unique(np.concatenate(ids)) if ids else np.zeros(0, dtype=np.int64)
 
     def ocqd_blocked(self, obstacles, vox=None) -> np.ndarray:
@@ -279,15 +279,11 @@ class Database:
         """The q1-slice layout: blocked[k] is the stored slice's rows of the voxels of the
         obstacles turned by W_k = W(q1_slice - q1_k) (exact voxelization of each turned
         primitive: a contact at q1_k is a contact of the slice with the turned obstacle)."""
-        shape, vg = self.grid.shape, self.voxels
+        shape = self.grid.shape
         blocked = np.zeros(shape, dtype=bool)
-        arrays = [o.arrays() for o in obstacles]
-        if not arrays:
+        if not len(obstacles):
             return blocked
-        kinds = np.array([a[0] for a in arrays], dtype=np.int32)
-        poses = np.array([a[1] for a in arrays], dtype=np.float64).reshape(-1, 4, 4)
-        sizes = np.array([a[2] for a in arrays], dtype=np.float64).reshape(-1, 3)
-        groups, vox = _core.voxelize_turned(kinds, poses, sizes, self._turns, vg.origin, vg.edge, vg.shape, vg.morton)
+        groups, vox = self._turned_voxels([o.shape for o in obstacles])
         for layer, span in (("layer45", 1), ("layer23", int(np.prod(shape[3:])))):
             ip = self.indptr[layer]
             a, b = ip[vox], ip[vox + 1]
@@ -299,6 +295,22 @@ class Database:
                 raise _err(self.path, f"damaged ({layer}/ids: an id beyond the joint grid)")
             self._trim(cache, a, b)
         return blocked
+
+    def _turned_voxels(self, shapes):
+        """(groups, ids): the voxels of the shapes turned by W_k are ids[groups[k]:groups[k + 1]],
+        sorted, k over the q1 values. Primitives in one C++ call; meshes one turn at a time."""
+        vg = self.voxels
+        prim = [s for s in shapes if s.kind != "mesh"]
+        kinds = np.array([s.code for s in prim], dtype=np.int32)
+        poses = np.array([s.pose for s in prim], dtype=np.float64).reshape(-1, 4, 4)
+        sizes = np.array([s.size for s in prim], dtype=np.float64).reshape(-1, 3)
+        groups, vox = _core.voxelize_turned(kinds, poses, sizes, self._turns, vg.origin, vg.edge, vg.shape, vg.morton)
+        meshes = [s for s in shapes if s.kind == "mesh"]
+        if not meshes:
+            return groups, vox
+        per = [np.unique(np.concatenate([vox[groups[k]:groups[k + 1]]] + [m.posed(W).voxelize(vg) for m in meshes]))
+               for k, W in enumerate(self._turns)]
+        return np.cumsum([0] + [len(x) for x in per]), np.concatenate(per)
 
     def extract(self, scene_or_obstacles) -> CSpace:
         """The scene's blocked grid: OCQD rows of the obstacles' voxels, plus the SCQD."""

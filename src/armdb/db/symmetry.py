@@ -4,11 +4,12 @@ the rotation by t about J1's axis (a line in the world). One q1 slice of the OCQ
 describes all of it (layout "q1-slice", store.py): a query turns the obstacles into the
 stored slice once per q1 value. The base (body 0) does not turn; it is not in the OCQD.
 
-The SCQD is q1-invariant when J1's axis is vertical (the floor test sees the same heights)
-and every base primitive is a solid of revolution about that axis (a sphere centred on it,
-a cylinder coaxial with it): then every pair of primitives keeps its relative pose, up to
-one rigid motion of both. Otherwise (a base box, an off-axis base part, a tilted J1) it
-is computed and stored per configuration.
+This holds when every moving body hangs from body 1 and no mimic joint follows joint 1
+(``slice_applies``). The SCQD is q1-invariant when, besides, J1's axis is vertical (the
+floor test sees the same heights) and every base shape is a solid of revolution about that
+axis (a sphere centred on it, a cylinder coaxial with it): then every pair of shapes keeps
+its relative pose, up to one rigid motion of both. Otherwise (a base box or mesh, an
+off-axis base part, a tilted J1) it is computed and stored per configuration.
 """
 
 from __future__ import annotations
@@ -43,8 +44,25 @@ def _distance_to_axis(p, c, a) -> float:
     return float(np.linalg.norm(d - (d @ a) * a))
 
 
+def slice_applies(robot) -> tuple[bool, str]:
+    """Whether joint 1 turns every moving body rigidly (so that one q1 slice describes the
+    OCQD), and why not."""
+    for m in robot.mimic:
+        if m.leader == 0:
+            return False, f"the mimic joint {m.name!r} follows joint 1"
+        p = m.parent
+        while p > robot.dof:
+            p = robot.mimic[p - robot.dof - 1].parent
+        if p == 0:
+            return False, f"the mimic joint {m.name!r} moves a body on the base"
+    return True, "joint 1 turns every moving body rigidly"
+
+
 def scqd_q1_invariant(robot) -> tuple[bool, str]:
     """Whether the SCQD provably does not depend on q1, and why (not)."""
+    ok, why = slice_applies(robot)
+    if not ok:
+        return False, why
     c, a = j1_axis(robot)
     if abs(abs(a[2]) - 1.0) > ON_AXIS:
         return False, "joint 1's axis is not vertical (the floor test depends on q1)"
@@ -57,5 +75,5 @@ def scqd_q1_invariant(robot) -> tuple[bool, str]:
         if g.kind == CYLINDER and _distance_to_axis(centre, c, a) <= ON_AXIS \
                 and np.linalg.norm(np.cross(axis, a)) <= ON_AXIS:
             continue
-        return False, "a base primitive is not a solid of revolution about joint 1's axis"
-    return True, "joint 1's axis is vertical and every base primitive is a solid of revolution about it"
+        return False, "a base shape is not a solid of revolution about joint 1's axis"
+    return True, "joint 1's axis is vertical and every base shape is a solid of revolution about it"

@@ -14,7 +14,8 @@ import numpy as np
 from .. import _core
 from ..cspace.exact import make_chain
 from ..grid import JointGrid, VoxelGrid
-from .symmetry import scqd_q1_invariant
+from ..errors import DatabaseError
+from .symmetry import scqd_q1_invariant, slice_applies
 
 SCHEMES = {"raster": None, "1-23-45": 0, "1-234-5": 1, "brute": 2}
 
@@ -64,13 +65,16 @@ class Layout:
 
     @classmethod
     def choose(cls, kind: str, robot, grid: JointGrid, slice_index: int | None = None) -> "Layout":
+        if kind not in LAYOUTS:
+            raise DatabaseError(f"--layout must be one of {', '.join(LAYOUTS)}, got {kind!r}")
         if kind == "full":
             return cls()
-        if kind != "q1-slice":
-            raise ValueError(f"layout must be one of {', '.join(LAYOUTS)}, got {kind!r}")
+        ok, why = slice_applies(robot)
+        if not ok:
+            raise DatabaseError(f"--layout q1-slice does not apply to this robot: {why}; use --layout full")
         s = grid.shape[0] // 2 if slice_index is None else int(slice_index)
         if not 0 <= s < grid.shape[0]:
-            raise ValueError(f"q1 slice index {s} is outside 0..{grid.shape[0] - 1}")
+            raise DatabaseError(f"the q1 slice index must be in 0..{grid.shape[0] - 1}, got {s}")
         return cls(kind, s, scqd_q1_invariant(robot)[0])
 
     @property
