@@ -32,6 +32,23 @@ py::dict csr_dict(CSR&& c, const char* prefix) {
   return d;
 }
 
+// The CSR's non-empty rows only: _rows (uint32 row indices) and _starts (int64 offsets),
+// a small fraction of the dense indptr when a task meets few voxels.
+void put_compact(py::dict& d, CSR&& c, const char* prefix) {
+  std::vector<uint32_t> rows;
+  std::vector<int64_t> starts;
+  for (size_t r = 0; r + 1 < c.indptr.size(); ++r)
+    if (c.indptr[r + 1] > c.indptr[r]) {
+      rows.push_back(uint32_t(r));
+      starts.push_back(c.indptr[r]);
+    }
+  std::vector<int64_t>().swap(c.indptr);
+  const std::string p(prefix);
+  d[(p + "_rows").c_str()] = to_numpy(std::move(rows));
+  d[(p + "_starts").c_str()] = to_numpy(std::move(starts));
+  d[(p + "_ids").c_str()] = to_numpy(std::move(c.ids));
+}
+
 }  // namespace
 
 void bind_builder(py::module_& m) {
@@ -45,7 +62,7 @@ void bind_builder(py::module_& m) {
 
   m.def("raster_task", [](const PyChain& pc, std::vector<Arr<double>> values, Arr<double> origin, double edge,
                           std::array<int, 3> shape, int i1, bool morton, std::array<int, 2> q2, bool self,
-                          const Cancel* cancel) {
+                          const Cancel* cancel, bool compact) {
     const JointGrid g = make_grid(values);
     const VoxelGrid vg = make_vox(origin, edge, shape, morton);
     check_slice(pc, g, i1, q2);
@@ -54,15 +71,23 @@ void bind_builder(py::module_& m) {
       py::gil_scoped_release nogil;
       r = raster_task(pc.chain, *pc.shapes, g, vg, i1, q2[0], q2[1], self, cancel);
     }
-    py::dict d = csr_dict(std::move(r.layer23), "layer23");
-    for (auto item : csr_dict(std::move(r.layer45), "layer45")) d[item.first] = item.second;
+    py::dict d;
+    if (compact) {
+      d["n_rows"] = vg.size();
+      put_compact(d, std::move(r.layer23), "layer23");
+      put_compact(d, std::move(r.layer45), "layer45");
+    } else {
+      d = csr_dict(std::move(r.layer23), "layer23");
+      for (auto item : csr_dict(std::move(r.layer45), "layer45")) d[item.first] = item.second;
+    }
     d["self"] = to_numpy(std::move(r.self));
     return d;
   }, py::arg("chain"), py::arg("values"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("i1"),
      py::arg("morton") = false, py::arg("q2") = std::array<int, 2>{0, -1}, py::arg("self") = true,
-     py::arg("cancel") = nullptr,
+     py::arg("cancel") = nullptr, py::arg("compact") = false,
      "Configuration-centric build of the configurations with q1 index i1 and q2 index in q2 = [lo, hi) "
-     "(hi -1: all): local CSRs over all voxels (full-grid ids), and their SCQD flags when self.");
+     "(hi -1: all): local CSRs over all voxels (full-grid ids), and their SCQD flags when self. compact: "
+     "each CSR as its non-empty rows (_rows, _starts) and n_rows instead of the dense _indptr.");
 
   m.def("self_task", [](const PyChain& pc, std::vector<Arr<double>> values, int i1, std::array<int, 2> q2,
                         const Cancel* cancel) {

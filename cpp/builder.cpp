@@ -20,14 +20,16 @@ int64_t JointGrid::size_from(int j) const {
   return s;
 }
 
-CSR pairs_to_csr(int64_t rows, const std::vector<std::pair<int64_t, uint32_t>>& pairs) {
+CSR pairs_to_csr(int64_t rows, const std::vector<Pair>& pairs) {
   CSR out;
   out.indptr.assign(rows + 1, 0);
   for (const auto& p : pairs) ++out.indptr[p.first + 1];
   for (int64_t r = 0; r < rows; ++r) out.indptr[r + 1] += out.indptr[r];
   out.ids.resize(pairs.size());
-  std::vector<int64_t> pos(out.indptr.begin(), out.indptr.end() - 1);
-  for (const auto& p : pairs) out.ids[pos[p.first]++] = p.second;
+  // indptr[r] serves as row r's write cursor, then is shifted back: no second array
+  for (const auto& p : pairs) out.ids[out.indptr[p.first]++] = p.second;
+  for (int64_t r = rows; r > 0; --r) out.indptr[r] = out.indptr[r - 1];
+  out.indptr[0] = 0;
   return out;
 }
 
@@ -77,7 +79,7 @@ struct Raster {
   std::vector<double> q;
   std::vector<std::vector<int64_t>> lists;  // voxels of each depth's geometry at the current prefix
   std::vector<int64_t> u;
-  std::vector<std::pair<int64_t, uint32_t>> p23, p45;
+  std::vector<Pair> p23, p45;
   std::vector<const std::vector<int64_t>*> ls;
   MeshScratch ms;
   int lo[2], hi[2];         // index ranges of joints 1 and 2; the others run over all values
@@ -96,11 +98,11 @@ struct Raster {
     for (int gi : c.depth_occ[d]) rasterize_geom(R[gi], F[R[gi].body] * R[gi].pose, vg, ms, lists[d]);
   }
 
-  void emit(int b0, int b1, int64_t id, std::vector<std::pair<int64_t, uint32_t>>& pairs) {
+  void emit(int b0, int b1, int64_t id, std::vector<Pair>& pairs) {
     ls.clear();
     for (int b = b0; b <= b1; ++b) ls.push_back(&lists[b]);
     sorted_union(ls, u);
-    for (int64_t v : u) pairs.emplace_back(v, uint32_t(id));
+    for (int64_t v : u) pairs.emplace_back(uint32_t(v), uint32_t(id));
   }
 
   void rec(int d, int64_t prefix) {
@@ -132,6 +134,8 @@ TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g
   VoxelGrid flat = vg;
   flat.morton = false;
   flat.finalize();
+  if (std::max(vg.size(), flat.size()) > int64_t(UINT32_MAX))
+    throw std::invalid_argument("the voxel grid has more than 2^32 voxel ids");
   Raster r(c, g, flat, i1, q2_lo, q2_hi, cancel);
   r.rec(0, 0);
   if (vg.morton) {
@@ -139,7 +143,7 @@ TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g
     for (auto* ps : {&r.p23, &r.p45})
       for (auto& p : *ps) {
         flat.index(p.first, i, j, k);
-        p.first = vg.id(i, j, k);
+        p.first = uint32_t(vg.id(i, j, k));
       }
   }
   TaskResult out;
@@ -391,14 +395,14 @@ VoxelSets voxel_task(const Chain& c, const JointGrid& g, const VoxelGrid& vg,
                      const std::vector<int64_t>& voxels, int scheme, int q1_lo, int q1_hi, const Cancel* cancel) {
   if (!c.mimic.empty()) throw std::invalid_argument("the voxel-centric schemes do not handle mimic bodies; use raster");
   VoxelSearch s(c, g, scheme, vg.edge, cancel);
-  std::vector<std::pair<int64_t, uint32_t>> p23, p45;
+  std::vector<Pair> p23, p45;
   for (size_t r = 0; r < voxels.size(); ++r) {
     poll(cancel);
     int i, j, k;
     if (!vg.index(voxels[r], i, j, k)) continue;   // a Morton id that is no voxel: empty row
     s.run(vg.lo(i, j, k), vg.edge, q1_lo, q1_hi);
-    for (auto id : s.t23) p23.emplace_back(int64_t(r), uint32_t(id));
-    for (auto id : s.t45) p45.emplace_back(int64_t(r), uint32_t(id));
+    for (auto id : s.t23) p23.emplace_back(uint32_t(r), uint32_t(id));
+    for (auto id : s.t45) p45.emplace_back(uint32_t(r), uint32_t(id));
   }
   return {pairs_to_csr(int64_t(voxels.size()), p23), pairs_to_csr(int64_t(voxels.size()), p45)};
 }

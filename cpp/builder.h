@@ -23,8 +23,11 @@ struct CSR {
   std::vector<uint32_t> ids;
 };
 
+// (row, value); rows (voxel ids) fit 32 bits: 8 bytes a pair, the bulk of a task's memory.
+using Pair = std::pair<uint32_t, uint32_t>;
+
 // Build a CSR over `rows` rows from (row, value) pairs; values within a row keep their order.
-CSR pairs_to_csr(int64_t rows, const std::vector<std::pair<int64_t, uint32_t>>& pairs);
+CSR pairs_to_csr(int64_t rows, const std::vector<Pair>& pairs);
 // Concatenate CSRs row by row, in order (values of part 0 first).
 CSR merge_csr(const std::vector<const CSR*>& parts);
 

@@ -1,6 +1,6 @@
-"""Build orchestration: cut the work into independent tasks (one per q1 value), run them
-on threads in the C++ core (or on a Dask cluster), merge in q1 order, write the HDF5 file
-atomically.
+"""Build orchestration: cut the work into independent tasks (one per q1 value, or one per
+q2 value of the stored q1 slice: tasks.Layout), run them on threads in the C++ core (or on
+a Dask cluster), merge in task order, write the HDF5 file atomically.
 
 Where task results go (raster scheme):
 
@@ -10,10 +10,10 @@ Where task results go (raster scheme):
 * in shards (``<out>.shards/q1-NNNN.h5``, see shards.py) when ``--resume``, ``--workers``
   or ``--scheduler`` is given, or automatically when the parts would not fit the memory
   budget (estimated from the tasks finished so far; ``ARMDB_BUILD_MEMORY`` bytes, default
-  min(8 GB, half the RAM)). Each finished task's shard survives an interruption (SIGINT,
-  SIGKILL, a dead worker); ``--resume`` verifies the shards there (attributes, checksums)
-  and runs only the missing or bad tasks. The file is assembled from the shards in
-  streamed blocks and the shards are deleted. Give ``--resume`` on the first run too if
+  ``memory_budget_default``). Each finished task's shard survives an interruption (SIGINT,
+  SIGTERM, SIGKILL, a dead worker); ``--resume`` verifies the shards there (attributes,
+  checksums) and runs only the missing or bad tasks. The file is assembled from the shards
+  in streamed blocks and the shards are deleted. Give ``--resume`` on the first run too if
   you want an in-process build to be resumable.
 """
 
@@ -188,15 +188,20 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
             write_database(path, robot, grid, voxels, l23, l45, scqd, scheme, time.perf_counter() - t0)
             return BuildReport(path, seconds=time.perf_counter() - t0)
         job = _Job(robot, grid, voxels, voxel_mm, path, _threads(threads), progress, workers, scheduler, resume,
-                   memory_budget_default() if memory_budget is None else memory_budget, t0, intr, lay)
+                   memory_budget_default(lay.kind) if memory_budget is None else memory_budget, t0, intr, lay)
         rep = _build_raster(job)
     rep.seconds = time.perf_counter() - t0
     return rep
 
 
-def memory_budget_default() -> int:
+SLICE_MEMORY = 512 << 20
+
+
+def memory_budget_default(layout: str = "full") -> int:
     """Bytes of task results an in-memory build may hold: $ARMDB_BUILD_MEMORY, else
-    min(8 GB, half the machine's RAM)."""
+    min(8 GB, half the machine's RAM); for the q1-slice layout min(512 MB, a quarter of the
+    RAM): its builds are short, spilling their results to shards costs little and keeps
+    them within about 1 GB (BENCHMARKS.md)."""
     env = os.environ.get("ARMDB_BUILD_MEMORY")
     if env:
         try:
@@ -207,7 +212,7 @@ def memory_budget_default() -> int:
         ram = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     except (ValueError, OSError, AttributeError):
         ram = 16 << 30
-    return int(min(8 << 30, ram // 2))
+    return int(min(SLICE_MEMORY, ram // 4) if layout == "q1-slice" else min(8 << 30, ram // 2))
 
 
 def _note(msg: str, progress: bool) -> None:
@@ -240,7 +245,7 @@ class _Job:
 
     def task(self, chain):
         """fn(t, cancel) computing task t in this process."""
-        return lambda t, cancel: self.layout.run(self.robot, self.grid, self.voxels, t, chain, cancel)
+        return lambda t, cancel: self.layout.run(self.robot, self.grid, self.voxels, t, chain, cancel, compact=True)
 
     def label(self) -> str:
         if self.layout.sliced:

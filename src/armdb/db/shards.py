@@ -44,7 +44,7 @@ import numpy as np
 from .._version import __version__
 from ..errors import DatabaseError, first_line
 from .interrupt import trace
-from .store import LAYERS, LIBVER, USERBLOCK, atomic_path, check_heaps, seal_heaps
+from .store import LAYERS, LIBVER, USERBLOCK, MemoryPart, atomic_path, check_heaps, seal_heaps
 from .tasks import Layout
 
 SHARD_FORMAT = "armdb.shard/1"
@@ -110,6 +110,7 @@ def write_shard(path: Path, spec: BuildSpec, voxels, task: int, part: dict, seco
     """Write one task's result atomically. ``intr`` (an interrupt.Interrupt) is checked
     between blocks; an interrupted write leaves nothing behind."""
     poll = intr.check if intr is not None else None
+    part = MemoryPart.dense(part)
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w", libver=LIBVER, userblock_size=USERBLOCK) as f:
             f.attrs.update(format=SHARD_FORMAT, build_key=spec.key, task=int(task), n_tasks=int(spec.n_tasks),

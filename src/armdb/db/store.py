@@ -214,9 +214,17 @@ class MemoryPart:
     (8 bytes per voxel per layer per task) at fine voxel grids."""
 
     def __init__(self, d: dict):
-        self.n_rows = len(d["layer23_indptr"]) - 1
         self.ids_ = {}
         self.rows = {}      # layer -> (non-empty row indices uint32, start offset of each int64)
+        self.self_ = np.asarray(d["self"], dtype=np.uint8)
+        if "n_rows" in d:   # raster_task(compact=True) gives this form
+            self.n_rows = int(d["n_rows"])
+            for layer in LAYERS:
+                self.rows[layer] = (np.asarray(d[f"{layer}_rows"], dtype=np.uint32),
+                                    np.asarray(d[f"{layer}_starts"], dtype=np.int64))
+                self.ids_[layer] = np.asarray(d[f"{layer}_ids"], dtype=np.uint32)
+            return
+        self.n_rows = len(d["layer23_indptr"]) - 1
         for layer in LAYERS:
             ip = np.asarray(d[f"{layer}_indptr"], dtype=np.int64)
             if len(ip) - 1 != self.n_rows:
@@ -224,7 +232,6 @@ class MemoryPart:
             nz = np.flatnonzero(ip[1:] != ip[:-1])
             self.rows[layer] = (nz.astype(np.uint32), ip[nz])
             self.ids_[layer] = np.asarray(d[f"{layer}_ids"], dtype=np.uint32)
-        self.self_ = np.asarray(d["self"], dtype=np.uint8)
 
     @property
     def nbytes(self) -> int:
@@ -254,6 +261,11 @@ class MemoryPart:
 
     def self_slice(self) -> np.ndarray:
         return self.self_
+
+    @staticmethod
+    def dense(d: dict) -> dict:
+        """A task result with dense indptrs (a compact one converted)."""
+        return MemoryPart(d).as_dict() if "n_rows" in d else d
 
     def as_dict(self) -> dict:
         """The task result again, dense indptrs included (e.g. to write it as a shard)."""

@@ -21,14 +21,15 @@ SCHEMES = {"raster": None, "1-23-45": 0, "1-234-5": 1, "brute": 2}
 
 
 def raster_task(robot, grid: JointGrid, voxels: VoxelGrid, i1: int, chain=None, cancel=None, q2=(0, -1),
-                self: bool = True) -> dict:
+                self: bool = True, compact: bool = False) -> dict:
     """One independent task: every configuration with q1 index i1 and q2 index in
     q2 = [lo, hi) (hi -1: all) - local CSRs over all voxels (full-grid ids) and, when
     ``self``, the SCQD flags of those configurations. ``cancel`` (a _core.Cancel): set it
-    from another thread to make the task raise _core.Cancelled."""
+    from another thread to make the task raise _core.Cancelled. ``compact``: each CSR as its
+    non-empty rows (``_rows``, ``_starts``, and ``n_rows``) instead of the dense ``_indptr``."""
     chain = chain or make_chain(robot)
     return _core.raster_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape, int(i1),
-                             voxels.morton, tuple(int(x) for x in q2), self, cancel)
+                             voxels.morton, tuple(int(x) for x in q2), self, cancel, compact)
 
 
 def self_task(robot, grid: JointGrid, i1: int, chain=None, cancel=None, q2=(0, -1)) -> np.ndarray:
@@ -105,12 +106,14 @@ class Layout:
             return per
         return per // grid.shape[1] * (1 if self.scqd_invariant else grid.shape[0])
 
-    def run(self, robot, grid: JointGrid, voxels: VoxelGrid, t: int, chain=None, cancel=None) -> dict:
-        """Task t's result: local CSRs over all voxels (this layout's ids) and its SCQD flags."""
+    def run(self, robot, grid: JointGrid, voxels: VoxelGrid, t: int, chain=None, cancel=None,
+            compact: bool = False) -> dict:
+        """Task t's result: local CSRs over all voxels (this layout's ids) and its SCQD flags
+        (``compact``: see raster_task)."""
         if not self.sliced:
-            return raster_task(robot, grid, voxels, t, chain, cancel)
+            return raster_task(robot, grid, voxels, t, chain, cancel, compact=compact)
         chain = chain or make_chain(robot)
-        part = raster_task(robot, grid, voxels, self.slice, chain, cancel, q2=(t, t + 1))
+        part = raster_task(robot, grid, voxels, self.slice, chain, cancel, q2=(t, t + 1), compact=compact)
         n23, n45 = self.ids_below(grid)
         part["layer23_ids"] -= np.uint32(self.slice * n23)
         part["layer45_ids"] -= np.uint32(self.slice * n45)
