@@ -25,6 +25,9 @@ from armdb.db.store import content_hash
 STEP, VOXEL = 30, 30            # 11 tasks, a fraction of a second each
 N1 = 11
 SIGNALS = [signal.SIGINT, signal.SIGTERM]
+# a build exits within a few seconds of the signal when the machine is idle; the bound leaves
+# room for a heavily loaded one (the process's own exit, a Dask cluster's shutdown)
+EXIT_WITHIN = 60
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +86,8 @@ class Build:
                 return line
 
     def interrupt(self, sig, group=False, timeout=180):
-        """Send sig (to the process group: as a terminal's Ctrl-C does); (exit code, stderr, seconds)."""
+        """Send sig (to the process group: as a terminal's Ctrl-C does); (exit code, stderr,
+        seconds until it exited, at most EXIT_WITHIN)."""
         t = time.monotonic()
         if group:
             os.killpg(self.p.pid, sig)
@@ -97,6 +101,8 @@ class Build:
             pytest.fail(f"the build did not exit within {timeout} s of {sig.name}:\n{''.join(self.err)}")
         seconds = time.monotonic() - t
         self.reader.join(timeout=60)
+        print(f"exited {seconds:.2f} s after {sig.name}")
+        assert seconds <= EXIT_WITHIN, f"the build took {seconds:.1f} s to exit after {sig.name}"
         return self.p.returncode, "".join(self.err), seconds
 
 
@@ -256,3 +262,19 @@ def test_interrupt_unpaused_build_keeps_its_shards(robot, db20_path, tmp_path):
     rep = build(robot, 20, 20, out, threads=1, progress=False, resume=True)
     assert rep.reused == len(kept)
     assert content_hash(out) == content_hash(db20_path)
+
+
+def test_interrupt_a_q1_slice_build_while_a_shard_is_written(robot, tmp_path):
+    """The q1-slice layout's tasks (q2 rows of the slice) stop the same way: paused inside
+    the third shard's write, two q2 shards stay and --resume gives the uninterrupted file."""
+    ref = build_database(robot, STEP, VOXEL, tmp_path / "ref.h5", progress=False, threads=1, layout="q1-slice")
+    out = tmp_path / "q.h5"
+    b = Build(out, "--resume", "--layout", "q1-slice", pause="shard:3")
+    b.wait_for("trace: paused at shard")
+    code, err, _ = b.interrupt(signal.SIGINT)
+    _check_message(code, err, signal.SIGINT, "2 finished shards kept in")
+    assert sorted(ShardDir(out, "q2").existing()) == [0, 1] and not out.exists()
+    _no_temporaries(tmp_path)
+    rep = build(robot, STEP, VOXEL, out, threads=1, progress=False, resume=True, layout="q1-slice")
+    assert rep.reused == 2 and rep.computed == rep.n_tasks - 2
+    assert content_hash(out) == content_hash(ref)
