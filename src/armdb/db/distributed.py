@@ -136,19 +136,7 @@ def run_on_cluster(spec: BuildSpec, tasks: list[int], shard_path, scheduler: str
     cluster = client = marker = None
     futs = {}
     try:
-        try:
-            if scheduler:
-                client = Client(check_scheduler(scheduler), timeout=connect_timeout)
-            else:
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.CRITICAL)
-                client = Client(cluster)
-                client.register_plugin(_ignore_sigint_plugin())
-        except ClusterError:
-            raise
-        except (OSError, TimeoutError, ValueError) as e:
-            where = scheduler or f"a local cluster of {workers} workers"
-            raise ClusterError(f"cannot reach {where}: {_line(e)}") from None
+        cluster, client = _connect(Client, LocalCluster, scheduler, workers, connect_timeout)
         intr.check()
         token = uuid.uuid4().hex[:8]
         marker = Path(cancel_marker(token)) if cancel_marker else None
@@ -200,8 +188,31 @@ def _task_error(task: str, e: BaseException, killed) -> BaseException:
                         f"the finished shards are kept, rerun with --resume")
 
 
+def _connect(Client, LocalCluster, scheduler, workers, timeout):
+    """(local cluster or None, client) for a scheduler address or a local cluster (its
+    workers ignore SIGINT: the client stops them)."""
+    cluster = None
+    try:
+        if scheduler:
+            return None, Client(check_scheduler(scheduler), timeout=timeout)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.CRITICAL)
+        client = Client(cluster)
+        client.register_plugin(_ignore_sigint_plugin())
+        return cluster, client
+    except ClusterError:
+        raise
+    except BaseException as e:
+        _shut_down(None, cluster, {}, None)
+        if isinstance(e, (OSError, TimeoutError, ValueError)):
+            where = scheduler or f"a local cluster of {workers} workers"
+            raise ClusterError(f"cannot reach {where}: {_line(e)}") from None
+        raise
+
+
 def _shut_down(client, cluster, futs, marker) -> None:
-    """Stop what still runs (the marker first: running tasks poll it), then disconnect."""
+    """Stop what still runs (the marker first: running tasks poll it), then disconnect;
+    shutting down must not mask the real outcome."""
     if futs and marker is not None:
         try:
             marker.touch()
@@ -212,7 +223,7 @@ def _shut_down(client, cluster, futs, marker) -> None:
             if futs:
                 client.cancel(list(futs))
             client.close(timeout=10)
-        except Exception:  # noqa: BLE001 - shutting down must not mask the real outcome
+        except Exception:  # noqa: BLE001
             pass
     if cluster is not None:
         try:
