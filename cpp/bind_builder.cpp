@@ -12,7 +12,10 @@ namespace {
 
 JointGrid make_grid(const std::vector<Arr<double>>& values) {
   JointGrid g;
-  for (const auto& v : values) g.values.emplace_back(v.data(), v.data() + v.size());
+  for (const auto& v : values) {
+    if (v.ndim() != 1 || v.size() < 1) throw std::invalid_argument("joint grid: one non-empty 1-D array per joint");
+    g.values.emplace_back(v.data(), v.data() + v.size());
+  }
   return g;
 }
 
@@ -51,6 +54,26 @@ void put_compact(py::dict& d, CSR&& c, const char* prefix) {
 
 }  // namespace
 
+void bind_grids(py::module_& m) {
+  py::class_<JointGrid>(m, "JointGrid", "Joint values (rad) per joint; configuration ids C-order, q1 slowest.")
+      .def(py::init(&make_grid), py::arg("values"))
+      .def_property_readonly("shape", [](const JointGrid& g) {
+        std::vector<size_t> s;
+        for (const auto& v : g.values) s.push_back(v.size());
+        return s;
+      })
+      .def_property_readonly("size", &JointGrid::size);
+  py::class_<VoxelGrid>(m, "VoxelGrid", "Cubic voxels of edge `edge` from `origin`; x-major or Morton ids.")
+      .def(py::init([](Arr<double> origin, double edge, std::array<int, 3> shape, bool morton) {
+        check_shape(origin, {3}, "voxel grid origin");
+        if (!(edge > 0)) throw std::invalid_argument("voxel edge must be positive");
+        return make_vox(origin, edge, shape, morton);
+      }), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("morton") = false)
+      .def_property_readonly("size", &VoxelGrid::size)
+      .def_readonly("edge", &VoxelGrid::edge)
+      .def_readonly("morton", &VoxelGrid::morton);
+}
+
 void bind_builder(py::module_& m) {
   py::register_exception<Cancelled>(m, "Cancelled");
   py::class_<Cancel>(m, "Cancel", "A flag that running build tasks poll; set() makes them raise Cancelled.")
@@ -60,11 +83,8 @@ void bind_builder(py::module_& m) {
       .def_property("hold", [](const Cancel& c) { return c.hold.load(); }, [](Cancel& c, bool v) { c.hold.store(v); },
                     "Test hook: a task's first poll waits until the flag is set.");
 
-  m.def("raster_task", [](const PyChain& pc, std::vector<Arr<double>> values, Arr<double> origin, double edge,
-                          std::array<int, 3> shape, int i1, bool morton, std::array<int, 2> q2, bool self,
-                          const Cancel* cancel, bool compact) {
-    const JointGrid g = make_grid(values);
-    const VoxelGrid vg = make_vox(origin, edge, shape, morton);
+  m.def("raster_task", [](const PyChain& pc, const JointGrid& g, const VoxelGrid& vg, int i1, std::array<int, 2> q2,
+                          bool self, const Cancel* cancel, bool compact) {
     check_slice(pc, g, i1, q2);
     TaskResult r;
     {
@@ -82,16 +102,13 @@ void bind_builder(py::module_& m) {
     }
     d["self"] = to_numpy(std::move(r.self));
     return d;
-  }, py::arg("chain"), py::arg("values"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("i1"),
-     py::arg("morton") = false, py::arg("q2") = std::array<int, 2>{0, -1}, py::arg("self") = true,
-     py::arg("cancel") = nullptr, py::arg("compact") = false,
+  }, py::arg("chain"), py::arg("grid"), py::arg("voxels"), py::arg("i1"), py::arg("q2") = std::array<int, 2>{0, -1},
+     py::arg("self") = true, py::arg("cancel") = nullptr, py::arg("compact") = false,
      "Configuration-centric build of the configurations with q1 index i1 and q2 index in q2 = [lo, hi) "
      "(hi -1: all): local CSRs over all voxels (full-grid ids), and their SCQD flags when self. compact: "
      "each CSR as its non-empty rows (_rows, _starts) and n_rows instead of the dense _indptr.");
 
-  m.def("self_task", [](const PyChain& pc, std::vector<Arr<double>> values, int i1, std::array<int, 2> q2,
-                        const Cancel* cancel) {
-    const JointGrid g = make_grid(values);
+  m.def("self_task", [](const PyChain& pc, const JointGrid& g, int i1, std::array<int, 2> q2, const Cancel* cancel) {
     check_slice(pc, g, i1, q2);
     std::vector<uint8_t> out;
     {
@@ -99,14 +116,11 @@ void bind_builder(py::module_& m) {
       out = self_task(pc.chain, *pc.shapes, g, i1, q2[0], q2[1], cancel);
     }
     return to_numpy(std::move(out));
-  }, py::arg("chain"), py::arg("values"), py::arg("i1"), py::arg("q2") = std::array<int, 2>{0, -1},
+  }, py::arg("chain"), py::arg("grid"), py::arg("i1"), py::arg("q2") = std::array<int, 2>{0, -1},
      py::arg("cancel") = nullptr, "SCQD flags (uint8, C order) of the configurations with q1 index i1, q2 in [lo, hi).");
 
-  m.def("voxel_task", [](const PyChain& pc, std::vector<Arr<double>> values, Arr<double> origin, double edge,
-                         std::array<int, 3> shape, Arr<int64_t> voxels, int scheme, int q1_lo, int q1_hi,
-                         bool morton, const Cancel* cancel) {
-    const JointGrid g = make_grid(values);
-    const VoxelGrid vg = make_vox(origin, edge, shape, morton);
+  m.def("voxel_task", [](const PyChain& pc, const JointGrid& g, const VoxelGrid& vg, Arr<int64_t> voxels, int scheme,
+                         int q1_lo, int q1_hi, const Cancel* cancel) {
     if (int(g.values.size()) != pc.chain.n) throw std::invalid_argument("one value array per joint is needed");
     if (scheme < 0 || scheme > 2) throw std::invalid_argument("scheme must be 0 (1-23-45), 1 (1-234-5) or 2 (brute)");
     std::vector<int64_t> vox(voxels.data(), voxels.data() + voxels.size());
@@ -121,9 +135,8 @@ void bind_builder(py::module_& m) {
     py::dict d = csr_dict(std::move(r.layer23), "layer23");
     for (auto item : csr_dict(std::move(r.layer45), "layer45")) d[item.first] = item.second;
     return d;
-  }, py::arg("chain"), py::arg("values"), py::arg("origin"), py::arg("edge"), py::arg("shape"), py::arg("voxels"),
-     py::arg("scheme"), py::arg("q1_lo") = 0, py::arg("q1_hi") = 1 << 30, py::arg("morton") = false,
-     py::arg("cancel") = nullptr,
+  }, py::arg("chain"), py::arg("grid"), py::arg("voxels"), py::arg("voxel_ids"), py::arg("scheme"),
+     py::arg("q1_lo") = 0, py::arg("q1_hi") = 1 << 30, py::arg("cancel") = nullptr,
      "Voxel-centric collision sets of the given voxels (rows in the order given; ids that are no voxel: empty).");
 
   m.def("merge_csr", [](std::vector<std::pair<Arr<int64_t>, Arr<uint32_t>>> parts) {

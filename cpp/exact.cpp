@@ -9,7 +9,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
 #include "geometry.h"
 #include "mesh.h"
@@ -155,21 +154,6 @@ void pair_contacts(const Chain& c, const ChainShapes& cs, const std::vector<std:
     out[k] = (d.P[i].translation() - d.P[j].translation()).squaredNorm() <= reach * reach &&
              solids_collide(geom_solid(c, cs, d, i), geom_solid(c, cs, d, j));
   }
-}
-
-double min_clearance(const Chain& c, const ChainShapes& cs, const Obstacles& obs, const double* q, ChainData& d) {
-  geom_poses(c, q, d);
-  double best = std::numeric_limits<double>::infinity();
-  for (size_t g = 0; g < d.P.size(); ++g) {
-    if (c.geoms[g].body == 0) continue;
-    for (size_t o = 0; o < obs.kind.size(); ++o) {
-      const double lower = (d.P[g].translation() - obs.pose[o].translation()).norm() - c.geoms[g].bound - obs.bound[o];
-      if (lower >= best) continue;
-      if (solids_collide(geom_solid(c, cs, d, g), obstacle_solid(obs, o))) return 0.0;
-      best = std::min(best, fcl_distance(cs.shape[g].get(), d.P[g], obs.shape[o].get(), obs.pose[o]) - obs.margin[o]);
-    }
-  }
-  return best;
 }
 
 namespace {

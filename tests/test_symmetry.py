@@ -13,7 +13,7 @@ from armdb.db import open_db
 from armdb.db.build import build, build_database
 from armdb.db.store import seal_heaps
 from armdb.db.symmetry import j1_axis, scqd_q1_invariant, turn_about_j1
-from armdb.model.robot import load_robot
+from armdb.model.robot import MESH, load_robot
 from armdb.scene import Obstacle
 
 from oracle import distance, link_objects, obj, obstacle_object, touches
@@ -118,14 +118,12 @@ def test_other_turns_differ_only_within_a_voxel_of_contact(robot, pair):
 
 def _slice_contacts(robot, db, vox):
     """(layer23, layer45) local ids of the slice's configurations whose bodies 1-3 / 4..n
-    touch voxel vox, by python-fcl, and those within 1e-5 m of it."""
-    import fcl
-    from armdb.cspace.exact import make_chain
+    touch voxel vox (python-fcl with either GJK solver, or coal), and those within 1e-5 m of it."""
     g = db.grid
     n23 = g.shape[3] * g.shape[4]
     idx = np.stack(np.meshgrid(*[np.arange(n) for n in g.shape[1:]], indexing="ij"), -1).reshape(-1, 4)
     q = g.config_rad(np.column_stack([np.full(len(idx), db.layout.slice), idx]))
-    P = make_chain(robot).geom_poses(np.ascontiguousarray(q))
+    P = robot.chain.geom_poses(np.ascontiguousarray(q))
     lo, hi = db.voxels.box(vox)
     box = obj(1, hi - lo, np.block([[np.eye(3), ((lo + hi) / 2)[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]]))
     want, near = (set(), set()), (set(), set())
@@ -137,8 +135,7 @@ def _slice_contacts(robot, db, vox):
         for cid in np.flatnonzero(close):
             o = obj(geo.kind, geo.size, P[cid, gi])
             key = int(cid) // n23 if layer == 0 else int(cid)
-            if fcl.collide(o, box, fcl.CollisionRequest(gjk_solver_type=fcl.GJKSolverType.GST_INDEP),
-                           fcl.CollisionResult()):
+            if touches(o, box):
                 want[layer].add(key)
             elif distance(o, box) <= 1e-5:
                 near[layer].add(key)
@@ -148,7 +145,7 @@ def _slice_contacts(robot, db, vox):
 def test_slice_occupancy_has_no_false_negatives_at_step_20(robot, slice20):
     """Voxels with rows and voxels with empty rows: every slice configuration python-fcl
     finds touching the voxel box is in its row; the row holds nothing else but contacts
-    within 1e-5 m (FCL's GJK answers either way that close)."""
+    within 1e-5 m (the solvers answer either way that close)."""
     db = slice20
     rng = np.random.default_rng(5)
     ip45 = db.indptr["layer45"]
@@ -282,3 +279,66 @@ def test_the_slice_layout_needs_joint_1_to_turn_every_moving_body(tmp_path, pare
     with pytest.raises(DatabaseError, match="--layout q1-slice does not apply to this robot") as e:
         build(r, 60, 100, tmp_path / "x.h5", progress=False, layout="q1-slice")
     assert "\n" not in str(e.value) and not (tmp_path / "x.h5").exists()
+
+
+def _near_body(robot, db, rng, body, n):
+    """n (obstacle, grid index) pairs: a 1-4 cm sphere or box centred in the AABB of one of
+    ``body``'s shapes at a random grid configuration, clear of the floor and the base."""
+    base = [obj(x.kind, x.size, x.pose) for x in robot.geoms if x.body == 0 and x.kind != MESH]
+    out = []
+    shapes = [g for g in robot.geoms if g.body == body]
+    while len(out) < n:
+        idx = np.array([rng.integers(k) for k in db.grid.shape])
+        g = shapes[rng.integers(len(shapes))]
+        lo, hi = g.shape.posed(robot.fk(db.grid.config_rad(idx))[body]).aabb()
+        c = rng.uniform(lo, hi)
+        o = (Obstacle("sphere", c, radius=float(rng.uniform(0.01, 0.04))) if rng.random() < 0.5 else
+             Obstacle("box", c, size=rng.uniform(0.02, 0.08, 3)))
+        if c[2] > 0.03 and not any(touches(obstacle_object(o), b) for b in base):
+            out.append((o, idx))
+    return out
+
+
+def test_slice_layout_with_a_mimic_body_has_no_false_negatives(tmp_path):
+    """A fin on link 1 turned by a mimic of joint 2 (a body J1 turns rigidly, moved by
+    another joint): the q1-slice database blocks every configuration python-fcl finds
+    touching an obstacle placed at the fin, at every q1, and the fin's own contacts count."""
+    r = _robot_with_mimic(tmp_path, "link1", "joint2")
+    fin = r.dof + 1
+    db = open_db(build_database(r, STEP, VOXEL, tmp_path / "m.h5", progress=False, layout="q1-slice"), r)
+    assert db.layout.sliced
+    rng = np.random.default_rng(31)
+    g = db.grid
+    pairs = hits = fin_only = 0
+    for o, i0 in _near_body(r, db, rng, fin, 60):
+        oo = obstacle_object(o)
+        blocked = db.extract([o]).blocked
+        for ix in np.clip(i0 + rng.integers(-2, 3, size=(30, 5)), 0, np.array(g.shape) - 1):
+            touching = {b for b, a in link_objects(r, g.config_rad(ix)) if touches(a, oo)}
+            assert blocked[tuple(ix)] or not touching, f"false negative: {o} at {ix.tolist()}"
+            hits += bool(touching)
+            fin_only += touching == {fin}
+            pairs += 1
+    db.close()
+    assert pairs == 1800 and hits > 200 and fin_only > 20
+
+
+def test_slice_layout_of_a_published_mesh_arm_has_no_false_negatives(tmp_path, rng):
+    """The SO-101 as published (meshes, its gripper held): the q1-slice database against an
+    independent mesh oracle (pinocchio's FK, coal's BVH on the original mesh files), at every
+    q1; the same pairs as tests/test_published_arms.py's full-layout check."""
+    from armdb.db.symmetry import slice_applies
+    from armdb.model.urdf import ModelChoices
+    from oracle_mesh import MeshOracle, compare_database
+    from test_urdf_model import PUBLISHED, erd
+    rel, tool, _, _ = PUBLISHED["so101"]
+    urdf = erd() / rel
+    r = load_robot(urdf, ModelChoices(tool=tool, acm_samples=2000))
+    assert r.has_meshes and r.held and slice_applies(r)[0]
+    db = open_db(build_database(r, 40, 20, tmp_path / "so101.h5", progress=False, layout="q1-slice"), r)
+    assert db.layout.sliced and not db.layout.scqd_invariant         # a mesh base: SCQD per configuration
+    res = compare_database(db, MeshOracle(urdf, [erd().parent.parent], r), r, rng)
+    db.close()
+    print(f"so101 q1-slice: {res}")
+    assert res["pairs"] >= 10_000 and res["oracle_contacts"] > 500
+    assert res["false_negatives"] == 0

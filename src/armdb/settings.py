@@ -26,6 +26,11 @@ import numpy as np
 
 from .errors import ArmdbError, SceneError
 
+# 1 cm: MoveIt's own padding defaults are 0 (planning_scene_monitor: default_robot_padding,
+# default_object_padding); 1 cm is the padding its users commonly set and the
+# default_robot_padding of its predecessor, arm_navigation (README, "Safety margin").
+DEFAULT_MARGIN_M = 0.01
+
 # trajectory defaults (armdb.traj)
 OBJECTIVES = ("time", "jerk", "energy", "work")    # NSGA-II objectives it knows
 DEFAULT_POP = 40                                   # NSGA-II population
@@ -150,11 +155,18 @@ class IKSettings(_Stage):
 class CheckSettings(_Stage):
     """Exact collision checks of configurations and straight motions."""
 
-    step_rad: float = option(OptionSpec("check_step_deg", "float", 1.0, "exact edge checks sample every joint at "
-                                        "most this often (deg)", 0.01, 1.0, unit="deg"))
+    mode: str = option(OptionSpec(
+        "collision_check", "str", "certified", "exact checks of edges and trajectories: 'certified' (conservative "
+        "advancement: every point of the motion keeps the margin from the obstacles as given and does not touch "
+        "itself or the floor) or 'sampled' (the obstacles grown by the margin, checked at samples check_step_deg "
+        "apart; nothing between them is checked)", choices=("certified", "sampled")))
+    step_rad: float = option(OptionSpec("check_step_deg", "float", 1.0, "collision_check sampled: exact edge checks "
+                                        "sample every joint at most this often (deg)", 0.01, 1.0, unit="deg"))
     margin_m: float = option(OptionSpec(
-        "margin", "float", 0.0, "safety margin (m): obstacles are planned and checked grown by it (radii + margin, "
-        "box edges and cylinder heights + 2 x margin); clearance is reported to the obstacles as given", 0.0, 1.0))
+        "margin", "float", DEFAULT_MARGIN_M, "safety margin (m) from every obstacle: the database extraction uses "
+        "the obstacles grown by it (radii + margin, box edges and cylinder heights + 2 x margin), certified motions "
+        "and configurations keep it from the obstacles as given, and clearance is reported to those; 0 plans to "
+        "contact (README: the default)", 0.0, 1.0))
 
 
 @dataclass(frozen=True)

@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import _core
-from ..cspace.exact import make_chain
 from ..errors import DatabaseError, Interrupted
 from ..grid import JointGrid, VoxelGrid
+from ..model.compile import build_chain
 from ..progress import Progress
 from .distributed import check_scheduler, run_on_cluster
 from .interrupt import Interrupt, hold_tasks, interruptible, trace
@@ -78,7 +78,7 @@ def compute(robot, grid: JointGrid, voxels: VoxelGrid, scheme: str = "raster", t
     if scheme not in SCHEMES:
         raise DatabaseError(f"--scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
     intr = intr or Interrupt()
-    chain = make_chain(robot)
+    chain = build_chain(robot, voxels.edge)
     T = _threads(threads)
     if scheme == "raster":
         n1 = grid.shape[0]
@@ -101,7 +101,7 @@ def compute(robot, grid: JointGrid, voxels: VoxelGrid, scheme: str = "raster", t
                  range(len(starts)), T, keep, Progress(len(starts), f"build ({scheme}, voxel chunks)", progress), intr)
     l23 = _stack_rows([(p["layer23_indptr"], p["layer23_ids"]) for p in parts])
     l45 = _stack_rows([(p["layer45_indptr"], p["layer45_ids"]) for p in parts])
-    scqd = self_collision(robot, grid, chain, T, intr)
+    scqd = self_collision(robot, grid, robot.chain, T, intr)
     return l23, l45, scqd
 
 
@@ -115,7 +115,7 @@ def _stack_rows(parts):
 
 def self_collision(robot, grid: JointGrid, chain=None, threads: int = 0, intr: Interrupt | None = None) -> np.ndarray:
     """The SCQD (bool, flat over the grid in C order), one q1 slice per task."""
-    chain = chain or make_chain(robot)
+    chain = chain or robot.chain
     out = np.zeros(grid.shape, dtype=bool)
 
     def keep(i, flags, _seconds):
@@ -311,7 +311,7 @@ def _build_raster(job: _Job) -> BuildReport:
                            on_done=lambda s: bar.advance(), intr=job.intr,
                            cancel_marker=shards.cancel_marker)
         else:
-            _run_threads(job.task(make_chain(job.robot)), todo, job.threads, col, bar, job.intr)
+            _run_threads(job.task(build_chain(job.robot, job.voxels.edge)), todo, job.threads, col, bar, job.intr)
         rep.sharded = shards.locked
         if shards.locked:
             _assemble_shards(job, shards)

@@ -35,6 +35,7 @@ file from the tasks' parts in blocks of voxel rows (the merged CSR is never in m
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import time
 from contextlib import contextmanager
@@ -47,6 +48,7 @@ from .. import _core
 from .._version import __version__
 from ..errors import DatabaseError, first_line
 from ..grid import JointGrid, VoxelGrid
+from ..model.robot import describe
 from .tasks import Layout
 
 FORMAT = "armdb.db/3"          # /3: the layout attributes
@@ -172,7 +174,8 @@ def _write_header(f: h5py.File, robot, grid: JointGrid, voxels: VoxelGrid, schem
     f.attrs.update(format=FORMAT, armdb_version=__version__,
                    created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                    robot_name=robot.name, urdf_sha256=robot.sha256, step_deg=grid.step_deg,
-                   voxel_m=voxels.edge, scheme=scheme, build_seconds=float(build_seconds), **layout.attrs(grid))
+                   voxel_m=voxels.edge, scheme=scheme, build_seconds=float(build_seconds),
+                   model=json.dumps(describe(robot)), **layout.attrs(grid))
     f.create_group("robot").create_dataset("urdf", data=robot.urdf_text)
     g = f.create_group("grid")
     for i, v in enumerate(grid.values_deg):

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _core
-from ..cspace.exact import make_chain
 from ..grid import JointGrid, VoxelGrid
 from ..errors import DatabaseError
+from ..model.compile import build_chain
 from .symmetry import scqd_q1_invariant, slice_applies
 
 SCHEMES = {"raster": None, "1-23-45": 0, "1-234-5": 1, "brute": 2}
@@ -26,23 +26,23 @@ def raster_task(robot, grid: JointGrid, voxels: VoxelGrid, i1: int, chain=None, 
     q2 = [lo, hi) (hi -1: all) - local CSRs over all voxels (full-grid ids) and, when
     ``self``, the SCQD flags of those configurations. ``cancel`` (a _core.Cancel): set it
     from another thread to make the task raise _core.Cancelled. ``compact``: each CSR as its
-    non-empty rows (``_rows``, ``_starts``, and ``n_rows``) instead of the dense ``_indptr``."""
-    chain = chain or make_chain(robot)
-    return _core.raster_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape, int(i1),
-                             voxels.morton, tuple(int(x) for x in q2), self, cancel, compact)
+    non-empty rows (``_rows``, ``_starts``, and ``n_rows``) instead of the dense ``_indptr``.
+    ``chain``: default the robot's chain for this voxel edge (model.compile.build_chain)."""
+    chain = chain or build_chain(robot, voxels.edge)
+    return _core.raster_task(chain, grid.core, voxels.core, int(i1), tuple(int(x) for x in q2), self, cancel, compact)
 
 
 def self_task(robot, grid: JointGrid, i1: int, chain=None, cancel=None, q2=(0, -1)) -> np.ndarray:
-    """SCQD flags (uint8, C order) of the configurations with q1 index i1, q2 index in q2."""
-    chain = chain or make_chain(robot)
-    return _core.self_task(chain, list(grid.values_rad), int(i1), tuple(int(x) for x in q2), cancel)
+    """SCQD flags (uint8, C order) of the configurations with q1 index i1, q2 index in q2
+    (``chain``: default the robot's)."""
+    chain = chain or robot.chain
+    return _core.self_task(chain, grid.core, int(i1), tuple(int(x) for x in q2), cancel)
 
 
 def voxel_sets(robot, grid: JointGrid, voxels: VoxelGrid, voxel_ids, scheme: str, chain=None, cancel=None) -> dict:
     """Voxel-centric collision sets of the given voxels with one of the paper's schemes."""
-    chain = chain or make_chain(robot)
-    return _core.voxel_task(chain, list(grid.values_rad), voxels.origin, voxels.edge, voxels.shape,
-                            np.asarray(voxel_ids, dtype=np.int64), SCHEMES[scheme], morton=voxels.morton,
+    chain = chain or build_chain(robot, voxels.edge)
+    return _core.voxel_task(chain, grid.core, voxels.core, np.asarray(voxel_ids, dtype=np.int64), SCHEMES[scheme],
                             cancel=cancel)
 
 
@@ -112,7 +112,7 @@ class Layout:
         (``compact``: see raster_task)."""
         if not self.sliced:
             return raster_task(robot, grid, voxels, t, chain, cancel, compact=compact)
-        chain = chain or make_chain(robot)
+        chain = chain or build_chain(robot, voxels.edge)
         part = raster_task(robot, grid, voxels, self.slice, chain, cancel, q2=(t, t + 1), compact=compact)
         n23, n45 = self.ids_below(grid)
         part["layer23_ids"] -= np.uint32(self.slice * n23)

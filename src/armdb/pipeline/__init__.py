@@ -2,7 +2,8 @@
 
     extract     the scene's CSpace from the database (extract.py)
     endpoints   Step 1: start and goal (endpoints.py, armdb.plan.ik)
-    search      the discrete joint path with a planner from armdb.plan.registry (search.py)
+    search      the discrete joint path with a planner from armdb.plan.registry, and its
+                certified clearance report (search.py)
     trajectory  quintic B-spline + NSGA-II + exact check, and the clearance report (trajectory.py)
     outputs     the trajectory file, CSV, path file and figures (outputs.py)
 
@@ -19,9 +20,11 @@ request's overrides. ``armdb query`` and ``armdb experiments`` both run ``query`
 from .extract import DatabaseSource, joint_limit_mask, open_database
 from .outputs import Outputs, write_figures
 from .run import QueryRequest, QueryResult, query, run_query
-from .search import PATH_STAGES, PathResult, plan_path, scene_label
-from .trajectory import clearance_along, interior_limit_points, joint_length, spaced_indices
+from .search import PATH_STAGES, PathResult, path_clearance, plan_path, scene_label
+from .trajectory import (clearance_along, interior_limit_points, joint_length, spaced_indices,
+                         trajectory_clearance)
 
 __all__ = ["DatabaseSource", "Outputs", "PATH_STAGES", "PathResult", "QueryRequest", "QueryResult",
            "clearance_along", "interior_limit_points", "joint_length", "joint_limit_mask", "open_database",
-           "plan_path", "query", "run_query", "scene_label", "spaced_indices", "write_figures"]
+           "path_clearance", "plan_path", "query", "run_query", "scene_label", "spaced_indices",
+           "trajectory_clearance", "write_figures"]

@@ -1,11 +1,13 @@
 """The trajectory stage: a smooth trajectory through a path (armdb.traj.plan_trajectory)
-and its clearance report (stage ``clearance``: the smallest obstacle distance along it)."""
+and its clearance report (stage ``clearance``: the certified lower bound of the obstacle
+clearance over the whole spline, and the smallest distance at its samples)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ..clock import StageClock
+from ..cspace.exact import REPORT_TIGHT_M, certifies
 from ..errors import PlanningError
 from ..settings import TrajectorySettings
 from ..traj import plan_trajectory
@@ -13,7 +15,7 @@ from .search import PathResult
 
 CLEARANCE_STEP_RAD = float(np.radians(1.0))   # clearance samples at most this far apart (every joint)
 NO_CLEARANCE = {"min_clearance_m": None, "min_clearance_t_s": None, "clearance_samples": 0,
-                "clearance_max_step_deg": None}
+                "clearance_max_step_deg": None, "certified_clearance_m": None, "clearance_evaluations": 0}
 
 
 def joint_length(qs) -> float:
@@ -46,19 +48,32 @@ def clearance_along(checker, t, q, max_step_rad: float = CLEARANCE_STEP_RAD) -> 
             "clearance_samples": int(len(idx)), "clearance_max_step_deg": step}
 
 
+def trajectory_clearance(checker, tr) -> dict:
+    """``clearance_along`` the trajectory's samples, plus the certified lower bound of its
+    clearance over the whole spline (``certified_clearance_m``, None when not certified or
+    without a certifying checker; ``certified`` says which) and ``clearance_evaluations``."""
+    n0 = checker.n_checks
+    out = clearance_along(checker, tr.t, tr.q)
+    out["certified"] = out["certified_clearance_m"] = None
+    if hasattr(checker, "certify_spline"):
+        c = checker.certify_spline(tr.knots, tr.ctrl, tight=REPORT_TIGHT_M)
+        out["certified"] = bool(c.ok)
+        out["certified_clearance_m"] = float(c.clearance) if c.ok and np.isfinite(c.clearance) else None
+    out["clearance_evaluations"] = int(checker.n_checks - n0)
+    return out
+
+
 def interior_limit_points(robot, waypoints_rad) -> bool:
     """Whether a waypoint other than the first and last has a joint exactly at a limit."""
     w = np.asarray(waypoints_rad)[1:-1]
     return bool((np.isclose(w, robot.lower, rtol=0, atol=1e-9) | np.isclose(w, robot.upper, rtol=0, atol=1e-9)).any())
 
 
-def trajectory_stage(robot, scene, path: PathResult, checkers, settings: TrajectorySettings, seed: int,
+def trajectory_stage(robot, scene, path: PathResult, checker, settings: TrajectorySettings, seed: int,
                      where: str, clock: StageClock):
-    """(TrajectoryResult, metrics) of the path. checkers: (the planning checker, the one
-    of the obstacles as given, for the clearance report). The stages go on ``clock``; an
-    attempt that finds nothing goes on it as ``optimize_rejected`` (its work, mostly
-    NSGA-II) and raises PlanningError."""
-    checker, truth = checkers
+    """(TrajectoryResult, metrics) of the path with the planning checker (its clearances are
+    to the obstacles as given). The stages go on ``clock``; an attempt that finds nothing
+    goes on it as ``optimize_rejected`` (its work, mostly NSGA-II) and raises PlanningError."""
     if len(path.waypoints_rad) < 2:
         raise PlanningError(f"{where}: start and goal are the same configuration; there is no motion to plan")
     attempt = StageClock(checker)
@@ -70,12 +85,15 @@ def trajectory_stage(robot, scene, path: PathResult, checkers, settings: Traject
         raise PlanningError(f"{where}: trajectory: {e}") from None
     clock.merge(tr.clock)
     with clock.stage("clearance"):
-        clear = clearance_along(truth, tr.t, tr.q) if len(scene.obstacles) else dict(NO_CLEARANCE)
-    clock.add("clearance", checks=clear["clearance_samples"])
+        clear = trajectory_clearance(checker, tr) if len(scene.obstacles) else \
+            dict(NO_CLEARANCE, certified=certifies(checker))
+    # the trajectory stage checked it exactly; touching here, or failing certification when the
+    # stage certified it, is a bug, never a result
     if clear["min_clearance_m"] is not None and not clear["min_clearance_m"] > 0:
-        # the trajectory stage checked every sample exactly; touching here is a bug, never a result
         raise PlanningError(f"{where}: the trajectory touches an obstacle at t = {clear['min_clearance_t_s']:.3f} s "
                             "although it passed the exact check (not written)")
+    if certifies(checker) and clear["certified"] is False:
+        raise PlanningError(f"{where}: the trajectory could not be certified again (not written)")
     return tr, _metrics(robot, path, tr, clear, seed)
 
 
@@ -89,7 +107,6 @@ def _metrics(robot, path: PathResult, tr, clear: dict, seed: int) -> dict:
         "trajectory_ee_length_m": float(np.linalg.norm(np.diff(robot.tcp(tr.q), axis=0), axis=1).sum()),
         "exact_checks_path": int(path.n_checks),
         "exact_checks_trajectory": int(tr.n_checked),
-        "clearance_evaluations": int(clear["clearance_samples"]),
         **clear,
         "optimize_eval_s": float(tr.timings.get("nsga2_eval", 0.0)),
         "path": {k: v for k, v in path.to_dict().items()
