@@ -342,3 +342,24 @@ def test_slice_layout_of_a_published_mesh_arm_has_no_false_negatives(tmp_path, r
     print(f"so101 q1-slice: {res}")
     assert res["pairs"] >= 10_000 and res["oracle_contacts"] > 500
     assert res["false_negatives"] == 0
+
+
+def test_finer_grids_get_the_q1_slice_layout_by_default(robot, tmp_path):
+    """Adopted where it wins: grids finer than step 20 / voxel 20 build as q1-slice unless
+    told (and the cache names them so); step 20 / voxel 20 and robots it does not apply to
+    stay full."""
+    from armdb.db.build import default_db_path, default_layout
+    assert default_layout(robot, 20, 20) == "full"
+    assert default_layout(robot, 10, 20) == default_layout(robot, 20, 10) == "q1-slice"
+    assert default_layout(_robot_with_mimic(tmp_path, "base_link", "joint1"), 10, 10) == "full"
+    assert default_db_path(robot, 10, 10).name.endswith("-s10-v10-q1-slice.h5")
+    assert default_db_path(robot, 20, 20).name.endswith("-s20-v20.h5")
+    r = CliRunner().invoke(main, ["build", "--step", "90", "--voxel", "15", "--out", str(tmp_path / "d.h5"), "--quiet"])
+    assert r.exit_code == 0, r.output
+    with open_db(tmp_path / "d.h5", robot) as db:
+        assert db.layout.sliced and db.attrs["format"] == "armdb.db/3"
+    r = CliRunner().invoke(main, ["build", "--step", "90", "--voxel", "15", "--out", str(tmp_path / "f.h5"), "--quiet",
+                                  "--layout", "full"])
+    assert r.exit_code == 0, r.output
+    with open_db(tmp_path / "f.h5", robot) as db:
+        assert not db.layout.sliced

@@ -59,7 +59,8 @@ def _stored_robot(path):
 @click.option("--layout", type=click.Choice(["full", "q1-slice"]), default=None,
               help="OCQD layout: every configuration (full), or one q1 slice that queries turn the obstacles "
                    "into (q1-slice: joint 1's symmetry, a fraction of the size and build time). "
-                   "Default: the cache's layout (see README).")
+                   "Default: q1-slice for grids finer than step 20 / voxel 20 when joint 1 turns every moving "
+                   "body, else full.")
 @robot_options
 @click.option("--force", is_flag=True, help="Overwrite an existing file even if it is not this robot's database.")
 @click.option("--quiet", is_flag=True, help="No progress output.")
@@ -71,7 +72,7 @@ def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, lay
     build continues with --resume. Builds too big for memory go through shards by themselves.
     """
     import time
-    from ..db.build import DEFAULT_LAYOUT, build
+    from ..db.build import build
     if threads < 0:
         raise ArmdbError(f"--threads must be >= 0, got {threads}")
     if workers < 0:
@@ -79,7 +80,7 @@ def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, lay
     robot = robot.load()
     t0 = time.perf_counter()
     rep = build(robot, step, voxel, out, scheme=scheme, threads=threads, progress=not quiet, force=force,
-                workers=workers, scheduler=scheduler, resume=resume, layout=layout or DEFAULT_LAYOUT)
+                workers=workers, scheduler=scheduler, resume=resume, layout=layout)
     path = rep.path
     extra = f"; {rep.reused} of {rep.n_tasks} tasks reused from shards" if rep.reused else ""
     click.echo(f"wrote {path} ({Path(path).stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.2f} s{extra}")

@@ -37,7 +37,8 @@ from ..progress import Progress
 from .distributed import check_scheduler, run_on_cluster
 from .interrupt import Interrupt, hold_tasks, interruptible, trace
 from .shards import BuildSpec, ShardDir, ShardPart, check_shard, write_shard
-from .store import FORMAT, READABLE_FORMATS, MemoryPart, file_attr, file_urdf_sha, write_database, write_database_parts
+from .store import MemoryPart, file_attr, file_urdf_sha, write_database, write_database_parts
+from .symmetry import slice_applies
 from .tasks import SCHEMES, Layout, raster_task, self_task, voxel_sets
 
 
@@ -52,11 +53,23 @@ def _fmt(x: float) -> str:
     return f"{x:g}"
 
 
-DEFAULT_LAYOUT = "full"
+SLICE_BELOW = 20        # deg and mm: finer grids get the q1-slice layout by default
 
 
-def default_db_path(robot, step_deg: float = 20, voxel_mm: float = 20, layout: str = DEFAULT_LAYOUT) -> Path:
-    tag = "" if layout == DEFAULT_LAYOUT else f"-{layout}"
+def default_layout(robot, step_deg: float = 20, voxel_mm: float = 20) -> str:
+    """The layout a build gets unless told: "q1-slice" where it wins - grids finer than step
+    20 / voxel 20 (at step 10 / voxel 10 the full layout takes over 8 GB and 30 times as
+    long; BENCHMARKS.md, issue 17 part 3) - when joint 1 turns every moving body; else
+    "full" (at step 20 / voxel 20 its extraction is as fast cold and faster warm)."""
+    if (step_deg < SLICE_BELOW or voxel_mm < SLICE_BELOW) and slice_applies(robot)[0]:
+        return "q1-slice"
+    return "full"
+
+
+def default_db_path(robot, step_deg: float = 20, voxel_mm: float = 20, layout: str | None = None) -> Path:
+    """The cache's file for these parameters (layout: default ``default_layout``)."""
+    layout = layout or default_layout(robot, step_deg, voxel_mm)
+    tag = "" if layout == "full" else f"-{layout}"
     return cache_dir() / f"{robot.sha256[:12]}-s{_fmt(step_deg)}-v{_fmt(voxel_mm)}{tag}.h5"
 
 
@@ -149,7 +162,7 @@ def build_database(robot, step_deg: float = 20, voxel_mm: float = 20, out: str |
 def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | None = None,
           scheme: str = "raster", threads: int = 0, progress: bool = True, force: bool = False,
           workers: int = 0, scheduler: str | None = None, resume: bool = False,
-          memory_budget: int | None = None, voxel_order: str = "morton", layout: str = DEFAULT_LAYOUT,
+          memory_budget: int | None = None, voxel_order: str = "morton", layout: str | None = None,
           slice_index: int | None = None) -> BuildReport:
     """``build_database`` with a report. workers > 0: a local Dask cluster of that many
     processes; scheduler: the address of an existing Dask scheduler; resume: build through
@@ -157,7 +170,9 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
     kept in memory before switching to shards (default: ``memory_budget_default()``);
     voxel_order: "morton" (default) or "xyz", the x-major ids of format armdb.db/1 (for
     comparisons: the file is still written in the current format); layout: "full" or
-    "q1-slice" (tasks.Layout; slice_index: the q1 index stored, default the middle one)."""
+    "q1-slice" (tasks.Layout; slice_index: the q1 index stored, default the middle one;
+    layout None: ``default_layout``)."""
+    layout = layout or default_layout(robot, step_deg, voxel_mm)
     grid = JointGrid.for_robot(robot, step_deg)
     voxels = VoxelGrid.for_robot(robot, voxel_mm, voxel_order)
     lay = Layout.choose(layout, robot, grid, slice_index)
@@ -503,10 +518,11 @@ def check_target(path: Path, robot, force: bool) -> None:
 
 
 def ensure_db(robot, step_deg: float = 20, voxel_mm: float = 20, progress: bool = True, threads: int = 0) -> Path:
-    """The cached database for these parameters, built on first use, and built again when
-    the cached file has an older format (it stays readable, but reads slower)."""
+    """The cached database for these parameters (the default layout), built on first use, and
+    built again when the cached file has x-major voxel ids (format armdb.db/1: it stays
+    readable, but reads slower)."""
     path = default_db_path(robot, step_deg, voxel_mm)
-    old = path.exists() and file_attr(path, "format") in set(READABLE_FORMATS) - {FORMAT}
+    old = path.exists() and file_attr(path, "format") == "armdb.db/1"
     if old and progress:
         print(f"{path.name}: cached in an older format; building it again", file=sys.stderr, flush=True)
     if old or not path.exists():
