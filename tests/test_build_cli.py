@@ -86,7 +86,9 @@ def test_bench_schemes_agree():
 def test_interrupted_build_leaves_no_file(tmp_path, sig):
     out = tmp_path / "big.h5"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    p = subprocess.Popen([sys.executable, "-m", "armdb", "build", "--step", "10", "--out", str(out), "--threads", "1"],
+    # the full layout: an in-memory build at step 10 (a q1-slice one may spill to shards past its budget)
+    p = subprocess.Popen([sys.executable, "-m", "armdb", "build", "--step", "10", "--out", str(out), "--threads", "1",
+                          "--layout", "full"],
                          stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
     line = p.stderr.readline()      # first progress line: the build is under way
     assert "build" in line
