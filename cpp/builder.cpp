@@ -20,14 +20,16 @@ int64_t JointGrid::size_from(int j) const {
   return s;
 }
 
-CSR pairs_to_csr(int64_t rows, const std::vector<std::pair<int64_t, uint32_t>>& pairs) {
+CSR pairs_to_csr(int64_t rows, const std::vector<Pair>& pairs) {
   CSR out;
   out.indptr.assign(rows + 1, 0);
   for (const auto& p : pairs) ++out.indptr[p.first + 1];
   for (int64_t r = 0; r < rows; ++r) out.indptr[r + 1] += out.indptr[r];
   out.ids.resize(pairs.size());
-  std::vector<int64_t> pos(out.indptr.begin(), out.indptr.end() - 1);
-  for (const auto& p : pairs) out.ids[pos[p.first]++] = p.second;
+  // indptr[r] serves as row r's write cursor, then is shifted back: no second array
+  for (const auto& p : pairs) out.ids[out.indptr[p.first]++] = p.second;
+  for (int64_t r = rows; r > 0; --r) out.indptr[r] = out.indptr[r - 1];
+  out.indptr[0] = 0;
   return out;
 }
 
@@ -77,12 +79,16 @@ struct Raster {
   std::vector<double> q;
   std::vector<std::vector<int64_t>> lists;  // voxels of each depth's geometry at the current prefix
   std::vector<int64_t> u;
-  std::vector<std::pair<int64_t, uint32_t>> p23, p45;
+  std::vector<Pair> p23, p45;
   std::vector<const std::vector<int64_t>*> ls;
   MeshScratch ms;
+  int lo[2], hi[2];         // index ranges of joints 1 and 2; the others run over all values
+  const Cancel* cancel;
 
-  Raster(const Chain& c_, const JointGrid& g_, const VoxelGrid& vg_)
-      : c(c_), g(g_), vg(vg_), n(c_.n), n23(std::min(3, c_.n)), F(c_.bodies()), q(c_.n, 0.0), lists(c_.n + 1) {
+  Raster(const Chain& c_, const JointGrid& g_, const VoxelGrid& vg_, int i1, int q2_lo, int q2_hi,
+         const Cancel* cancel_)
+      : c(c_), g(g_), vg(vg_), n(c_.n), n23(std::min(3, c_.n)), F(c_.bodies()), q(c_.n, 0.0), lists(c_.n + 1),
+        lo{i1, q2_lo}, hi{i1 + 1, q2_hi}, cancel(cancel_) {
     F[0] = Isometry3d::Identity();
   }
 
@@ -92,17 +98,18 @@ struct Raster {
     for (int gi : c.depth_occ[d]) rasterize_geom(R[gi], F[R[gi].body] * R[gi].pose, vg, ms, lists[d]);
   }
 
-  void emit(int b0, int b1, int64_t id, std::vector<std::pair<int64_t, uint32_t>>& pairs) {
+  void emit(int b0, int b1, int64_t id, std::vector<Pair>& pairs) {
     ls.clear();
     for (int b = b0; b <= b1; ++b) ls.push_back(&lists[b]);
     sorted_union(ls, u);
-    for (int64_t v : u) pairs.emplace_back(v, uint32_t(id));
+    for (int64_t v : u) pairs.emplace_back(uint32_t(v), uint32_t(id));
   }
 
-  void rec(int d, int64_t prefix, int only) {
+  void rec(int d, int64_t prefix) {
     const int nk = int(g.values[d].size());
-    for (int k = 0; k < nk; ++k) {
-      if (only >= 0 && k != only) continue;
+    const int k0 = d < 2 ? lo[d] : 0, k1 = d < 2 ? std::min(hi[d], nk) : nk;
+    for (int k = k0; k < k1; ++k) {
+      if (d + 2 < n) poll(cancel);
       q[d] = g.values[d][k];
       F[d + 1] = c.step(F[d], d, q[d]);
       if (!c.mimic.empty()) c.mimic_frames(d + 1, q.data(), F.data());
@@ -112,7 +119,7 @@ struct Raster {
       if (d + 1 == n) {
         if (n > 3) emit(4, n, id, p45);
       } else {
-        rec(d + 1, id, -1);
+        rec(d + 1, id);
       }
     }
   }
@@ -120,38 +127,45 @@ struct Raster {
 
 }  // namespace
 
-TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, const VoxelGrid& vg, int i1) {
+TaskResult raster_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, const VoxelGrid& vg, int i1,
+                       int q2_lo, int q2_hi, bool self, const Cancel* cancel) {
   // Rasterize with x-major ids (each body's voxels come out sorted, which keeps the
   // per-configuration unions cheap), then renumber the pairs into vg's ids.
   VoxelGrid flat = vg;
   flat.morton = false;
   flat.finalize();
-  Raster r(c, g, flat);
-  r.rec(0, 0, i1);
+  if (std::max(vg.size(), flat.size()) > int64_t(UINT32_MAX))
+    throw std::invalid_argument("the voxel grid has more than 2^32 voxel ids");
+  Raster r(c, g, flat, i1, q2_lo, q2_hi, cancel);
+  r.rec(0, 0);
   if (vg.morton) {
     int i, j, k;
     for (auto* ps : {&r.p23, &r.p45})
       for (auto& p : *ps) {
         flat.index(p.first, i, j, k);
-        p.first = vg.id(i, j, k);
+        p.first = uint32_t(vg.id(i, j, k));
       }
   }
   TaskResult out;
   out.layer23 = pairs_to_csr(vg.size(), r.p23);
   out.layer45 = pairs_to_csr(vg.size(), r.p45);
-  out.self = self_task(c, cs, g, i1);
+  if (self) out.self = self_task(c, cs, g, i1, q2_lo, q2_hi, cancel);
   return out;
 }
 
-std::vector<uint8_t> self_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, int i1) {
+std::vector<uint8_t> self_task(const Chain& c, const ChainShapes& cs, const JointGrid& g, int i1, int q2_lo,
+                               int q2_hi, const Cancel* cancel) {
   const int n = c.n;
-  const int64_t m = g.size_from(1);
+  const int64_t per_q2 = n > 1 ? g.size_from(2) : 1;
+  const int64_t first = n > 1 ? int64_t(q2_lo) * per_q2 : 0;
+  const int64_t m = n > 1 ? int64_t(std::max(0, q2_hi - q2_lo)) * per_q2 : 1;
   std::vector<uint8_t> out(m, 0);
   std::vector<double> q(n);
   ChainData data;
   q[0] = g.values[0][i1];
   for (int64_t t = 0; t < m; ++t) {
-    int64_t r = t;
+    if ((t & 1023) == 0) poll(cancel);
+    int64_t r = first + t;
     for (int j = n - 1; j >= 1; --j) {
       const int64_t s = int64_t(g.values[j].size());
       q[j] = g.values[j][r % s];
@@ -229,9 +243,10 @@ struct VoxelSearch {
   VoxelGrid one;                                                // the current voxel alone
   MeshScratch ms;
   std::vector<int64_t> mesh_ids;
+  const Cancel* cancel;
 
-  VoxelSearch(const Chain& c_, const JointGrid& g_, int scheme_, double edge)
-      : c(c_), g(g_), n(c_.n), scheme(scheme_), F(c_.n + 1), idx(c_.n, 0) {
+  VoxelSearch(const Chain& c_, const JointGrid& g_, int scheme_, double edge, const Cancel* cancel_)
+      : c(c_), g(g_), n(c_.n), scheme(scheme_), F(c_.n + 1), idx(c_.n, 0), cancel(cancel_) {
     for (const auto& ge : c.raster())
       shapes.push_back(ge.kind == MESH ? ge.mesh->bvh : make_shape(ge.kind, ge.size));
     one.edge = edge;
@@ -344,6 +359,7 @@ struct VoxelSearch {
   void brute(int d, int q1_lo, int q1_hi) {
     const int lo_k = d == 0 ? q1_lo : 0, hi_k = d == 0 ? q1_hi : int(g.values[d].size());
     for (int k = lo_k; k < hi_k; ++k) {
+      if (d < 2) poll(cancel);
       idx[d] = k;
       F[d + 1] = c.step(F[d], d, g.values[d][k]);
       if (d + 1 < n) { brute(d + 1, q1_lo, q1_hi); continue; }
@@ -372,16 +388,17 @@ struct VoxelSearch {
 }  // namespace
 
 VoxelSets voxel_task(const Chain& c, const JointGrid& g, const VoxelGrid& vg,
-                     const std::vector<int64_t>& voxels, int scheme, int q1_lo, int q1_hi) {
+                     const std::vector<int64_t>& voxels, int scheme, int q1_lo, int q1_hi, const Cancel* cancel) {
   if (!c.mimic.empty()) throw std::invalid_argument("the voxel-centric schemes do not handle mimic bodies; use raster");
-  VoxelSearch s(c, g, scheme, vg.edge);
-  std::vector<std::pair<int64_t, uint32_t>> p23, p45;
+  VoxelSearch s(c, g, scheme, vg.edge, cancel);
+  std::vector<Pair> p23, p45;
   for (size_t r = 0; r < voxels.size(); ++r) {
+    poll(cancel);
     int i, j, k;
     if (!vg.index(voxels[r], i, j, k)) continue;   // a Morton id that is no voxel: empty row
     s.run(vg.lo(i, j, k), vg.edge, q1_lo, q1_hi);
-    for (auto id : s.t23) p23.emplace_back(int64_t(r), uint32_t(id));
-    for (auto id : s.t45) p45.emplace_back(int64_t(r), uint32_t(id));
+    for (auto id : s.t23) p23.emplace_back(uint32_t(r), uint32_t(id));
+    for (auto id : s.t45) p45.emplace_back(uint32_t(r), uint32_t(id));
   }
   return {pairs_to_csr(int64_t(voxels.size()), p23), pairs_to_csr(int64_t(voxels.size()), p45)};
 }

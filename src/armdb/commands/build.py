@@ -56,14 +56,19 @@ def _stored_robot(path):
               help="Build through shards in OUT.shards/ and reuse the valid ones an interrupted build left there. "
                    "Give it on the first run as well to make an in-process build resumable "
                    "(--workers/--scheduler builds always keep their shards until the file is assembled).")
+@click.option("--layout", type=click.Choice(["full", "q1-slice"]), default=None,
+              help="OCQD layout: every configuration (full), or one q1 slice that queries turn the obstacles "
+                   "into (q1-slice: joint 1's symmetry, a fraction of the size and build time). "
+                   "Default: q1-slice for grids finer than step 20 / voxel 20 when joint 1 turns every moving "
+                   "body, else full.")
 @robot_options
 @click.option("--force", is_flag=True, help="Overwrite an existing file even if it is not this robot's database.")
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, robot, force, quiet):
+def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, layout, robot, force, quiet):
     """Build the obstacle (OCQD) and self-collision (SCQD) databases into one HDF5 file.
 
     Tasks finished by a --resume, --workers or --scheduler build are kept as shards in
-    OUT.shards/ (one HDF5 file per q1 value) until the file is assembled, so an interrupted
+    OUT.shards/ (one HDF5 file per task) until the file is assembled, so an interrupted
     build continues with --resume. Builds too big for memory go through shards by themselves.
     """
     import time
@@ -74,15 +79,21 @@ def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, rob
         raise ArmdbError(f"--workers must be >= 0, got {workers}")
     robot = robot.load()
     t0 = time.perf_counter()
-    try:
-        rep = build(robot, step, voxel, out, scheme=scheme, threads=threads, progress=not quiet, force=force,
-                    workers=workers, scheduler=scheduler, resume=resume)
-    except KeyboardInterrupt:
-        _interrupted(robot, step, voxel, out)
-        raise
+    rep = build(robot, step, voxel, out, scheme=scheme, threads=threads, progress=not quiet, force=force,
+                workers=workers, scheduler=scheduler, resume=resume, layout=layout)
     path = rep.path
     extra = f"; {rep.reused} of {rep.n_tasks} tasks reused from shards" if rep.reused else ""
     click.echo(f"wrote {path} ({Path(path).stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.2f} s{extra}")
+
+
+def _layout_line(db) -> str:
+    lay = db.layout
+    if not lay.sliced:
+        return "full (the OCQD of every configuration)"
+    q1 = db.grid.values_deg[0][lay.slice]
+    scqd = "for that slice (q1-invariant)" if lay.scqd_invariant else "for every configuration"
+    return (f"q1-slice (the OCQD of q1 = {q1:g} deg, index {lay.slice}; queries turn the obstacles into it; "
+            f"SCQD {scqd})")
 
 
 def _echo_model(robot):
@@ -100,19 +111,6 @@ def _echo_model(robot):
     if meshes:
         click.echo(f"geometry    {len(robot.geoms)} shapes, {meshes} meshes; database occupancy {c.occupancy}")
     click.echo(f"acm         {acm_summary(robot.acm, len(link_pairs(robot)))}" + (" + SRDF" if c.srdf else ""))
-
-
-def _interrupted(robot, step, voxel, out):
-    """After Ctrl-C: say what was kept, then let the group print 'error: interrupted'."""
-    try:
-        from ..db.build import default_db_path
-        from ..db.shards import ShardDir
-        p = Path(out) if out is not None else default_db_path(robot, step, voxel)
-        n = len(ShardDir(p).existing())
-    except Exception:  # noqa: BLE001 - only a hint
-        return
-    if n:
-        click.echo(f"{n} finished shards kept in {ShardDir(p).dir}; rerun with --resume to continue", err=True)
 
 
 @click.command("info")
@@ -134,13 +132,14 @@ def info_cmd(path, robot, no_verify):
         click.echo(f"robot       {a['robot_name']}  model key {a['urdf_sha256'][:16]}…  ({robot.urdf_path})")
         _echo_model(robot)
         click.echo(f"scheme      {a['scheme']}, built in {a['build_seconds']:.2f} s")
+        click.echo(f"layout      {_layout_line(db)}")
         click.echo(f"joint grid  step {g.step_deg:g} deg, shape {g.shape} = {g.size:,} configurations")
         for i, vals in enumerate(g.values_deg):
             click.echo(f"  q{i + 1}        {vals[0]:g} .. {vals[-1]:g} deg ({len(vals)} values)")
         order = "Morton order" if v.morton else "x-major order"
         click.echo(f"voxel grid  edge {v.edge * 1000:g} mm, shape {v.shape} = {v.n_voxels:,} voxels (ids in {order}), "
                    f"origin ({', '.join(f'{x:g}' for x in v.origin)}) m")
-        n_scqd = int(f["scqd"].attrs.get("count", db.scqd.sum()))
+        n_scqd = int(db.scqd.sum())
         click.echo(f"scqd        {n_scqd:,} of {g.size:,} configurations ({100 * n_scqd / g.size:.1f} %) in self-collision or below the floor")
         for name in ("layer23", "layer45"):
             ids = f[f"{name}/ids"]
