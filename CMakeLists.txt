@@ -30,12 +30,15 @@ pybind11_add_module(_core
   cpp/bind_builder.cpp
   cpp/bind_geometry.cpp
   cpp/bind_chunks.cpp
+  cpp/bind_traj.cpp
   cpp/kinematics.cpp
   cpp/geometry.cpp
   cpp/exact.cpp
   cpp/builder.cpp
   cpp/chunks.cpp
   cpp/search.cpp
+  cpp/traj.cpp
+  cpp/nsga2.cpp
 )
 target_include_directories(_core PRIVATE cpp)
 target_link_libraries(_core PRIVATE Eigen3::Eigen fcl Threads::Threads PkgConfig::DEFLATE)

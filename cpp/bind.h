@@ -10,3 +10,4 @@ void bind_search(pybind11::module_& m);
 void bind_builder(pybind11::module_& m);
 void bind_geometry(pybind11::module_& m);
 void bind_chunks(pybind11::module_& m);
+void bind_traj(pybind11::module_& m);

@@ -10,4 +10,5 @@ PYBIND11_MODULE(_core, m) {
   bind_builder(m);
   bind_geometry(m);
   bind_chunks(m);
+  bind_traj(m);
 }

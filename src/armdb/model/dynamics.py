@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _core
 from .robot import RobotModel
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -95,3 +96,11 @@ def gravity_torque(robot: RobotModel, q, gravity=GRAVITY) -> np.ndarray:
     q = np.asarray(q, dtype=np.float64)
     z = np.zeros_like(q)
     return inverse_dynamics(robot, q, z, z, gravity)
+
+
+def compiled_dynamics(robot: RobotModel, gravity=GRAVITY):
+    """The same chain for the C++ kernels (armdb._core.Dynamics, cpp/traj.cpp)."""
+    bodies = robot.bodies[1:robot.dof + 1]
+    return _core.Dynamics(robot.joint_origins, robot.joint_axes, np.array([b.mass for b in bodies]),
+                          np.array([b.com for b in bodies]), np.array([b.inertia for b in bodies]),
+                          np.asarray(gravity, dtype=np.float64))
