@@ -13,7 +13,11 @@ from .errors import SceneError
 # trajectory defaults (armdb.traj)
 OBJECTIVES = ("time", "jerk", "energy", "work")    # NSGA-II objectives it knows
 DEFAULT_POP = 40                                   # NSGA-II population
-DEFAULT_GENERATIONS = 60
+DEFAULT_GENERATIONS = 60                           # at most; the run usually stops earlier:
+DEFAULT_STOP_WINDOW = 10       # stop when the front's hypervolume grew by at most
+DEFAULT_STOP_TOL = 1e-3        #   this fraction over the last DEFAULT_STOP_WINDOW generations
+NSGA2_IMPLEMENTATIONS = ("armdb", "pymoo")
+EVALUATIONS = ("cpp", "numpy")
 DEFAULT_SLACK = 1.2            # default T = slack x the shortest feasible chord-length T
 MAX_DT = 0.005                 # longest sample period (s) of a written trajectory
 
@@ -79,6 +83,20 @@ _TRAJECTORY_SPECS: dict[str, OptionSpec] = {
                         1.0, 100.0),
     "pop_size": OptionSpec("int", DEFAULT_POP, "trajectory: NSGA-II population size", 4, 10000),
     "generations": OptionSpec("int", DEFAULT_GENERATIONS, "trajectory: NSGA-II generations", 1, 100000),
+    "stop_window": OptionSpec("int", DEFAULT_STOP_WINDOW, "trajectory: end NSGA-II early when the Pareto front's "
+                              "hypervolume grew by at most stop_tol (relative) over this many generations; 0: run "
+                              "every generation", 0, 100000),
+    "stop_tol": OptionSpec("float", DEFAULT_STOP_TOL, "trajectory: relative hypervolume gain below which the front "
+                           "counts as stagnant (see stop_window)", 0.0, 1.0),
+    "warm_start": OptionSpec("bool", True, "trajectory: seed NSGA-II's first population with the chord-length, "
+                             "centripetal and uniform allocations and perturbations of each (false: the chord-length "
+                             "one, its perturbations and random ones)"),
+    "nsga2": OptionSpec("str", "armdb", "trajectory: NSGA-II implementation: 'armdb' (armdb.traj.nsga2) or 'pymoo' "
+                        "(pymoo's NSGA2; same operators, slower per generation)", choices=NSGA2_IMPLEMENTATIONS),
+    "evaluation": OptionSpec("str", "cpp", "trajectory: NSGA-II population evaluation: 'cpp' (the C++ core) or "
+                             "'numpy' (the reference)", choices=EVALUATIONS),
+    "repair_first": OptionSpec("bool", False, "trajectory: when the chord-length fit collides (probed on samples "
+                               "2 deg apart), subdivide the path before running NSGA-II on it"),
     "dt": OptionSpec("float", MAX_DT, "trajectory: sample period (s) of the written trajectory", gt=0.0, hi=MAX_DT),
     "repair_rounds": OptionSpec("int", 4, "trajectory: rounds of waypoint subdivision when the fitted spline "
                                 "collides or leaves a joint range", 0, 50),

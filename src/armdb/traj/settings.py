@@ -21,4 +21,6 @@ def trajectory_kwargs(opts: dict, where: str = "options") -> dict:
     return {"optimize": bool(opts["optimize"]), "objectives": objectives, "weights": weights,
             "duration": opts["duration"], "slack": float(opts["slack"]), "pop_size": int(opts["pop_size"]),
             "generations": int(opts["generations"]), "dt": float(opts["dt"]),
-            "max_rounds": int(opts["repair_rounds"])}
+            "max_rounds": int(opts["repair_rounds"]), "stop_window": int(opts["stop_window"]),
+            "stop_tol": float(opts["stop_tol"]), "warm_start": bool(opts["warm_start"]), "nsga2": opts["nsga2"],
+            "evaluation": opts["evaluation"], "repair_first": bool(opts["repair_first"])}
