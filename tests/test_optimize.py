@@ -9,6 +9,7 @@ import pytest
 from scipy.interpolate import BSpline
 
 from armdb.errors import PlanningError, TrajectoryError
+from armdb.model.dynamics import gravity_torque
 from armdb.traj import bspline as bs
 from armdb.traj import limits as L
 from armdb.traj import optimize as O
@@ -119,7 +120,7 @@ def _binding(robot, kind, s):
     big = np.full(robot.dof, 1e6)
     lim = {k: big for k in ("velocity", "acceleration", "jerk", "effort")}
     if kind == "torque":
-        g = L.gravity_torque(robot, s(np.linspace(0, 1, 4001)))
+        g = gravity_torque(robot, s(np.linspace(0, 1, 4001)))
         lim["effort"] = 1.05 * np.abs(g).max(axis=0) + 0.02
     else:
         lim[kind] = getattr(robot, kind)

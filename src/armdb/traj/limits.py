@@ -18,8 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _core
 from ..errors import PlanningError
-from ..model.dynamics import gravity_torque, inverse_dynamics
+from ..model.dynamics import compiled_dynamics, inverse_dynamics
 from ..model.robot import RobotModel
 from ..settings import DEFAULT_SLACK
 from . import bspline as bs
@@ -73,14 +74,19 @@ class Samples:
 
 
 def sample_family(knots, ctrl, T, S: int = SAMPLES_PER_SPAN, robot: RobotModel | None = None,
-                  tau_stride: int = 1) -> Samples:
+                  tau_stride: int = 1, evaluation: str = "cpp") -> Samples:
     """Samples of splines (knots (B, m), ctrl (B, n, J)) run over durations T (B,).
 
     With a robot, torques are computed at every tau_stride-th sample (tau then has
     (M - 1) / stride + 1 columns; S must be a multiple of the stride, so every span end
-    is among them)."""
+    is among them). evaluation "cpp": the C++ core (cpp/traj.cpp); "numpy": the reference."""
     if S % tau_stride:
         raise ValueError("samples per span must be a multiple of the torque stride")
+    if evaluation == "cpp":
+        T = np.ascontiguousarray(np.broadcast_to(np.asarray(T, dtype=np.float64), (len(ctrl),)))
+        dyn = compiled_dynamics(robot) if robot is not None else None
+        u, w, q, qd, qdd, qddd, tau = _core.spline_samples(np.atleast_2d(knots), ctrl, T, S, dyn, tau_stride)
+        return Samples(u, w, T, q, qd, qdd, qddd, tau)
     _, _, w = span_grid(knots, S)
     x, D = bs.sample_spans(knots, ctrl, S, 3)
     T = np.broadcast_to(np.asarray(T, dtype=np.float64), (len(x),))
@@ -93,11 +99,12 @@ def sample_family(knots, ctrl, T, S: int = SAMPLES_PER_SPAN, robot: RobotModel |
 
 
 def timed_samples(robot: RobotModel, spline: bs.QuinticBSpline, T: float, u) -> Samples:
-    """Samples of one spline run over T at parameters u (M,), torques included (w = 0)."""
+    """Samples of one spline run over T at parameters u (M,), torques included (w = 0);
+    evaluated in the C++ core."""
     u = np.asarray(u, dtype=np.float64)
-    D = spline.derivatives(u, 3)
+    D = _core.spline_eval(spline.knots, spline.ctrl, np.clip(u, 0.0, 1.0), 3)
     q, qd, qdd, qddd = D[0], D[1] / T, D[2] / T ** 2, D[3] / T ** 3
-    tau = inverse_dynamics(robot, q, qd, qdd)
+    tau = _core.rnea(compiled_dynamics(robot), q, qd, qdd)
     return Samples(u[None], np.zeros((1, len(u))), np.array([T]), q[None], qd[None], qdd[None],
                    qddd[None], tau[None])
 
@@ -140,6 +147,27 @@ def peaks(v) -> np.ndarray:
 # -- duration ---------------------------------------------------------------------------------
 DURATION_ROUND_UP = 1e-9       # min_duration returns the boundary times (1 + this)
 REFINE_WITHIN = 0.05           # torque: refine every sampled local minimum within 5 % of the least
+GOLDEN_XTOL = 1e-12            # ... to a parameter bracket this narrow
+
+
+def real_root_candidates(P) -> np.ndarray:
+    """Real parts of the roots of the polynomials P (K, k) (ascending coefficients), as
+    numpy.roots finds them (eigenvalues of the companion matrix after dropping leading
+    zero coefficients), batched by degree: (K, k - 1), NaN where a row has fewer roots."""
+    K, k = P.shape
+    out = np.full((K, max(k - 1, 0)), np.nan)
+    nz = P != 0
+    deg = np.where(nz.any(axis=1), k - 1 - np.argmax(nz[:, ::-1], axis=1), 0)
+    for g in range(1, k):
+        rows = np.flatnonzero(deg == g)
+        if not len(rows):
+            continue
+        p = P[rows, g::-1]                                # descending, leading coefficient nonzero
+        A = np.zeros((len(rows), g, g))
+        A[:, 0, :] = -p[:, 1:] / p[:, :1]
+        A[:, np.arange(1, g), np.arange(g - 1)] = 1.0
+        out[rows, :g] = np.linalg.eigvals(A).real
+    return out
 
 
 def kinematic_peaks(spline: bs.QuinticBSpline) -> np.ndarray:
@@ -147,22 +175,23 @@ def kinematic_peaks(spline: bs.QuinticBSpline) -> np.ndarray:
 
     On each knot span the d-th derivative is a polynomial of degree 5 - d in the span
     coordinate; its largest magnitude is at an end of the span or at a root of the next
-    derivative, found with numpy.roots. Real parts of complex roots are tried as well (a
-    near-double root); extra candidates can only bring the maximum closer to the truth."""
+    derivative (real_root_candidates, every span and joint at once). Real parts of complex
+    roots are tried as well (a near-double root); extra candidates can only bring the
+    maximum closer to the truth."""
     e, _, h = bs.span_polynomials(spline.knots[None], spline.ctrl[None])
-    e, h = e[0], h[0]                                     # (ns, 6, J), (ns,)
-    ns, _, J = e.shape
+    c = np.moveaxis(e[0], 1, -1)                          # (ns, J, 6), ascending powers of tau
+    ns, J, _ = c.shape
     out = np.zeros((3, J))
-    for s in range(ns):
-        for j in range(J):
-            c = e[s, :, j]                                # ascending powers of tau
-            for d in (1, 2, 3):
-                c = c[1:] * np.arange(1, len(c))          # the d-th derivative (in tau)
-                dc = c[1:] * np.arange(1, len(c))
-                roots = np.roots(dc[::-1]) if np.any(dc) else np.zeros(0)
-                tau = np.concatenate([[0.0, 1.0], np.clip(roots.real, 0.0, 1.0)])
-                vals = np.polynomial.polynomial.polyval(tau, c)
-                out[d - 1, j] = max(out[d - 1, j], float(np.abs(vals).max()) / h[s] ** d)
+    for d in (1, 2, 3):
+        c = c[..., 1:] * np.arange(1, c.shape[-1])        # the d-th derivative (in tau)
+        dc = c[..., 1:] * np.arange(1, c.shape[-1])
+        roots = real_root_candidates(dc.reshape(ns * J, -1)).reshape(ns, J, -1)
+        tau = np.concatenate([np.zeros((ns, J, 1)), np.ones((ns, J, 1)),
+                              np.clip(np.nan_to_num(roots, nan=0.0), 0.0, 1.0)], axis=-1)
+        vals = np.zeros_like(tau)
+        for k in range(c.shape[-1] - 1, -1, -1):          # Horner
+            vals = vals * tau + c[..., k:k + 1]
+        out[d - 1] = (np.abs(vals).max(axis=-1) / h[0][:, None] ** d).max(axis=0)
     return out
 
 
@@ -175,39 +204,56 @@ def _torque_bound(robot: RobotModel, g, hdyn):
     return np.where(np.isfinite(E), s, np.inf)
 
 
+def _bounds_at(robot: RobotModel, dyn, spline: bs.QuinticBSpline, u):
+    """Gravity torques g and the torque bounds s_max (_torque_bound), each (M, J), at u (M,)."""
+    D = _core.spline_eval(spline.knots, spline.ctrl, u, 2)
+    z = np.zeros_like(D[0])
+    g = _core.rnea(dyn, D[0], z, z)
+    return g, _torque_bound(robot, g, _core.rnea(dyn, D[0], D[1], D[2], False))
+
+
 def _torque_s_max(robot: RobotModel, spline: bs.QuinticBSpline, S: int) -> float:
     """The largest feasible 1/T^2 for the torque limits. Exactly, tau = g(q) + hdyn / T^2 with
     hdyn the inverse dynamics of (q, dq/du, d2q/du2) without gravity. Sampled at S points per
     span, then every sampled local minimum of s_max within REFINE_WITHIN of the least is
-    refined by bounded Brent minimisation over its two neighbouring sample intervals."""
-    from scipy.optimize import minimize_scalar
-    x, span, _ = span_grid(spline.knots[None], S)
-    D = bs.evaluate_batch(spline.knots[None], spline.ctrl[None], x, 2, span)[:, 0]
-    g = gravity_torque(robot, D[0])
+    refined by a golden-section search over its two neighbouring sample intervals (_golden)."""
+    dyn = compiled_dynamics(robot)
+    u = span_grid(spline.knots[None], S)[0][0]
+    g, s = _bounds_at(robot, dyn, spline, u)                 # (M, J)
     if np.any(np.abs(g) > robot.effort):
         i, j = np.unravel_index(np.argmax(np.abs(g) / robot.effort), g.shape)
         raise PlanningError(f"gravity alone needs {abs(g[i, j]):.2f} N m at joint {j + 1}, "
                             f"above its {robot.effort[j]:g} N m limit")
-    zero_g = np.zeros(3)
-    s = _torque_bound(robot, g, inverse_dynamics(robot, D[0], D[1], D[2], gravity=zero_g))   # (M, J)
     best = float(s.min())
     if not np.isfinite(best):
         return best
-    u = x[0]
+    pad = np.full((1, s.shape[1]), np.inf)
+    padded = np.concatenate([pad, s, pad])
+    i, j = np.nonzero((s <= padded[:-2]) & (s <= padded[2:]) & (s <= best * (1 + REFINE_WITHIN)))
+    lo, hi = u[np.maximum(i - 1, 0)], u[np.minimum(i + 1, len(u) - 1)]
+    return min(best, _golden(robot, dyn, spline, lo, hi, j))
 
-    def at(uu, j):
-        d = spline.derivatives(np.array([uu]), 2)
-        hd = inverse_dynamics(robot, d[0], d[1], d[2], gravity=zero_g)
-        return float(_torque_bound(robot, gravity_torque(robot, d[0]), hd)[0, j])
-    for j in range(robot.dof):
-        sj = s[:, j]
-        pad = np.concatenate([[np.inf], sj, [np.inf]])
-        local = np.flatnonzero((sj <= pad[:-2]) & (sj <= pad[2:]) & (sj <= best * (1 + REFINE_WITHIN)))
-        for i in local:
-            lo, hi = u[max(i - 1, 0)], u[min(i + 1, len(u) - 1)]
-            r = minimize_scalar(lambda v: at(v, j), bounds=(lo, hi), method="bounded",
-                                options={"xatol": 1e-12})
-            best = min(best, float(r.fun))
+
+def _golden(robot: RobotModel, dyn, spline: bs.QuinticBSpline, lo, hi, joint) -> float:
+    """The least s_max of joint[k] found by golden-section searches for a minimum in every
+    [lo[k], hi[k]] at once, each to a bracket narrower than GOLDEN_XTOL."""
+    r = (np.sqrt(5.0) - 1.0) / 2.0
+    k = np.arange(len(lo))
+
+    def f(x):
+        return _bounds_at(robot, dyn, spline, x)[1][k, joint]
+    a, b = lo.astype(np.float64), hi.astype(np.float64)
+    c, d = b - r * (b - a), a + r * (b - a)
+    fc, fd = f(c), f(d)
+    best = min(float(fc.min()), float(fd.min()))
+    while np.max(b - a) > GOLDEN_XTOL:
+        left = fc < fd                                       # a minimum in [a, d]
+        a, b = np.where(left, a, c), np.where(left, d, b)
+        c_new, d_new = np.where(left, b - r * (b - a), d), np.where(left, c, a + r * (b - a))
+        fx = f(np.where(left, c_new, d_new))
+        fc, fd = np.where(left, fx, fd), np.where(left, fc, fx)
+        c, d = c_new, d_new
+        best = min(best, float(fx.min()))
     return best
 
 
