@@ -36,7 +36,7 @@ import numpy as np
 
 from ..errors import PlanningError, TrajectoryError
 from ..model.robot import RobotModel
-from ..settings import MAX_DT
+from ..settings import DEFAULT_STOP_TOL, DEFAULT_STOP_WINDOW, MAX_DT
 from . import befores as BF
 from . import bspline as bs
 from . import limits as L
@@ -45,6 +45,8 @@ from .optimize import (DEFAULT_GENERATIONS, DEFAULT_POP, OptimizationResult, che
                        check_weights, optimize_knots)
 
 MAX_CHECK_STEP_DEG = 0.5
+PROBE_STEP_DEG = 2.0          # the chord-length fit's collision probe before optimizing (every joint)
+PROBE_SAMPLES = 32            # at most this many of a rejected candidate's colliding parameters probe the next
 
 __all__ = ["plan_trajectory", "summary_text", "TrajectoryResult", "DEFAULT_POP", "DEFAULT_GENERATIONS",
            "DEFAULT_SLACK", "MAX_CHECK_STEP_DEG"]
@@ -245,16 +247,62 @@ def _subdivide(W, params, bad_u) -> np.ndarray:
 def plan_trajectory(robot: RobotModel, waypoints_rad, *, checker=None, duration=None, optimize=True,
                     objectives=("jerk", "energy"), weights=None, pop_size=DEFAULT_POP,
                     generations=DEFAULT_GENERATIONS, seed=0, dt=MAX_DT, slack=DEFAULT_SLACK,
-                    max_rounds=4, max_candidates=8) -> TrajectoryResult:
+                    max_rounds=4, max_candidates=8, stop_window=DEFAULT_STOP_WINDOW, stop_tol=DEFAULT_STOP_TOL,
+                    warm_start=True, nsga2="armdb", evaluation="cpp", repair_first=False) -> TrajectoryResult:
     """Plan a rest-to-rest trajectory through waypoints (N, dof) in rad; see the module doc.
 
     checker: object with ``collides(q (M, dof)) -> bool (M,)`` (e.g. armdb.exact.Checker).
     duration: fixed T in s (default: the shortest feasible chord-length T x slack).
     weights: per objective, to choose from the front instead of the knee point.
+    stop_window, stop_tol, warm_start, nsga2, evaluation: NSGA-II's (armdb.traj.optimize).
+    repair_first: when the chord-length fit collides on samples PROBE_STEP_DEG apart,
+    subdivide before optimizing (step 5 without an NSGA-II run that would be repaired).
     Raises TrajectoryError for bad inputs, PlanningError when no trajectory is found."""
     t_start = time.perf_counter()
-    timings = {"fit": 0.0, "duration": 0.0, "optimize": 0.0, "check": 0.0}
     W0 = _waypoints(robot, waypoints_rad)
+    objectives = _check_inputs(objectives, weights, dt, duration, slack)
+    search = dict(objectives=objectives, weights=weights, pop_size=pop_size, generations=generations, seed=seed,
+                  nsga2=nsga2, evaluation=evaluation, warm_start=warm_start, stop_window=stop_window,
+                  stop_tol=stop_tol)
+    log = _Log({"fit": 0.0, "duration": 0.0, "optimize": 0.0, "check": 0.0})
+    W = W0
+    for rnd in range(max_rounds + 1):
+        chord, T_ref, t_min = _first_fit(robot, W, duration, slack, log)
+        optimizing = optimize and (len(W) > 2 or "time" in objectives)
+        if repair_first and optimizing and rnd < max_rounds:
+            bad = _probe_first_fit(chord, checker, log)
+            if len(bad):                                  # repair before optimizing a colliding path
+                log.rejected.append(f"round {rnd} chord-length: collision at t = {bad[0] * T_ref:.3f} s "
+                                    "(probed before optimizing)")
+                W = _subdivide(W, chord.params, bad)
+                continue
+        opt, front = None, []                             # front: (front index, params, T)
+        if optimizing:
+            t0 = time.perf_counter()
+            opt = optimize_knots(robot, W, T_ref, **search)
+            log.timings["optimize"] += time.perf_counter() - t0
+            front = [(int(i), opt.U[i], float(opt.T[i])) for i in opt.order[:max_candidates]]
+        found, failures, repairable = _candidates(robot, W, front, chord, T_ref, dt, checker, log, rnd,
+                                                  rnd < max_rounds)
+        if found is not None:
+            spline, T, chk, idx = found
+            return _result(robot, W, W0, spline, T, (chord, T_ref, t_min), chk, opt, idx, objectives, log, rnd,
+                           t_start)
+        if repairable and rnd < max_rounds:
+            spline, chk, _ = repairable[0]
+            W = _subdivide(W, spline.params, chk.bad_u)
+            continue
+        _no_trajectory(failures, repairable, T_ref, duration, rnd)
+
+
+@dataclass
+class _Log:
+    timings: dict
+    rejected: list = field(default_factory=list)     # one-line reasons
+    n_checked: int = 0                               # configurations sent to the checker
+
+
+def _check_inputs(objectives, weights, dt, duration, slack) -> tuple:
     objectives = check_objectives(objectives)
     if weights is not None:
         check_weights(weights, len(objectives))
@@ -264,63 +312,91 @@ def plan_trajectory(robot: RobotModel, waypoints_rad, *, checker=None, duration=
         raise TrajectoryError(f"duration = {duration}: must be a positive number of seconds")
     if not (np.isfinite(slack) and slack >= 1.0):
         raise TrajectoryError(f"slack = {slack}: must be >= 1")
-    W = W0
-    rejected: list[str] = []
-    n_checked = 0
-    for rnd in range(max_rounds + 1):
-        t0 = time.perf_counter()
-        chord = bs.fit(W)
-        timings["fit"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        T_ref = float(duration) if duration is not None else slack * L.min_duration(robot, chord)
-        timings["duration"] += time.perf_counter() - t0
-        opt = None
-        front = []                                        # (front index, params, T)
-        if optimize and (len(W) > 2 or "time" in objectives):
+    return objectives
+
+
+def _first_fit(robot, W, duration, slack, log: _Log):
+    """The chord-length fit, the round's T and the fit's shortest feasible T (None with a
+    given duration)."""
+    t0 = time.perf_counter()
+    chord = bs.fit(W)
+    log.timings["fit"] += time.perf_counter() - t0
+    t0 = time.perf_counter()
+    t_min = L.min_duration(robot, chord) if duration is None else None
+    log.timings["duration"] += time.perf_counter() - t0
+    return chord, float(duration) if duration is not None else slack * t_min, t_min
+
+
+def _probe_first_fit(chord, checker, log: _Log) -> np.ndarray:
+    """Parameters where the chord-length fit collides, on samples at most PROBE_STEP_DEG
+    apart in every joint (a hint for an early repair, not a check: the final check decides)."""
+    if checker is None:
+        return np.zeros(0)
+    t0 = time.perf_counter()
+    peak = float(L.kinematic_peaks(chord)[0].max())          # |dq/du| bound
+    u = np.linspace(0.0, 1.0, int(np.ceil(peak / np.radians(PROBE_STEP_DEG))) + 2)
+    hits = np.asarray(checker.collides(np.ascontiguousarray(chord(u))), dtype=bool).reshape(-1)
+    log.n_checked += len(u)
+    log.timings["check"] += time.perf_counter() - t0
+    return u[hits]
+
+
+def _probe(spline, T, checker, u) -> _Check | None:
+    """A failed check if the spline collides at one of the parameters u (the colliding ones
+    of the last rejected candidate), else None."""
+    if checker is None or not len(u):
+        return None
+    hits = np.asarray(checker.collides(np.ascontiguousarray(spline(u))), dtype=bool).reshape(-1)
+    if not hits.any():
+        return _Check(False, "", np.zeros(0), None, None, len(u))
+    return _Check(False, f"collision at t = {u[hits][0] * T:.3f} s (probed)", u[hits], None, None, len(u))
+
+
+def _candidates(robot, W, front, chord, T_ref, dt, checker, log: _Log, rnd: int, may_repair: bool):
+    """The front in preference order, then the chord-length allocation, each through the
+    final check; a candidate first meets the parameters where the last one collided
+    (_probe). Stops early when a failure is repairable and may_repair. Returns
+    ((spline, T, check, front index) or None, failures, repairable failures)."""
+    failures, repairable, probe_u = [], [], np.zeros(0)
+    for stage in (front, [(-1, chord.params, T_ref)]):
+        for idx, U, T in stage:
             t0 = time.perf_counter()
-            opt = optimize_knots(robot, W, T_ref, objectives=objectives, weights=weights,
-                                 pop_size=pop_size, generations=generations, seed=seed)
-            timings["optimize"] += time.perf_counter() - t0
-            front = [(int(i), opt.U[i], float(opt.T[i])) for i in opt.order[:max_candidates]]
-        # the front in preference order; if none passes and the failure can be localised,
-        # repair; otherwise (or in the last round) fall back to the chord-length allocation
-        failures = []
-        for stage in (front, [(-1, chord.params, T_ref)]):
-            for idx, U, T in stage:
-                t0 = time.perf_counter()
-                spline = chord if idx < 0 else bs.fit(W, U)
-                chk = _final_check(robot, spline, T, dt, checker)
-                timings["check"] += time.perf_counter() - t0
-                n_checked += chk.n_checked
-                if chk.ok:
-                    return _result(robot, W, W0, spline, T, chord, T_ref, chk, opt, idx, objectives,
-                                   timings, rnd, n_checked, rejected, t_start)
-                rejected.append(f"round {rnd} {'chord-length' if idx < 0 else f'front #{idx}'}: {chk.reason}")
-                failures.append((spline, chk, _held_at_limit(robot, W, spline.params, chk)))
-            repairable = [f for f in failures if len(f[1].bad_u) and f[2] is None]
-            if repairable and rnd < max_rounds:
-                break
-        if repairable and rnd < max_rounds:
-            spline, chk, _ = repairable[0]
-            W = _subdivide(W, spline.params, chk.bad_u)
-            continue
-        _, chk, k = failures[-1]                          # the chord-length allocation's
-        if not len(chk.bad_u):                            # a limit no subdivision fixes
-            hint = "; give a longer duration" if duration is not None else ""
-            raise PlanningError(f"no trajectory within the limits at T = {T_ref:.3f} s: {chk.reason}{hint}")
-        if k is not None and not repairable:
-            raise PlanningError(f"no safe trajectory after {rnd} repair rounds: {chk.reason} at waypoint {k}, "
-                                "which lies on that limit (no subdivision moves it off)")
-        raise PlanningError(f"no safe trajectory after {rnd} repair rounds: {chk.reason}")
+            spline = chord if idx < 0 else bs.fit(W, U)
+            pre = _probe(spline, T, checker, probe_u)
+            chk = pre if pre is not None and pre.reason else _final_check(robot, spline, T, dt, checker)
+            log.timings["check"] += time.perf_counter() - t0
+            log.n_checked += chk.n_checked + (pre.n_checked if pre is not None and chk is not pre else 0)
+            if chk.ok:
+                return (spline, T, chk, idx), failures, []
+            log.rejected.append(f"round {rnd} {'chord-length' if idx < 0 else f'front #{idx}'}: {chk.reason}")
+            failures.append((spline, chk, _held_at_limit(robot, W, spline.params, chk)))
+            if chk.joint < 0 and len(chk.bad_u):
+                probe_u = chk.bad_u[np.linspace(0, len(chk.bad_u) - 1, min(PROBE_SAMPLES, len(chk.bad_u))).astype(int)]
+        repairable = [f for f in failures if len(f[1].bad_u) and f[2] is None]
+        if repairable and may_repair:
+            break
+    return None, failures, repairable
 
 
-def _result(robot, W, W0, spline, T, chord, T_ref, chk, opt, idx, objectives, timings, rnd, n_checked,
-            rejected, t_start) -> TrajectoryResult:
+def _no_trajectory(failures, repairable, T_ref, duration, rnd):
+    _, chk, k = failures[-1]                          # the chord-length allocation's
+    if not len(chk.bad_u):                            # a limit no subdivision fixes
+        hint = "; give a longer duration" if duration is not None else ""
+        raise PlanningError(f"no trajectory within the limits at T = {T_ref:.3f} s: {chk.reason}{hint}")
+    if k is not None and not repairable:
+        raise PlanningError(f"no safe trajectory after {rnd} repair rounds: {chk.reason} at waypoint {k}, "
+                            "which lies on that limit (no subdivision moves it off)")
+    raise PlanningError(f"no safe trajectory after {rnd} repair rounds: {chk.reason}")
+
+
+def _result(robot, W, W0, spline, T, first, chk, opt, idx, objectives, log: _Log, rnd, t_start) -> TrajectoryResult:
+    chord, T_ref, t_min = first
+    timings, n_checked, rejected = log.timings, log.n_checked, log.rejected
     t0 = time.perf_counter()
     g = chk.grid
     # befores and after alike: S samples per knot span plus the uniform delivered-rate grid
     n_before = int(np.ceil(T_ref / (T / (len(g.u[0]) - 1)) - 1e-9)) + 1
-    befores = BF.make_befores(robot, W, T_ref, n_before, chord=chord)
+    befores = BF.make_befores(robot, W, T_ref, n_before, chord=chord, chord_min_duration=t_min)
     before = befores["chord"].metrics
     after = L.metrics_of(robot, spline, T, extra=g)
     timings["metrics"] = time.perf_counter() - t0

@@ -44,26 +44,30 @@ def reduction(before, after) -> np.ndarray:
 
 
 def make_before(robot: RobotModel, waypoints, kind: str, T: float, n_grid: int = 0,
-                spline: bs.QuinticBSpline | None = None) -> Before:
+                spline: bs.QuinticBSpline | None = None, t_min: float | None = None) -> Before:
     """One before: the rest-to-rest fit with ``kind`` parameters at duration T; its metrics
     on S samples per span plus, with n_grid, a uniform grid of n_grid samples (as the
-    delivered trajectory is sampled)."""
+    delivered trajectory is sampled). t_min: the fit's min_duration, if known."""
     W = np.asarray(waypoints, dtype=np.float64)
     s = spline if spline is not None else bs.fit(W, bs.PARAMETERISATIONS[kind](W))
     extra = None
     if n_grid > 1:
         u = np.linspace(0.0, 1.0, n_grid)
         extra = L.timed_samples(robot, s, T, u)
-    try:
-        t_min = L.min_duration(robot, s)
-    except PlanningError:          # gravity alone beyond an effort somewhere on this curve
-        t_min = float("inf")
+    if t_min is None:
+        try:
+            t_min = L.min_duration(robot, s)
+        except PlanningError:      # gravity alone beyond an effort somewhere on this curve
+            t_min = float("inf")
     return Before(kind, s, float(T), L.metrics_of(robot, s, T, extra=extra), t_min)
 
 
-def make_befores(robot: RobotModel, waypoints, T: float, n_grid: int = 0, chord=None) -> dict[str, Before]:
-    """Every before of BEFORES at duration T (``chord``: the chord-length fit, if made)."""
-    return {k: make_before(robot, waypoints, k, T, n_grid, chord if k == "chord" else None) for k in BEFORES}
+def make_befores(robot: RobotModel, waypoints, T: float, n_grid: int = 0, chord=None,
+                 chord_min_duration: float | None = None) -> dict[str, Before]:
+    """Every before of BEFORES at duration T (``chord``: the chord-length fit, if made, and
+    its min_duration, if known)."""
+    return {k: make_before(robot, waypoints, k, T, n_grid, *((chord, chord_min_duration) if k == "chord" else ()))
+            for k in BEFORES}
 
 
 def as_dict(b: Before, after: L.Metrics) -> dict:

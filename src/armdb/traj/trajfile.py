@@ -75,6 +75,8 @@ def plain(x):
     if isinstance(x, (list, tuple)):
         return [plain(v) for v in x]
     if isinstance(x, np.ndarray):
+        if x.dtype.kind in "biu" or (x.dtype.kind == "f" and np.isfinite(x).all()):
+            return x.tolist()                 # already plain: Python numbers, at C speed
         return plain(x.tolist())
     if isinstance(x, (bool, np.bool_)):
         return bool(x)
