@@ -144,6 +144,66 @@ py::array_t<double> eval_at(Arr<double> knots, Arr<double> ctrl, Arr<double> u, 
   return D;
 }
 
+struct PowerForm {   // one spline's span polynomials
+  int ns = 0, J = 0;
+  std::vector<double> e, a, h, work;
+  PowerForm(Arr<double>& knots, Arr<double>& ctrl) {
+    check_shape(ctrl, {-1, -1}, "ctrl");
+    const int n = int(ctrl.shape(0));
+    J = int(ctrl.shape(1));
+    ns = n - tj::DEGREE;
+    if (ns < 1) throw std::invalid_argument("ctrl: need more than 5 control points");
+    check_shape(knots, {n + tj::DEGREE + 1}, "knots");
+    e.resize(size_t(ns) * 6 * J);
+    a.resize(ns);
+    h.resize(ns);
+    tj::span_polynomials(knots.data(), ctrl.data(), n, J, e.data(), a.data(), h.data(), work);
+  }
+};
+
+py::tuple power_form(Arr<double> knots, Arr<double> ctrl) {
+  PowerForm pf(knots, ctrl);
+  py::array_t<double> e({py::ssize_t(pf.ns), py::ssize_t(6), py::ssize_t(pf.J)}), a(pf.ns), h(pf.ns);
+  std::copy(pf.e.begin(), pf.e.end(), e.mutable_data());
+  std::copy(pf.a.begin(), pf.a.end(), a.mutable_data());
+  std::copy(pf.h.begin(), pf.h.end(), h.mutable_data());
+  return py::make_tuple(e, a, h);
+}
+
+py::tuple torque_bounds(const tj::Dynamics& dyn, Arr<double> effort, Arr<double> knots, Arr<double> ctrl,
+                        Arr<double> u) {
+  PowerForm pf(knots, ctrl);
+  if (pf.J != dyn.n) throw std::invalid_argument("ctrl: one column per joint of the dynamics");
+  check_shape(effort, {dyn.n}, "effort");
+  check_shape(u, {-1}, "u");
+  const py::ssize_t M = u.shape(0);
+  py::array_t<double> g({M, py::ssize_t(dyn.n)}), s({M, py::ssize_t(dyn.n)});
+  {
+    py::gil_scoped_release nogil;
+    for (py::ssize_t m = 0; m < M; ++m)
+      tj::torque_bounds(dyn, effort.data(), pf.e.data(), pf.a.data(), pf.h.data(), pf.ns, u.at(m),
+                        g.mutable_data(m), s.mutable_data(m));
+  }
+  return py::make_tuple(g, s);
+}
+
+double least_bound(const tj::Dynamics& dyn, Arr<double> effort, Arr<double> knots, Arr<double> ctrl,
+                   Arr<double> lo, Arr<double> hi, Arr<int> joint, double xtol) {
+  PowerForm pf(knots, ctrl);
+  if (pf.J != dyn.n) throw std::invalid_argument("ctrl: one column per joint of the dynamics");
+  check_shape(effort, {dyn.n}, "effort");
+  const int K = int(lo.shape(0));
+  check_shape(lo, {K}, "lo");
+  check_shape(hi, {K}, "hi");
+  check_shape(joint, {K}, "joint");
+  for (int k = 0; k < K; ++k)
+    if (joint.at(k) < 0 || joint.at(k) >= dyn.n) throw std::invalid_argument("joint index out of range");
+  if (!(xtol > 0)) throw std::invalid_argument("xtol must be positive");
+  py::gil_scoped_release nogil;
+  return tj::least_torque_bound(dyn, effort.data(), pf.e.data(), pf.a.data(), pf.h.data(), pf.ns, lo.data(),
+                                hi.data(), joint.data(), K, xtol);
+}
+
 py::tuple evaluate_population(const tj::Dynamics& dyn, Arr<double> limits, Arr<double> points, Arr<double> params,
                               Arr<double> T, int S, int stride, std::vector<int> objectives, double margin) {
   check_sampling(S, stride);
@@ -262,6 +322,14 @@ void bind_traj(py::module_& m) {
         "Timed samples of splines, S per span plus the end: (u, w, q, qd, qdd, qddd, tau or None).");
   m.def("spline_eval", &eval_at, py::arg("knots"), py::arg("ctrl"), py::arg("u"), py::arg("nder") = 3,
         "Parameter derivatives 0..nder (nder + 1, M, J) of one spline (knots (m,), ctrl (n, J)) at u (M,).");
+  m.def("spline_power_form", &power_form, py::arg("knots"), py::arg("ctrl"),
+        "Power form of one spline's nonempty spans: e (ns, 6, J), a (ns,), h (ns,) with "
+        "C(a_s + h_s tau) = sum_k e[s, k] tau^k (bspline.span_polynomials).");
+  m.def("torque_bounds", &torque_bounds, py::arg("dynamics"), py::arg("effort"), py::arg("knots"), py::arg("ctrl"),
+        py::arg("u"), "Gravity torques g (M, J) and torque bounds s (M, J) (largest feasible 1/T^2) of a spline at u (M,).");
+  m.def("least_torque_bound", &least_bound, py::arg("dynamics"), py::arg("effort"), py::arg("knots"),
+        py::arg("ctrl"), py::arg("lo"), py::arg("hi"), py::arg("joint"), py::arg("xtol"),
+        "The least torque bound of joint[k] met by golden-section searches in [lo[k], hi[k]] (brackets < xtol).");
   m.def("evaluate_population", &evaluate_population, py::arg("dynamics"), py::arg("limits"), py::arg("points"),
         py::arg("params"), py::arg("T"), py::arg("S"), py::arg("stride"), py::arg("objectives"),
         py::arg("margin"),

@@ -316,6 +316,53 @@ void evaluate(const double* e, const double* a, const double* h, int ns, int J, 
   }
 }
 
+void torque_bounds(const Dynamics& d, const double* effort, const double* e, const double* a, const double* h,
+                   int ns, double u, double* g, double* s) {
+  const int J = d.n;
+  double D[3 * MAX_JOINTS], zero[MAX_JOINTS] = {0.0}, hd[MAX_JOINTS];
+  evaluate(e, a, h, ns, J, &u, 1, 2, D);
+  rnea(d, D, zero, zero, true, g);
+  rnea(d, D, D + J, D + 2 * J, false, hd);
+  const double inf = std::numeric_limits<double>::infinity();
+  for (int j = 0; j < J; ++j) {
+    const double E = effort[j];
+    s[j] = !std::isfinite(E) ? inf : hd[j] > 0 ? (E - g[j]) / hd[j] : hd[j] < 0 ? (-E - g[j]) / hd[j] : inf;
+  }
+}
+
+double least_torque_bound(const Dynamics& d, const double* effort, const double* e, const double* a,
+                          const double* h, int ns, const double* lo, const double* hi, const int* joint, int K,
+                          double xtol) {
+  const double r = (std::sqrt(5.0) - 1.0) / 2.0;
+  double g[MAX_JOINTS], s[MAX_JOINTS], best = std::numeric_limits<double>::infinity();
+  auto f = [&](double u, int j) {
+    torque_bounds(d, effort, e, a, h, ns, u, g, s);
+    best = std::min(best, s[j]);
+    return s[j];
+  };
+  for (int k = 0; k < K; ++k) {
+    double lo_k = lo[k], hi_k = hi[k];
+    double c = hi_k - r * (hi_k - lo_k), dd = lo_k + r * (hi_k - lo_k);
+    double fc = f(c, joint[k]), fd = f(dd, joint[k]);
+    while (hi_k - lo_k > xtol) {
+      if (fc < fd) {            // a minimum in [lo, dd]
+        hi_k = dd;
+        dd = c;
+        fd = fc;
+        c = hi_k - r * (hi_k - lo_k);
+        fc = f(c, joint[k]);
+      } else {
+        lo_k = c;
+        c = dd;
+        fc = fd;
+        dd = lo_k + r * (hi_k - lo_k);
+        fd = f(dd, joint[k]);
+      }
+    }
+  }
+  return best;
+}
+
 namespace {
 
 // max over samples of |v| / limit, max over joints

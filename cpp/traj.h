@@ -63,6 +63,18 @@ void sample(const double* e, const double* a, const double* h, int ns, int J, do
 void evaluate(const double* e, const double* a, const double* h, int ns, int J, const double* u, int M, int nder,
               double* D);
 
+// Gravity torques g (J) and torque bounds s (J) at u: s_j is the largest 1/T^2 with
+// |g_j + hdyn_j / T^2| <= effort_j, hdyn the inverse dynamics of (q, dq/du, d2q/du2)
+// without gravity (inf where hdyn_j = 0 or the effort is unlimited; assumes |g| <= effort).
+void torque_bounds(const Dynamics& d, const double* effort, const double* e, const double* a, const double* h,
+                   int ns, double u, double* g, double* s);
+
+// The least bound of joint[k] met by golden-section searches for a minimum in every
+// [lo[k], hi[k]], each until its bracket is narrower than xtol.
+double least_torque_bound(const Dynamics& d, const double* effort, const double* e, const double* a,
+                          const double* h, int ns, const double* lo, const double* hi, const int* joint, int K,
+                          double xtol);
+
 // The limits of RobotModel: each (J); inf where none is given.
 struct Limits {
   std::vector<double> velocity, acceleration, jerk, effort, lower, upper;

@@ -178,8 +178,8 @@ def kinematic_peaks(spline: bs.QuinticBSpline) -> np.ndarray:
     derivative (real_root_candidates, every span and joint at once). Real parts of complex
     roots are tried as well (a near-double root); extra candidates can only bring the
     maximum closer to the truth."""
-    e, _, h = bs.span_polynomials(spline.knots[None], spline.ctrl[None])
-    c = np.moveaxis(e[0], 1, -1)                          # (ns, J, 6), ascending powers of tau
+    e, _, h = _core.spline_power_form(spline.knots, spline.ctrl)      # bspline.span_polynomials, in C++
+    c = np.moveaxis(e, 1, -1)                             # (ns, J, 6), ascending powers of tau
     ns, J, _ = c.shape
     out = np.zeros((3, J))
     for d in (1, 2, 3):
@@ -191,35 +191,19 @@ def kinematic_peaks(spline: bs.QuinticBSpline) -> np.ndarray:
         vals = np.zeros_like(tau)
         for k in range(c.shape[-1] - 1, -1, -1):          # Horner
             vals = vals * tau + c[..., k:k + 1]
-        out[d - 1] = (np.abs(vals).max(axis=-1) / h[0][:, None] ** d).max(axis=0)
+        out[d - 1] = (np.abs(vals).max(axis=-1) / h[:, None] ** d).max(axis=0)
     return out
-
-
-def _torque_bound(robot: RobotModel, g, hdyn):
-    """s_max = the largest 1/T^2 at which |g + hdyn / T^2| <= effort, per sample and joint
-    (inf where hdyn = 0; assumes |g| <= effort)."""
-    E = robot.effort
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(hdyn > 0, (E - g) / hdyn, np.where(hdyn < 0, (-E - g) / hdyn, np.inf))
-    return np.where(np.isfinite(E), s, np.inf)
-
-
-def _bounds_at(robot: RobotModel, dyn, spline: bs.QuinticBSpline, u):
-    """Gravity torques g and the torque bounds s_max (_torque_bound), each (M, J), at u (M,)."""
-    D = _core.spline_eval(spline.knots, spline.ctrl, u, 2)
-    z = np.zeros_like(D[0])
-    g = _core.rnea(dyn, D[0], z, z)
-    return g, _torque_bound(robot, g, _core.rnea(dyn, D[0], D[1], D[2], False))
 
 
 def _torque_s_max(robot: RobotModel, spline: bs.QuinticBSpline, S: int) -> float:
     """The largest feasible 1/T^2 for the torque limits. Exactly, tau = g(q) + hdyn / T^2 with
-    hdyn the inverse dynamics of (q, dq/du, d2q/du2) without gravity. Sampled at S points per
-    span, then every sampled local minimum of s_max within REFINE_WITHIN of the least is
-    refined by a golden-section search over its two neighbouring sample intervals (_golden)."""
+    hdyn the inverse dynamics of (q, dq/du, d2q/du2) without gravity, so joint j allows
+    1/T^2 up to s_j(u) (_core.torque_bounds). Sampled at S points per span, then every sampled
+    local minimum of s within REFINE_WITHIN of the least is refined by a golden-section
+    search over its two neighbouring sample intervals to GOLDEN_XTOL (_core.least_torque_bound)."""
     dyn = compiled_dynamics(robot)
     u = span_grid(spline.knots[None], S)[0][0]
-    g, s = _bounds_at(robot, dyn, spline, u)                 # (M, J)
+    g, s = _core.torque_bounds(dyn, robot.effort, spline.knots, spline.ctrl, u)      # (M, J)
     if np.any(np.abs(g) > robot.effort):
         i, j = np.unravel_index(np.argmax(np.abs(g) / robot.effort), g.shape)
         raise PlanningError(f"gravity alone needs {abs(g[i, j]):.2f} N m at joint {j + 1}, "
@@ -231,30 +215,8 @@ def _torque_s_max(robot: RobotModel, spline: bs.QuinticBSpline, S: int) -> float
     padded = np.concatenate([pad, s, pad])
     i, j = np.nonzero((s <= padded[:-2]) & (s <= padded[2:]) & (s <= best * (1 + REFINE_WITHIN)))
     lo, hi = u[np.maximum(i - 1, 0)], u[np.minimum(i + 1, len(u) - 1)]
-    return min(best, _golden(robot, dyn, spline, lo, hi, j))
-
-
-def _golden(robot: RobotModel, dyn, spline: bs.QuinticBSpline, lo, hi, joint) -> float:
-    """The least s_max of joint[k] found by golden-section searches for a minimum in every
-    [lo[k], hi[k]] at once, each to a bracket narrower than GOLDEN_XTOL."""
-    r = (np.sqrt(5.0) - 1.0) / 2.0
-    k = np.arange(len(lo))
-
-    def f(x):
-        return _bounds_at(robot, dyn, spline, x)[1][k, joint]
-    a, b = lo.astype(np.float64), hi.astype(np.float64)
-    c, d = b - r * (b - a), a + r * (b - a)
-    fc, fd = f(c), f(d)
-    best = min(float(fc.min()), float(fd.min()))
-    while np.max(b - a) > GOLDEN_XTOL:
-        left = fc < fd                                       # a minimum in [a, d]
-        a, b = np.where(left, a, c), np.where(left, d, b)
-        c_new, d_new = np.where(left, b - r * (b - a), d), np.where(left, c, a + r * (b - a))
-        fx = f(np.where(left, c_new, d_new))
-        fc, fd = np.where(left, fx, fd), np.where(left, fc, fx)
-        c, d = c_new, d_new
-        best = min(best, float(fx.min()))
-    return best
+    return min(best, _core.least_torque_bound(dyn, robot.effort, spline.knots, spline.ctrl, lo, hi,
+                                              j.astype(np.int32), GOLDEN_XTOL))
 
 
 def min_duration(robot: RobotModel, spline: bs.QuinticBSpline, S: int = REPORT_SAMPLES_PER_SPAN) -> float:
