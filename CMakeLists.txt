@@ -39,6 +39,8 @@ pybind11_add_module(_core
   cpp/search.cpp
   cpp/traj.cpp
   cpp/nsga2.cpp
+  cpp/mesh.cpp
+  cpp/bind_mesh.cpp
 )
 target_include_directories(_core PRIVATE cpp)
 target_link_libraries(_core PRIVATE Eigen3::Eigen fcl Threads::Threads PkgConfig::DEFLATE)

@@ -1,8 +1,8 @@
 // armdb._core bindings: obstacle sets and the exact checks of batches of configurations (FCL),
 // split over threads without the GIL.
-#include <algorithm>
-#include <atomic>
-#include <thread>
+#include <memory>
+#include <tuple>
+#include <vector>
 
 #include "bind.h"
 #include "bind_common.h"
@@ -13,33 +13,24 @@ using namespace armdb::pyb;
 
 namespace {
 
-Obstacles make_obstacles(Arr<int> kind, Arr<double> pose, Arr<double> size) {
+// (mesh, pose 4x4, margin): one mesh obstacle.
+using MeshObstacle = std::tuple<std::shared_ptr<Mesh>, Arr<double>, double>;
+
+Obstacles make_obstacles(Arr<int> kind, Arr<double> pose, Arr<double> size, std::vector<MeshObstacle> meshes) {
   Obstacles o;
   const int k = int(kind.shape(0));
   check_shape(pose, {k, 4, 4}, "obstacle pose");
   check_shape(size, {k, 3}, "obstacle size");
-  for (int i = 0; i < k; ++i)
+  for (int i = 0; i < k; ++i) {
+    if (kind.at(i) < 0 || kind.at(i) > 2) throw std::invalid_argument("obstacle kind must be 0, 1 or 2 (meshes: meshes=)");
     o.add(kind.at(i), iso(pose.data() + 16 * i), Vector3d(size.at(i, 0), size.at(i, 1), size.at(i, 2)));
-  return o;
-}
-
-// Run f(i) for i in [0, N) over `threads` threads (0 = hardware concurrency).
-template <class F>
-void parallel_for(int64_t N, int threads, F f) {
-  int T = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
-  T = int(std::min<int64_t>(T, std::max<int64_t>(1, N / 64)));
-  if (T <= 1) {
-    for (int64_t i = 0; i < N; ++i) f(i);
-    return;
   }
-  std::atomic<int64_t> next{0};
-  std::vector<std::thread> pool;
-  for (int t = 0; t < T; ++t)
-    pool.emplace_back([&] {
-      for (int64_t i; (i = next.fetch_add(64)) < N;)
-        for (int64_t j = i; j < std::min(N, i + 64); ++j) f(j);
-    });
-  for (auto& th : pool) th.join();
+  for (auto& [mesh, T, margin] : meshes) {
+    check_shape(T, {4, 4}, "mesh obstacle pose");
+    if (!mesh) throw std::invalid_argument("mesh obstacle without a mesh");
+    o.add_mesh(mesh, iso(T.data()), margin);
+  }
+  return o;
 }
 
 template <class R, class F>
@@ -52,7 +43,7 @@ py::array_t<R> batch(const PyChain& pc, Arr<double> q, int threads, F f) {
   const double* Q = q.data();
   {
     py::gil_scoped_release nogil;
-    parallel_for(N, threads, [&](int64_t i) { o[i] = f(Q + i * n); });
+    parallel_for_data<ChainData>(N, threads, [&](int64_t i, ChainData& d) { o[i] = f(Q + i * n, d); });
   }
   return out;
 }
@@ -61,28 +52,30 @@ py::array_t<R> batch(const PyChain& pc, Arr<double> q, int threads, F f) {
 
 void bind_exact(py::module_& m) {
   py::class_<Obstacles>(m, "Obstacles")
-      .def(py::init(&make_obstacles), py::arg("kind"), py::arg("pose"), py::arg("size"))
+      .def(py::init(&make_obstacles), py::arg("kind"), py::arg("pose"), py::arg("size"),
+           py::arg("meshes") = std::vector<MeshObstacle>{},
+           "Primitives (kind 0-2, pose, size), then meshes [(Mesh, pose, margin)].")
       .def("__len__", [](const Obstacles& o) { return o.kind.size(); });
 
   m.def("check_obstacles", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
-    return batch<bool>(pc, q, threads, [&](const double* x) { return hits_obstacles(pc.chain, *pc.shapes, obs, x); });
+    return batch<bool>(pc, q, threads, [&](const double* x, ChainData& d) { return hits_obstacles(pc.chain, *pc.shapes, obs, x, d); });
   }, py::arg("chain"), py::arg("obstacles"), py::arg("q"), py::arg("threads") = 0,
      "FCL: does any moving link touch an obstacle, per configuration.");
   m.def("check_all", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
-    return batch<bool>(pc, q, threads, [&](const double* x) {
-      return hits_self(pc.chain, *pc.shapes, x) || hits_obstacles(pc.chain, *pc.shapes, obs, x);
+    return batch<bool>(pc, q, threads, [&](const double* x, ChainData& d) {
+      return hits_self(pc.chain, *pc.shapes, x, d) || hits_obstacles(pc.chain, *pc.shapes, obs, x, d);
     });
   }, py::arg("chain"), py::arg("obstacles"), py::arg("q"), py::arg("threads") = 0,
      "check_self or check_obstacles, in one pass.");
   m.def("check_self", [](const PyChain& pc, Arr<double> q, int threads) {
-    return batch<bool>(pc, q, threads, [&](const double* x) { return hits_self(pc.chain, *pc.shapes, x); });
+    return batch<bool>(pc, q, threads, [&](const double* x, ChainData& d) { return hits_self(pc.chain, *pc.shapes, x, d); });
   }, py::arg("chain"), py::arg("q"), py::arg("threads") = 0,
      "FCL: contact between non-adjacent bodies, or a moving body below z = 0, per configuration.");
   m.def("clearance", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
-    return batch<double>(pc, q, threads, [&](const double* x) { return min_clearance(pc.chain, *pc.shapes, obs, x); });
+    return batch<double>(pc, q, threads, [&](const double* x, ChainData& d) { return min_clearance(pc.chain, *pc.shapes, obs, x, d); });
   }, py::arg("chain"), py::arg("obstacles"), py::arg("q"), py::arg("threads") = 0);
   m.def("axis_distance", [](const PyChain& pc, const Obstacles& obs, Arr<double> q, int threads) {
-    return batch<double>(pc, q, threads, [&](const double* x) { return axis_distance_sum(pc.chain, obs, x); });
+    return batch<double>(pc, q, threads, [&](const double* x, ChainData& d) { return axis_distance_sum(pc.chain, obs, x, d); });
   }, py::arg("chain"), py::arg("obstacles"), py::arg("q"), py::arg("threads") = 0,
      "Eq. (1): sum over links and obstacles of the link-axis to obstacle distance.");
 }

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import ArmdbError
 from ..model.robot import load_robot
-from ..pipeline import open_database, query
+from ..pipeline import PATH_STAGES, DatabaseSource, QueryRequest, open_database, query
 from ..scene import load_scene
 from ..traj import nsga2 as N2
 from ..traj.optimize import optimize_knots
@@ -36,7 +36,6 @@ from .compare import random_scene
 TODAY = {"nsga2": "pymoo", "evaluation": "numpy", "warm_start": False, "stop_window": 0, "pop_size": 40,
          "generations": 60, "repair_first": False}
 SEARCH_KEYS = ("nsga2", "evaluation", "warm_start", "stop_window", "stop_tol", "pop_size", "generations")
-PATH_STAGES = ("extract", "ik", "astar", "wrist", "validate")
 SCENES_DIR = Path(__file__).resolve().parents[3] / "examples" / "scenes"
 
 
@@ -54,7 +53,7 @@ def timed_query(scene, db, robot, options: dict) -> dict:
     """One in-process query: wall and CPU seconds, stage timings, the trajectory (or the error)."""
     t, c = time.perf_counter(), time.process_time()
     try:
-        q = query(scene, db=db, robot=robot, options=options)
+        q = query(scene, QueryRequest(options=options, database=DatabaseSource(db=db)), robot=robot)
     except ArmdbError as e:
         return {"wall": time.perf_counter() - t, "cpu": time.process_time() - c, "error": str(e)}
     wall, cpu = time.perf_counter() - t, time.process_time() - c

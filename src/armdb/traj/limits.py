@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import _core
 from ..errors import PlanningError
-from ..model.dynamics import compiled_dynamics, inverse_dynamics
+from ..model.dynamics import GRAVITY, inverse_dynamics
 from ..model.robot import RobotModel
 from ..settings import DEFAULT_SLACK
 from . import bspline as bs
@@ -72,6 +72,13 @@ class Samples:
     qddd: np.ndarray
     tau: np.ndarray | None = None
 
+
+def compiled_dynamics(robot: RobotModel, gravity=GRAVITY):
+    """The robot's chain for the C++ kernels (armdb._core.Dynamics, cpp/traj.cpp)."""
+    bodies = robot.bodies[1:robot.dof + 1]
+    return _core.Dynamics(robot.joint_origins, robot.joint_axes, np.array([b.mass for b in bodies]),
+                          np.array([b.com for b in bodies]), np.array([b.inertia for b in bodies]),
+                          np.asarray(gravity, dtype=np.float64))
 
 def sample_family(knots, ctrl, T, S: int = SAMPLES_PER_SPAN, robot: RobotModel | None = None,
                   tau_stride: int = 1, evaluation: str = "cpp") -> Samples:

@@ -44,7 +44,6 @@ import numpy as np
 
 from .. import _core
 from ..errors import TrajectoryError
-from ..model.dynamics import compiled_dynamics
 from ..model.robot import RobotModel
 from ..settings import (DEFAULT_GENERATIONS, DEFAULT_POP, DEFAULT_STOP_TOL, DEFAULT_STOP_WINDOW, EVALUATIONS,
                         NSGA2_IMPLEMENTATIONS, OBJECTIVES)
@@ -108,7 +107,7 @@ class KnotProblem:
         self.eval_seconds = 0.0
         if evaluation == "cpp":
             r = robot
-            self._dyn = compiled_dynamics(r)
+            self._dyn = L.compiled_dynamics(r)
             self._limits = np.array([r.velocity, r.acceleration, r.jerk, r.effort, r.lower, r.upper], dtype=np.float64)
             self._codes = [OBJECTIVE_CODES[o] for o in self.objectives]
 
