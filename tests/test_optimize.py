@@ -82,11 +82,13 @@ def test_constraints_track_the_limits(robot, path, T_ref):
     assert np.all(G[0] <= 0)                                # slack 1.2 -> feasible
     jerk = L.LIMIT_KINDS.index("jerk")
     assert G[1, jerk] > 0                                  # jerk x 8 at half T
-    # the jerk ratio equals the dense peak / limit (within sampling), independently
+    # the sampled jerk ratio is the dense peak / limit (scipy) to within the margin that covers
+    # the samples' miss, and never above it
     s = bs.fit(path)
     _, (_, _, _, qddd) = _dense(s.knots, s.ctrl, T_ref)
     ratio = (np.abs(qddd).max(axis=0) / robot.jerk).max()
-    assert G[0, jerk] + 1 - O.CONSTRAINT_MARGIN == pytest.approx(ratio, rel=2e-3)
+    sampled = G[0, jerk] + 1 - O.CONSTRAINT_MARGIN
+    assert ratio * (1 - O.CONSTRAINT_MARGIN) <= sampled <= ratio * (1 + 1e-9)
 
 
 def _dense_ratios(robot, s, T, per_span=2000):

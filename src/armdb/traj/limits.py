@@ -25,7 +25,7 @@ from ..model.robot import RobotModel
 from ..settings import DEFAULT_SLACK
 from . import bspline as bs
 
-SAMPLES_PER_SPAN = 12          # optimiser and duration search
+SAMPLES_PER_SPAN = 6           # the optimiser's (f1, f2 stay exact; peaks: CONSTRAINT_MARGIN, the final check)
 REPORT_SAMPLES_PER_SPAN = 48   # metrics and the final limit check
 LIMIT_KINDS = ("velocity", "acceleration", "jerk", "torque", "position")
 

@@ -75,7 +75,9 @@ def hypervolume(F, ref) -> float:
 def normalised_hv(F, ideal, nadir) -> float:
     """Hypervolume of F in units of (nadir - ideal) from ideal, reference HV_REFERENCE each."""
     span = np.where(nadir > ideal, nadir - ideal, 1.0)
-    return hypervolume((np.asarray(F) - ideal) / span, np.full(len(ideal), HV_REFERENCE))
+    Fn = (np.asarray(F) - ideal) / span
+    ref = np.full(len(ideal), HV_REFERENCE)
+    return _core.hypervolume_2d(Fn, ref) if len(ideal) == 2 else hypervolume(Fn, ref)   # C++ drops F >= ref
 
 
 @dataclass
@@ -120,13 +122,24 @@ class Run:
     rank: np.ndarray              # (N,), inf for the infeasible
     n_gen: int
     n_eval: int
-    history: list                 # per generation: (n_gen, n_eval, n_feasible, F_min, F_mean)
+    populations: list             # per generation: (evaluations so far, F (N, m), CV (N,))
     stopped_at: int = 0           # generation of the early stop, 0 = ran them all
 
     @property
     def front(self) -> np.ndarray:
         """Indices of the feasible non-dominated rows."""
         return np.flatnonzero(self.rank == 0)
+
+    @property
+    def history(self) -> list:
+        """Per generation: (n_gen, n_eval, n_feasible, F_min, F_mean) of the feasible."""
+        F = np.stack([p[1] for p in self.populations])            # (gens, N, m)
+        ok = np.stack([p[2] for p in self.populations]) <= 0
+        n_ok = ok.sum(axis=1)
+        with np.errstate(invalid="ignore"):
+            lo = np.where(n_ok[:, None] > 0, np.where(ok[..., None], F, np.inf).min(axis=1), np.nan)
+            mean = np.where(ok[..., None], F, 0.0).sum(axis=1) / n_ok[:, None]
+        return [(g + 1, p[0], int(n_ok[g]), lo[g], mean[g]) for g, p in enumerate(self.populations)]
 
 
 def history_row(gen: int, n_eval: int, F, CV) -> tuple:
@@ -149,7 +162,7 @@ def minimize(evaluate, xl, xu, X0, generations: int, seed: int, stop: Stagnation
     idx, rank, crowd = survive(F, CV, N)
     X, F, G, CV = X[idx], F[idx], G[idx], CV[idx]
     n_eval = N
-    history = [history_row(1, n_eval, F, CV)]
+    populations = [(n_eval, F, CV)]
     gen = 1
     while gen < generations:
         if stop is not None and stop.update(F[rank == 0], CV.min()):
@@ -163,5 +176,5 @@ def minimize(evaluate, xl, xu, X0, generations: int, seed: int, stop: Stagnation
             idx, rank, crowd = survive(F, CV, N)
             X, F, G, CV = X[idx], F[idx], G[idx], CV[idx]
         gen += 1
-        history.append(history_row(gen, n_eval, F, CV))
-    return Run(X, F, G, CV, rank, gen, n_eval, history, stop.stopped_at if stop is not None else 0)
+        populations.append((n_eval, F, CV))
+    return Run(X, F, G, CV, rank, gen, n_eval, populations, stop.stopped_at if stop is not None else 0)

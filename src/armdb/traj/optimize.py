@@ -115,7 +115,10 @@ class KnotProblem:
         """Waypoint parameters U (B, f) and durations T (B,) of the individuals X (B, n_var)."""
         X = np.atleast_2d(X)
         nf = len(self.h0)
-        U = bs.params_from_intervals(self.h0 * np.exp(X[:, :nf]))
+        c = np.cumsum(self.h0 * np.exp(X[:, :nf]), axis=1)
+        U = np.empty((len(X), nf + 1))
+        U[:, 0] = 0.0
+        np.divide(c, c[:, -1:], out=U[:, 1:])              # bspline.params_from_intervals, in place
         U[:, -1] = 1.0
         T = self.T_ref * np.exp(X[:, nf]) if self.timed else np.full(len(X), self.T_ref)
         return U, T
