@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import ArmdbError
+from .model_options import robot_options
 from .options import database_options, list_options_option, output_options, override_options, planner_option
 
 
@@ -20,25 +21,40 @@ def format_table(result) -> str:
     return "\n".join(lines)
 
 
+def format_clearance(certified_m, certified, sampled_m, margin_m, where: str = "", what="sampled minimum") -> str:
+    """'>= 9.6 mm certified (sampled minimum 10.4 mm); margin 10 mm' and its variants."""
+    if sampled_m is None and certified_m is None and certified is not False:
+        text = "no obstacles" if certified else "not certified (no certifying checker)"
+    else:
+        first = f">= {certified_m * 1e3:.1f} mm certified" if certified_m is not None else "not certified"
+        text = first + (f" ({what} {sampled_m * 1e3:.1f} mm{where})" if sampled_m is not None else "")
+    return text + (f"; margin {margin_m * 1e3:g} mm" if margin_m else "; margin 0 (planned to contact)")
+
+
 def format_summary(result) -> str:
     from ..pipeline import PATH_STAGES
     t = result.timings
     stages = [k for k in PATH_STAGES if k in t]
     parts = ", ".join(f"{k} {t[k] * 1e3:.2f}" for k in stages)
-    return (f"time: {t['total'] * 1e3:.2f} ms ({parts} ms)\n"
-            f"exact collision checks: {result.n_checks}   rounds: {result.rounds}\n"
-            f"end-effector path length: {result.ee_length:.4f} m")
+    c = result.clearance
+    lines = [f"time: {t['total'] * 1e3:.2f} ms ({parts} ms)",
+             f"exact collision checks: {result.n_checks} ({result.options['collision_check']})   "
+             f"rounds: {result.rounds}",
+             f"end-effector path length: {result.ee_length:.4f} m"]
+    if c:
+        lines.append("path clearance: " + format_clearance(c["certified_m"], c["certified"], c["closest_m"],
+                                                           c["margin_m"], what="closest found"))
+    return "\n".join(lines)
 
 
 def format_trajectory_extras(metrics: dict) -> str:
     """What the pipeline adds to the trajectory summary: lengths, clearance, checks, time."""
     from ..pipeline import PATH_STAGES
     c = metrics.get("min_clearance_m")
-    clear = ("no obstacles" if c is None else
-             f"{c * 1e3:.1f} mm at t = {metrics['min_clearance_t_s']:.3f} s "
-             f"({metrics['clearance_samples']} samples <= {metrics['clearance_max_step_deg']:.2f} deg apart)")
-    if c is not None and metrics.get("margin_m"):
-        clear += f"; planned with a {metrics['margin_m'] * 1e3:g} mm margin"
+    where = ("" if c is None else f" at t = {metrics['min_clearance_t_s']:.3f} s, {metrics['clearance_samples']} "
+             f"samples <= {metrics['clearance_max_step_deg']:.2f} deg apart")
+    clear = format_clearance(metrics.get("certified_clearance_m"), metrics.get("certified"), c,
+                             metrics.get("margin_m", 0.0), where)
     tm = metrics["timings"]
     plan = sum(v for k, v in tm.items() if k in PATH_STAGES)
     traj = sum(v for k, v in tm.items() if k not in PATH_STAGES and k != "total")
@@ -81,9 +97,7 @@ def _echo_tables(q, scene_file, plots_dir) -> None:
 @click.command("query")
 @list_options_option
 @click.argument("scene_file", metavar="SCENE.yaml", type=click.Path(dir_okay=False))
-@click.option("--urdf", type=click.Path(dir_okay=False), default=None,
-              help="Robot URDF (default: the shipped 5-dof arm). Any serial arm of revolute joints with a "
-                   "'tool' link; its default database is built on first use like the shipped arm's.")
+@robot_options
 @database_options
 @planner_option
 @click.option("--seed", type=int, default=0, help="Seed of the RRT baseline and of NSGA-II.")
@@ -94,7 +108,7 @@ def _echo_tables(q, scene_file, plots_dir) -> None:
 @click.option("--show", is_flag=True, default=False,
               help="Open the meshcat viewer on the trajectory after planning; serves until Ctrl-C.")
 @click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary (JSON) instead of the tables.")
-def query_cmd(scene_file, urdf, database, planner, seed, outputs, no_trajectory, overrides, show, as_json):
+def query_cmd(scene_file, robot, database, planner, seed, outputs, no_trajectory, overrides, show, as_json):
     """Plan the obstacle-avoiding path and the smooth trajectory of SCENE.yaml.
 
     Reads the scene, extracts its OCQD subset from the database, finds start and goal
@@ -110,10 +124,9 @@ def query_cmd(scene_file, urdf, database, planner, seed, outputs, no_trajectory,
     objectives, duration, pop_size, generations: `armdb query --list-options` lists them
     all. Start equal to goal is an error (there is no motion to plan).
     """
-    from ..model.robot import load_robot
     from ..pipeline import QueryRequest, query
     from ..plan.registry import DEFAULT
-    robot = load_robot(urdf) if urdf is not None else None
+    robot = robot.load() if not robot.is_default else None
     if no_trajectory:
         _check_no_trajectory(outputs, show, overrides)
     request = QueryRequest(planner or DEFAULT, seed, not no_trajectory, overrides.options, outputs, database)

@@ -69,9 +69,14 @@ def hv_ratio(robot, tr, new_options: dict) -> tuple[float, float] | None:
         return None
     search = {k: v for k, v in TODAY.items() if k in SEARCH_KEYS}
     today = optimize_knots(robot, tr.waypoints, tr.duration_before, objectives=tr.objectives, **search).F
-    mine = opt.F
-    if not (len(today) and len(mine)):
+    if not (len(today) and len(opt.F)):
         return None
+    return hv_pair(today, opt.F)
+
+
+def hv_pair(today, mine) -> tuple[float, float]:
+    """Hypervolumes of two fronts with one reference: both normalised by the ideal and nadir
+    points of their union, reference nsga2.HV_REFERENCE in every objective."""
     both = np.concatenate([today, mine])
     ideal, nadir = both.min(axis=0), both.max(axis=0)
     return N2.normalised_hv(today, ideal, nadir), N2.normalised_hv(mine, ideal, nadir)

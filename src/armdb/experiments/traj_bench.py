@@ -5,7 +5,9 @@ runs), the time of one vectorised population evaluation (median), and the per-jo
 peak acceleration and jerk reductions of the planned trajectory (plan_trajectory: knee
 point, final check) against each "before" at the same T (uniform, chord-length and
 centripetal knots) beside the paper's, for Table 4 as printed and with its row 15
-corrected (paper.TABLE4_NOTE); then the three-objective (time, jerk, energy) run.
+corrected (paper.TABLE4_NOTE); then the three-objective (time, jerk, energy) run; then
+today's NSGA-II (query_bench.TODAY: pymoo, numpy evaluation, 40 x 60) against the
+default one on the same path: CPU medians, their ratio and the hypervolume ratio.
 ``--plots DIR`` writes the Figs. 12-13 of both into DIR/table4 and DIR/table4_corrected.
 """
 
@@ -57,6 +59,29 @@ def reduction_rows(result) -> list[str]:
     return out
 
 
+def against_today(robot, P, T_ref, runs, seed) -> list[str]:
+    """Today's NSGA-II settings against the defaults on one path: CPU time medians of
+    ``runs`` runs each, and the hypervolume of the fronts (query_bench.hv_pair)."""
+    from .query_bench import TODAY, hv_pair
+    cpu = {"today": [], "default": []}
+    fronts = {}
+    for _ in range(runs):
+        for label, kw in (("today", TODAY), ("default", {})):
+            c = time.process_time()
+            fronts[label] = optimize_knots(robot, P, T_ref, seed=seed, **kw)
+            cpu[label].append(time.process_time() - c)
+    hv_t, hv_d = hv_pair(fronts["today"].F, fronts["default"].F)
+    other = optimize_knots(robot, P, T_ref, seed=seed + 1, **TODAY).F          # today's seed-to-seed spread
+    hv_t0, hv_t1 = hv_pair(fronts["today"].F, other)
+    mt, md = statistics.median(cpu["today"]), statistics.median(cpu["default"])
+    return [f"today's NSGA-II ({', '.join(f'{k} {v}' for k, v in TODAY.items())}) against the defaults, "
+            f"{runs} runs each, load {os.getloadavg()[0]:.1f}",
+            f"  CPU median: today {1e3 * mt:.1f} ms ({fronts['today'].n_gen} generations), default {1e3 * md:.1f} ms "
+            f"({fronts['default'].n_gen} generations): {mt / md:.1f}x",
+            f"  hypervolume (both fronts normalised together, reference 1.1): default / today {hv_d / hv_t:.4f} "
+            f"(today with seed {seed + 1} / seed {seed}: {hv_t1 / hv_t0:.4f})"]
+
+
 def paper_paths(robot, pop_size, generations, seed, plots=None) -> list[str]:
     """Reductions of the planned trajectory on Table 4 as printed and corrected."""
     out = []
@@ -93,6 +118,7 @@ def run(pop_size=DEFAULT_POP, generations=DEFAULT_GENERATIONS, runs=3, seed=0, p
         t0 = time.perf_counter()
         prob.evaluate_batch(X)
         ev.append(time.perf_counter() - t0)
+    out += against_today(robot, P, T_ref, runs, seed) + [""]
     walls, opt = [], None
     for _ in range(runs):
         t0 = time.perf_counter()

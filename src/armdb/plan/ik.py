@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..cspace.exact import make_chain
 from ..errors import PlanningError, SceneError
 from .validate import edges_collide
 
@@ -157,7 +156,7 @@ def numeric_ik(robot, p, n_seeds: int = 32, seed: int = 0, q5_values=None, tol: 
     q = lo + (hi - lo) * rng.random((n_seeds, robot.dof))
     if q5_values is not None and robot.dof == 5:
         q[:, 4] = np.resize(np.asarray(q5_values, dtype=np.float64), n_seeds)
-    q, err = make_chain(robot).position_ik(p, q, lo, hi, tol, iterations)
+    q, err = robot.chain.position_ik(p, q, lo, hi, tol, iterations)
     return _dedupe(q[err < tol], 1e-5)
 
 
@@ -198,20 +197,21 @@ def _snap_options(grid, q, radius: int):
 
 def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = 6):
     """The nearest free grid index whose straight segment from q is exactly free, or None.
-    Tries the nearest free one first, then the next few in one batch."""
+    Tries the nearest free one first, then the next few in one batch; when none of those
+    within one more grid layer is free, every other free one there in one batch (next to
+    a joint limit or an obstacle, the nearest few are often all blocked or too close)."""
     for radius in (0, 1):
-        opts = _snap_options(grid, q, radius)
-        opts = opts[~blocked[tuple(opts.T)]][:tries]
-        if len(opts) == 0:
-            continue
-        qg = grid.config_rad(opts)
-        if not edges_collide(checker, q[None], qg[:1], max_step_rad)[0]:
-            return opts[0]
-        if len(opts) > 1:
-            bad = edges_collide(checker, np.repeat(q[None], len(opts) - 1, axis=0), qg[1:], max_step_rad)
+        free = _snap_options(grid, q, radius)
+        free = free[~blocked[tuple(free.T)]]
+        chunks = ((0, 1), (1, tries)) + (((tries, len(free)),) if radius == 1 else ())
+        for lo, hi in chunks:
+            opts = free[lo:hi]
+            if len(opts) == 0:
+                continue
+            bad = edges_collide(checker, np.repeat(q[None], len(opts), axis=0), grid.config_rad(opts), max_step_rad)
             ok = np.flatnonzero(~bad)
             if len(ok):
-                return opts[1 + ok[0]]
+                return opts[ok[0]]
     return None
 
 
