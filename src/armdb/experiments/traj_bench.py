@@ -25,6 +25,7 @@ from ..model.robot import load_robot
 from ..settings import DEFAULT_GENERATIONS, DEFAULT_POP, TrajectorySettings
 from ..traj import bspline as bs
 from ..traj import limits as L
+from ..traj import nsga2 as N2
 from ..traj import plan_trajectory
 from ..traj.befores import BEFORES, LABELS, reduction
 from ..traj.optimize import KnotProblem, initial_population, optimize_knots
@@ -60,26 +61,33 @@ def reduction_rows(result) -> list[str]:
 
 
 def against_today(robot, P, T_ref, runs, seed) -> list[str]:
-    """Today's NSGA-II settings against the defaults on one path: CPU time medians of
-    ``runs`` runs each, and the hypervolume of the fronts (query_bench.hv_pair)."""
-    from .query_bench import TODAY, hv_pair
+    """Today's NSGA-II settings against the defaults on one path, seeds seed .. seed+runs-1
+    each: CPU medians, and the hypervolumes of all the fronts measured with one reference
+    (every front normalised by the ideal and nadir points of their union, 1.1 each)."""
+    from .query_bench import SEARCH_KEYS, TODAY
+    today = {k: v for k, v in TODAY.items() if k in SEARCH_KEYS}
     cpu = {"today": [], "default": []}
-    fronts = {}
-    for _ in range(runs):
-        for label, kw in (("today", TODAY), ("default", {})):
+    fronts = {"today": [], "default": []}
+    gens = {}
+    for s in range(seed, seed + runs):
+        for label, kw in (("today", today), ("default", {})):
             c = time.process_time()
-            fronts[label] = optimize_knots(robot, P, T_ref, seed=seed, **kw)
+            r = optimize_knots(robot, P, T_ref, seed=s, **kw)
             cpu[label].append(time.process_time() - c)
-    hv_t, hv_d = hv_pair(fronts["today"].F, fronts["default"].F)
-    other = optimize_knots(robot, P, T_ref, seed=seed + 1, **TODAY).F          # today's seed-to-seed spread
-    hv_t0, hv_t1 = hv_pair(fronts["today"].F, other)
+            fronts[label].append(r.F)
+            gens[label] = r.n_gen
+    union = np.concatenate(fronts["today"] + fronts["default"])
+    ideal, nadir = union.min(axis=0), union.max(axis=0)
+    hv = {k: [N2.normalised_hv(F, ideal, nadir) for F in v] for k, v in fronts.items()}
     mt, md = statistics.median(cpu["today"]), statistics.median(cpu["default"])
-    return [f"today's NSGA-II ({', '.join(f'{k} {v}' for k, v in TODAY.items())}) against the defaults, "
-            f"{runs} runs each, load {os.getloadavg()[0]:.1f}",
-            f"  CPU median: today {1e3 * mt:.1f} ms ({fronts['today'].n_gen} generations), default {1e3 * md:.1f} ms "
-            f"({fronts['default'].n_gen} generations): {mt / md:.1f}x",
-            f"  hypervolume (both fronts normalised together, reference 1.1): default / today {hv_d / hv_t:.4f} "
-            f"(today with seed {seed + 1} / seed {seed}: {hv_t1 / hv_t0:.4f})"]
+    ht, hd = statistics.median(hv["today"]), statistics.median(hv["default"])
+    return [f"today's NSGA-II ({', '.join(f'{k} {v}' for k, v in today.items())}) against the defaults, "
+            f"seeds {seed}..{seed + runs - 1}, load {os.getloadavg()[0]:.1f}",
+            f"  CPU median: today {1e3 * mt:.1f} ms ({gens['today']} generations), default {1e3 * md:.1f} ms "
+            f"({gens['default']} generations): {mt / md:.1f}x",
+            f"  hypervolume, one reference for all fronts: median default / median today {hd / ht:.4f} "
+            f"(today {min(hv['today']) / ht:.3f}..{max(hv['today']) / ht:.3f}, default "
+            f"{min(hv['default']) / ht:.3f}..{max(hv['default']) / ht:.3f} of today's median)"]
 
 
 def paper_paths(robot, pop_size, generations, seed, plots=None) -> list[str]:
