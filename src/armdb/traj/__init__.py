@@ -25,8 +25,10 @@
 The "before" of the reductions (paper Figs. 12–13) is each of three fits of the same
 waypoints at the T of step 2: uniform, chord-length (the optimiser's start) and
 centripetal knots (befores.py); ``before`` is the chord-length one.
-The default population and generations (40 x 60) run the Table 4 path in about 1 s on
-two cores (scripts/bench_traj).
+NSGA-II (40 x at most 60 generations, optimize.py) runs the Table 4 path in about 0.13 s
+CPU (scripts/bench_traj). ``repair_first`` probes the chord-length fit on samples
+PROBE_STEP_RAD apart and subdivides before optimizing a colliding path; a rejected
+candidate's colliding parameters (PROBE_SAMPLES of them) are tried first on the next.
 """
 
 from __future__ import annotations
