@@ -30,6 +30,7 @@ pybind11_add_module(_core
   cpp/bind_builder.cpp
   cpp/bind_geometry.cpp
   cpp/bind_chunks.cpp
+  cpp/bind_traj.cpp
   cpp/bind_certify.cpp
   cpp/certify.cpp
   cpp/kinematics.cpp
@@ -38,6 +39,8 @@ pybind11_add_module(_core
   cpp/builder.cpp
   cpp/chunks.cpp
   cpp/search.cpp
+  cpp/traj.cpp
+  cpp/nsga2.cpp
   cpp/mesh.cpp
   cpp/bind_mesh.cpp
   cpp/points.cpp

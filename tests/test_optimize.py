@@ -9,6 +9,7 @@ import pytest
 from scipy.interpolate import BSpline
 
 from armdb.errors import PlanningError, TrajectoryError
+from armdb.model.dynamics import gravity_torque
 from armdb.traj import bspline as bs
 from armdb.traj import limits as L
 from armdb.traj import optimize as O
@@ -81,11 +82,13 @@ def test_constraints_track_the_limits(robot, path, T_ref):
     assert np.all(G[0] <= 0)                                # slack 1.2 -> feasible
     jerk = L.LIMIT_KINDS.index("jerk")
     assert G[1, jerk] > 0                                  # jerk x 8 at half T
-    # the jerk ratio equals the dense peak / limit (within sampling), independently
+    # the sampled jerk ratio is the dense peak / limit (scipy) to within the margin that covers
+    # the samples' miss, and never above it
     s = bs.fit(path)
     _, (_, _, _, qddd) = _dense(s.knots, s.ctrl, T_ref)
     ratio = (np.abs(qddd).max(axis=0) / robot.jerk).max()
-    assert G[0, jerk] + 1 - O.CONSTRAINT_MARGIN == pytest.approx(ratio, rel=2e-3)
+    sampled = G[0, jerk] + 1 - O.CONSTRAINT_MARGIN
+    assert ratio * (1 - O.CONSTRAINT_MARGIN) <= sampled <= ratio * (1 + 1e-9)
 
 
 def _dense_ratios(robot, s, T, per_span=2000):
@@ -119,7 +122,7 @@ def _binding(robot, kind, s):
     big = np.full(robot.dof, 1e6)
     lim = {k: big for k in ("velocity", "acceleration", "jerk", "effort")}
     if kind == "torque":
-        g = L.gravity_torque(robot, s(np.linspace(0, 1, 4001)))
+        g = gravity_torque(robot, s(np.linspace(0, 1, 4001)))
         lim["effort"] = 1.05 * np.abs(g).max(axis=0) + 0.02
     else:
         lim[kind] = getattr(robot, kind)

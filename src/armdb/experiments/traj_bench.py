@@ -5,7 +5,9 @@ runs), the time of one vectorised population evaluation (median), and the per-jo
 peak acceleration and jerk reductions of the planned trajectory (plan_trajectory: knee
 point, final check) against each "before" at the same T (uniform, chord-length and
 centripetal knots) beside the paper's, for Table 4 as printed and with its row 15
-corrected (paper.TABLE4_NOTE); then the three-objective (time, jerk, energy) run.
+corrected (paper.TABLE4_NOTE); then the three-objective (time, jerk, energy) run; then
+today's NSGA-II (query_bench.TODAY: pymoo, numpy evaluation, 40 x 60) against the
+default one on the same path: CPU medians, their ratio and the hypervolume ratio.
 ``--plots DIR`` writes the Figs. 12-13 of both into DIR/table4 and DIR/table4_corrected.
 """
 
@@ -23,6 +25,7 @@ from ..model.robot import load_robot
 from ..settings import DEFAULT_GENERATIONS, DEFAULT_POP, TrajectorySettings
 from ..traj import bspline as bs
 from ..traj import limits as L
+from ..traj import nsga2 as N2
 from ..traj import plan_trajectory
 from ..traj.befores import BEFORES, LABELS, reduction
 from ..traj.optimize import KnotProblem, initial_population, optimize_knots
@@ -55,6 +58,36 @@ def reduction_rows(result) -> list[str]:
     out.append(f"  (every before at T = {result.duration_before:.3f} s; " + ", ".join(
         f"{LABELS[k]} {'within' if b[k].within_limits else 'beyond'} the limits" for k in kinds) + ")")
     return out
+
+
+def against_today(robot, P, T_ref, runs, seed) -> list[str]:
+    """Today's NSGA-II settings against the defaults on one path, seeds seed .. seed+runs-1
+    each: CPU medians, and the hypervolumes of all the fronts measured with one reference
+    (every front normalised by the ideal and nadir points of their union, 1.1 each)."""
+    from .query_bench import SEARCH_KEYS, TODAY
+    today = {k: v for k, v in TODAY.items() if k in SEARCH_KEYS}
+    cpu = {"today": [], "default": []}
+    fronts = {"today": [], "default": []}
+    gens = {}
+    for s in range(seed, seed + runs):
+        for label, kw in (("today", today), ("default", {})):
+            c = time.process_time()
+            r = optimize_knots(robot, P, T_ref, seed=s, **kw)
+            cpu[label].append(time.process_time() - c)
+            fronts[label].append(r.F)
+            gens[label] = r.n_gen
+    union = np.concatenate(fronts["today"] + fronts["default"])
+    ideal, nadir = union.min(axis=0), union.max(axis=0)
+    hv = {k: [N2.normalised_hv(F, ideal, nadir) for F in v] for k, v in fronts.items()}
+    mt, md = statistics.median(cpu["today"]), statistics.median(cpu["default"])
+    ht, hd = statistics.median(hv["today"]), statistics.median(hv["default"])
+    return [f"today's NSGA-II ({', '.join(f'{k} {v}' for k, v in today.items())}) against the defaults, "
+            f"seeds {seed}..{seed + runs - 1}, load {os.getloadavg()[0]:.1f}",
+            f"  CPU median: today {1e3 * mt:.1f} ms ({gens['today']} generations), default {1e3 * md:.1f} ms "
+            f"({gens['default']} generations): {mt / md:.1f}x",
+            f"  hypervolume, one reference for all fronts: median default / median today {hd / ht:.4f} "
+            f"(today {min(hv['today']) / ht:.3f}..{max(hv['today']) / ht:.3f}, default "
+            f"{min(hv['default']) / ht:.3f}..{max(hv['default']) / ht:.3f} of today's median)"]
 
 
 def paper_paths(robot, pop_size, generations, seed, plots=None) -> list[str]:
@@ -93,6 +126,7 @@ def run(pop_size=DEFAULT_POP, generations=DEFAULT_GENERATIONS, runs=3, seed=0, p
         t0 = time.perf_counter()
         prob.evaluate_batch(X)
         ev.append(time.perf_counter() - t0)
+    out += against_today(robot, P, T_ref, runs, seed) + [""]
     walls, opt = [], None
     for _ in range(runs):
         t0 = time.perf_counter()

@@ -25,8 +25,10 @@
 The "before" of the reductions (paper Figs. 12–13) is each of three fits of the same
 waypoints at the T of step 2: uniform, chord-length (the optimiser's start) and
 centripetal knots (befores.py); ``before`` is the chord-length one.
-The default population and generations (40 x 60) run the Table 4 path in about 1 s on
-two cores (scripts/bench_traj).
+NSGA-II (40 x at most 60 generations, optimize.py) runs the Table 4 path in about 0.13 s
+CPU (scripts/bench_traj). ``repair_first`` probes the chord-length fit on samples
+PROBE_STEP_RAD apart and subdivides before optimizing a colliding path; a rejected
+candidate's colliding parameters (PROBE_SAMPLES of them) are tried first on the next.
 """
 
 from __future__ import annotations
@@ -47,6 +49,8 @@ from .limits import Metrics
 from .optimize import OptimizationResult, optimize_knots
 
 MAX_CHECK_STEP_RAD = float(np.radians(0.5))
+PROBE_STEP_RAD = float(np.radians(2.0))   # the chord-length fit's collision probe (repair_first)
+PROBE_SAMPLES = 32            # at most this many of a rejected candidate's colliding parameters probe the next
 
 __all__ = ["plan_trajectory", "summary_text", "TrajectoryResult", "TrajectorySettings", "MAX_CHECK_STEP_RAD"]
 
@@ -275,12 +279,19 @@ def plan_trajectory(robot: RobotModel, waypoints_rad, settings: TrajectorySettin
         with run.clock.stage("fit"):
             chord = bs.fit(W)
         with run.clock.stage("duration"):
-            T_ref = settings.duration_s if settings.duration_s is not None else \
-                settings.slack * L.min_duration(robot, chord)
+            t_min = L.min_duration(robot, chord) if settings.duration_s is None else None
+            T_ref = settings.duration_s if t_min is None else settings.slack * t_min
+        if settings.repair_first and run.optimizing(W) and rnd < settings.repair_rounds:
+            bad = run.probe_first_fit(chord)
+            if len(bad):                                  # repair before optimizing a colliding path
+                run.rejected.append(f"round {rnd} chord-length: collision at t = {bad[0] * T_ref:.3f} s "
+                                    "(probed before optimizing)")
+                W = _subdivide(W, chord.params, bad)
+                continue
         opt, front = run.front(W, T_ref)
         accepted, failures, repairable = run.candidates(W, chord, T_ref, front, rnd)
         if accepted is not None:
-            return run.result(W, chord, T_ref, opt, rnd, *accepted)
+            return run.result(W, (chord, T_ref, t_min), opt, rnd, *accepted)
         if repairable and rnd < settings.repair_rounds:
             spline, chk, _ = repairable[0]
             W = _subdivide(W, spline.params, chk.bad_u)
@@ -296,43 +307,79 @@ class _Run:
         self.clock = StageClock(stages=("fit", "duration", "optimize", "check"))
         self.rejected: list[str] = []
 
+    def optimizing(self, W) -> bool:
+        return self.s.optimize and (len(W) > 2 or "time" in self.s.objectives)
+
     def front(self, W, T_ref):
         """NSGA-II's front as (front index, params, T) in preference order (empty without it)."""
         s = self.s
-        if not (s.optimize and (len(W) > 2 or "time" in s.objectives)):
+        if not self.optimizing(W):
             return None, []
         with self.clock.stage("optimize"):
             opt = optimize_knots(self.robot, W, T_ref, objectives=s.objectives, weights=s.weights,
-                                 pop_size=s.pop_size, generations=s.generations, seed=self.seed)
+                                 pop_size=s.pop_size, generations=s.generations, seed=self.seed, nsga2=s.nsga2,
+                                 evaluation=s.evaluation, warm_start=s.warm_start, stop_window=s.stop_window,
+                                 stop_tol=s.stop_tol)
         return opt, [(int(i), opt.U[i], float(opt.T[i])) for i in opt.order[:s.max_candidates]]
+
+    def collides(self, q) -> np.ndarray:
+        """The checker's verdict on configurations q (M, dof), counted on the clock."""
+        hits = np.asarray(self.checker.collides(np.ascontiguousarray(q)), dtype=bool).reshape(-1)
+        self.clock.add("check", checks=len(q))
+        return hits
+
+    def probe_first_fit(self, chord) -> np.ndarray:
+        """Parameters where the chord-length fit collides, on samples at most PROBE_STEP_RAD
+        apart in every joint (a hint for an early repair, not a check: the final check decides)."""
+        if self.checker is None:
+            return np.zeros(0)
+        with self.clock.stage("check"):
+            peak = float(L.kinematic_peaks(chord)[0].max())          # |dq/du| bound
+            u = np.linspace(0.0, 1.0, int(np.ceil(peak / PROBE_STEP_RAD)) + 2)
+            return u[self.collides(chord(u))]
+
+    def probe(self, spline, T, u) -> _Check | None:
+        """A failed check if the spline collides at one of the parameters u (where the last
+        rejected candidate collided), else None."""
+        if self.checker is None or not len(u):
+            return None
+        hits = self.collides(spline(u))
+        if not hits.any():
+            return None
+        return _Check(False, f"collision at t = {u[hits][0] * T:.3f} s (probed)", u[hits], None, None)
 
     def candidates(self, W, chord, T_ref, front, rnd):
         """The front in preference order, then (unless a failure can be localised and
-        repaired) the chord-length allocation. Returns ((spline, T, check, index) of the
-        first that passes or None, failures, repairable failures)."""
-        failures, repairable = [], []
+        repaired) the chord-length allocation; a candidate first meets the parameters where
+        the last one collided (probe). Returns ((spline, T, check, index) of the first that
+        passes or None, failures, repairable failures)."""
+        failures, repairable, probe_u = [], [], np.zeros(0)
         for stage in (front, [(-1, chord.params, T_ref)]):
             for idx, U, T in stage:
                 with self.clock.stage("check"):
                     spline = chord if idx < 0 else bs.fit(W, U)
-                    chk = _final_check(self.robot, spline, T, self.s.dt_s, self.checker)
+                    chk = self.probe(spline, T, probe_u) or _final_check(self.robot, spline, T, self.s.dt_s,
+                                                                         self.checker)
                 self.clock.add("check", checks=chk.n_checked)
                 if chk.ok:
                     return (spline, T, chk, idx), failures, repairable
                 self.rejected.append(f"round {rnd} {'chord-length' if idx < 0 else f'front #{idx}'}: {chk.reason}")
                 failures.append((spline, chk, _held_at_limit(self.robot, W, spline.params, chk)))
+                if chk.joint < 0 and len(chk.bad_u):
+                    pick = np.linspace(0, len(chk.bad_u) - 1, min(PROBE_SAMPLES, len(chk.bad_u))).astype(int)
+                    probe_u = chk.bad_u[pick]
             repairable = [f for f in failures if len(f[1].bad_u) and f[2] is None]
             if repairable and rnd < self.s.repair_rounds:
                 break
         return None, failures, repairable
 
-    def result(self, W, chord, T_ref, opt, rnd, spline, T, chk, idx) -> TrajectoryResult:
-        robot = self.robot
+    def result(self, W, first, opt, rnd, spline, T, chk, idx) -> TrajectoryResult:
+        robot, (chord, T_ref, t_min) = self.robot, first
         with self.clock.stage("metrics"):
             g = chk.grid
             # befores and after alike: S samples per knot span plus the uniform delivered-rate grid
             n_before = int(np.ceil(T_ref / (T / (len(g.u[0]) - 1)) - 1e-9)) + 1
-            befores = BF.make_befores(robot, W, T_ref, n_before, chord=chord)
+            befores = BF.make_befores(robot, W, T_ref, n_before, chord=chord, chord_min_duration=t_min)
             after = L.metrics_of(robot, spline, T, extra=g)
         nobj = len(self.s.objectives)
         return TrajectoryResult(
@@ -344,7 +391,6 @@ class _Run:
             pareto_T=opt.T if opt is not None else np.zeros(0),
             chosen=idx, history=opt.history if opt is not None else {}, clock=self.clock.stop(), rounds=rnd,
             max_check_step_rad=chk.max_step_rad, rejected=self.rejected, optimization=opt, befores=befores)
-
 
 def _no_trajectory(failures, repairable, rnd, T_ref, settings) -> PlanningError:
     _, chk, k = failures[-1]                          # the chord-length allocation's
