@@ -199,6 +199,11 @@ class SearchSettings(_Stage):
         "limit_points", "str", "auto", "grid points with a joint at its limit: 'allow' them on the path, 'avoid' "
         "them (a smooth trajectory through a waypoint at a limit overshoots it), 'auto': allow them, and when no "
         "trajectory fits the path, plan again avoiding them", choices=("auto", "allow", "avoid")))
+    fallback: str = option(OptionSpec(
+        "fallback", "str", "ompl", "grid planners: when the grid search or Step 1's snap to the grid finds no "
+        "path, or no trajectory fits the grid paths, plan with this planner in continuous joint space and the "
+        "same exact checks ('ompl': RRTConnect, simplified; 'aorrtc'); 'none': give up",
+        choices=("ompl", "aorrtc", "none")))
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 
 def register(group):
     import importlib
-    for mod in ("build", "query", "compare", "verify", "show", "table7", "bench"):
+    for mod in ("build", "query", "compare", "verify", "show", "table7", "bench", "scenes"):
         try:
             m = importlib.import_module(f"{__name__}.{mod}")
         except ModuleNotFoundError as e:

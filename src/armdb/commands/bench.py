@@ -7,6 +7,8 @@ import json
 import click
 
 from ..errors import ArmdbError
+from .model_options import robot_options
+from .options import database_options, parse_planners
 
 
 @click.group("bench")
@@ -47,6 +49,55 @@ def schemes_cmd(n_voxels, seed, step, voxel, urdf, json_out):
             json.dump(r, f)
     if not all(r["agree_within_tolerance"].values()):
         raise ArmdbError("the schemes disagree on some voxel's collision set beyond FCL's tolerance")
+
+
+@bench_group.command("planners")
+@click.argument("scene_dir", type=click.Path(file_okay=False))
+@click.option("--planners", default=",".join(("split", "rrt", "ompl", "aorrtc")), show_default=True,
+              help="Comma-separated planners (armdb query --help lists them).")
+@click.option("--rrtc-time", type=click.FloatRange(min=0, min_open=True), default=1.0,
+              help="RRTConnect's time limit (s); it runs with OMPL's path simplifier.")
+@click.option("--budget", type=click.FloatRange(min=0, min_open=True), default=1.0,
+              help="AORRTC's fixed time budget (s).")
+@click.option("--seed", type=int, default=0, help="Seed of the planners.")
+@robot_options
+@database_options
+@click.option("--no-independent-check", is_flag=True,
+              help="Skip the independent check of every returned path (pinocchio + coal, 0.5 deg).")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default="bench_planners.json",
+              help="JSON file with the per-family summary and every scene's results.")
+@click.option("--png", "png_path", type=click.Path(dir_okay=False), default="bench_planners.png",
+              help="Box plots of time and TCP path length per family (as OMPL's Planner Arena).")
+def planners_cmd(scene_dir, planners, rrtc_time, budget, seed, robot, database, no_independent_check, out_path,
+                 png_path):
+    """The 3-2 split, the grid RRT, OMPL RRTConnect (simplified) and AORRTC on every scene
+    of SCENE_DIR (e.g. from `armdb scenes generate`), with the same exact checks; per scene
+    family: success, median and p90 time, joint-space and TCP path length."""
+    from ..experiments.planner_bench import format_bench, run_bench, scene_files
+    from ..pipeline import open_database
+    from ..traj.trajfile import atomic_write
+    from ..viz.plots import plot_planner_boxes
+    names = parse_planners(planners)
+    files = scene_files(scene_dir)
+    robot = robot.load()
+    db, _ = open_database(robot, database) if any(registry_needs_db(p) for p in names) else (None, False)
+    out = run_bench(robot, db, files, names, seed, rrtc_time, budget, not no_independent_check,
+                    progress=_progress)
+    atomic_write(out_path, json.dumps(out, indent=1) + "\n")
+    click.echo(format_bench(out))
+    click.echo(f"wrote {out_path}")
+    if png_path:
+        click.echo(f"wrote {plot_planner_boxes(out, png_path)}")
+
+
+def registry_needs_db(name: str) -> bool:
+    from ..plan import registry
+    return registry.get(name).needs_database
+
+
+def _progress(i, n):
+    if i == n or i % 10 == 0:
+        click.echo(f"{i}/{n} scenes", err=True)
 
 
 COMMANDS = [bench_group]

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from ..clock import StageClock
 from ..cspace import exact
@@ -15,8 +18,8 @@ from ..settings import Settings
 from ..traj.trajfile import plain
 from .extract import DatabaseSource, open_database
 from .outputs import Outputs, trajectory_data, write_outputs
-from .search import PathResult, plan_path, scene_label
-from .trajectory import interior_limit_points, trajectory_stage
+from .search import PathResult, fallback_planner, plan_fallback, plan_path, scene_label
+from .trajectory import interior_limit_points, pull_off_limits, trajectory_stage
 
 SUMMARY_FORMAT = "armdb.query/1"
 
@@ -57,9 +60,10 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
     scene.png of the path only). The database is opened only for planners that search
     the grid.
 
-    With ``limit_points: auto``, when no trajectory fits the path and the path has
-    waypoints on a joint limit, the path is planned once more with those grid points
-    blocked. Every output is written atomically, and only after everything was planned
+    When no trajectory fits a grid planner's path, the path with its waypoints on a joint
+    limit pulled into the range, a path avoiding those grid points (``limit_points:
+    auto``) and the ``options.fallback`` planner's path are tried in turn (``_paths``);
+    the path file's ``planner`` names the planner that produced the path. Every output is written atomically, and only after everything was planned
     and checked; a failure raises ArmdbError (one line) and writes nothing.
     """
     clock = StageClock()
@@ -98,36 +102,66 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
 
 
 def _attempts(robot, sc, dbh, settings: Settings, request: QueryRequest, checkers, clock: StageClock):
-    """The path, then its trajectory; with ``limit_points: auto`` a second path off the
-    joint limits when no trajectory fits the first. Returns (path, trajectory or None,
-    metrics or None, the reasons paths were rejected)."""
-    where = scene_label(sc)
-    modes = ["allow", "avoid"] if request.trajectory and settings.search.limit_points == "auto" else \
-        ["avoid" if settings.search.limit_points == "avoid" else "allow"]
+    """The path, then its trajectory; when no trajectory fits a grid path, the next path of
+    ``_paths``. Returns (path, trajectory or None, metrics or None, the reasons paths were
+    rejected)."""
     errors: list[str] = []
-    for mode in modes:
-        try:
-            path = plan_path(robot, dbh, sc, settings.with_options(f"{where}: options", limit_points=mode),
-                             request.planner, request.seed, checkers[0])
-        except PlanningError as e:
-            if not errors:
-                raise
-            errors.append(str(e))
-            break
+    for path in _paths(robot, sc, dbh, settings, request, checkers[0], errors):
         clock.merge(path.clock)
         if not request.trajectory:
             return path, None, None, errors
         try:
-            tr, metrics = trajectory_stage(robot, sc, path, checkers, settings.trajectory, request.seed, where, clock)
+            tr, metrics = trajectory_stage(robot, sc, path, checkers, settings.trajectory, request.seed,
+                                           scene_label(sc), clock)
             return path, tr, metrics, errors
         except PlanningError as e:
             errors.append(str(e))
-            if not interior_limit_points(robot, path.waypoints_rad):
-                break            # nothing to avoid: planning again would find the same path
-    msg = errors[0]
-    if len(errors) > 1:
-        msg += f"; planned again with the path's grid points off the joint limits: {errors[1].removeprefix(f'{where}: ')}"
-    raise PlanningError(msg)
+    where = scene_label(sc)
+    raise PlanningError(errors[0] + "".join(f"; then {e.removeprefix(f'{where}: ')}" for e in errors[1:]))
+
+
+def _paths(robot, sc, dbh, settings: Settings, request: QueryRequest, checker, errors: list):
+    """The paths to try a trajectory on, in order: the planner's (with ``limit_points: auto``
+    or ``allow`` its grid points on a joint limit allowed); when it has interior waypoints on
+    a limit, the same path with them pulled half a grid step into the range
+    (``pull_off_limits``), then (``auto``) a path planned with those grid points blocked;
+    then the ``options.fallback`` planner's. A planning failure after the first path is
+    recorded in ``errors``."""
+    where = scene_label(sc)
+    mode = settings.search.limit_points
+    first = "avoid" if mode == "avoid" else "allow"
+    path = plan_path(robot, dbh, sc, settings.with_options(f"{where}: options", limit_points=first),
+                     request.planner, request.seed, checker)
+    yield path
+    if not request.trajectory or not path.grid_path.size:
+        return                   # off the grid (or a fallback's path already): nothing else to try
+    entry = registry.get(request.planner)
+    if mode != "avoid" and interior_limit_points(robot, path.waypoints_rad):
+        yield from _pulled(robot, path, checker, settings, np.radians(dbh.grid.step_deg))
+        if mode == "auto":
+            try:
+                path = plan_path(robot, dbh, sc, settings.with_options(f"{where}: options", limit_points="avoid"),
+                                 request.planner, request.seed, checker)
+                yield path
+            except PlanningError as e:
+                errors.append(f"planned again with the path's grid points off the joint limits: "
+                              f"{str(e).removeprefix(f'{where}: ')}")
+                return                  # plan_path already tried the fallback
+    fallback = fallback_planner(entry, settings)
+    if fallback is not None and path.grid_path.size:
+        try:
+            yield plan_fallback(robot, sc, settings, fallback, request.seed, checker, request.planner,
+                                "no trajectory fits the grid paths")
+        except PlanningError as e:
+            errors.append(str(e))
+
+
+def _pulled(robot, path: PathResult, checker, settings: Settings, grid_step_rad: float):
+    """``path`` with its interior waypoints on a joint limit pulled into the range, if any can move."""
+    pulled = pull_off_limits(robot, checker, path.waypoints_rad, settings.check.step_rad, 0.5 * grid_step_rad)
+    if pulled is not None:
+        yield dataclasses.replace(path, waypoints_rad=pulled[0], clock=StageClock().stop(),
+                                  info={**path.info, "pulled_off_limits": pulled[1]})
 
 
 def run_query(scene_path, out=None, plots=None, seed: int = 0, db=None, robot=None, options: dict | None = None):

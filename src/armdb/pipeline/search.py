@@ -104,7 +104,10 @@ def plan_path(robot, db_or_cspace, scene: Scene, settings: Settings | dict | Non
     Settings, or a dict of overrides of the scene's options (same keys,
     armdb.settings.OPTION_SPECS). checker: the exact checker (default
     armdb.cspace.exact.Checker of the scene's obstacles grown by the margin,
-    armdb.scene.grown); a given CSpace must come from those too.
+    armdb.scene.grown); a given CSpace must come from those too. When a grid planner
+    fails (PlanningError) and ``options.fallback`` names a planner, that planner plans
+    instead with the same checker; the result's ``planner`` is the one that produced the
+    path, and ``info.fallback_from`` / ``fallback_reason`` say what failed.
     Raises SceneError / PlanningError (ArmdbError) with a one-line reason.
     """
     where = scene_label(scene)
@@ -114,6 +117,43 @@ def plan_path(robot, db_or_cspace, scene: Scene, settings: Settings | dict | Non
         settings = Settings.build(scene.options, settings, where=f"{where}: options")
     obstacles = grown(scene.obstacles, settings.check.margin_m)
     checker = checker if checker is not None else exact.Checker(robot, obstacles)
+    try:
+        return _plan_once(robot, db_or_cspace, scene, settings, entry, seed, checker, obstacles)
+    except PlanningError as e:
+        fallback = fallback_planner(entry, settings)
+        if fallback is None:
+            raise
+        reason = str(e)
+    return plan_fallback(robot, scene, settings, fallback, seed, checker, planner, reason)
+
+
+def fallback_planner(entry, settings: Settings) -> str | None:
+    """The planner to try when the grid planner ``entry`` fails (options.fallback), or None."""
+    fb = settings.search.fallback
+    if not entry.needs_database or fb == "none" or not registry.PLANNERS[fb].available():
+        return None
+    return fb
+
+
+def plan_fallback(robot, scene: Scene, settings: Settings, fallback: str, seed: int, checker, failed: str,
+                  reason: str) -> PathResult:
+    """The path of the continuous-space ``fallback`` planner (RRTConnect simplified) with the
+    same checker; ``info`` names the planner that failed and why."""
+    where = scene_label(scene)
+    settings = settings.with_options(f"{where}: options", ompl_simplify=True)
+    entry = registry.get(fallback)
+    try:
+        path = _plan_once(robot, None, scene, settings, entry, seed, checker, ())
+    except PlanningError as e:
+        raise PlanningError(f"{reason}; the fallback, {entry.short}, failed too: {str(e).removeprefix(where + ': ')}") \
+            from None
+    path.info.update(fallback_from=failed, fallback_reason=reason)
+    return path
+
+
+def _plan_once(robot, db_or_cspace, scene: Scene, settings: Settings, entry, seed: int, checker,
+               obstacles) -> PathResult:
+    where = scene_label(scene)
     clock = StageClock(checker)
     cspace = None
     if db_or_cspace is not None and (entry.needs_database or is_cspace(db_or_cspace)):
@@ -124,12 +164,12 @@ def plan_path(robot, db_or_cspace, scene: Scene, settings: Settings | dict | Non
         start, goal = resolve_endpoints(robot, cspace, checker, scene, settings, where)
     if np.max(np.abs(start.q - goal.q)) < 1e-9:          # start equals goal: nothing to plan
         grid_path = start.index[None].copy() if start.index is not None else np.zeros((0, robot.dof), np.int64)
-        return PathResult(start.q[None].copy(), grid_path, planner, seed, start, goal, clock.stop(), 0.0, 0,
+        return PathResult(start.q[None].copy(), grid_path, entry.name, seed, start, goal, clock.stop(), 0.0, 0,
                           settings, scene, {"start_equals_goal": True})
     problem = PlanningProblem(robot.lower, robot.upper, start, goal, checker, settings.check.step_rad,
                               cspace if entry.needs_database else None, seed, where)
     result = entry.solve(problem, settings.get(entry.settings))
     clock.merge(result.clock)
     ee = tcp_path_length(robot, result.qs, settings.check.step_rad, getattr(checker, "chain", None))
-    return PathResult(result.qs, result.grid_path, planner, seed, start, goal, clock.stop(), ee, result.rounds,
+    return PathResult(result.qs, result.grid_path, entry.name, seed, start, goal, clock.stop(), ee, result.rounds,
                       settings, scene, dict(result.info))

@@ -7,6 +7,7 @@ import numpy as np
 
 from ..clock import StageClock
 from ..errors import PlanningError
+from ..plan.validate import path_is_free
 from ..settings import TrajectorySettings
 from ..traj import plan_trajectory
 from .search import PathResult
@@ -48,8 +49,52 @@ def clearance_along(checker, t, q, max_step_rad: float = CLEARANCE_STEP_RAD) -> 
 
 def interior_limit_points(robot, waypoints_rad) -> bool:
     """Whether a waypoint other than the first and last has a joint exactly at a limit."""
-    w = np.asarray(waypoints_rad)[1:-1]
-    return bool((np.isclose(w, robot.lower, rtol=0, atol=1e-9) | np.isclose(w, robot.upper, rtol=0, atol=1e-9)).any())
+    lo, hi = _on_limits(robot, np.asarray(waypoints_rad)[1:-1])
+    return bool((lo | hi).any())
+
+
+def _on_limits(robot, w) -> tuple[np.ndarray, np.ndarray]:
+    return (np.isclose(w, robot.lower, rtol=0, atol=1e-9), np.isclose(w, robot.upper, rtol=0, atol=1e-9))
+
+
+def _off_limit_moves(robot, W, k, pull_rad: float, tries: int):
+    """Replacements of waypoint k off the limits it lies on: pulled straight into the range,
+    or moved toward its neighbours' midpoint, each by shrinking amounts."""
+    lo, hi = _on_limits(robot, W[k])
+    mid = 0.5 * (W[k - 1] + W[k + 1])
+    for s in 0.5 ** np.arange(tries + 1):
+        for w in (W[k] + s * pull_rad * (lo.astype(float) - hi), W[k] + 0.5 * s * (mid - W[k])):
+            w = np.clip(w, robot.lower, robot.upper)
+            on = _on_limits(robot, w)
+            if not ((on[0] & lo) | (on[1] & hi)).any():
+                yield w
+
+
+def pull_off_limits(robot, checker, waypoints_rad, step_rad: float, pull_rad: float, tries: int = 4):
+    """The path with its interior waypoints that have a joint on a limit moved off it, and how
+    many moved; None when none could. A waypoint moves pull_rad straight into the range or
+    halfway toward its neighbours' midpoint (each halved up to ``tries`` times), the first
+    such move whose two segments are free by the exact checker (sampled every step_rad);
+    failing those, it is dropped when the segment joining its neighbours is free. An
+    interpolating spline passes an interior waypoint with some speed, so one on a limit
+    overshoots it; moved inside by more than the overshoot it does not, and an overshoot
+    left over is next to no limit point, where subdividing helps."""
+    W = [np.array(w, dtype=np.float64) for w in waypoints_rad]
+    moved, k = 0, 1
+    while k < len(W) - 1:
+        lo, hi = _on_limits(robot, W[k])
+        if (lo | hi).any():
+            for w in _off_limit_moves(robot, W, k, pull_rad, tries):
+                if path_is_free(checker, np.stack([W[k - 1], w, W[k + 1]]), step_rad):
+                    W[k], moved = w, moved + 1
+                    break
+            else:
+                if path_is_free(checker, np.stack([W[k - 1], W[k + 1]]), step_rad):
+                    del W[k]
+                    moved += 1
+                    continue
+        k += 1
+    return (np.array(W), moved) if moved else None
 
 
 def trajectory_stage(robot, scene, path: PathResult, checkers, settings: TrajectorySettings, seed: int,

@@ -187,3 +187,37 @@ def write_plots(result, directory, note: str = "") -> list[Path]:
     out.append(_before_after(result, d / "acceleration.png", 3, "acceleration", "rad/s²", 12, note))
     out.append(_before_after(result, d / "jerk.png", 4, "jerk", "rad/s³", 13, note))
     return out
+
+
+def plot_planner_boxes(out: dict, path) -> Path:
+    """Box plots per scene family (columns) of planning time (log scale) and TCP path
+    length (rows), one box per planner over the scenes it solved, its success rate
+    beneath (as OMPL's Planner Arena shows a benchmark); ``out`` is run_bench's result."""
+    planners, fams = out["planners"], [f for f in out["families"] if f != "all"]
+    fig = _figure(figsize=(2.3 * len(fams) + 1.0, 6.4))
+    axes = np.atleast_2d(fig.subplots(2, len(fams), squeeze=False))
+    colours = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
+    for c, fam in enumerate(fams):
+        rows = [r for r in out["scenes"] if r["family"] == fam]
+        for r_i, (key, scale, label) in enumerate((("time_s", 1e3, "time (ms)"), ("tcp_length_m", 1.0, "TCP path (m)"))):
+            ax = axes[r_i, c]
+            data = [[r[p][key] * scale for r in rows if r[p]["ok"]] or [np.nan] for p in planners]
+            bp = ax.boxplot(data, patch_artist=True, widths=0.6, showfliers=True, flierprops=dict(markersize=2))
+            for patch, col in zip(bp["boxes"], colours):
+                patch.set_facecolor(col)
+                patch.set_alpha(0.55)
+            ax.set_xticks(range(1, len(planners) + 1))
+            succ = [out["families"][fam][p]["success"] for p in planners]
+            ax.set_xticklabels([f"{p}\n{100 * s:.0f}%" if r_i else p for p, s in zip(planners, succ)], fontsize=7)
+            if key == "time_s":
+                ax.set_yscale("log")
+                ax.set_title(f"{fam} ({len(rows)})", fontsize=9)
+            if c == 0:
+                ax.set_ylabel(label)
+            ax.tick_params(axis="y", labelsize=7)
+            ax.grid(True, axis="y", alpha=0.3)
+    fig.suptitle(f"{out['robot']}: planners on scene families (success rate under the boxes)", fontsize=10)
+    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.1, top=0.9, wspace=0.35, hspace=0.25)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return _save(fig, path)
