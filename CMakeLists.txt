@@ -30,6 +30,8 @@ pybind11_add_module(_core
   cpp/bind_builder.cpp
   cpp/bind_geometry.cpp
   cpp/bind_chunks.cpp
+  cpp/bind_certify.cpp
+  cpp/certify.cpp
   cpp/kinematics.cpp
   cpp/geometry.cpp
   cpp/exact.cpp

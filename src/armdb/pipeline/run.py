@@ -13,12 +13,13 @@ from ..cspace import exact
 from ..errors import PlanningError
 from ..model.robot import load_robot
 from ..plan import registry
-from ..scene import Scene, check_scene, grown, load_scene
+from ..plan.validate import tcp_path_length
+from ..scene import Scene, check_scene, load_scene
 from ..settings import Settings
 from ..traj.trajfile import plain
 from .extract import DatabaseSource, open_database
 from .outputs import Outputs, trajectory_data, write_outputs
-from .search import PathResult, fallback_planner, plan_fallback, plan_path, scene_label
+from .search import PathResult, fallback_planner, path_clearance, plan_fallback, plan_path, scene_label
 from .trajectory import interior_limit_points, pull_off_limits, trajectory_stage
 
 SUMMARY_FORMAT = "armdb.query/1"
@@ -74,11 +75,10 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
     settings = Settings.build(sc.options, request.options, where=f"{where}: options")
     entry = registry.get(request.planner)
     targets = request.outputs.targets(request.trajectory)
-    checker = exact.Checker(robot, grown(sc.obstacles, settings.check.margin_m))
-    truth = exact.Checker(robot, sc.obstacles) if settings.check.margin_m > 0 else checker   # clearance report
+    checker = exact.scene_checker(robot, sc.obstacles, settings.check)
     dbh, opened = open_database(robot, request.database) if entry.needs_database else (None, False)
     try:
-        path, tr, metrics, rejected = _attempts(robot, sc, dbh, settings, request, (checker, truth), clock)
+        path, tr, metrics, rejected = _attempts(robot, sc, dbh, settings, request, checker, clock)
     finally:
         if opened:
             dbh.close()
@@ -91,8 +91,9 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
         metrics.update(path_attempts=len(rejected) + 1, limit_points=path.options["limit_points"])
         if rejected:
             metrics["rejected_paths"] = rejected
-        metrics.update(timings=clock.timings(), exact_checks=clock.n_checks(exclude=("clearance",)),
-                       margin_m=float(settings.check.margin_m))    # all attempts, the clearance report not counted
+        metrics.update(timings=clock.timings(), exact_checks=clock.n_checks(exclude=("clearance", "path_clearance")),
+                       margin_m=float(settings.check.margin_m), collision_check=settings.check.mode)
+        # exact_checks: all attempts, the clearance reports not counted
         data = trajectory_data(tr, robot, sc, metrics)
         summary["metrics"] = data["metrics"]
     summary["timings"] = clock.timings()
@@ -101,17 +102,17 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
     return QueryResult(robot, sc, path, tr, data, plain(summary), files)
 
 
-def _attempts(robot, sc, dbh, settings: Settings, request: QueryRequest, checkers, clock: StageClock):
+def _attempts(robot, sc, dbh, settings: Settings, request: QueryRequest, checker, clock: StageClock):
     """The path, then its trajectory; when no trajectory fits a grid path, the next path of
     ``_paths``. Returns (path, trajectory or None, metrics or None, the reasons paths were
     rejected)."""
     errors: list[str] = []
-    for path in _paths(robot, sc, dbh, settings, request, checkers[0], errors):
+    for path in _paths(robot, sc, dbh, settings, request, checker, errors):
         clock.merge(path.clock)
         if not request.trajectory:
             return path, None, None, errors
         try:
-            tr, metrics = trajectory_stage(robot, sc, path, checkers, settings.trajectory, request.seed,
+            tr, metrics = trajectory_stage(robot, sc, path, checker, settings.trajectory, request.seed,
                                            scene_label(sc), clock)
             return path, tr, metrics, errors
         except PlanningError as e:
@@ -157,11 +158,17 @@ def _paths(robot, sc, dbh, settings: Settings, request: QueryRequest, checker, e
 
 
 def _pulled(robot, path: PathResult, checker, settings: Settings, grid_step_rad: float):
-    """``path`` with its interior waypoints on a joint limit pulled into the range, if any can move."""
+    """``path`` with its interior waypoints on a joint limit pulled into the range, if any can
+    move (its clearance report and TCP length again)."""
     pulled = pull_off_limits(robot, checker, path.waypoints_rad, settings.check.step_rad, 0.5 * grid_step_rad)
-    if pulled is not None:
-        yield dataclasses.replace(path, waypoints_rad=pulled[0], clock=StageClock().stop(),
-                                  info={**path.info, "pulled_off_limits": pulled[1]})
+    if pulled is None:
+        return
+    clock = StageClock(checker)
+    with clock.stage("path_clearance"):
+        clear = path_clearance(checker, pulled[0])
+    ee = tcp_path_length(robot, pulled[0], settings.check.step_rad, robot.chain)
+    yield dataclasses.replace(path, waypoints_rad=pulled[0], clock=clock.stop(), clearance=clear, ee_length=ee,
+                              info={**path.info, "pulled_off_limits": pulled[1]})
 
 
 def run_query(scene_path, out=None, plots=None, seed: int = 0, db=None, robot=None, options: dict | None = None):

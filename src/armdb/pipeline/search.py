@@ -1,8 +1,9 @@
 """The search stage: scene -> discrete joint path with the planner chosen by name.
 
-``plan_path`` runs extract (when the planner searches the grid), Step 1 (``ik``) and the
-planner (armdb.plan.registry), all on one StageClock: ``PathResult.timings`` and
-``n_checks`` are its report.
+``plan_path`` runs extract (when the planner searches the grid), Step 1 (``ik``), the
+planner (armdb.plan.registry) and the path's clearance report (``path_clearance``), all on
+one StageClock: ``PathResult.timings`` and ``n_checks`` are its report (the clearance
+report's evaluations not counted in ``n_checks``).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from ..traj.trajfile import plain
 from .endpoints import resolve_endpoints
 from .extract import is_cspace, scene_cspace
 
-PATH_STAGES = ("extract", "ik") + registry.stage_names()     # what a path's clock can report
+PATH_STAGES = ("extract", "ik") + registry.stage_names() + ("path_clearance",)   # what a path's clock can report
 
 
 def scene_label(scene: Scene) -> str:
@@ -47,6 +48,7 @@ class PathResult:
     settings: Settings
     scene: Scene
     info: dict = field(default_factory=dict)
+    clearance: dict = field(default_factory=dict)   # path_clearance: the certified bound, the closest found
 
     @property
     def timings(self) -> dict:
@@ -54,7 +56,7 @@ class PathResult:
 
     @property
     def n_checks(self) -> int:
-        return self.clock.n_checks()
+        return self.clock.n_checks(exclude=("path_clearance",))
 
     @property
     def options(self) -> dict:
@@ -82,6 +84,7 @@ class PathResult:
             "ee_path_length_m": round(float(self.ee_length), 6),
             "rounds": int(self.rounds),
             "options": plain(self.options),
+            "clearance": plain(self.clearance),
             "info": plain(self.info),
         }
 
@@ -103,11 +106,13 @@ def plan_path(robot, db_or_cspace, scene: Scene, settings: Settings | dict | Non
     CSpace, or None (planners that do not search the grid only). settings: armdb.settings
     Settings, or a dict of overrides of the scene's options (same keys,
     armdb.settings.OPTION_SPECS). checker: the exact checker (default
-    armdb.cspace.exact.Checker of the scene's obstacles grown by the margin,
-    armdb.scene.grown); a given CSpace must come from those too. When a grid planner
-    fails (PlanningError) and ``options.fallback`` names a planner, that planner plans
-    instead with the same checker; the result's ``planner`` is the one that produced the
-    path, and ``info.fallback_from`` / ``fallback_reason`` say what failed.
+    armdb.cspace.exact.scene_checker: the scene's obstacles with the margin and the
+    collision check of settings.check); a given CSpace must come from the obstacles grown
+    by the margin (armdb.scene.grown). A path a certifying checker validated but cannot
+    certify again is an error, not a result. When a grid planner fails (PlanningError) and
+    ``options.fallback`` names a planner, that planner plans instead with the same checker;
+    the result's ``planner`` is the one that produced the path, and ``info.fallback_from`` /
+    ``fallback_reason`` say what failed.
     Raises SceneError / PlanningError (ArmdbError) with a one-line reason.
     """
     where = scene_label(scene)
@@ -116,7 +121,7 @@ def plan_path(robot, db_or_cspace, scene: Scene, settings: Settings | dict | Non
     if not isinstance(settings, Settings):
         settings = Settings.build(scene.options, settings, where=f"{where}: options")
     obstacles = grown(scene.obstacles, settings.check.margin_m)
-    checker = checker if checker is not None else exact.Checker(robot, obstacles)
+    checker = checker if checker is not None else exact.scene_checker(robot, scene.obstacles, settings.check)
     try:
         return _plan_once(robot, db_or_cspace, scene, settings, entry, seed, checker, obstacles)
     except PlanningError as e:
@@ -170,6 +175,37 @@ def _plan_once(robot, db_or_cspace, scene: Scene, settings: Settings, entry, see
                               cspace if entry.needs_database else None, seed, where)
     result = entry.solve(problem, settings.get(entry.settings))
     clock.merge(result.clock)
-    ee = tcp_path_length(robot, result.qs, settings.check.step_rad, getattr(checker, "chain", None))
+    ee = tcp_path_length(robot, result.qs, settings.check.step_rad, robot.chain)
+    with clock.stage("path_clearance"):
+        clear = path_clearance(checker, result.qs)
+    if exact.certifies(checker) and not clear["certified"]:
+        raise PlanningError(f"{where}: the validated path could not be certified again (edge "
+                            f"{clear['uncertified_edge']}); not returned")
     return PathResult(result.qs, result.grid_path, entry.name, seed, start, goal, clock.stop(), ee, result.rounds,
-                      settings, scene, dict(result.info))
+                      settings, scene, dict(result.info), clear)
+
+
+def path_clearance(checker, qs) -> dict:
+    """The obstacle clearance along the polyline qs (M, n): ``certified_m`` a certified
+    lower bound (each edge refined to within REPORT_TIGHT_M of the closest distance found;
+    None without obstacles or when an edge is not certified: ``certified`` False and
+    ``uncertified_edge`` its index then) and ``closest_m`` the smallest distance between the
+    arm and an obstacle the certification found (an upper bound of the true minimum: the
+    two are within REPORT_TIGHT_M of it). All None for a checker that cannot certify."""
+    qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
+    out = {"certified": None, "certified_m": None, "closest_m": None, "uncertified_edge": None,
+           "margin_m": float(getattr(checker, "margin", 0.0))}
+    if len(qs) < 2 or not hasattr(checker, "certify_edges"):
+        return out
+    c = checker.certify_edges(qs[:-1], qs[1:])
+    out["certified"] = bool(c.ok.all())
+    if not out["certified"]:
+        out["uncertified_edge"] = int(np.argmin(c.ok))
+    elif checker.n_obstacles:
+        # only the edges that may hold the path's minimum are refined, to the closest distance found
+        cap = float(c.seen.min())
+        low = np.flatnonzero(c.clearance < cap - exact.REPORT_TIGHT_M)
+        t = checker.certify_edges(qs[low], qs[low + 1], tight=exact.REPORT_TIGHT_M, cap=cap)
+        out["certified_m"] = float(min(np.delete(c.clearance, low).min(initial=np.inf), t.clearance.min(initial=np.inf)))
+        out["closest_m"] = float(min(cap, t.seen.min(initial=np.inf)))
+    return out

@@ -57,7 +57,7 @@ import numpy as np
 from .. import scene as scenes
 from ..errors import ArmdbError, SceneError, TrajectoryError
 from ..model.dynamics import inverse_dynamics
-from ..model.robot import RobotModel, load_robot
+from ..model.robot import RobotModel, load_described, load_robot
 from ..scene import Obstacle, parse_obstacles
 from ..traj.trajfile import TrajectoryFile, read_trajectory
 
@@ -76,7 +76,9 @@ def robot_for(traj: TrajectoryFile, robot: RobotModel | None = None) -> RobotMod
     exists here, else the shipped arm. Joint names must match."""
     missing = None
     if robot is None:
-        if traj.urdf and Path(traj.urdf).is_file():
+        if traj.model and Path(traj.model.get("urdf", "")).is_file():
+            robot = load_described(traj.model)
+        elif traj.urdf and Path(traj.urdf).is_file():
             robot = load_robot(traj.urdf)
         else:
             missing = traj.urdf
@@ -167,7 +169,8 @@ def _robot_spec(robot: RobotModel):
         q = np.zeros(4)
         mujoco.mju_mat2Quat(q, np.ascontiguousarray(T[:3, :3]).ravel())
         return list(q)
-    bodies = [spec.worldbody.add_body(name=robot.body_names[0])]
+    base = robot.body_names[0]
+    bodies = [spec.worldbody.add_body(name=base if base != "world" else "world_base")]   # MuJoCo's own is 'world'
     for i in range(robot.dof):
         T = robot.joint_origins[i]
         b = bodies[i].add_body(name=robot.body_names[i + 1], pos=list(T[:3, 3]), quat=quat(T))
