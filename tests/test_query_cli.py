@@ -383,10 +383,16 @@ def test_path_along_a_limit_is_planned_again_off_the_limits(fake_env, tmp_path, 
     wp = np.array(json.loads(r.stdout)["path"]["waypoints_deg"])
     assert np.isclose(np.abs(wp[1:-1, 1]), 120).any()           # the path runs over q2 = +-120 deg
     fake_env.calls = 0
-    r = run(s, "--out", str(tmp_path / "t.json"))
+    r = run(s, "--out", str(tmp_path / "t.json"), "--option", "fallback=none")
     one_line_error(r, "trajectory: ", "leaves its position range",
                    "; planned again with the path's grid points off the joint limits: ", "not connected")
     assert fake_env.calls == 2 and not (tmp_path / "t.json").exists()
+    # by default OMPL's RRTConnect, with the same checker, goes round where the grid cannot
+    r = run(s, "--out", str(tmp_path / "t.json"), "--path-out", str(tmp_path / "p.json"))
+    assert r.exit_code == 0, r.output
+    p = json.loads((tmp_path / "p.json").read_text())
+    assert p["planner"] == "ompl" and p["info"]["fallback_from"] == "split"
+    assert "not connected" in p["info"]["fallback_reason"]
 
 
 def test_second_attempt_off_the_limits_is_recorded(fake_env, tmp_path, monkeypatch):

@@ -106,55 +106,58 @@ def _attempts(robot, sc, dbh, settings: Settings, request: QueryRequest, checker
     """The path, then its trajectory; when no trajectory fits a grid path, the next path of
     ``_paths``. Returns (path, trajectory or None, metrics or None, the reasons paths were
     rejected)."""
+    where = scene_label(sc)
     errors: list[str] = []
-    for path in _paths(robot, sc, dbh, settings, request, checker, errors):
+    for label, path in _paths(robot, sc, dbh, settings, request, checker, errors):
         clock.merge(path.clock)
         if not request.trajectory:
             return path, None, None, errors
         try:
-            tr, metrics = trajectory_stage(robot, sc, path, checker, settings.trajectory, request.seed,
-                                           scene_label(sc), clock)
+            tr, metrics = trajectory_stage(robot, sc, path, checker, settings.trajectory, request.seed, where, clock)
             return path, tr, metrics, errors
         except PlanningError as e:
-            errors.append(str(e))
-    where = scene_label(sc)
-    raise PlanningError(errors[0] + "".join(f"; then {e.removeprefix(f'{where}: ')}" for e in errors[1:]))
+            errors.append(label + str(e).removeprefix(f"{where}: ") if errors else str(e))
+    raise PlanningError("; ".join(errors))
+
+
+AVOIDED = "planned again with the path's grid points off the joint limits: "
 
 
 def _paths(robot, sc, dbh, settings: Settings, request: QueryRequest, checker, errors: list):
-    """The paths to try a trajectory on, in order: the planner's (with ``limit_points: auto``
-    or ``allow`` its grid points on a joint limit allowed); when it has interior waypoints on
-    a limit, the same path with them pulled half a grid step into the range
-    (``pull_off_limits``), then (``auto``) a path planned with those grid points blocked;
-    then the ``options.fallback`` planner's. A planning failure after the first path is
-    recorded in ``errors``."""
+    """(label for messages, path) to try a trajectory on, in order: the planner's (with
+    ``limit_points: auto`` or ``allow`` its grid points on a joint limit allowed); when it
+    has interior waypoints on a limit, the same path with them pulled half a grid step into
+    the range (``pull_off_limits``), then (``auto``) a path planned with those grid points
+    blocked; then the ``options.fallback`` planner's. A planning failure after the first
+    path is recorded in ``errors``."""
     where = scene_label(sc)
     mode = settings.search.limit_points
     first = "avoid" if mode == "avoid" else "allow"
     path = plan_path(robot, dbh, sc, settings.with_options(f"{where}: options", limit_points=first),
                      request.planner, request.seed, checker)
-    yield path
+    yield "", path
     if not request.trajectory or not path.grid_path.size:
         return                   # off the grid (or a fallback's path already): nothing else to try
-    entry = registry.get(request.planner)
     if mode != "avoid" and interior_limit_points(robot, path.waypoints_rad):
-        yield from _pulled(robot, path, checker, settings, np.radians(dbh.grid.step_deg))
+        step = getattr(getattr(dbh, "grid", None), "step_deg", None)
+        if step is not None:
+            for p in _pulled(robot, path, checker, settings, np.radians(step)):
+                yield "with its waypoints on a joint limit pulled inside: ", p
         if mode == "auto":
             try:
                 path = plan_path(robot, dbh, sc, settings.with_options(f"{where}: options", limit_points="avoid"),
                                  request.planner, request.seed, checker)
-                yield path
+                yield AVOIDED, path
             except PlanningError as e:
-                errors.append(f"planned again with the path's grid points off the joint limits: "
-                              f"{str(e).removeprefix(f'{where}: ')}")
+                errors.append(AVOIDED + str(e).removeprefix(f"{where}: "))
                 return                  # plan_path already tried the fallback
-    fallback = fallback_planner(entry, settings)
+    fallback = fallback_planner(registry.get(request.planner), settings)
     if fallback is not None and path.grid_path.size:
         try:
-            yield plan_fallback(robot, sc, settings, fallback, request.seed, checker, request.planner,
-                                "no trajectory fits the grid paths")
+            yield f"the fallback, {registry.get(fallback).short}: ", plan_fallback(
+                robot, sc, settings, fallback, request.seed, checker, request.planner, "no trajectory fits the grid paths")
         except PlanningError as e:
-            errors.append(str(e))
+            errors.append(str(e).removeprefix(f"{where}: "))
 
 
 def _pulled(robot, path: PathResult, checker, settings: Settings, grid_step_rad: float):
