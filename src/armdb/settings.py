@@ -210,7 +210,7 @@ class SearchSettings(_Stage):
     limit_points: str = option(OptionSpec(
         "limit_points", "str", "auto", "grid points with a joint at its limit: 'allow' them on the path, 'avoid' "
         "them (a smooth trajectory through a waypoint at a limit overshoots it), 'auto': allow them, and when no "
-        "trajectory fits the path, plan again avoiding them", choices=("auto", "allow", "avoid")))
+        "trajectory fits the path, try it with those waypoints moved into the range, then plan again avoiding them", choices=("auto", "allow", "avoid")))
     fallback: str = option(OptionSpec(
         "fallback", "str", "ompl", "grid planners: when the grid search or Step 1's snap to the grid finds no "
         "path, or no trajectory fits the grid paths, plan with this planner in continuous joint space and the "
