@@ -9,6 +9,8 @@ moving link touches an obstacle or the floor (z < 0), or None.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from ..errors import ArmdbError
@@ -41,8 +43,13 @@ class PathOracle:
         pin, coal = _pin()
         self.pin, self.robot = pin, robot
         self.model = pin.buildModelFromUrdf(str(robot.urdf_path))
-        self.geom = pin.buildGeomFromUrdf(self.model, str(robot.urdf_path), pin.GeometryType.COLLISION,
-                                          package_dirs=[str(d) for d in package_dirs])
+        # package://NAME/... resolves in the folders given, then in every folder above the URDF
+        dirs = [str(d) for d in package_dirs] + [str(d) for d in Path(robot.urdf_path).resolve().parents]
+        try:
+            self.geom = pin.buildGeomFromUrdf(self.model, str(robot.urdf_path), pin.GeometryType.COLLISION,
+                                              package_dirs=dirs)
+        except ValueError as e:
+            raise ArmdbError(f"{robot.urdf_path}: the independent path check cannot load the geometry ({e})") from None
         moving = [i for i, g in enumerate(self.geom.geometryObjects) if g.parentJoint != 0]
         others = []
         for k, ob in enumerate(obstacles):
