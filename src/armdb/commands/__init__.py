@@ -5,7 +5,8 @@ not import what ``armdb verify`` needs (MuJoCo) and the like."""
 from __future__ import annotations
 
 MODULES = {"build": "build", "info": "build", "query": "query", "compare": "compare", "verify": "verify",
-           "show": "show", "experiments": "table7", "bench": "bench"}
+           "show": "show", "experiments": "table7", "bench": "bench",
+           "scenes": "scenes"}
 
 
 def load(name: str) -> list:

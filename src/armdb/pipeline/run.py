@@ -2,22 +2,26 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from ..clock import StageClock
 from ..cspace import exact
 from ..errors import PlanningError
 from ..model.robot import load_robot
 from ..plan import registry
+from ..plan.validate import tcp_path_length
 from ..scene import Scene, fit_scene, load_scene
 from ..scene.motion import check_static
 from ..settings import Settings
 from ..traj.trajfile import plain
 from .extract import DatabaseSource, open_database
 from .outputs import Outputs, trajectory_data, write_outputs
-from .search import PathResult, plan_path, scene_label
-from .trajectory import interior_limit_points, trajectory_stage
+from .search import PathResult, fallback_planner, path_clearance, plan_fallback, plan_path, scene_label
+from .trajectory import interior_limit_points, pull_off_limits, trajectory_stage
 
 SUMMARY_FORMAT = "armdb.query/1"
 
@@ -58,9 +62,10 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
     scene.png of the path only). The database is opened only for planners that search
     the grid.
 
-    With ``limit_points: auto``, when no trajectory fits the path and the path has
-    waypoints on a joint limit, the path is planned once more with those grid points
-    blocked. Every output is written atomically, and only after everything was planned
+    When no trajectory fits a grid planner's path, the path with its waypoints on a joint
+    limit pulled into the range, a path avoiding those grid points (``limit_points:
+    auto``) and the ``options.fallback`` planner's path are tried in turn (``_paths``);
+    the path file's ``planner`` names the planner that produced the path. Every output is written atomically, and only after everything was planned
     and checked; a failure raises ArmdbError (one line) and writes nothing.
     """
     clock = StageClock()
@@ -100,22 +105,12 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
 
 
 def _attempts(robot, sc, dbh, settings: Settings, request: QueryRequest, checker, clock: StageClock):
-    """The path, then its trajectory; with ``limit_points: auto`` a second path off the
-    joint limits when no trajectory fits the first. Returns (path, trajectory or None,
-    metrics or None, the reasons paths were rejected)."""
+    """The path, then its trajectory; when no trajectory fits a grid path, the next path of
+    ``_paths``. Returns (path, trajectory or None, metrics or None, the reasons paths were
+    rejected)."""
     where = scene_label(sc)
-    modes = ["allow", "avoid"] if request.trajectory and settings.search.limit_points == "auto" else \
-        ["avoid" if settings.search.limit_points == "avoid" else "allow"]
     errors: list[str] = []
-    for mode in modes:
-        try:
-            path = plan_path(robot, dbh, sc, settings.with_options(f"{where}: options", limit_points=mode),
-                             request.planner, request.seed, checker)
-        except PlanningError as e:
-            if not errors:
-                raise
-            errors.append(str(e))
-            break
+    for label, path in _paths(robot, sc, dbh, settings, request, checker, errors):
         clock.merge(path.clock)
         if not request.trajectory:
             return path, None, None, errors
@@ -123,13 +118,62 @@ def _attempts(robot, sc, dbh, settings: Settings, request: QueryRequest, checker
             tr, metrics = trajectory_stage(robot, sc, path, checker, settings.trajectory, request.seed, where, clock)
             return path, tr, metrics, errors
         except PlanningError as e:
-            errors.append(str(e))
-            if not interior_limit_points(robot, path.waypoints_rad):
-                break            # nothing to avoid: planning again would find the same path
-    msg = errors[0]
-    if len(errors) > 1:
-        msg += f"; planned again with the path's grid points off the joint limits: {errors[1].removeprefix(f'{where}: ')}"
-    raise PlanningError(msg)
+            errors.append(label + str(e).removeprefix(f"{where}: ") if errors else str(e))
+    raise PlanningError("; ".join(errors))
+
+
+AVOIDED = "planned again with the path's grid points off the joint limits: "
+
+
+def _paths(robot, sc, dbh, settings: Settings, request: QueryRequest, checker, errors: list):
+    """(label for messages, path) to try a trajectory on, in order: the planner's (with
+    ``limit_points: auto`` or ``allow`` its grid points on a joint limit allowed); when it
+    has interior waypoints on a limit, the same path with them pulled half a grid step into
+    the range (``pull_off_limits``), then (``auto``) a path planned with those grid points
+    blocked; then the ``options.fallback`` planner's. A planning failure after the first
+    path is recorded in ``errors``."""
+    where = scene_label(sc)
+    mode = settings.search.limit_points
+    first = "avoid" if mode == "avoid" else "allow"
+    path = plan_path(robot, dbh, sc, settings.with_options(f"{where}: options", limit_points=first),
+                     request.planner, request.seed, checker)
+    yield "", path
+    if not request.trajectory or not path.grid_path.size:
+        return                   # off the grid (or a fallback's path already): nothing else to try
+    if mode != "avoid" and interior_limit_points(robot, path.waypoints_rad):
+        step = getattr(getattr(dbh, "grid", None), "step_deg", None)
+        if step is not None:
+            for p in _pulled(robot, path, checker, settings, np.radians(step)):
+                yield "with its waypoints on a joint limit pulled inside: ", p
+        if mode == "auto":
+            try:
+                path = plan_path(robot, dbh, sc, settings.with_options(f"{where}: options", limit_points="avoid"),
+                                 request.planner, request.seed, checker)
+                yield AVOIDED, path
+            except PlanningError as e:
+                errors.append(AVOIDED + str(e).removeprefix(f"{where}: "))
+                return                  # plan_path already tried the fallback
+    fallback = fallback_planner(registry.get(request.planner), settings)
+    if fallback is not None and path.grid_path.size:
+        try:
+            yield f"the fallback, {registry.get(fallback).short}: ", plan_fallback(
+                robot, sc, settings, fallback, request.seed, checker, request.planner, "no trajectory fits the grid paths")
+        except PlanningError as e:
+            errors.append(str(e).removeprefix(f"{where}: "))
+
+
+def _pulled(robot, path: PathResult, checker, settings: Settings, grid_step_rad: float):
+    """``path`` with its interior waypoints on a joint limit pulled into the range, if any can
+    move (its clearance report and TCP length again)."""
+    pulled = pull_off_limits(robot, checker, path.waypoints_rad, settings.check.step_rad, 0.5 * grid_step_rad)
+    if pulled is None:
+        return
+    clock = StageClock(checker)
+    with clock.stage("path_clearance"):
+        clear = path_clearance(checker, pulled[0])
+    ee = tcp_path_length(robot, pulled[0], settings.check.step_rad, robot.chain)
+    yield dataclasses.replace(path, waypoints_rad=pulled[0], clock=clock.stop(), clearance=clear, ee_length=ee,
+                              info={**path.info, "pulled_off_limits": pulled[1]})
 
 
 def run_query(scene_path, out=None, plots=None, seed: int = 0, db=None, robot=None, options: dict | None = None):
