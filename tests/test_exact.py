@@ -105,16 +105,6 @@ def test_axis_distance_is_eq1_by_sampling(robot, rng):
         assert abs(ch.axis_distance(x[None])[0] - total) < 1e-4
 
 
-class _PosedBox:
-    """A box at any pose (scene obstacles are axis-aligned), for the core's segment distance."""
-
-    def __init__(self, T, size):
-        self.T, self.size = T, np.asarray(size, dtype=np.float64)
-
-    def arrays(self):
-        return 1, self.T, self.size
-
-
 def test_axis_distance_to_rotated_boxes_matches_scipy(robot, rng):
     """Eq. (1) against boxes at random poses, some crossing the links: each segment's
     distance by scipy's bounded minimisation of the (convex) point-box distance."""
@@ -135,8 +125,8 @@ def test_axis_distance_to_rotated_boxes_matches_scipy(robot, rng):
             T = np.eye(4)
             T[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
             T[:3, 3] = pts[int(rng.integers(1, 6))] + rng.uniform(-0.15, 0.15, 3)
-            boxes.append(_PosedBox(T, rng.uniform(0.02, 0.2, 3)))
-        want = sum(seg_box(pts[i], pts[i + 1], o.T, o.size) for i in range(5) for o in boxes)
+            boxes.append(Obstacle("box", T[:3, 3].copy(), size=rng.uniform(0.02, 0.2, 3), rotation=T[:3, :3].copy()))
+        want = sum(seg_box(pts[i], pts[i + 1], o.pose, o.size) for i in range(5) for o in boxes)
         assert abs(Checker(robot, boxes).axis_distance(x[None])[0] - want) < 1e-8
 
 

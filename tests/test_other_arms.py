@@ -104,7 +104,7 @@ def test_a_three_joint_arm_plans_with_the_rrt_and_the_split_says_why_not(tmp_pat
 def test_info_describes_another_arms_database_by_its_stored_urdf(arm, arm_db):
     r = CliRunner().invoke(main, ["info", str(arm_db.path), "--no-verify"])
     assert r.exit_code == 0, r.output
-    assert f"robot       {arm.name}  urdf sha256 {arm.sha256[:16]}" in r.stdout
+    assert f"robot       {arm.name}  model key {arm.sha256[:16]}" in r.stdout
     assert f"q{arm.dof}  " in r.stdout and f"q{arm.dof + 1}  " not in r.stdout
     r = CliRunner().invoke(main, ["info", str(arm_db.path), "--no-verify", "--urdf", str(ARMS["arm6" if arm.dof == 4 else "arm4"])])
     assert r.exit_code == 2 and "built for another robot" in r.stderr
@@ -155,6 +155,8 @@ def test_query_command_plans_for_another_urdf(tmp_path):
     assert r.exit_code == 0 and "result: ok" in r.stdout, r.output
     d = json.loads(out.read_text())
     d["urdf"] = str(tmp_path / "gone" / "arm6.urdf")
+    if d.get("model"):                           # the model record names the URDF too
+        d["model"]["urdf"] = d["urdf"]
     moved = tmp_path / "moved.json"
     moved.write_text(json.dumps(d))
     r = CliRunner().invoke(main, ["verify", str(moved)])

@@ -32,6 +32,12 @@ class PlanningError(ArmdbError):
     """No path or trajectory meets the requirements."""
 
 
+class PlannerUnsuitable(PlanningError):
+    """The chosen planner cannot plan this problem at all (no database for a grid
+    planner, too few joints for the split): a choice to change, not a search that failed,
+    so no fallback planner replaces it."""
+
+
 class TrajectoryError(ArmdbError):
     """A trajectory file is malformed or a trajectory breaks a limit."""
 

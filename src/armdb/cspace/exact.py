@@ -41,6 +41,12 @@ COLLISION_CHECKS = ("certified", "sampled")
 PAIR_KINDS = ("obstacle", "self", "floor")        # CertPair kinds in the C++ core
 STATUS = ("certified", "too close", "grazing", "evaluation budget spent")
 REPORT_TIGHT_M = 5e-4       # reported clearance bounds are within this of the smallest distance found
+# ... unless the report's refinement runs out of configurations first (it then keeps the
+# bound it has, still a lower bound): per edge and per trajectory. A mesh arm's
+# configuration costs about a millisecond, a primitive arm's microseconds.
+REPORT_MAX_EVALS = 2000
+REPORT_MAX_EVALS_SPLINE = 20000
+MAX_EVALS = 100000          # the C++ core's default: configurations per edge or trajectory
 
 
 def _obstacles(obstacles):
@@ -126,21 +132,24 @@ class Checker:
     def axis_distance(self, q) -> np.ndarray:
         return _core.axis_distance(self.chain, self.obstacles, self._q(q), self.threads)
 
-    def certify_edges(self, qa, qb, tight: float = 0.0, cap: float = np.inf) -> EdgeCertificates:
+    def certify_edges(self, qa, qb, tight: float = 0.0, cap: float = np.inf,
+                      max_evals: int = MAX_EVALS) -> EdgeCertificates:
         """Certify the straight edges qa[i] -> qb[i] (both (E, n) rad). tight > 0 refines
         until each edge's clearance bound is within ``tight`` (m) of the smallest distance
-        found on it, or of ``cap`` (for reports; planning needs only the guarantee)."""
+        found on it, or of ``cap`` (for reports; planning needs only the guarantee).
+        max_evals: configurations per edge (an edge that needs more is not certified)."""
         qa = np.ascontiguousarray(np.atleast_2d(np.asarray(qa, dtype=np.float64)))
         qb = np.ascontiguousarray(np.atleast_2d(np.asarray(qb, dtype=np.float64)))
-        r = self.certifier.edges(qa, qb, float(tight), self.threads, cap=float(cap))
+        r = self.certifier.edges(qa, qb, float(tight), self.threads, int(max_evals), float(cap))
         self.n_checks += int(r["evals"].sum())
         return EdgeCertificates(r["status"] == 0, r["status"], r["fail_s"], r["fail_kind"], r["clearance"],
                                 r["seen"], r["evals"])
 
-    def certify_spline(self, knots, ctrl, tight: float = 0.0) -> SplineCertificate:
+    def certify_spline(self, knots, ctrl, tight: float = 0.0, max_evals: int = MAX_EVALS) -> SplineCertificate:
         """Certify a quintic B-spline (knots (m,), control points (m - 6, n)) over u in [0, 1]."""
         r = self.certifier.spline(np.ascontiguousarray(knots, dtype=np.float64),
-                                  np.ascontiguousarray(ctrl, dtype=np.float64), float(tight), self.threads)
+                                  np.ascontiguousarray(ctrl, dtype=np.float64), float(tight), self.threads,
+                                  int(max_evals))
         self.n_checks += int(r["evals"])
         return SplineCertificate(r["status"] == 0, int(r["status"]), np.asarray(r["fails"]), int(r["fail_kind"]),
                                  float(r["clearance"]), float(r["seen"]), int(r["evals"]))

@@ -28,6 +28,7 @@ from ..traj import limits as L
 from ..traj import nsga2 as N2
 from ..traj import plan_trajectory
 from ..traj.befores import BEFORES, LABELS, reduction
+from .query_bench import SEARCH_KEYS, TODAY
 from ..traj.optimize import KnotProblem, initial_population, optimize_knots
 from ..viz.plots import write_plots
 from .paper import PAPER_ACC_REDUCTION_PCT, PAPER_JERK_REDUCTION_PCT, TABLE4_DEG, TABLE4_NOTE, table4_rad
@@ -64,7 +65,6 @@ def against_today(robot, P, T_ref, runs, seed) -> list[str]:
     """Today's NSGA-II settings against the defaults on one path, seeds seed .. seed+runs-1
     each: CPU medians, and the hypervolumes of all the fronts measured with one reference
     (every front normalised by the ideal and nadir points of their union, 1.1 each)."""
-    from .query_bench import SEARCH_KEYS, TODAY
     today = {k: v for k, v in TODAY.items() if k in SEARCH_KEYS}
     cpu = {"today": [], "default": []}
     fronts = {"today": [], "default": []}

@@ -15,7 +15,7 @@ import numpy as np
 from .._version import __version__
 from ..clock import StageClock
 from ..cspace import exact
-from ..errors import PlanningError
+from ..errors import PlannerUnsuitable, PlanningError
 from ..plan import registry
 from ..plan.ik import EndpointChoice
 from ..plan.problem import PlanningProblem
@@ -124,6 +124,8 @@ def plan_path(robot, db_or_cspace, scene: Scene, settings: Settings | dict | Non
     checker = checker if checker is not None else exact.scene_checker(robot, scene.obstacles, settings.check)
     try:
         return _plan_once(robot, db_or_cspace, scene, settings, entry, seed, checker, obstacles)
+    except PlannerUnsuitable:
+        raise
     except PlanningError as e:
         fallback = fallback_planner(entry, settings)
         if fallback is None:
@@ -164,7 +166,7 @@ def _plan_once(robot, db_or_cspace, scene: Scene, settings: Settings, entry, see
     if db_or_cspace is not None and (entry.needs_database or is_cspace(db_or_cspace)):
         cspace = scene_cspace(robot, db_or_cspace, obstacles, settings.search, clock)
     elif entry.needs_database:
-        raise PlanningError(f"{where}: the {entry.short} planner searches the joint grid; it needs a database")
+        raise PlannerUnsuitable(f"{where}: the {entry.short} planner searches the joint grid; it needs a database")
     with clock.stage("ik"):
         start, goal = resolve_endpoints(robot, cspace, checker, scene, settings, where)
     if np.max(np.abs(start.q - goal.q)) < 1e-9:          # start equals goal: nothing to plan
@@ -187,7 +189,8 @@ def _plan_once(robot, db_or_cspace, scene: Scene, settings: Settings, entry, see
 
 def path_clearance(checker, qs, known=None) -> dict:
     """The obstacle clearance along the polyline qs (M, n): ``certified_m`` a certified
-    lower bound (each edge refined to within REPORT_TIGHT_M of the closest distance found;
+    lower bound (each edge refined to within REPORT_TIGHT_M of the closest distance found,
+    as far as REPORT_MAX_EVALS configurations an edge allow;
     None without obstacles or when an edge is not certified: ``certified`` False and
     ``uncertified_edge`` its index then) and ``closest_m`` the smallest distance between the
     arm and an obstacle the certification found (an upper bound of the true minimum: the
@@ -213,7 +216,9 @@ def path_clearance(checker, qs, known=None) -> dict:
         # only the edges that may hold the path's minimum are refined, to the closest distance found
         cap = float(seen.min())
         low = np.flatnonzero(clearance < cap - exact.REPORT_TIGHT_M)
-        t = checker.certify_edges(qs[low], qs[low + 1], tight=exact.REPORT_TIGHT_M, cap=cap)
-        out["certified_m"] = float(min(np.delete(clearance, low).min(initial=np.inf), t.clearance.min(initial=np.inf)))
+        t = checker.certify_edges(qs[low], qs[low + 1], tight=exact.REPORT_TIGHT_M, cap=cap,
+                                  max_evals=exact.REPORT_MAX_EVALS)
+        refined = np.where(t.ok, np.maximum(t.clearance, clearance[low]), clearance[low])   # out of budget: as validated
+        out["certified_m"] = float(min(np.delete(clearance, low).min(initial=np.inf), refined.min(initial=np.inf)))
         out["closest_m"] = float(min(cap, t.seen.min(initial=np.inf)))
     return out

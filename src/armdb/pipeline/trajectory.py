@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..clock import StageClock
-from ..cspace.exact import REPORT_TIGHT_M, certifies
+from ..cspace.exact import REPORT_MAX_EVALS_SPLINE, REPORT_TIGHT_M, certifies
 from ..errors import PlanningError
 from ..plan.validate import path_is_free
 from ..settings import TrajectorySettings
@@ -57,7 +57,9 @@ def trajectory_clearance(checker, tr) -> dict:
     out = clearance_along(checker, tr.t, tr.q)
     out["certified"] = out["certified_clearance_m"] = None
     if hasattr(checker, "certify_spline"):
-        c = checker.certify_spline(tr.knots, tr.ctrl, tight=REPORT_TIGHT_M)
+        c = checker.certify_spline(tr.knots, tr.ctrl, tight=REPORT_TIGHT_M, max_evals=REPORT_MAX_EVALS_SPLINE)
+        if not c.ok:                     # the tighter bound ran out of budget: the guarantee alone
+            c = checker.certify_spline(tr.knots, tr.ctrl)
         out["certified"] = bool(c.ok)
         out["certified_clearance_m"] = float(c.clearance) if c.ok and np.isfinite(c.clearance) else None
     out["clearance_evaluations"] = int(checker.n_checks - n0)

@@ -284,24 +284,9 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     order = np.lexsort((-dis, near_limit))
     if grid is not None:
         order = order[snappable(grid, blocked, candidates[order])]
-    free = np.zeros(m, dtype=bool)
-    unchecked = np.ones(m, dtype=bool)
-    snaps = 0
-    for k in range(0, len(order), batch):
-        idx = order[k:k + batch]
-        free[idx], unchecked[idx] = ~np.asarray(checker.collides(candidates[idx]), dtype=bool), False
-        for i in idx[free[idx]]:
-            g = _snap(grid, blocked, checker, candidates[i], max_step_rad)
-            if g is not None:
-                return take(candidates[i], i, g), ""
-            snaps += 1
-            if snaps >= max_snaps:
-                break
-        if snaps >= max_snaps:
-            break
-    if not free.any() and unchecked.any():          # failing: tell "collides" from "cannot snap"
-        u = np.flatnonzero(unchecked)
-        free[u] = ~np.asarray(checker.collides(candidates[u]), dtype=bool)
+    i, g, free = _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, max_snaps, batch)
+    if g is not None:
+        return take(candidates[i], i, g), ""
     rest = np.flatnonzero(~free)
     any_free = bool(free.any())
     if q5_values is not None and len(q5_values) > 1 and len(rest):
@@ -317,6 +302,30 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     if not any_free:
         return None, "collides"
     return None, "no free grid configuration near any collision-free solution"
+
+
+def _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, max_snaps, batch):
+    """Pass 1: the candidates ``order`` checked exactly ``batch`` at a time; the first free
+    one that snaps is (i, its grid index, free). Otherwise (None, None, free), where free
+    marks the candidates found free (all of them checked when none is, so that "collides"
+    can be told from "cannot snap")."""
+    free = np.zeros(len(candidates), dtype=bool)
+    unchecked = np.ones(len(candidates), dtype=bool)
+    snaps = 0
+    for k in range(0, len(order), batch):
+        idx = order[k:k + batch]
+        free[idx], unchecked[idx] = ~np.asarray(checker.collides(candidates[idx]), dtype=bool), False
+        for i in idx[free[idx]]:
+            g = _snap(grid, blocked, checker, candidates[i], max_step_rad)
+            if g is not None:
+                return i, g, free
+            snaps += 1
+            if snaps >= max_snaps:
+                return None, None, free
+    if not free.any() and unchecked.any():
+        u = np.flatnonzero(unchecked)
+        free[u] = ~np.asarray(checker.collides(candidates[u]), dtype=bool)
+    return None, None, free
 
 
 def _free_rolls(checker, candidates, idx, q5_values):

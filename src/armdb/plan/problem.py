@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..cspace.cspace import CSpace
-from ..errors import PlanningError
+from ..errors import PlannerUnsuitable, PlanningError
 from .ik import EndpointChoice
 
 
@@ -37,5 +37,5 @@ class PlanningProblem:
     def grid_cspace(self, planner: str) -> CSpace:
         """The CSpace, for planners that search the grid."""
         if self.cspace is None:
-            raise PlanningError(f"{self.where}: the {planner} searches the joint grid; it needs a database")
+            raise PlannerUnsuitable(f"{self.where}: the {planner} searches the joint grid; it needs a database")
         return self.cspace

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..clock import StageClock
-from ..errors import PlanningError
+from ..errors import PlannerUnsuitable, PlanningError
 from ..settings import SplitSettings
 from .astar import merge_straight_runs, point_values, search_joints123
 from .problem import PlanningProblem
@@ -96,7 +96,7 @@ def solve(problem: PlanningProblem, settings: SplitSettings) -> PlanResult:
     where, cspace = problem.where, problem.grid_cspace("3-2 split")
     grid = cspace.grid
     if len(grid.shape) < 4:
-        raise PlanningError(f"{where}: the 3-2 split needs at least 4 joints (3, then the wrist); this arm has "
+        raise PlannerUnsuitable(f"{where}: the 3-2 split needs at least 4 joints (3, then the wrist); this arm has "
                             f"{len(grid.shape)}: choose another --planner")
     lazy = LazyConstraints(cspace.blocked)
     n45 = int(np.prod(grid.shape[3:], dtype=np.int64))      # wrist values per (q1,q2,q3) point
