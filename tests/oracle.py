@@ -6,7 +6,10 @@
   (FCL 0.7's GJK distances overestimate by up to millimetres, tests/test_certify.py).
 - ``PinOracle``: pinocchio's kinematics from the URDF and coal's geometry, for dense
   checks of paths and trajectories (obstacles, self-collision between non-adjacent
-  bodies, the floor z = 0), sharing no code with armdb.
+  bodies, the floor z = 0), sharing no code with armdb. Obstacles of every scene kind
+  (``solids``): posed primitives, planes as coal half-spaces, meshes as coal BVHs of the
+  file's triangles read by trimesh (closed ones solid: a winding-number inside test),
+  point clouds as coal spheres; from scene-file mappings, or from armdb's Obstacles.
 """
 
 from pathlib import Path

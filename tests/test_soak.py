@@ -307,3 +307,49 @@ def test_oracle_cloud_agrees_with_one_sphere_at_a_time():
         if want > 0:
             assert got == pytest.approx(want, abs=1e-9)
     assert 10 <= contacts <= 50
+
+
+def test_moving_obstacles_are_refused_by_the_query_so_not_soaked(robot):
+    """Why the soak has no motion kind: a query plans a still scene and refuses a moving
+    obstacle with a one-line error naming its field (the soak would count it a failure to
+    plan, not check a path)."""
+    from armdb.errors import ArmdbError
+    from armdb.pipeline import Outputs, QueryRequest, query
+    data = {"obstacles": [{"type": "sphere", "center": [0.4, 0, 0.4], "radius": 0.05,
+                           "motion": [{"t": 0.0}, {"t": 1.0, "center": [0.4, 0.2, 0.4]}]}],
+            "start": {"joints_deg": [0, 30, 30, 0, 0]}, "goal": {"joints_deg": [40, 30, 30, 0, 0]}}
+    with pytest.raises(ArmdbError, match=r"obstacles\[0\]\.motion: a path is planned in a still scene"):
+        query(parse_scene(data, "m"), QueryRequest(trajectory=False, outputs=Outputs()), robot)
+
+
+def test_oracle_plane_clearance_is_the_support_function_by_hand(robot, pin_oracle):
+    """At random configurations, the oracle's clearance from a turned plane and its
+    support() equal the least n . x over the moving links' primitives, computed by hand
+    from their poses (0 clearance, contact, when a link is behind the plane)."""
+    rng = np.random.default_rng(5)
+
+    def lowest(kind, T, s, n):
+        lo = T[:3, :3].T @ n
+        if kind == 0:
+            return n @ T[:3, 3] - s[0]
+        if kind == 1:
+            return n @ T[:3, 3] - 0.5 * np.abs(lo) @ s
+        return n @ T[:3, 3] - 0.5 * s[1] * abs(lo[2]) - s[0] * np.hypot(lo[0], lo[1])
+
+    behind = 0
+    for _ in range(30):
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        c = rng.uniform(0.2, 0.5) * rng.normal(size=3)
+        pin_oracle.set_obstacles([{"type": "plane", "center": [float(x) for x in c], "normal": [float(x) for x in n]}])
+        q = rng.uniform(robot.lower, robot.upper)
+        F = robot.fk(q)
+        least = min(lowest(g.kind, F[g.body] @ g.pose, g.size, n) for g in robot.geoms if g.body > 0)
+        hit, clear = pin_oracle.evaluate(q[None])
+        assert pin_oracle.support(q, n) <= least + 1e-9
+        if least - n @ c > 1e-6:
+            assert clear[0] == pytest.approx(least - n @ c, abs=1e-7)
+        elif least - n @ c < -1e-6:
+            behind += 1
+            assert hit[0] and clear[0] <= 0
+    assert 3 <= behind <= 27
