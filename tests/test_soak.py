@@ -175,14 +175,15 @@ def test_oracle_mesh_distances_by_hand(tmp_path):
 def test_oracle_points_distances_by_hand(tmp_path, fmt):
     """Points (0, 0, 0) and (0.1, 0, 0), balls of 5 mm, posed at (0.3, 0, 0.2) turned 90 deg
     about z: the second point lands at (0.3, 0.1, 0.2), 0.085 m from a 1 cm ball at
-    (0.3, 0.2, 0.2), whatever file holds them; armdb reads the same points."""
+    (0.3, 0.2, 0.2), whatever file holds them (a file with a NaN point, skipped); armdb
+    reads the same points."""
     P = np.array([[0.0, 0, 0], [0.1, 0, 0]])
     ob = {"type": "points", "radius": 0.005, "center": [0.3, 0, 0.2], "orientation": [np.sqrt(0.5), 0, 0, np.sqrt(0.5)]}
     if fmt == "inline":
         ob["points"] = P.tolist()
     else:
-        soak.write_points(tmp_path / f"c.{fmt}", P)
-        ob["file"] = str(tmp_path / f"c.{fmt}")
+        soak.write_points(tmp_path / f"c.{fmt}", np.insert(P, 1, [0.2, np.nan, 0.0], axis=0))
+        ob.update(file=str(tmp_path / f"c.{fmt}"), skip_nonfinite=True)
     assert _distance(ob, [0.3, 0.2, 0.2]) == pytest.approx(0.085, abs=1e-6)
     scene = parse_scene({"obstacles": [ob], "start": {"joints_deg": [0] * 5}, "goal": {"joints_deg": [0] * 5}}, "t")
     assert np.allclose(scene.obstacles[0].cloud.points, P, atol=1e-7)
