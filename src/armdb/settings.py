@@ -12,7 +12,8 @@ built. ``Settings.build(scene.options, overrides, where=...)`` checks every valu
 Stages: ``CheckSettings`` (exact checks), ``IKSettings`` (Step 1), ``SearchSettings`` (what
 the pipeline's search stage does for every planner), one class per planner
 (``SplitSettings``, ``RRTSettings``, ``OMPLSettings``, ``AORRTCSettings``; armdb.plan.registry
-says which planner reads which) and ``TrajectorySettings``.
+says which planner reads which), ``ShortcutSettings`` (the grid planners' paths shortened)
+and ``TrajectorySettings``.
 """
 
 from __future__ import annotations
@@ -223,6 +224,23 @@ class SearchSettings(_Stage):
 
 
 @dataclass(frozen=True)
+class ShortcutSettings(_Stage):
+    """Shortcutting the grid planners' validated paths (armdb.plan.shortcut)."""
+
+    enabled: bool = option(OptionSpec(
+        "shortcut", "bool", True, "grid planners (split, rrt): shorten the validated path by straight joint-space "
+        "edges that the same exact checks accept (greedy from the start, then shortcut_tries random shortcuts "
+        "between points on the path), keeping start and goal; off in `armdb compare` (Table 6) and `armdb "
+        "experiments` (Table 7), which run the paper's method"))
+    tries: int = option(OptionSpec("shortcut_tries", "int", 50, "shortcut: random shortcut attempts (seeded by "
+                                   "the planner's seed)", 0, 100000))
+    max_step_rad: float | None = option(OptionSpec(
+        "shortcut_max_step_deg", "float_or_none", 60.0, "shortcut: split the shortened path's edges so that no "
+        "joint moves more than this per edge (deg; the trajectory's spline then stays nearer the checked path, "
+        "BENCHMARKS.md); null: keep long edges", gt=0.0, hi=360.0, unit="deg"))
+
+
+@dataclass(frozen=True)
 class TrajectorySettings(_Stage):
     """The trajectory stage (armdb.traj.plan_trajectory)."""
 
@@ -307,6 +325,7 @@ class Settings:
     ompl: OMPLSettings = field(default_factory=OMPLSettings)
     aorrtc: AORRTCSettings = field(default_factory=AORRTCSettings)
     search: SearchSettings = field(default_factory=SearchSettings)
+    shortcut: ShortcutSettings = field(default_factory=ShortcutSettings)
     trajectory: TrajectorySettings = field(default_factory=TrajectorySettings)
     options: dict = field(default_factory=lambda: default_options())
 

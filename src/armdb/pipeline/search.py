@@ -1,8 +1,9 @@
 """The search stage: scene -> discrete joint path with the planner chosen by name.
 
 ``plan_path`` runs extract (when the planner searches the grid), Step 1 (``ik``), the
-planner (armdb.plan.registry) and the path's clearance report (``path_clearance``), all on
-one StageClock: ``PathResult.timings`` and ``n_checks`` are its report (the clearance
+planner (armdb.plan.registry), for the grid planners the shortcut stage (``shortcut``,
+armdb.plan.shortcut; options.shortcut) and the path's clearance report
+(``path_clearance``, on the path returned), all on one StageClock: ``PathResult.timings`` and ``n_checks`` are its report (the clearance
 report's evaluations not counted in ``n_checks``).
 """
 
@@ -19,6 +20,7 @@ from ..errors import PlanningError
 from ..plan import registry
 from ..plan.ik import EndpointChoice
 from ..plan.problem import PlanningProblem
+from ..plan.shortcut import shortcut_path
 from ..plan.validate import tcp_path_length
 from ..scene import Scene, check_scene, grown
 from ..settings import Settings
@@ -26,7 +28,7 @@ from ..traj.trajfile import plain
 from .endpoints import resolve_endpoints
 from .extract import is_cspace, scene_cspace
 
-PATH_STAGES = ("extract", "ik") + registry.stage_names() + ("path_clearance",)   # what a path's clock can report
+PATH_STAGES = ("extract", "ik") + registry.stage_names() + ("shortcut", "path_clearance")   # what a path's clock can report
 
 
 def scene_label(scene: Scene) -> str:
@@ -37,7 +39,7 @@ def scene_label(scene: Scene) -> str:
 @dataclass
 class PathResult:
     waypoints_rad: np.ndarray          # (N, dof) the discrete path, exact start and goal included
-    grid_path: np.ndarray              # (L, dof) grid indices of its grid points ((0, dof) off the grid)
+    grid_path: np.ndarray              # (L, dof) the grid planner's grid path ((0, dof) off the grid)
     planner: str
     seed: int
     start: EndpointChoice
@@ -175,14 +177,20 @@ def _plan_once(robot, db_or_cspace, scene: Scene, settings: Settings, entry, see
                               cspace if entry.needs_database else None, seed, where)
     result = entry.solve(problem, settings.get(entry.settings))
     clock.merge(result.clock)
-    ee = tcp_path_length(robot, result.qs, settings.check.step_rad, robot.chain)
+    qs, certs, info = result.qs, result.certificates, dict(result.info)
+    sc = settings.shortcut
+    if entry.needs_database and sc.enabled:
+        with clock.stage("shortcut"):
+            qs, certs, info["shortcut"] = shortcut_path(checker, qs, certs, sc.tries, sc.max_step_rad,
+                                                        settings.check.step_rad, seed)
+    ee = tcp_path_length(robot, qs, settings.check.step_rad, robot.chain)
     with clock.stage("path_clearance"):
-        clear = path_clearance(checker, result.qs, result.certificates)
+        clear = path_clearance(checker, qs, certs)
     if exact.certifies(checker) and not clear["certified"]:
         raise PlanningError(f"{where}: the validated path could not be certified again (edge "
                             f"{clear['uncertified_edge']}); not returned")
-    return PathResult(result.qs, result.grid_path, entry.name, seed, start, goal, clock.stop(), ee, result.rounds,
-                      settings, scene, dict(result.info), clear)
+    return PathResult(qs, result.grid_path, entry.name, seed, start, goal, clock.stop(), ee, result.rounds,
+                      settings, scene, info, clear)
 
 
 def path_clearance(checker, qs, known=None) -> dict:
