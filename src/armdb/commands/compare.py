@@ -36,7 +36,9 @@ def compare_cmd(n_scenes, seed, planners, pairs, robot, database, option_flags, 
     """Compare the 3-2 split planner with the grid RRT (paper Table 6): mean and median
     time, success rate and the mean end-effector path-length ratio of each other planner /
     3-2 split. --planners adds others from `armdb query --help` (OMPL's RRTConnect and
-    AORRTC in continuous joint space with exact checks)."""
+    AORRTC in continuous joint space with exact checks). The paper's method: the grid
+    planners' paths are not shortcut (options.shortcut off; --option shortcut=true turns
+    it on)."""
     from ..experiments.compare import format_compare, run_compare
     from ..pipeline import open_database
     from ..settings import PLANNER_OPTIONS

@@ -22,7 +22,8 @@ from ..verify.sim import CONTROLS
                    "which a servo with feed-forward follows to ~1e-6 rad).")
 @click.option("--json", "as_json", is_flag=True, default=False, help="Print the summary rows as JSON.")
 def experiments_cmd(out, scenes_dir, seed, control, as_json):
-    """Run the paper's four experiments (Table 7): plan, optimise, verify in MuJoCo.
+    """Run the paper's four experiments (Table 7): plan (the paper's method: the path is
+    not shortcut), optimise, verify in MuJoCo.
 
     Prints a summary table (planned, collision-free in simulation, limits met, RMS
     torque error per joint, planning and optimisation times) and the peak reductions

@@ -6,7 +6,9 @@ CSpace (extracted once) and Step 1; times are per planner call on the extracted 
 (``total``: Step 1 + search + exact validation) and without the shared Step 1
 (``search``), after one untimed warm-up run of each planner. The path-length ratio is the
 TCP path length of a baseline (RRT, OMPL's RRTConnect) over the 3-2 split's, on the scenes
-both solve (the paper's Figure 9 measure).
+both solve (the paper's Figure 9 measure). The grid planners' paths are not shortcut
+(``PAPER_METHOD``: options.shortcut false unless ``--option shortcut=true``), so the 100
+Table 6 paths are the paper's method's.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from ..settings import DEFAULT_MARGIN_M, Settings
 CUBE_EDGE = (0.05, 0.15)       # m
 SPHERE_RADIUS = (0.03, 0.08)   # m
 MIN_START_GOAL = 0.3           # m between start and goal positions
+PAPER_METHOD = {"shortcut": False}   # the paper's planners: their grid paths as validated, not shortcut
 
 
 def _random_config(robot, rng):
@@ -86,9 +89,11 @@ def random_scene(robot, db, rng, index: int = 0, max_tries: int = 500, pairs: in
 def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=(registry.DEFAULT, registry.PAPER_BASELINE),
                 progress=None, pairs: int = 1, options: dict | None = None) -> dict:
     """Run the experiment; returns a JSON-ready dict (``summary`` per planner, ``scenes``).
-    options: planner options (scene options) for every scene and planner."""
+    options: planner options (scene options) for every scene and planner, over
+    PAPER_METHOD (the shortcut stage off unless options turn it on)."""
     options = dict(options or {})
-    check = Settings.build(options).check
+    plan_options = {**PAPER_METHOD, **options}
+    check = Settings.build(plan_options).check
     margin = check.margin_m
     rng = np.random.default_rng(seed)
     rows = []
@@ -103,14 +108,14 @@ def run_compare(robot, db, n_scenes: int = 100, seed: int = 0, planners=(registr
         if i == 0:      # warm-up, untimed: one-time imports and caches are not a planner's cost
             for pl in planners:
                 try:
-                    plan_path(robot, cspace, scene, options, planner=pl, seed=seed, checker=checker(scene))
+                    plan_path(robot, cspace, scene, plan_options, planner=pl, seed=seed, checker=checker(scene))
                 except ArmdbError:
                     pass
         for pl in planners:
             ch = checker(scene)
             t = time.perf_counter()
             try:
-                res = plan_path(robot, cspace, scene, options, planner=pl, seed=seed + i, checker=ch)
+                res = plan_path(robot, cspace, scene, plan_options, planner=pl, seed=seed + i, checker=ch)
                 dt = time.perf_counter() - t
                 row[pl] = {"ok": True, "time_s": dt, "search_s": dt - res.timings.get("ik", 0.0),
                            "stages_s": {k: v for k, v in res.timings.items() if k not in ("total", "extract")},

@@ -1,7 +1,7 @@
 """The paper's four simulation experiments (Table 7) end to end (``armdb experiments``).
 
 For each of examples/scenes/paper_exp1..4.yaml: plan (``armdb.pipeline.run_query``: path,
-trajectory, optimisation), verify in MuJoCo (``armdb.verify.sim.verify``; PD servos with the
+not shortcut, as in the paper; trajectory, optimisation), verify in MuJoCo (``armdb.verify.sim.verify``; PD servos with the
 analytic torque fed forward unless --control says otherwise, see below), then print a summary
 table, the peak reductions of each trajectory against the uniform, chord-length and
 centripetal "befores" at its T (the paper's Figs. 12-13 figures, from the trajectory's
@@ -26,6 +26,7 @@ optimisation, all others as planning.
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from pathlib import Path
@@ -35,6 +36,7 @@ import click
 from .. import scene as scene_mod
 from ..errors import ArmdbError
 from ..pipeline import run_query
+from .compare import PAPER_METHOD
 from ..traj.befores import BEFORES, LABELS
 from ..verify.plots import write_experiment_figure, write_rms_figure, write_torque_comparison
 from ..verify.sim import Control, verify
@@ -60,7 +62,8 @@ def find_scenes(scenes_dir=None) -> list[Path]:
 
 
 def default_runner():
-    return run_query
+    """``run_query`` with the paper's method: the split's path not shortcut (PAPER_METHOD)."""
+    return functools.partial(run_query, options=PAPER_METHOD)
 
 
 def stage_times(summary: dict | None, metrics: dict | None = None) -> tuple[float | None, float | None]:
