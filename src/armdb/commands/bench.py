@@ -59,6 +59,9 @@ def schemes_cmd(n_voxels, seed, step, voxel, robot, json_out):
 @click.option("--budget", type=click.FloatRange(min=0, min_open=True), default=1.0,
               help="AORRTC's fixed time budget (s).")
 @click.option("--seed", type=int, default=0, help="Seed of the planners.")
+@click.option("--shortcut", type=click.Choice(("on", "off", "both")), default="on", show_default=True,
+              help="The grid planners' shortcut stage (options.shortcut); both: each grid planner with it and, "
+                   "as NAME_noshortcut, without it.")
 @robot_options
 @database_options
 @click.option("--no-independent-check", is_flag=True,
@@ -67,11 +70,12 @@ def schemes_cmd(n_voxels, seed, step, voxel, robot, json_out):
               help="JSON file with the per-family summary and every scene's results.")
 @click.option("--png", "png_path", type=click.Path(dir_okay=False), default="bench_planners.png",
               help="Box plots of time and TCP path length per family (as OMPL's Planner Arena).")
-def planners_cmd(scene_dir, planners, rrtc_time, budget, seed, robot, database, no_independent_check, out_path,
-                 png_path):
+def planners_cmd(scene_dir, planners, rrtc_time, budget, seed, shortcut, robot, database, no_independent_check,
+                 out_path, png_path):
     """The 3-2 split, the grid RRT, OMPL RRTConnect (simplified) and AORRTC on every scene
     of SCENE_DIR (e.g. from `armdb scenes generate`), with the same exact checks; per scene
-    family: success, median and p90 time, joint-space and TCP path length."""
+    family: success, median and p90 time, joint-space and TCP path length. The grid
+    planners' paths are shortcut (--shortcut)."""
     from ..experiments.planner_bench import format_bench, run_bench, scene_files
     from ..pipeline import open_database
     from ..traj.trajfile import atomic_write
@@ -81,7 +85,7 @@ def planners_cmd(scene_dir, planners, rrtc_time, budget, seed, robot, database, 
     robot = robot.load()
     db, _ = open_database(robot, database) if any(registry_needs_db(p) for p in names) else (None, False)
     out = run_bench(robot, db, files, names, seed, rrtc_time, budget, not no_independent_check,
-                    progress=_progress)
+                    progress=_progress, shortcut=shortcut)
     atomic_write(out_path, json.dumps(out, indent=1) + "\n")
     click.echo(format_bench(out))
     click.echo(f"wrote {out_path}")

@@ -6,7 +6,9 @@ added to each grid planner's time. Times are wall times of ``plan_path`` (Step 1
 search, exact validation), after one untimed warm-up of every planner on the first scene.
 RRTConnect runs with OMPL's path simplifier and a time limit (``rrtc_time_s``), AORRTC
 for its fixed budget (``budget_s``); the grid planners run without the fallback to OMPL
-(``fallback: none``), so their successes are their own. Every returned path is checked
+(``fallback: none``), so their successes are their own, and with their paths shortcut
+(armdb.plan.shortcut) unless ``shortcut`` is "off"; "both" adds a row ``NAME_noshortcut``
+per grid planner, the same planner without it. Every returned path is checked
 again by an independent checker (armdb.verify.oracle: pinocchio + coal, every joint
 sampled at most 0.5 deg apart); a path it finds in contact counts as a failure and is
 reported.
@@ -29,6 +31,8 @@ from ..verify.oracle import PathOracle
 
 PLANNERS = ("split", "rrt", "ompl", "aorrtc")
 FORMAT = "armdb.bench_planners/1"
+SHORTCUT_MODES = ("on", "off", "both")
+RAW = "_noshortcut"                   # the key suffix of a grid planner's row without the shortcut
 ORACLE_STEP_RAD = float(np.radians(0.5))
 
 
@@ -54,6 +58,30 @@ def _overrides(planner: str, rrtc_time_s: float, budget_s: float) -> dict:
             "aorrtc": {"aorrtc_time": budget_s}}.get(planner, {})
 
 
+def variants(planners, shortcut: str = "on") -> list[tuple[str, str, dict]]:
+    """(row key, planner, options) of every row: each grid planner with the shortcut stage
+    on or off, or both (the row without it keyed ``NAME_noshortcut``)."""
+    if shortcut not in SHORTCUT_MODES:
+        raise ArmdbError(f"shortcut must be one of {', '.join(SHORTCUT_MODES)}, got {shortcut!r}")
+    out = []
+    for p in planners:
+        if not registry.get(p).needs_database:
+            out.append((p, p, {}))
+            continue
+        if shortcut in ("on", "both"):
+            out.append((p, p, {"shortcut": True}))
+        if shortcut in ("off", "both"):
+            out.append((p + RAW if shortcut == "both" else p, p, {"shortcut": False}))
+    return out
+
+
+def label(key: str) -> str:
+    """How tables name a row: the planner's short name, ``(no sc)`` without the shortcut."""
+    name = key.removesuffix(RAW)
+    short = registry.PLANNERS[name].short if name in registry.PLANNERS else name
+    return short + (" (no sc)" if key.endswith(RAW) else "")
+
+
 def _run(robot, cspace, scene, planner, settings, seed, oracle, extract_s) -> dict:
     grid = registry.get(planner).needs_database
     t = time.perf_counter()
@@ -74,9 +102,10 @@ def _run(robot, cspace, scene, planner, settings, seed, oracle, extract_s) -> di
 
 
 def run_bench(robot, db, files, planners=PLANNERS, seed: int = 0, rrtc_time_s: float = 1.0,
-              budget_s: float = 1.0, independent: bool = True, progress=None) -> dict:
-    """Plan every scene file with every planner; JSON-ready rows and per-family summary."""
-    rows = []
+              budget_s: float = 1.0, independent: bool = True, progress=None, shortcut: str = "on") -> dict:
+    """Plan every scene file with every planner (``variants``); JSON-ready rows and
+    per-family summary."""
+    rows, runs = [], variants(planners, shortcut)
     for i, f in enumerate(files):
         scene = load_scene(f)
         base = Settings.build(scene.options, where=f"{f}: options")
@@ -87,17 +116,18 @@ def run_bench(robot, db, files, planners=PLANNERS, seed: int = 0, rrtc_time_s: f
             extract_s = time.perf_counter() - t
         oracle = PathOracle(robot, scene.obstacles) if independent else None
         row = {"scene": scene.name, "file": str(f), "family": family_of(scene), "extract_s": extract_s}
-        for p in planners:
-            settings = base.with_options(f"{f}: options", **_overrides(p, rrtc_time_s, budget_s))
+        for key, p, extra in runs:
+            settings = base.with_options(f"{f}: options", **_overrides(p, rrtc_time_s, budget_s), **extra)
             if i == 0:          # warm-up, untimed: one-time imports and caches
                 _run(robot, cspace, scene, p, settings, seed, None, 0.0)
-            row[p] = _run(robot, cspace, scene, p, settings, seed + i, oracle, extract_s)
+            row[key] = _run(robot, cspace, scene, p, settings, seed + i, oracle, extract_s)
         rows.append(row)
         if progress:
             progress(i + 1, len(files))
-    out = {"format": FORMAT, "seed": seed, "planners": list(planners), "rrtc_time_s": rrtc_time_s,
+    keys = [k for k, _, _ in runs]
+    out = {"format": FORMAT, "seed": seed, "planners": keys, "shortcut": shortcut, "rrtc_time_s": rrtc_time_s,
            "aorrtc_budget_s": budget_s, "independent_check": bool(independent), "robot": robot.name,
-           "families": summarize(rows, planners), "scenes": rows}
+           "families": summarize(rows, keys), "scenes": rows}
     return out
 
 
@@ -151,15 +181,17 @@ def _num(x, f="{:6.2f}"):
 
 def format_bench(out: dict) -> str:
     """The per-family table: success, median and p90 time, median joint and TCP length."""
-    names = {p: registry.PLANNERS[p].short if p in registry.PLANNERS else p for p in out["planners"]}
+    names = {p: label(p) for p in out["planners"]}
+    w = max(12, max(len(n) for n in names.values()) + 2)
+    nosc = "; (no sc): without the shortcut stage" if any(p.endswith(RAW) for p in names) else ""
     lines = [f"{out['robot']}: RRTConnect (simplified) limit {out['rrtc_time_s']:g} s, AORRTC budget "
-             f"{out['aorrtc_budget_s']:g} s; times in ms; lengths: joint rad, TCP m (medians)",
-             f"{'family':18}{'planner':12}{'n':>4}{'success':>9}{'median':>9}{'p90':>9}{'joint':>8}{'TCP':>8}"
+             f"{out['aorrtc_budget_s']:g} s; times in ms; lengths: joint rad, TCP m (medians){nosc}",
+             f"{'family':18}{'planner':{w}}{'n':>4}{'success':>9}{'median':>9}{'p90':>9}{'joint':>8}{'TCP':>8}"
              f"{'contacts':>9}"]
     for fam, s in out["families"].items():
         for p in out["planners"]:
             x = s[p]
-            lines.append(f"{fam:18}{names[p]:12}{s['n']:4d}{100 * x['success']:8.0f}%{_ms(x['time_s']['median'])} "
+            lines.append(f"{fam:18}{names[p]:{w}}{s['n']:4d}{100 * x['success']:8.0f}%{_ms(x['time_s']['median'])} "
                          f"{_ms(x['time_s']['p90'])}{_num(x['joint_length_rad']['median'], '{:8.2f}')}"
                          f"{_num(x['tcp_length_m']['median'], '{:8.3f}')}{x['oracle_contacts']:9d}")
         t = s.get("targets")
