@@ -71,9 +71,9 @@ def scenes(tmp_path):
     return d
 
 
-def fake_run_query(scene_path, out, plots, seed=0):
+def fake_run_query(scene_path, out, plots, seed=0, options=None):
     """Stand-in for armdb.pipeline.run_query."""
-    assert seed == 0
+    assert seed == 0 and options == {"shortcut": False}     # the paper's method: no shortcut
     raw = yaml.safe_load(open(scene_path))
     name = raw["name"]
     if name == "paper_exp3":

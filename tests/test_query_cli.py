@@ -220,7 +220,8 @@ def test_compare_options_reach_every_plan(request, tmp_path):
         scene, cspace = random_scene(robot, db, rng, i, margin=0.02)
         assert scene.raw == row["scene"]
         ch = Checker(robot, scene.obstacles, margin=0.02)
-        res = plan_path(robot, cspace, scene, opts, planner="rrt", seed=2 + i, checker=ch)
+        res = plan_path(robot, cspace, scene, {**opts, "shortcut": False}, planner="rrt", seed=2 + i,
+                        checker=ch)                             # compare runs the paper's method
         assert row["rrt"]["iterations"] == sum(res.info["iterations"])
         assert row["rrt"]["n_checks"] == res.n_checks
         split = plan_path(robot, cspace, parse_scene(row["scene"], "s"), opts, checker=ch)

@@ -2,7 +2,8 @@
 
 ``plan_path`` runs extract (when the planner searches the grid), Step 1 (``ik``), the
 planner (armdb.plan.registry), for the grid planners the shortcut stage (``shortcut``,
-armdb.plan.shortcut; options.shortcut) and the path's clearance report
+armdb.plan.shortcut; options.shortcut, with certified checks only: with
+collision_check sampled the path stays as validated) and the path's clearance report
 (``path_clearance``, on the path returned), all on one StageClock: ``PathResult.timings`` and ``n_checks`` are its report (the clearance
 report's evaluations not counted in ``n_checks``).
 """
@@ -180,9 +181,11 @@ def _plan_once(robot, db_or_cspace, scene: Scene, settings: Settings, entry, see
     qs, certs, info = result.qs, result.certificates, dict(result.info)
     sc = settings.shortcut
     if entry.needs_database and sc.enabled:
-        with clock.stage("shortcut"):
-            qs, certs, info["shortcut"] = shortcut_path(checker, qs, certs, sc.tries, sc.max_step_rad,
-                                                        settings.check.step_rad, seed)
+        if exact.certifies(checker):
+            with clock.stage("shortcut"):
+                qs, certs, info["shortcut"] = shortcut_path(checker, qs, certs, sc.tries, sc.max_step_rad, seed)
+        else:
+            info["shortcut"] = {"skipped": "the shortcut needs certified edge checks (collision_check: certified)"}
     ee = tcp_path_length(robot, qs, settings.check.step_rad, robot.chain)
     with clock.stage("path_clearance"):
         clear = path_clearance(checker, qs, certs)

@@ -14,11 +14,12 @@ such a path in three passes, each keeping the exact start and goal:
    equal pieces (the trajectory stage fits its spline through the vertices, and close
    vertices keep it near the certified polyline).
 
-With a certifying checker (armdb.cspace.exact.Checker in mode "certified") every edge of
-the result carries its own certificate (certified clearance, closest distance seen): a
-kept edge the one validation gave it, every new edge and piece one certified here. With a
-sampling checker edges are sampled (armdb.plan.validate.edges_collide) and there are no
-certificates. No pass makes the path longer in joint space (Euclidean, rad).
+The checker must certify motions (armdb.cspace.exact.Checker in mode "certified"): a
+shortcut edge grazes the obstacles by construction, where samples of it (mode "sampled")
+could pass between an obstacle's corner and miss it. Every edge of the result carries its
+own certificate (certified clearance, closest distance seen): a kept edge the one
+validation gave it, every new edge and piece one certified here. No pass makes the path
+longer in joint space (Euclidean, rad).
 """
 
 from __future__ import annotations
@@ -26,7 +27,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..cspace.exact import certifies
-from .validate import edges_collide
 
 GREEDY_CHUNK = 8            # candidate edges certified per call in the greedy pass
 SAME_TOL = 1e-12            # rad: points this close are one vertex
@@ -38,20 +38,17 @@ def joint_length(qs) -> float:
 
 
 class _Edges:
-    """Edge checks by one checker: (accepted (E,), certificates (2, E) or None)."""
+    """Edge certification by one checker: (certified (E,), certificates (2, E))."""
 
-    def __init__(self, checker, step_rad: float):
-        self.checker, self.step_rad = checker, step_rad
-        self.certifies = certifies(checker)
+    def __init__(self, checker):
+        self.checker = checker
         self.n_edges = 0
 
     def __call__(self, qa, qb):
         qa, qb = np.atleast_2d(qa), np.atleast_2d(qb)
         self.n_edges += len(qa)
-        if self.certifies:
-            c = self.checker.certify_edges(qa, qb)
-            return c.ok, np.stack([c.clearance, c.seen])
-        return ~edges_collide(self.checker, qa, qb, self.step_rad), None
+        c = self.checker.certify_edges(qa, qb)
+        return c.ok, np.stack([c.clearance, c.seen])
 
 
 def _greedy(edges: _Edges, P: np.ndarray, C: np.ndarray):
@@ -69,8 +66,7 @@ def _greedy(edges: _Edges, P: np.ndarray, C: np.ndarray):
             ok, c = edges(np.repeat(P[i][None], len(js), axis=0), P[js])
             if ok.any():
                 k = int(np.argmax(ok))
-                nxt = int(js[k])
-                c_nxt = c[:, k] if c is not None else np.full(2, np.nan)
+                nxt, c_nxt = int(js[k]), c[:, k]
                 break
         keep.append(nxt)
         cert.append(c_nxt)
@@ -101,7 +97,6 @@ def _random(edges: _Edges, P: np.ndarray, C: np.ndarray, tries: int, rng: np.ran
         ok, c = edges(np.stack([a, P[i], b]), np.stack([b, a, P[j + 1]]))
         if not ok.all():
             continue
-        c = c if c is not None else np.full((2, 3), np.nan)
         P = np.concatenate([P[:i + 1], a[None], b[None], P[j + 1:]])
         C = np.concatenate([C[:, :i], c[:, [1, 0, 2]], C[:, j + 1:]], axis=1)
         accepted += 1
@@ -141,22 +136,23 @@ def _densify(edges: _Edges, P: np.ndarray, C: np.ndarray, max_step_rad: float):
         mine = np.flatnonzero(owner == e)
         if len(mine) and ok[mine].all():
             outP.append(qb[mine])
-            outC.append(c[:, mine] if c is not None else np.full((2, len(mine)), np.nan))
+            outC.append(c[:, mine])
         else:
             outP.append(P[e + 1][None])
             outC.append(C[:, [e]])
     return np.concatenate(outP), np.concatenate(outC, axis=1)
 
 
-def shortcut_path(checker, qs, certs, tries: int, max_step_rad: float | None, step_rad: float, seed: int = 0):
+def shortcut_path(checker, qs, certs, tries: int, max_step_rad: float | None, seed: int = 0):
     """The path qs (M, n) shortened (module doc); returns (qs', certificates' (2, M'-1) or
-    None, info). certs: (2, M-1) the validation's certificates of qs's edges (None with a
-    sampling checker). step_rad: sampled edge checks (sampling checkers only).
-    max_step_rad None: no re-densifying."""
+    None when some edge has none, info). certs: (2, M-1) the validation's certificates of
+    qs's edges, or None (nan: unknown). max_step_rad None: no re-densifying."""
+    if not certifies(checker):
+        raise ValueError("shortcut_path needs a checker that certifies motions (mode 'certified')")
     P = np.array(qs, dtype=np.float64)
     info = {"points_before": int(len(P)), "joint_length_before_rad": joint_length(P)}
     C = np.array(certs, dtype=np.float64) if certs is not None else np.full((2, max(len(P) - 1, 0)), np.nan)
-    edges = _Edges(checker, step_rad)
+    edges = _Edges(checker)
     accepted = 0
     if len(P) > 2:
         P, C = _greedy(edges, P, C)
@@ -167,4 +163,4 @@ def shortcut_path(checker, qs, certs, tries: int, max_step_rad: float | None, st
     P[0], P[-1] = qs[0], qs[-1]                    # bit-for-bit (they are never moved)
     info.update(points_after=int(len(P)), joint_length_after_rad=joint_length(P), random_accepted=int(accepted),
                 edges_checked=int(edges.n_edges))
-    return P, (C if edges.certifies and not np.isnan(C).any() else None), info
+    return P, (None if np.isnan(C).any() else C), info

@@ -1,0 +1,201 @@
+"""The shortcut stage (armdb.plan.shortcut, options.shortcut): every edge of a shortcut path
+free by the pinocchio + coal oracle at 0.25 deg with the margin kept, never longer in
+joint space, start and goal unchanged, the clearance report on the shortcut path; hand-made
+cases (a free straight line gives exactly start -> goal, an obstacle in the middle keeps a
+detour); the paper's Table 6 and Table 7 runs keep the unshortened paths."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from armdb.cli import main
+from armdb.cspace.exact import REPORT_TIGHT_M, Checker
+from armdb.errors import ArmdbError
+from armdb.pipeline import path_clearance, plan_path
+from armdb.pipeline.trajectory import joint_length
+from armdb.plan.shortcut import shortcut_path
+from armdb.plan.validate import path_collisions, tcp_path_length
+from armdb.scene import load_scene, parse_obstacles
+
+from oracle import PinOracle
+
+pytest.importorskip("pinocchio")
+
+MARGIN = 0.01
+QA = np.radians([-60, 30, -30, 0, 0.0])
+QB = np.radians([60, 30, -30, 0, 0.0])
+DETOUR = np.radians([0, -30, -30, 0, 0.0])      # the arm lowered: clear of the box below
+BOX = [{"type": "box", "center": [0.2, 0.0, 1.206], "size": 0.1}]    # the TCP at q1 = 0 on the straight move
+FAR = [{"type": "sphere", "center": [0.0, 0.0, 1.6], "radius": 0.05}]  # above the arm's reach
+
+
+def _certs(checker, qs):
+    certs = np.full((2, len(qs) - 1), np.nan)
+    edges, vert = path_collisions(checker, qs, np.radians(1.0), None, certs)
+    assert not (edges.any() or vert.any())           # the premise: a validated path
+    return certs
+
+
+def _oracle_ok(robot, obstacles, qs):
+    hit, clear = PinOracle(robot.urdf_path, parse_obstacles(obstacles)).polyline(qs, 0.25)
+    return not hit.any() and clear.min() >= MARGIN - 1e-6, clear.min()
+
+
+def _zigzag(points_per_edge=4):
+    """QA -> DETOUR -> QB with extra vertices on each edge, each pulled 5 deg off it in q3."""
+    out = [QA]
+    for a, b in ((QA, DETOUR), (DETOUR, QB)):
+        for t in np.linspace(0, 1, points_per_edge + 1)[1:]:
+            q = a + t * (b - a)
+            if t < 1:
+                q = q + np.radians([0, 0, 5, 0, 0]) * (1 if int(t * 8) % 2 else -1)
+            out.append(q)
+    return np.array(out)
+
+
+def test_free_straight_line_gives_exactly_start_to_goal(robot):
+    ch = Checker(robot, parse_obstacles(FAR), margin=MARGIN)
+    qs = _zigzag()
+    qs2, certs, info = shortcut_path(ch, qs, _certs(ch, qs), tries=20, max_step_rad=None)
+    assert qs2.shape == (2, 5)
+    np.testing.assert_array_equal(qs2[0], QA)
+    np.testing.assert_array_equal(qs2[1], QB)
+    assert certs.shape == (2, 1) and certs[0, 0] >= MARGIN
+    assert info["points_before"] == len(qs) and info["points_after"] == 2
+    # re-densified: six equal 20-deg pieces of the same line, ends bit for bit
+    qs3, certs3, _ = shortcut_path(ch, qs, _certs(ch, qs), tries=20, max_step_rad=np.radians(20))
+    np.testing.assert_allclose(qs3, np.linspace(QA, QB, 7), atol=1e-12)
+    assert qs3[0] is not QA and np.array_equal(qs3[0], QA) and np.array_equal(qs3[-1], QB)
+    assert certs3.shape == (2, 6) and (certs3[0] >= MARGIN).all()
+    assert _oracle_ok(robot, FAR, qs3)[0]
+
+
+def test_obstacle_in_the_middle_keeps_a_detour(robot):
+    obstacles = parse_obstacles(BOX)
+    ch = Checker(robot, obstacles, margin=MARGIN)
+    assert not ch.certify_edges(QA[None], QB[None]).ok[0]
+    assert PinOracle(robot.urdf_path, obstacles).polyline([QA, QB], 0.25)[0].any()   # the straight move hits
+    qs = _zigzag()
+    certs = _certs(ch, qs)
+    for tries in (0, 50):
+        out, c, info = shortcut_path(ch, qs, certs, tries=tries, max_step_rad=np.radians(30))
+        assert len(out) >= 3 and np.array_equal(out[0], QA) and np.array_equal(out[-1], QB)
+        assert joint_length(out) < joint_length(qs)
+        assert np.linalg.norm(out[1:-1] - QA, axis=1).min() > 0          # not the straight line
+        ok, smallest = _oracle_ok(robot, BOX, out)
+        assert ok, smallest
+        assert np.abs(np.diff(out, axis=0)).max() <= np.radians(30) + 1e-12
+        # each certificate is its own edge's: a lower bound of the oracle's clearance along it
+        po = PinOracle(robot.urdf_path, obstacles)
+        for k in range(len(out) - 1):
+            assert c[0, k] <= po.polyline(out[k:k + 2], 0.25)[1].min() + 1e-9
+        assert info["joint_length_after_rad"] == pytest.approx(joint_length(out))
+    assert info["random_accepted"] > 0
+
+
+def test_sampled_checks_keep_the_validated_path(robot, db20, family_files):
+    """With collision_check sampled the grid planners' paths are not shortcut (samples of a
+    grazing edge could miss an obstacle's corner): the path is the validated one."""
+    sc = load_scene(family_files[0])
+    opts = {"collision_check": "sampled", "fallback": "none"}
+    on = plan_path(robot, db20, sc, opts)
+    off = plan_path(robot, db20, sc, {**opts, "shortcut": False})
+    np.testing.assert_array_equal(on.waypoints_rad, off.waypoints_rad)
+    assert "certified" in on.info["shortcut"]["skipped"] and "shortcut" not in on.timings
+    with pytest.raises(ValueError, match="certifies motions"):
+        shortcut_path(Checker(robot, (), mode="sampled"), _zigzag(), None, 10, None)
+
+
+@pytest.fixture(scope="module")
+def family_files(robot, tmp_path_factory):
+    from armdb.experiments.scenegen import generate, write_scenes
+    d = tmp_path_factory.mktemp("shortcut-families")
+    write_scenes(generate(robot, ["table_pick", "bookshelf_small", "box"], 2, seed=3), d)
+    return sorted(d.glob("*.yaml"))
+
+
+@pytest.mark.parametrize("planner", ["split", "rrt"])
+def test_shortcut_paths_against_the_oracle(robot, db20, family_files, planner):
+    """Planned with and without the shortcut: same ends, never longer, free by the oracle
+    with the margin, and the clearance report and TCP length of the path returned."""
+    shorter = planned = 0
+    for f in family_files:
+        sc = load_scene(f)
+        try:
+            off = plan_path(robot, db20, sc, {"shortcut": False, "fallback": "none"}, planner=planner)
+        except ArmdbError:
+            continue
+        on = plan_path(robot, db20, sc, {"fallback": "none"}, planner=planner)
+        planned += 1
+        w, w0 = on.waypoints_rad, off.waypoints_rad
+        assert np.array_equal(w[0], w0[0]) and np.array_equal(w[-1], w0[-1])
+        assert np.array_equal(w[0], on.start.q) and np.array_equal(w[-1], on.goal.q)
+        assert np.array_equal(on.grid_path, off.grid_path) and on.info["shortcut"]["points_before"] == len(w0)
+        assert joint_length(w) <= joint_length(w0) + 1e-9
+        shorter += joint_length(w) < joint_length(w0) - 1e-6
+        hit, clear = PinOracle(robot.urdf_path, sc.obstacles).polyline(w, 0.25)
+        assert not hit.any() and clear.min() >= MARGIN - 1e-6, f.name
+        rep = on.clearance
+        assert rep["certified"] and MARGIN - 1e-9 <= rep["certified_m"] <= clear.min() + 1e-9
+        fresh = path_clearance(Checker(robot, sc.obstacles, margin=MARGIN), w)
+        assert abs(fresh["certified_m"] - rep["certified_m"]) <= 2 * REPORT_TIGHT_M
+        assert on.ee_length == pytest.approx(tcp_path_length(robot, w))
+        assert "shortcut" in on.timings and "shortcut" not in off.timings
+    assert planned >= 3 and shorter >= planned - 1
+
+
+def test_trajectories_through_shortcut_paths(robot, db20_path, family_files):
+    """End to end: the trajectory stage fits the shortcut path (few waypoints, long edges
+    split at 60 deg; or kept long) and certifies the spline; the oracle agrees at 0.25 deg."""
+    from armdb.pipeline import DatabaseSource, QueryRequest, query
+    from oracle import spline_samples
+    done = 0
+    for f in family_files[:3]:
+        for opts in ({}, {"shortcut_max_step_deg": None}):
+            try:
+                q = query(f, QueryRequest(options={"fallback": "none", **opts},
+                                          database=DatabaseSource(db=str(db20_path))), robot=robot)
+            except ArmdbError:
+                continue
+            tr = q.trajectory
+            np.testing.assert_array_equal(tr.input_waypoints, q.path.waypoints_rad)
+            assert q.path.info.get("shortcut") and q.data["metrics"]["certified"]
+            _, Q = spline_samples(tr.knots, tr.ctrl, 0.25)
+            hit, clear = PinOracle(robot.urdf_path, q.scene.obstacles).evaluate(Q)
+            assert not hit.any() and clear.min() >= MARGIN - 1e-6
+            done += 1
+    assert done >= 4
+
+
+def test_shortcut_option_is_listed_and_checked(tmp_path):
+    r = CliRunner().invoke(main, ["query", "--list-options"])
+    assert r.exit_code == 0 and "shortcut (default true)" in r.output and "shortcut_max_step_deg" in r.output
+    bad = CliRunner().invoke(main, ["query", "x.yaml", "--option", "shortcut=3"])
+    assert bad.exit_code == 2 and "--option shortcut=3: must be true or false" in bad.output and "Traceback" not in bad.output
+
+
+def test_table6_and_table7_run_the_paper_method(robot, db20):
+    """compare's paths are the unshortened ones plan_path gives with shortcut off; the
+    Table 7 runner passes shortcut off to run_query."""
+    from armdb.experiments.compare import PAPER_METHOD, random_scene, run_compare
+    from armdb.experiments.table7 import default_runner
+    out = run_compare(robot, db20, 3, seed=1)
+    assert out["options"] == {}
+    rng = np.random.default_rng(1)
+    differs = 0
+    for i, row in enumerate(out["scenes"]):
+        scene, cspace = random_scene(robot, db20, rng, i)
+        assert scene.raw == row["scene"]
+        for pl in ("split", "rrt"):
+            if not row[pl]["ok"]:
+                continue
+            off = plan_path(robot, cspace, scene, {"shortcut": False}, planner=pl, seed=1 + i)
+            np.testing.assert_array_equal(np.degrees(off.waypoints_rad).round(9), row[pl]["waypoints_deg"])
+            assert off.ee_length == row[pl]["ee_length_m"] and off.n_checks == row[pl]["n_checks"]
+            on = plan_path(robot, cspace, scene, {}, planner=pl, seed=1 + i)
+            differs += on.ee_length < off.ee_length - 1e-6
+    assert differs >= 1                      # the pin matters: shortcut on changes some path
+    assert PAPER_METHOD == {"shortcut": False} and default_runner().keywords == {"options": PAPER_METHOD}
+    json.dumps(out)
