@@ -34,6 +34,9 @@ FORMAT = "armdb.bench_planners/1"
 SHORTCUT_MODES = ("on", "off", "both")
 RAW = "_noshortcut"                   # the key suffix of a grid planner's row without the shortcut
 ORACLE_STEP_RAD = float(np.radians(0.5))
+# "no longer" up to this (m): TCP lengths are summed over samples at most 1 deg apart per edge, so
+# the same straight motion split into pieces (the shortcut's) measures up to ~1e-7 m apart
+TCP_TOL_M = 1e-6
 
 
 def family_of(scene) -> str:
@@ -152,7 +155,7 @@ def _targets(rows, ref="split", base="ompl") -> dict | None:
     return {"solved_share": share, "solved_share_ok": share is not None and share >= 0.95,
             "median_time_ok": None if t_ref is None or t_base is None else t_ref < t_base,
             "median_tcp_both": [l_ref, l_base],
-            "median_tcp_ok": None if l_ref is None or l_base is None else l_ref <= l_base}
+            "median_tcp_ok": None if l_ref is None or l_base is None else l_ref <= l_base + TCP_TOL_M}
 
 
 def summarize(rows, planners) -> dict:
