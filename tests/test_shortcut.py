@@ -173,7 +173,8 @@ def test_shortcut_option_is_listed_and_checked(tmp_path):
     r = CliRunner().invoke(main, ["query", "--list-options"])
     assert r.exit_code == 0 and "shortcut (default true)" in r.output and "shortcut_max_step_deg" in r.output
     bad = CliRunner().invoke(main, ["query", "x.yaml", "--option", "shortcut=3"])
-    assert bad.exit_code == 2 and "--option shortcut=3: must be true or false" in bad.output and "Traceback" not in bad.output
+    assert bad.exit_code == 2 and "--option shortcut=3: must be true or false" in bad.output
+    assert "Traceback" not in bad.output
 
 
 def test_table6_and_table7_run_the_paper_method(robot, db20):
@@ -199,3 +200,24 @@ def test_table6_and_table7_run_the_paper_method(robot, db20):
     assert differs >= 1                      # the pin matters: shortcut on changes some path
     assert PAPER_METHOD == {"shortcut": False} and default_runner().keywords == {"options": PAPER_METHOD}
     json.dumps(out)
+
+
+def test_bench_rows_with_and_without_the_shortcut(robot, db20, family_files):
+    """--shortcut both: each grid planner's row with the shortcut and NAME_noshortcut
+    without it, each the path plan_path gives with that setting."""
+    from armdb.experiments.planner_bench import format_bench, label, run_bench, variants
+    assert variants(("split", "ompl"), "both") == [("split", "split", {"shortcut": True}),
+                                                   ("split_noshortcut", "split", {"shortcut": False}),
+                                                   ("ompl", "ompl", {})]
+    assert variants(("rrt",), "off") == [("rrt", "rrt", {"shortcut": False})]
+    assert label("split_noshortcut") == "3-2 split (no sc)"
+    with pytest.raises(ArmdbError, match="shortcut must be one of on, off, both"):
+        variants(("split",), "maybe")
+    out = run_bench(robot, db20, family_files[:2], ("split",), independent=False, shortcut="both")
+    assert out["planners"] == ["split", "split_noshortcut"] and "(no sc)" in format_bench(out)
+    for row, f in zip(out["scenes"], family_files[:2]):
+        for key, on in (("split", True), ("split_noshortcut", False)):
+            if row[key]["ok"]:
+                p = plan_path(robot, db20, load_scene(f), {"fallback": "none", "shortcut": on},
+                              seed=family_files.index(f))
+                assert row[key]["tcp_length_m"] == p.ee_length and row[key]["points"] == len(p.waypoints_rad)

@@ -4,8 +4,9 @@
 planner (armdb.plan.registry), for the grid planners the shortcut stage (``shortcut``,
 armdb.plan.shortcut; options.shortcut, with certified checks only: with
 collision_check sampled the path stays as validated) and the path's clearance report
-(``path_clearance``, on the path returned), all on one StageClock: ``PathResult.timings`` and ``n_checks`` are its report (the clearance
-report's evaluations not counted in ``n_checks``).
+(``path_clearance``, on the path returned), all on one StageClock:
+``PathResult.timings`` and ``n_checks`` are its report (the clearance report's
+evaluations not counted in ``n_checks``).
 """
 
 from __future__ import annotations
@@ -29,7 +30,8 @@ from ..traj.trajfile import plain
 from .endpoints import resolve_endpoints
 from .extract import is_cspace, scene_cspace
 
-PATH_STAGES = ("extract", "ik") + registry.stage_names() + ("shortcut", "path_clearance")   # what a path's clock can report
+# what a path's clock can report
+PATH_STAGES = ("extract", "ik") + registry.stage_names() + ("shortcut", "path_clearance")
 
 
 def scene_label(scene: Scene) -> str:
