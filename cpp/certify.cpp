@@ -104,9 +104,41 @@ double cheap_bound(const Part& a, const Part& b, bool& exact, double& upper) {
   return std::max(d, gap_along(a, b, y - x));
 }
 
-// The gap along the direction between FCL's witness points; -inf when FCL reports contact.
-// `upper` is lowered to the distance between the witness points (projected onto primitives;
-// FCL's points on a mesh lie on its triangles), less the grown margins.
+// Whether x lies in the solid primitive p (on its surface, for a witness point).
+bool in_solid(const Part& p, const Vector3d& x) { return (project(p, x) - x).norm() <= 1e-7 + 1e-6 * p.size.maxCoeff(); }
+
+// FCL's witness points of a pair, in the world and in the order (a, b); false when they
+// cannot be read. Shape-shape and mesh-mesh pairs give them so. FCL 0.7 gives a mesh-shape
+// pair's mesh point first in either argument order: in the world for boxes and cylinders,
+// and for spheres as (the mesh's point in the mesh's frame, the sphere's in the sphere's).
+// A reading is taken when the shape's point lies on the shape and the two points are
+// FCL's distance apart.
+bool witness_points(const Part& a, const Part& b, const fcl::DistanceResultd& res, double dist, Vector3d& pa,
+                    Vector3d& pb) {
+  const Vector3d& n0 = res.nearest_points[0];
+  const Vector3d& n1 = res.nearest_points[1];
+  pa = n0;
+  pb = n1;
+  if ((a.kind == MESH) == (b.kind == MESH)) return true;
+  const bool ma = a.kind == MESH;
+  const Part& m = ma ? a : b;
+  const Part& s = ma ? b : a;
+  const Vector3d readings[3][2] = {{m.T * n0, s.T * n1}, {n0, n1}, {ma ? n0 : n1, ma ? n1 : n0}};
+  for (const auto& r : readings) {
+    const Vector3d &pm = r[0], &ps = r[1];
+    if (in_solid(s, ps) && std::abs((pm - ps).norm() - dist) <= 1e-6 + 1e-4 * dist) {
+      pa = ma ? pm : ps;
+      pb = ma ? ps : pm;
+      return true;
+    }
+  }
+  return false;
+}
+
+// The gap along the direction between FCL's witness points; -inf when FCL reports contact
+// or its points cannot be read. `upper` is lowered to the distance between the witness
+// points (projected onto primitives; FCL's points on a mesh lie on its triangles), less
+// the grown margins.
 double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, double& dist, double& upper) {
   fcl::DistanceRequestd req;
   req.enable_nearest_points = true;
@@ -114,11 +146,12 @@ double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, doub
   fcl::DistanceResultd res;
   fcl::distance(a.fcl, a.T, b.fcl, b.T, req, res);
   dist = res.min_distance;
-  if (!(dist > 0)) return -kInf;
-  const Vector3d pa = a.kind == MESH ? res.nearest_points[0] : project(a, res.nearest_points[0]);
-  const Vector3d pb = b.kind == MESH ? res.nearest_points[1] : project(b, res.nearest_points[1]);
+  Vector3d wa, wb;
+  if (!(dist > 0) || !witness_points(a, b, res, dist, wa, wb)) return -kInf;
+  const Vector3d pa = a.kind == MESH ? wa : project(a, wa);
+  const Vector3d pb = b.kind == MESH ? wb : project(b, wb);
   upper = std::min(upper, std::max(0.0, (pb - pa).norm() - a.grow - b.grow));
-  return gap_along(a, b, res.nearest_points[1] - res.nearest_points[0]);
+  return gap_along(a, b, wb - wa);
 }
 
 }  // namespace

@@ -407,3 +407,42 @@ def test_narrow_shelf_scenes_are_collision_free_by_the_oracle(request, robot, pl
         m = q.summary["metrics"]
         assert 0.01 - 1e-9 <= m["certified_clearance_m"] <= clear.min() + 1e-9, seed
     assert solved >= 10
+
+
+def test_mesh_obstacle_bounds_bracket_the_oracle_distance(robot):
+    """Posed mesh obstacles (a turned box and an icosphere as triangles) beside the shipped
+    arm: per edge the certified clearance is at most the oracle's (coal on the same
+    triangles) minimum over samples 0.05 deg apart and, refined, within 1 mm of it; the
+    closest distance the certifier reports (FCL's witness points, read in the world) is an
+    upper bound of the true minimum: not below the oracle's sampled one by more than the
+    samples' spacing allows, and within 1 mm above it."""
+    import trimesh.creation
+    from armdb.pipeline.search import path_clearance
+    ico = trimesh.creation.icosphere(subdivisions=2, radius=0.05)
+    box = trimesh.creation.box(extents=(0.06, 0.2, 0.04))
+    rng = np.random.default_rng(5)
+    checked = 0
+    for k in range(6):
+        m = (ico, box)[k % 2]
+        q0 = rng.uniform(robot.lower, robot.upper) * 0.6
+        tcp = robot.tcp(q0)
+        d = {"type": "mesh", "vertices": m.vertices.tolist(), "faces": m.faces.tolist(),
+             "center": (tcp + rng.normal(0, 0.05, 3) + np.array([0, 0, 0.12])).tolist(),
+             "rpy_deg": rng.uniform(-180, 180, 3).tolist()}
+        scene = parse_scene({"obstacles": [d], "start": {"joints_deg": [0] * 5}, "goal": {"joints_deg": [0] * 5}})
+        ch, oracle = Checker(robot, scene.obstacles, margin=0.0), PinOracle(robot.urdf_path, [d])
+        qa = q0 + rng.normal(0, np.radians(3), (6, 5))
+        qb = qa + rng.normal(0, np.radians(6), qa.shape)
+        qa, qb = np.clip(qa, robot.lower, robot.upper), np.clip(qb, robot.lower, robot.upper)
+        for a, b in zip(qa, qb):
+            hit, clear = oracle.polyline([a, b], 0.05)
+            if hit.any():
+                continue
+            rep = path_clearance(ch, np.array([a, b]))
+            assert rep["certified"], rep
+            assert rep["certified_m"] <= clear.min() + 1e-9
+            assert clear.min() - 1e-3 <= rep["certified_m"]
+            # between two oracle samples 0.05 deg apart the distance changes by < 0.5 mm
+            assert clear.min() - 5e-4 <= rep["closest_m"] <= clear.min() + 1e-3
+            checked += 1
+    assert checked >= 20
