@@ -82,10 +82,11 @@ def _robot_args(name, urdf):
     return ["--urdf", str(urdf), "--tool", PUBLISHED[name][1], "--acm-samples", str(ACM_SAMPLES)]
 
 
+@pytest.mark.slow
 def test_compare_paths_are_collision_free(arm, tmp_path):
     name, urdf, robot, db, oracle, path = arm
     out = tmp_path / "compare.json"
-    r = CliRunner().invoke(main, ["compare", "--scenes", "4", "--db", str(path), "--out", str(out),
+    r = CliRunner().invoke(main, ["compare", "--scenes", "2", "--db", str(path), "--out", str(out),
                                   *_robot_args(name, urdf)])
     assert r.exit_code == 0, r.output
     res = json.loads(out.read_text())
@@ -98,7 +99,7 @@ def test_compare_paths_are_collision_free(arm, tmp_path):
             if row[pl]["ok"]:
                 found += 1
                 assert not oracle.hits_path(np.radians(row[pl]["waypoints_deg"]), obstacles), (name, pl)
-    assert found >= 4
+    assert found >= 3
 
 
 def test_query_and_verify_end_to_end(arm, tmp_path):

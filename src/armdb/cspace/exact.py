@@ -44,8 +44,8 @@ REPORT_TIGHT_M = 5e-4       # reported clearance bounds are within this of the s
 # ... unless the report's refinement runs out of configurations first (it then keeps the
 # bound it has, still a lower bound): per edge and per trajectory. A mesh arm's
 # configuration costs about a millisecond, a primitive arm's microseconds.
-REPORT_MAX_EVALS = 2000
-REPORT_MAX_EVALS_SPLINE = 20000
+REPORT_MAX_EVALS = 200
+REPORT_MAX_EVALS_SPLINE = 5000
 MAX_EVALS = 100000          # the C++ core's default: configurations per edge or trajectory
 
 

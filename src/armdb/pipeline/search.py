@@ -228,10 +228,27 @@ def path_clearance(checker, qs, known=None) -> dict:
     if checker.n_obstacles:
         # only the edges that may hold the path's minimum are refined, to the closest distance found
         cap = float(seen.min())
-        low = np.flatnonzero(clearance < cap - exact.REPORT_TIGHT_M)
-        t = checker.certify_edges(qs[low], qs[low + 1], tight=exact.REPORT_TIGHT_M, cap=cap,
-                                  max_evals=exact.REPORT_MAX_EVALS)
-        refined = np.where(t.ok, np.maximum(t.clearance, clearance[low]), clearance[low])   # out of budget: as validated
-        out["certified_m"] = float(min(np.delete(clearance, low).min(initial=np.inf), refined.min(initial=np.inf)))
-        out["closest_m"] = float(min(cap, t.seen.min(initial=np.inf)))
+        out["certified_m"], out["closest_m"] = _refined_minimum(checker, qs, clearance, cap)
     return out
+
+
+def _refined_minimum(checker, qs, clearance, cap, batch: int = 4) -> tuple[float, float]:
+    """(certified lower bound, closest distance found) of the path's clearance, the edges
+    whose validated bound ``clearance`` lies below ``cap`` - REPORT_TIGHT_M refined in
+    ascending order of that bound, ``batch`` at a time, until the next bound is no lower
+    than the refined minimum (refining it could not lower the minimum: the same result
+    as refining them all)."""
+    low = np.flatnonzero(clearance < cap - exact.REPORT_TIGHT_M)
+    low = low[np.argsort(clearance[low], kind="stable")]
+    best = float(np.delete(clearance, low).min(initial=np.inf))
+    closest = cap
+    for k in range(0, len(low), batch):
+        idx = low[k:k + batch]
+        if clearance[idx[0]] >= best:
+            break
+        t = checker.certify_edges(qs[idx], qs[idx + 1], tight=exact.REPORT_TIGHT_M, cap=cap,
+                                  max_evals=exact.REPORT_MAX_EVALS)
+        refined = np.where(t.ok, np.maximum(t.clearance, clearance[idx]), clearance[idx])   # out of budget: as validated
+        best = min(best, float(refined.min()))
+        closest = min(closest, float(t.seen.min()))
+    return best, float(closest)
