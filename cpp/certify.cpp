@@ -107,38 +107,41 @@ double cheap_bound(const Part& a, const Part& b, bool& exact, double& upper) {
 // Whether x lies in the solid primitive p (on its surface, for a witness point).
 bool in_solid(const Part& p, const Vector3d& x) { return (project(p, x) - x).norm() <= 1e-7 + 1e-6 * p.size.maxCoeff(); }
 
-// FCL's witness points of a pair, in the world and in the order (a, b); false when they
-// cannot be read. Shape-shape and mesh-mesh pairs give them so. FCL 0.7 gives a mesh-shape
-// pair's mesh point first in either argument order: in the world for boxes and cylinders,
-// and for spheres as (the mesh's point in the mesh's frame, the sphere's in the sphere's).
-// A reading is taken when the shape's point lies on the shape and the two points are
-// FCL's distance apart.
-bool witness_points(const Part& a, const Part& b, const fcl::DistanceResultd& res, double dist, Vector3d& pa,
-                    Vector3d& pb) {
+// FCL's witness points of a pair, read in the world and in the order (a, b). Shape-shape
+// and mesh-mesh pairs give them so. FCL 0.7 gives a mesh-shape pair's mesh point first in
+// either argument order: in the world for boxes and cylinders, and for spheres as (the
+// mesh's point in the mesh's frame, the sphere's in the sphere's). Returns the number of
+// readings (1, or 3 for a mesh-shape pair: mesh frame, world mesh first, world in order)
+// and, in `verified`, the first whose shape point lies on the shape with the two points
+// FCL's distance apart (-1: none).
+int witness_readings(const Part& a, const Part& b, const fcl::DistanceResultd& res, double dist, Vector3d (*r)[2],
+                     int& verified) {
   const Vector3d& n0 = res.nearest_points[0];
   const Vector3d& n1 = res.nearest_points[1];
-  pa = n0;
-  pb = n1;
-  if ((a.kind == MESH) == (b.kind == MESH)) return true;
+  verified = -1;
+  if ((a.kind == MESH) == (b.kind == MESH)) {
+    r[0][0] = n0;
+    r[0][1] = n1;
+    verified = 0;
+    return 1;
+  }
   const bool ma = a.kind == MESH;
   const Part& m = ma ? a : b;
   const Part& s = ma ? b : a;
-  const Vector3d readings[3][2] = {{m.T * n0, s.T * n1}, {n0, n1}, {ma ? n0 : n1, ma ? n1 : n0}};
-  for (const auto& r : readings) {
-    const Vector3d &pm = r[0], &ps = r[1];
-    if (in_solid(s, ps) && std::abs((pm - ps).norm() - dist) <= 1e-6 + 1e-4 * dist) {
-      pa = ma ? pm : ps;
-      pb = ma ? ps : pm;
-      return true;
-    }
+  const Vector3d pm[3] = {m.T * n0, n0, ma ? n0 : n1}, ps[3] = {s.T * n1, n1, ma ? n1 : n0};
+  for (int k = 0; k < 3; ++k) {
+    r[k][0] = ma ? pm[k] : ps[k];
+    r[k][1] = ma ? ps[k] : pm[k];
+    if (verified < 0 && in_solid(s, ps[k]) && std::abs((pm[k] - ps[k]).norm() - dist) <= 1e-6 + 1e-4 * dist)
+      verified = k;
   }
-  return false;
+  return 3;
 }
 
-// The gap along the direction between FCL's witness points; -inf when FCL reports contact
-// or its points cannot be read. `upper` is lowered to the distance between the witness
-// points (projected onto primitives; FCL's points on a mesh lie on its triangles), less
-// the grown margins.
+// The best gap along the directions between FCL's witness points in each reading (any
+// direction gives a lower bound); -inf when FCL reports contact. `upper` is lowered to the
+// distance between the verified reading's points (projected onto primitives; FCL's points
+// on a mesh lie on its triangles), less the grown margins.
 double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, double& dist, double& upper) {
   fcl::DistanceRequestd req;
   req.enable_nearest_points = true;
@@ -146,12 +149,18 @@ double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, doub
   fcl::DistanceResultd res;
   fcl::distance(a.fcl, a.T, b.fcl, b.T, req, res);
   dist = res.min_distance;
-  Vector3d wa, wb;
-  if (!(dist > 0) || !witness_points(a, b, res, dist, wa, wb)) return -kInf;
-  const Vector3d pa = a.kind == MESH ? wa : project(a, wa);
-  const Vector3d pb = b.kind == MESH ? wb : project(b, wb);
-  upper = std::min(upper, std::max(0.0, (pb - pa).norm() - a.grow - b.grow));
-  return gap_along(a, b, wb - wa);
+  if (!(dist > 0)) return -kInf;
+  Vector3d r[3][2];
+  int verified;
+  const int n = witness_readings(a, b, res, dist, r, verified);
+  double g = -kInf;
+  for (int k = 0; k < n; ++k) g = std::max(g, gap_along(a, b, r[k][1] - r[k][0]));
+  if (verified >= 0) {
+    const Vector3d pa = a.kind == MESH ? r[verified][0] : project(a, r[verified][0]);
+    const Vector3d pb = b.kind == MESH ? r[verified][1] : project(b, r[verified][1]);
+    upper = std::min(upper, std::max(0.0, (pb - pa).norm() - a.grow - b.grow));
+  }
+  return g;
 }
 
 }  // namespace
@@ -317,6 +326,9 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
   double dist;
   if (level >= 2) d = std::max(d, witness_gap(a, b, fcl::GST_INDEP, dist, upper));
   if (level >= 3) d = std::max(d, witness_gap(a, b, fcl::GST_LIBCCD, dist, upper));
+  // two of the arm's own meshes: FCL's distance of their triangles (no GJK) bounds them
+  // where their convex hulls overlap, as its contact test (check_self) decides contact
+  if (level >= 2 && pr.kind == PAIR_SELF && a.kind == MESH && b.kind == MESH && dist > 0) d = std::max(d, dist);
   final = level >= 3;
   return d;
 }

@@ -17,10 +17,9 @@ def _stored_robot(path):
     ACM), or, for files without one, the robot of the URDF text it stores; the shipped arm
     when neither loads (opening the database then says what is wrong)."""
     import json
-    import tempfile
     from ..db.store import file_attr, file_urdf_text
     from ..errors import RobotError
-    from ..model.robot import load_described, load_robot
+    from ..model.robot import load_described, load_robot, robot_from_text
     desc = file_attr(Path(path), "model")
     if desc:
         try:
@@ -30,12 +29,10 @@ def _stored_robot(path):
                                 f"options") from None
     text = file_urdf_text(Path(path))
     if text is not None:
-        with tempfile.TemporaryDirectory() as tmp:
-            (Path(tmp) / "stored.urdf").write_text(text)
-            try:
-                return load_robot(Path(tmp) / "stored.urdf")
-            except RobotError:
-                pass
+        try:
+            return robot_from_text(text, Path(path).with_suffix(".stored.urdf"))
+        except RobotError:
+            pass
     return load_robot(None)
 
 

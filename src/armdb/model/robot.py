@@ -227,11 +227,19 @@ def load_robot(path: str | Path | None = None, choices: ModelChoices | None = No
     ``acm``: the allowed-collision matrix if known (a database stores it); otherwise it is
     computed (model/acm.py) and cached under the armdb cache directory."""
     path = Path(path) if path is not None else default_urdf()
-    choices = choices or ModelChoices()
     try:
         text = path.read_text()
     except OSError as e:
         raise RobotError(f"{path}: cannot read URDF ({e.strerror})") from None
+    return robot_from_text(text, path, choices, package_paths, acm)
+
+
+def robot_from_text(text: str, path: str | Path, choices: ModelChoices | None = None,
+                    package_paths=(), acm: ACM | None = None) -> RobotModel:
+    """load_robot of URDF ``text`` already read; ``path`` names it in messages and is where
+    relative mesh files and the limits file are looked for."""
+    path = Path(path)
+    choices = choices or ModelChoices()
     parsed = parse_urdf(text, str(path))
     package_paths = tuple(str(p) for p in package_paths)
     meshes = load_meshes(parsed, path, PackageResolver(package_paths))
