@@ -138,8 +138,9 @@ int witness_readings(const Part& a, const Part& b, const fcl::DistanceResultd& r
   return 3;
 }
 
-// The best gap along the directions between FCL's witness points in each reading (any
-// direction gives a lower bound); -inf when FCL reports contact. `upper` is lowered to the
+// The gap along the direction between FCL's witness points in the verified reading, else
+// the best over every reading's (any direction gives a lower bound); -inf when FCL reports
+// contact. `upper` is lowered to the
 // distance between the verified reading's points (projected onto primitives; FCL's points
 // on a mesh lie on its triangles), less the grown margins.
 double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, double& dist, double& upper) {
@@ -153,14 +154,15 @@ double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, doub
   Vector3d r[3][2];
   int verified;
   const int n = witness_readings(a, b, res, dist, r, verified);
-  double g = -kInf;
-  for (int k = 0; k < n; ++k) g = std::max(g, gap_along(a, b, r[k][1] - r[k][0]));
-  if (verified >= 0) {
-    const Vector3d pa = a.kind == MESH ? r[verified][0] : project(a, r[verified][0]);
-    const Vector3d pb = b.kind == MESH ? r[verified][1] : project(b, r[verified][1]);
-    upper = std::min(upper, std::max(0.0, (pb - pa).norm() - a.grow - b.grow));
+  if (verified < 0) {                 // no reading verified: the best of their directions
+    double g = -kInf;
+    for (int k = 0; k < n; ++k) g = std::max(g, gap_along(a, b, r[k][1] - r[k][0]));
+    return g;
   }
-  return g;
+  const Vector3d pa = a.kind == MESH ? r[verified][0] : project(a, r[verified][0]);
+  const Vector3d pb = b.kind == MESH ? r[verified][1] : project(b, r[verified][1]);
+  upper = std::min(upper, std::max(0.0, (pb - pa).norm() - a.grow - b.grow));
+  return gap_along(a, b, r[verified][1] - r[verified][0]);
 }
 
 }  // namespace

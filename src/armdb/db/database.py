@@ -328,10 +328,10 @@ class Database:
         poses = np.array([s.pose for s in prim], dtype=np.float64).reshape(-1, 4, 4)
         sizes = np.array([s.size for s in prim], dtype=np.float64).reshape(-1, 3)
         groups, vox = _core.voxelize_turned(kinds, poses, sizes, self._turns, vg.origin, vg.edge, vg.shape, vg.morton)
-        meshes = [s for s in shapes if s.kind not in _TURNED_IN_CORE]
-        if not meshes:
+        others = [s for s in shapes if s.kind not in _TURNED_IN_CORE]
+        if not others:
             return groups, vox
-        per = [np.unique(np.concatenate([vox[groups[k]:groups[k + 1]]] + [m.posed(W).voxelize(vg) for m in meshes]))
+        per = [np.unique(np.concatenate([vox[groups[k]:groups[k + 1]]] + [m.posed(W).voxelize(vg) for m in others]))
                for k, W in enumerate(self._turns)]
         return np.cumsum([0] + [len(x) for x in per]), np.concatenate(per)
 

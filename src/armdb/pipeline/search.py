@@ -207,7 +207,7 @@ def path_clearance(checker, qs, known=None) -> dict:
     None without obstacles or when an edge is not certified: ``certified`` False and
     ``uncertified_edge`` its index then) and ``closest_m`` the smallest distance between the
     arm and an obstacle the certification found (an upper bound of the true minimum: the
-    two are within REPORT_TIGHT_M of it). All None for a checker that cannot certify.
+    two are within REPORT_TIGHT_M of it unless an edge's budget ran out). All None for a checker that cannot certify.
     known: (2, M-1) the certified clearance and closest distance seen of every edge, from
     the validation by the same checker (PlanResult.certificates): the edges are not
     certified a second time then, only the ones that may hold the minimum refined."""
