@@ -1,8 +1,10 @@
 """The shortcut stage (armdb.plan.shortcut, options.shortcut): every edge of a shortcut path
 free by the pinocchio + coal oracle at 0.25 deg with the margin kept, never longer in
-joint space, start and goal unchanged, the clearance report on the shortcut path; hand-made
-cases (a free straight line gives exactly start -> goal, an obstacle in the middle keeps a
-detour); the paper's Table 6 and Table 7 runs keep the unshortened paths."""
+joint space nor in TCP path length (pinocchio's forward kinematics of the URDF), start and
+goal unchanged, the clearance report on the shortcut path; hand-made cases (a free
+straight line gives exactly start -> goal, an obstacle in the middle keeps a detour, the
+relax pass pulls a deep detour in toward the obstacle, a straight edge with a longer TCP
+path is refused); the paper's Table 6 and Table 7 runs keep the unshortened paths."""
 
 import json
 
@@ -19,7 +21,7 @@ from armdb.plan.shortcut import shortcut_path
 from armdb.plan.validate import path_collisions, tcp_path_length
 from armdb.scene import load_scene, parse_obstacles
 
-from oracle import PinOracle
+from oracle import PinOracle, polyline_samples
 
 pytest.importorskip("pinocchio")
 
@@ -29,6 +31,7 @@ QB = np.radians([60, 30, -30, 0, 0.0])
 DETOUR = np.radians([0, -30, -30, 0, 0.0])      # the arm lowered: clear of the box below
 BOX = [{"type": "box", "center": [0.2, 0.0, 1.206], "size": 0.1}]    # the TCP at q1 = 0 on the straight move
 FAR = [{"type": "sphere", "center": [0.0, 0.0, 1.6], "radius": 0.05}]  # above the arm's reach
+TCP_SAMPLING_M = 1e-3       # m: sampled at 1 and at 0.25 deg, these paths' TCP lengths differ by < 3e-4 m
 
 
 def _certs(checker, qs):
@@ -41,6 +44,20 @@ def _certs(checker, qs):
 def _oracle_ok(robot, obstacles, qs):
     hit, clear = PinOracle(robot.urdf_path, parse_obstacles(obstacles)).polyline(qs, 0.25)
     return not hit.any() and clear.min() >= MARGIN - 1e-6, clear.min()
+
+
+def _pin_tcp(robot, qs, step_deg=0.25):
+    """The TCP's path length (m) along the polyline qs sampled <= step_deg, and its positions:
+    pinocchio's forward kinematics of the URDF to the tool frame."""
+    import pinocchio as pin
+    model = pin.buildModelFromUrdf(str(robot.urdf_path), mimic=True)
+    data, fid = model.createData(), model.getFrameId(robot.tool_link)
+    P = []
+    for q in polyline_samples(qs, step_deg):
+        pin.framesForwardKinematics(model, data, q)
+        P.append(data.oMf[fid].translation.copy())
+    P = np.array(P)
+    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()), P
 
 
 def _zigzag(points_per_edge=4):
@@ -95,6 +112,43 @@ def test_obstacle_in_the_middle_keeps_a_detour(robot):
     assert info["random_accepted"] > 0
 
 
+def test_relax_pulls_a_deep_detour_toward_the_obstacle(robot):
+    """QA -> DEEP -> QB around the box: no straight join is free (tries 0: greedy and relax
+    only), so the detour stays, its vertex moved toward the midpoint of QA and QB (on the
+    segment from DEEP to it: the TCP's lowest point rises), a shorter TCP path by pinocchio."""
+    deep = np.radians([0, -60, -30, 0, 0.0])
+    ch = Checker(robot, parse_obstacles(BOX), margin=MARGIN)
+    qs = np.array([QA, deep, QB])
+    out, c, info = shortcut_path(ch, qs, _certs(ch, qs), tries=0, max_step_rad=None)
+    assert len(out) == 3 and info["relax_moves"] > 0
+    mid = (QA + QB) / 2
+    t = np.dot(out[1] - deep, mid - deep) / np.dot(mid - deep, mid - deep)
+    assert 0.1 < t < 1 and np.allclose(out[1], deep + t * (mid - deep), atol=1e-12)
+    (l_in, p_in), (l_out, p_out) = _pin_tcp(robot, qs), _pin_tcp(robot, out)
+    assert l_out < l_in - 0.05 and p_out[:, 2].min() > p_in[:, 2].min() + 0.05
+    assert info["tcp_length_after_m"] == pytest.approx(l_out, abs=1e-3)
+    assert joint_length(out) < joint_length(qs)
+    ok, smallest = _oracle_ok(robot, BOX, out)
+    assert ok, smallest
+
+
+def test_a_straight_edge_with_a_longer_tcp_path_is_refused(robot):
+    """Base turned 300 deg with the arm out (the TCP sweeps a 4.5 m arc) against the same
+    via the arm upright (the TCP near the base's axis): the straight edge is shorter in
+    joint space, longer for the TCP (both by pinocchio), so the path keeps a vertex."""
+    qa, qb = np.radians([-150, 60, 0, 0, 0.0]), np.radians([150, 60, 0, 0, 0.0])
+    qs = np.array([qa, np.zeros(5), qb])
+    assert joint_length([qa, qb]) < joint_length(qs)
+    assert _pin_tcp(robot, [qa, qb])[0] > _pin_tcp(robot, qs)[0] + 1.0
+    ch = Checker(robot, parse_obstacles(FAR), margin=MARGIN)
+    assert ch.certify_edges(qa[None], qb[None]).ok[0]                 # the straight edge is free
+    out, _, info = shortcut_path(ch, qs, _certs(ch, qs), tries=50, max_step_rad=None)
+    assert len(out) >= 3 and np.array_equal(out[0], qa) and np.array_equal(out[-1], qb)
+    assert _pin_tcp(robot, out)[0] <= _pin_tcp(robot, qs)[0] + 1e-6
+    assert joint_length(out) <= joint_length(qs) + 1e-12
+    assert _oracle_ok(robot, FAR, out)[0]
+
+
 def test_sampled_checks_keep_the_validated_path(robot, db20, family_files):
     """With collision_check sampled the grid planners' paths are not shortcut (samples of a
     grazing edge could miss an obstacle's corner): the path is the validated one."""
@@ -144,6 +198,32 @@ def test_shortcut_paths_against_the_oracle(robot, db20, family_files, planner):
         assert on.ee_length == pytest.approx(tcp_path_length(robot, w))
         assert "shortcut" in on.timings and "shortcut" not in off.timings
     assert planned >= 3 and shorter >= planned - 1
+
+
+def test_tcp_path_never_longer_against_pinocchio(robot, db20, family_files):
+    """The split's validated paths shortcut directly: the TCP path length by pinocchio at
+    0.25 deg never grows (the stage measures at 1 deg: sampling differences are far below
+    TCP_SAMPLING_M), shrinks on most scenes, and every edge is free by the oracle."""
+    shorter = done = 0
+    for i, f in enumerate(family_files):
+        sc = load_scene(f)
+        try:
+            off = plan_path(robot, db20, sc, {"shortcut": False, "fallback": "none"}, seed=i)
+        except ArmdbError:
+            continue
+        ch = Checker(robot, sc.obstacles, margin=MARGIN)
+        w0 = off.waypoints_rad
+        out, c, info = shortcut_path(ch, w0, _certs(ch, w0), tries=50, max_step_rad=np.radians(60), seed=i)
+        l0, l1 = _pin_tcp(robot, w0)[0], _pin_tcp(robot, out)[0]
+        assert l1 <= l0 + TCP_SAMPLING_M, (f.name, l0, l1)
+        assert info["tcp_length_after_m"] <= info["tcp_length_before_m"] + 1e-6
+        assert joint_length(out) <= joint_length(w0) + 1e-9
+        shorter += l1 < l0 - 1e-3
+        hit, clear = PinOracle(robot.urdf_path, sc.obstacles).polyline(out, 0.25)
+        assert not hit.any() and clear.min() >= MARGIN - 1e-6, f.name
+        assert c is not None and (c[0] >= MARGIN - 1e-9).all()
+        done += 1
+    assert done >= 4 and shorter >= done - 1
 
 
 def test_trajectories_through_shortcut_paths(robot, db20_path, family_files):

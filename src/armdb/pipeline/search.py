@@ -187,7 +187,8 @@ def _plan_once(robot, db_or_cspace, scene: Scene, settings: Settings, entry, see
     if entry.needs_database and sc.enabled:
         if exact.certifies(checker):
             with clock.stage("shortcut"):
-                qs, certs, info["shortcut"] = shortcut_path(checker, qs, certs, sc.tries, sc.max_step_rad, seed)
+                qs, certs, info["shortcut"] = shortcut_path(checker, qs, certs, sc.tries, sc.max_step_rad, seed,
+                                                            settings.check.step_rad)
         else:
             info["shortcut"] = {"skipped": "the shortcut needs certified edge checks (collision_check: certified)"}
     ee = tcp_path_length(robot, qs, settings.check.step_rad, robot.chain)

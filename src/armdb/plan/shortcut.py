@@ -2,24 +2,37 @@
 
 The grid planners' paths run through grid points (20 deg apart for arm5), so they are
 polylines with corners the straight motion would not need. ``shortcut_path`` shortens
-such a path in three passes, each keeping the exact start and goal:
+such a path in four passes, each keeping the exact start and goal:
 
 1. greedy: from the start, the straight edge to the farthest later vertex the checker
    accepts, then on from that vertex to the goal;
 2. ``tries`` seeded random shortcuts: two points drawn uniformly by joint-space arc length
    on the polyline (on its edges, not only its vertices) are joined by a straight edge
-   when that shortens the path and the checker accepts the new edge and the two pieces of
-   the edges the points lie on; then the greedy pass once more;
-3. re-densify: an edge on which some joint moves more than ``max_step_rad`` is split into
+   when the checker accepts the new edge and the two pieces of the edges the points lie
+   on; then the greedy pass once more;
+3. relax: each interior vertex is moved toward the midpoint of its neighbours (the whole
+   way, 1/2, 1/4 or 1/8: the shortest TCP path of the moves that gain and whose two new
+   edges the checker accepts); rounds until none moves (at most RELAX_ROUNDS), then the
+   greedy pass once more;
+4. re-densify: an edge on which some joint moves more than ``max_step_rad`` is split into
    equal pieces (the trajectory stage fits its spline through the vertices, and close
    vertices keep it near the certified polyline).
+
+The objective is two-fold: neither the joint-space length (Euclidean, rad) nor the TCP
+path length (m; the tool centre point's path, each edge sampled at most ``tcp_step_rad``
+apart per joint, as ``plan.validate.tcp_path_length`` measures it) may grow. A change
+of passes 1-3 is made only when it keeps both and shortens one of them (a straight edge is
+never longer in joint space than the polyline it replaces, and a vertex moved toward its
+neighbours' midpoint never lengthens its two edges: their sum is convex in the vertex
+with its minimum at the midpoint), so the result is never longer than the input by
+either measure (re-densifying splits straight edges; their TCP length changes by sampling
+alone, well below a micrometre).
 
 The checker must certify motions (armdb.cspace.exact.Checker in mode "certified"): a
 shortcut edge grazes the obstacles by construction, where samples of it (mode "sampled")
 could pass between an obstacle's corner and miss it. Every edge of the result carries its
 own certificate (certified clearance, closest distance seen): a kept edge the one
-validation gave it, every new edge and piece one certified here. No pass makes the path
-longer in joint space (Euclidean, rad).
+validation gave it, every new edge and piece one certified here.
 """
 
 from __future__ import annotations
@@ -27,9 +40,13 @@ from __future__ import annotations
 import numpy as np
 
 from ..cspace.exact import certifies
+from .validate import edge_samples
 
 GREEDY_CHUNK = 8            # candidate edges certified per call in the greedy pass
 SAME_TOL = 1e-12            # rad: points this close are one vertex
+GAIN_TOL = 1e-9             # rad or m: a change shorter by less is no gain
+RELAX_STEPS = (1.0, 0.5, 0.25, 0.125)  # relax: fractions of the way to a vertex's neighbours' midpoint
+RELAX_ROUNDS = 4
 
 
 def joint_length(qs) -> float:
@@ -38,10 +55,13 @@ def joint_length(qs) -> float:
 
 
 class _Edges:
-    """Edge certification by one checker: (certified (E,), certificates (2, E))."""
+    """Edge certification by one checker, (certified (E,), certificates (2, E)), and the
+    TCP lengths (m) of straight edges, sampled at most tcp_step_rad apart per joint."""
 
-    def __init__(self, checker):
+    def __init__(self, checker, tcp_step_rad: float):
         self.checker = checker
+        self.robot = checker.robot
+        self.step = float(tcp_step_rad)
         self.n_edges = 0
 
     def __call__(self, qa, qb):
@@ -50,32 +70,54 @@ class _Edges:
         c = self.checker.certify_edges(qa, qb)
         return c.ok, np.stack([c.clearance, c.seen])
 
+    def tcp(self, qa, qb) -> np.ndarray:
+        qa, qb = np.atleast_2d(qa), np.atleast_2d(qb)
+        s, e = edge_samples(qa, qb, self.step)
+        r = self.robot
+        p = (r.chain.fk(s)[:, r.dof] @ r.tool)[:, :3, 3]
+        same = e[1:] == e[:-1]
+        d = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        return np.bincount(e[1:][same], weights=d[same], minlength=len(qa))
 
-def _greedy(edges: _Edges, P: np.ndarray, C: np.ndarray):
-    """Vertices and certificates after joining each kept vertex to the farthest later one
-    an accepted straight edge reaches (the goal first, then GREEDY_CHUNK at a time)."""
-    keep, cert = [0], []
+
+def _greedy(edges: _Edges, P: np.ndarray, C: np.ndarray, L: np.ndarray):
+    """(P, C, L) after joining each kept vertex to the farthest later one an accepted
+    straight edge reaches without a longer TCP path (the goal first, then GREEDY_CHUNK at
+    a time)."""
+    keep, cert, tcp = [0], [], []
+    cumL = np.concatenate([[0.0], np.cumsum(L)])
     i, m = 0, len(P)
     while i < m - 1:
-        nxt, c_nxt = i + 1, C[:, i]
+        nxt, c_nxt, l_nxt = i + 1, C[:, i], L[i]
         cands = np.arange(m - 1, i + 1, -1)
         chunks = [cands[:1]] + [cands[k:k + GREEDY_CHUNK] for k in range(1, len(cands), GREEDY_CHUNK)]
         for js in chunks:
             if not len(js):
                 continue
+            lj = edges.tcp(np.repeat(P[i][None], len(js), axis=0), P[js])
+            fit = lj <= cumL[js] - cumL[i]
+            js, lj = js[fit], lj[fit]
+            if not len(js):
+                continue
             ok, c = edges(np.repeat(P[i][None], len(js), axis=0), P[js])
             if ok.any():
                 k = int(np.argmax(ok))
-                nxt, c_nxt = int(js[k]), c[:, k]
+                nxt, c_nxt, l_nxt = int(js[k]), c[:, k], lj[k]
                 break
         keep.append(nxt)
         cert.append(c_nxt)
+        tcp.append(l_nxt)
         i = nxt
-    return P[keep], np.array(cert).T.reshape(2, -1)
+    return P[keep], np.array(cert).T.reshape(2, -1), np.array(tcp)
 
 
-def _random(edges: _Edges, P: np.ndarray, C: np.ndarray, tries: int, rng: np.random.Generator):
-    """``tries`` random shortcuts between points on the polyline; returns (P, C, accepted)."""
+def _gain(old_j, new_j, old_l, new_l) -> bool:
+    """Neither length grows and one shrinks (joint rad, TCP m)."""
+    return new_j <= old_j and new_l <= old_l and (new_j < old_j - GAIN_TOL or new_l < old_l - GAIN_TOL)
+
+
+def _random(edges: _Edges, P, C, L, tries: int, rng: np.random.Generator):
+    """``tries`` random shortcuts between points on the polyline; returns (P, C, L, accepted)."""
     accepted = 0
     for _ in range(tries):
         seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
@@ -89,21 +131,65 @@ def _random(edges: _Edges, P: np.ndarray, C: np.ndarray, tries: int, rng: np.ran
         ta, tb = (s[0] - cum[i]) / seg[i], (s[1] - cum[j]) / seg[j]
         a = P[i] + ta * (P[i + 1] - P[i])
         b = P[j] + tb * (P[j + 1] - P[j])
-        old = (1 - ta) * seg[i] + seg[i + 1:j].sum() + tb * seg[j]
-        new = float(np.linalg.norm(b - a))
-        if not new < old - 1e-9:
-            continue
         # the new edge a-b and the pieces P[i]-a, b-P[j+1] of the edges a and b lie on
-        ok, c = edges(np.stack([a, P[i], b]), np.stack([b, a, P[j + 1]]))
+        qa, qb = np.stack([a, P[i], b]), np.stack([b, a, P[j + 1]])
+        lab = edges.tcp(qa, qb)
+        new_j = float(np.linalg.norm(b - a)) + ta * seg[i] + (1 - tb) * seg[j]
+        if not _gain(seg[i:j + 1].sum(), new_j, L[i:j + 1].sum(), lab.sum()):
+            continue
+        ok, c = edges(qa, qb)
         if not ok.all():
             continue
         P = np.concatenate([P[:i + 1], a[None], b[None], P[j + 1:]])
         C = np.concatenate([C[:, :i], c[:, [1, 0, 2]], C[:, j + 1:]], axis=1)
+        L = np.concatenate([L[:i], lab[[1, 0, 2]], L[j + 1:]])
         accepted += 1
-    return _drop_repeats(P, C) + (accepted,)
+    return _drop_repeats(P, C, L) + (accepted,)
 
 
-def _drop_repeats(P, C):
+def _relax(edges: _Edges, P, C, L):
+    """Interior vertices moved, in order, for up to RELAX_ROUNDS rounds; returns
+    (P, C, L, moves)."""
+    P, C, L = P.copy(), C.copy(), L.copy()
+    moves = 0
+    for _ in range(RELAX_ROUNDS):
+        moved = 0
+        for k in range(1, len(P) - 1):
+            moved += _move_vertex(edges, P, C, L, k)
+        moves += moved
+        if not moved:
+            break
+    return _drop_repeats(P, C, L) + (moves,)
+
+
+def _move_vertex(edges: _Edges, P, C, L, k: int) -> bool:
+    """Move P[k] (in place, with its two edges' C and L) RELAX_STEPS of the way toward its
+    neighbours' midpoint: of the moves that gain and whose two edges the checker accepts,
+    the one with the shortest TCP path. (Never longer in joint space: the two edges' length
+    is convex in the vertex, least at the midpoint.)"""
+    a, b = P[k - 1], P[k + 1]
+    v = P[k] + np.array(RELAX_STEPS)[:, None] * ((a + b) / 2 - P[k])        # (S, n)
+    S = len(v)
+    lt = edges.tcp(np.concatenate([np.repeat(a[None], S, axis=0), v]),
+                   np.concatenate([v, np.repeat(b[None], S, axis=0)]))     # (2S,): the edges in, then out
+    j2 = np.linalg.norm(v - a, axis=1) + np.linalg.norm(b - v, axis=1)
+    old_j = float(np.linalg.norm(P[k] - a) + np.linalg.norm(b - P[k]))
+    good = np.array([s for s in range(S) if _gain(old_j, j2[s], L[k - 1] + L[k], lt[s] + lt[S + s])], dtype=np.int64)
+    if not len(good):
+        return False
+    g = len(good)
+    ok, c = edges(np.concatenate([np.repeat(a[None], g, axis=0), v[good]]),
+                  np.concatenate([v[good], np.repeat(b[None], g, axis=0)]))
+    ok = ok[:g] & ok[g:]
+    if not ok.any():
+        return False
+    best = int(np.argmin(np.where(ok, lt[good] + lt[S + good], np.inf)))
+    s = good[best]
+    P[k], C[:, k - 1], C[:, k], L[k - 1], L[k] = v[s], c[:, best], c[:, g + best], lt[s], lt[S + s]
+    return True
+
+
+def _drop_repeats(P, C, L):
     """Drop vertices that coincide with the one kept before them, with the zero-length edge
     to them (the exact goal stays: the vertex kept before it goes instead)."""
     vert, edge = [0], []
@@ -112,7 +198,7 @@ def _drop_repeats(P, C):
             vert.append(k); edge.append(k - 1)
         elif k == len(P) - 1 and len(vert) > 1:
             vert[-1] = k                      # the edge into the dropped vertex now ends at the goal
-    return P[vert], C[:, edge]
+    return P[vert], C[:, edge], L[edge]
 
 
 def _densify(edges: _Edges, P: np.ndarray, C: np.ndarray, max_step_rad: float):
@@ -143,24 +229,31 @@ def _densify(edges: _Edges, P: np.ndarray, C: np.ndarray, max_step_rad: float):
     return np.concatenate(outP), np.concatenate(outC, axis=1)
 
 
-def shortcut_path(checker, qs, certs, tries: int, max_step_rad: float | None, seed: int = 0):
+def shortcut_path(checker, qs, certs, tries: int, max_step_rad: float | None, seed: int = 0,
+                  tcp_step_rad: float = np.radians(1.0)):
     """The path qs (M, n) shortened (module doc); returns (qs', certificates' (2, M'-1) or
     None when some edge has none, info). certs: (2, M-1) the validation's certificates of
-    qs's edges, or None (nan: unknown). max_step_rad None: no re-densifying."""
+    qs's edges, or None (nan: unknown). max_step_rad None: no re-densifying. tcp_step_rad:
+    the TCP lengths' sampling (the path's reported TCP length should use the same)."""
     if not certifies(checker):
         raise ValueError("shortcut_path needs a checker that certifies motions (mode 'certified')")
     P = np.array(qs, dtype=np.float64)
-    info = {"points_before": int(len(P)), "joint_length_before_rad": joint_length(P)}
     C = np.array(certs, dtype=np.float64) if certs is not None else np.full((2, max(len(P) - 1, 0)), np.nan)
-    edges = _Edges(checker)
-    accepted = 0
+    edges = _Edges(checker, tcp_step_rad)
+    L = edges.tcp(P[:-1], P[1:]) if len(P) > 1 else np.zeros(0)
+    info = {"points_before": int(len(P)), "joint_length_before_rad": joint_length(P),
+            "tcp_length_before_m": float(L.sum())}
+    accepted = moves = 0
     if len(P) > 2:
-        P, C = _greedy(edges, P, C)
-        P, C, accepted = _random(edges, P, C, tries, np.random.default_rng(seed))
-        P, C = _greedy(edges, P, C)
+        P, C, L = _greedy(edges, P, C, L)
+        P, C, L, accepted = _random(edges, P, C, L, tries, np.random.default_rng(seed))
+        P, C, L = _greedy(edges, P, C, L)
+        P, C, L, moves = _relax(edges, P, C, L)
+        P, C, L = _greedy(edges, P, C, L)
     if max_step_rad is not None and len(P) > 1:
         P, C = _densify(edges, P, C, max_step_rad)
+        L = edges.tcp(P[:-1], P[1:])
     P[0], P[-1] = qs[0], qs[-1]                    # bit-for-bit (they are never moved)
-    info.update(points_after=int(len(P)), joint_length_after_rad=joint_length(P), random_accepted=int(accepted),
-                edges_checked=int(edges.n_edges))
+    info.update(points_after=int(len(P)), joint_length_after_rad=joint_length(P), tcp_length_after_m=float(L.sum()),
+                random_accepted=int(accepted), relax_moves=int(moves), edges_checked=int(edges.n_edges))
     return P, (None if np.isnan(C).any() else C), info
