@@ -5,13 +5,13 @@ polylines with corners the straight motion would not need. ``shortcut_path`` sho
 such a path in four passes, each keeping the exact start and goal:
 
 1. greedy: from the start, the straight edge to the farthest later vertex the checker
-   accepts, then on from that vertex to the goal;
+   accepts with no longer a TCP path, then on from that vertex to the goal;
 2. ``tries`` seeded random shortcuts: two points drawn uniformly by joint-space arc length
    on the polyline (on its edges, not only its vertices) are joined by a straight edge
    when the checker accepts the new edge and the two pieces of the edges the points lie
    on; then the greedy pass once more;
-3. relax: each interior vertex is moved toward the midpoint of its neighbours (the whole
-   way, 1/2, 1/4 or 1/8: the shortest TCP path of the moves that gain and whose two new
+3. relax: each interior vertex is moved toward the midpoint of its neighbours (1/2, 1/4
+   or 1/8 of the way: the shortest TCP path of the moves that gain and whose two new
    edges the checker accepts); rounds until none moves (at most RELAX_ROUNDS), then the
    greedy pass once more;
 4. re-densify: an edge on which some joint moves more than ``max_step_rad`` is split into
@@ -45,7 +45,8 @@ from .validate import edge_samples
 GREEDY_CHUNK = 8            # candidate edges certified per call in the greedy pass
 SAME_TOL = 1e-12            # rad: points this close are one vertex
 GAIN_TOL = 1e-9             # rad or m: a change shorter by less is no gain
-RELAX_STEPS = (1.0, 0.5, 0.25, 0.125)  # relax: fractions of the way to a vertex's neighbours' midpoint
+RELAX_STEPS = (0.5, 0.25, 0.125)  # relax: fractions of the way to a vertex's neighbours' midpoint
+                                  # (the whole way is the greedy join it could not make)
 RELAX_ROUNDS = 4
 
 
