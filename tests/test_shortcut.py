@@ -1,7 +1,7 @@
 """The shortcut stage (armdb.plan.shortcut, options.shortcut): every edge of a shortcut path
 free by the pinocchio + coal oracle at 0.25 deg with the margin kept, never longer in
-joint space nor in TCP path length (pinocchio's forward kinematics of the URDF), start and
-goal unchanged, the clearance report on the shortcut path; hand-made cases (a free
+TCP path length (pinocchio's forward kinematics of the URDF) nor in the objective (TCP +
+TCP_PER_RAD * joint length), start and goal unchanged, the clearance report on the shortcut path; hand-made cases (a free
 straight line gives exactly start -> goal, an obstacle in the middle keeps a detour, the
 relax pass pulls a deep detour in toward the obstacle, a straight edge with a longer TCP
 path is refused); the paper's Table 6 and Table 7 runs keep the unshortened paths."""
@@ -17,7 +17,7 @@ from armdb.cspace.exact import REPORT_TIGHT_M, Checker
 from armdb.errors import ArmdbError
 from armdb.pipeline import path_clearance, plan_path
 from armdb.pipeline.trajectory import joint_length
-from armdb.plan.shortcut import shortcut_path
+from armdb.plan.shortcut import TCP_PER_RAD, shortcut_path
 from armdb.plan.validate import path_collisions, tcp_path_length
 from armdb.scene import load_scene, parse_obstacles
 
@@ -114,16 +114,13 @@ def test_obstacle_in_the_middle_keeps_a_detour(robot):
 
 def test_relax_pulls_a_deep_detour_toward_the_obstacle(robot):
     """QA -> DEEP -> QB around the box: no straight join is free (tries 0: greedy and relax
-    only), so the detour stays, its vertex moved toward the midpoint of QA and QB (on the
-    segment from DEEP to it: the TCP's lowest point rises), a shorter TCP path by pinocchio."""
+    only), so the detour stays, its vertex moved up toward the box (the TCP's lowest point
+    rises): a shorter TCP path by pinocchio, and a shorter joint path."""
     deep = np.radians([0, -60, -30, 0, 0.0])
     ch = Checker(robot, parse_obstacles(BOX), margin=MARGIN)
     qs = np.array([QA, deep, QB])
     out, c, info = shortcut_path(ch, qs, _certs(ch, qs), tries=0, max_step_rad=None)
     assert len(out) == 3 and info["relax_moves"] > 0
-    mid = (QA + QB) / 2
-    t = np.dot(out[1] - deep, mid - deep) / np.dot(mid - deep, mid - deep)
-    assert 0.1 < t < 1 and np.allclose(out[1], deep + t * (mid - deep), atol=1e-12)
     (l_in, p_in), (l_out, p_out) = _pin_tcp(robot, qs), _pin_tcp(robot, out)
     assert l_out < l_in - 0.05 and p_out[:, 2].min() > p_in[:, 2].min() + 0.05
     assert info["tcp_length_after_m"] == pytest.approx(l_out, abs=1e-3)
@@ -144,8 +141,9 @@ def test_a_straight_edge_with_a_longer_tcp_path_is_refused(robot):
     assert ch.certify_edges(qa[None], qb[None]).ok[0]                 # the straight edge is free
     out, _, info = shortcut_path(ch, qs, _certs(ch, qs), tries=50, max_step_rad=None)
     assert len(out) >= 3 and np.array_equal(out[0], qa) and np.array_equal(out[-1], qb)
-    assert _pin_tcp(robot, out)[0] <= _pin_tcp(robot, qs)[0] + 1e-6
-    assert joint_length(out) <= joint_length(qs) + 1e-12
+    (l_in, _), (l_out, _) = _pin_tcp(robot, qs), _pin_tcp(robot, out)
+    assert l_out <= l_in + 1e-6
+    assert l_out + TCP_PER_RAD * joint_length(out) <= l_in + TCP_PER_RAD * joint_length(qs) + 1e-6
     assert _oracle_ok(robot, FAR, out)[0]
 
 
@@ -172,8 +170,9 @@ def family_files(robot, tmp_path_factory):
 
 @pytest.mark.parametrize("planner", ["split", "rrt"])
 def test_shortcut_paths_against_the_oracle(robot, db20, family_files, planner):
-    """Planned with and without the shortcut: same ends, never longer, free by the oracle
-    with the margin, and the clearance report and TCP length of the path returned."""
+    """Planned with and without the shortcut: same ends, never a longer TCP path nor
+    objective (TCP + TCP_PER_RAD * joint length), free by the oracle with the margin, and
+    the clearance report and TCP length of the path returned."""
     shorter = planned = 0
     for f in family_files:
         sc = load_scene(f)
@@ -187,8 +186,9 @@ def test_shortcut_paths_against_the_oracle(robot, db20, family_files, planner):
         assert np.array_equal(w[0], w0[0]) and np.array_equal(w[-1], w0[-1])
         assert np.array_equal(w[0], on.start.q) and np.array_equal(w[-1], on.goal.q)
         assert np.array_equal(on.grid_path, off.grid_path) and on.info["shortcut"]["points_before"] == len(w0)
-        assert joint_length(w) <= joint_length(w0) + 1e-9
-        shorter += joint_length(w) < joint_length(w0) - 1e-6
+        assert on.ee_length <= off.ee_length + 1e-6
+        assert on.ee_length + TCP_PER_RAD * joint_length(w) <= off.ee_length + TCP_PER_RAD * joint_length(w0) + 1e-6
+        shorter += on.ee_length < off.ee_length - 1e-6
         hit, clear = PinOracle(robot.urdf_path, sc.obstacles).polyline(w, 0.25)
         assert not hit.any() and clear.min() >= MARGIN - 1e-6, f.name
         rep = on.clearance
@@ -202,8 +202,9 @@ def test_shortcut_paths_against_the_oracle(robot, db20, family_files, planner):
 
 def test_tcp_path_never_longer_against_pinocchio(robot, db20, family_files):
     """The split's validated paths shortcut directly: the TCP path length by pinocchio at
-    0.25 deg never grows (the stage measures at 1 deg: sampling differences are far below
-    TCP_SAMPLING_M), shrinks on most scenes, and every edge is free by the oracle."""
+    0.25 deg never grows, nor the objective (TCP + TCP_PER_RAD * joint length; the stage
+    measures at 1 deg: sampling differences are far below TCP_SAMPLING_M), the TCP path
+    shrinks on most scenes, and every edge is free by the oracle."""
     shorter = done = 0
     for i, f in enumerate(family_files):
         sc = load_scene(f)
@@ -217,7 +218,7 @@ def test_tcp_path_never_longer_against_pinocchio(robot, db20, family_files):
         l0, l1 = _pin_tcp(robot, w0)[0], _pin_tcp(robot, out)[0]
         assert l1 <= l0 + TCP_SAMPLING_M, (f.name, l0, l1)
         assert info["tcp_length_after_m"] <= info["tcp_length_before_m"] + 1e-6
-        assert joint_length(out) <= joint_length(w0) + 1e-9
+        assert l1 + TCP_PER_RAD * joint_length(out) <= l0 + TCP_PER_RAD * joint_length(w0) + TCP_SAMPLING_M
         shorter += l1 < l0 - 1e-3
         hit, clear = PinOracle(robot.urdf_path, sc.obstacles).polyline(out, 0.25)
         assert not hit.any() and clear.min() >= MARGIN - 1e-6, f.name

@@ -230,8 +230,9 @@ class ShortcutSettings(_Stage):
     enabled: bool = option(OptionSpec(
         "shortcut", "bool", True, "grid planners (split, rrt): shorten the validated path by straight joint-space "
         "edges that the same exact checks accept (greedy from the start, then shortcut_tries random shortcuts "
-        "between points on the path, then vertices moved toward their neighbours' midpoint), keeping start and "
-        "goal; no change lengthens the path in joint space or the TCP's path (m); with collision_check certified only (sampled "
+        "between points on the path, then vertices moved toward their neighbours' midpoint or the TCP's straight "
+        "line), keeping start and goal; no change lengthens the TCP's path, and each shortens TCP length + 0.3 "
+        "m/rad x joint length; with collision_check certified only (sampled "
         "checks could miss an obstacle a grazing shortcut clips); off in `armdb compare` (Table 6) and `armdb "
         "experiments` (Table 7), which run the paper's method"))
     tries: int = option(OptionSpec("shortcut_tries", "int", 50, "shortcut: random shortcut attempts (seeded by "

@@ -10,23 +10,26 @@ such a path in four passes, each keeping the exact start and goal:
    on the polyline (on its edges, not only its vertices) are joined by a straight edge
    when the checker accepts the new edge and the two pieces of the edges the points lie
    on; then the greedy pass once more;
-3. relax: each interior vertex is moved toward the midpoint of its neighbours (1/2, 1/4
-   or 1/8 of the way: the shortest TCP path of the moves that gain and whose two new
-   edges the checker accepts); rounds until none moves (at most RELAX_ROUNDS), then the
+3. relax: each interior vertex is moved 1/2, 1/4 or 1/8 of the way toward the midpoint
+   of its neighbours, or of the step that moves its TCP toward the straight line between
+   its neighbours' TCPs (by the position Jacobian; in its null space toward the
+   midpoint): of the moves that gain and whose two new edges the checker accepts, the one
+   with the shortest TCP path; rounds until none moves (at most RELAX_ROUNDS), then the
    greedy pass once more;
 4. re-densify: an edge on which some joint moves more than ``max_step_rad`` is split into
    equal pieces (the trajectory stage fits its spline through the vertices, and close
    vertices keep it near the certified polyline).
 
-The objective is two-fold: neither the joint-space length (Euclidean, rad) nor the TCP
-path length (m; the tool centre point's path, each edge sampled at most ``tcp_step_rad``
-apart per joint, as ``plan.validate.tcp_path_length`` measures it) may grow. A change
-of passes 1-3 is made only when it keeps both and shortens one of them (a straight edge is
-never longer in joint space than the polyline it replaces, and a vertex moved toward its
-neighbours' midpoint never lengthens its two edges: their sum is convex in the vertex
-with its minimum at the midpoint), so the result is never longer than the input by
-either measure (re-densifying splits straight edges; their TCP length changes by sampling
-alone, well below a micrometre).
+The objective: the TCP path length (m; the tool centre point's path, each edge sampled at
+most ``tcp_step_rad`` apart per joint, as ``plan.validate.tcp_path_length`` measures it)
+plus TCP_PER_RAD times the joint-space length (Euclidean, rad). A change of passes 1-3 is
+made only when it does not lengthen the TCP path and shortens the objective, so the result
+is never longer than the input in TCP path and objective (re-densifying splits straight
+edges: their TCP length changes by sampling alone, well below a micrometre). The joint
+length never grows in passes 1 and 2 (a straight edge is never longer than the polyline
+it replaces) nor by a move toward the midpoint (the two edges' length is convex in the
+vertex, least at the midpoint); a move toward the TCP line can lengthen it, by less than
+the TCP length it saves / TCP_PER_RAD.
 
 The checker must certify motions (armdb.cspace.exact.Checker in mode "certified"): a
 shortcut edge grazes the obstacles by construction, where samples of it (mode "sampled")
@@ -44,9 +47,12 @@ from .validate import edge_samples
 
 GREEDY_CHUNK = 8            # candidate edges certified per call in the greedy pass
 SAME_TOL = 1e-12            # rad: points this close are one vertex
-GAIN_TOL = 1e-9             # rad or m: a change shorter by less is no gain
-RELAX_STEPS = (0.5, 0.25, 0.125)  # relax: fractions of the way to a vertex's neighbours' midpoint
-                                  # (the whole way is the greedy join it could not make)
+GAIN_TOL = 1e-9             # m: an objective this little shorter is no gain
+TCP_PER_RAD = 0.3           # m/rad: the objective is TCP length + TCP_PER_RAD * joint length
+RELAX_STEPS = (0.5, 0.25, 0.125)  # relax: fractions of each candidate move (_candidates)
+RELAX_MIN_GAIN = 1e-3       # m: a relax move gains at least this much objective
+JAC_EPS = 1e-6              # rad: the finite differences of the TCP's position Jacobian
+JAC_RCOND = 1e-3            # its pseudo-inverse ignores directions this much weaker than the strongest
 RELAX_ROUNDS = 4
 
 
@@ -112,9 +118,10 @@ def _greedy(edges: _Edges, P: np.ndarray, C: np.ndarray, L: np.ndarray):
     return P[keep], np.array(cert).T.reshape(2, -1), np.array(tcp)
 
 
-def _gain(old_j, new_j, old_l, new_l) -> bool:
-    """Neither length grows and one shrinks (joint rad, TCP m)."""
-    return new_j <= old_j and new_l <= old_l and (new_j < old_j - GAIN_TOL or new_l < old_l - GAIN_TOL)
+def _gain(old_j, new_j, old_l, new_l, by: float = GAIN_TOL) -> bool:
+    """The TCP length (m) does not grow and the objective (module doc) shrinks by more
+    than ``by`` (joint lengths rad)."""
+    return new_l <= old_l and new_l + TCP_PER_RAD * new_j < old_l + TCP_PER_RAD * old_j - by
 
 
 def _random(edges: _Edges, P, C, L, tries: int, rng: np.random.Generator):
@@ -164,30 +171,43 @@ def _relax(edges: _Edges, P, C, L):
 
 
 def _move_vertex(edges: _Edges, P, C, L, k: int) -> bool:
-    """Move P[k] (in place, with its two edges' C and L) RELAX_STEPS of the way toward its
-    neighbours' midpoint: of the moves that gain and whose two edges the checker accepts,
-    the one with the shortest TCP path. (Never longer in joint space: the two edges' length
-    is convex in the vertex, least at the midpoint.)"""
+    """Move P[k] (in place, with its two edges' C and L) to the candidate (``_candidates``)
+    with the shortest TCP path among those that gain more than RELAX_MIN_GAIN (objective)
+    and whose two edges the checker accepts (certified one at a time, shortest first)."""
     a, b = P[k - 1], P[k + 1]
-    v = P[k] + np.array(RELAX_STEPS)[:, None] * ((a + b) / 2 - P[k])        # (S, n)
+    v = _candidates(edges, a, P[k], b)                                    # (S, n)
     S = len(v)
     lt = edges.tcp(np.concatenate([np.repeat(a[None], S, axis=0), v]),
                    np.concatenate([v, np.repeat(b[None], S, axis=0)]))     # (2S,): the edges in, then out
     j2 = np.linalg.norm(v - a, axis=1) + np.linalg.norm(b - v, axis=1)
     old_j = float(np.linalg.norm(P[k] - a) + np.linalg.norm(b - P[k]))
-    good = np.array([s for s in range(S) if _gain(old_j, j2[s], L[k - 1] + L[k], lt[s] + lt[S + s])], dtype=np.int64)
-    if not len(good):
-        return False
-    g = len(good)
-    ok, c = edges(np.concatenate([np.repeat(a[None], g, axis=0), v[good]]),
-                  np.concatenate([v[good], np.repeat(b[None], g, axis=0)]))
-    ok = ok[:g] & ok[g:]
-    if not ok.any():
-        return False
-    best = int(np.argmin(np.where(ok, lt[good] + lt[S + good], np.inf)))
-    s = good[best]
-    P[k], C[:, k - 1], C[:, k], L[k - 1], L[k] = v[s], c[:, best], c[:, g + best], lt[s], lt[S + s]
-    return True
+    good = np.array([s for s in range(S) if _gain(old_j, j2[s], L[k - 1] + L[k], lt[s] + lt[S + s], RELAX_MIN_GAIN)],
+                    dtype=np.int64)
+    for s in good[np.argsort(lt[good] + lt[S + good], kind="stable")]:    # the shortest TCP path first
+        ok, c = edges(np.stack([a, v[s]]), np.stack([v[s], b]))
+        if ok.all():
+            P[k], C[:, k - 1], C[:, k], L[k - 1], L[k] = v[s], c[:, 0], c[:, 1], lt[s], lt[S + s]
+            return True
+    return False
+
+
+def _candidates(edges: _Edges, a, v, b) -> np.ndarray:
+    """RELAX_STEPS of the way toward the midpoint of a and b (never longer in joint space:
+    the two edges' length is convex in v, least at the midpoint), and as far along the
+    step that moves the TCP of v toward the straight line between a's and b's TCPs (least
+    squares, by the position Jacobian) and, in the Jacobian's null space, v toward that
+    midpoint. Those within the joint limits (the edges between them stay within)."""
+    r, n = edges.robot, len(v)
+    Q = np.concatenate([np.stack([a, v, b]), v + JAC_EPS * np.eye(n)])
+    p = (r.chain.fk(Q)[:, r.dof] @ r.tool)[:, :3, 3]
+    J = (p[3:] - p[1]).T / JAC_EPS                                           # (3, n)
+    u = (p[2] - p[0]) / max(float(np.linalg.norm(p[2] - p[0])), 1e-12)
+    dx = p[0] + np.dot(p[1] - p[0], u) * u - p[1]                            # v's TCP to the line
+    Jp = np.linalg.pinv(J, rcond=JAC_RCOND)
+    mid = (a + b) / 2 - v
+    f = np.array(RELAX_STEPS)[:, None]
+    out = np.concatenate([v + f * mid, v + f * (Jp @ dx + (np.eye(n) - Jp @ J) @ mid)])
+    return out[r.within_limits(out, 0.0)]
 
 
 def _drop_repeats(P, C, L):
