@@ -157,13 +157,22 @@ def _random(edges: _Edges, P, C, L, tries: int, rng: np.random.Generator):
 
 def _relax(edges: _Edges, P, C, L):
     """Interior vertices moved, in order, for up to RELAX_ROUNDS rounds; returns
-    (P, C, L, moves)."""
+    (P, C, L, moves). A vertex whose last try failed is tried again only after it or a
+    neighbour moved (its candidates would be the same)."""
     P, C, L = P.copy(), C.copy(), L.copy()
-    moves = 0
+    moves, clock = 0, 0
+    changed = np.zeros(len(P), dtype=np.int64)          # when each vertex last moved
+    failed = np.full(len(P), -1, dtype=np.int64)        # when its last try failed
     for _ in range(RELAX_ROUNDS):
         moved = 0
         for k in range(1, len(P) - 1):
-            moved += _move_vertex(edges, P, C, L, k)
+            clock += 1
+            if failed[k] > changed[k - 1:k + 2].max():
+                continue
+            if _move_vertex(edges, P, C, L, k):
+                changed[k], moved = clock, moved + 1
+            else:
+                failed[k] = clock
         moves += moved
         if not moved:
             break
