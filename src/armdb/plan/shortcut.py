@@ -145,9 +145,13 @@ def _random(edges: _Edges, P, C, L, tries: int, rng: np.random.Generator):
         new_j = float(np.linalg.norm(b - a)) + ta * seg[i] + (1 - tb) * seg[j]
         if not _gain(seg[i:j + 1].sum(), new_j, L[i:j + 1].sum(), lab.sum()):
             continue
-        ok, c = edges(qa, qb)
+        ok, c = edges(qa[:1], qb[:1])                      # the new edge first: the pieces lie on free edges
+        if not ok[0]:
+            continue
+        ok, c2 = edges(qa[1:], qb[1:])
         if not ok.all():
             continue
+        c = np.concatenate([c, c2], axis=1)
         P = np.concatenate([P[:i + 1], a[None], b[None], P[j + 1:]])
         C = np.concatenate([C[:, :i], c[:, [1, 0, 2]], C[:, j + 1:]], axis=1)
         L = np.concatenate([L[:i], lab[[1, 0, 2]], L[j + 1:]])
