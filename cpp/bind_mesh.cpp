@@ -1,5 +1,6 @@
 // armdb._core bindings of the mesh kernel (mesh.h): Mesh, box covers, mesh contact tests.
 #include <algorithm>
+#include <optional>
 #include <stdexcept>
 
 #include "bind.h"
@@ -23,19 +24,27 @@ Vector3d vec3(const Arr<double>& a, const char* what) {
   return Vector3d(a.data()[0], a.data()[1], a.data()[2]);
 }
 
-std::shared_ptr<Mesh> make_mesh(Arr<double> V, Arr<int64_t> F, bool closed, std::vector<int> support) {
-  if (V.ndim() != 2 || V.shape(1) != 3) throw std::invalid_argument("vertices: need shape (N, 3)");
-  if (F.ndim() != 2 || F.shape(1) != 3) throw std::invalid_argument("faces: need shape (M, 3)");
-  std::vector<Vector3d> vs(V.shape(0));
-  for (py::ssize_t i = 0; i < V.shape(0); ++i) vs[i] = Vector3d(V.at(i, 0), V.at(i, 1), V.at(i, 2));
+// Triangles (M, 3) of vertex indices below nv; `what` names them in errors.
+std::vector<std::array<int, 3>> triangles(const Arr<int64_t>& F, py::ssize_t nv, const std::string& what) {
+  if (F.ndim() != 2 || F.shape(1) != 3) throw std::invalid_argument(what + "s: need shape (M, 3)");
   std::vector<std::array<int, 3>> fs(F.shape(0));
   for (py::ssize_t i = 0; i < F.shape(0); ++i)
     for (int k = 0; k < 3; ++k) {
       const int64_t x = F.at(i, k);
-      if (x < 0 || x >= V.shape(0)) throw std::invalid_argument("mesh face index out of range");
+      if (x < 0 || x >= nv) throw std::invalid_argument("mesh " + what + " index out of range");
       fs[i][k] = int(x);
     }
-  return std::make_shared<Mesh>(std::move(vs), std::move(fs), closed, support);
+  return fs;
+}
+
+std::shared_ptr<Mesh> make_mesh(Arr<double> V, Arr<int64_t> F, bool closed, std::vector<int> support,
+                                std::optional<Arr<int64_t>> hull_faces) {
+  if (V.ndim() != 2 || V.shape(1) != 3) throw std::invalid_argument("vertices: need shape (N, 3)");
+  std::vector<Vector3d> vs(V.shape(0));
+  for (py::ssize_t i = 0; i < V.shape(0); ++i) vs[i] = Vector3d(V.at(i, 0), V.at(i, 1), V.at(i, 2));
+  auto fs = triangles(F, V.shape(0), "face");
+  const auto hf = hull_faces ? triangles(*hull_faces, V.shape(0), "hull face") : std::vector<std::array<int, 3>>{};
+  return std::make_shared<Mesh>(std::move(vs), std::move(fs), closed, support, hf);
 }
 
 }  // namespace
@@ -43,14 +52,17 @@ std::shared_ptr<Mesh> make_mesh(Arr<double> V, Arr<int64_t> F, bool closed, std:
 void bind_mesh(py::module_& m) {
   py::class_<Mesh, std::shared_ptr<Mesh>>(m, "Mesh", "A triangle mesh in its own frame (held once, posed per call).")
       .def(py::init(&make_mesh), py::arg("vertices"), py::arg("faces"), py::arg("closed"),
-           py::arg("support") = std::vector<int>{},
+           py::arg("support") = std::vector<int>{}, py::arg("hull_faces") = py::none(),
            "vertices (N, 3) m, faces (M, 3) vertex indices, closed: watertight (the interior counts), "
-           "support: indices of the convex hull's vertices (default: all).")
+           "support: indices of the convex hull's vertices (default: all), hull_faces: the hull's "
+           "triangles (K, 3) in vertex indices, all in support (default: none; the exact checks then "
+           "bound the mesh by its BVH alone).")
       .def("lowest", [](const Mesh& x, Arr<double> pose) { return x.lowest(pose_of(pose, "pose")); },
            "The lowest world z of the posed mesh.")
       .def_property_readonly("n_vertices", [](const Mesh& x) { return x.V.size(); })
       .def_property_readonly("n_triangles", [](const Mesh& x) { return x.F.size(); })
       .def_property_readonly("closed", [](const Mesh& x) { return x.closed; })
+      .def_property_readonly("has_hull", [](const Mesh& x) { return bool(x.hull); })
       .def_property_readonly("bounds", [](const Mesh& x) {
         return py::make_tuple(std::vector<double>{x.lo[0], x.lo[1], x.lo[2]}, std::vector<double>{x.hi[0], x.hi[1], x.hi[2]});
       })

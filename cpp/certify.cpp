@@ -16,6 +16,11 @@ namespace armdb {
 using Eigen::Isometry3d;
 using Eigen::Vector3d;
 constexpr double kInf = std::numeric_limits<double>::infinity();
+// A pair whose ends are clear by their meshes' hulls is bisected, not refined by the BVH,
+// while its motion bound is within this factor of the ends' slack (about as many halvings'
+// configurations as a BVH distance costs).
+constexpr double kBisectSlack = 16.0;
+constexpr int kHullLevel = 3;          // Certifier::bound's last level on the hulls
 
 // ---------------------------------------------------------------------------------------
 // distance lower bounds
@@ -165,6 +170,30 @@ double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, doub
   return gap_along(a, b, r[verified][1] - r[verified][0]);
 }
 
+// Two solids at least one of which is a mesh with a convex hull, each mesh taken as its
+// hull (fcl::Convex): GJK's witness points give directions, and the gap along them from
+// the hulls' supports bounds the meshes' distance (a hull holds its mesh). FCL gives
+// shape-shape points in the world; the local-frame reading is tried as well (any direction
+// is a valid bound). -inf, and `overlap`, when GJK finds the hulls meeting.
+double hull_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, bool& overlap) {
+  const fcl::CollisionGeometryd* ga = a.kind == MESH ? a.mesh->hull.get() : a.fcl;
+  const fcl::CollisionGeometryd* gb = b.kind == MESH ? b.mesh->hull.get() : b.fcl;
+  overlap = false;
+  if (!ga || !gb) return -kInf;
+  fcl::DistanceRequestd req;
+  req.enable_nearest_points = true;
+  req.gjk_solver_type = solver;
+  fcl::DistanceResultd res;
+  fcl::distance(ga, a.T, gb, b.T, req, res);
+  overlap = !(res.min_distance > 0);
+  if (overlap) return -kInf;
+  const Vector3d& n0 = res.nearest_points[0];
+  const Vector3d& n1 = res.nearest_points[1];
+  return std::max(gap_along(a, b, n1 - n0), gap_along(a, b, b.T * n1 - a.T * n0));
+}
+
+bool hull_of(const Geom& g) { return g.kind == MESH && g.mesh && g.mesh->hull; }
+
 }  // namespace
 
 PairDistance pair_distance(int ka, const Isometry3d& Ta, const Vector3d& sa, int kb, const Isometry3d& Tb,
@@ -284,7 +313,7 @@ Certifier::Certifier(const Chain& c, const ChainShapes& cs, const Obstacles& o, 
   for (int g = 0; g < G; ++g) {
     if (chain.geoms[g].body == 0) continue;            // the fixed base: exempt, as in hits_obstacles
     for (int k = 0; k < int(obs.kind.size()); ++k) {
-      pairs.push_back({PAIR_OBSTACLE, g, k, margin});
+      pairs.push_back({PAIR_OBSTACLE, g, k, margin, hull_of(chain.geoms[g]) || (obs.mesh[k] && obs.mesh[k]->hull)});
       for (int j = 0; j < n; ++j) rate.push_back(row(g, j));
     }
     pairs.push_back({PAIR_FLOOR, g, -1, 0.0});
@@ -293,13 +322,13 @@ Certifier::Certifier(const Chain& c, const ChainShapes& cs, const Obstacles& o, 
   for (auto [i, k] : shapes.self_pairs) {
     if (chain.geoms[i].body > chain.geoms[k].body) std::swap(i, k);
     const int A = chain.geoms[i].body, B = chain.geoms[k].body;
-    pairs.push_back({PAIR_SELF, k, i, 0.0});
+    pairs.push_back({PAIR_SELF, k, i, 0.0, hull_of(chain.geoms[i]) || hull_of(chain.geoms[k])});
     for (int j = 0; j < n; ++j)   // along the chain: the joints between them move k's body; else both move
       rate.push_back(B <= n ? (j >= A && j < B ? row(k, j) : 0.0) : row(i, j) + row(k, j));
   }
 }
 
-double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, double& upper) const {
+double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, double& upper, int done) const {
   const CertPair& pr = pairs[p];
   const Geom& ga = chain.geoms[pr.a];
   if (pr.kind == PAIR_FLOOR) {
@@ -320,18 +349,43 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
   const Part b = gb ? Part{gb->kind, P[pr.b], gb->size, gb->mesh.get(), shapes.shape[pr.b].get()}
                     : Part{obs.kind[pr.b], obs.pose[pr.b], obs.size[pr.b], obs.mesh[pr.b].get(),
                            obs.shape[pr.b].get(), obs.margin[pr.b]};
-  double d = cheap_bound(a, b, final, upper);
-  if (final) return d;
+  upper = kInf;
+  final = false;
+  double d = -kInf;
+  if (done < 1) {
+    d = cheap_bound(a, b, final, upper);
+    if (final) return d;
+  }
+  auto wanted = [&](int l) { return done < l && level >= l; };
+  int l = 2;
+  if (pr.hull) {                       // the hulls first: levels 2 and 3, one GJK solver each
+    for (auto solver : {fcl::GST_INDEP, fcl::GST_LIBCCD}) {
+      bool overlap = false;
+      if (wanted(l)) d = std::max(d, hull_gap(a, b, solver, overlap));
+      // every separating gap of an obstacle and a mesh is one of hulls (the supports are
+      // the hull's): where both solvers find the hulls meeting, no BVH level can do better
+      if (overlap && l == 3 && pr.kind == PAIR_OBSTACLE) {
+        final = true;
+        return d;
+      }
+      ++l;
+    }
+  }
   // each GJK solver's witness direction is off by centimetres in some poses; the better of
-  // the two came within 35 um of coal's distance in 17,000 random pairs: level 2 asks GJK_INDEP,
-  // level 3 both
-  double dist;
-  if (level >= 2) d = std::max(d, witness_gap(a, b, fcl::GST_INDEP, dist, upper));
-  if (level >= 3) d = std::max(d, witness_gap(a, b, fcl::GST_LIBCCD, dist, upper));
-  // two of the arm's own meshes: FCL's distance of their triangles (no GJK) bounds them
-  // where their convex hulls overlap, as its contact test (check_self) decides contact
-  if (level >= 2 && pr.kind == PAIR_SELF && a.kind == MESH && b.kind == MESH && dist > 0) d = std::max(d, dist);
-  final = level >= 3;
+  // the two came within 35 um of coal's distance in 17,000 random pairs
+  double dist = 0.0;
+  if (wanted(l)) {
+    d = std::max(d, witness_gap(a, b, fcl::GST_INDEP, dist, upper));
+    // two of the arm's own meshes: FCL's distance of their triangles (no GJK) bounds them
+    // where their convex hulls overlap, as its contact test (check_self) decides contact
+    if (pr.kind == PAIR_SELF && a.kind == MESH && b.kind == MESH && dist > 0) d = std::max(d, dist);
+    if (!(dist > 0) && pr.hull) {      // a mesh in contact by its triangles: the other solver is not asked
+      final = true;
+      return d;
+    }
+  }
+  if (wanted(l + 1)) d = std::max(d, witness_gap(a, b, fcl::GST_LIBCCD, dist, upper));
+  final = level >= l + 1;
   return d;
 }
 
@@ -352,8 +406,10 @@ bool Certifier::violates(const double* q, std::vector<Isometry3d>& F, std::vecto
     const double c = pairs[p].clear;
     bool fin;
     double up;
-    if (bound(p, P.data(), 1, fin, up) - kDistanceTol >= c) continue;
-    if (fin || bound(p, P.data(), kFullLevel, fin, up) - kDistanceTol < c) return true;
+    double d = bound(p, P.data(), 1, fin, up);
+    for (int lv = 2; !fin && d - kDistanceTol < c && lv <= kFullLevel; ++lv)
+      d = std::max(d, bound(p, P.data(), lv, fin, up, lv - 1));
+    if (d - kDistanceTol < c) return true;
   }
   return false;
 }
@@ -361,14 +417,26 @@ bool Certifier::violates(const double* q, std::vector<Isometry3d>& F, std::vecto
 double Certifier::clearance(const double* q, std::vector<Isometry3d>& F, std::vector<Isometry3d>& P) const {
   poses_at(chain, q, F, P);
   double best = kInf;
+  // the cheap bounds of every obstacle pair, then the pairs refined in their ascending order
+  // while below the best: the same minimum as refining them all, the far ones left cheap
+  thread_local std::vector<std::pair<double, int>> low;
+  low.clear();
   for (int p = 0; p < int(pairs.size()); ++p) {
     if (pairs[p].kind != PAIR_OBSTACLE) continue;
     bool fin;
     double up;
-    double d = bound(p, P.data(), 1, fin, up) - kDistanceTol;
-    if (d >= best) continue;                  // a lower bound already above the best
-    if (!fin) d = bound(p, P.data(), kFullLevel, fin, up) - kDistanceTol;
-    best = std::min(best, d);
+    const double d = bound(p, P.data(), 1, fin, up);
+    if (fin) best = std::min(best, d - kDistanceTol);
+    else low.emplace_back(d, p);
+  }
+  std::sort(low.begin(), low.end());
+  for (auto [d, p] : low) {
+    if (d - kDistanceTol >= best) break;
+    bool fin = false;
+    double up;
+    for (int lv = 2; !fin && d - kDistanceTol < best && lv <= kFullLevel; ++lv)
+      d = std::max(d, bound(p, P.data(), lv, fin, up, lv - 1));
+    best = std::min(best, d - kDistanceTol);
   }
   return std::max(best, 0.0);
 }
@@ -541,7 +609,7 @@ struct CertRun {
     if (have && (nd.final[p] || level <= nd.level[p])) return nd.bnd[p];
     bool fin;
     double upper;
-    const double d = C.bound(p, nd.P.data(), level, fin, upper) - S.tol;
+    const double d = C.bound(p, nd.P.data(), level, fin, upper, have ? nd.level[p] : 0) - S.tol;
     nd.bnd[p] = have ? std::max(nd.bnd[p], d) : d;
     nd.stamp[p] = nd.gen;
     nd.level[p] = uint8_t(level);
@@ -595,6 +663,12 @@ struct CertRun {
         CertNode* up = nullptr;              // refine the nearer end that is not final yet
         if (!a.final[p] && (b.final[p] || da <= db)) up = &a;
         else if (!b.final[p]) up = &b;
+        // both ends clear by their hulls: bisecting (hull bounds at the midpoint) is cheaper
+        // than the meshes' BVH distances while it takes a few halvings to cover the interval
+        if (up && !safe && pr.hull && up->level[p] >= kHullLevel && da >= c && db >= c &&
+            kBisectSlack * (da + db - 2 * c) >= L && L > S.min_motion && depth + 1 < S.max_depth &&
+            R.evals < S.max_evals)
+          up = nullptr;
         if (up) {
           get(*up, p, up->level[p] + 1);
           continue;

@@ -36,10 +36,11 @@ struct CertPair {
   int kind;      // PairKind
   int a, b;      // geometry a; obstacle index (obstacle), geometry (self), unused (floor)
   double clear;  // clearance required
+  bool hull = false;  // a mesh of the pair has a convex hull: Certifier::bound's level 2 is the hulls'
 };
 
 constexpr double kDistanceTol = 1e-9;   // m, subtracted from every distance bound (rounding)
-constexpr int kFullLevel = 3;           // Certifier::bound's last level
+constexpr int kFullLevel = 5;           // Certifier::bound's last level
 
 struct CertSettings {
   double tol = kDistanceTol;
@@ -96,10 +97,15 @@ struct Certifier {
   // Lower bound of the smallest obstacle distance at q (0 at contact, inf without obstacles).
   double clearance(const double* q, std::vector<Eigen::Isometry3d>& F, std::vector<Eigen::Isometry3d>& P) const;
   // Lower bound of pair p's distance at the world geometry poses P: level 1 (cheap: centre
-  // and face directions, capsules; exact with a sphere), 2 (+ GJK_INDEP's witness direction)
-  // or 3 = kFullLevel (+ GJK_LIBCCD's); `final` is set when no higher level can do better.
-  // `upper` is set to the distance between two points of the pair's solids found on the way.
-  double bound(int p, const Eigen::Isometry3d* P, int level, bool& final, double& upper) const;
+  // and face directions, capsules; exact with a sphere), then GJK_INDEP's witness direction,
+  // then GJK_LIBCCD's (levels 2 and 3; final). A pair with a mesh that has a convex hull
+  // takes two levels more first: levels 2 and 3 are GJK between the hulls with each solver
+  // (a hull holds its mesh, so the gap bounds the mesh too), 4 and 5 = kFullLevel the
+  // mesh's BVH with each (for the closest points found, and for two of the arm's meshes).
+  // `final` is set when no higher level can do better. `done`: the levels already computed
+  // (their bound is the caller's to keep; only the levels after it are computed). `upper` is
+  // set to the distance between two points of the pair's solids found on the way (inf: none).
+  double bound(int p, const Eigen::Isometry3d* P, int level, bool& final, double& upper, int done = 0) const;
 
   // Scratch kept for later calls (one per thread that used it), so that a call allocates
   // nothing once warm.

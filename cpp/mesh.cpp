@@ -1,5 +1,7 @@
 #include "mesh.h"
 
+#include <fcl/geometry/shape/convex.h>
+
 #include <fcl/geometry/bvh/BVH_model.h>
 #include <fcl/narrowphase/collision.h>
 
@@ -115,7 +117,8 @@ bool triangle_meets_box(const Vector3d& a, const Vector3d& b, const Vector3d& c,
   return true;
 }
 
-Mesh::Mesh(std::vector<Vector3d> V_, std::vector<std::array<int, 3>> F_, bool closed_, const std::vector<int>& sup)
+Mesh::Mesh(std::vector<Vector3d> V_, std::vector<std::array<int, 3>> F_, bool closed_, const std::vector<int>& sup,
+           const std::vector<std::array<int, 3>>& hull_faces)
     : V(std::move(V_)), F(std::move(F_)), closed(closed_) {
   if (F.empty()) throw std::invalid_argument("mesh has no triangles");
   const int nv = int(V.size());
@@ -136,6 +139,21 @@ Mesh::Mesh(std::vector<Vector3d> V_, std::vector<std::array<int, 3>> F_, bool cl
     support.push_back(V[i]);
   }
   if (support.empty()) support = V;
+  if (!hull_faces.empty()) {
+    std::vector<int> at(nv, -1);              // vertex index -> its place in support
+    for (size_t k = 0; k < sup.size(); ++k) at[sup[k]] = int(k);
+    auto faces = std::make_shared<std::vector<int>>();
+    faces->reserve(4 * hull_faces.size());
+    for (const auto& t : hull_faces) {
+      faces->push_back(3);
+      for (int v : t) {
+        if (v < 0 || v >= nv || at[v] < 0) throw std::invalid_argument("mesh hull face uses a vertex not in support");
+        faces->push_back(at[v]);
+      }
+    }
+    hull = std::make_shared<fcl::Convexd>(std::make_shared<const std::vector<Vector3d>>(support),
+                                          int(hull_faces.size()), faces);
+  }
 
   auto* model = new fcl::BVHModel<fcl::OBBRSSd>();
   bvh.reset(model);

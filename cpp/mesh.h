@@ -24,11 +24,13 @@ struct Mesh {
   double radius = 0;                         // every vertex lies within this of center
   std::shared_ptr<fcl::CollisionGeometryd> bvh;  // fcl::BVHModel<OBBRSS>, mesh frame
   std::vector<Eigen::Vector3d> support;      // the convex hull's vertices (or all vertices)
+  std::shared_ptr<fcl::CollisionGeometryd> hull;  // fcl::Convex of the hull, mesh frame (or null)
 
   // Throws std::invalid_argument on bad indices, non-finite vertices or no triangles.
-  // support: indices of the convex hull's vertices (empty: every vertex).
+  // support: indices of the convex hull's vertices (empty: every vertex); hull_faces: the
+  // hull's triangles in vertex indices (empty: no fcl::Convex; each must use support's).
   Mesh(std::vector<Eigen::Vector3d> V, std::vector<std::array<int, 3>> F, bool closed,
-       const std::vector<int>& support = {});
+       const std::vector<int>& support = {}, const std::vector<std::array<int, 3>>& hull_faces = {});
 
   // The lowest world z of the mesh posed by T; lowest_along: the smallest n . x (world n).
   double lowest(const Eigen::Isometry3d& T) const { return lowest_along(T, Eigen::Vector3d::UnitZ()); }

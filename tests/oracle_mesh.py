@@ -80,6 +80,21 @@ class MeshOracle:
                     return True
         return False
 
+    def touching_links(self, q_chain) -> set:
+        """The pairs (sorted link names) of two different moving links whose meshes touch at q."""
+        T = self.pose(q_chain)
+        out = set()
+        for x, i in enumerate(self.moving):
+            for k in self.moving[x + 1:]:
+                a, b = self.links[i], self.links[k]
+                if a == b or (min(a, b), max(a, b)) in out:
+                    continue
+                res = self.coal.CollisionResult()
+                if self.coal.collide(self.geom.geometryObjects[i].geometry, T[i],
+                                     self.geom.geometryObjects[k].geometry, T[k], self.req, res):
+                    out.add((min(a, b), max(a, b)))
+        return out
+
     def hits_path(self, waypoints_rad, obstacles, max_step_rad=np.radians(0.5)) -> bool:
         """Does any configuration along the polyline, sampled at most max_step apart, hit?"""
         W = np.asarray(waypoints_rad)

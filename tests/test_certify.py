@@ -216,6 +216,69 @@ def test_certified_edges_of_a_mesh_link_and_a_mimic_finger_against_the_oracle(tr
         assert not hit.any() and clear.min() - 1e-3 <= c.clearance[i] <= clear.min() + 1e-9
 
 
+
+RING = TREE.replace('<mesh filename="part.stl"/>', '<mesh filename="ring.stl"/>').replace('name="tree"', 'name="ring"')
+
+
+def _coal_bvh(vertices, faces):
+    import coal
+    m = coal.BVHModelOBBRSS()
+    m.beginModel(len(faces), len(vertices))
+    m.addVertices(np.asarray(vertices, dtype=np.float64))
+    m.addTriangles(np.asarray(faces, dtype=np.int64))
+    m.endModel()
+    return m
+
+
+def test_hull_levels_bound_a_concave_mesh_by_its_convex_hull(tmp_path):
+    """A ring-shaped (concave) mesh link beside small spheres and boxes, some in the ring's
+    hole. The hull levels' bound (level 3: GJK on the hulls) is at most the distance to the
+    ring's convex hull (scipy's hull, coal on its triangles for an obstacle outside it) and
+    within 0.1 mm of it where that is over 1 mm; the full bound (level 5, the BVH too) is at
+    least that and at most coal's distance to the ring's own triangles. An obstacle the
+    hull meets is never certified clear, even in the hole where the ring is clear of it:
+    every certificate of a mesh and an obstacle is a separating plane of their hulls."""
+    import coal
+    import trimesh
+    from scipy.spatial import ConvexHull
+    trimesh.creation.torus(0.06, 0.015, major_sections=24, minor_sections=12).export(tmp_path / "ring.stl")
+    (tmp_path / "ring.urdf").write_text(RING)
+    arm = load_robot(tmp_path / "ring.urdf")
+    g = next(g for g in arm.geoms if g.mesh is not None)
+    assert g.mesh.core.has_hull
+    V, F = g.mesh.vertices, g.mesh.faces
+    H = ConvexHull(V)
+    ring, hull = _coal_bvh(V, F), _coal_bvh(V, H.simplices)
+    rng = np.random.default_rng(3)
+    n_clear = n_hole = 0
+    for _ in range(80):
+        q = rng.uniform(arm.lower, arm.upper)
+        T = arm.fk(q)[g.body] @ g.pose
+        tf = coal.Transform3s(T[:3, :3].copy(), T[:3, 3].copy())
+        hole = rng.random() < 0.3
+        c = T[:3, 3] + (rng.normal(0, 0.004, 3) if hole else rng.normal(0, 0.08, 3))
+        ob = Obstacle("sphere", c, radius=0.01) if hole or rng.random() < 0.5 else \
+            Obstacle("box", c, size=rng.uniform(0.01, 0.04, 3))
+        ch = Checker(arm, [ob], margin=0.0)
+        pairs = ch.certifier.pairs
+        p = int(np.flatnonzero((pairs[:, 0] == 0) & (pairs[:, 1] == arm.geoms.index(g)))[0])
+        b3, b5 = ch.certifier.bounds(q, 3)[p], ch.certifier.bounds(q, 5)[p]
+        shape = coal_shape(0, [0.01]) if ob.kind == "sphere" else coal_shape(1, ob.size)
+        otf = coal.Transform3s(np.eye(3), np.asarray(c, dtype=np.float64))
+        d_hull, d_ring = (coal.distance(m, tf, shape, otf, coal.DistanceRequest(), coal.DistanceResult())
+                          for m in (hull, ring))
+        local = np.linalg.solve(T, np.append(c, 1.0))[:3]
+        if np.all(H.equations[:, :3] @ local + H.equations[:, 3] <= 0):     # centre inside the hull
+            d_hull = min(d_hull, 0.0)
+        assert b3 <= d_hull + 1e-9 and b3 <= b5 + 1e-12 and b5 <= d_ring + 1e-9
+        if d_hull > 1e-3:
+            assert b3 >= d_hull - 1e-4
+            n_clear += 1
+        if d_hull <= 0:
+            assert ch.obstacle_hits(q[None])[0]
+            n_hole += hole and d_ring > 1e-3
+    assert n_clear >= 30 and n_hole >= 10, (n_clear, n_hole)
+
 # -- thin obstacles a sampled check steps over -----------------------------------------------
 
 def _finger_corners(robot, q):

@@ -153,3 +153,30 @@ def test_query_reaches_an_oriented_goal(arm, tmp_path):
     assert np.linalg.norm(Te[:3, 3] - T[:3, 3]) < 1e-6
     assert angle_between(Te[:3, :3], T[:3, :3]) < 1e-5
     assert not oracle.hits_path(np.radians(p["waypoints_deg"]), [])
+
+
+def test_hull_only_self_contacts_are_told_from_mesh_contacts(arm):
+    """MuJoCo collides meshes as their convex hulls. A self contact of two links that the
+    oracle (coal on the original meshes) finds apart becomes a hull contact; one of two links
+    the oracle finds touching stays a contact."""
+    from armdb.verify.sim import Contact, hull_only_self_contacts
+    name, _, robot, _, oracle, _ = arm
+    rng = np.random.default_rng(11)
+    links = sorted({l for l in oracle.links if l in robot.body_names[1:]})
+    checked = [(a, b) for i, a in enumerate(links) for b in links[i + 1:] if not robot.acm.allows(a, b)]
+    events, truth, Q = [], [], []
+    for q in rng.uniform(robot.lower, robot.upper, (400, robot.dof)):
+        touch = oracle.touching_links(q)
+        hit = [p for p in checked if p in touch]
+        a, b = hit[0] if hit and rng.random() < 0.5 else checked[int(rng.integers(len(checked)))]
+        hit = [(a, b)] if (a, b) in touch else []
+        t = float(len(Q))
+        events.append(Contact(a, b, "self", t, t, 0.0, [0.0, 0.0, 0.0]))
+        truth.append(bool(hit))
+        Q.append(q)
+    kept, hulls = hull_only_self_contacts(robot, events, np.arange(len(Q), dtype=float), np.array(Q))
+    real = [e for e, t in zip(events, truth) if t]
+    apart = [e for e, t in zip(events, truth) if not t]
+    assert len(real) >= 5 and len(apart) >= 50, (len(real), len(apart))
+    assert all(any(e is k for k in kept) for e in real)                 # a mesh contact is never a hull contact
+    assert sum(any(e is h for h in hulls) for e in apart) >= 0.9 * len(apart)

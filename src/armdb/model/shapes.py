@@ -52,7 +52,7 @@ class MeshData:
     @cached_property
     def core(self):
         """The C++ mesh (BVH for FCL, rasterization); built once, not pickled."""
-        return _core.Mesh(self.vertices, self.faces, self.closed, self.hull_indices.tolist())
+        return _core.Mesh(self.vertices, self.faces, self.closed, self.hull_indices.tolist(), self.hull_faces)
 
     @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -69,14 +69,24 @@ class MeshData:
         return float(np.linalg.norm(self.vertices - self.center, axis=1).max())
 
     @cached_property
+    def _hull(self) -> tuple[np.ndarray, np.ndarray | None]:
+        from scipy.spatial import ConvexHull, QhullError
+        try:
+            h = ConvexHull(self.vertices)
+        except (QhullError, ValueError):   # flat or degenerate: every vertex, no hull
+            return np.arange(len(self.vertices), dtype=np.int64), None
+        return np.asarray(h.vertices, dtype=np.int64), np.asarray(h.simplices, dtype=np.int64)
+
+    @property
     def hull_indices(self) -> np.ndarray:
         """Indices of the convex hull's vertices: extremes along any direction (the lowest
         point of a posed mesh) come from these."""
-        from scipy.spatial import ConvexHull, QhullError
-        try:
-            return np.asarray(ConvexHull(self.vertices).vertices, dtype=np.int64)
-        except (QhullError, ValueError):   # flat or degenerate: every vertex
-            return np.arange(len(self.vertices), dtype=np.int64)
+        return self._hull[0]
+
+    @property
+    def hull_faces(self) -> np.ndarray | None:
+        """The convex hull's triangles (vertex indices), None for a flat mesh."""
+        return self._hull[1]
 
     @cached_property
     def plot_faces(self) -> np.ndarray:

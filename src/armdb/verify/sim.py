@@ -429,6 +429,7 @@ class SimResult:
     kd: np.ndarray          # servo: N m s/rad; computed torque: 1/s
     inertia: np.ndarray | None = None     # servo: the inertia the gains were derived from (kg m^2)
     start_offset: np.ndarray | None = None    # q_ref - q at t = 0 (the servo's static deflection)
+    hull_contacts: list = field(default_factory=list)   # self contacts of hulls only (``hull_only_self_contacts``)
 
     @property
     def wn(self) -> float:
@@ -606,8 +607,35 @@ def simulate(robot: RobotModel, traj: TrajectoryFile, obstacles=(), timestep: fl
         eff = np.where(clipped, d.actuator_force, d.actuator_force - drv.implicit_kd * (d.qvel - vk))
         Q[k], QD[k], TAU[k], CMD[k] = qk, vk, eff, np.where(clipped, cmd, eff)
         log.update(d, float(times[k]))
-    return SimResult(times, Q, QD, TAU, CMD, ref[0], ref[1], log.events, dt, control, drv.kp, drv.kd,
-                     drv.inertia, ref[0][0] - Q[0])
+    contacts, hulls = hull_only_self_contacts(robot, log.events, times, Q)
+    return SimResult(times, Q, QD, TAU, CMD, ref[0], ref[1], contacts, dt, control, drv.kp, drv.kd,
+                     drv.inertia, ref[0][0] - Q[0], hulls)
+
+
+def hull_only_self_contacts(robot: RobotModel, events: list, times, Q) -> tuple[list, list]:
+    """(contacts, hull contacts): MuJoCo collides a mesh as its convex hull, so two of a
+    mesh arm's own links can touch there while their meshes are apart. A self contact is a
+    hull contact when FCL's contact test of the two links' own geometry (meshes as BVH
+    models, armdb's self check) finds them apart at every simulated configuration of the
+    event; every other contact stands."""
+    if not robot.has_meshes:
+        return list(events), []
+    names = list(robot.body_names)
+    contacts, hulls = [], []
+    for e in events:
+        pairs = []
+        if e.kind == "self" and e.a in names and e.b in names:
+            ia, ib = names.index(e.a), names.index(e.b)
+            pairs = [(i, j) for i, gi in enumerate(robot.geoms) for j, gj in enumerate(robot.geoms)
+                     if gi.body == ia and gj.body == ib]
+        if pairs:
+            k = (times >= e.t_start - 1e-12) & (times <= e.t_end + 1e-12)
+            hit = robot.chain.pair_contacts(np.ascontiguousarray(Q[k]), np.array(pairs, dtype=np.int64), 0)
+            if not np.asarray(hit).any():
+                hulls.append(e)
+                continue
+        contacts.append(e)
+    return contacts, hulls
 
 
 # ---------------------------------------------------------------------------------------
@@ -684,6 +712,7 @@ class VerifyReport:
             "control": self.control_summary(),
             "collision_free": self.collision_free,
             "contacts": [c.as_dict() for c in self.contacts],
+            "hull_contacts": [c.as_dict() for c in self.sim.hull_contacts],
             "limits_ok": self.limits_ok,
             "breaches": [b.as_dict() for b in self.breaches],
             "joints": list(r.joint_names),
@@ -802,6 +831,11 @@ def format_report(rep: VerifyReport, max_contacts: int = 20) -> str:
             lines.append(f"  ... {len(rep.contacts) - max_contacts} more (see --json)")
     else:
         lines.append("contacts: none")
+    if s.hull_contacts:
+        lines.append(f"hull contacts: {len(s.hull_contacts)} (MuJoCo's convex hulls of two links touch; FCL finds "
+                     "their meshes apart at every simulated configuration of the contact: not a collision)")
+        for c in s.hull_contacts[:max_contacts]:
+            lines.append(f"  t = {c.t_start:.3f}..{c.t_end:.3f} s  {c.a} <-> {c.b}")
     lines += _table(rep)
     lines.append("  (torque sim-analytic: the torques MuJoCo applied against the trajectory's analytic RNEA "
                  "torques, N m, at its samples)")
