@@ -156,6 +156,17 @@ def test_ranks_and_crowding_equal_pymoo(rng):
     np.testing.assert_allclose(N2.crowding(G), 3 * calc_crowding_distance(G), rtol=1e-12)
 
 
+
+def test_normalised_hypervolume_of_fronts_equal_to_rounding():
+    """Two one-point fronts equal but for the last digits (two runs that both find the single
+    optimum) have the same normalised hypervolume, (1.1 - 0) ** 2 each, as by hand; a real
+    range is still normalised: the point (2, 1) of the range (0..2, 1..3) scores 0.1 * 1.1."""
+    a, b = np.array([[6.049, 2.467]]), np.array([[6.049 + 4e-15, 2.467 + 2e-15]])
+    both = np.concatenate([a, b])
+    ideal, nadir = both.min(axis=0), both.max(axis=0)
+    assert N2.normalised_hv(a, ideal, nadir) == pytest.approx(1.21) == N2.normalised_hv(b, ideal, nadir)
+    assert N2.normalised_hv(np.array([[2.0, 1.0]]), np.array([0.0, 1.0]), np.array([2.0, 3.0])) == pytest.approx(0.11)
+
 def test_hypervolume_equals_pymoo(rng):
     from pymoo.indicators.hv import HV
     for m in (2, 3):

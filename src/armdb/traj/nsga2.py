@@ -73,8 +73,12 @@ def hypervolume(F, ref) -> float:
 
 
 def normalised_hv(F, ideal, nadir) -> float:
-    """Hypervolume of F in units of (nadir - ideal) from ideal, reference HV_REFERENCE each."""
-    span = np.where(nadir > ideal, nadir - ideal, 1.0)
+    """Hypervolume of F in units of (nadir - ideal) from ideal, reference HV_REFERENCE each.
+    An objective whose range is at rounding level (one point, or equal points that differ in
+    the last digits) keeps unit span: its differences do not count."""
+    ideal, nadir = np.asarray(ideal, dtype=np.float64), np.asarray(nadir, dtype=np.float64)
+    rounding = 1e-9 * np.maximum(np.abs(ideal), np.abs(nadir))
+    span = np.where(nadir - ideal > rounding, nadir - ideal, 1.0)
     Fn = (np.asarray(F) - ideal) / span
     ref = np.full(len(ideal), HV_REFERENCE)
     return _core.hypervolume_2d(Fn, ref) if len(ideal) == 2 else hypervolume(Fn, ref)   # C++ drops F >= ref
