@@ -20,7 +20,8 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // while its motion bound is within this factor of the ends' slack (about as many halvings'
 // configurations as a BVH distance costs).
 constexpr double kBisectSlack = 16.0;
-constexpr int kHullLevel = 3;          // Certifier::bound's last level on the hulls
+constexpr int kHullLevel = 2;          // Certifier::bound's level on the hulls
+constexpr double kHullTight = 1e-5;    // m: a hull gap this close to GJK's distance is not asked again
 
 // ---------------------------------------------------------------------------------------
 // distance lower bounds
@@ -175,7 +176,7 @@ double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, doub
 // the hulls' supports bounds the meshes' distance (a hull holds its mesh). FCL gives
 // shape-shape points in the world; the local-frame reading is tried as well (any direction
 // is a valid bound). -inf, and `overlap`, when GJK finds the hulls meeting.
-double hull_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, bool& overlap) {
+double hull_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, bool& overlap, double& dist) {
   const fcl::CollisionGeometryd* ga = a.kind == MESH ? a.mesh->hull.get() : a.fcl;
   const fcl::CollisionGeometryd* gb = b.kind == MESH ? b.mesh->hull.get() : b.fcl;
   overlap = false;
@@ -186,6 +187,7 @@ double hull_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, bool& o
   fcl::DistanceResultd res;
   fcl::distance(ga, a.T, gb, b.T, req, res);
   overlap = !(res.min_distance > 0);
+  dist = res.min_distance - a.grow - b.grow;
   if (overlap) return -kInf;
   const Vector3d& n0 = res.nearest_points[0];
   const Vector3d& n1 = res.nearest_points[1];
@@ -328,7 +330,8 @@ Certifier::Certifier(const Chain& c, const ChainShapes& cs, const Obstacles& o, 
   }
 }
 
-double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, double& upper, int done) const {
+double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, double& upper, int done,
+                        double* hull_upper) const {
   const CertPair& pr = pairs[p];
   const Geom& ga = chain.geoms[pr.a];
   if (pr.kind == PAIR_FLOOR) {
@@ -358,18 +361,27 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
   }
   auto wanted = [&](int l) { return done < l && level >= l; };
   int l = 2;
-  if (pr.hull) {                       // the hulls first: levels 2 and 3, one GJK solver each
-    for (auto solver : {fcl::GST_INDEP, fcl::GST_LIBCCD}) {
+  if (pr.hull) {                       // the hulls first (level 2), then the BVH (3, final)
+    if (wanted(2)) {
+      // GJK_INDEP's gap, and GJK_LIBCCD's where that is not within kHullTight of INDEP's own
+      // distance (a distance of two points of the hulls: no gap can exceed it)
       bool overlap = false;
-      if (wanted(l)) d = std::max(d, hull_gap(a, b, solver, overlap));
-      // every separating gap of an obstacle and a mesh is one of hulls (the supports are
-      // the hull's): where both solvers find the hulls meeting, no BVH level can do better
-      if (overlap && l == 3 && pr.kind == PAIR_OBSTACLE) {
-        final = true;
-        return d;
+      double hd = kInf;
+      const double g = hull_gap(a, b, fcl::GST_INDEP, overlap, hd);
+      d = std::max(d, g);
+      if (hull_upper && !overlap) *hull_upper = std::min(*hull_upper, std::max(hd, 0.0));
+      if (overlap || g < hd - kHullTight) {
+        d = std::max(d, hull_gap(a, b, fcl::GST_LIBCCD, overlap, hd));
+        if (hull_upper && !overlap) *hull_upper = std::min(*hull_upper, std::max(hd, 0.0));
+        // every separating gap of an obstacle and a mesh is one of hulls (the supports are
+        // the hull's): where both solvers find the hulls meeting, the BVH cannot do better
+        if (overlap && pr.kind == PAIR_OBSTACLE) {
+          final = true;
+          return d;
+        }
       }
-      ++l;
     }
+    l = 3;
   }
   // each GJK solver's witness direction is off by centimetres in some poses; the better of
   // the two came within 35 um of coal's distance in 17,000 random pairs
@@ -379,10 +391,10 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
     // two of the arm's own meshes: FCL's distance of their triangles (no GJK) bounds them
     // where their convex hulls overlap, as its contact test (check_self) decides contact
     if (pr.kind == PAIR_SELF && a.kind == MESH && b.kind == MESH && dist > 0) d = std::max(d, dist);
-    if (!(dist > 0) && pr.hull) {      // a mesh in contact by its triangles: the other solver is not asked
-      final = true;
-      return d;
-    }
+  }
+  if (pr.hull) {                       // the BVH gives the closest points (and two meshes' distance) once
+    final = level >= l;
+    return d;
   }
   if (wanted(l + 1)) d = std::max(d, witness_gap(a, b, fcl::GST_LIBCCD, dist, upper));
   final = level >= l + 1;
@@ -517,7 +529,7 @@ namespace {
 // on a sub-interval from the Bernstein form of the derivative's polynomial piece.
 struct SplinePath {
   const SplineData& sp;
-  int span = 0;
+  mutable int span = 0;
 
   explicit SplinePath(const SplineData& s) : sp(s) {}
   void eval(double u, double* q) const {
@@ -582,6 +594,11 @@ CertScratch::CertScratch(const Certifier& c, int depth) {
 
 namespace {
 
+int span_of(const EdgePath&) { return 0; }
+int span_of(const SplinePath& p) { return p.span; }
+void set_span(const EdgePath&, int) {}
+void set_span(const SplinePath& p, int s) { p.span = s; }
+
 template <class Path>
 struct CertRun {
   const Certifier& C;
@@ -590,6 +607,8 @@ struct CertRun {
   CertScratch& W;
   CertResult& R;
   bool collect;   // keep going after a failure (trajectories)
+  double hull_s = 0.0;   // where the hulls of a pair with a mesh came closest (R.seen_hull), and which
+  int hull_span = 0, hull_p = -1;
 
   void eval(CertNode& nd, double s) {
     nd.s = s;
@@ -609,13 +628,35 @@ struct CertRun {
     if (have && (nd.final[p] || level <= nd.level[p])) return nd.bnd[p];
     bool fin;
     double upper;
-    const double d = C.bound(p, nd.P.data(), level, fin, upper, have ? nd.level[p] : 0) - S.tol;
+    double hull_upper = kInf;
+    const double d = C.bound(p, nd.P.data(), level, fin, upper, have ? nd.level[p] : 0, &hull_upper) - S.tol;
     nd.bnd[p] = have ? std::max(nd.bnd[p], d) : d;
     nd.stamp[p] = nd.gen;
     nd.level[p] = uint8_t(level);
     nd.final[p] = fin;
-    if (C.pairs[p].kind == PAIR_OBSTACLE) R.seen = std::min(R.seen, upper);
+    if (C.pairs[p].kind == PAIR_OBSTACLE) {
+      R.seen = std::min(R.seen, upper);
+      if (hull_upper < R.seen_hull) {
+        R.seen_hull = hull_upper;
+        hull_s = nd.s;
+        hull_span = span_of(path);
+        hull_p = p;
+      }
+    }
     return nd.bnd[p];
+  }
+
+  // A report's closest distance of the pairs with a mesh: the BVH once, of the pair whose
+  // hulls came closest, where they did (the refinement does not ask it).
+  void closest_where_hulls_were() {
+    if (!(S.tight > 0) || hull_p < 0) return;
+    set_span(path, hull_span);
+    CertNode& nd = W.nodes[2];
+    eval(nd, hull_s);
+    bool fin;
+    double upper;
+    C.bound(hull_p, nd.P.data(), kFullLevel, fin, upper);
+    R.seen = std::min(R.seen, upper);
   }
 
   // Record a failure at s; returns whether to go on.
@@ -655,7 +696,10 @@ struct CertRun {
           }
         const double lb = 0.5 * (da + db - L);
         const bool safe = da >= c && db >= c && da + db - 2 * c >= L;
-        const bool loose = tight && lb < std::min(R.seen, S.cap) - S.tight;     // a report wants it tighter
+        // a report wants it tighter: within S.tight of the closest distance found (of the
+        // hulls, for a pair with a mesh: no bound of it can exceed theirs)
+        const double target = std::min(pr.hull ? std::min(R.seen, R.seen_hull) : R.seen, S.cap);
+        const bool loose = tight && lb < target - S.tight;
         if (safe && !loose) {
           if (pr.kind == PAIR_OBSTACLE) R.clearance = std::min(R.clearance, lb);
           break;
@@ -663,11 +707,12 @@ struct CertRun {
         CertNode* up = nullptr;              // refine the nearer end that is not final yet
         if (!a.final[p] && (b.final[p] || da <= db)) up = &a;
         else if (!b.final[p]) up = &b;
-        // both ends clear by their hulls: bisecting (hull bounds at the midpoint) is cheaper
-        // than the meshes' BVH distances while it takes a few halvings to cover the interval
-        if (up && !safe && pr.hull && up->level[p] >= kHullLevel && da >= c && db >= c &&
-            kBisectSlack * (da + db - 2 * c) >= L && L > S.min_motion && depth + 1 < S.max_depth &&
-            R.evals < S.max_evals)
+        // a pair with a mesh, past its hull levels: the BVH cannot raise the bound (every
+        // certificate is the hulls'), so bisect (hull bounds at the midpoint): always for a
+        // report (closest_where_hulls_were asks the BVH once), and while that can cover the
+        // interval in a few halvings for a check
+        if (up && pr.hull && up->level[p] >= kHullLevel && L > S.min_motion && depth + 1 < S.max_depth &&
+            R.evals < S.max_evals && (safe || (da >= c && db >= c && kBisectSlack * (da + db - 2 * c) >= L)))
           up = nullptr;
         if (up) {
           get(*up, p, up->level[p] + 1);
@@ -707,6 +752,7 @@ CertResult Certifier::edge(const double* qa, const double* qb, const CertSetting
   run.eval(w.nodes[0], 0.0);
   run.eval(w.nodes[1], 1.0);
   run.interval(w.nodes[0], w.nodes[1], w.all.data(), int(w.all.size()), 0);
+  if (r.status == CERT_OK) run.closest_where_hulls_were();
   return r;
 }
 
@@ -726,6 +772,7 @@ CertResult Certifier::spline(const SplineData& sp, int first, int last, const Ce
     std::swap(a, b);
     have_a = true;
   }
+  run.closest_where_hulls_were();
   return r;
 }
 

@@ -40,7 +40,7 @@ struct CertPair {
 };
 
 constexpr double kDistanceTol = 1e-9;   // m, subtracted from every distance bound (rounding)
-constexpr int kFullLevel = 5;           // Certifier::bound's last level
+constexpr int kFullLevel = 3;           // Certifier::bound's last level
 
 struct CertSettings {
   double tol = kDistanceTol;
@@ -57,6 +57,7 @@ struct CertResult {
   double fail_s = std::numeric_limits<double>::quiet_NaN();
   double clearance = std::numeric_limits<double>::infinity();  // certified lower bound, obstacles
   double seen = std::numeric_limits<double>::infinity();       // smallest arm-obstacle point distance found
+  double seen_hull = std::numeric_limits<double>::infinity();  // smallest hull distance GJK found (mesh pairs)
   int64_t evals = 0;
   std::vector<double> fails;  // every failing parameter (trajectories), increasing
 };
@@ -99,13 +100,17 @@ struct Certifier {
   // Lower bound of pair p's distance at the world geometry poses P: level 1 (cheap: centre
   // and face directions, capsules; exact with a sphere), then GJK_INDEP's witness direction,
   // then GJK_LIBCCD's (levels 2 and 3; final). A pair with a mesh that has a convex hull
-  // takes two levels more first: levels 2 and 3 are GJK between the hulls with each solver
-  // (a hull holds its mesh, so the gap bounds the mesh too), 4 and 5 = kFullLevel the
-  // mesh's BVH with each (for the closest points found, and for two of the arm's meshes).
+  // takes its hulls at level 2: GJK between the hulls (a hull holds its mesh, so the gap
+  // bounds the mesh too), GJK_INDEP and where needed GJK_LIBCCD; level 3 (final) is the
+  // mesh's BVH with GJK_INDEP (for the closest points found, and the triangle distance of
+  // two of the arm's meshes).
   // `final` is set when no higher level can do better. `done`: the levels already computed
   // (their bound is the caller's to keep; only the levels after it are computed). `upper` is
   // set to the distance between two points of the pair's solids found on the way (inf: none).
-  double bound(int p, const Eigen::Isometry3d* P, int level, bool& final, double& upper, int done = 0) const;
+  // `hull_upper`, when given, is lowered to GJK's distance of the pair's hulls where a hull
+  // level runs (the distance of two points of the hulls: what a hull bound can reach).
+  double bound(int p, const Eigen::Isometry3d* P, int level, bool& final, double& upper, int done = 0,
+               double* hull_upper = nullptr) const;
 
   // Scratch kept for later calls (one per thread that used it), so that a call allocates
   // nothing once warm.

@@ -232,9 +232,9 @@ def _coal_bvh(vertices, faces):
 
 def test_hull_levels_bound_a_concave_mesh_by_its_convex_hull(tmp_path):
     """A ring-shaped (concave) mesh link beside small spheres and boxes, some in the ring's
-    hole. The hull levels' bound (level 3: GJK on the hulls) is at most the distance to the
+    hole. The hull level's bound (level 2: GJK on the hulls) is at most the distance to the
     ring's convex hull (scipy's hull, coal on its triangles for an obstacle outside it) and
-    within 0.1 mm of it where that is over 1 mm; the full bound (level 5, the BVH too) is at
+    within 0.1 mm of it where that is over 1 mm; the full bound (level 3, the BVH too) is at
     least that and at most coal's distance to the ring's own triangles. An obstacle the
     hull meets is never certified clear, even in the hole where the ring is clear of it:
     every certificate of a mesh and an obstacle is a separating plane of their hulls."""
@@ -262,7 +262,7 @@ def test_hull_levels_bound_a_concave_mesh_by_its_convex_hull(tmp_path):
         ch = Checker(arm, [ob], margin=0.0)
         pairs = ch.certifier.pairs
         p = int(np.flatnonzero((pairs[:, 0] == 0) & (pairs[:, 1] == arm.geoms.index(g)))[0])
-        b3, b5 = ch.certifier.bounds(q, 3)[p], ch.certifier.bounds(q, 5)[p]
+        b2, b3 = ch.certifier.bounds(q, 2)[p], ch.certifier.bounds(q, 3)[p]
         shape = coal_shape(0, [0.01]) if ob.kind == "sphere" else coal_shape(1, ob.size)
         otf = coal.Transform3s(np.eye(3), np.asarray(c, dtype=np.float64))
         d_hull, d_ring = (coal.distance(m, tf, shape, otf, coal.DistanceRequest(), coal.DistanceResult())
@@ -270,9 +270,9 @@ def test_hull_levels_bound_a_concave_mesh_by_its_convex_hull(tmp_path):
         local = np.linalg.solve(T, np.append(c, 1.0))[:3]
         if np.all(H.equations[:, :3] @ local + H.equations[:, 3] <= 0):     # centre inside the hull
             d_hull = min(d_hull, 0.0)
-        assert b3 <= d_hull + 1e-9 and b3 <= b5 + 1e-12 and b5 <= d_ring + 1e-9
+        assert b2 <= d_hull + 1e-9 and b2 <= b3 + 1e-12 and b3 <= d_ring + 1e-9
         if d_hull > 1e-3:
-            assert b3 >= d_hull - 1e-4
+            assert b2 >= d_hull - 1e-4
             n_clear += 1
         if d_hull <= 0:
             assert ch.obstacle_hits(q[None])[0]
