@@ -36,6 +36,7 @@ struct CertPair {
   int kind;      // PairKind
   int a, b;      // geometry a; obstacle index (obstacle), geometry (self), unused (floor)
   double clear;  // clearance required
+  bool hull = false;  // a mesh of the pair has a convex hull: Certifier::bound's level 2 is the hulls'
 };
 
 constexpr double kDistanceTol = 1e-9;   // m, subtracted from every distance bound (rounding)
@@ -56,6 +57,7 @@ struct CertResult {
   double fail_s = std::numeric_limits<double>::quiet_NaN();
   double clearance = std::numeric_limits<double>::infinity();  // certified lower bound, obstacles
   double seen = std::numeric_limits<double>::infinity();       // smallest arm-obstacle point distance found
+  double seen_hull = std::numeric_limits<double>::infinity();  // smallest hull distance GJK found (mesh pairs)
   int64_t evals = 0;
   std::vector<double> fails;  // every failing parameter (trajectories), increasing
 };
@@ -96,10 +98,19 @@ struct Certifier {
   // Lower bound of the smallest obstacle distance at q (0 at contact, inf without obstacles).
   double clearance(const double* q, std::vector<Eigen::Isometry3d>& F, std::vector<Eigen::Isometry3d>& P) const;
   // Lower bound of pair p's distance at the world geometry poses P: level 1 (cheap: centre
-  // and face directions, capsules; exact with a sphere), 2 (+ GJK_INDEP's witness direction)
-  // or 3 = kFullLevel (+ GJK_LIBCCD's); `final` is set when no higher level can do better.
-  // `upper` is set to the distance between two points of the pair's solids found on the way.
-  double bound(int p, const Eigen::Isometry3d* P, int level, bool& final, double& upper) const;
+  // and face directions, capsules; exact with a sphere), then GJK_INDEP's witness direction,
+  // then GJK_LIBCCD's (levels 2 and 3; final). A pair with a mesh that has a convex hull
+  // takes its hulls at level 2: GJK between the hulls (a hull holds its mesh, so the gap
+  // bounds the mesh too), GJK_INDEP and where needed GJK_LIBCCD; level 3 (final) is the
+  // mesh's BVH with GJK_INDEP (for the closest points found, and the triangle distance of
+  // two of the arm's meshes).
+  // `final` is set when no higher level can do better. `done`: the levels already computed
+  // (their bound is the caller's to keep; only the levels after it are computed). `upper` is
+  // set to the distance between two points of the pair's solids found on the way (inf: none).
+  // `hull_upper`, when given, is lowered to GJK's distance of the pair's hulls where a hull
+  // level runs (the distance of two points of the hulls: what a hull bound can reach).
+  double bound(int p, const Eigen::Isometry3d* P, int level, bool& final, double& upper, int done = 0,
+               double* hull_upper = nullptr) const;
 
   // Scratch kept for later calls (one per thread that used it), so that a call allocates
   // nothing once warm.
