@@ -92,3 +92,33 @@ def test_cli_writes_json_and_png(db20_path, scene_dir, tmp_path):
     assert png.stat().st_size > 10000 and "bookshelf_small" in r.output
     bad = CliRunner().invoke(main, ["bench", "planners", str(tmp_path / "none")])
     assert bad.exit_code == 2 and "error:" in bad.output
+
+
+@pytest.mark.parametrize("arm", ["arm5", "so101"])
+def test_oracle_prefilter_agrees_with_every_pair_asked(robot, arm):
+    """The oracle's bounding-sphere filter changes no answer: at random configurations
+    beside random boxes and spheres near the links (and below the floor), ``hits`` is
+    pinocchio's computeCollisions over every pair, unfiltered."""
+    import pinocchio as pin
+    from armdb.model.robot import load_robot
+    from armdb.model.urdf import ModelChoices
+    from armdb.scene import parse_obstacles
+    if arm == "so101":
+        from test_urdf_model import PUBLISHED, erd
+        robot = load_robot(erd() / PUBLISHED["so101"][0], ModelChoices(tool=PUBLISHED["so101"][1], acm_samples=200))
+    rng = np.random.default_rng(4)
+    hits = misses = 0
+    for _ in range(12):
+        q0 = rng.uniform(robot.lower, robot.upper)
+        pts = [(robot.fk(q0)[g.body] @ g.pose)[:3, 3] for g in robot.geoms if g.body > 0]
+        obs = parse_obstacles([{"type": "sphere", "center": (pts[rng.integers(len(pts))] + rng.normal(0, 0.03, 3)).tolist(),
+                                "radius": 0.02},
+                               {"type": "box", "center": (pts[rng.integers(len(pts))] + rng.normal(0, 0.03, 3)).tolist(),
+                                "size": 0.03}])
+        o = PathOracle(robot, obs)
+        for q in q0 + rng.normal(0, 0.3, (15, robot.dof)):
+            q = np.clip(q, robot.lower, robot.upper)
+            want = bool(pin.computeCollisions(o.model, o.data, o.geom, o.gdata, o.q_of(q), True))
+            assert o.hits(q) == want
+            hits, misses = hits + want, misses + (not want)
+    assert hits >= 20 and misses >= 20, (hits, misses)

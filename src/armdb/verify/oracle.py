@@ -62,6 +62,15 @@ class PathOracle:
                 self.geom.addCollisionPair(pin.CollisionPair(i, j))
         self.data, self.gdata = self.model.createData(), self.geom.createData()
         self.n_checks = 0
+        # bounding spheres of each pair's geometry (coal's local AABB): a pair whose spheres
+        # are apart, or a link whose sphere is above the floor, is not asked of coal
+        self.pairs = [(cp.first, cp.second) for cp in self.geom.collisionPairs]
+        self.floor = others[-1]
+        self.sphere = {}
+        for k, g in enumerate(self.geom.geometryObjects):
+            if k != self.floor:
+                g.geometry.computeLocalAABB()
+                self.sphere[k] = (np.array(g.geometry.aabb_center, dtype=np.float64), float(g.geometry.aabb_radius))
 
     def _add(self, name, shape, R, t) -> int:
         pin = self.pin
@@ -83,7 +92,25 @@ class PathOracle:
 
     def hits(self, q_chain) -> bool:
         self.n_checks += 1
-        return bool(self.pin.computeCollisions(self.model, self.data, self.geom, self.gdata, self.q_of(q_chain), True))
+        pin = self.pin
+        pin.updateGeometryPlacements(self.model, self.data, self.geom, self.gdata, self.q_of(q_chain))
+        centre = {}
+        for k, (i, j) in enumerate(self.pairs):
+            if i not in centre:
+                c, r = self.sphere[i]
+                centre[i] = (self.gdata.oMg[i].act(c), r)
+            ci, ri = centre[i]
+            if j == self.floor:
+                if ci[2] - ri > -FLOOR_TOL_M:
+                    continue
+            else:
+                cj, rj = self.sphere[j]
+                cj = self.gdata.oMg[j].act(cj)
+                if np.linalg.norm(ci - cj) > ri + rj:
+                    continue
+            if pin.computeCollision(self.geom, self.gdata, k):
+                return True
+        return False
 
     def first_contact(self, waypoints_rad, max_step_rad: float = np.radians(0.5)) -> np.ndarray | None:
         W = np.atleast_2d(np.asarray(waypoints_rad, dtype=np.float64))
