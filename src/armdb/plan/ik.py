@@ -241,16 +241,13 @@ def snappable(grid, blocked, qs) -> np.ndarray:
     (the floor/ceil box around it and one more layer); ``snap`` fails for the others."""
     v0 = np.array([g[0] for g in grid.values_rad])
     f = (np.atleast_2d(qs) - v0) / grid.step_rad
-    lo = np.clip(np.floor(f + 1e-9).astype(np.int64) - 1, 0, np.array(grid.shape) - 1)
-    n = len(grid.shape)
-    off = np.stack(np.meshgrid(*[np.arange(4)] * n, indexing="ij"), axis=-1).reshape(-1, n)
-    hi = np.clip(np.ceil(f - 1e-9).astype(np.int64) + 1, 0, np.array(grid.shape) - 1)
-    out = np.zeros(len(f), dtype=bool)
-    step = max(1, 2 ** 16 // len(off))                                 # candidates per chunk
-    for a in range(0, len(f), step):
-        idx = np.minimum(lo[a:a + step, None, :] + off[None], hi[a:a + step, None, :])   # repeats are harmless
-        out[a:a + step] = ~np.all(blocked[tuple(np.moveaxis(idx, -1, 0))], axis=1)
-    return out
+    top = np.array(grid.shape) - 1
+    lo = np.clip(np.floor(f + 1e-9).astype(np.int64) - 1, 0, top)
+    hi = np.clip(np.ceil(f - 1e-9).astype(np.int64) + 1, 0, top) + 1
+    # a slice of at most 4 cells an axis per configuration: cheaper than gathering the
+    # boxes' cells for all configurations at once
+    return np.array([not blocked[tuple(map(slice, a, b))].all() for a, b in zip(lo.tolist(), hi.tolist())],
+                    dtype=bool).reshape(len(f))
 
 
 def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, max_step_rad: float,
