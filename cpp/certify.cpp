@@ -175,8 +175,9 @@ double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, doub
 // hull (fcl::Convex): GJK's witness points give directions, and the gap along them from
 // the hulls' supports bounds the meshes' distance (a hull holds its mesh). FCL gives
 // shape-shape points in the world; the local-frame reading is tried as well (any direction
-// is a valid bound). -inf, and `overlap`, when GJK finds the hulls meeting.
-double hull_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, bool& overlap, double& dist) {
+// is a valid bound). -inf, and `overlap`, when GJK finds the hulls meeting; else `hull_upper`
+// (when given) is lowered to GJK's distance of the hulls.
+double hull_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, bool& overlap, double* hull_upper) {
   const fcl::CollisionGeometryd* ga = a.kind == MESH ? a.mesh->hull.get() : a.fcl;
   const fcl::CollisionGeometryd* gb = b.kind == MESH ? b.mesh->hull.get() : b.fcl;
   overlap = false;
@@ -187,8 +188,8 @@ double hull_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, bool& o
   fcl::DistanceResultd res;
   fcl::distance(ga, a.T, gb, b.T, req, res);
   overlap = !(res.min_distance > 0);
-  dist = res.min_distance - a.grow - b.grow;
   if (overlap) return -kInf;
+  if (hull_upper) *hull_upper = std::min(*hull_upper, std::max(res.min_distance - a.grow - b.grow, 0.0));
   const Vector3d& n0 = res.nearest_points[0];
   const Vector3d& n1 = res.nearest_points[1];
   return std::max(gap_along(a, b, n1 - n0), gap_along(a, b, b.T * n1 - a.T * n0));
@@ -367,12 +368,11 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
       // distance (a distance of two points of the hulls: no gap can exceed it)
       bool overlap = false;
       double hd = kInf;
-      const double g = hull_gap(a, b, fcl::GST_INDEP, overlap, hd);
+      const double g = hull_gap(a, b, fcl::GST_INDEP, overlap, &hd);
       d = std::max(d, g);
-      if (hull_upper && !overlap) *hull_upper = std::min(*hull_upper, std::max(hd, 0.0));
+      if (hull_upper) *hull_upper = std::min(*hull_upper, hd);
       if (overlap || g < hd - kHullTight) {
-        d = std::max(d, hull_gap(a, b, fcl::GST_LIBCCD, overlap, hd));
-        if (hull_upper && !overlap) *hull_upper = std::min(*hull_upper, std::max(hd, 0.0));
+        d = std::max(d, hull_gap(a, b, fcl::GST_LIBCCD, overlap, hull_upper));
         // every separating gap of an obstacle and a mesh is one of hulls (the supports are
         // the hull's): where both solvers find the hulls meeting, the BVH cannot do better
         if (overlap && pr.kind == PAIR_OBSTACLE) {
@@ -410,6 +410,16 @@ void poses_at(const Chain& c, const double* q, std::vector<Isometry3d>& F, std::
 }
 }  // namespace
 
+namespace {
+// Pair p's bound d (level 1, `fin` its final flag) raised level by level while below `below`.
+double raised(const Certifier& c, int p, const Isometry3d* P, double d, bool fin, double below) {
+  double up;
+  for (int lv = 2; !fin && d - kDistanceTol < below && lv <= kFullLevel; ++lv)
+    d = std::max(d, c.bound(p, P, lv, fin, up, lv - 1));
+  return d;
+}
+}  // namespace
+
 bool Certifier::violates(const double* q, std::vector<Isometry3d>& F, std::vector<Isometry3d>& P,
                          bool obstacles_only) const {
   poses_at(chain, q, F, P);
@@ -418,10 +428,8 @@ bool Certifier::violates(const double* q, std::vector<Isometry3d>& F, std::vecto
     const double c = pairs[p].clear;
     bool fin;
     double up;
-    double d = bound(p, P.data(), 1, fin, up);
-    for (int lv = 2; !fin && d - kDistanceTol < c && lv <= kFullLevel; ++lv)
-      d = std::max(d, bound(p, P.data(), lv, fin, up, lv - 1));
-    if (d - kDistanceTol < c) return true;
+    const double d = bound(p, P.data(), 1, fin, up);
+    if (raised(*this, p, P.data(), d, fin, c) - kDistanceTol < c) return true;
   }
   return false;
 }
@@ -444,11 +452,7 @@ double Certifier::clearance(const double* q, std::vector<Isometry3d>& F, std::ve
   std::sort(low.begin(), low.end());
   for (auto [d, p] : low) {
     if (d - kDistanceTol >= best) break;
-    bool fin = false;
-    double up;
-    for (int lv = 2; !fin && d - kDistanceTol < best && lv <= kFullLevel; ++lv)
-      d = std::max(d, bound(p, P.data(), lv, fin, up, lv - 1));
-    best = std::min(best, d - kDistanceTol);
+    best = std::min(best, raised(*this, p, P.data(), d, false, best) - kDistanceTol);
   }
   return std::max(best, 0.0);
 }
