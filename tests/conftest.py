@@ -1,11 +1,19 @@
 """Shared fixtures: the shipped robot, and databases built once per test session."""
 
 import os
+import signal
 
 import numpy as np
 import pytest
 
 from armdb.model.robot import load_robot
+
+# A suite started in the background of a non-interactive shell inherits SIGINT ignored, and
+# so would every command it starts (an ignored signal stays ignored across exec): the tests
+# that interrupt a build or `armdb show` with SIGINT need it delivered. A handler is reset
+# to the default in a child at exec.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
