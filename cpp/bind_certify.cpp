@@ -138,7 +138,7 @@ void bind_certify(py::module_& m) {
         return a;
       }, "(pairs, 3): kind (0 obstacle, 1 self, 2 floor), geometry, obstacle or second geometry")
       .def("bounds", [](const Certifier& c, Arr<double> q, int level) {
-        need(q.ndim() == 1 && q.shape(0) == c.chain.n && level >= 1 && level <= kFullLevel, "q (dof,), level 1, 2 or 3");
+        need(q.ndim() == 1 && q.shape(0) == c.chain.n && level >= 1 && level <= kFullLevel, "q (dof,), level 1 to 4");
         std::vector<Isometry3d> F(c.chain.bodies()), P(c.chain.geoms.size());
         c.chain.fk(q.data(), F.data());
         for (size_t g = 0; g < P.size(); ++g) P[g] = F[c.chain.geoms[g].body] * c.chain.geoms[g].pose;

@@ -37,14 +37,30 @@ std::vector<std::array<int, 3>> triangles(const Arr<int64_t>& F, py::ssize_t nv,
   return fs;
 }
 
-std::shared_ptr<Mesh> make_mesh(Arr<double> V, Arr<int64_t> F, bool closed, std::vector<int> support,
-                                std::optional<Arr<int64_t>> hull_faces) {
-  if (V.ndim() != 2 || V.shape(1) != 3) throw std::invalid_argument("vertices: need shape (N, 3)");
+std::vector<Vector3d> points3(const Arr<double>& V, const char* what) {
+  if (V.ndim() != 2 || V.shape(1) != 3) throw std::invalid_argument(std::string(what) + ": need shape (N, 3)");
   std::vector<Vector3d> vs(V.shape(0));
   for (py::ssize_t i = 0; i < V.shape(0); ++i) vs[i] = Vector3d(V.at(i, 0), V.at(i, 1), V.at(i, 2));
+  return vs;
+}
+
+std::shared_ptr<Mesh> make_mesh(Arr<double> V, Arr<int64_t> F, bool closed, std::vector<int> support,
+                                std::optional<Arr<int64_t>> hull_faces, std::optional<Arr<double>> outer,
+                                std::optional<Arr<int64_t>> outer_faces, std::optional<Arr<double>> outer_planes) {
+  auto vs = points3(V, "vertices");
   auto fs = triangles(F, V.shape(0), "face");
   const auto hf = hull_faces ? triangles(*hull_faces, V.shape(0), "hull face") : std::vector<std::array<int, 3>>{};
-  return std::make_shared<Mesh>(std::move(vs), std::move(fs), closed, support, hf);
+  if (bool(outer) != bool(outer_faces) || bool(outer) != bool(outer_planes))
+    throw std::invalid_argument("outer, outer_faces and outer_planes go together");
+  auto ov = outer ? points3(*outer, "outer") : std::vector<Vector3d>{};
+  const auto of = outer ? triangles(*outer_faces, outer->shape(0), "outer face") : std::vector<std::array<int, 3>>{};
+  std::vector<Eigen::Vector4d> op;
+  if (outer_planes) {
+    const auto& P = *outer_planes;
+    if (P.ndim() != 2 || P.shape(1) != 4) throw std::invalid_argument("outer_planes: need shape (Q, 4)");
+    for (py::ssize_t i = 0; i < P.shape(0); ++i) op.emplace_back(P.at(i, 0), P.at(i, 1), P.at(i, 2), P.at(i, 3));
+  }
+  return std::make_shared<Mesh>(std::move(vs), std::move(fs), closed, support, hf, std::move(ov), of, op);
 }
 
 }  // namespace
@@ -53,16 +69,22 @@ void bind_mesh(py::module_& m) {
   py::class_<Mesh, std::shared_ptr<Mesh>>(m, "Mesh", "A triangle mesh in its own frame (held once, posed per call).")
       .def(py::init(&make_mesh), py::arg("vertices"), py::arg("faces"), py::arg("closed"),
            py::arg("support") = std::vector<int>{}, py::arg("hull_faces") = py::none(),
+           py::arg("outer") = py::none(), py::arg("outer_faces") = py::none(), py::arg("outer_planes") = py::none(),
            "vertices (N, 3) m, faces (M, 3) vertex indices, closed: watertight (the interior counts), "
            "support: indices of the convex hull's vertices (default: all), hull_faces: the hull's "
            "triangles (K, 3) in vertex indices, all in support (default: none; the exact checks then "
-           "bound the mesh by its BVH alone).")
+           "bound the mesh by its BVH alone). outer (P, 3), outer_faces (Q, 3), outer_planes (Q, 4): "
+           "a convex polytope of few vertices holding the hull (its boundary's triangles and their "
+           "planes n . x + b = 0, n unit and outward: qhull's equations), the certified checks' "
+           "first bound (default: none); checked to hold every hull vertex.")
       .def("lowest", [](const Mesh& x, Arr<double> pose) { return x.lowest(pose_of(pose, "pose")); },
            "The lowest world z of the posed mesh.")
       .def_property_readonly("n_vertices", [](const Mesh& x) { return x.V.size(); })
       .def_property_readonly("n_triangles", [](const Mesh& x) { return x.F.size(); })
       .def_property_readonly("closed", [](const Mesh& x) { return x.closed; })
       .def_property_readonly("has_hull", [](const Mesh& x) { return bool(x.hull); })
+      .def_property_readonly("n_outer", [](const Mesh& x) { return x.outer.size(); },
+                             "Vertices of the outer polytope (0: none).")
       .def_property_readonly("bounds", [](const Mesh& x) {
         return py::make_tuple(std::vector<double>{x.lo[0], x.lo[1], x.lo[2]}, std::vector<double>{x.hi[0], x.hi[1], x.hi[2]});
       })

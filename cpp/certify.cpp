@@ -20,7 +20,7 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // while its motion bound is within this factor of the ends' slack (about as many halvings'
 // configurations as a BVH distance costs).
 constexpr double kBisectSlack = 16.0;
-constexpr int kHullLevel = 2;          // Certifier::bound's level on the hulls
+constexpr int kHullLevel = 3;          // Certifier::bound's level on the hulls (2: their outer polytopes)
 constexpr double kHullTight = 1e-5;    // m: a hull gap this close to GJK's distance is not asked again
 
 // ---------------------------------------------------------------------------------------
@@ -30,7 +30,8 @@ constexpr double kHullTight = 1e-5;    // m: a hull gap this close to GJK's dist
 namespace {
 
 // One posed solid of a pair: a primitive, or a mesh (bounded by its convex hull's
-// vertices), grown by `grow` (a mesh obstacle's margin).
+// vertices, or when `coarse` by those of its outer polytope where it has one, which holds
+// the hull), grown by `grow` (a mesh obstacle's margin).
 struct Part {
   int kind;
   const Isometry3d& T;
@@ -38,7 +39,19 @@ struct Part {
   const Mesh* mesh;
   const fcl::CollisionGeometryd* fcl;
   double grow = 0.0;
+  bool coarse = false;
+  const std::vector<Vector3d>& verts() const { return coarse && mesh->outer_hull ? mesh->outer : mesh->support; }
+  const fcl::CollisionGeometryd* convex() const {
+    return coarse && mesh->outer_hull ? mesh->outer_hull.get() : mesh->hull.get();
+  }
 };
+
+Part coarse(const Part& p) {
+  Part c = p;
+  c.coarse = true;
+  if (p.kind == MESH && p.mesh->outer_hull) c.grow += kOuterSlack;   // the hull may poke out by kOuterTol
+  return c;
+}
 
 double support(const Part& p, const Vector3d& v) {
   const Vector3d l = p.T.linear().transpose() * v;
@@ -50,7 +63,7 @@ double support(const Part& p, const Vector3d& v) {
     case CYLINDER: return h + 0.5 * s[1] * std::abs(l[2]) + s[0] * std::hypot(l[0], l[1]);
     default: {
       double m = -kInf;
-      for (const auto& x : p.mesh->support) m = std::max(m, x.dot(l));
+      for (const auto& x : p.verts()) m = std::max(m, x.dot(l));
       return h + m;
     }
   }
@@ -172,14 +185,15 @@ double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, doub
 }
 
 // Two solids at least one of which is a mesh with a convex hull, each mesh taken as its
-// hull (fcl::Convex): GJK's witness points give directions, and the gap along them from
-// the hulls' supports bounds the meshes' distance (a hull holds its mesh). FCL gives
+// hull (or outer polytope, Part::coarse; fcl::Convex): GJK's witness points give
+// directions, and the gap along them from the same supports bounds the meshes' distance
+// (a hull holds its mesh, an outer polytope its hull). FCL gives
 // shape-shape points in the world; the local-frame reading is tried as well (any direction
 // is a valid bound). -inf, and `overlap`, when GJK finds the hulls meeting; else `hull_upper`
 // (when given) is lowered to GJK's distance of the hulls.
 double hull_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, bool& overlap, double* hull_upper) {
-  const fcl::CollisionGeometryd* ga = a.kind == MESH ? a.mesh->hull.get() : a.fcl;
-  const fcl::CollisionGeometryd* gb = b.kind == MESH ? b.mesh->hull.get() : b.fcl;
+  const fcl::CollisionGeometryd* ga = a.kind == MESH ? a.convex() : a.fcl;
+  const fcl::CollisionGeometryd* gb = b.kind == MESH ? b.convex() : b.fcl;
   overlap = false;
   if (!ga || !gb) return -kInf;
   fcl::DistanceRequestd req;
@@ -336,8 +350,18 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
   const CertPair& pr = pairs[p];
   const Geom& ga = chain.geoms[pr.a];
   if (pr.kind == PAIR_FLOOR) {
-    final = true;
-    const double z = ga.kind == MESH ? ga.mesh->lowest(P[pr.a]) : world_aabb(ga.kind, P[pr.a], ga.size).lo.z();
+    // a mesh with an outer polytope: its lowest vertex first (level 1), the hull's (exact) after
+    const bool outer = ga.kind == MESH && ga.mesh->outer_hull && level < 2 && done < 1;
+    final = !outer;
+    double z;
+    if (outer) {
+      const Vector3d r = P[pr.a].linear().transpose() * Vector3d::UnitZ();
+      z = kInf;
+      for (const auto& x : ga.mesh->outer) z = std::min(z, r.dot(x));
+      z += P[pr.a].translation().z() - kOuterSlack;
+    } else {
+      z = ga.kind == MESH ? ga.mesh->lowest(P[pr.a]) : world_aabb(ga.kind, P[pr.a], ga.size).lo.z();
+    }
     upper = std::max(z, 0.0);
     return z;
   }
@@ -356,32 +380,37 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
   upper = kInf;
   final = false;
   double d = -kInf;
+  const Part ac = coarse(a), bc = coarse(b);   // meshes as their outer polytopes (where they have one)
   if (done < 1) {
-    d = cheap_bound(a, b, final, upper);
+    d = cheap_bound(pr.hull ? ac : a, pr.hull ? bc : b, final, upper);
     if (final) return d;
   }
   auto wanted = [&](int l) { return done < l && level >= l; };
   int l = 2;
-  if (pr.hull) {                       // the hulls first (level 2), then the BVH (3, final)
-    if (wanted(2)) {
+  if (pr.hull) {   // the outer polytopes (level 2), the hulls (3), then the BVH (4, final)
+    const bool outer = (a.kind == MESH && a.mesh->outer_hull) || (b.kind == MESH && b.mesh->outer_hull);
+    if (wanted(2) && outer && level == 2) {   // asked for the hulls outright: they bound better
+      bool overlap;
+      d = std::max(d, hull_gap(ac, bc, fcl::GST_INDEP, overlap, nullptr));
+    }
+    if (wanted(3)) {
       // GJK_INDEP's gap, and GJK_LIBCCD's where that is not within kHullTight of INDEP's own
       // distance (a distance of two points of the hulls: no gap can exceed it)
       bool overlap = false;
       double hd = kInf;
       const double g = hull_gap(a, b, fcl::GST_INDEP, overlap, &hd);
       d = std::max(d, g);
+      if (overlap || g < hd - kHullTight) d = std::max(d, hull_gap(a, b, fcl::GST_LIBCCD, overlap, &hd));
       if (hull_upper) *hull_upper = std::min(*hull_upper, hd);
-      if (overlap || g < hd - kHullTight) {
-        d = std::max(d, hull_gap(a, b, fcl::GST_LIBCCD, overlap, hull_upper));
-        // every separating gap of an obstacle and a mesh is one of hulls (the supports are
-        // the hull's): where both solvers find the hulls meeting, the BVH cannot do better
-        if (overlap && pr.kind == PAIR_OBSTACLE) {
-          final = true;
-          return d;
-        }
+      // every separating gap of an obstacle and a mesh is one of hulls (the supports are the
+      // hull's): where both solvers find the hulls meeting, or the gap is within kHullTight of
+      // their distance, the BVH cannot do better (unless asked for: its closest points)
+      if (pr.kind == PAIR_OBSTACLE && (overlap || (d >= hd - kHullTight && !wanted(4)))) {
+        final = true;
+        return d;
       }
     }
-    l = 3;
+    l = 4;
   }
   // each GJK solver's witness direction is off by centimetres in some poses; the better of
   // the two came within 35 um of coal's distance in 17,000 random pairs
@@ -718,8 +747,8 @@ struct CertRun {
         if (up && pr.hull && up->level[p] >= kHullLevel && L > S.min_motion && depth + 1 < S.max_depth &&
             R.evals < S.max_evals && (safe || (da >= c && db >= c && kBisectSlack * (da + db - 2 * c) >= L)))
           up = nullptr;
-        if (up) {
-          get(*up, p, up->level[p] + 1);
+        if (up) {   // a report's obstacle pair with a mesh: from level 1 to its hulls outright
+          get(*up, p, up->level[p] + 1 + (tight && pr.hull && up->level[p] == 1));
           continue;
         }
         if (!safe) {

@@ -36,11 +36,11 @@ struct CertPair {
   int kind;      // PairKind
   int a, b;      // geometry a; obstacle index (obstacle), geometry (self), unused (floor)
   double clear;  // clearance required
-  bool hull = false;  // a mesh of the pair has a convex hull: Certifier::bound's level 2 is the hulls'
+  bool hull = false;  // a mesh of the pair has a convex hull: Certifier::bound's level 3 is the hulls'
 };
 
 constexpr double kDistanceTol = 1e-9;   // m, subtracted from every distance bound (rounding)
-constexpr int kFullLevel = 3;           // Certifier::bound's last level
+constexpr int kFullLevel = 4;           // Certifier::bound's last level
 
 struct CertSettings {
   double tol = kDistanceTol;
@@ -100,10 +100,13 @@ struct Certifier {
   // Lower bound of pair p's distance at the world geometry poses P: level 1 (cheap: centre
   // and face directions, capsules; exact with a sphere), then GJK_INDEP's witness direction,
   // then GJK_LIBCCD's (levels 2 and 3; final). A pair with a mesh that has a convex hull
-  // takes its hulls at level 2: GJK between the hulls (a hull holds its mesh, so the gap
-  // bounds the mesh too), GJK_INDEP and where needed GJK_LIBCCD; level 3 (final) is the
-  // mesh's BVH with GJK_INDEP (for the closest points found, and the triangle distance of
-  // two of the arm's meshes).
+  // takes each mesh as its outer polytope (Mesh::outer, a few dozen vertices holding the
+  // hull; the hull where it has none) at level 1 and in GJK_INDEP at level 2, its hulls at
+  // level 3: GJK between the hulls (a hull holds its mesh, so the gap bounds the mesh too),
+  // GJK_INDEP and where needed GJK_LIBCCD (final for an obstacle pair whose gap reaches
+  // GJK's hull distance); level 4 (final) is the mesh's BVH with GJK_INDEP (for the
+  // closest points found, and the triangle distance of two of the arm's meshes). A floor
+  // pair is exact at level 1, or at level 2 after the outer polytope's lowest vertex.
   // `final` is set when no higher level can do better. `done`: the levels already computed
   // (their bound is the caller's to keep; only the levels after it are computed). `upper` is
   // set to the distance between two points of the pair's solids found on the way (inf: none).

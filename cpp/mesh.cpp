@@ -6,6 +6,7 @@
 #include <fcl/narrowphase/collision.h>
 
 #include <algorithm>
+#include <map>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -118,8 +119,9 @@ bool triangle_meets_box(const Vector3d& a, const Vector3d& b, const Vector3d& c,
 }
 
 Mesh::Mesh(std::vector<Vector3d> V_, std::vector<std::array<int, 3>> F_, bool closed_, const std::vector<int>& sup,
-           const std::vector<std::array<int, 3>>& hull_faces)
-    : V(std::move(V_)), F(std::move(F_)), closed(closed_) {
+           const std::vector<std::array<int, 3>>& hull_faces, std::vector<Vector3d> outer_,
+           const std::vector<std::array<int, 3>>& outer_faces, const std::vector<Eigen::Vector4d>& outer_planes)
+    : V(std::move(V_)), F(std::move(F_)), closed(closed_), outer(std::move(outer_)) {
   if (F.empty()) throw std::invalid_argument("mesh has no triangles");
   const int nv = int(V.size());
   for (const auto& t : F)
@@ -154,6 +156,7 @@ Mesh::Mesh(std::vector<Vector3d> V_, std::vector<std::array<int, 3>> F_, bool cl
     hull = std::make_shared<fcl::Convexd>(std::make_shared<const std::vector<Vector3d>>(support),
                                           int(hull_faces.size()), faces);
   }
+  if (!outer.empty()) set_outer(outer_faces, outer_planes);
 
   auto* model = new fcl::BVHModel<fcl::OBBRSSd>();
   bvh.reset(model);
@@ -193,6 +196,48 @@ Mesh::Mesh(std::vector<Vector3d> V_, std::vector<std::array<int, 3>> F_, bool cl
         }
     }
   }
+}
+
+// The outer polytope's fcl::Convex, once every hull vertex is shown to lie inside it. The
+// triangles must close (every edge in two of them) and each must lie in its plane (n, b:
+// n . x + b = 0, n unit), with every outer vertex on the plane's inner side: they are then
+// the boundary of the outer vertices' convex hull, the intersection of those inner sides,
+// which must hold every hull vertex. All within kOuterTol (the certifier grows the
+// polytope by kOuterSlack for it).
+void Mesh::set_outer(const std::vector<std::array<int, 3>>& faces, const std::vector<Eigen::Vector4d>& planes) {
+  const int no = int(outer.size());
+  if (!hull || faces.size() < 4) throw std::invalid_argument("mesh outer polytope: needs a hull and at least 4 faces");
+  if (planes.size() != faces.size()) throw std::invalid_argument("mesh outer polytope: one plane per face");
+  for (const auto& x : outer)
+    if (!x.allFinite()) throw std::invalid_argument("mesh outer polytope: a vertex is not finite");
+  std::map<std::pair<int, int>, int> edges;       // undirected edge -> faces using it
+  for (const auto& t : faces)
+    for (int k = 0; k < 3; ++k) {
+      for (int v : t)
+        if (v < 0 || v >= no) throw std::invalid_argument("mesh outer polytope: face index out of range");
+      ++edges[std::minmax(t[k], t[(k + 1) % 3])];
+    }
+  for (const auto& [e, c] : edges)
+    if (c != 2) throw std::invalid_argument("mesh outer polytope: its faces do not close");
+  auto fs = std::make_shared<std::vector<int>>();
+  fs->reserve(4 * faces.size());
+  for (size_t f = 0; f < faces.size(); ++f) {
+    const Vector3d n = planes[f].head<3>();
+    const double b = planes[f][3];
+    if (!planes[f].allFinite() || std::abs(n.norm() - 1.0) > 1e-9)
+      throw std::invalid_argument("mesh outer polytope: a plane's normal is not a unit vector");
+    for (int v : faces[f])
+      if (std::abs(n.dot(outer[v]) + b) > kOuterTol)
+        throw std::invalid_argument("mesh outer polytope: a face is not in its plane");
+    for (const auto& x : outer)
+      if (n.dot(x) + b > kOuterTol) throw std::invalid_argument("mesh outer polytope: a face is not on its boundary");
+    for (const auto& x : support)
+      if (n.dot(x) + b > kOuterTol) throw std::invalid_argument("mesh outer polytope does not hold the hull");
+    fs->push_back(3);
+    for (int v : faces[f]) fs->push_back(v);
+  }
+  outer_hull = std::make_shared<fcl::Convexd>(std::make_shared<const std::vector<Vector3d>>(outer),
+                                              int(faces.size()), fs);
 }
 
 double Mesh::lowest_along(const Isometry3d& T, const Vector3d& n) const {

@@ -15,6 +15,9 @@
 
 namespace armdb {
 
+constexpr double kOuterTol = 1e-9;     // m: Mesh's check that its outer polytope holds the hull
+constexpr double kOuterSlack = 1e-8;   // m: what the certifier grows an outer polytope by for it
+
 struct Mesh {
   std::vector<Eigen::Vector3d> V;
   std::vector<std::array<int, 3>> F;
@@ -25,12 +28,20 @@ struct Mesh {
   std::shared_ptr<fcl::CollisionGeometryd> bvh;  // fcl::BVHModel<OBBRSS>, mesh frame
   std::vector<Eigen::Vector3d> support;      // the convex hull's vertices (or all vertices)
   std::shared_ptr<fcl::CollisionGeometryd> hull;  // fcl::Convex of the hull, mesh frame (or null)
+  // A convex polytope of few vertices that holds the hull (a coarse first bound), or empty
+  std::vector<Eigen::Vector3d> outer;
+  std::shared_ptr<fcl::CollisionGeometryd> outer_hull;  // fcl::Convex of it (null when empty)
 
   // Throws std::invalid_argument on bad indices, non-finite vertices or no triangles.
   // support: indices of the convex hull's vertices (empty: every vertex); hull_faces: the
   // hull's triangles in vertex indices (empty: no fcl::Convex; each must use support's).
+  // outer, outer_faces, outer_planes: a convex polytope (its vertices, its boundary's
+  // triangles and their planes n . x + b = 0, n unit and outward) that must hold every
+  // support vertex (checked within kOuterTol: std::invalid_argument otherwise); needs a hull.
   Mesh(std::vector<Eigen::Vector3d> V, std::vector<std::array<int, 3>> F, bool closed,
-       const std::vector<int>& support = {}, const std::vector<std::array<int, 3>>& hull_faces = {});
+       const std::vector<int>& support = {}, const std::vector<std::array<int, 3>>& hull_faces = {},
+       std::vector<Eigen::Vector3d> outer = {}, const std::vector<std::array<int, 3>>& outer_faces = {},
+       const std::vector<Eigen::Vector4d>& outer_planes = {});
 
   // The lowest world z of the mesh posed by T; lowest_along: the smallest n . x (world n).
   double lowest(const Eigen::Isometry3d& T) const { return lowest_along(T, Eigen::Vector3d::UnitZ()); }
@@ -41,6 +52,7 @@ struct Mesh {
   bool contains(const Eigen::Vector3d& p) const;
 
  private:
+  void set_outer(const std::vector<std::array<int, 3>>& faces, const std::vector<Eigen::Vector4d>& planes);
   int nb_[2] = {1, 1};
   double b0_[2] = {0, 0}, bs_[2] = {1, 1};
   std::vector<int> bstart_, btri_;           // CSR: bucket -> triangles

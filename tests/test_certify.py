@@ -232,23 +232,27 @@ def _coal_bvh(vertices, faces):
 
 def test_hull_levels_bound_a_concave_mesh_by_its_convex_hull(tmp_path):
     """A ring-shaped (concave) mesh link beside small spheres and boxes, some in the ring's
-    hole. The hull level's bound (level 2: GJK on the hulls) is at most the distance to the
-    ring's convex hull (scipy's hull, coal on its triangles for an obstacle outside it) and
-    within 0.1 mm of it where that is over 1 mm; the full bound (level 3, the BVH too) is at
-    least that and at most coal's distance to the ring's own triangles. An obstacle the
-    hull meets is never certified clear, even in the hole where the ring is clear of it:
-    every certificate of a mesh and an obstacle is a separating plane of their hulls."""
+    hole. The outer level's bound (level 2: GJK on the outer polytopes) is at most the
+    distance to the ring's convex hull and within 0.1 mm of coal's distance to the outer
+    polytope where that is over 1 mm; the hull level's (level 3: GJK on the hulls) is at most
+    the distance to the convex hull (scipy's hull, coal on its triangles for an obstacle
+    outside it) and within 0.1 mm of it where that is over 1 mm; the full bound (level 4,
+    the BVH too) is at least that and at most coal's distance to the ring's own triangles.
+    An obstacle the hull meets is never certified clear, even in the hole where the ring is
+    clear of it: every certificate of a mesh and an obstacle is a separating plane of their
+    hulls."""
     import coal
     import trimesh
     from scipy.spatial import ConvexHull
-    trimesh.creation.torus(0.06, 0.015, major_sections=24, minor_sections=12).export(tmp_path / "ring.stl")
+    trimesh.creation.torus(0.06, 0.015, major_sections=48, minor_sections=24).export(tmp_path / "ring.stl")
     (tmp_path / "ring.urdf").write_text(RING)
     arm = load_robot(tmp_path / "ring.urdf")
     g = next(g for g in arm.geoms if g.mesh is not None)
-    assert g.mesh.core.has_hull
+    assert g.mesh.core.has_hull and g.mesh.core.n_outer > 0
     V, F = g.mesh.vertices, g.mesh.faces
     H = ConvexHull(V)
-    ring, hull = _coal_bvh(V, F), _coal_bvh(V, H.simplices)
+    W, WF, _ = g.mesh.outer
+    ring, hull, outer = _coal_bvh(V, F), _coal_bvh(V, H.simplices), _coal_bvh(W, WF)
     rng = np.random.default_rng(3)
     n_clear = n_hole = 0
     for _ in range(80):
@@ -262,17 +266,20 @@ def test_hull_levels_bound_a_concave_mesh_by_its_convex_hull(tmp_path):
         ch = Checker(arm, [ob], margin=0.0)
         pairs = ch.certifier.pairs
         p = int(np.flatnonzero((pairs[:, 0] == 0) & (pairs[:, 1] == arm.geoms.index(g)))[0])
-        b2, b3 = ch.certifier.bounds(q, 2)[p], ch.certifier.bounds(q, 3)[p]
+        b2, b3, b4 = (ch.certifier.bounds(q, lv)[p] for lv in (2, 3, 4))
         shape = coal_shape(0, [0.01]) if ob.kind == "sphere" else coal_shape(1, ob.size)
         otf = coal.Transform3s(np.eye(3), np.asarray(c, dtype=np.float64))
-        d_hull, d_ring = (coal.distance(m, tf, shape, otf, coal.DistanceRequest(), coal.DistanceResult())
-                          for m in (hull, ring))
+        d_outer, d_hull, d_ring = (coal.distance(m, tf, shape, otf, coal.DistanceRequest(), coal.DistanceResult())
+                                   for m in (outer, hull, ring))
         local = np.linalg.solve(T, np.append(c, 1.0))[:3]
         if np.all(H.equations[:, :3] @ local + H.equations[:, 3] <= 0):     # centre inside the hull
-            d_hull = min(d_hull, 0.0)
-        assert b2 <= d_hull + 1e-9 and b2 <= b3 + 1e-12 and b3 <= d_ring + 1e-9
+            d_hull = d_outer = min(d_hull, 0.0)
+        assert b2 <= d_hull + 1e-9 and b2 <= b4 + 1e-12 and b3 <= b4 + 1e-12 and b4 <= d_ring + 1e-9
+        assert b3 <= d_hull + 1e-9
+        if d_outer > 1e-3:
+            assert b2 >= d_outer - 1e-4
         if d_hull > 1e-3:
-            assert b2 >= d_hull - 1e-4
+            assert b3 >= d_hull - 1e-4
             n_clear += 1
         if d_hull <= 0:
             assert ch.obstacle_hits(q[None])[0]

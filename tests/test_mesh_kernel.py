@@ -323,3 +323,83 @@ def test_bad_meshes_are_refused():
         _core.Mesh(np.zeros((3, 3)), np.array([[0, 1, 3]]), False)
     with pytest.raises(ValueError, match="not finite"):
         _core.Mesh(np.array([[0, 0, 0], [1, 0, 0], [np.nan, 1, 0]]), np.array([[0, 1, 2]]), False)
+
+
+# -- outer polytopes (the certified checks' first bound) ---------------------------------------
+
+def _halfspaces_hold(eqs, pts, tol=1e-9) -> bool:
+    return bool(np.all(pts @ eqs[:, :3].T + eqs[:, 3] <= tol))
+
+
+@pytest.mark.parametrize("make", [lambda: trimesh.creation.icosphere(4, 0.05),
+                                  lambda: trimesh.creation.cylinder(0.03, 0.12, sections=96),
+                                  lambda: trimesh.creation.torus(0.06, 0.015, major_sections=64, minor_sections=32)])
+def test_outer_polytope_holds_the_hull_and_stays_near_it(make):
+    """scipy's hull of the points is inside the outer polytope (its own hull's facet
+    equations), the polytope has fewer vertices and little extra volume; with planes enough,
+    every one of its vertices lies within the tolerance of every hull facet plane's inner side."""
+    from scipy.spatial import ConvexHull
+    from armdb.model.shapes import OUTER_TOL_M, outer_polytope
+    m = make()
+    H = ConvexHull(np.asarray(m.vertices))
+    P = H.points[H.vertices]
+    W, F, E = outer_polytope(P)
+    O = ConvexHull(W)
+    assert len(O.vertices) == len(W) < len(P)
+    assert _halfspaces_hold(O.equations, P)
+    assert O.volume / H.volume - 1 < 0.05
+    W2, _, _ = outer_polytope(P, max_planes=5000)
+    assert _halfspaces_hold(ConvexHull(W2).equations, P)
+    assert np.max(W2 @ H.equations[:, :3].T + H.equations[:, 3]) <= OUTER_TOL_M + 1e-12
+    # the triangles are the polytope's boundary: they close, and the C++ mesh accepts them
+    assert F.shape[1] == 3 and len(np.unique(np.sort(F, axis=1), axis=0)) == len(F)
+    core = _core.Mesh(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64), True,
+                      H.vertices.tolist(), H.simplices.astype(np.int64), W, F, E)
+    assert core.n_outer == len(W)
+
+
+def test_an_outer_polytope_that_does_not_hold_the_hull_is_refused():
+    from scipy.spatial import ConvexHull
+    from armdb.model.shapes import outer_polytope
+    m = trimesh.creation.icosphere(3, 0.05)
+    V, Fm = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+    H = ConvexHull(V)
+    W, F, E = outer_polytope(V[H.vertices])
+    args = (V, Fm, True, H.vertices.tolist(), H.simplices.astype(np.int64))
+    c = V[H.vertices].mean(axis=0)
+    shrunk = c + 0.97 * (W - c)                          # hull vertices poke out
+    E2 = E.copy()
+    E2[:, 3] = -np.einsum("ij,ij->i", E[:, :3], shrunk[F[:, 0]])
+    with pytest.raises(ValueError, match="does not hold the hull"):
+        _core.Mesh(*args, shrunk, F, E2)
+    with pytest.raises(ValueError, match="do not close"):
+        _core.Mesh(*args, W, F[:-1], E[:-1])
+    with pytest.raises(ValueError, match="not in its plane"):
+        _core.Mesh(*args, W, F, E + [0, 0, 0, 1e-6])
+    E3 = E.copy()                                        # a plane through a face, tilted: vertices beyond it
+    k = int(np.argmax(np.linalg.norm(W[F[:, 0]] - W[F[:, 1]], axis=1)))
+    a, b, cc = W[F[k]]
+    n = np.cross(b - a, cc - a) + 0.3 * np.cross(np.cross(b - a, cc - a), b - a) / np.linalg.norm(b - a)
+    with pytest.raises(ValueError, match="in its plane|not on its boundary"):
+        E3[k] = np.r_[n / np.linalg.norm(n), -n @ a / np.linalg.norm(n)]
+        _core.Mesh(*args, W, F, E3)
+    with pytest.raises(ValueError, match="go together"):
+        _core.Mesh(*args, W, F, None)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_outer_polytopes_of_soak_like_solids_are_accepted(seed):
+    """The solids the soak writes (coarse icospheres, boxes, tori, capsules, shifted and
+    scaled): qhull's triangulated facets of the polytope (slivers among them) pass the C++
+    check of closure, planes and containment."""
+    from armdb.model.shapes import MeshData
+    rng = np.random.default_rng(seed)
+    k = seed % 4
+    m = (trimesh.creation.icosphere(subdivisions=1 + seed % 2, radius=rng.uniform(0.02, 0.07)) if k == 0 else
+         trimesh.creation.box(extents=rng.uniform(0.03, 0.15, 3)) if k == 1 else
+         trimesh.creation.torus(major_radius=rng.uniform(0.04, 0.08), minor_radius=rng.uniform(0.01, 0.025)) if k == 2
+         else trimesh.creation.capsule(height=rng.uniform(0.05, 0.15), radius=rng.uniform(0.015, 0.04), count=[12, 12]))
+    V = np.asarray(m.vertices) * rng.uniform(0.5, 2.0) + rng.uniform(-0.01, 0.01, 3)
+    md = MeshData(V, np.asarray(m.faces, dtype=np.int64), True)
+    core = md.core
+    assert core.has_hull and (md.outer is None) == (core.n_outer == 0)

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _core
+from ..cachedir import cache_dir
 from ..errors import DatabaseError, Interrupted
 from ..grid import JointGrid, VoxelGrid
 from ..model.compile import build_chain
@@ -40,13 +41,6 @@ from .shards import BuildSpec, ShardDir, ShardPart, check_shard, write_shard
 from .store import MemoryPart, file_attr, file_urdf_sha, write_database, write_database_parts
 from .symmetry import slice_applies
 from .tasks import SCHEMES, Layout, raster_task, self_task, voxel_sets
-
-
-def cache_dir() -> Path:
-    env = os.environ.get("ARMDB_CACHE")
-    if env:
-        return Path(env)
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armdb"
 
 
 def _fmt(x: float) -> str:

@@ -12,12 +12,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 
 from .. import _core
+from ..cachedir import cache_dir, write_cached
 from ..errors import RobotError
 from .acm import ACM, adjacent_pairs, compute_acm, srdf_pairs
 from .shapes import BOX, MESH
@@ -106,13 +105,6 @@ def build_chain(robot, voxel_edge: float):
 
 # ---------------------------------------------------------------------------- the ACM
 
-def _cache_dir() -> Path:
-    env = os.environ.get("ARMDB_CACHE")
-    if env:
-        return Path(env)
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armdb"
-
-
 def link_pairs(robot) -> list[tuple[str, str]]:
     """Pairs (a < b) of links with geometry on different bodies."""
     body = {}
@@ -153,18 +145,12 @@ def _all_links(joints) -> set[str]:
 def with_acm(robot, acm: ACM | None, joints: list[tuple[str, str]], threads: int = 0):
     """The robot with its ACM: the given one, the cached one, or a new one (then cached)."""
     if acm is None:
-        path = _cache_dir() / "acm" / f"{robot.sha256[:24]}.json"
+        path = cache_dir() / "acm" / f"{robot.sha256[:24]}.json"
         try:
             acm = ACM.from_json(json.loads(path.read_text()))
         except (OSError, ValueError, KeyError, TypeError):
             acm = make_acm(robot, joints, threads)
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_suffix(f".{os.getpid()}.tmp")
-                tmp.write_text(json.dumps(acm.as_json()))
-                tmp.replace(path)
-            except OSError:
-                pass              # an unwritable cache: computed again next time
+            write_cached(path, json.dumps(acm.as_json()).encode())
     return dataclasses.replace(robot, acm=acm)
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -24,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _core
+from ..cachedir import cache_dir, write_cached
 from ..errors import RobotError
 
 KIND_CODES = {"sphere": 0, "box": 1, "cylinder": 2, "mesh": 3, "plane": 4, "points": 5}
@@ -36,6 +38,81 @@ PLANE_HALF = 0.6
 MUJOCO_POINTS = 2000
 # Rx(+90 deg): meshcat (three.js) cylinders run along y, ours along z
 _Y_TO_Z = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=float)
+
+
+# outer_polytope: stop when no vertex lies farther than this outside a hull facet's plane (m),
+# or at this many planes
+OUTER_TOL_M = 1e-3
+OUTER_MAX_PLANES = 128
+
+
+def _dop26() -> np.ndarray:
+    d = np.array([(x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1) if (x, y, z) != (0, 0, 0)],
+                 dtype=np.float64)
+    return d / np.linalg.norm(d, axis=1)[:, None]
+
+
+def outer_polytope(points: np.ndarray, tol: float = OUTER_TOL_M, max_planes: int = OUTER_MAX_PLANES,
+                   per_round: int = 16) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(vertices, triangles, their planes: qhull's equations n . x + b = 0, n unit and
+    outward) of a convex polytope that holds the convex hull of ``points``
+    (N, 3): the 26 planes of a discrete-orientation polytope touching the hull, cut by the
+    hull's own facet planes, each round the facets farthest violated by up to ``per_round``
+    vertices, until every vertex lies within ``tol`` of every facet plane's inner side or
+    ``max_planes`` planes are used. Every plane supports the hull (so the polytope holds
+    it). None when qhull cannot (flat points)."""
+    from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+    try:
+        hull = ConvexHull(points)
+        eq = hull.equations                                   # n . x + b <= 0 inside, n unit
+        d = _dop26()
+        hs = np.column_stack([d, -(points @ d.T).max(axis=0)])
+        inside = points[hull.vertices].mean(axis=0)
+        used: set[int] = set()
+        while True:
+            w = HalfspaceIntersection(hs, inside).intersections
+            viol = w @ eq[:, :3].T + eq[:, 3]
+            worst, excess = viol.argmax(axis=1), viol.max(axis=1)
+            add = []
+            for k in np.argsort(-excess):
+                if excess[k] <= tol or len(add) >= per_round or len(hs) + len(add) >= max_planes:
+                    break
+                if int(worst[k]) not in used:
+                    used.add(int(worst[k]))
+                    add.append(eq[worst[k]])
+            if not add:
+                break
+            hs = np.vstack([hs, add])
+        outer = ConvexHull(w)
+    except (QhullError, ValueError):
+        return None
+    idx = np.asarray(outer.vertices, dtype=np.int64)
+    remap = np.full(len(w), -1, dtype=np.int64)
+    remap[idx] = np.arange(len(idx))
+    return (np.ascontiguousarray(w[idx]), remap[np.asarray(outer.simplices, dtype=np.int64)],
+            np.ascontiguousarray(outer.equations, dtype=np.float64))
+
+
+def cached_outer_polytope(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """outer_polytope(points) with the defaults, kept in the per-user cache by the points'
+    bytes (a second process reads it; the C++ mesh checks that it holds the hull again)."""
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    key = hashlib.sha256(pts.tobytes() + f"{OUTER_TOL_M!r},{OUTER_MAX_PLANES},2".encode()).hexdigest()[:32]
+    path = cache_dir() / "outer" / f"{key}.npz"
+    try:
+        with np.load(path) as z:
+            w, f, e = z["vertices"], z["faces"], z["planes"]
+        if w.ndim == 2 and w.shape[1] == 3 and f.ndim == 2 and f.shape[1] == 3 and e.shape == (len(f), 4):
+            return (np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(f, dtype=np.int64),
+                    np.ascontiguousarray(e, dtype=np.float64))
+    except (OSError, ValueError, KeyError, EOFError):
+        pass
+    out = outer_polytope(pts)
+    if out is not None:
+        buf = io.BytesIO()
+        np.savez(buf, vertices=out[0], faces=out[1], planes=out[2])
+        write_cached(path, buf.getvalue())
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,7 +129,9 @@ class MeshData:
     @cached_property
     def core(self):
         """The C++ mesh (BVH for FCL, rasterization); built once, not pickled."""
-        return _core.Mesh(self.vertices, self.faces, self.closed, self.hull_indices.tolist(), self.hull_faces)
+        outer = self.outer
+        return _core.Mesh(self.vertices, self.faces, self.closed, self.hull_indices.tolist(), self.hull_faces,
+                          *(outer if outer is not None else (None, None, None)))
 
     @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -87,6 +166,16 @@ class MeshData:
     def hull_faces(self) -> np.ndarray | None:
         """The convex hull's triangles (vertex indices), None for a flat mesh."""
         return self._hull[1]
+
+    @cached_property
+    def outer(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(vertices, triangles, planes) of a convex polytope of few vertices that holds the convex
+        hull, the certified checks' first bound; None for a flat mesh or where it would not
+        have fewer vertices than the hull. See outer_polytope."""
+        if self.hull_faces is None:
+            return None
+        out = cached_outer_polytope(self.vertices[self.hull_indices])
+        return out if out is not None and len(out[0]) < len(self.hull_indices) else None
 
     @cached_property
     def plot_faces(self) -> np.ndarray:
