@@ -7,8 +7,8 @@ import pytest
 
 from armdb.errors import PlanningError, SceneError
 from armdb.grid import JointGrid
-from armdb.plan.ik import (analytic_ik, choose_configuration, ik_solutions, numeric_ik, resolve_endpoint, snap,
-                           snappable, yaw_planar_geometry)
+from armdb.plan.ik import (_snap_chunks, analytic_ik, choose_configuration, ik_solutions, numeric_ik,
+                           resolve_endpoint, snap, snappable, yaw_planar_geometry)
 from armdb.model.robot import load_robot
 from armdb.scene import Endpoint
 
@@ -234,3 +234,147 @@ def test_dedupe_keeps_the_first_of_equal_rows_in_order():
                   [0.0, 0, 0, 0, 0], [1.0, 2, 0, 0, 1e-6]])
     np.testing.assert_array_equal(_dedupe(q), q[[0, 1, 4, 5]])
     assert _dedupe(np.zeros((0, 5))).shape == (0, 5)
+
+
+class CertifyingBoxChecker(BoxChecker):
+    """A BoxChecker that certifies like armdb's Checker: self-contact and obstacle boxes
+    apart (``collides`` is their union), and an edge certified when none of its dense
+    samples, its ends included, is in any box."""
+
+    mode = "certified"
+
+    def __init__(self, self_boxes=(), obstacle_boxes=(), dis_fn=None):
+        super().__init__(list(self_boxes) + list(obstacle_boxes), dis_fn)
+        self.own = BoxChecker(self_boxes)
+        self.obst = BoxChecker(obstacle_boxes)
+        self.rows = {"collides": 0, "self_hits": 0, "obstacle_hits": 0, "certify_edges": 0}
+
+    def collides(self, q):
+        self.rows["collides"] += len(np.atleast_2d(q))
+        return super().collides(q)
+
+    def self_hits(self, q):
+        self.rows["self_hits"] += len(np.atleast_2d(q))
+        return self.own.collides(q)
+
+    def obstacle_hits(self, q):
+        self.rows["obstacle_hits"] += len(np.atleast_2d(q))
+        return self.obst.collides(q)
+
+    def certify_edges(self, qa, qb):
+        self.rows["certify_edges"] += len(qa)
+        s = np.linspace(0, 1, 400)[None, :, None]
+        pts = qa[:, None] + s * (qb - qa)[:, None]
+        hit = BoxChecker.collides(self, pts.reshape(-1, qa.shape[1])).reshape(len(qa), -1)
+        return dataclasses.make_dataclass("Certs", ["ok"])(~hit.any(axis=1))
+
+
+def brute_force_choice(robot, grid, blocked, checker, cands):
+    """The Eq. (1) rule by checking every candidate exactly first: the first free one that
+    snaps in the order (inside the limits' half-step margin first, then Eq. (1) descending)."""
+    dis = checker.axis_distance(cands)
+    near = np.min(np.minimum(cands - robot.lower, robot.upper - cands), axis=1) < grid.step_rad / 2
+    free = ~np.asarray(checker.collides(cands), dtype=bool)
+    for i in np.lexsort((-dis, near)):
+        if free[i]:
+            g = snap(grid, blocked, checker, cands[i], np.radians(1))
+            if g is not None:
+                return i, g
+    return None, None
+
+
+def test_certifying_checker_choice_is_the_brute_force_one(robot, grid):
+    """With a certifying checker pass 1 screens self-contact in growing batches and
+    certifies a candidate's snap edge before checking it whole: the same choice as checking
+    every candidate first, where the best candidates touch themselves, an obstacle, or
+    have their snap edge blocked; and without a full check of the one chosen when its
+    first edge certifies."""
+    rng = np.random.default_rng(5)
+    w = rng.normal(size=5)
+    dis_fn = lambda q: q[:, :4] @ w[:4]
+    for trial, p in enumerate(np.array([[0.45, 0.1, 0.3], [0.3, -0.25, 0.2], [0.2, 0.35, 0.4], [0.4, 0.0, 0.5]])):
+        cands = ik_solutions(robot, p, 36, (0.0,))
+        order = np.argsort(-dis_fn(cands))
+        box = lambda c, h: (np.r_[c[:4] - h, -10], np.r_[c[:4] + h, 10])
+        # the best few touch themselves, the next few an obstacle, one more is blocked on its way to the grid
+        selfb = [box(c, 1e-6) for c in cands[order[:2 + 4 * trial]]]
+        obstb = [box(c, 1e-6) for c in cands[order[2 + 4 * trial:4 + 4 * trial]]]
+        blocked = rng.random(grid.shape) < 0.3
+        q = cands[order[4 + 4 * trial]]
+        first = grid.config_rad(next(_snap_chunks(grid, blocked, q))[0])
+        obstb.append(((q + first) / 2 - 1e-3, (q + first) / 2 + 1e-3))
+        ch = CertifyingBoxChecker(selfb, obstb, dis_fn)
+        want_i, want_g = brute_force_choice(robot, grid, blocked, ch, cands)
+        ch.rows = dict.fromkeys(ch.rows, 0)
+        choice, why = choose_configuration(robot, grid, blocked, ch, cands, None, np.radians(1))
+        assert (choice is None) == (want_i is None), why
+        np.testing.assert_array_equal(choice.q, cands[want_i])
+        np.testing.assert_array_equal(choice.index, want_g)
+        assert ch.rows["self_hits"] < len(cands) and ch.rows["obstacle_hits"] <= 3
+        assert ch.rows["collides"] <= 1        # the one whose first edge is blocked
+
+
+def test_certified_snap_edge_certifies_its_start(robot, grid):
+    """What pass 1 relies on, with armdb's Checker (certified, 1 cm margin): where the
+    straight edge from q to a grid point is certified and q passes the self-contact test,
+    q is free by ``collides``; over random configurations near two obstacles, some
+    colliding and some certified."""
+    from armdb.cspace.exact import Checker
+    from armdb.scene import Obstacle
+    obs = [Obstacle("sphere", np.array([0.35, 0.05, 0.3]), radius=0.08),
+           Obstacle("box", np.array([0.2, -0.3, 0.35]), size=np.full(3, 0.12))]
+    ch = Checker(robot, obs, margin=0.01)
+    rng = np.random.default_rng(11)
+    q = robot.lower + (robot.upper - robot.lower) * rng.random((400, robot.dof))
+    g = grid.config_rad(grid.nearest_index(q))
+    ok = ch.certify_edges(q, g).ok & ~ch.self_hits(q)
+    hit = ch.collides(q)
+    assert ok.sum() > 50 and hit.sum() > 20
+    assert not hit[ok].any()
+
+
+@pytest.fixture(scope="module")
+def so101():
+    from test_urdf_model import PUBLISHED, erd
+    from armdb.model.urdf import ModelChoices
+    rel, tool, _, _ = PUBLISHED["so101"]
+    urdf = erd() / rel
+    return urdf, tool, load_robot(urdf, ModelChoices(tool=tool))
+
+
+def test_mesh_arm_endpoint_is_the_brute_force_choice_and_reaches_the_target(so101):
+    """The SO-101 (meshes, numeric IK) with armdb's certified Checker, obstacles beside
+    its best candidates and a partly blocked grid: resolve_endpoint's choice is the brute
+    force one, and pinocchio's FK of it reaches the target within the IK tolerance."""
+    from test_urdf_model import pin_tcp
+    from armdb.cspace.exact import Checker
+    from armdb.scene import Obstacle
+    urdf, tool, r = so101
+    grid = JointGrid.for_robot(r, 20)
+    rng = np.random.default_rng(4)
+    blocked = rng.random(grid.shape) < 0.4
+    n_moved = 0
+    for k in range(6):
+        q0 = r.lower + (r.upper - r.lower) * rng.random(r.dof)
+        p = r.tcp(q0[None])[0]
+        cands = ik_solutions(r, p, 36, None)
+        plain = Checker(r, [], margin=0.01)
+        order = np.argsort(-plain.axis_distance(cands))
+        # a sphere at the elbow of the best candidate (scenes where the first choice collides)
+        elbow = r.fk(cands[order[0]])[3][:3, 3]
+        ch = Checker(r, [Obstacle("sphere", elbow, radius=0.02 + 0.01 * k)], margin=0.01)
+        want_i, want_g = brute_force_choice(r, grid, blocked, ch, cands)
+        try:
+            c = resolve_endpoint(r, grid, blocked, ch, Endpoint(position=p), "goal")
+        except (SceneError, PlanningError):
+            assert want_i is None
+            continue
+        if want_i is None:             # pass 1 found none; the finer phi round chose
+            continue
+        np.testing.assert_array_equal(c.q, cands[want_i])
+        np.testing.assert_array_equal(c.index, want_g)
+        n_moved += int(want_i != order[0])
+        assert not ch.collides(c.q[None])[0]
+        T = pin_tcp(urdf, r, c.q[None], tool)[0]
+        assert np.linalg.norm(T[:3, 3] - p) < 1e-6
+    assert n_moved >= 2

@@ -18,11 +18,13 @@ to a numerical solver (bounded least squares from several seeds).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import PlanningError, SceneError
+from ..cspace.exact import certifies
 from .validate import edges_collide
 
 
@@ -193,12 +195,32 @@ def _snap_options(grid, q, radius: int):
     adds one more layer."""
     v0 = np.array([g[0] for g in grid.values_rad])
     f = (q - v0) / grid.step_rad
-    lo = np.floor(f + 1e-9).astype(np.int64) - radius
-    hi = np.ceil(f - 1e-9).astype(np.int64) + radius
-    axes = [np.arange(max(lo[i], 0), min(hi[i], grid.shape[i] - 1) + 1) for i in range(len(q))]
-    idx = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(q))
+    lo = np.maximum(np.floor(f + 1e-9).astype(np.int64) - radius, 0)
+    hi = np.minimum(np.ceil(f - 1e-9).astype(np.int64) + radius, np.array(grid.shape) - 1)
+    # the box's indices in C order (np.indices: cheaper than a meshgrid of the axes)
+    idx = np.indices(np.maximum(hi - lo + 1, 0)).reshape(len(q), -1).T + lo
     d = np.linalg.norm(grid.config_rad(idx) - q, axis=1)
     return idx[np.argsort(d, kind="stable")]
+
+
+def _snap_chunks(grid, blocked, q, tries: int = 6):
+    """``snap``'s batches of free grid indices (each non-empty), in the order it checks them."""
+    for radius in (0, 1):
+        if radius == 1 and not snappable(grid, blocked, q)[0]:
+            return                      # every cell within reach is blocked
+        free = _snap_options(grid, q, radius)
+        free = free[~blocked[tuple(free.T)]]
+        chunks = ((0, 1), (1, tries)) + (((tries, len(free)),) if radius == 1 else ())
+        for lo, hi in chunks:
+            if len(free[lo:hi]):
+                yield free[lo:hi]
+
+
+def _first_free_edge(grid, checker, q, opts, max_step_rad: float):
+    """The first of the grid indices opts whose straight segment from q is exactly free, or None."""
+    qa = np.repeat(q[None], len(opts), axis=0)
+    ok = np.flatnonzero(~edges_collide(checker, qa, grid.config_rad(opts), max_step_rad))
+    return opts[ok[0]] if len(ok) else None
 
 
 def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = 6):
@@ -206,18 +228,10 @@ def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = 6):
     Tries the nearest free one first, then the next few in one batch; when none of those
     within one more grid layer is free, every other free one there in one batch (next to
     a joint limit or an obstacle, the nearest few are often all blocked or too close)."""
-    for radius in (0, 1):
-        free = _snap_options(grid, q, radius)
-        free = free[~blocked[tuple(free.T)]]
-        chunks = ((0, 1), (1, tries)) + (((tries, len(free)),) if radius == 1 else ())
-        for lo, hi in chunks:
-            opts = free[lo:hi]
-            if len(opts) == 0:
-                continue
-            bad = edges_collide(checker, np.repeat(q[None], len(opts), axis=0), grid.config_rad(opts), max_step_rad)
-            ok = np.flatnonzero(~bad)
-            if len(ok):
-                return opts[ok[0]]
+    for opts in _snap_chunks(grid, blocked, q, tries):
+        g = _first_free_edge(grid, checker, q, opts, max_step_rad)
+        if g is not None:
+            return g
     return None
 
 
@@ -242,16 +256,16 @@ def snappable(grid, blocked, qs) -> np.ndarray:
     v0 = np.array([g[0] for g in grid.values_rad])
     f = (np.atleast_2d(qs) - v0) / grid.step_rad
     top = np.array(grid.shape) - 1
-    lo = np.clip(np.floor(f + 1e-9).astype(np.int64) - 1, 0, top)
-    hi = np.clip(np.ceil(f - 1e-9).astype(np.int64) + 1, 0, top) + 1
-    # a slice of at most 4 cells an axis per configuration: cheaper than gathering the
-    # boxes' cells for all configurations at once
-    return np.array([not blocked[tuple(map(slice, a, b))].all() for a, b in zip(lo.tolist(), hi.tolist())],
-                    dtype=bool).reshape(len(f))
+    a, b = np.floor(f + 1e-9).astype(np.int64), np.ceil(f - 1e-9).astype(np.int64)
+    boxes = [(np.maximum(a - r, 0).tolist(), (np.minimum(b + r, top) + 1).tolist()) for r in (0, 1)]
+    # slices of at most 2, then 4 cells an axis per configuration (the floor/ceil box has a
+    # free cell mostly): cheaper than gathering the boxes' cells for all configurations at once
+    return np.array([any(not blocked[tuple(map(slice, lo[k], hi[k]))].all() for lo, hi in boxes)
+                     for k in range(len(f))], dtype=bool).reshape(len(f))
 
 
 def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, max_step_rad: float,
-                         max_snaps: int = 24, batch: int = 4):
+                         max_snaps: int = 24):
     """Step 1's choice: the Eq. (1) maximiser among the collision-free IK solutions that
     snap to a free grid configuration, preferring solutions at least half a grid step
     inside every joint limit.
@@ -260,8 +274,8 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     joint is not a free roll; candidates are used as they are). Pass 1 ranks all
     candidates by Eq. (1) (cheap: the links' axis segments), drops those with no free grid
     point to snap to (``snappable``: the database screens them, no exact check), and
-    checks the rest exactly in that order, ``batch`` at a time, until one is free and
-    snaps: the same choice as checking them all first. Pass 2, only if pass 1 finds none,
+    checks the rest exactly in that order, one at a time, until one is free and snaps: the
+    same choice as checking them all first. Pass 2, only if pass 1 finds none,
     gives the candidates that are not free the other roll values (nearest the preferred
     first). Eq. (1) measures the links' axis segments, which J5's roll leaves in place, so
     it is evaluated once per candidate. Returns (EndpointChoice or None, reason when None).
@@ -279,9 +293,7 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     margin = grid.step_rad / 2 if grid is not None else 0.0
     near_limit = np.min(np.minimum(candidates - robot.lower, robot.upper - candidates), axis=1) < margin
     order = np.lexsort((-dis, near_limit))
-    if grid is not None:
-        order = order[snappable(grid, blocked, candidates[order])]
-    i, g, free = _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, max_snaps, batch)
+    i, g, free = _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, max_snaps)
     if g is not None:
         return take(candidates[i], i, g), ""
     rest = np.flatnonzero(~free)
@@ -301,28 +313,78 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     return None, "no free grid configuration near any collision-free solution"
 
 
-def _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, max_snaps, batch):
-    """Pass 1: the candidates ``order`` checked exactly ``batch`` at a time; the first free
+def _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, max_snaps):
+    """Pass 1: the candidates ``order`` in turn, each that has a free grid point in reach
+    (``snappable``, asked of the candidates reached only) checked exactly; the first free
     one that snaps is (i, its grid index, free). Otherwise (None, None, free), where free
     marks the candidates found free (all of them checked when none is, so that "collides"
     can be told from "cannot snap")."""
     free = np.zeros(len(candidates), dtype=bool)
     unchecked = np.ones(len(candidates), dtype=bool)
+    # with a certifying checker, FCL's self-contact test (part of ``collides``) first, in
+    # batches of 1, 1, 2, 4, ... candidates along the order: the first one mostly passes,
+    # and where many fail in a row (87 at one Panda start of the Table 6 scenes) few calls do
+    screen = grid is not None and certifies(checker)
+    self_free = np.ones(len(candidates), dtype=bool)
+    screened = 0
     snaps = 0
-    for k in range(0, len(order), batch):
-        idx = order[k:k + batch]
-        free[idx], unchecked[idx] = ~np.asarray(checker.collides(candidates[idx]), dtype=bool), False
-        for i in idx[free[idx]]:
-            g = _snap(grid, blocked, checker, candidates[i], max_step_rad)
-            if g is not None:
-                return i, g, free
-            snaps += 1
-            if snaps >= max_snaps:
-                return None, None, free
+    for k, i in enumerate(order):
+        if screen and k >= screened:
+            nxt = order[screened:max(2 * screened, screened + 1)]
+            self_free[nxt] = ~np.asarray(checker.self_hits(candidates[nxt]), dtype=bool)
+            screened += len(nxt)
+        if not self_free[i]:
+            unchecked[i] = False
+            continue
+        q = candidates[i]
+        if grid is None:                # nothing to snap to: q itself stands
+            unchecked[i] = False
+            free[i] = not bool(np.asarray(checker.collides(q[None]))[0])
+            if free[i]:
+                return i, (), free
+            continue
+        chunks = _snap_chunks(grid, blocked, q)
+        first = next(chunks, None)
+        if first is None:               # not ``snappable``: left unchecked
+            continue
+        unchecked[i] = False
+        free[i], g = _free_and_snap(grid, checker, q, first, chunks, max_step_rad)
+        if g is not None:
+            return i, g, free
+        snaps += int(free[i])
+        if snaps >= max_snaps:
+            return None, None, free
     if not free.any() and unchecked.any():
         u = np.flatnonzero(unchecked)
         free[u] = ~np.asarray(checker.collides(candidates[u]), dtype=bool)
     return None, None, free
+
+
+def _free_and_snap(grid, checker, q, first, rest, max_step_rad):
+    """(whether q is free, ``snap(q)`` when it is, else None): what checking q and then
+    snapping it finds, given ``snap``'s first batch of grid indices and the rest
+    (``_snap_chunks``), for a q that passed FCL's self-contact test when the checker
+    certifies. Then q's obstacle pairs are certified (``obstacle_hits``: a part of
+    ``collides``, cheap where they are far) and the first batch's edge next: an edge
+    certified from q certifies q's pairs as ``collides`` does, which adds the self-contact
+    test only, so where the edge is certified q is free (in the Table 6 scenes it nearly
+    always is: one certification instead of a check and a certification). An edge from a q
+    in contact with an obstacle fails only after many evaluations, hence the obstacle
+    pairs first."""
+    if certifies(checker):
+        if bool(np.asarray(checker.obstacle_hits(q[None]))[0]):
+            return False, None
+        g = _first_free_edge(grid, checker, q, first, max_step_rad)
+        if g is not None:
+            return True, g
+        first = None
+    if bool(np.asarray(checker.collides(q[None]))[0]):
+        return False, None
+    for opts in itertools.chain([] if first is None else [first], rest):
+        g = _first_free_edge(grid, checker, q, opts, max_step_rad)
+        if g is not None:
+            return True, g
+    return True, None
 
 
 def _free_rolls(checker, candidates, idx, q5_values):
