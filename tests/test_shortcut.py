@@ -2,9 +2,9 @@
 free by the pinocchio + coal oracle at 0.25 deg with the margin kept, never longer in
 TCP path length (pinocchio's forward kinematics of the URDF) nor in the objective (TCP +
 TCP_PER_RAD * joint length), start and goal unchanged, the clearance report on the shortcut path; hand-made cases (a free
-straight line gives exactly start -> goal, an obstacle in the middle keeps a detour, the
-relax pass pulls a deep detour in toward the obstacle, a straight edge with a longer TCP
-path is refused); the paper's Table 6 and Table 7 runs keep the unshortened paths."""
+straight line gives exactly start -> goal, an obstacle in the middle keeps a detour, corner
+cuts and the relax pass pull a deep detour in toward the obstacle, a straight edge with a
+longer TCP path is refused); the paper's Table 6 and Table 7 runs keep the unshortened paths."""
 
 import json
 
@@ -87,6 +87,10 @@ def test_free_straight_line_gives_exactly_start_to_goal(robot):
     assert qs3[0] is not QA and np.array_equal(qs3[0], QA) and np.array_equal(qs3[-1], QB)
     assert certs3.shape == (2, 6) and (certs3[0] >= MARGIN).all()
     assert _oracle_ok(robot, FAR, qs3)[0]
+    # the pieces' certificates are their own: each bounds the oracle's clearance along its piece
+    po = PinOracle(robot.urdf_path, parse_obstacles(FAR))
+    for k in range(6):
+        assert certs3[0, k] <= po.polyline(qs3[k:k + 2], 0.25)[1].min() + 1e-9
 
 
 def test_obstacle_in_the_middle_keeps_a_detour(robot):
@@ -112,21 +116,28 @@ def test_obstacle_in_the_middle_keeps_a_detour(robot):
     assert info["random_accepted"] > 0
 
 
-def test_relax_pulls_a_deep_detour_toward_the_obstacle(robot):
-    """QA -> DEEP -> QB around the box: no straight join is free (tries 0: greedy and relax
-    only), so the detour stays, its vertex moved up toward the box (the TCP's lowest point
-    rises): a shorter TCP path by pinocchio, and a shorter joint path."""
+def test_cuts_and_relax_pull_a_deep_detour_toward_the_obstacle(robot):
+    """QA -> DEEP -> QB around the box: no straight join is free (tries 0: greedy, corner
+    cuts and relax only), so the detour stays, cut at its corner and moved up toward the box
+    (the TCP's lowest point rises): a shorter TCP path by pinocchio, and a shorter joint
+    path. Each certificate's clearance bounds the oracle's along its own edge (the pieces
+    a cut leaves of an edge keep the edge's)."""
     deep = np.radians([0, -60, -30, 0, 0.0])
-    ch = Checker(robot, parse_obstacles(BOX), margin=MARGIN)
+    obstacles = parse_obstacles(BOX)
+    ch = Checker(robot, obstacles, margin=MARGIN)
     qs = np.array([QA, deep, QB])
     out, c, info = shortcut_path(ch, qs, _certs(ch, qs), tries=0, max_step_rad=None)
-    assert len(out) == 3 and info["relax_moves"] > 0
+    assert len(out) >= 3 and info["corner_cuts"] > 0 and info["relax_moves"] > 0
     (l_in, p_in), (l_out, p_out) = _pin_tcp(robot, qs), _pin_tcp(robot, out)
     assert l_out < l_in - 0.05 and p_out[:, 2].min() > p_in[:, 2].min() + 0.05
     assert info["tcp_length_after_m"] == pytest.approx(l_out, abs=1e-3)
     assert joint_length(out) < joint_length(qs)
     ok, smallest = _oracle_ok(robot, BOX, out)
     assert ok, smallest
+    po = PinOracle(robot.urdf_path, obstacles)
+    for k in range(len(out) - 1):
+        assert MARGIN - 1e-9 <= c[0, k] <= po.polyline(out[k:k + 2], 0.25)[1].min() + 1e-9
+    assert (c[1] >= c[0]).all()           # a distance seen on an edge (inf: none) is no less than its bound
 
 
 def test_a_straight_edge_with_a_longer_tcp_path_is_refused(robot):

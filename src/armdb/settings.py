@@ -229,14 +229,14 @@ class ShortcutSettings(_Stage):
 
     enabled: bool = option(OptionSpec(
         "shortcut", "bool", True, "grid planners (split, rrt): shorten the validated path by straight joint-space "
-        "edges that the same exact checks accept (greedy from the start, then shortcut_tries random shortcuts "
-        "between points on the path, then vertices moved toward their neighbours' midpoint or the TCP's straight "
-        "line), keeping start and goal; no change lengthens the TCP's path, and each shortens TCP length + 0.3 "
-        "m/rad x joint length; with collision_check certified only (sampled "
+        "edges that the same exact checks accept (greedy from the start, then corners cut, vertices moved toward "
+        "their neighbours' midpoint or the TCP's straight line, corners cut again, then shortcut_tries random "
+        "shortcuts between points on the path), keeping start and goal; no change lengthens the TCP's path, and "
+        "each shortens TCP length + 0.3 m/rad x joint length; with collision_check certified only (sampled "
         "checks could miss an obstacle a grazing shortcut clips); off in `armdb compare` (Table 6) and `armdb "
         "experiments` (Table 7), which run the paper's method"))
-    tries: int = option(OptionSpec("shortcut_tries", "int", 50, "shortcut: random shortcut attempts (seeded by "
-                                   "the planner's seed)", 0, 100000))
+    tries: int = option(OptionSpec("shortcut_tries", "int", 0, "shortcut: random shortcut attempts after the other "
+                                   "passes (seeded by the planner's seed; 0: none)", 0, 100000))
     max_step_rad: float | None = option(OptionSpec(
         "shortcut_max_step_deg", "float_or_none", 60.0, "shortcut: split the shortened path's edges so that no "
         "joint moves more than this per edge (deg; the trajectory's spline then stays nearer the checked path, "

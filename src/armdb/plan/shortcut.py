@@ -2,40 +2,63 @@
 
 The grid planners' paths run through grid points (20 deg apart for arm5), so they are
 polylines with corners the straight motion would not need. ``shortcut_path`` shortens
-such a path in four passes, each keeping the exact start and goal:
+such a path in passes, each keeping the exact start and goal:
 
 1. greedy: from the start, the straight edge to the farthest later vertex the checker
-   accepts with no longer a TCP path, then on from that vertex to the goal;
-2. ``tries`` seeded random shortcuts: two points drawn uniformly by joint-space arc length
-   on the polyline (on its edges, not only its vertices) are joined by a straight edge
-   when the checker accepts the new edge and the two pieces of the edges the points lie
-   on; then the greedy pass once more;
-3. relax: each interior vertex is moved 1/2, 1/4 or 1/8 of the way toward the midpoint
-   of its neighbours, or of the step that moves its TCP toward the straight line between
-   its neighbours' TCPs (by the position Jacobian; in its null space toward the
-   midpoint): of the moves that gain and whose two new edges the checker accepts, the one
-   with the shortest TCP path; rounds until none moves (at most RELAX_ROUNDS), then the
-   greedy pass once more;
-4. re-densify: an edge on which some joint moves more than ``max_step_rad`` is split into
+   accepts with no longer a TCP path (the goal first), then on from that vertex;
+2. corner cuts: each interior vertex replaced by the points 1/2 (else 1/4) of the way
+   along its two edges, joined by a straight edge (CUT_STEPS; all vertices at once);
+3. relax: each interior vertex moved 3/4, 3/8 or 1/8 of the way toward the midpoint of
+   its neighbours, or of the step that moves its TCP toward the straight line between its
+   neighbours' TCPs (by the position Jacobian; in its null space toward the midpoint): of
+   the moves that gain and whose two new edges the checker accepts, the one with the
+   shortest TCP path; the odd-numbered vertices together, then the even ones, RELAX_ROUNDS
+   times;
+4. corner cuts once more;
+5. ``tries`` seeded random shortcuts (none by default): two points drawn uniformly by
+   joint-space arc length on the polyline (on its edges, not only its vertices), all draws
+   at once, joined by straight edges, the largest gains first, the ones that do not
+   overlap certified together until none is left;
+6. re-densify: an edge on which some joint moves more than ``max_step_rad`` is split into
    equal pieces (the trajectory stage fits its spline through the vertices, and close
    vertices keep it near the certified polyline).
 
+Each pass measures its candidates' TCP lengths in one batch and certifies them in batches
+(one certify_edges call per round of candidates, at most one candidate per vertex or
+stretch of the path, so no certification is spent on a candidate a better one makes moot);
+the greedy pass certifies its candidates one at a time, farthest first, since the first
+accepted one ends its search. Measured on arm5's step-20 database (the paper's five scenes
+and 100 Table 6 scenes, the validated paths of the 3-2 split) against the passes of commit
+71cc75e (greedy, 50 random tries one at a time, greedy, relax in up to four rounds,
+greedy): a quarter of the time per path (median 3.6 against 14.3 ms; on the 49 paths the
+greedy pass makes straight 0.8 against 1.3 ms, on the others 5.5 against 24 ms) for TCP
+paths 0.4 % shorter on average (median ratio 1.000; 20 paths more than 1 % longer, at
+worst 10 %, 20 more than 1 % shorter). 50 random shortcuts after passes 1-4 gain another
+0.3 % at 1.6 times the time.
+
 The objective: the TCP path length (m; the tool centre point's path, each edge sampled at
 most ``tcp_step_rad`` apart per joint, as ``plan.validate.tcp_path_length`` measures it)
-plus TCP_PER_RAD times the joint-space length (Euclidean, rad). A change of passes 1-3 is
-made only when it does not lengthen the TCP path and shortens the objective, so the result
-is never longer than the input in TCP path and objective (re-densifying splits straight
-edges: their TCP length changes by sampling alone, well below a micrometre). The joint
-length never grows in passes 1 and 2 (a straight edge is never longer than the polyline
-it replaces) nor by a move toward the midpoint (the two edges' length is convex in the
-vertex, least at the midpoint); a move toward the TCP line can lengthen it, by less than
-the TCP length it saves / TCP_PER_RAD.
+plus TCP_PER_RAD times the joint-space length (Euclidean, rad). A change of passes 2-5 is
+made only when it does not lengthen the TCP path and shortens the objective, and a greedy
+edge is no longer in TCP path than the stretch it replaces (nor in joint space), so the
+result is never longer than the input in TCP path and objective (re-densifying splits
+straight edges: their TCP length changes by sampling alone, well below a micrometre). A
+corner cut or random shortcut leaves pieces of edges, measured on their own: a round of
+cuts is kept only when the whole path's TCP length and objective did not grow. The joint
+length never grows in passes 1, 2, 4 and 5 (a straight edge is never longer than the
+polyline it replaces) nor by a move toward the midpoint (the two edges' length is convex
+in the vertex, least at the midpoint); a move toward the TCP line can lengthen it, by less
+than the TCP length it saves / TCP_PER_RAD.
 
 The checker must certify motions (armdb.cspace.exact.Checker in mode "certified"): a
 shortcut edge grazes the obstacles by construction, where samples of it (mode "sampled")
 could pass between an obstacle's corner and miss it. Every edge of the result carries its
 own certificate (certified clearance, closest distance seen): a kept edge the one
-validation gave it, every new edge and piece one certified here.
+validation gave it, every new edge one certified here (a greedy edge to the goal is
+certified as the pieces re-densifying splits it into, each with its own), and a piece a
+corner cut or random shortcut leaves of a certified edge that edge's clearance (the balls
+that cover the edge cover the piece) with no closest distance seen (inf: the edge's may
+lie off the piece).
 """
 
 from __future__ import annotations
@@ -43,17 +66,18 @@ from __future__ import annotations
 import numpy as np
 
 from ..cspace.exact import certifies
-from .validate import edge_samples
 
-GREEDY_CHUNK = 8            # candidate edges certified per call in the greedy pass
 SAME_TOL = 1e-12            # rad: points this close are one vertex
 GAIN_TOL = 1e-9             # m: an objective this little shorter is no gain
 TCP_PER_RAD = 0.3           # m/rad: the objective is TCP length + TCP_PER_RAD * joint length
-RELAX_STEPS = (0.5, 0.25, 0.125)  # relax: fractions of each candidate move (_candidates)
+CUT_STEPS = (0.5, 0.25)     # cut: fractions of a vertex's edges cut off its corner (<= 1/2)
+CUT_MIN_GAIN = 1e-4         # m: a corner cut gains at least this much objective
+RELAX_STEPS = (0.75, 0.375, 0.125)  # relax: fractions of each candidate move (_candidates)
 RELAX_MIN_GAIN = 1e-3       # m: a relax move gains at least this much objective
+RELAX_ROUNDS = 1            # relax: rounds, each the odd-numbered vertices, then the even ones
 JAC_EPS = 1e-6              # rad: the finite differences of the TCP's position Jacobian
 JAC_RCOND = 1e-3            # its pseudo-inverse ignores directions this much weaker than the strongest
-RELAX_ROUNDS = 4
+SCREEN_STEP_RAD = np.radians(4.0)   # random: candidates ranked by TCP lengths sampled this coarsely
 
 
 def joint_length(qs) -> float:
@@ -61,55 +85,88 @@ def joint_length(qs) -> float:
     return float(np.linalg.norm(np.diff(qs, axis=0), axis=1).sum()) if len(qs) > 1 else 0.0
 
 
+def _norms(x) -> np.ndarray:
+    return np.sqrt((x * x).sum(axis=-1))
+
+
 class _Edges:
     """Edge certification by one checker, (certified (E,), certificates (2, E)), and the
-    TCP lengths (m) of straight edges, sampled at most tcp_step_rad apart per joint."""
+    TCP lengths (m) of straight edges."""
 
-    def __init__(self, checker, tcp_step_rad: float):
+    def __init__(self, checker, tcp_step_rad: float, split_rad: float | None):
         self.checker = checker
         self.robot = checker.robot
         self.step = float(tcp_step_rad)
+        self.tool = np.append(self.robot.tool[:3, 3], 1.0)     # the TCP in the last body's frame
+        self.split = split_rad
+        self.parts = {}             # (qa bytes, qb bytes) -> its pieces' certificates (2, k)
         self.n_edges = 0
 
-    def __call__(self, qa, qb):
-        qa, qb = np.atleast_2d(qa), np.atleast_2d(qb)
-        self.n_edges += len(qa)
-        c = self.checker.certify_edges(qa, qb)
-        return c.ok, np.stack([c.clearance, c.seen])
+    def __call__(self, qa, qb, pieces: bool = False):
+        """pieces (with a split_rad): each edge certified as the pieces _densify splits it
+        into; its certificate is theirs merged (it is their union), and theirs are kept."""
+        if not pieces or self.split is None:
+            self.n_edges += len(qa)
+            c = self.checker.certify_edges(qa, qb)
+            return c.ok, np.array([c.clearance, c.seen])
+        pa, pb, n = _pieces(qa, qb, self.split)
+        self.n_edges += len(pa)
+        c = self.checker.certify_edges(pa, pb)
+        starts = np.cumsum(n) - n
+        ok = np.logical_and.reduceat(c.ok, starts)
+        cert = np.array([c.clearance, c.seen])
+        for k in np.flatnonzero(ok & (n > 1)):
+            sl = slice(starts[k], starts[k] + n[k])
+            self.parts[qa[k].tobytes(), qb[k].tobytes()] = cert[:, sl]
+        return ok, np.minimum.reduceat(cert, starts, axis=1)
 
-    def tcp(self, qa, qb) -> np.ndarray:
-        qa, qb = np.atleast_2d(qa), np.atleast_2d(qb)
-        s, e = edge_samples(qa, qb, self.step)
-        r = self.robot
-        p = (r.chain.fk(s)[:, r.dof] @ r.tool)[:, :3, 3]
-        same = e[1:] == e[:-1]
-        d = np.linalg.norm(np.diff(p, axis=0), axis=1)
-        return np.bincount(e[1:][same], weights=d[same], minlength=len(qa))
+    def points(self, q) -> np.ndarray:
+        """TCP positions (N, 3) of configurations q (N, n)."""
+        return self.robot.chain.fk(q)[:, self.robot.dof, :3] @ self.tool
+
+    def tcp(self, qa, qb, step: float | None = None) -> np.ndarray:
+        """TCP lengths (E,) of the edges qa[i] -> qb[i] (both (E, n)), sampled as
+        plan.validate.edge_samples samples them: at most tcp_step_rad (or ``step``) apart
+        per joint."""
+        if not len(qa):
+            return np.zeros(0)
+        d = qb - qa
+        n = np.ceil(np.abs(d).max(axis=1) / (step or self.step) - 1e-9)
+        np.maximum(n, 1.0, out=n)
+        n1 = (n + 1).astype(np.int64)                 # samples per edge, both ends included
+        starts = np.cumsum(n1) - n1
+        t = (np.arange(n1.sum()) - starts.repeat(n1)) / n.repeat(n1)
+        s = qa.repeat(n1, axis=0)
+        s += t[:, None] * d.repeat(n1, axis=0)
+        p = self.points(s)
+        dp = p[1:] - p[:-1]
+        seg = np.sqrt((dp * dp).sum(axis=1))
+        seg[starts[1:] - 1] = 0.0                     # from an edge's last sample to the next edge's first
+        return np.add.reduceat(seg, starts)
 
 
-def _greedy(edges: _Edges, P: np.ndarray, C: np.ndarray, L: np.ndarray):
+def _greedy(edges: _Edges, P, C, L, l_goal: float):
     """(P, C, L) after joining each kept vertex to the farthest later one an accepted
-    straight edge reaches without a longer TCP path (the goal first, then GREEDY_CHUNK at
-    a time)."""
+    straight edge reaches without a longer TCP path (the goal first, then the others'
+    TCP lengths at once and certified farthest first, one at a time). l_goal: the TCP
+    length of the edge from the start to the goal."""
     keep, cert, tcp = [0], [], []
     cumL = np.concatenate([[0.0], np.cumsum(L)])
     i, m = 0, len(P)
     while i < m - 1:
         nxt, c_nxt, l_nxt = i + 1, C[:, i], L[i]
         cands = np.arange(m - 1, i + 1, -1)
-        chunks = [cands[:1]] + [cands[k:k + GREEDY_CHUNK] for k in range(1, len(cands), GREEDY_CHUNK)]
-        for js in chunks:
+        for first, js in ((True, cands[:1]), (False, cands[1:])):     # the goal alone first
             if not len(js):
                 continue
-            lj = edges.tcp(np.repeat(P[i][None], len(js), axis=0), P[js])
+            lj = np.array([l_goal]) if first and i == 0 else edges.tcp(np.repeat(P[i][None], len(js), axis=0), P[js])
             fit = lj <= cumL[js] - cumL[i]
-            js, lj = js[fit], lj[fit]
-            if not len(js):
-                continue
-            ok, c = edges(np.repeat(P[i][None], len(js), axis=0), P[js])
-            if ok.any():
-                k = int(np.argmax(ok))
-                nxt, c_nxt, l_nxt = int(js[k]), c[:, k], lj[k]
+            for j, l in zip(js[fit], lj[fit]):
+                ok, c = edges(P[i][None], P[j][None], pieces=first)
+                if ok[0]:
+                    nxt, c_nxt, l_nxt = int(j), c[:, 0], l
+                    break
+            if nxt > i + 1:
                 break
         keep.append(nxt)
         cert.append(c_nxt)
@@ -118,149 +175,268 @@ def _greedy(edges: _Edges, P: np.ndarray, C: np.ndarray, L: np.ndarray):
     return P[keep], np.array(cert).T.reshape(2, -1), np.array(tcp)
 
 
-def _gain(old_j, new_j, old_l, new_l, by: float = GAIN_TOL) -> bool:
-    """The TCP length (m) does not grow and the objective (module doc) shrinks by more
-    than ``by`` (joint lengths rad)."""
-    return new_l <= old_l and new_l + TCP_PER_RAD * new_j < old_l + TCP_PER_RAD * old_j - by
+def _piece(C, e):
+    """The certificate of a piece of edge e: its clearance bound holds (the balls that
+    cover the edge cover the piece); the closest distance seen on the edge may lie off
+    the piece: none seen (inf)."""
+    return [C[0, e], np.inf]
 
 
-def _random(edges: _Edges, P, C, L, tries: int, rng: np.random.Generator):
-    """``tries`` random shortcuts between points on the polyline; returns (P, C, L, accepted)."""
-    accepted = 0
-    for _ in range(tries):
-        seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
-        cum = np.concatenate([[0.0], np.cumsum(seg)])
-        if len(P) < 3 or cum[-1] <= 0:
-            break
-        s = np.sort(rng.uniform(0.0, cum[-1], 2))
-        i, j = (np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1))
-        if i == j:
-            continue                             # one edge: already straight
-        ta, tb = (s[0] - cum[i]) / seg[i], (s[1] - cum[j]) / seg[j]
-        a = P[i] + ta * (P[i + 1] - P[i])
-        b = P[j] + tb * (P[j + 1] - P[j])
-        # the new edge a-b and the pieces P[i]-a, b-P[j+1] of the edges a and b lie on
-        qa, qb = np.stack([a, P[i], b]), np.stack([b, a, P[j + 1]])
-        lab = edges.tcp(qa, qb)
-        new_j = float(np.linalg.norm(b - a)) + ta * seg[i] + (1 - tb) * seg[j]
-        if not _gain(seg[i:j + 1].sum(), new_j, L[i:j + 1].sum(), lab.sum()):
-            continue
-        ok, c = edges(qa[:1], qb[:1])                      # the new edge first: the pieces lie on free edges
-        if not ok[0]:
-            continue
-        ok, c2 = edges(qa[1:], qb[1:])
-        if not ok.all():
-            continue
-        c = np.concatenate([c, c2], axis=1)
-        P = np.concatenate([P[:i + 1], a[None], b[None], P[j + 1:]])
-        C = np.concatenate([C[:, :i], c[:, [1, 0, 2]], C[:, j + 1:]], axis=1)
-        L = np.concatenate([L[:i], lab[[1, 0, 2]], L[j + 1:]])
-        accepted += 1
-    return _drop_repeats(P, C, L) + (accepted,)
+def _cut(edges: _Edges, P, C, L):
+    """Corner cuts: each interior vertex v = P[k] replaced by u = v + f (P[k - 1] - v) and
+    w = v + f (P[k + 1] - v) joined by a straight edge, f the first of CUT_STEPS whose cut
+    does not lengthen the TCP path, gains more than CUT_MIN_GAIN (objective) and is
+    accepted by the checker (all vertices at once; f <= 1/2: the cuts of neighbours do not
+    overlap, each old edge keeps its middle piece). Returns (P, C, L, cuts)."""
+    m, n = P.shape
+    f = np.array(CUT_STEPS)
+    K, F = m - 2, len(f)
+    v, dp, dn = P[1:-1], P[:-2] - P[1:-1], P[2:] - P[1:-1]
+    u = v[:, None] + f[:, None] * dp[:, None]                                   # (K, F, n)
+    w = v[:, None] + f[:, None] * dn[:, None]
+    vv = np.broadcast_to(v[:, None], u.shape)
+    # per candidate the cut u-w and the two pieces it replaces, u-v and v-w
+    lt = edges.tcp(np.stack([u, u, vv], axis=2).reshape(-1, n), np.stack([w, vv, w], axis=2).reshape(-1, n))
+    lt = lt.reshape(K, F, 3)
+    saved_j = f * (_norms(dp) + _norms(dn))[:, None] - _norms(w - u)               # (K, F)
+    good = (lt[..., 0] <= lt[..., 1] + lt[..., 2]) & \
+        (lt[..., 1] + lt[..., 2] - lt[..., 0] + TCP_PER_RAD * saved_j > CUT_MIN_GAIN)
+    choice = np.full(K, -1)
+    cert = np.zeros((2, K))
+    todo = good.copy()
+    while todo.any():
+        ks = np.flatnonzero(todo.any(axis=1))
+        fs = todo[ks].argmax(axis=1)                      # each vertex's first candidate left
+        todo[ks, fs] = False
+        ok, c = edges(u[ks, fs], w[ks, fs])
+        choice[ks[ok]], cert[:, ks[ok]] = fs[ok], c[:, ok]
+        todo[ks[ok]] = False
+    cut = choice >= 0
+    if not cut.any():
+        return P, C, L, 0
+    fk = np.zeros(m)
+    fk[1:-1][cut] = f[choice[cut]]
+    rows, certs, lens = [P[0]], [], []
+    for k in range(1, m):
+        e = k - 1
+        if fk[e] or fk[k]:                                # the middle piece of edge e
+            certs.append(_piece(C, e)); lens.append(np.nan)
+        else:
+            certs.append(C[:, e]); lens.append(L[e])
+        if fk[k]:
+            rows += [u[e, choice[e]], w[e, choice[e]]]
+            certs.append(cert[:, e]); lens.append(lt[e, choice[e], 0])
+        else:
+            rows.append(P[k])
+    Q, Cn, Ln = np.array(rows), np.array(certs, dtype=np.float64).T, np.array(lens)
+    todo = np.isnan(Ln)
+    Ln[todo] = edges.tcp(Q[:-1][todo], Q[1:][todo])
+    # the pieces are measured apart: the whole path must not have grown by their sampling
+    if not (Ln.sum() <= L.sum() and Ln.sum() + TCP_PER_RAD * _norms(np.diff(Q, axis=0)).sum()
+            < L.sum() + TCP_PER_RAD * _norms(np.diff(P, axis=0)).sum()):
+        return P, C, L, 0
+    return _drop_repeats(Q, Cn, Ln) + (int(cut.sum()),)
 
 
 def _relax(edges: _Edges, P, C, L):
-    """Interior vertices moved, in order, for up to RELAX_ROUNDS rounds; returns
-    (P, C, L, moves). A vertex whose last try failed is tried again only after it or a
-    neighbour moved (its candidates would be the same)."""
+    """Interior vertices moved for up to RELAX_ROUNDS rounds, each round the odd-numbered
+    vertices together, then the even ones (neighbours stay put while a vertex moves);
+    returns (P, C, L, moves). A vertex whose last try failed is tried again only after it
+    or a neighbour moved (its candidates would be the same)."""
     P, C, L = P.copy(), C.copy(), L.copy()
     moves, clock = 0, 0
     changed = np.zeros(len(P), dtype=np.int64)          # when each vertex last moved
     failed = np.full(len(P), -1, dtype=np.int64)        # when its last try failed
     for _ in range(RELAX_ROUNDS):
         moved = 0
-        for k in range(1, len(P) - 1):
+        for first in (1, 2):
             clock += 1
-            if failed[k] > changed[k - 1:k + 2].max():
+            ks = np.arange(first, len(P) - 1, 2)
+            ks = ks[failed[ks] <= np.maximum(np.maximum(changed[ks - 1], changed[ks]), changed[ks + 1])]
+            if not len(ks):
                 continue
-            if _move_vertex(edges, P, C, L, k):
-                changed[k], moved = clock, moved + 1
-            else:
-                failed[k] = clock
+            ok = _move_vertices(edges, P, C, L, ks)
+            changed[ks[ok]], failed[ks[~ok]] = clock, clock
+            moved += int(ok.sum())
         moves += moved
         if not moved:
             break
     return _drop_repeats(P, C, L) + (moves,)
 
 
-def _move_vertex(edges: _Edges, P, C, L, k: int) -> bool:
-    """Move P[k] (in place, with its two edges' C and L) to the candidate (``_candidates``)
-    with the shortest TCP path among those that gain more than RELAX_MIN_GAIN (objective)
-    and whose two edges the checker accepts (certified one at a time, shortest first)."""
-    a, b = P[k - 1], P[k + 1]
-    v = _candidates(edges, a, P[k], b)                                    # (S, n)
+def _move_vertices(edges: _Edges, P, C, L, ks) -> np.ndarray:
+    """Move each P[k], k in ks (no two adjacent), in place with its two edges' C and L, to
+    its candidate (``_candidates``) with the shortest TCP path among those that gain more
+    than RELAX_MIN_GAIN (objective) and whose two edges the checker accepts: the
+    candidates of all vertices certified together, shortest first. Returns moved (len(ks),)."""
+    v, owner = _candidates(edges, P, ks)                                  # (S, n), (S,)
+    a, b = P[ks - 1][owner], P[ks + 1][owner]
     S = len(v)
-    lt = edges.tcp(np.concatenate([np.repeat(a[None], S, axis=0), v]),
-                   np.concatenate([v, np.repeat(b[None], S, axis=0)]))     # (2S,): the edges in, then out
-    j2 = np.linalg.norm(v - a, axis=1) + np.linalg.norm(b - v, axis=1)
-    old_j = float(np.linalg.norm(P[k] - a) + np.linalg.norm(b - P[k]))
-    good = np.array([s for s in range(S) if _gain(old_j, j2[s], L[k - 1] + L[k], lt[s] + lt[S + s], RELAX_MIN_GAIN)],
-                    dtype=np.int64)
-    for s in good[np.argsort(lt[good] + lt[S + good], kind="stable")]:    # the shortest TCP path first
-        ok, c = edges(np.stack([a, v[s]]), np.stack([v[s], b]))
-        if ok.all():
-            P[k], C[:, k - 1], C[:, k], L[k - 1], L[k] = v[s], c[:, 0], c[:, 1], lt[s], lt[S + s]
-            return True
-    return False
+    lt = edges.tcp(np.concatenate([a, v]), np.concatenate([v, b])).reshape(2, S)
+    new_l = lt[0] + lt[1]
+    old_l = (L[ks - 1] + L[ks])[owner]
+    old_j = (_norms(P[ks] - P[ks - 1]) + _norms(P[ks + 1] - P[ks]))[owner]
+    good = np.flatnonzero((new_l <= old_l) & (new_l + TCP_PER_RAD * (_norms(v - a) + _norms(b - v))
+                                              < old_l + TCP_PER_RAD * old_j - RELAX_MIN_GAIN))
+    good = good[np.lexsort((new_l[good], owner[good]))]                 # per vertex, the shortest TCP path first
+    first = np.r_[True, owner[good][1:] != owner[good][:-1]]
+    rank = np.arange(len(good)) - np.maximum.accumulate(np.where(first, np.arange(len(good)), 0))
+    moved = np.zeros(len(ks), dtype=bool)
+    for depth in range(int(rank.max(initial=-1)) + 1):
+        s = good[(rank == depth) & ~moved[owner[good]]]
+        if not len(s):
+            break
+        ok, c = edges(np.concatenate([a[s], v[s]]), np.concatenate([v[s], b[s]]))
+        ok = ok[:len(s)] & ok[len(s):]
+        for t in np.flatnonzero(ok):
+            st, k = s[t], ks[owner[s[t]]]
+            P[k], L[k - 1], L[k] = v[st], lt[0, st], lt[1, st]
+            C[:, k - 1], C[:, k] = c[:, t], c[:, len(s) + t]
+        moved[owner[s[ok]]] = True
+    return moved
 
 
-def _candidates(edges: _Edges, a, v, b) -> np.ndarray:
-    """RELAX_STEPS of the way toward the midpoint of a and b (never longer in joint space:
-    the two edges' length is convex in v, least at the midpoint), and as far along the
-    step that moves the TCP of v toward the straight line between a's and b's TCPs (least
-    squares, by the position Jacobian) and, in the Jacobian's null space, v toward that
-    midpoint. Those within the joint limits (the edges between them stay within)."""
-    r, n = edges.robot, len(v)
-    Q = np.concatenate([np.stack([a, v, b]), v + JAC_EPS * np.eye(n)])
-    p = (r.chain.fk(Q)[:, r.dof] @ r.tool)[:, :3, 3]
-    J = (p[3:] - p[1]).T / JAC_EPS                                           # (3, n)
-    u = (p[2] - p[0]) / max(float(np.linalg.norm(p[2] - p[0])), 1e-12)
-    dx = p[0] + np.dot(p[1] - p[0], u) * u - p[1]                            # v's TCP to the line
-    Jp = np.linalg.pinv(J, rcond=JAC_RCOND)
+def _candidates(edges: _Edges, P, ks):
+    """For each vertex v = P[k], k in ks, between a = P[k - 1] and b = P[k + 1]: RELAX_STEPS
+    of the way toward the midpoint of a and b (never longer in joint space: the two edges'
+    length is convex in v, least at the midpoint), and as far along the step that moves
+    the TCP of v toward the straight line between a's and b's TCPs (least squares, by the
+    position Jacobian) and, in the Jacobian's null space, v toward that midpoint. Those
+    within the joint limits (the edges between them stay within); returns (candidates
+    (S, n), the index into ks of each)."""
+    a, v, b = P[ks - 1], P[ks], P[ks + 1]
+    K, n = v.shape
+    Q = np.concatenate([np.stack([a, v, b], axis=1), v[:, None] + JAC_EPS * np.eye(n)], axis=1)     # (K, 3 + n, n)
+    p = edges.points(Q.reshape(-1, n)).reshape(K, 3 + n, 3)
+    J = np.swapaxes(p[:, 3:] - p[:, 1:2], 1, 2) / JAC_EPS                                         # (K, 3, n)
+    ab = p[:, 2] - p[:, 0]
+    u = ab / np.maximum(_norms(ab), 1e-12)[:, None]
+    dx = p[:, 0] + ((p[:, 1] - p[:, 0]) * u).sum(axis=1)[:, None] * u - p[:, 1]                  # v's TCP to the line
+    Jp = np.linalg.pinv(J, rcond=JAC_RCOND)                                                       # (K, n, 3)
     mid = (a + b) / 2 - v
+    step = mid + (Jp @ (dx - (J @ mid[:, :, None])[..., 0])[:, :, None])[..., 0]
     f = np.array(RELAX_STEPS)[:, None]
-    out = np.concatenate([v + f * mid, v + f * (Jp @ dx + (np.eye(n) - Jp @ J) @ mid)])
-    return out[r.within_limits(out, 0.0)]
+    out = np.concatenate([v[:, None] + f * mid[:, None], v[:, None] + f * step[:, None]], axis=1).reshape(-1, n)
+    owner = np.repeat(np.arange(K), 2 * len(RELAX_STEPS))
+    inside = edges.robot.within_limits(out, 0.0)
+    return out[inside], owner[inside]
+
+
+def _random(edges: _Edges, P, C, L, tries: int, rng: np.random.Generator):
+    """``tries`` random shortcuts between points on the polyline, drawn at once: two
+    points drawn uniformly by joint-space arc length (on its edges, not only its vertices)
+    joined by a straight edge, the largest estimated gains first (TCP lengths sampled
+    SCREEN_STEP_RAD apart, then measured), non-overlapping ones certified together;
+    returns (P, C, L, accepted)."""
+    n = P.shape[1]
+    seg = _norms(np.diff(P, axis=0))
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    cumL = np.concatenate([[0.0], np.cumsum(L)])
+    s = np.sort(rng.uniform(0.0, cum[-1], (tries, 2)), axis=1)
+    i, j = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1).T
+    two = i < j                                        # on one edge: already straight
+    s, i, j = s[two], i[two], j[two]
+    if not len(i):
+        return P, C, L, 0
+    ta, tb = (s[:, 0] - cum[i]) / seg[i], (s[:, 1] - cum[j]) / seg[j]
+    a = P[i] + ta[:, None] * (P[i + 1] - P[i])
+    b = P[j] + tb[:, None] * (P[j + 1] - P[j])
+    # the new edge a-b, and the pieces P[i]-a, b-P[j+1] of the edges a and b lie on
+    qa, qb = np.stack([a, P[i], b], axis=1), np.stack([b, a, P[j + 1]], axis=1)     # (K, 3, n)
+    old_l = cumL[j + 1] - cumL[i]
+    old = old_l + TCP_PER_RAD * (cum[j + 1] - cum[i])
+    new_j = TCP_PER_RAD * (_norms(b - a) + ta * seg[i] + (1 - tb) * seg[j])
+    lab = edges.tcp(qa.reshape(-1, n), qb.reshape(-1, n), max(edges.step, SCREEN_STEP_RAD)).reshape(-1, 3)
+    gain = old - new_j - lab.sum(axis=1)
+    left = np.argsort(-gain, kind="stable")
+    left = left[gain[left] > GAIN_TOL]
+    taken = np.zeros(len(seg), dtype=bool)
+    done = []
+    while len(left):
+        layer, used = [], taken.copy()                 # overlapping no accepted one nor a better one here
+        for g in left:
+            if not used[i[g]:j[g] + 1].any():
+                layer.append(g)
+                used[i[g]:j[g] + 1] = True
+        left = np.array([g for g in left if g not in layer], dtype=np.int64)
+        layer = np.array(layer)
+        lab[layer] = edges.tcp(qa[layer].reshape(-1, n), qb[layer].reshape(-1, n)).reshape(-1, 3)
+        new_l = lab[layer].sum(axis=1)
+        layer = layer[(new_l <= old_l[layer]) & (old[layer] - new_j[layer] - new_l > GAIN_TOL)]
+        if len(layer):
+            ok, c = edges(a[layer], b[layer])
+            for g, cg in zip(layer[ok], c[:, ok].T):
+                taken[i[g]:j[g] + 1] = True
+                done.append((g, cg))
+            left = np.array([g for g in left if not taken[i[g]:j[g] + 1].any()], dtype=np.int64)
+    for g, c in sorted(done, key=lambda x: -i[x[0]]):  # spliced from the back
+        ig, jg = i[g], j[g]
+        P = np.concatenate([P[:ig + 1], a[g][None], b[g][None], P[jg + 1:]])
+        C = np.concatenate([C[:, :ig], np.array([_piece(C, ig), c, _piece(C, jg)]).T, C[:, jg + 1:]], axis=1)
+        L = np.concatenate([L[:ig], lab[g, [1, 0, 2]], L[jg + 1:]])
+    return _drop_repeats(P, C, L) + (len(done),)
 
 
 def _drop_repeats(P, C, L):
-    """Drop vertices that coincide with the one kept before them, with the zero-length edge
-    to them (the exact goal stays: the vertex kept before it goes instead)."""
-    vert, edge = [0], []
-    for k in range(1, len(P)):
-        if np.linalg.norm(P[k] - P[vert[-1]]) > SAME_TOL:
-            vert.append(k); edge.append(k - 1)
-        elif k == len(P) - 1 and len(vert) > 1:
-            vert[-1] = k                      # the edge into the dropped vertex now ends at the goal
+    """Drop vertices that coincide with the one before them, with the zero-length edge to
+    them (the exact goal stays: the vertex before it goes instead)."""
+    edge = np.flatnonzero(_norms(np.diff(P, axis=0)) > SAME_TOL)
+    if len(edge) == len(P) - 1:
+        return P, C, L
+    vert = np.concatenate([[0], edge + 1])
+    if vert[-1] != len(P) - 1 and len(vert) > 1:
+        vert[-1] = len(P) - 1                   # the edge into the dropped vertex now ends at the goal
     return P[vert], C[:, edge], L[edge]
 
 
-def _densify(edges: _Edges, P: np.ndarray, C: np.ndarray, max_step_rad: float):
-    """Split every edge on which a joint moves more than max_step_rad into equal pieces,
-    each with a certificate of its own (an edge whose pieces are not all accepted stays
-    whole)."""
-    n = np.maximum(1, np.ceil(np.abs(np.diff(P, axis=0)).max(axis=1) / max_step_rad - 1e-9).astype(np.int64))
+def _pieces(qa, qb, max_step_rad: float):
+    """The edges qa[i] -> qb[i] split into equal pieces on which no joint moves more than
+    max_step_rad: (their starts, ends (sum n, dof), pieces per edge n (E,)); an edge's last
+    piece ends at qb[i] exactly."""
+    d = qb - qa
+    n = np.maximum(1, np.ceil(np.abs(d).max(axis=1) / max_step_rad - 1e-9)).astype(np.int64)
+    last = np.cumsum(n + 1) - 1                          # each edge's last sample
+    t = (np.arange(last[-1] + 1) - (last - n).repeat(n + 1)) / n.repeat(n + 1)
+    q = qa.repeat(n + 1, axis=0)
+    q += t[:, None] * d.repeat(n + 1, axis=0)
+    q[last] = qb
+    start = np.ones(len(q), dtype=bool)
+    start[last] = False                                  # a piece starts at every sample but an edge's last
+    return q[start], q[1:][start[:-1]], n
+
+
+def _densify(edges: _Edges, P, C, L):
+    """Split every edge on which a joint moves more than split_rad into equal pieces, each
+    with a certificate (the one kept when the edge was certified as these pieces, else one
+    certified now) and TCP length of its own (an edge whose pieces are not all accepted
+    stays whole)."""
+    pa, pb, n = _pieces(P[:-1], P[1:], edges.split)
     if (n == 1).all():
-        return P, C
-    long_ = np.flatnonzero(n > 1)
-    qa, qb, owner = [], [], []
-    for e in long_:
-        t = np.linspace(0.0, 1.0, n[e] + 1)[:, None]
-        q = P[e] + t * (P[e + 1] - P[e])
-        q[-1] = P[e + 1]
-        qa.append(q[:-1]); qb.append(q[1:]); owner += [e] * int(n[e])
-    qa, qb, owner = np.concatenate(qa), np.concatenate(qb), np.array(owner)
-    ok, c = edges(qa, qb)
-    outP, outC = [P[:1]], []
-    for e in range(len(P) - 1):
-        mine = np.flatnonzero(owner == e)
-        if len(mine) and ok[mine].all():
-            outP.append(qb[mine])
-            outC.append(c[:, mine])
+        return P, C, L
+    starts = np.cumsum(n) - n
+    cert = np.full((2, len(pa)), np.nan)
+    todo = np.zeros(len(pa), dtype=bool)
+    for e in np.flatnonzero(n > 1):
+        sl = slice(starts[e], starts[e] + n[e])
+        kept = edges.parts.get((P[e].tobytes(), P[e + 1].tobytes()))
+        if kept is not None:
+            cert[:, sl] = kept
         else:
-            outP.append(P[e + 1][None])
-            outC.append(C[:, [e]])
-    return np.concatenate(outP), np.concatenate(outC, axis=1)
+            todo[sl] = True
+    ok = np.ones(len(pa), dtype=bool)
+    if todo.any():
+        ok[todo], cert[:, todo] = edges(pa[todo], pb[todo])
+    lp = np.full(len(pa), np.nan)
+    split = np.repeat(n > 1, n)
+    lp[split] = edges.tcp(pa[split], pb[split])
+    outP, outC, outL = [P[:1]], [], []
+    for e in range(len(P) - 1):
+        sl = slice(starts[e], starts[e] + n[e])
+        if n[e] > 1 and ok[sl].all():
+            outP.append(pb[sl]); outC.append(cert[:, sl]); outL.append(lp[sl])
+        else:
+            outP.append(P[e + 1][None]); outC.append(C[:, [e]]); outL.append(L[[e]])
+    return np.concatenate(outP), np.concatenate(outC, axis=1), np.concatenate(outL)
 
 
 def shortcut_path(checker, qs, certs, tries: int, max_step_rad: float | None, seed: int = 0,
@@ -273,21 +449,25 @@ def shortcut_path(checker, qs, certs, tries: int, max_step_rad: float | None, se
         raise ValueError("shortcut_path needs a checker that certifies motions (mode 'certified')")
     P = np.array(qs, dtype=np.float64)
     C = np.array(certs, dtype=np.float64) if certs is not None else np.full((2, max(len(P) - 1, 0)), np.nan)
-    edges = _Edges(checker, tcp_step_rad)
-    L = edges.tcp(P[:-1], P[1:]) if len(P) > 1 else np.zeros(0)
+    edges = _Edges(checker, tcp_step_rad, max_step_rad)
+    L = edges.tcp(np.concatenate([P[:-1], P[:1]]), np.concatenate([P[1:], P[-1:]])) if len(P) > 1 else np.zeros(1)
+    L, l_goal = L[:-1], L[-1]                      # the edges', and the straight edge's from start to goal
     info = {"points_before": int(len(P)), "joint_length_before_rad": joint_length(P),
             "tcp_length_before_m": float(L.sum())}
-    accepted = moves = 0
+    accepted = cuts = moves = 0
     if len(P) > 2:
-        P, C, L = _greedy(edges, P, C, L)
-        P, C, L, accepted = _random(edges, P, C, L, tries, np.random.default_rng(seed))
-        P, C, L = _greedy(edges, P, C, L)
+        P, C, L = _greedy(edges, P, C, L, l_goal)
+    if len(P) > 2:
+        P, C, L, cuts = _cut(edges, P, C, L)
         P, C, L, moves = _relax(edges, P, C, L)
-        P, C, L = _greedy(edges, P, C, L)
+        P, C, L, again = _cut(edges, P, C, L)
+        cuts += again
+    if len(P) > 2 and tries > 0:
+        P, C, L, accepted = _random(edges, P, C, L, tries, np.random.default_rng(seed))
     if max_step_rad is not None and len(P) > 1:
-        P, C = _densify(edges, P, C, max_step_rad)
-        L = edges.tcp(P[:-1], P[1:])
+        P, C, L = _densify(edges, P, C, L)
     P[0], P[-1] = qs[0], qs[-1]                    # bit-for-bit (they are never moved)
     info.update(points_after=int(len(P)), joint_length_after_rad=joint_length(P), tcp_length_after_m=float(L.sum()),
-                random_accepted=int(accepted), relax_moves=int(moves), edges_checked=int(edges.n_edges))
+                corner_cuts=int(cuts), relax_moves=int(moves), random_accepted=int(accepted),
+                edges_checked=int(edges.n_edges))
     return P, (None if np.isnan(C).any() else C), info
