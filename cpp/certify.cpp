@@ -353,15 +353,8 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
     // a mesh with an outer polytope: its lowest vertex first (level 1), the hull's (exact) after
     const bool outer = ga.kind == MESH && ga.mesh->outer_hull && level < 2 && done < 1;
     final = !outer;
-    double z;
-    if (outer) {
-      const Vector3d r = P[pr.a].linear().transpose() * Vector3d::UnitZ();
-      z = kInf;
-      for (const auto& x : ga.mesh->outer) z = std::min(z, r.dot(x));
-      z += P[pr.a].translation().z() - kOuterSlack;
-    } else {
-      z = ga.kind == MESH ? ga.mesh->lowest(P[pr.a]) : world_aabb(ga.kind, P[pr.a], ga.size).lo.z();
-    }
+    const double z = outer ? ga.mesh->lowest_outer(P[pr.a]) - kOuterSlack
+                     : ga.kind == MESH ? ga.mesh->lowest(P[pr.a]) : world_aabb(ga.kind, P[pr.a], ga.size).lo.z();
     upper = std::max(z, 0.0);
     return z;
   }

@@ -240,11 +240,19 @@ void Mesh::set_outer(const std::vector<std::array<int, 3>>& faces, const std::ve
                                               int(faces.size()), fs);
 }
 
-double Mesh::lowest_along(const Isometry3d& T, const Vector3d& n) const {
+namespace {
+double lowest_of(const std::vector<Vector3d>& pts, const Isometry3d& T, const Vector3d& n) {
   const Vector3d r = T.linear().transpose() * n;
   double z = std::numeric_limits<double>::infinity();
-  for (const auto& v : support) z = std::min(z, r.dot(v));
+  for (const auto& v : pts) z = std::min(z, r.dot(v));
   return z + T.translation().dot(n);
+}
+}  // namespace
+
+double Mesh::lowest_along(const Isometry3d& T, const Vector3d& n) const { return lowest_of(support, T, n); }
+
+double Mesh::lowest_outer(const Isometry3d& T) const {
+  return lowest_of(outer.empty() ? support : outer, T, Vector3d::UnitZ());
 }
 
 bool Mesh::contains(const Vector3d& p) const {

@@ -46,6 +46,8 @@ struct Mesh {
   // The lowest world z of the mesh posed by T; lowest_along: the smallest n . x (world n).
   double lowest(const Eigen::Isometry3d& T) const { return lowest_along(T, Eigen::Vector3d::UnitZ()); }
   double lowest_along(const Eigen::Isometry3d& T, const Eigen::Vector3d& n) const;
+  // The lowest world z of the outer polytope posed by T (of the hull where it has none).
+  double lowest_outer(const Eigen::Isometry3d& T) const;
 
   // Closed meshes: is the local point inside (or on) the surface? Parity of the crossings
   // of a perturbed line along local z; the triangles are bucketed over local (x, y).
