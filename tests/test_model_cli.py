@@ -80,6 +80,45 @@ def test_info_shows_the_model(tmp_path):
     assert r.exit_code == 2 and "built for another robot" in r.output
 
 
+@pytest.mark.parametrize("edit, loads", [
+    (("adjacent", "adj`cent"), False),     # the fuzz case that was a KeyError traceback
+    (("acm_samples", "acm_samplez"), True),  # still a description, but another model's
+])
+def test_a_damaged_model_description_is_one_line_exit_2(tmp_path, edit, loads):
+    import h5py
+    p = tmp_path / "tree.urdf"
+    p.write_text(MIMIC)
+    out = tmp_path / "db.h5"
+    assert _run(["build", "--urdf", str(p), "--step", "60", "--voxel", "40", "--out", str(out), "--quiet",
+                 "--acm-samples", "300"]).exit_code == 0
+    with h5py.File(out, "r+") as f:
+        model = str(f.attrs["model"])
+        assert edit[0] in model
+        f.attrs["model"] = model.replace(edit[0], edit[1], 1)
+    r = _run(["info", str(out), "--no-verify"])
+    assert r.exit_code == 2 and "does not match its checksum" in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1
+    # without the hash (files written before it was stored) the description itself is checked
+    with h5py.File(out, "r+") as f:
+        del f.attrs["model_sha256"]
+    r = _run(["info", str(out), "--no-verify"])
+    if loads:      # the default acm_samples: another model key
+        assert r.exit_code == 2 and "built for another robot" in r.output, r.output
+    else:
+        assert r.exit_code == 2 and "cannot load the robot it was built for" in r.output, r.output
+        assert len(r.output.strip().splitlines()) == 1
+
+
+def test_acm_from_json_refuses_what_it_did_not_write():
+    from armdb.model.acm import ACM
+    good = ACM((("a", "b", "adjacent"), ("b", "c", "never")), 300)
+    assert ACM.from_json(good.as_json()) == good
+    for bad in ({"disabled": [["a", "b", "adj`cent"]]}, {"disabled": [["b", "a", "never"]]},
+                {"disabled": [["a", "b"]]}, {"disabled": [["a", 3, "never"]]}, {"samples": -1}, {"samples": "x"}, []):
+        with pytest.raises(ValueError):
+            ACM.from_json(bad)
+
+
 def test_robot_options_are_on_every_command():
     for cmd in ("build", "info", "query", "compare", "verify", "show"):
         flat = " ".join(_run([cmd, "--help"]).output.split())

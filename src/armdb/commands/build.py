@@ -17,10 +17,10 @@ def _stored_robot(path):
     ACM), or, for files without one, the robot of the URDF text it stores; the shipped arm
     when neither loads (opening the database then says what is wrong)."""
     import json
-    from ..db.store import file_attr, file_urdf_text
+    from ..db.store import file_model, file_urdf_text
     from ..errors import RobotError
     from ..model.robot import load_described, load_robot, robot_from_text
-    desc = file_attr(Path(path), "model")
+    desc = file_model(Path(path))
     if desc:
         try:
             return load_described(json.loads(desc))

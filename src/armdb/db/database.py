@@ -41,6 +41,14 @@ def _err(path, what):
     return DatabaseError(f"{path}: {what}")
 
 
+
+def _is_utf8(s: str) -> bool:
+    try:
+        s.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
 class Database:
     """An open, read-only database. ``extract(scene)`` gives the scene's CSpace.
 
@@ -93,6 +101,9 @@ class Database:
         self._check_layout(robot, self.f.attrs)
         self.scqd = self._read_scqd()
         self.attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in self.f.attrs.items()}
+        for k, v in self.attrs.items():     # heap strings carry no checksum: bad UTF-8 is damage
+            if isinstance(v, str) and not _is_utf8(v):
+                raise _err(self.path, f"damaged (attribute {k!r} is not valid text)")
 
     def _check_header(self, robot) -> str:
         """The format, robot hash and datasets' types; returns the format."""

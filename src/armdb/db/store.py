@@ -3,7 +3,9 @@
 /                       attrs: format, armdb_version, created, robot_name, urdf_sha256,
                         step_deg, voxel_m, scheme, build_seconds, layout ("full" or
                         "q1-slice"; a file without one is "full"), and for "q1-slice":
-                        q1_slice (the q1 index stored), q1_slice_deg, scqd_layout
+                        q1_slice (the q1 index stored), q1_slice_deg, scqd_layout;
+                        model (JSON: URDF path, choices, ACM) and model_sha256 (its hash,
+                        fixed-length so the checksummed header holds it)
 /robot/urdf             the URDF text it was built from
 /grid/q1 … /grid/qn     joint values, degrees
 /grid/voxels            attrs origin (m), edge (m), shape, order ("morton": see armdb.grid.VoxelGrid)
@@ -175,7 +177,11 @@ def _write_header(f: h5py.File, robot, grid: JointGrid, voxels: VoxelGrid, schem
                    created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                    robot_name=robot.name, urdf_sha256=robot.sha256, step_deg=grid.step_deg,
                    voxel_m=voxels.edge, scheme=scheme, build_seconds=float(build_seconds),
-                   model=json.dumps(describe(robot)), **layout.attrs(grid))
+                   **layout.attrs(grid))
+    model = json.dumps(describe(robot))
+    # strings live in the unchecksummed global heap; a fixed-length hash lives in the
+    # (checksummed) object header, so a damaged description is told from a real one
+    f.attrs.update(model=model, model_sha256=np.bytes_(model_hash(model)))
     f.create_group("robot").create_dataset("urdf", data=robot.urdf_text)
     g = f.create_group("grid")
     for i, v in enumerate(grid.values_deg):
@@ -454,6 +460,21 @@ def file_attr(path: Path, name: str) -> str | None:
     """A root attribute (as text, "" when absent) of an existing armdb file, or None when it
     is not one."""
     return _read_armdb_file(path, lambda f: str(f.attrs.get(name, "")))
+
+
+def model_hash(model: str) -> str:
+    return hashlib.sha256(model.encode()).hexdigest()
+
+
+def file_model(path: Path) -> str | None:
+    """The stored model description of an armdb file ("" when it has none), or None when
+    it is not one; DatabaseError when the description does not match its hash."""
+    def read(f):
+        model, want = str(f.attrs.get("model", "")), f.attrs.get("model_sha256")
+        if want is not None and bytes(want).decode(errors="replace") != model_hash(model):
+            raise DatabaseError(f"{path}: damaged (its model description does not match its checksum)")
+        return model
+    return _read_armdb_file(path, read)
 
 
 def file_urdf_text(path: Path) -> str | None:

@@ -60,7 +60,19 @@ class ACM:
 
     @classmethod
     def from_json(cls, d: dict) -> "ACM":
-        return cls(tuple(tuple(x) for x in d.get("disabled", ())), int(d.get("samples", 0)))
+        """The ACM ``as_json`` wrote; ValueError names the first entry that is not one."""
+        if not isinstance(d, dict):
+            raise ValueError("the ACM is not a mapping")
+        out = []
+        for x in d.get("disabled", ()):
+            if (not isinstance(x, (list, tuple)) or len(x) != 3 or not all(isinstance(s, str) for s in x)
+                    or x[2] not in REASONS or not x[0] < x[1]):
+                raise ValueError(f"ACM entry {x!r} is not (link a < link b, reason in {'/'.join(REASONS)})")
+            out.append(tuple(x))
+        samples = d.get("samples", 0)
+        if not isinstance(samples, int) or samples < 0:
+            raise ValueError(f"ACM sample count {samples!r} is not a count")
+        return cls(tuple(out), samples)
 
 
 def srdf_pairs(text: str, links: set[str], where: str) -> list[tuple[str, str]]:

@@ -142,15 +142,24 @@ def _all_links(joints) -> set[str]:
     return {x for j in joints for x in j}
 
 
+def _unknown_links(acm: ACM, links: set[str]) -> list[str]:
+    return sorted({x for a, b, _ in acm.disabled for x in (a, b)} - links)
+
+
 def with_acm(robot, acm: ACM | None, joints: list[tuple[str, str]], threads: int = 0):
     """The robot with its ACM: the given one, the cached one, or a new one (then cached)."""
+    links = _all_links(joints)
     if acm is None:
         path = cache_dir() / "acm" / f"{robot.sha256[:24]}.json"
         try:
             acm = ACM.from_json(json.loads(path.read_text()))
+            if _unknown_links(acm, links):
+                raise ValueError("stale")
         except (OSError, ValueError, KeyError, TypeError):
             acm = make_acm(robot, joints, threads)
             write_cached(path, json.dumps(acm.as_json()).encode())
+    elif unknown := _unknown_links(acm, links):
+        raise RobotError(f"the stored ACM names link {unknown[0]!r}, which is not in the URDF")
     return dataclasses.replace(robot, acm=acm)
 
 
