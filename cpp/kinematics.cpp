@@ -125,7 +125,14 @@ double pose_ik(const Chain& c, const Eigen::Vector3d& p, const Eigen::Matrix3d* 
   tcp_error(c, p, R, w, q, F, e, J);
   double lam = 1e-2;
   const double stop = (0.01 * tol) * (0.01 * tol);
+  double e2_then = e.squaredNorm();       // the squared error 10 iterations ago
   for (int it = 0; it < iterations && e.squaredNorm() > stop; ++it) {
+    if (it % 10 == 0 && it) {
+      // less than a tenth off the error in 10 iterations: far too slow to converge in the
+      // budget (a seed held on a limit or out of reach)
+      if (e.squaredNorm() > 0.81 * e2_then) break;
+      e2_then = e.squaredNorm();
+    }
     Eigen::Matrix<double, 6, 6> A = J * J.transpose();
     A.diagonal().array() += lam * lam;
     const Eigen::VectorXd dq = J.transpose() * A.ldlt().solve(e);
