@@ -1,6 +1,7 @@
 // armdb._core bindings: tests on single posed primitives (voxelization, box contact, FCL pairs).
 
 #include <algorithm>
+#include <optional>
 
 #include "bind.h"
 #include "bind_common.h"
@@ -21,12 +22,18 @@ void bind_geometry(py::module_& m) {
      "Sorted ids of the voxels (closed boxes) of grid a posed primitive or half-space meets.");
 
   m.def("voxelize_turned", [](Arr<int> kinds, Arr<double> poses, Arr<double> sizes, Arr<double> turns,
-                              Arr<double> origin, double edge, std::array<int, 3> shape, bool morton) {
+                              Arr<double> origin, double edge, std::array<int, 3> shape, bool morton,
+                              std::optional<Arr<int32_t>> columns) {
     const py::ssize_t m = kinds.size(), n = turns.ndim() == 3 ? turns.shape(0) : 0;
     check_shape(poses, {m, 4, 4}, "poses");
     check_shape(sizes, {m, 3}, "sizes");
     check_shape(turns, {n, 4, 4}, "turns");
     const VoxelGrid vg = make_vox(origin, edge, shape, morton);
+    const int32_t* cols = nullptr;
+    if (columns) {
+      check_shape(*columns, {py::ssize_t(shape[0]) * shape[1], 2}, "columns");
+      cols = columns->data();
+    }
     std::vector<int64_t> indptr(1, 0), ids, one;
     {
       py::gil_scoped_release nogil;
@@ -35,7 +42,7 @@ void bind_geometry(py::module_& m) {
         const Isometry3d W = iso(turns.data() + 16 * t);
         for (py::ssize_t i = 0; i < m; ++i) {
           const Vector3d s(sizes.at(i, 0), sizes.at(i, 1), sizes.at(i, 2));
-          rasterize(kinds.at(i), W * iso(poses.data() + 16 * i), s, bounding_radius(kinds.at(i), s), vg, one);
+          rasterize(kinds.at(i), W * iso(poses.data() + 16 * i), s, bounding_radius(kinds.at(i), s), vg, one, cols);
         }
         std::sort(one.begin(), one.end());
         one.erase(std::unique(one.begin(), one.end()), one.end());
@@ -45,9 +52,10 @@ void bind_geometry(py::module_& m) {
     }
     return py::make_tuple(to_numpy(std::move(indptr)), to_numpy(std::move(ids)));
   }, py::arg("kinds"), py::arg("poses"), py::arg("sizes"), py::arg("turns"), py::arg("origin"), py::arg("edge"),
-     py::arg("shape"), py::arg("morton") = false,
+     py::arg("shape"), py::arg("morton") = false, py::arg("columns") = py::none(),
      "Per turn W_t (n, 4, 4): the sorted ids of the voxels the primitives posed W_t * pose meet, as a CSR "
-     "(indptr (n + 1), ids).");
+     "(indptr (n + 1), ids); with columns (shape[0] * shape[1], 2) int32, only those within each voxel "
+     "column's k range [lo, hi] (column i * shape[1] + j).");
 
   m.def("meets_box", [](int kind, Arr<double> pose, Arr<double> size, Arr<double> lo, Arr<double> hi) {
     return meets_box(kind, iso(pose.data()), Vector3d(size.at(0), size.at(1), size.at(2)),

@@ -296,7 +296,14 @@ namespace {
 
 // The voxels of the half-space n . x <= d: per column, the voxel's lowest point along n,
 // n . centre - e/2 |n|_1, is linear in k, so each column's run is an interval of k.
-void rasterize_halfspace(const Eigen::Isometry3d& T, const VoxelGrid& g, std::vector<int64_t>& out) {
+void crop(const int32_t* cols, const VoxelGrid& g, int i, int j, int& k0, int& k1) {
+  const int32_t* r = cols + 2 * (int64_t(i) * g.shape[1] + j);
+  k0 = std::max<int>(k0, r[0]);
+  k1 = std::min<int>(k1, r[1]);
+}
+
+void rasterize_halfspace(const Eigen::Isometry3d& T, const VoxelGrid& g, std::vector<int64_t>& out,
+                         const int32_t* cols) {
   const Vector3d n = plane_normal(T);
   const double e = g.edge, rhs0 = plane_offset(T) + kTouchTol + 0.5 * e * n.cwiseAbs().sum();
   for (int i = 0; i < g.shape[0]; ++i)
@@ -311,6 +318,7 @@ void rasterize_halfspace(const Eigen::Isometry3d& T, const VoxelGrid& g, std::ve
       } else {
         k0 = int(std::max<double>(k0, std::ceil(rhs / (n.z() * e))));
       }
+      if (cols) crop(cols, g, i, j, k0, k1);
       const int64_t base = g.id(i, j, 0);
       for (int k = k0; k <= k1; ++k) out.push_back(base + g.spread[2][k]);
     }
@@ -319,8 +327,8 @@ void rasterize_halfspace(const Eigen::Isometry3d& T, const VoxelGrid& g, std::ve
 }  // namespace
 
 void rasterize(int kind, const Eigen::Isometry3d& T, const Vector3d& s, double bound,
-               const VoxelGrid& g, std::vector<int64_t>& out) {
-  if (kind == PLANE) return rasterize_halfspace(T, g, out);
+               const VoxelGrid& g, std::vector<int64_t>& out, const int32_t* cols) {
+  if (kind == PLANE) return rasterize_halfspace(T, g, out, cols);
   const AABB bb = world_aabb(kind, T, s);
   int lo[3], hi[3];
   for (int i = 0; i < 3; ++i) {
@@ -345,6 +353,10 @@ void rasterize(int kind, const Eigen::Isometry3d& T, const Vector3d& s, double b
   for (int i = lo[0]; i <= hi[0]; ++i)
     for (int j = lo[1]; j <= hi[1]; ++j) {
       int k0 = lo[2], k1 = hi[2];
+      if (cols) {
+        crop(cols, g, i, j, k0, k1);
+        if (k0 > k1) continue;
+      }
       const Vector3d c0 = g.lo(i, j, 0) + 0.5 * E;   // centre of the column's voxel k = 0
       if (axes) {
         double a, b;

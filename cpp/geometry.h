@@ -62,7 +62,9 @@ double point_segment_distance(const Eigen::Vector3d& x, const Eigen::Vector3d& a
 
 // Append the ids of every voxel the posed primitive meets (closed boxes). A half-space
 // meets the voxels of the grid on its side: the grid bounds it (it covers the arm's reach).
+// cols (optional): per voxel column (i * shape[1] + j) the k range [cols[2c], cols[2c + 1]]
+// to which the output is cropped (empty when the first exceeds the second).
 void rasterize(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, double bound,
-               const VoxelGrid& g, std::vector<int64_t>& out);
+               const VoxelGrid& g, std::vector<int64_t>& out, const int32_t* cols = nullptr);
 
 }  // namespace armdb

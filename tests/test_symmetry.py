@@ -93,6 +93,47 @@ def test_quarter_turns_give_the_full_layouts_rows(robot, pair):
     assert n_blocked > 10000
 
 
+def _posed_extras(i):
+    import trimesh
+    from armdb.scene.format import parse_obstacles
+    ico = trimesh.creation.icosphere(subdivisions=1, radius=0.05)
+    extra = [{"type": "box", "center": [0.3, -0.2, 0.4], "size": [0.2, 0.02, 0.1], "rpy_deg": [20, 35, 50]},
+             {"type": "plane", "center": [0, 0, 0.95], "rpy_deg": [180, 0, 0]},
+             {"type": "mesh", "vertices": (ico.vertices + [0.4, 0.3, 0.3]).tolist(), "faces": ico.faces.tolist()}]
+    return list(parse_obstacles(extra[:1] + extra[1 + i % 2:2 + i % 2]))
+
+
+def test_slice_extraction_crops_to_the_stored_rows_and_reports_the_obstacles_voxels(pair):
+    """Turned primitives are voxelized only where the slice stores rows: the blocked grid is
+    the uncropped one's; the voxels extract() reports are the obstacles' own (the full
+    layout's), posed boxes, a half-space and a mesh included."""
+    full, sl = pair
+    assert np.array_equal(sl._turns[sl.layout.slice], np.eye(4))
+    cols = sl._columns
+    assert (cols[:, 0] <= cols[:, 1]).any() and (cols[:, 0] > cols[:, 1]).any()
+    rng = np.random.default_rng(12)
+    cropped = 0
+    for i in range(12):
+        obs = _scene(rng) + _posed_extras(i)
+        cs = sl.extract(obs)
+        prim = [o.shape for o in obs if o.kind in ("sphere", "box", "cylinder")]
+        g1, v1 = sl._turned_voxels(prim)
+        sl._columns = None
+        try:
+            g0, v0 = sl._turned_voxels(prim)
+            want = sl.extract(obs).blocked
+        finally:
+            sl._columns = cols
+        assert set(v1.tolist()) < set(v0.tolist())
+        cropped += len(v0) - len(v1)
+        np.testing.assert_array_equal(cs.blocked, want)
+        got = cs.obstacle_voxels
+        assert len(got) > 50
+        np.testing.assert_array_equal(got, sl.obstacle_voxels(obs))
+        np.testing.assert_array_equal(got, full.extract(obs).obstacle_voxels)
+    assert cropped > 1000
+
+
 def test_other_turns_differ_only_within_a_voxel_of_contact(robot, pair):
     """Elsewhere the two layouts quantize in differently turned voxel grids. Both block
     every configuration that touches an obstacle (python-fcl), and only configurations

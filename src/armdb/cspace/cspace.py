@@ -25,5 +25,17 @@ class CSpace:
     blocked: np.ndarray
     base: np.ndarray | None = None
     voxels: VoxelGrid | None = None
-    obstacle_voxels: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    occupied: object = None     # the obstacles' voxel ids, or a function that gives them
     timings: dict = field(default_factory=dict)
+
+    @property
+    def obstacle_voxels(self) -> np.ndarray:
+        """Sorted ids of the voxels the scene's obstacles meet (computed on first use when
+        the extraction did not need them)."""
+        v = self.occupied
+        if v is None:
+            return np.zeros(0, dtype=np.int64)
+        if callable(v):
+            v = v()
+            object.__setattr__(self, "occupied", v)
+        return v

@@ -49,6 +49,7 @@ def _is_utf8(s: str) -> bool:
         return False
     return True
 
+
 class Database:
     """An open, read-only database. ``extract(scene)`` gives the scene's CSpace.
 
@@ -189,6 +190,23 @@ class Database:
         if self.layout.scqd_invariant and not scqd_q1_invariant(robot)[0]:
             raise _err(self.path, "damaged (scqd stored for one q1 slice, but this robot's SCQD depends on q1)")
         self._turns = turn_about_j1(robot, q1[self.layout.slice] - q1)
+        self._turns[self.layout.slice] = np.eye(4)      # the slice's own turn: exactly none
+        self._columns = self._row_columns()
+
+    def _row_columns(self) -> np.ndarray:
+        """(shape[0] * shape[1], 2) int32: per voxel column (i, j) the k range holding every
+        voxel with a stored row in either layer (first > last: none). A turned obstacle
+        blocks nothing outside it."""
+        vg = self.voxels
+        occ = np.flatnonzero((np.diff(self.indptr["layer45"]) > 0) | (np.diff(self.indptr["layer23"]) > 0))
+        ijk = vg.index(occ)
+        s0, s1, s2 = vg.shape
+        col = ijk[:, 0] * s1 + ijk[:, 1]
+        cols = np.empty((s0 * s1, 2), dtype=np.int32)
+        cols[:, 0], cols[:, 1] = s2, -1
+        np.minimum.at(cols[:, 0], col, ijk[:, 2].astype(np.int32))
+        np.maximum.at(cols[:, 1], col, ijk[:, 2].astype(np.int32))
+        return cols
 
     def close(self):
         self.f.close()
@@ -223,6 +241,13 @@ class Database:
         filters = [plist.get_filter(i) for i in range(plist.get_nfilters())]
         return len(filters) == 3 and all(f[0] == w[0] and (w[1] is None or tuple(f[2]) == w[1])
                                          for f, w in zip(filters, self._FILTERS))
+        plist = ds.id.get_create_plist()
+        filters = [plist.get_filter(i) for i in range(plist.get_nfilters())]
+        for kind, want in (("deflated", self._FILTERS), ("plain", self._FILTERS[-1:])):
+            if len(filters) == len(want) and all(f[0] == w[0] and (w[1] is None or tuple(f[2]) == w[1])
+                                                 for f, w in zip(filters, want)):
+                return kind
+        return None
 
     def rows(self, layer: str, voxels) -> np.ndarray:
         """Concatenated ids of the given voxels' rows (ascending voxels; unsorted across rows)."""
@@ -311,7 +336,8 @@ class Database:
     def _ocqd_sliced(self, obstacles) -> np.ndarray:
         """The q1-slice layout: blocked[k] is the stored slice's rows of the voxels of the
         obstacles turned by W_k = W(q1_slice - q1_k) (exact voxelization of each turned
-        primitive: a contact at q1_k is a contact of the slice with the turned obstacle)."""
+        primitive: a contact at q1_k is a contact of the slice with the turned obstacle).
+        Primitives are voxelized only within the voxel columns' ranges of stored rows."""
         shape = self.grid.shape
         blocked = np.zeros(shape, dtype=bool)
         if not len(obstacles):
@@ -338,7 +364,8 @@ class Database:
         kinds = np.array([s.code for s in prim], dtype=np.int32)
         poses = np.array([s.pose for s in prim], dtype=np.float64).reshape(-1, 4, 4)
         sizes = np.array([s.size for s in prim], dtype=np.float64).reshape(-1, 3)
-        groups, vox = _core.voxelize_turned(kinds, poses, sizes, self._turns, vg.origin, vg.edge, vg.shape, vg.morton)
+        groups, vox = _core.voxelize_turned(kinds, poses, sizes, self._turns, vg.origin, vg.edge, vg.shape, vg.morton,
+                                            self._columns)
         others = [s for s in shapes if s.kind not in _TURNED_IN_CORE]
         if not others:
             return groups, vox
@@ -359,9 +386,14 @@ class Database:
             return self._live.extract(obstacles)
         self._extracted = True
         t0 = time.perf_counter()
-        vox = self.obstacle_voxels(obstacles)
-        t1 = time.perf_counter()
-        blocked = self.ocqd_blocked(obstacles, vox)
+        if self.layout.sliced:          # the obstacles' own voxels: only when asked for
+            t1 = t0
+            blocked = self._ocqd_sliced(obstacles)
+            vox = lambda: self.obstacle_voxels(obstacles)   # noqa: E731
+        else:
+            vox = self.obstacle_voxels(obstacles)
+            t1 = time.perf_counter()
+            blocked = self.ocqd_blocked(obstacles, vox)
         t2 = time.perf_counter()
         blocked |= self.scqd
         t3 = time.perf_counter()
