@@ -184,6 +184,155 @@ double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, doub
   return gap_along(a, b, r[verified][1] - r[verified][0]);
 }
 
+// The point of the solid (its grow left out) farthest along v, in the world: a primitive's
+// analytically, a mesh's among the vertices gap_along's support takes (the same solid).
+Vector3d support_point(const Part& p, const Vector3d& v) {
+  const Vector3d l = p.T.linear().transpose() * v;
+  const Vector3d& s = p.size;
+  Vector3d x;
+  switch (p.kind) {
+    case SPHERE: {
+      const double n = l.norm();
+      x = n > 0 ? Vector3d(l * (s[0] / n)) : Vector3d(s[0], 0, 0);
+      break;
+    }
+    case BOX:
+      x = Vector3d(std::copysign(0.5 * s[0], l[0]), std::copysign(0.5 * s[1], l[1]), std::copysign(0.5 * s[2], l[2]));
+      break;
+    case CYLINDER: {
+      const double r = std::hypot(l[0], l[1]);
+      x = Vector3d(r > 0 ? s[0] * l[0] / r : 0.0, r > 0 ? s[0] * l[1] / r : 0.0, std::copysign(0.5 * s[1], l[2]));
+      break;
+    }
+    default: {
+      const auto& V = p.verts();
+      size_t best = 0;
+      double m = -kInf;
+      for (size_t i = 0; i < V.size(); ++i) {
+        const double d = V[i].dot(l);
+        if (d > m) m = d, best = i;
+      }
+      x = V[best];
+    }
+  }
+  return p.T * x;
+}
+
+// GJK on the two solids' supports (no grow): the closest points pa, pb (their distance,
+// from the simplex's barycentric weights), or overlap. Its result only chooses a direction
+// and an upper bound: gap_along certifies, so an imprecise result costs tightness, not
+// soundness. The simplex's closest point is found over its sub-simplices that hold the
+// newest vertex (Johnson's observation), each by its affine projection.
+struct Gjk {
+  bool overlap = false;
+  double dist = kInf;
+  Vector3d pa, pb;
+};
+
+Gjk gjk(const Part& a, const Part& b) {
+  Vector3d Y[4], PA[4], PB[4];
+  int n = 0;
+  Gjk out;
+  Vector3d v = centre(a) - centre(b);
+  if (!(v.squaredNorm() > 0)) v = Vector3d::UnitX();
+  {
+    const Vector3d sa = support_point(a, -v), sb = support_point(b, v);
+    Y[0] = sa - sb, PA[0] = sa, PB[0] = sb, n = 1;
+    v = Y[0];
+  }
+  double lam[4] = {1, 0, 0, 0};
+  for (int it = 0; it < 64; ++it) {
+    const double vv = v.squaredNorm();
+    if (vv <= 1e-24) {
+      out.overlap = true;
+      return out;
+    }
+    const Vector3d sa = support_point(a, -v), sb = support_point(b, v), w = sa - sb;
+    if (vv - v.dot(w) <= 1e-12 * vv + 1e-20) break;          // no support closer along v
+    bool repeated = false;
+    for (int i = 0; i < n; ++i) repeated |= (Y[i] - w).squaredNorm() <= 1e-24;
+    if (repeated || n == 4) break;
+    Y[n] = w, PA[n] = sa, PB[n] = sb, ++n;
+    // the closest point of the simplex: over subsets holding the newest vertex (n - 1)
+    double best = kInf, bl[4] = {0, 0, 0, 0};
+    int bmask = 0;
+    const int last = n - 1;
+    for (int mask = 1 << last; mask < (1 << n); ++mask) {
+      if (!(mask >> last & 1)) continue;
+      int idx[4], k = 0;
+      for (int i = 0; i < n; ++i)
+        if (mask >> i & 1) idx[k++] = i;
+      double l[4] = {1, 0, 0, 0};
+      const Vector3d& y0 = Y[idx[0]];
+      if (k == 2) {
+        const Vector3d e = Y[idx[1]] - y0;
+        const double ee = e.squaredNorm();
+        if (!(ee > 1e-30)) continue;
+        l[1] = -y0.dot(e) / ee;
+      } else if (k >= 3) {
+        Eigen::Matrix3d E;
+        for (int c = 0; c < k - 1; ++c) E.col(c) = Y[idx[c + 1]] - y0;
+        if (k == 3) {
+          const Vector3d e1 = E.col(0), e2 = E.col(1);
+          const double g11 = e1.dot(e1), g12 = e1.dot(e2), g22 = e2.dot(e2), det = g11 * g22 - g12 * g12;
+          if (!(det > 1e-18 * g11 * g22)) continue;
+          const double r1 = -y0.dot(e1), r2 = -y0.dot(e2);
+          l[1] = (r1 * g22 - r2 * g12) / det;
+          l[2] = (g11 * r2 - g12 * r1) / det;
+        } else {
+          const double det = E.determinant();
+          const double scale = E.col(0).norm() * E.col(1).norm() * E.col(2).norm();
+          if (!(std::abs(det) > 1e-12 * scale)) continue;
+          const Vector3d x = E.partialPivLu().solve(-y0);   // y0 + E x = 0: the origin's weights
+          l[1] = x[0], l[2] = x[1], l[3] = x[2];
+        }
+      }
+      double sum = 0;
+      bool ok = true;
+      for (int c = 1; c < k; ++c) ok &= l[c] >= -1e-12, sum += l[c];
+      l[0] = 1 - sum;
+      if (!ok || l[0] < -1e-12) continue;
+      Vector3d pnt = Vector3d::Zero();
+      for (int c = 0; c < k; ++c) pnt += l[c] * Y[idx[c]];
+      const double d2 = k == 4 ? 0.0 : pnt.squaredNorm();
+      if (d2 < best) {
+        best = d2, bmask = mask;
+        for (int c = 0; c < 4; ++c) bl[c] = c < k ? l[c] : 0.0;
+      }
+    }
+    if (!bmask) break;                                       // degenerate: keep the last simplex
+    int k = 0;
+    for (int i = 0; i < n; ++i)
+      if (bmask >> i & 1) Y[k] = Y[i], PA[k] = PA[i], PB[k] = PB[i], lam[k] = bl[k], ++k;
+    n = k;
+    if (n == 4) {                                            // the origin inside the tetrahedron
+      out.overlap = true;
+      return out;
+    }
+    Vector3d nv = Vector3d::Zero();
+    for (int i = 0; i < n; ++i) nv += lam[i] * Y[i];
+    if (nv.squaredNorm() >= vv) break;                       // no progress (rounding)
+    v = nv;
+  }
+  out.pa = Vector3d::Zero(), out.pb = Vector3d::Zero();
+  if (n == 1) lam[0] = 1;
+  for (int i = 0; i < n; ++i) out.pa += lam[i] * PA[i], out.pb += lam[i] * PB[i];
+  out.dist = (out.pa - out.pb).norm();
+  return out;
+}
+
+// The hull gap of GJK above: the gap along its closest points' direction; -inf and
+// `overlap` where it finds the solids meeting; `hull_upper` lowered to its distance.
+double gjk_gap(const Part& a, const Part& b, bool& overlap, double* hull_upper) {
+  overlap = false;
+  if ((a.kind == MESH && !a.convex()) || (b.kind == MESH && !b.convex())) return -kInf;
+  const Gjk g = gjk(a, b);
+  overlap = g.overlap || !(g.dist > 0);
+  if (overlap) return -kInf;
+  if (hull_upper) *hull_upper = std::min(*hull_upper, std::max(g.dist - a.grow - b.grow, 0.0));
+  return gap_along(a, b, g.pb - g.pa);
+}
+
 // Two solids at least one of which is a mesh with a convex hull, each mesh taken as its
 // hull (or outer polytope, Part::coarse; fcl::Convex): GJK's witness points give
 // directions, and the gap along them from the same supports bounds the meshes' distance
@@ -384,14 +533,14 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
     const bool outer = (a.kind == MESH && a.mesh->outer_hull) || (b.kind == MESH && b.mesh->outer_hull);
     if (wanted(2) && outer && level == 2) {   // asked for the hulls outright: they bound better
       bool overlap;
-      d = std::max(d, hull_gap(ac, bc, fcl::GST_INDEP, overlap, nullptr));
+      d = std::max(d, gjk_gap(ac, bc, overlap, nullptr));
     }
     if (wanted(3)) {
-      // GJK_INDEP's gap, and GJK_LIBCCD's where that is not within kHullTight of INDEP's own
-      // distance (a distance of two points of the hulls: no gap can exceed it)
+      // armdb's GJK's gap, and FCL's GJK_LIBCCD's where that is not within kHullTight of the
+      // first's own distance (a distance of two points of the hulls: no gap can exceed it)
       bool overlap = false;
       double hd = kInf;
-      const double g = hull_gap(a, b, fcl::GST_INDEP, overlap, &hd);
+      const double g = gjk_gap(a, b, overlap, &hd);
       d = std::max(d, g);
       if (overlap || g < hd - kHullTight) d = std::max(d, hull_gap(a, b, fcl::GST_LIBCCD, overlap, &hd));
       if (hull_upper) *hull_upper = std::min(*hull_upper, hd);

@@ -231,19 +231,21 @@ def _coal_bvh(vertices, faces):
 
 
 def test_hull_levels_bound_a_concave_mesh_by_its_convex_hull(tmp_path):
-    """A ring-shaped (concave) mesh link beside small spheres and boxes, some in the ring's
-    hole. The outer level's bound (level 2: GJK on the outer polytopes) is at most the
-    distance to the ring's convex hull and within 0.1 mm of coal's distance to the outer
-    polytope where that is over 1 mm; the hull level's (level 3: GJK on the hulls) is at most
-    the distance to the convex hull (scipy's hull, coal on its triangles for an obstacle
-    outside it) and within 0.1 mm of it where that is over 1 mm; the full bound (level 4,
-    the BVH too) is at least that and at most coal's distance to the ring's own triangles.
-    An obstacle the hull meets is never certified clear, even in the hole where the ring is
+    """A ring-shaped (concave) mesh link beside small spheres, posed boxes and posed
+    cylinders, some in the ring's hole. The outer level's bound (level 2: armdb's GJK on the
+    outer polytopes) is at most the distance to the ring's convex hull and within 0.1 mm of
+    coal's distance to the outer polytope where that is over 1 mm; the hull level's (level
+    3: the same GJK on the hulls, FCL's libccd GJK where it is not tight) is at most the
+    distance to the convex hull (scipy's hull, coal on its triangles for an obstacle outside
+    it) and within 0.1 mm of it where that is over 1 mm; the full bound (level 4, the BVH
+    too) is at least that and at most coal's distance to the ring's own triangles. An
+    obstacle the hull meets is never certified clear, even in the hole where the ring is
     clear of it: every certificate of a mesh and an obstacle is a separating plane of their
     hulls."""
     import coal
     import trimesh
     from scipy.spatial import ConvexHull
+    from scipy.spatial.transform import Rotation
     trimesh.creation.torus(0.06, 0.015, major_sections=48, minor_sections=24).export(tmp_path / "ring.stl")
     (tmp_path / "ring.urdf").write_text(RING)
     arm = load_robot(tmp_path / "ring.urdf")
@@ -255,20 +257,23 @@ def test_hull_levels_bound_a_concave_mesh_by_its_convex_hull(tmp_path):
     ring, hull, outer = _coal_bvh(V, F), _coal_bvh(V, H.simplices), _coal_bvh(W, WF)
     rng = np.random.default_rng(3)
     n_clear = n_hole = 0
-    for _ in range(80):
+    for _ in range(120):
         q = rng.uniform(arm.lower, arm.upper)
         T = arm.fk(q)[g.body] @ g.pose
         tf = coal.Transform3s(T[:3, :3].copy(), T[:3, 3].copy())
         hole = rng.random() < 0.3
         c = T[:3, 3] + (rng.normal(0, 0.004, 3) if hole else rng.normal(0, 0.08, 3))
-        ob = Obstacle("sphere", c, radius=0.01) if hole or rng.random() < 0.5 else \
-            Obstacle("box", c, size=rng.uniform(0.01, 0.04, 3))
+        pick = rng.random()
+        R = Rotation.random(random_state=rng).as_matrix()
+        ob = Obstacle("sphere", c, radius=0.01) if hole or pick < 0.4 else \
+            Obstacle("box", c, size=rng.uniform(0.01, 0.04, 3), rotation=R) if pick < 0.7 else \
+            Obstacle("cylinder", c, radius=rng.uniform(0.005, 0.02), height=rng.uniform(0.01, 0.05), rotation=R)
         ch = Checker(arm, [ob], margin=0.0)
         pairs = ch.certifier.pairs
         p = int(np.flatnonzero((pairs[:, 0] == 0) & (pairs[:, 1] == arm.geoms.index(g)))[0])
         b2, b3, b4 = (ch.certifier.bounds(q, lv)[p] for lv in (2, 3, 4))
-        shape = coal_shape(0, [0.01]) if ob.kind == "sphere" else coal_shape(1, ob.size)
-        otf = coal.Transform3s(np.eye(3), np.asarray(c, dtype=np.float64))
+        shape = coal_shape(*{"sphere": (0, [0.01]), "box": (1, ob.size), "cylinder": (2, [ob.radius, ob.height])}[ob.kind])
+        otf = coal.Transform3s(np.eye(3) if ob.rotation is None else ob.rotation, np.asarray(c, dtype=np.float64))
         d_outer, d_hull, d_ring = (coal.distance(m, tf, shape, otf, coal.DistanceRequest(), coal.DistanceResult())
                                    for m in (outer, hull, ring))
         local = np.linalg.solve(T, np.append(c, 1.0))[:3]
