@@ -101,10 +101,10 @@ struct Certifier {
   // and face directions, capsules; exact with a sphere), then GJK_INDEP's witness direction,
   // then GJK_LIBCCD's (levels 2 and 3; final). A pair with a mesh that has a convex hull
   // takes each mesh as its outer polytope (Mesh::outer, a few dozen vertices holding the
-  // hull; the hull where it has none) at level 1 and in GJK_INDEP at level 2, its hulls at
+  // hull; the hull where it has none) at level 1 and in armdb's GJK at level 2, its hulls at
   // level 3: GJK between the hulls (a hull holds its mesh, so the gap bounds the mesh too),
-  // GJK_INDEP and where needed GJK_LIBCCD (final for an obstacle pair whose gap reaches
-  // GJK's hull distance); level 4 (final) is the mesh's BVH with GJK_INDEP (for the
+  // armdb's GJK on the supports and where it is not tight FCL's GJK_LIBCCD (final for an
+  // obstacle pair whose gap reaches GJK's hull distance); level 4 (final) is the mesh's BVH with GJK_INDEP (for the
   // closest points found, and the triangle distance of two of the arm's meshes). A floor
   // pair is exact at level 1, or at level 2 after the outer polytope's lowest vertex.
   // `final` is set when no higher level can do better. `done`: the levels already computed

@@ -108,7 +108,6 @@ def test_slice_extraction_crops_to_the_stored_rows_and_reports_the_obstacles_vox
     the uncropped one's; the voxels extract() reports are the obstacles' own (the full
     layout's), posed boxes, a half-space and a mesh included."""
     full, sl = pair
-    assert np.array_equal(sl._turns[sl.layout.slice], np.eye(4))
     cols = sl._columns
     assert (cols[:, 0] <= cols[:, 1]).any() and (cols[:, 0] > cols[:, 1]).any()
     rng = np.random.default_rng(12)

@@ -41,7 +41,6 @@ def _err(path, what):
     return DatabaseError(f"{path}: {what}")
 
 
-
 def _is_utf8(s: str) -> bool:
     try:
         s.encode("utf-8")
@@ -190,7 +189,6 @@ class Database:
         if self.layout.scqd_invariant and not scqd_q1_invariant(robot)[0]:
             raise _err(self.path, "damaged (scqd stored for one q1 slice, but this robot's SCQD depends on q1)")
         self._turns = turn_about_j1(robot, q1[self.layout.slice] - q1)
-        self._turns[self.layout.slice] = np.eye(4)      # the slice's own turn: exactly none
         self._columns = self._row_columns()
 
     def _row_columns(self) -> np.ndarray:
@@ -241,13 +239,6 @@ class Database:
         filters = [plist.get_filter(i) for i in range(plist.get_nfilters())]
         return len(filters) == 3 and all(f[0] == w[0] and (w[1] is None or tuple(f[2]) == w[1])
                                          for f, w in zip(filters, self._FILTERS))
-        plist = ds.id.get_create_plist()
-        filters = [plist.get_filter(i) for i in range(plist.get_nfilters())]
-        for kind, want in (("deflated", self._FILTERS), ("plain", self._FILTERS[-1:])):
-            if len(filters) == len(want) and all(f[0] == w[0] and (w[1] is None or tuple(f[2]) == w[1])
-                                                 for f, w in zip(filters, want)):
-                return kind
-        return None
 
     def rows(self, layer: str, voxels) -> np.ndarray:
         """Concatenated ids of the given voxels' rows (ascending voxels; unsorted across rows)."""
