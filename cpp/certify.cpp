@@ -300,7 +300,10 @@ Gjk gjk(const Part& a, const Part& b) {
         for (int c = 0; c < 4; ++c) bl[c] = c < k ? l[c] : 0.0;
       }
     }
-    if (!bmask) break;                                       // degenerate: keep the last simplex
+    if (!bmask) {                                            // degenerate: keep the last simplex
+      --n;
+      break;
+    }
     int k = 0;
     for (int i = 0; i < n; ++i)
       if (bmask >> i & 1) Y[k] = Y[i], PA[k] = PA[i], PB[k] = PB[i], lam[k] = bl[k], ++k;
