@@ -318,7 +318,6 @@ Gjk gjk(const Part& a, const Part& b) {
     v = nv;
   }
   out.pa = Vector3d::Zero(), out.pb = Vector3d::Zero();
-  if (n == 1) lam[0] = 1;
   for (int i = 0; i < n; ++i) out.pa += lam[i] * PA[i], out.pb += lam[i] * PB[i];
   out.dist = (out.pa - out.pb).norm();
   return out;

@@ -272,7 +272,8 @@ def test_hull_levels_bound_a_concave_mesh_by_its_convex_hull(tmp_path):
         pairs = ch.certifier.pairs
         p = int(np.flatnonzero((pairs[:, 0] == 0) & (pairs[:, 1] == arm.geoms.index(g)))[0])
         b2, b3, b4 = (ch.certifier.bounds(q, lv)[p] for lv in (2, 3, 4))
-        shape = coal_shape(*{"sphere": (0, [0.01]), "box": (1, ob.size), "cylinder": (2, [ob.radius, ob.height])}[ob.kind])
+        kind, dims = {"sphere": (0, [0.01]), "box": (1, ob.size), "cylinder": (2, [ob.radius, ob.height])}[ob.kind]
+        shape = coal_shape(kind, dims)
         otf = coal.Transform3s(np.eye(3) if ob.rotation is None else ob.rotation, np.asarray(c, dtype=np.float64))
         d_outer, d_hull, d_ring = (coal.distance(m, tf, shape, otf, coal.DistanceRequest(), coal.DistanceResult())
                                    for m in (outer, hull, ring))

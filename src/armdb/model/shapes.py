@@ -384,8 +384,8 @@ class Shape:
         """Exact contact (closed sets; a closed mesh's interior counts): FCL for primitives
         and meshes, analytic for half-spaces, the cloud's cells for points; shapes whose
         bounding spheres are apart are apart without asking FCL."""
-        gap = float(np.linalg.norm(self.pose[:3, 3] - other.pose[:3, 3])) - self.bounding_radius - other.bounding_radius
-        if gap > 1e-9:
+        apart = float(np.linalg.norm(self.pose[:3, 3] - other.pose[:3, 3]))
+        if apart - self.bounding_radius - other.bounding_radius > 1e-9:
             return False
         return _core.obstacles_touch(core_obstacles([self]), 0, core_obstacles([other]), 0)
 
