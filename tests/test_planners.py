@@ -137,3 +137,45 @@ def test_aorrtc_through_the_gap_of_a_joint_space_wall(robot):
     assert not BoxChecker([wall, thin]).collides(polyline(ao.waypoints_rad, np.radians(1.0))).any()
     assert _joint_length(ao.waypoints_rad) <= _joint_length(rc.waypoints_rad)
     assert ao.grid_path.shape == (0, 5) and ao.rounds == 1
+
+
+def test_ompl_judges_an_edge_at_the_samples_the_re_check_takes(robot):
+    """OMPL's motion validator in sampled mode samples an edge where
+    armdb.plan.validate.edges_collide does (no joint moving more than the step). A small box
+    on the edge's second such sample, between the samples of OMPL's own Euclidean-spaced
+    validator, makes the motion invalid; so do random boxes exactly when edges_collide says."""
+    ob = pytest.importorskip("ompl.base")
+    from armdb.plan.ompl import _motion_validator
+    from armdb.plan.validate import edge_samples, edges_collide
+
+    step = np.radians(1.0)
+    space = ob.RealVectorStateSpace(5)
+    bounds = ob.RealVectorBounds(5)
+    bounds.setLow(-4.0)
+    bounds.setHigh(4.0)
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    s1, s2 = space.allocState(), space.allocState()
+
+    def motion(checker, a, b):
+        for i in range(5):
+            s1[i], s2[i] = float(a[i]), float(b[i])
+        return _motion_validator(ob, si, checker, 5, step).checkMotion(s1, s2)
+
+    a, b = np.zeros(5), np.radians([10.0, 10.0, 0, 0, 0])     # 10 steps of 1 deg; 15 by Euclid
+    q = edge_samples(a[None], b[None], step)[0][1]
+    assert np.allclose(q, 0.1 * b)
+    ts = np.arange(16) / 15
+    box = (q - np.radians(0.2), q + np.radians(0.2))
+    assert not BoxChecker([box]).collides(ts[:, None] * b).any()      # Euclid's samples miss it
+    assert motion(BoxChecker(), a, b) and not motion(BoxChecker([box]), a, b)
+    rng, hits = np.random.default_rng(3), 0
+    for _ in range(200):
+        a, b = rng.uniform(-0.5, 0.5, (2, 5))
+        c = a + rng.uniform() * (b - a) + rng.normal(0, 0.05, 5)       # near the edge
+        box = (c - rng.uniform(0, 0.1, 5), c + rng.uniform(0, 0.1, 5))
+        ck = BoxChecker([box])
+        hit = edges_collide(ck, a[None], b[None], step)[0]
+        hits += hit
+        assert motion(ck, a, b) == (not hit)
+    assert 20 < hits < 180

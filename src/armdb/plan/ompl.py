@@ -7,12 +7,15 @@ No database and no grid: states are joint vectors within the limits, a state is 
 when the exact checker (armdb.cspace.exact.Checker: obstacles, self-collision, floor) finds
 no contact, and a motion is valid when the checker certifies it (a custom OMPL
 MotionValidator calling ``Checker.certify_edges``; with options.collision_check sampled,
-OMPL's own validator samples every edge at most ``check_step_rad`` apart: it spaces its
-samples by the Euclidean joint distance, so no joint moves more). The path from Step 1's
-exact start to its exact goal is then checked again the way the grid planners' paths are
-(armdb.plan.validate.path_collisions); a path that fails is an error, not repaired. Needs
-the ``ompl`` package (pip install ompl); OMPL's random seed can be set once per process
-only, so repeated plans in one process draw fresh seeds from the first.
+one sampling the edge at the very samples armdb.plan.validate takes, no joint moving more
+than ``check_step_rad`` between two, in one batched call). The path from Step 1's exact
+start to its exact goal is then checked again the way the grid planners' paths are
+(armdb.plan.validate.path_collisions); a path that fails is an error, not repaired.
+OMPL's own DiscreteMotionValidator is not used: it spaces its samples by the Euclidean
+joint distance, so an edge grazing the corner of an obstacle could pass its samples and
+fail the re-check's. Needs the ``ompl`` package (pip install ompl); OMPL's random seed
+can be set once per process only, so repeated plans in one process draw fresh seeds from
+the first.
 """
 
 from __future__ import annotations
@@ -20,12 +23,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..clock import StageClock
-from ..cspace.exact import certifies
 from ..errors import ArmdbError, PlanningError
 from ..settings import AORRTCSettings, OMPLSettings
 from .problem import PlanningProblem
 from .result import PlanResult
-from .validate import path_collisions
+from .validate import edges_collide, path_collisions
 
 STAGES = ("ompl", "validate")                # what its clock reports
 _seeded = False
@@ -103,8 +105,7 @@ def _solve(ob, og, problem, planner_class, time_limit, simplify, optimal):
     ss.setStateValidityChecker(valid)
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(problem.check_step_rad / space.getMaximumExtent())
-    if certifies(checker):
-        si.setMotionValidator(_certified_validator(ob, si, checker, n))
+    si.setMotionValidator(_motion_validator(ob, si, checker, n, problem.check_step_rad))
     q0, q1 = problem.start.q, problem.goal.q
     a, b = space.allocState(), space.allocState()
     for i in range(n):
@@ -128,15 +129,16 @@ def _solve(ob, og, problem, planner_class, time_limit, simplify, optimal):
     return qs, {"ompl_states": int(raw), "ompl_simplified": bool(simplify)}
 
 
-def _certified_validator(ob, si, checker, n):
-    """An OMPL MotionValidator: a motion is valid when the checker certifies the straight
-    edge (which covers its end state too)."""
+def _motion_validator(ob, si, checker, n, step_rad):
+    """An OMPL MotionValidator that judges a straight edge as armdb.plan.validate does: a
+    certifying checker certifies it (its end state too), another samples it no joint moving
+    more than step_rad between samples, end states included."""
     qa, qb = np.empty((1, n)), np.empty((1, n))
 
-    class Certified(ob.MotionValidator):
+    class Validator(ob.MotionValidator):
         def checkMotion(self, s1, s2):
             for i in range(n):
                 qa[0, i], qb[0, i] = s1[i], s2[i]
-            return bool(checker.certify_edges(qa, qb).ok[0])
+            return not bool(edges_collide(checker, qa, qb, step_rad)[0])
 
-    return Certified(si)
+    return Validator(si)
