@@ -103,6 +103,16 @@ void bind_mesh(py::module_& m) {
       }, py::arg("pose"), py::arg("grid"), py::arg("margin") = 0.0,
          "Sorted ids of the voxels (closed boxes) the posed mesh meets: surface, and interior when closed; "
          "margin: the voxels grown by it on each side.")
+      .def("climb", [](const Mesh& x, Arr<double> dirs, bool outer, int start) {
+        if (dirs.ndim() != 2 || dirs.shape(1) != 3) throw std::invalid_argument("directions: need shape (N, 3)");
+        if (outer && x.outer.empty()) throw std::invalid_argument("the mesh has no outer polytope");
+        py::array_t<int64_t> out(dirs.shape(0));
+        for (py::ssize_t i = 0; i < dirs.shape(0); ++i)
+          out.mutable_at(i) = x.climb(Vector3d(dirs.at(i, 0), dirs.at(i, 1), dirs.at(i, 2)), start, outer);
+        return out;
+      }, py::arg("directions"), py::arg("outer") = false, py::arg("start") = 0,
+         "For each local direction, the index (into support, or the outer polytope's vertices) of "
+         "the vertex the certifier's GJK climbs to from vertex `start`: the farthest along it.")
       .def("contains", [](const Mesh& x, Arr<double> pts, Arr<double> pose) {
         if (pts.ndim() != 2 || pts.shape(1) != 3) throw std::invalid_argument("points: need shape (N, 3)");
         const Isometry3d Ti = pose_of(pose, "pose").inverse();

@@ -41,6 +41,7 @@ struct Part {
   double grow = 0.0;
   bool coarse = false;
   const std::vector<Vector3d>& verts() const { return coarse && mesh->outer_hull ? mesh->outer : mesh->support; }
+
   const fcl::CollisionGeometryd* convex() const {
     return coarse && mesh->outer_hull ? mesh->outer_hull.get() : mesh->hull.get();
   }
@@ -185,8 +186,10 @@ double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, doub
 }
 
 // The point of the solid (its grow left out) farthest along v, in the world: a primitive's
-// analytically, a mesh's among the vertices gap_along's support takes (the same solid).
-Vector3d support_point(const Part& p, const Vector3d& v) {
+// analytically, a mesh's among the vertices gap_along's support takes (the same solid):
+// with `at`, climbed from vertex *at (updated; Mesh::climb), else the farthest of a scan.
+// Only GJK's directions rely on the climb.
+Vector3d support_point(const Part& p, const Vector3d& v, int* at = nullptr) {
   const Vector3d l = p.T.linear().transpose() * v;
   const Vector3d& s = p.size;
   Vector3d x;
@@ -207,10 +210,14 @@ Vector3d support_point(const Part& p, const Vector3d& v) {
     default: {
       const auto& V = p.verts();
       size_t best = 0;
-      double m = -kInf;
-      for (size_t i = 0; i < V.size(); ++i) {
-        const double d = V[i].dot(l);
-        if (d > m) m = d, best = i;
+      if (at) {
+        best = size_t(*at = p.mesh->climb(l, *at, p.coarse && p.mesh->outer_hull));
+      } else {
+        double m = -kInf;
+        for (size_t i = 0; i < V.size(); ++i) {
+          const double d = V[i].dot(l);
+          if (d > m) m = d, best = i;
+        }
       }
       x = V[best];
     }
@@ -235,8 +242,9 @@ Gjk gjk(const Part& a, const Part& b) {
   Gjk out;
   Vector3d v = centre(a) - centre(b);
   if (!(v.squaredNorm() > 0)) v = Vector3d::UnitX();
+  int at_a = 0, at_b = 0;                                    // where the climbs start
   {
-    const Vector3d sa = support_point(a, -v), sb = support_point(b, v);
+    const Vector3d sa = support_point(a, -v, &at_a), sb = support_point(b, v, &at_b);
     Y[0] = sa - sb, PA[0] = sa, PB[0] = sb, n = 1;
     v = Y[0];
   }
@@ -247,7 +255,7 @@ Gjk gjk(const Part& a, const Part& b) {
       out.overlap = true;
       return out;
     }
-    const Vector3d sa = support_point(a, -v), sb = support_point(b, v), w = sa - sb;
+    const Vector3d sa = support_point(a, -v, &at_a), sb = support_point(b, v, &at_b), w = sa - sb;
     if (vv - v.dot(w) <= 1e-12 * vv + 1e-20) break;          // no support closer along v
     bool repeated = false;
     for (int i = 0; i < n; ++i) repeated |= (Y[i] - w).squaredNorm() <= 1e-24;

@@ -118,6 +118,24 @@ bool triangle_meets_box(const Vector3d& a, const Vector3d& b, const Vector3d& c,
   return true;
 }
 
+namespace {
+
+// The vertex graph of n vertices' triangles (CSR, neighbours ascending, no repeats).
+void vertex_graph(int n, const std::vector<std::array<int, 3>>& tris, std::vector<int>& start, std::vector<int>& adj) {
+  std::vector<std::pair<int, int>> e;
+  e.reserve(6 * tris.size());
+  for (const auto& t : tris)
+    for (int k = 0; k < 3; ++k) e.emplace_back(t[k], t[(k + 1) % 3]), e.emplace_back(t[(k + 1) % 3], t[k]);
+  std::sort(e.begin(), e.end());
+  e.erase(std::unique(e.begin(), e.end()), e.end());
+  start.assign(n + 1, 0);
+  adj.resize(e.size());
+  for (size_t k = 0; k < e.size(); ++k) ++start[e[k].first + 1], adj[k] = e[k].second;
+  for (int i = 0; i < n; ++i) start[i + 1] += start[i];
+}
+
+}  // namespace
+
 Mesh::Mesh(std::vector<Vector3d> V_, std::vector<std::array<int, 3>> F_, bool closed_, const std::vector<int>& sup,
            const std::vector<std::array<int, 3>>& hull_faces, std::vector<Vector3d> outer_,
            const std::vector<std::array<int, 3>>& outer_faces, const std::vector<Eigen::Vector4d>& outer_planes)
@@ -146,13 +164,17 @@ Mesh::Mesh(std::vector<Vector3d> V_, std::vector<std::array<int, 3>> F_, bool cl
     for (size_t k = 0; k < sup.size(); ++k) at[sup[k]] = int(k);
     auto faces = std::make_shared<std::vector<int>>();
     faces->reserve(4 * hull_faces.size());
+    std::vector<std::array<int, 3>> local;
+    local.reserve(hull_faces.size());
     for (const auto& t : hull_faces) {
       faces->push_back(3);
       for (int v : t) {
         if (v < 0 || v >= nv || at[v] < 0) throw std::invalid_argument("mesh hull face uses a vertex not in support");
         faces->push_back(at[v]);
       }
+      local.push_back({at[t[0]], at[t[1]], at[t[2]]});
     }
+    vertex_graph(int(support.size()), local, hull_start_, hull_adj_);
     hull = std::make_shared<fcl::Convexd>(std::make_shared<const std::vector<Vector3d>>(support),
                                           int(hull_faces.size()), faces);
   }
@@ -236,6 +258,7 @@ void Mesh::set_outer(const std::vector<std::array<int, 3>>& faces, const std::ve
     fs->push_back(3);
     for (int v : faces[f]) fs->push_back(v);
   }
+  vertex_graph(no, faces, outer_start_, outer_adj_);
   outer_hull = std::make_shared<fcl::Convexd>(std::make_shared<const std::vector<Vector3d>>(outer),
                                               int(faces.size()), fs);
 }
@@ -248,6 +271,30 @@ double lowest_of(const std::vector<Vector3d>& pts, const Isometry3d& T, const Ve
   return z + T.translation().dot(n);
 }
 }  // namespace
+
+int Mesh::climb(const Vector3d& l, int from, bool use_outer) const {
+  const auto& P = use_outer ? outer : support;
+  const auto &start = use_outer ? outer_start_ : hull_start_, &adj = use_outer ? outer_adj_ : hull_adj_;
+  int best = 0;
+  double m = -std::numeric_limits<double>::infinity();
+  if (adj.empty()) {
+    for (int i = 0; i < int(P.size()); ++i) {
+      const double d = P[i].dot(l);
+      if (d > m) m = d, best = i;
+    }
+    return best;
+  }
+  best = std::clamp(from, 0, int(P.size()) - 1);
+  m = P[best].dot(l);
+  for (int at = -1; at != best;) {
+    at = best;
+    for (int k = start[at]; k < start[at + 1]; ++k) {
+      const double d = P[adj[k]].dot(l);
+      if (d > m) m = d, best = adj[k];
+    }
+  }
+  return best;
+}
 
 double Mesh::lowest_along(const Isometry3d& T, const Vector3d& n) const { return lowest_of(support, T, n); }
 

@@ -43,6 +43,12 @@ struct Mesh {
        std::vector<Eigen::Vector3d> outer = {}, const std::vector<std::array<int, 3>>& outer_faces = {},
        const std::vector<Eigen::Vector4d>& outer_planes = {});
 
+  // The index of a vertex of the hull (`support`; outer: of `outer`) farthest along the
+  // local direction l, climbed over their triangles' vertex graph from vertex `from` to one
+  // no neighbour beats: on a convex polytope, the farthest (to rounding). Scans every vertex
+  // where there are no hull faces.
+  int climb(const Eigen::Vector3d& l, int from, bool outer) const;
+
   // The lowest world z of the mesh posed by T; lowest_along: the smallest n . x (world n).
   double lowest(const Eigen::Isometry3d& T) const { return lowest_along(T, Eigen::Vector3d::UnitZ()); }
   double lowest_along(const Eigen::Isometry3d& T, const Eigen::Vector3d& n) const;
@@ -55,6 +61,9 @@ struct Mesh {
 
  private:
   void set_outer(const std::vector<std::array<int, 3>>& faces, const std::vector<Eigen::Vector4d>& planes);
+  // the vertex graphs of the hull and of the outer polytope (CSR: vertex i's neighbours are
+  // adj[start[i]] .. adj[start[i + 1] - 1]; empty without faces)
+  std::vector<int> hull_start_, hull_adj_, outer_start_, outer_adj_;
   int nb_[2] = {1, 1};
   double b0_[2] = {0, 0}, bs_[2] = {1, 1};
   std::vector<int> bstart_, btri_;           // CSR: bucket -> triangles

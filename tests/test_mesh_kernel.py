@@ -403,3 +403,36 @@ def test_outer_polytopes_of_soak_like_solids_are_accepted(seed):
     md = MeshData(V, np.asarray(m.faces, dtype=np.int64), True)
     core = md.core
     assert core.has_hull and (md.outer is None) == (core.n_outer == 0)
+
+
+# -- the certifier's GJK supports: climbing the hull's vertex graph ----------------------
+
+@pytest.mark.parametrize("which", ["cube", "cloud", "sphere", "so101 upper arm", "so101 gripper"])
+def test_the_climb_reaches_the_farthest_vertex_of_hull_and_outer_polytope(which, rng):
+    """Mesh.climb (the certifier's GJK supports) from random start vertices ends at a vertex
+    as far along each random direction as numpy's scan of all hull (and outer polytope)
+    vertices finds, also where whole faces tie (a cube along its axes)."""
+    from armdb.model.shapes import MeshData
+    if which == "cube":
+        m = trimesh.creation.box((0.1, 0.2, 0.3))
+    elif which == "cloud":
+        u = rng.normal(size=(3000, 3))
+        m = trimesh.convex.convex_hull(u / np.linalg.norm(u, axis=1)[:, None] * [0.05, 0.02, 0.03])   # an ellipsoid
+    elif which == "sphere":
+        m = trimesh.creation.icosphere(4, 0.05)
+    else:
+        m = so101_mesh("upper_arm_so101_v1.stl" if which == "so101 upper arm" else "moving_jaw_so101_v1.stl")
+    md = MeshData(np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64), bool(m.is_watertight))
+    core = md.core
+    dirs = rng.normal(size=(500, 3))
+    if which == "cube":
+        dirs = np.vstack([np.eye(3), -np.eye(3), dirs])
+    sets = [(False, md.vertices[md.hull_indices])]
+    if core.n_outer:
+        sets.append((True, md.outer[0]))
+    assert len(sets) == 2 or which == "cube"
+    for outer, pts in sets:
+        best = (dirs @ pts.T).max(axis=1)
+        for start in rng.integers(0, len(pts), 4):
+            got = np.einsum("ij,ij->i", dirs, pts[core.climb(dirs, outer, int(start))])
+            np.testing.assert_allclose(got, best, rtol=0, atol=1e-12)
