@@ -249,3 +249,20 @@ def test_truncated_file(robot, tmp_path):
     with pytest.raises(DatabaseError):
         with open_db(path, robot) as db:
             db.rows("layer45", np.arange(db.voxels.size))
+
+
+def test_joint_grid_radians_are_computed_once_read_only_and_survive_pickling(robot):
+    import pickle
+    g = JointGrid.for_robot(robot, 20)
+    assert g.values_rad is g.values_rad
+    for v, d in zip(g.values_rad, g.values_deg):
+        np.testing.assert_array_equal(v, np.radians(d))
+        with pytest.raises(ValueError):
+            v[0] = 0.0
+    np.testing.assert_array_equal(g.first_rad, np.radians([d[0] for d in g.values_deg]))
+    idx = np.array([[0, 1, 2, 3, 4], [len(d) - 1 for d in g.values_deg]])
+    np.testing.assert_array_equal(g.config_rad(idx), np.radians([[d[k] for d, k in zip(g.values_deg, row)]
+                                                                 for row in idx]))
+    h = pickle.loads(pickle.dumps(g))
+    assert "values_rad" not in h.__dict__ and h.step_deg == g.step_deg
+    np.testing.assert_array_equal(h.config_rad(idx), g.config_rad(idx))

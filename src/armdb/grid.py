@@ -59,9 +59,20 @@ class JointGrid:
     def step_rad(self) -> float:
         return float(np.radians(self.step_deg))
 
-    @property
+    @cached_property
     def values_rad(self) -> tuple[np.ndarray, ...]:
-        return tuple(np.radians(v) for v in self.values_deg)
+        """Each joint's grid values in rad (computed once; read-only)."""
+        out = tuple(np.radians(v) for v in self.values_deg)
+        for v in out:
+            v.flags.writeable = False
+        return out
+
+    @cached_property
+    def first_rad(self) -> np.ndarray:
+        """(n,) each joint's lowest grid value in rad (read-only)."""
+        out = np.array([v[0] for v in self.values_rad])
+        out.flags.writeable = False
+        return out
 
     @cached_property
     def core(self):
@@ -69,7 +80,7 @@ class JointGrid:
         return _core.JointGrid(list(self.values_rad))
 
     def __getstate__(self):
-        return {k: v for k, v in self.__dict__.items() if k != "core"}
+        return {k: v for k, v in self.__dict__.items() if k not in ("core", "values_rad", "first_rad")}
 
     def __setstate__(self, state):
         self.__dict__.update(state)
@@ -87,7 +98,8 @@ class JointGrid:
     def config_rad(self, index) -> np.ndarray:
         """Joint angles (..., k) in rad of integer grid indices (..., k)."""
         index = np.asarray(index)
-        return np.stack([np.radians(self.values_deg[i][index[..., i]]) for i in range(index.shape[-1])], axis=-1)
+        v = self.values_rad
+        return np.stack([v[i][index[..., i]] for i in range(index.shape[-1])], axis=-1)
 
     def nearest_index(self, q_rad) -> np.ndarray:
         q = np.degrees(np.asarray(q_rad, dtype=np.float64))
@@ -163,7 +175,7 @@ class VoxelGrid:
         return self.order == "morton"
 
     def __getstate__(self):
-        return {k: v for k, v in self.__dict__.items() if k != "core"}
+        return {k: v for k, v in self.__dict__.items() if k not in ("core", "values_rad", "first_rad")}
 
     def __setstate__(self, state):
         self.__dict__.update(state)

@@ -193,7 +193,7 @@ class EndpointChoice:
 def _snap_options(grid, q, radius: int):
     """Grid indices near q, nearest first: radius 0 is the floor/ceil box around q, radius 1
     adds one more layer."""
-    v0 = np.array([g[0] for g in grid.values_rad])
+    v0 = grid.first_rad
     f = (q - v0) / grid.step_rad
     lo = np.maximum(np.floor(f + 1e-9).astype(np.int64) - radius, 0)
     hi = np.minimum(np.ceil(f - 1e-9).astype(np.int64) + radius, np.array(grid.shape) - 1)
@@ -253,7 +253,7 @@ def _choice(grid, q, g, dis=float("nan"), candidates=None, candidate_dis=None) -
 def snappable(grid, blocked, qs) -> np.ndarray:
     """bool (M,): whether each configuration has a free grid point within ``snap``'s reach
     (the floor/ceil box around it and one more layer); ``snap`` fails for the others."""
-    v0 = np.array([g[0] for g in grid.values_rad])
+    v0 = grid.first_rad
     f = (np.atleast_2d(qs) - v0) / grid.step_rad
     top = np.array(grid.shape) - 1
     a, b = np.floor(f + 1e-9).astype(np.int64), np.ceil(f - 1e-9).astype(np.int64)
