@@ -284,8 +284,8 @@ def brute_force_choice(robot, grid, blocked, checker, cands):
 
 
 def test_certifying_checker_choice_is_the_brute_force_one(robot, grid):
-    """With a certifying checker pass 1 screens self-contact in growing batches and
-    certifies a candidate's snap edge before checking it whole: the same choice as checking
+    """With a certifying checker pass 1 screens self-contact and then the obstacle pairs in
+    growing batches and certifies a candidate's snap edge before checking it whole: the same choice as checking
     every candidate first, where the best candidates touch themselves, an obstacle, or
     have their snap edge blocked; and without a full check of the one chosen when its
     first edge certifies."""
@@ -310,7 +310,11 @@ def test_certifying_checker_choice_is_the_brute_force_one(robot, grid):
         assert (choice is None) == (want_i is None), why
         np.testing.assert_array_equal(choice.q, cands[want_i])
         np.testing.assert_array_equal(choice.index, want_g)
-        assert ch.rows["self_hits"] < len(cands) and ch.rows["obstacle_hits"] <= 3
+        # both screens in batches of 1, 1, 2, 4, ...: at most twice the candidates reached
+        dis = dis_fn(cands)
+        near = np.min(np.minimum(cands - robot.lower, robot.upper - cands), axis=1) < grid.step_rad / 2
+        reached = int(np.flatnonzero(np.lexsort((-dis, near)) == want_i)[0]) + 1
+        assert ch.rows["obstacle_hits"] < ch.rows["self_hits"] <= 2 * reached
         assert ch.rows["collides"] <= 1        # the one whose first edge is blocked
 
 

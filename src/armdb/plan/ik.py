@@ -321,19 +321,24 @@ def _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, m
     can be told from "cannot snap")."""
     free = np.zeros(len(candidates), dtype=bool)
     unchecked = np.ones(len(candidates), dtype=bool)
-    # with a certifying checker, FCL's self-contact test (part of ``collides``) first, in
-    # batches of 1, 1, 2, 4, ... candidates along the order: the first one mostly passes,
-    # and where many fail in a row (87 at one Panda start of the Table 6 scenes) few calls do
+    # with a certifying checker, FCL's self-contact test and then the certified obstacle
+    # pairs (both parts of ``collides``) first, in batches of 1, 1, 2, 4, ... candidates
+    # along the order: the first one mostly passes, and where many fail in a row (87 at one
+    # Panda start of the Table 6 scenes, 57 at one of paper_exp1's) few calls do
     screen = grid is not None and certifies(checker)
     self_free = np.ones(len(candidates), dtype=bool)
+    clear = np.ones(len(candidates), dtype=bool)
     screened = 0
     snaps = 0
     for k, i in enumerate(order):
         if screen and k >= screened:
             nxt = order[screened:max(2 * screened, screened + 1)]
             self_free[nxt] = ~np.asarray(checker.self_hits(candidates[nxt]), dtype=bool)
-            screened += len(nxt)
-        if not self_free[i]:
+            nxt = nxt[self_free[nxt]]
+            if len(nxt):
+                clear[nxt] = ~np.asarray(checker.obstacle_hits(candidates[nxt]), dtype=bool)
+            screened = max(2 * screened, screened + 1)
+        if not (self_free[i] and clear[i]):         # in contact: checked, not free
             unchecked[i] = False
             continue
         q = candidates[i]
@@ -348,7 +353,7 @@ def _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, m
         if first is None:               # not ``snappable``: left unchecked
             continue
         unchecked[i] = False
-        free[i], g = _free_and_snap(grid, checker, q, first, chunks, max_step_rad)
+        free[i], g = _free_and_snap(grid, checker, q, first, chunks, max_step_rad, screened=screen)
         if g is not None:
             return i, g, free
         snaps += int(free[i])
@@ -360,19 +365,20 @@ def _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, m
     return None, None, free
 
 
-def _free_and_snap(grid, checker, q, first, rest, max_step_rad):
+def _free_and_snap(grid, checker, q, first, rest, max_step_rad, screened: bool = False):
     """(whether q is free, ``snap(q)`` when it is, else None): what checking q and then
     snapping it finds, given ``snap``'s first batch of grid indices and the rest
     (``_snap_chunks``), for a q that passed FCL's self-contact test when the checker
     certifies. Then q's obstacle pairs are certified (``obstacle_hits``: a part of
-    ``collides``, cheap where they are far) and the first batch's edge next: an edge
+    ``collides``, cheap where they are far; ``screened``: already found clear) and the
+    first batch's edge next: an edge
     certified from q certifies q's pairs as ``collides`` does, which adds the self-contact
     test only, so where the edge is certified q is free (in the Table 6 scenes it nearly
     always is: one certification instead of a check and a certification). An edge from a q
     in contact with an obstacle fails only after many evaluations, hence the obstacle
     pairs first."""
     if certifies(checker):
-        if bool(np.asarray(checker.obstacle_hits(q[None]))[0]):
+        if not screened and bool(np.asarray(checker.obstacle_hits(q[None]))[0]):
             return False, None
         g = _first_free_edge(grid, checker, q, first, max_step_rad)
         if g is not None:
