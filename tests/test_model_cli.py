@@ -126,3 +126,24 @@ def test_robot_options_are_on_every_command():
                     "--mesh-occupancy"):
             assert opt in flat, (cmd, opt)
     assert ARM5.is_file()
+
+
+def test_a_stale_or_unreadable_cached_acm_is_computed_again(tmp_path, monkeypatch):
+    """The ACM cached for a model is used only when it parses and names only the model's
+    links; otherwise it is computed again (the same, it is seeded) and the cache rewritten."""
+    import json
+    from armdb.model.acm import ACM
+    from armdb.model.robot import load_robot
+    from armdb.model.urdf import ModelChoices
+    monkeypatch.setenv("ARMDB_CACHE", str(tmp_path / "cache"))
+    p = tmp_path / "tree.urdf"
+    p.write_text(MIMIC)
+    choices = ModelChoices(acm_samples=300)
+    first = load_robot(p, choices).acm
+    (f,) = (tmp_path / "cache" / "acm").glob("*.json")
+    assert ACM.from_json(json.loads(f.read_text())) == first and first.disabled
+    stale = ACM(first.disabled + (("nope", "tool", "never"),), first.samples)
+    for text in (json.dumps(stale.as_json()), "not json", '{"disabled": [["a"]]}'):
+        f.write_text(text)
+        assert load_robot(p, choices).acm == first
+        assert ACM.from_json(json.loads(f.read_text())) == first

@@ -151,16 +151,23 @@ def with_acm(robot, acm: ACM | None, joints: list[tuple[str, str]], threads: int
     links = _all_links(joints)
     if acm is None:
         path = cache_dir() / "acm" / f"{robot.sha256[:24]}.json"
-        try:
-            acm = ACM.from_json(json.loads(path.read_text()))
-            if _unknown_links(acm, links):
-                raise ValueError("stale")
-        except (OSError, ValueError, KeyError, TypeError):
+        acm = _cached_acm(path, links)
+        if acm is None:
             acm = make_acm(robot, joints, threads)
             write_cached(path, json.dumps(acm.as_json()).encode())
     elif unknown := _unknown_links(acm, links):
         raise RobotError(f"the stored ACM names link {unknown[0]!r}, which is not in the URDF")
     return dataclasses.replace(robot, acm=acm)
+
+
+def _cached_acm(path, links) -> ACM | None:
+    """The ACM cached at path, or None where there is none, it does not parse, or it names
+    a link not in ``links`` (stale)."""
+    try:
+        acm = ACM.from_json(json.loads(path.read_text()))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return None if _unknown_links(acm, links) else acm
 
 
 def check_occupancy(mode: str) -> str:
