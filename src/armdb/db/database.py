@@ -312,25 +312,26 @@ class Database:
         ids = [o.shape.voxelize(vg) for o in obstacles]
         return np.unique(np.concatenate(ids)) if ids else np.zeros(0, dtype=np.int64)
 
-    def ocqd_blocked(self, obstacles, vox=None) -> np.ndarray:
-        """Grid configurations whose bodies share a voxel with the obstacles (no SCQD)."""
+    def ocqd_blocked(self, obstacles, vox=None, out=None) -> np.ndarray:
+        """Grid configurations whose bodies share a voxel with the obstacles (no SCQD);
+        out: a bool array of the grid's shape to mark them in instead (returned)."""
         if self.layout.sliced:
-            return self._ocqd_sliced(obstacles)
+            return self._ocqd_sliced(obstacles, out)
         vox = self.obstacle_voxels(obstacles) if vox is None else vox
         vox = np.asarray(vox, dtype=np.int64)
         shape = self.grid.shape
-        blocked = np.zeros(shape, dtype=bool)
+        blocked = np.zeros(shape, dtype=bool) if out is None else out
         self._mark("layer45", vox, blocked, 1)
         self._mark("layer23", vox, blocked, int(np.prod(shape[3:])))    # all (q4, q5) of a (q1, q2, q3)
         return blocked
 
-    def _ocqd_sliced(self, obstacles) -> np.ndarray:
+    def _ocqd_sliced(self, obstacles, out=None) -> np.ndarray:
         """The q1-slice layout: blocked[k] is the stored slice's rows of the voxels of the
         obstacles turned by W_k = W(q1_slice - q1_k) (exact voxelization of each turned
         primitive: a contact at q1_k is a contact of the slice with the turned obstacle).
         Primitives are voxelized only within the voxel columns' ranges of stored rows."""
         shape = self.grid.shape
-        blocked = np.zeros(shape, dtype=bool)
+        blocked = np.zeros(shape, dtype=bool) if out is None else out
         if not len(obstacles):
             return blocked
         groups, vox = self._turned_voxels([o.shape for o in obstacles])
@@ -377,19 +378,19 @@ class Database:
             return self._live.extract(obstacles)
         self._extracted = True
         t0 = time.perf_counter()
+        blocked = self.scqd.copy()      # the SCQD, the OCQD's rows marked into it
+        t1 = time.perf_counter()
         if self.layout.sliced:          # the obstacles' own voxels: only when asked for
-            t1 = t0
-            blocked = self._ocqd_sliced(obstacles)
+            t2 = t1
+            self._ocqd_sliced(obstacles, blocked)
             vox = lambda: self.obstacle_voxels(obstacles)   # noqa: E731
         else:
             vox = self.obstacle_voxels(obstacles)
-            t1 = time.perf_counter()
-            blocked = self.ocqd_blocked(obstacles, vox)
-        t2 = time.perf_counter()
-        blocked |= self.scqd
+            t2 = time.perf_counter()
+            self.ocqd_blocked(obstacles, vox, blocked)
         t3 = time.perf_counter()
         return CSpace(self.grid, blocked, self.scqd, self.voxels, vox,
-                      {"voxelize": t1 - t0, "read": t2 - t1, "combine": t3 - t2})
+                      {"voxelize": t2 - t1, "read": t3 - t2, "combine": t1 - t0})
 
 
 def open_db(path: str | Path, robot=None, **kw) -> Database:
