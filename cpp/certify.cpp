@@ -41,7 +41,6 @@ struct Part {
   double grow = 0.0;
   bool coarse = false;
   const std::vector<Vector3d>& verts() const { return coarse && mesh->outer_hull ? mesh->outer : mesh->support; }
-
   const fcl::CollisionGeometryd* convex() const {
     return coarse && mesh->outer_hull ? mesh->outer_hull.get() : mesh->hull.get();
   }

@@ -175,7 +175,7 @@ class VoxelGrid:
         return self.order == "morton"
 
     def __getstate__(self):
-        return {k: v for k, v in self.__dict__.items() if k not in ("core", "values_rad", "first_rad")}
+        return {k: v for k, v in self.__dict__.items() if k != "core"}
 
     def __setstate__(self, state):
         self.__dict__.update(state)
