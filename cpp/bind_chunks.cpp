@@ -1,5 +1,8 @@
 // armdb._core bindings: the decoded-chunk cache of the database reader and Fletcher-32.
 #include <algorithm>
+#include <atomic>
+#include <thread>
+#include <vector>
 
 #include "bind.h"
 #include "bind_common.h"
@@ -10,6 +13,8 @@ using namespace armdb;
 using namespace armdb::pyb;
 
 namespace {
+
+constexpr int64_t kMarkPerThread = int64_t(1) << 17;   // ids a mark_groups thread gets at least
 
 // Row bounds [a[i], b[i]) for ChunkCache: two 1-D arrays of one length.
 void check_rows(const Arr<int64_t>& a, const Arr<int64_t>& b) {
@@ -92,7 +97,7 @@ void bind_chunks(py::module_& m) {
       "Add delta to the per-configuration counts of the rows [a, b) (layer23: c23, else c45) and update blocked "
       "= c45 > 0 | c23 > 0 (over each span) | scqd where a count changed; False if an id is out of range.")
       .def("mark_groups", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b, Arr<int64_t> groups, py::array out,
-                             int64_t span) {
+                             int64_t span, int threads) {
         check_rows(a, b);
         if (!out.dtype().is(py::dtype::of<bool>()) || !(out.flags() & py::array::c_style) || !out.writeable() ||
             out.ndim() < 1)
@@ -103,14 +108,34 @@ void bind_chunks(py::module_& m) {
         for (int64_t g = 0; g < n; ++g)
           if (groups.at(g + 1) < groups.at(g)) throw std::invalid_argument("groups: not ascending");
         auto* o = static_cast<uint8_t*>(out.mutable_data());
+        const int64_t *A = a.data(), *Bd = b.data(), *G = groups.data();
         py::gil_scoped_release nogil;
+        std::vector<int64_t> cum(size_t(n) + 1, 0);      // elements of the groups before g
         for (int64_t g = 0; g < n; ++g) {
-          const int64_t r0 = groups.data()[g], r1 = groups.data()[g + 1];
-          if (!c.mark(a.data() + r0, b.data() + r0, size_t(r1 - r0), o + g * stride, stride, span)) return false;
+          int64_t e = 0;
+          for (int64_t i = G[g]; i < G[g + 1]; ++i) e += std::max<int64_t>(0, Bd[i] - A[i]);
+          cum[g + 1] = cum[g] + e;
         }
-        return true;
-      }, py::arg("a"), py::arg("b"), py::arg("groups"), py::arg("out"), py::arg("span") = 1,
-      "mark() per group: the rows [groups[g], groups[g + 1]) into out[g]; False if an id is out of range.")
+        const int64_t total = cum[n];
+        const int t = int(std::clamp<int64_t>(std::min<int64_t>(threads, total / kMarkPerThread), 1, std::max<int64_t>(n, 1)));
+        std::atomic<bool> ok{true};
+        // thread k marks the non-empty groups whose first element falls in its share of the
+        // elements; each group writes its own out[g] only
+        auto run = [&](int k) {
+          const int64_t lo = total * k / t, hi = total * (k + 1) / t;
+          for (int64_t g = 0; g < n && ok; ++g)
+            if (cum[g + 1] > cum[g] && cum[g] >= lo && cum[g] < hi &&
+                !c.mark(A + G[g], Bd + G[g], size_t(G[g + 1] - G[g]), o + g * stride, stride, span))
+              ok = false;
+        };
+        std::vector<std::thread> pool;
+        for (int k = 1; k < t; ++k) pool.emplace_back(run, k);
+        run(0);
+        for (auto& th : pool) th.join();
+        return bool(ok);
+      }, py::arg("a"), py::arg("b"), py::arg("groups"), py::arg("out"), py::arg("span") = 1, py::arg("threads") = 1,
+      "mark() per group: the rows [groups[g], groups[g + 1]) into out[g], the groups shared among up to "
+      "`threads` threads (one per 2^17 ids at most); False if an id is out of range.")
       .def_property_readonly("nbytes", &ChunkCache::nbytes)
       .def("retain", [](ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
         check_rows(a, b);

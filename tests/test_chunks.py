@@ -184,3 +184,34 @@ def test_an_id_beyond_the_joint_grid_is_a_damaged_file(db20_path, robot, tmp_pat
     with Database(p, robot) as db:
         with pytest.raises(DatabaseError, match=r"damaged \(layer45/ids: an id beyond the joint grid\)"):
             db.ocqd_blocked([], vox=np.array([v]))
+
+
+@pytest.mark.parametrize("threads", [2, 4])
+def test_mark_groups_on_threads_marks_what_one_thread_and_numpy_do(threads):
+    """mark_groups with the groups shared among threads (enough ids that they are used)
+    sets exactly what one thread sets and what numpy's scatter of each group's ids sets,
+    for spans 1 and 3; an id beyond the grid is refused on threads too."""
+    rng = np.random.default_rng(2)
+    n, chunk, groups_n, per = 600_000, 4096, 7, 2000          # values: ids < per
+    ids = rng.integers(0, per, n).astype(np.uint32)
+    c = _core.ChunkCache(n, chunk)
+    for k in range(c.n_chunks):
+        c.put(k, ids[k * chunk:(k + 1) * chunk])
+    cuts = np.sort(rng.integers(0, n, 60))
+    a, b = np.r_[0, cuts], np.r_[cuts, n]                     # rows covering every element once
+    groups = np.r_[0, np.sort(rng.choice(np.arange(1, len(a)), groups_n - 1, replace=False)), len(a)]
+    groups[3] = groups[2]                                      # an empty group
+    for span in (1, 3):
+        want = np.zeros((groups_n, per * span), dtype=bool)
+        for g in range(groups_n):
+            for r in range(groups[g], groups[g + 1]):
+                v = ids[a[r]:b[r]].astype(np.int64) * span
+                for s in range(span):
+                    want[g, v + s] = True
+        one = np.zeros_like(want)
+        many = np.zeros_like(want)
+        assert c.mark_groups(a, b, groups, one, span, 1) and c.mark_groups(a, b, groups, many, span, threads)
+        np.testing.assert_array_equal(one, want)
+        np.testing.assert_array_equal(many, want)
+    small = np.zeros((groups_n, per - 1), dtype=bool)           # the largest id is beyond it
+    assert not c.mark_groups(a, b, groups, small, 1, threads)

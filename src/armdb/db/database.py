@@ -342,7 +342,7 @@ class Database:
             need = cache.missing(a, b)
             if need.size:
                 self._load(layer, need)     # every chunk any turn needs, decoded in one batch
-            if not cache.mark_groups(a, b, groups, blocked, span):
+            if not cache.mark_groups(a, b, groups, blocked, span, self.threads):
                 raise _err(self.path, f"damaged ({layer}/ids: an id beyond the joint grid)")
             self._trim(cache, a, b)
         return blocked
