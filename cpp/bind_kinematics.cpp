@@ -1,5 +1,7 @@
 // armdb._core bindings: the compiled chain (forward kinematics, TCP pose IK, geometry poses,
 // contacts of geometry pairs).
+#include <algorithm>
+#include <cmath>
 #include <tuple>
 #include <vector>
 
@@ -100,6 +102,59 @@ void bind_kinematics(py::module_& m) {
         }
         return out;
       }, "World frames (N, bodies, 4, 4) of the bodies (chain, then mimic) for joint angles q (N, dof), rad.")
+      .def("tcp", [](const PyChain& pc, Arr<double> q) {
+        const int n = pc.chain.n;
+        if (q.ndim() != 2 || q.shape(1) != n) throw std::invalid_argument("q must have shape (N, dof)");
+        const int64_t N = q.shape(0);
+        py::array_t<double> out({py::ssize_t(N), py::ssize_t(3)});
+        double* o = out.mutable_data();
+        const double* Q = q.data();
+        {
+          py::gil_scoped_release nogil;
+          std::vector<Isometry3d> F(pc.chain.bodies());
+          for (int64_t i = 0; i < N; ++i) {
+            pc.chain.fk(Q + i * n, F.data());
+            const Vector3d p = F[n] * pc.chain.tool.translation();
+            for (int a = 0; a < 3; ++a) o[3 * i + a] = p[a];
+          }
+        }
+        return out;
+      }, "TCP positions (N, 3) for joint angles q (N, dof), rad.")
+      .def("tcp_lengths", [](const PyChain& pc, Arr<double> qa, Arr<double> qb, double step) {
+        const int n = pc.chain.n;
+        if (qa.ndim() != 2 || qa.shape(1) != n) throw std::invalid_argument("qa must have shape (E, dof)");
+        check_shape(qb, {int(qa.shape(0)), n}, "qb");
+        if (!(step > 0)) throw std::invalid_argument("step must be > 0");
+        const int64_t E = qa.shape(0);
+        py::array_t<double> out(E);
+        double* o = out.mutable_data();
+        const double *A = qa.data(), *B = qb.data();
+        {
+          py::gil_scoped_release nogil;
+          std::vector<Isometry3d> F(pc.chain.bodies());
+          std::vector<double> d(n), q(n);
+          const Vector3d tool = pc.chain.tool.translation();
+          for (int64_t e = 0; e < E; ++e) {
+            double big = 0.0;
+            for (int j = 0; j < n; ++j) big = std::max(big, std::abs(d[j] = B[e * n + j] - A[e * n + j]));
+            const double pieces = std::max(1.0, std::ceil(big / step - 1e-9));
+            double len = 0.0;
+            Vector3d last;
+            for (int64_t k = 0; k <= int64_t(pieces); ++k) {
+              const double t = double(k) / pieces;
+              for (int j = 0; j < n; ++j) q[j] = A[e * n + j] + t * d[j];
+              pc.chain.fk(q.data(), F.data());
+              const Vector3d p = F[n] * tool;
+              if (k) len += (p - last).norm();
+              last = p;
+            }
+            o[e] = len;
+          }
+        }
+        return out;
+      }, py::arg("qa"), py::arg("qb"), py::arg("step"),
+         "TCP path lengths (E,) of the straight joint edges qa[i] -> qb[i] (both (E, dof), rad), each sampled at "
+         "max(1, ceil(max_j |qb - qa| / step)) equal pieces (at most `step` rad apart per joint).")
       .def("tcp_ik", [](const PyChain& pc, Arr<double> p, Arr<double> seeds, Arr<double> lo, Arr<double> hi,
                         double tol, int iterations, py::object rotation, double w) {
         const int n = pc.chain.n;

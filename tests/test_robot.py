@@ -71,6 +71,37 @@ def test_cpp_fk_matches_pinocchio(robot, rng):
     np.testing.assert_allclose(robot.fk(q), F, atol=1e-12)
 
 
+def test_cpp_tcp_and_tcp_lengths_match_pinocchio(robot, rng):
+    """Chain.tcp against pinocchio's tool frame; Chain.tcp_lengths against the polyline of
+    pinocchio's TCP at the pieces' ends (ceil(max |dq| / step) equal pieces, at least one)."""
+    pin = pytest.importorskip("pinocchio")
+    model = pin.buildModelFromUrdf(robot.urdf_path)
+    data = model.createData()
+    tool_id = model.getFrameId("tool")
+
+    def tcp(q):
+        pin.framesForwardKinematics(model, data, q)
+        return data.oMf[tool_id].translation.copy()
+
+    q = rng.uniform(robot.lower, robot.upper, size=(100, 5))
+    np.testing.assert_allclose(robot.chain.tcp(q), [tcp(x) for x in q], atol=1e-12)
+    step = np.radians(3.0)
+    qa = rng.uniform(robot.lower, robot.upper, size=(20, 5))
+    qb = qa + rng.uniform(-0.5, 0.5, size=(20, 5)) * rng.integers(0, 2, size=(20, 1))   # some edges empty
+    want = []
+    for a, b in zip(qa, qb):
+        n = max(1, int(np.ceil(np.abs(b - a).max() / step - 1e-9)))
+        p = np.array([tcp(a + k / n * (b - a)) for k in range(n + 1)])
+        want.append(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+    got = robot.chain.tcp_lengths(qa, qb, step)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert (got[np.all(qa == qb, axis=1)] == 0).all() and (got > 0).sum() > 5
+    with pytest.raises(ValueError, match="step"):
+        robot.chain.tcp_lengths(qa, qb, 0.0)
+    with pytest.raises(ValueError, match="qb"):
+        robot.chain.tcp_lengths(qa, qb[:3], step)
+
+
 def test_bad_urdf_errors(tmp_path):
     p = tmp_path / "bad.urdf"
     p.write_text("<robot name='x'><link name='a'/></robot>")

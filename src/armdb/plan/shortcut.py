@@ -97,7 +97,6 @@ class _Edges:
         self.checker = checker
         self.robot = checker.robot
         self.step = float(tcp_step_rad)
-        self.tool = np.append(self.robot.tool[:3, 3], 1.0)     # the TCP in the last body's frame
         self.split = split_rad
         self.parts = {}             # (qa bytes, qb bytes) -> its pieces' certificates (2, k)
         self.n_edges = 0
@@ -122,27 +121,16 @@ class _Edges:
 
     def points(self, q) -> np.ndarray:
         """TCP positions (N, 3) of configurations q (N, n)."""
-        return self.robot.chain.fk(q)[:, self.robot.dof, :3] @ self.tool
+        return self.robot.chain.tcp(np.ascontiguousarray(q, dtype=np.float64))
 
     def tcp(self, qa, qb, step: float | None = None) -> np.ndarray:
         """TCP lengths (E,) of the edges qa[i] -> qb[i] (both (E, n)), sampled as
         plan.validate.edge_samples samples them: at most tcp_step_rad (or ``step``) apart
-        per joint."""
+        per joint (the chain's ``tcp_lengths``)."""
         if not len(qa):
             return np.zeros(0)
-        d = qb - qa
-        n = np.ceil(np.abs(d).max(axis=1) / (step or self.step) - 1e-9)
-        np.maximum(n, 1.0, out=n)
-        n1 = (n + 1).astype(np.int64)                 # samples per edge, both ends included
-        starts = np.cumsum(n1) - n1
-        t = (np.arange(n1.sum()) - starts.repeat(n1)) / n.repeat(n1)
-        s = qa.repeat(n1, axis=0)
-        s += t[:, None] * d.repeat(n1, axis=0)
-        p = self.points(s)
-        dp = p[1:] - p[:-1]
-        seg = np.sqrt((dp * dp).sum(axis=1))
-        seg[starts[1:] - 1] = 0.0                     # from an edge's last sample to the next edge's first
-        return np.add.reduceat(seg, starts)
+        return self.robot.chain.tcp_lengths(np.ascontiguousarray(qa, dtype=np.float64),
+                                            np.ascontiguousarray(qb, dtype=np.float64), step or self.step)
 
 
 def _greedy(edges: _Edges, P, C, L, l_goal: float):

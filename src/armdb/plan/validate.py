@@ -61,13 +61,15 @@ def path_is_free(checker, qs, max_step_rad: float) -> bool:
 
 def tcp_path_length(robot, qs, max_step_rad: float = np.radians(1.0), chain=None) -> float:
     """Length (m) of the TCP's path along the joint polyline qs, sampled <= max_step_rad.
-    chain: the robot's C++ chain (``robot.chain``), for speed."""
+    chain: the robot's C++ chain (``robot.chain``), for speed (its ``tcp_lengths``)."""
     qs = np.atleast_2d(np.asarray(qs, dtype=np.float64))
     if len(qs) < 2:
         return 0.0
+    if chain is not None:
+        return float(chain.tcp_lengths(np.ascontiguousarray(qs[:-1]), np.ascontiguousarray(qs[1:]),
+                                       max_step_rad).sum())
     s, _ = edge_samples(qs[:-1], qs[1:], max_step_rad)
-    p = robot.tcp(s) if chain is None else (chain.fk(s)[:, robot.dof] @ robot.tool)[:, :3, 3]
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+    return float(np.linalg.norm(np.diff(robot.tcp(s), axis=0), axis=1).sum())
 
 
 def path_collisions(checker, qs, max_step_rad: float, todo=None, certs=None):
