@@ -1,5 +1,5 @@
-"""The per-user cache: databases, ACMs and meshes' outer polytopes ($ARMDB_CACHE, else
-$XDG_CACHE_HOME/armdb or ~/.cache/armdb)."""
+"""The per-user cache: databases, ACMs, meshes' outer polytopes and built arms
+($ARMDB_CACHE, else $XDG_CACHE_HOME/armdb or ~/.cache/armdb)."""
 
 from __future__ import annotations
 

@@ -23,7 +23,8 @@ from ..errors import RobotError
 from .acm import ACM
 from .compile import compile_chain, with_acm
 from .shapes import BOX, CYLINDER, KIND_CODES, MESH, SPHERE, MeshData, Shape  # noqa: F401 - re-exported
-from .urdf import Arm, MimicBody, ModelChoices, PackageResolver, build_arm, load_meshes, parse_urdf
+from .armcache import load_arm
+from .urdf import Arm, MimicBody, ModelChoices, parse_urdf
 
 GEOM_KINDS = {k: v for k, v in KIND_CODES.items()}
 KIND_NAMES = {v: k for k, v in KIND_CODES.items()}
@@ -240,10 +241,8 @@ def robot_from_text(text: str, path: str | Path, choices: ModelChoices | None = 
     relative mesh files and the limits file are looked for."""
     path = Path(path)
     choices = choices or ModelChoices()
-    parsed = parse_urdf(text, str(path))
     package_paths = tuple(str(p) for p in package_paths)
-    meshes = load_meshes(parsed, path, PackageResolver(package_paths))
-    arm = build_arm(parsed, meshes, choices, str(path))
+    arm = load_arm(text, path, choices, package_paths)
     extra = _extra_limits(path, arm.joint_names)
     robot = dataclasses.replace(robot_from_arm(arm, text, path, extra, choices), package_paths=package_paths)
     return with_acm(robot, acm, list(arm.joints))
