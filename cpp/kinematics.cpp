@@ -1,6 +1,7 @@
 #include "kinematics.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -148,6 +149,78 @@ double pose_ik(const Chain& c, const Eigen::Vector3d& p, const Eigen::Matrix3d* 
     }
   }
   return e.norm();
+}
+
+namespace {
+
+double wrap_angle(double a) {     // (a + pi) mod 2 pi - pi, the remainder taken >= 0 (numpy's %)
+  double r = std::fmod(a + M_PI, 2 * M_PI);
+  if (r < 0) r += 2 * M_PI;
+  return r - M_PI;
+}
+
+// plan/ik.py's _within for one row: true and q moved/clipped into [lo, hi] when it fits.
+bool within(double* q, const double* lo, const double* hi, int n, double tol = 1e-9) {
+  for (int j = 0; j < n; ++j) q[j] = wrap_angle(q[j]);
+  auto in = [&](double v, int j) { return v >= lo[j] - tol && v <= hi[j] + tol; };
+  for (double shift : {2 * M_PI, -2 * M_PI})
+    for (int j = 0; j < n; ++j)
+      if (!in(q[j], j) && in(q[j] + shift, j)) q[j] += shift;
+  for (int j = 0; j < n; ++j)
+    if (!in(q[j], j)) return false;
+  for (int j = 0; j < n; ++j) q[j] = std::min(std::max(q[j], lo[j]), hi[j]);
+  return true;
+}
+
+}  // namespace
+
+std::vector<double> yaw_planar_ik(const YawPlanar& g, const Eigen::Vector3d& p, int n_phi,
+                                  const std::vector<double>& q5, const double* lo, const double* hi) {
+  using C = std::complex<double>;
+  const Eigen::Vector3d v = p - g.p1;
+  const double vx = v.dot(g.ex), vy = v.dot(g.ey), vz = v.dot(g.ez);
+  const double rho2 = vx * vx + vy * vy;
+  std::vector<double> rows;
+  if (rho2 < g.d * g.d - 1e-15) return rows;
+  const double xr0 = std::sqrt(std::max(rho2 - g.d * g.d, 0.0));
+  const double L2 = std::abs(g.c[0]), L3 = std::abs(g.c[1]);
+  const double a2 = std::arg(g.c[0]), a3 = std::arg(g.c[1]);
+  const int shoulders = xr0 > 1e-12 ? 2 : 1;
+  for (int sh = 0; sh < shoulders; ++sh) {
+    const double xr = sh ? -xr0 : xr0;
+    const double q1 = std::atan2(vy, vx) - std::atan2(g.d, xr);
+    for (double elbow : {1.0, -1.0})
+      for (int k = 0; k < n_phi; ++k) {
+        const double phi = -M_PI + 2 * M_PI * k / n_phi;
+        const C e(std::cos(phi), std::sin(phi));
+        const C W = (C(vz, xr) - g.p2) - e * g.c[2];
+        const double w = std::hypot(W.real(), W.imag());
+        const double D = (w * w - L2 * L2 - L3 * L3) / (2 * L2 * L3);
+        if (!(std::abs(D) <= 1 + 1e-12)) continue;
+        const double t3 = a2 - a3 + elbow * std::acos(std::min(std::max(D, -1.0), 1.0));
+        const double t2 = std::arg(W) - std::arg(g.c[0] + g.c[1] * C(std::cos(t3), std::sin(t3)));
+        const double t4 = phi - t2 - t3;
+        for (double v5 : q5) {
+          double q[5] = {q1, t2 * g.s[0], t3 * g.s[1], t4 * g.s[2], v5};
+          if (within(q, lo, hi, 5)) rows.insert(rows.end(), q, q + 5);
+        }
+      }
+  }
+  // drop rows equal to an earlier one at 1e-7 rad (keys rounded half to even, as numpy's)
+  const size_t m = rows.size() / 5;
+  std::vector<std::array<int64_t, 5>> key(m);
+  for (size_t i = 0; i < m; ++i)
+    for (int j = 0; j < 5; ++j) key[i][j] = int64_t(std::nearbyint(rows[5 * i + j] / 1e-7));
+  std::vector<size_t> order(m);
+  for (size_t i = 0; i < m; ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return key[a] < key[b]; });
+  std::vector<char> keep(m, 0);
+  for (size_t r = 0; r < m; ++r)
+    if (r == 0 || key[order[r]] != key[order[r - 1]]) keep[order[r]] = 1;
+  std::vector<double> out;
+  for (size_t i = 0; i < m; ++i)
+    if (keep[i]) out.insert(out.end(), rows.begin() + 5 * i, rows.begin() + 5 * i + 5);
+  return out;
 }
 
 }  // namespace armdb

@@ -2,6 +2,7 @@
 // that follow a chain joint.
 #pragma once
 #include <Eigen/Geometry>
+#include <complex>
 #include <memory>
 #include <vector>
 
@@ -73,5 +74,25 @@ double bounding_radius(int kind, const Eigen::Vector3d& size);
 // error's norm, sqrt(|p - TCP(q)|^2 + w^2 angle^2).
 double pose_ik(const Chain& c, const Eigen::Vector3d& p, const Eigen::Matrix3d* R, double w, const double* lo,
                const double* hi, double* q, int iterations, double tol);
+
+// The arm of the shipped arm's shape (yaw J1, planar J2-J4, TCP on J5's axis) in its chain
+// plane (plan/ik.py's YawPlanarGeometry): a point p1 on J1's axis, the plane's frame
+// ex, ey, ez, J2's axis p2 in the plane (z + i x about p1), the TCP's constant lateral
+// offset d, the planar link vectors c[0..2] (J2->J3, J3->J4, J4->TCP) and the signs s of
+// J2..J4's axes along ey.
+struct YawPlanar {
+  Eigen::Vector3d p1, ex, ey, ez;
+  std::complex<double> p2;
+  double d;
+  std::complex<double> c[3];
+  double s[3];
+};
+
+// Every IK branch of TCP position p: shoulder (2, or 1 on the axis) x elbow (2) x n_phi
+// approach pitches phi = -pi + 2 pi k / n_phi x the q5 values, in that order; angles wrapped,
+// moved by +-2 pi into [lo, hi] where that fits, rows outside the limits dropped, clipped,
+// and rows equal to an earlier one at 1e-7 rad (rounded) dropped. Rows of 5 joint angles.
+std::vector<double> yaw_planar_ik(const YawPlanar& g, const Eigen::Vector3d& p, int n_phi,
+                                  const std::vector<double>& q5, const double* lo, const double* hi);
 
 }  // namespace armdb

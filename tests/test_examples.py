@@ -84,16 +84,20 @@ def test_validation_certificates_bound_each_returned_edge(request, robot, planne
 
 def test_straight_runs_merge_through_obstacle_free_points(request, robot):
     """Step 2's merging (the paper: intermediate points of value 0 on a straight run) fires
-    on the paper's scenes, and every merged-away grid point lies on its segment, is free
-    and has no (q4,q5) pair blocked by an obstacle (read from the OCQD rows directly; the
-    SCQD's self-collision pairs do not count)."""
+    on the paper's scenes and six Table 6 scenes, and every merged-away grid point lies on
+    its segment, is free and has no (q4,q5) pair blocked by an obstacle (read from the OCQD
+    rows directly; the SCQD's self-collision pairs do not count)."""
     pytest.importorskip("armdb._core")
+    from armdb.experiments.compare import random_scene
     from armdb.pipeline import plan_path
     from armdb.scene import load_scene
     db = request.getfixturevalue("db20")
+    rng = np.random.default_rng(0)
+    scenes = [load_scene(SCENES / f"{name}.yaml") for name in PAPER_SCENES]
+    scenes += [random_scene(robot, db, rng, i)[0] for i in range(6)]
     merged = 0
-    for name in PAPER_SCENES:
-        scene = load_scene(SCENES / f"{name}.yaml")
+    for scene in scenes:
+        name = scene.name
         res = plan_path(robot, db, scene)
         ocqd = db.ocqd_blocked(scene.obstacles)
         free = ~db.extract(scene).blocked

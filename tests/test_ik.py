@@ -48,6 +48,32 @@ def test_ik_covers_all_branches(robot):
         assert d.min() < np.radians(1.0)
 
 
+def test_analytic_ik_moves_angles_into_the_limits_and_drops_repeats(robot, rng):
+    """Limit boxes a full turn wide but not [-pi, pi]: the same solutions, each angle moved
+    by a whole turn into them (FK unchanged); a repeated q5 value adds no row; a box
+    narrower than the solutions' spread keeps exactly the rows that fit it."""
+    geo = yaw_planar_geometry(robot)
+    wide = dataclasses.replace(robot, lower=np.full(5, -np.pi), upper=np.full(5, np.pi))
+    shifted = dataclasses.replace(robot, lower=np.array([0.0, -2.5, -np.pi, -6.0, -1.0]),
+                                  upper=np.array([2 * np.pi, 2 * np.pi - 2.5, np.pi, 2 * np.pi - 6.0, 2 * np.pi - 1.0]))
+    _, P = random_reachable(robot, rng, 40)
+    for p in P:
+        a = analytic_ik(wide, geo, p, n_phi=24, q5_values=(0.0, 0.4))
+        b = analytic_ik(shifted, geo, p, n_phi=24, q5_values=(0.0, 0.4))
+        assert len(a) == len(b) > 0
+        assert np.all((b >= shifted.lower) & (b <= shifted.upper))
+        turns = (b - a) / (2 * np.pi)
+        np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+        np.testing.assert_allclose(robot.tcp(b), np.broadcast_to(p, (len(b), 3)), atol=1e-9)
+        np.testing.assert_array_equal(analytic_ik(wide, geo, p, n_phi=24, q5_values=(0.0, 0.4, 0.0, 0.4)), a)
+        key = np.round(a / 1e-7)
+        assert len(np.unique(key, axis=0)) == len(a)
+        narrow = dataclasses.replace(wide, lower=np.full(5, -1.5), upper=np.full(5, 1.5))
+        inside = a[np.all(np.abs(a) <= 1.5 + 1e-9, axis=1)]
+        np.testing.assert_allclose(analytic_ik(narrow, geo, p, n_phi=24, q5_values=(0.0, 0.4)),
+                                   np.clip(inside, -1.5, 1.5), atol=1e-12)
+
+
 def test_geometry_is_read_from_the_urdf(tmp_path):
     """Other link lengths and a lateral offset: the analytic solver still inverts FK."""
     from armdb.model.robot import default_urdf
@@ -116,7 +142,8 @@ def test_choice_is_the_eq1_maximiser(robot, grid):
 def test_collision_checks_follow_the_eq1_ranking(robot, grid):
     """Eq. (1) once for every candidate, then collision checks in its order until one snaps:
     the Eq. (1) maximiser (Table 6's scene 4 start, whose best two are the mirror shoulder
-    solutions: equal Eq. (1) but for rounding) after a few checks, not one per candidate."""
+    solutions: equal Eq. (1) but for rounding, so the earlier of the two is chosen) after a
+    few checks, not one per candidate."""
     from armdb.cspace.exact import Checker
     from armdb.scene import Obstacle
     obs = [Obstacle("box", np.array([0.5791, -0.3345, 0.9046]), size=np.full(3, 0.0645)),
@@ -130,7 +157,13 @@ def test_collision_checks_follow_the_eq1_ranking(robot, grid):
     blocked = np.zeros(grid.shape, dtype=bool)
     choice, why = choose_configuration(robot, grid, blocked, ch, cands, (0.0,), np.radians(1))
     assert choice is not None, why
-    assert np.allclose(choice.q, cands[i]) or np.allclose(choice.q, cands[j])
+    np.testing.assert_array_equal(choice.q, cands[min(i, j)])
+    for more, want in ((1e-12, min(i, j)), (1e-6, max(i, j))):     # the later one ahead by more
+        e = d.copy()
+        e[max(i, j)] = d[min(i, j)] + more
+        f = BoxChecker(dis_fn=lambda q: e[[int(np.flatnonzero((cands == x).all(1))[0]) for x in q]])
+        c, _ = choose_configuration(robot, grid, blocked, f, cands, (0.0,), np.radians(1))
+        np.testing.assert_array_equal(c.q, cands[want])
     # collision checks (the candidates' and the snap's samples) beside Eq. (1)'s len(cands)
     assert ch.n_checks - len(cands) < len(cands) // 2
 

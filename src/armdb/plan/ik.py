@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _core
 from ..errors import PlanningError, SceneError
 from ..cspace.exact import certifies
 from .validate import edges_collide
@@ -87,54 +88,14 @@ def _yaw_planar_geometry(robot, tol):
                              d=float((tcp - p1) @ ey), c=c, s=np.sign(s))
 
 
-def _wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
-
-
-def _within(robot, q, tol=1e-9):
-    """Bring each angle into the limits by +-2 pi where possible; rows that fit."""
-    q = _wrap(q)
-    lo, hi = robot.lower, robot.upper
-    for shift in (2 * np.pi, -2 * np.pi):
-        alt = q + shift
-        use = (alt >= lo - tol) & (alt <= hi + tol) & ~((q >= lo - tol) & (q <= hi + tol))
-        q = np.where(use, alt, q)
-    ok = np.all((q >= lo - tol) & (q <= hi + tol), axis=1)
-    return np.clip(q[ok], lo, hi)
-
-
 def analytic_ik(robot, geo: YawPlanarGeometry, p, n_phi: int = 36, q5_values=(0.0,)) -> np.ndarray:
-    """All branch solutions (M, 5) rad within the limits: 2 shoulder x n_phi x 2 elbow x q5."""
-    v = np.asarray(p, dtype=np.float64) - geo.p1
-    vx, vy, vz = v @ geo.ex, v @ geo.ey, v @ geo.ez
-    rho2 = vx * vx + vy * vy
-    if rho2 < geo.d ** 2 - 1e-15:
-        return np.zeros((0, 5))
-    xr0 = np.sqrt(max(rho2 - geo.d ** 2, 0.0))
-    c2, c3, c4 = geo.c
-    L2, L3 = abs(c2), abs(c3)
-    a2, a3 = np.angle(c2), np.angle(c3)
-    phi = -np.pi + 2 * np.pi * np.arange(n_phi) / n_phi
-    # all branches at once, ordered (shoulder, elbow, phi): axis 0 the two shoulder
-    # solutions (one when the TCP is on the axis), axis 1 the elbow's sign
-    xr = np.array([xr0, -xr0] if xr0 > 1e-12 else [xr0])
-    q1 = np.angle(vx + 1j * vy) - np.angle(xr + 1j * geo.d)
-    W = (vz + 1j * xr - geo.p2)[:, None] - np.exp(1j * phi)[None, :] * c4
-    D = (np.abs(W) ** 2 - L2 * L2 - L3 * L3) / (2 * L2 * L3)
-    ok = np.abs(D) <= 1 + 1e-12
-    if not ok.any():
-        return np.zeros((0, 5))
-    acos = np.arccos(np.clip(D, -1, 1))
-    t3 = a2 - a3 + np.array([1.0, -1.0])[None, :, None] * acos[:, None, :]
-    t2 = np.angle(W)[:, None, :] - np.angle(c2 + c3 * np.exp(1j * t3))
-    t4 = phi - t2 - t3
-    sel = np.broadcast_to(ok[:, None, :], t3.shape)
-    q14 = np.column_stack([np.broadcast_to(q1[:, None, None], t3.shape)[sel],
-                           t2[sel] * geo.s[0], t3[sel] * geo.s[1], t4[sel] * geo.s[2]])
-    q5 = np.asarray(q5_values, dtype=np.float64)
-    q = np.column_stack([np.repeat(q14, len(q5), axis=0), np.tile(q5, len(q14))])
-    q = _within(robot, q)
-    return _dedupe(q)
+    """All branch solutions (M, 5) rad within the limits: 2 shoulder x 2 elbow x n_phi x q5,
+    in that order; each angle wrapped, moved by +-2 pi into the limits where that fits,
+    rows outside them dropped, and rows equal to an earlier one at 1e-7 rad dropped (C++,
+    ``_core.yaw_planar_ik``)."""
+    return _core.yaw_planar_ik(geo.p1, geo.ex, geo.ey, geo.ez, geo.p2, geo.d, list(geo.c), geo.s.astype(np.float64),
+                               np.asarray(p, dtype=np.float64), int(n_phi),
+                               [float(v) for v in np.atleast_1d(q5_values)], robot.lower, robot.upper)
 
 
 def _dedupe(q, tol=1e-7):
@@ -264,6 +225,18 @@ def snappable(grid, blocked, qs) -> np.ndarray:
                      for k in range(len(f))], dtype=bool).reshape(len(f))
 
 
+EQ1_TIE_M = 1e-9    # m: Eq. (1) values this close are a tie, broken by the candidates' order
+
+
+def eq1_rank(dis) -> np.ndarray:
+    """Sort keys (ascending = preferred) of Eq. (1) values: descending, values within
+    EQ1_TIE_M (rounded) equal. The mirror shoulder solutions of an arm whose TCP has no
+    lateral offset put the links on the same axes, so their Eq. (1) values differ by
+    rounding alone; without the tolerance the choice between them would follow the last
+    bits of the IK's arithmetic."""
+    return -np.round(np.asarray(dis, dtype=np.float64) / EQ1_TIE_M)
+
+
 def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, max_step_rad: float,
                          max_snaps: int = 24):
     """Step 1's choice: the Eq. (1) maximiser among the collision-free IK solutions that
@@ -274,8 +247,9 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     joint is not a free roll; candidates are used as they are). Pass 1 ranks all
     candidates by Eq. (1) (cheap: the links' axis segments), drops those with no free grid
     point to snap to (``snappable``: the database screens them, no exact check), and
-    checks the rest exactly in that order, one at a time, until one is free and snaps: the
-    same choice as checking them all first. Pass 2, only if pass 1 finds none,
+    checks the rest exactly in that order (ties within EQ1_TIE_M in the candidates'
+    order), one at a time, until one is free and snaps: the same choice as checking them
+    all first. Pass 2, only if pass 1 finds none,
     gives the candidates that are not free the other roll values (nearest the preferred
     first). Eq. (1) measures the links' axis segments, which J5's roll leaves in place, so
     it is evaluated once per candidate. Returns (EndpointChoice or None, reason when None).
@@ -292,7 +266,8 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     # cannot linger at a limit, and the planner may have to keep off limit cells
     margin = grid.step_rad / 2 if grid is not None else 0.0
     near_limit = np.min(np.minimum(candidates - robot.lower, robot.upper - candidates), axis=1) < margin
-    order = np.lexsort((-dis, near_limit))
+    rank = eq1_rank(dis)
+    order = np.lexsort((rank, near_limit))
     i, g, free = _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, max_snaps)
     if g is not None:
         return take(candidates[i], i, g), ""
@@ -302,7 +277,7 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
         rest, rolls = _free_rolls(checker, candidates, rest, q5_values[1:])
         if len(rest):
             any_free = True
-            for r in np.lexsort((-dis[rest], near_limit[rest]))[:max_snaps]:
+            for r in np.lexsort((rank[rest], near_limit[rest]))[:max_snaps]:
                 q = candidates[rest[r]].copy()
                 q[-1] = rolls[r]
                 g = _snap(grid, blocked, checker, q, max_step_rad)
