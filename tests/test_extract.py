@@ -100,3 +100,21 @@ def test_an_x_major_file_of_format_1_extracts_the_same(robot, db20, tmp_path):
         assert np.array_equal(a.blocked, b.blocked) and a.blocked.sum() > b.base.sum()
         assert np.array_equal(np.sort(db20.voxels.ids(old.voxels.index(a.obstacle_voxels))), b.obstacle_voxels)
     old.close()
+
+
+def test_obstacle_voxels_are_the_union_of_each_shapes_voxels(db20):
+    """One C++ call for the primitives, the other kinds one by one: the sorted union of the
+    voxels each obstacle's own voxelization finds, for primitives, other kinds and both."""
+    from armdb.scene import parse_obstacles
+    pts = np.random.default_rng(0).uniform(-0.03, 0.03, (40, 3)) + [0.3, -0.2, 0.3]
+    obs = parse_obstacles([
+        {"type": "sphere", "center": [0.35, 0.1, 0.3], "radius": 0.06},
+        {"type": "box", "center": [0.2, 0.3, 0.2], "size": [0.1, 0.05, 0.2], "rpy_deg": [10, 20, 30]},
+        {"type": "cylinder", "center": [0.38, 0.12, 0.25], "radius": 0.04, "height": 0.15, "rpy_deg": [0, 45, 0]},
+        {"type": "points", "points": pts.tolist(), "radius": 0.01}])
+    for group in (obs[:3], obs[3:], obs, obs[1:2]):
+        want = np.unique(np.concatenate([o.shape.voxelize(db20.voxels) for o in group]))
+        got = db20.obstacle_voxels(group)
+        assert got.dtype == np.int64 and len(want) > 5
+        np.testing.assert_array_equal(got, want)
+    assert db20.obstacle_voxels([]).shape == (0,)

@@ -308,9 +308,13 @@ class Database:
 
     # -- extraction ------------------------------------------------------------------------
     def obstacle_voxels(self, obstacles) -> np.ndarray:
-        vg = self.voxels
-        ids = [o.shape.voxelize(vg) for o in obstacles]
-        return np.unique(np.concatenate(ids)) if ids else np.zeros(0, dtype=np.int64)
+        """Sorted ids of the voxels the obstacles meet (spheres, boxes and cylinders in one
+        C++ call)."""
+        shapes = [o.shape for o in obstacles]
+        if not shapes:
+            return np.zeros(0, dtype=np.int64)
+        groups, vox = self._voxels_turned_by(shapes, np.eye(4)[None])
+        return vox
 
     def ocqd_blocked(self, obstacles, vox=None, out=None) -> np.ndarray:
         """Grid configurations whose bodies share a voxel with the obstacles (no SCQD);
@@ -349,20 +353,26 @@ class Database:
 
     def _turned_voxels(self, shapes):
         """(groups, ids): the voxels of the shapes turned by W_k are ids[groups[k]:groups[k + 1]],
-        sorted, k over the q1 values. Spheres, boxes and cylinders in one C++ call; the other
-        kinds (meshes, planes, points) one turn at a time."""
+        sorted, k over the q1 values, within the voxel columns of stored rows."""
+        return self._voxels_turned_by(shapes, self._turns, self._columns)
+
+    def _voxels_turned_by(self, shapes, turns, columns=None):
+        """(groups, ids): the voxels of the shapes turned by turns[k] (4x4) are
+        ids[groups[k]:groups[k + 1]], sorted (within ``columns``, the (lo, hi) z range of
+        each voxel column, when given). Spheres, boxes and cylinders in one C++ call; the
+        other kinds (meshes, planes, points) one turn at a time."""
         vg = self.voxels
         prim = [s for s in shapes if s.kind in _TURNED_IN_CORE]
         kinds = np.array([s.code for s in prim], dtype=np.int32)
         poses = np.array([s.pose for s in prim], dtype=np.float64).reshape(-1, 4, 4)
         sizes = np.array([s.size for s in prim], dtype=np.float64).reshape(-1, 3)
-        groups, vox = _core.voxelize_turned(kinds, poses, sizes, self._turns, vg.origin, vg.edge, vg.shape, vg.morton,
-                                            self._columns)
+        groups, vox = _core.voxelize_turned(kinds, poses, sizes, turns, vg.origin, vg.edge, vg.shape, vg.morton,
+                                            columns)
         others = [s for s in shapes if s.kind not in _TURNED_IN_CORE]
         if not others:
             return groups, vox
         per = [np.unique(np.concatenate([vox[groups[k]:groups[k + 1]]] + [m.posed(W).voxelize(vg) for m in others]))
-               for k, W in enumerate(self._turns)]
+               for k, W in enumerate(turns)]
         return np.cumsum([0] + [len(x) for x in per]), np.concatenate(per)
 
     def extract(self, scene_or_obstacles) -> CSpace:
