@@ -142,8 +142,8 @@ def test_choice_is_the_eq1_maximiser(robot, grid):
 def test_collision_checks_follow_the_eq1_ranking(robot, grid):
     """Eq. (1) once for every candidate, then collision checks in its order until one snaps:
     the Eq. (1) maximiser (Table 6's scene 4 start, whose best two are the mirror shoulder
-    solutions: equal Eq. (1) but for rounding, so the earlier of the two is chosen) after a
-    few checks, not one per candidate."""
+    solutions: equal Eq. (1) but for rounding, so the earlier of the two is chosen, or the one
+    nearer to ``prefer``) after a few checks, not one per candidate."""
     from armdb.cspace.exact import Checker
     from armdb.scene import Obstacle
     obs = [Obstacle("box", np.array([0.5791, -0.3345, 0.9046]), size=np.full(3, 0.0645)),
@@ -164,6 +164,13 @@ def test_collision_checks_follow_the_eq1_ranking(robot, grid):
         f = BoxChecker(dis_fn=lambda q: e[[int(np.flatnonzero((cands == x).all(1))[0]) for x in q]])
         c, _ = choose_configuration(robot, grid, blocked, f, cands, (0.0,), np.radians(1))
         np.testing.assert_array_equal(c.q, cands[want])
+        # ``prefer``: a tie goes to the candidate nearer to it in joint space; a lead does not
+        near_later = cands[max(i, j)] + 0.01
+        c, _ = choose_configuration(robot, grid, blocked, f, cands, (0.0,), np.radians(1), prefer=near_later)
+        np.testing.assert_array_equal(c.q, cands[max(i, j)])
+        e[max(i, j)] = d[min(i, j)] - more
+        c, _ = choose_configuration(robot, grid, blocked, f, cands, (0.0,), np.radians(1), prefer=near_later)
+        np.testing.assert_array_equal(c.q, cands[max(i, j) if more < 1e-9 else min(i, j)])
     # collision checks (the candidates' and the snap's samples) beside Eq. (1)'s len(cands)
     assert ch.n_checks - len(cands) < len(cands) // 2
 
@@ -415,3 +422,30 @@ def test_mesh_arm_endpoint_is_the_brute_force_choice_and_reaches_the_target(so10
         T = pin_tcp(urdf, r, c.q[None], tool)[0]
         assert np.linalg.norm(T[:3, 3] - p) < 1e-6
     assert n_moved >= 2
+
+
+def test_the_goal_breaks_eq1_ties_toward_the_start(robot, db20):
+    """resolve_endpoints: the goal's Eq. (1) ties (arm5's mirror shoulder solutions) go to
+    the solution nearest the chosen start in joint space; the start's, to the first."""
+    from armdb.cspace.exact import scene_checker
+    from armdb.experiments.compare import random_scene
+    from armdb.pipeline.endpoints import resolve_endpoints
+    from armdb.scene import grown
+    from armdb.settings import Settings
+    rng = np.random.default_rng(0)
+    differs = 0
+    for k in range(12):
+        scene, _ = random_scene(robot, db20, rng, k)
+        settings = Settings.build(scene.options, None, where="t")
+        cs = db20.extract(grown(scene.obstacles, settings.check.margin_m))
+        checker = scene_checker(robot, scene.obstacles, settings.check)
+        start, goal = resolve_endpoints(robot, cs, checker, scene, settings, "t")
+        args = (robot, cs.grid, cs.blocked, checker, scene.goal, "goal", "t", settings.ik.phi_samples,
+                settings.check.step_rad)
+        np.testing.assert_array_equal(goal.q, resolve_endpoint(*args, prefer=start.q).q)
+        first = resolve_endpoint(*args).q
+        if not np.array_equal(first, goal.q):
+            differs += 1
+            assert abs(goal.dis - resolve_endpoint(*args).dis) <= 1e-9      # a tie, not a worse Eq. (1)
+            assert np.linalg.norm(goal.q - start.q) < np.linalg.norm(first - start.q)
+    assert differs >= 1

@@ -10,13 +10,14 @@ from ..settings import Settings
 def resolve_endpoints(robot, cspace, checker, scene, settings: Settings,
                       where: str) -> tuple[EndpointChoice, EndpointChoice]:
     """Start and goal, snapped to free grid points of ``cspace`` (None: not snapped, for
-    planners off the grid). Raises SceneError / PlanningError naming the margin when
+    planners off the grid); the goal's Eq. (1) ties go to the solution nearest the start. Raises SceneError / PlanningError naming the margin when
     the obstacles were grown by one."""
     grid, blocked = (cspace.grid, cspace.blocked) if cspace is not None else (None, None)
     ik, step = settings.ik.phi_samples, settings.check.step_rad
     try:
-        return tuple(resolve_endpoint(robot, grid, blocked, checker, ep, name, where, ik, step)
-                     for ep, name in ((scene.start, "start"), (scene.goal, "goal")))
+        start = resolve_endpoint(robot, grid, blocked, checker, scene.start, "start", where, ik, step)
+        return start, resolve_endpoint(robot, grid, blocked, checker, scene.goal, "goal", where, ik, step,
+                                       prefer=start.q)
     except ArmdbError as e:
         margin = settings.check.margin_m
         if not margin:

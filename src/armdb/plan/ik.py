@@ -1,10 +1,11 @@
 """Step 1: start and goal configurations.
 
 Inverse kinematics of the TCP (its position; its orientation too when the scene gives
-one) over all solution branches, then the choice
-the paper makes: among the solutions within the limits and free of collision, the one
-whose links are farthest from the obstacles by Eq. (1) (``checker.axis_distance``). The
-choice is snapped to the nearest free grid configuration (the paper's "standard point
+one) over all solution branches, then the choice the paper makes: among the solutions
+within the limits and free of collision, the one whose links are farthest from the
+obstacles by Eq. (1) (``checker.axis_distance``). Ties (arm5's mirror shoulder solutions
+put the links on the same axes): the goal's go to the solution nearest the chosen start.
+The choice is snapped to the nearest free grid configuration (the paper's "standard point
 position"); the exact configuration stays the first/last point of the path and the short
 segment between the two is checked exactly.
 
@@ -237,8 +238,16 @@ def eq1_rank(dis) -> np.ndarray:
     return -np.round(np.asarray(dis, dtype=np.float64) / EQ1_TIE_M)
 
 
+def _distance_to(candidates, prefer) -> np.ndarray:
+    """Joint-space distances of the candidates to ``prefer`` (zeros without one)."""
+    if prefer is None:
+        return np.zeros(len(candidates))
+    d = candidates[:, :len(prefer)] - np.asarray(prefer)[None, :candidates.shape[1]]
+    return np.sqrt((d * d).sum(axis=1))
+
+
 def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, max_step_rad: float,
-                         max_snaps: int = 24):
+                         max_snaps: int = 24, prefer=None):
     """Step 1's choice: the Eq. (1) maximiser among the collision-free IK solutions that
     snap to a free grid configuration, preferring solutions at least half a grid step
     inside every joint limit.
@@ -247,7 +256,8 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     joint is not a free roll; candidates are used as they are). Pass 1 ranks all
     candidates by Eq. (1) (cheap: the links' axis segments), drops those with no free grid
     point to snap to (``snappable``: the database screens them, no exact check), and
-    checks the rest exactly in that order (ties within EQ1_TIE_M in the candidates'
+    checks the rest exactly in that order (ties within EQ1_TIE_M to the candidate nearest
+    ``prefer`` in joint space, the goal's to the chosen start; else in the candidates'
     order), one at a time, until one is free and snaps: the same choice as checking them
     all first. Pass 2, only if pass 1 finds none,
     gives the candidates that are not free the other roll values (nearest the preferred
@@ -267,7 +277,8 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     margin = grid.step_rad / 2 if grid is not None else 0.0
     near_limit = np.min(np.minimum(candidates - robot.lower, robot.upper - candidates), axis=1) < margin
     rank = eq1_rank(dis)
-    order = np.lexsort((rank, near_limit))
+    near = _distance_to(candidates, prefer)
+    order = np.lexsort((near, rank, near_limit))
     i, g, free = _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, max_snaps)
     if g is not None:
         return take(candidates[i], i, g), ""
@@ -277,7 +288,7 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
         rest, rolls = _free_rolls(checker, candidates, rest, q5_values[1:])
         if len(rest):
             any_free = True
-            for r in np.lexsort((rank[rest], near_limit[rest]))[:max_snaps]:
+            for r in np.lexsort((near[rest], rank[rest], near_limit[rest]))[:max_snaps]:
                 q = candidates[rest[r]].copy()
                 q[-1] = rolls[r]
                 g = _snap(grid, blocked, checker, q, max_step_rad)
@@ -386,9 +397,10 @@ def q5_samples(robot, grid):
 
 
 def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str = "",
-                     n_phi: int = 36, max_step_rad: float = np.radians(1.0)) -> EndpointChoice:
-    """Step 1 for one start or goal. Raises SceneError (unreachable, collides, limits) or
-    PlanningError (no free grid configuration near it)."""
+                     n_phi: int = 36, max_step_rad: float = np.radians(1.0), prefer=None) -> EndpointChoice:
+    """Step 1 for one start or goal (``prefer``: the configuration its Eq. (1) ties go
+    nearest to, see choose_configuration). Raises SceneError (unreachable, collides,
+    limits) or PlanningError (no free grid configuration near it)."""
     where = source or "scene"
     if ep.joints_rad is not None:
         q = np.array(ep.joints_rad, dtype=np.float64)
@@ -420,7 +432,7 @@ def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str 
                 raise SceneError(f"{where}: {what} is reachable only outside the joint limits")
             raise SceneError(f"{where}: {what} is out of the arm's reach"
                              + (" (or outside the joint limits)" if geo is None else ""))
-        choice, why = choose_configuration(robot, grid, blocked, checker, cands, q5v, max_step_rad)
+        choice, why = choose_configuration(robot, grid, blocked, checker, cands, q5v, max_step_rad, prefer=prefer)
         if choice is not None or why != "collides":
             break
     if choice is None:
