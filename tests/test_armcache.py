@@ -109,3 +109,14 @@ def test_a_damaged_or_foreign_entry_is_computed_again(tmp_path, monkeypatch):
     assert not marker.exists()
     other = load_robot(ARM5, ModelChoices(acm_samples=0, tool="link5"))   # another choice: another entry
     assert other.tool_link == "link5" and len(_entries(cache)) == 2
+
+
+def test_without_readable_sources_nothing_is_cached(tmp_path, monkeypatch):
+    """Where the modules' source cannot be read (a bytecode-only install) the arm is
+    parsed every time and no entry is written."""
+    from armdb.model import armcache
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("ARMDB_CACHE", str(cache))
+    monkeypatch.setattr(armcache, "_SOURCES", ("no_such_module.py",))
+    robot = load_robot(ARM5, CHOICES)
+    assert robot.dof == 5 and _entries(cache) == []

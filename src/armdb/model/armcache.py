@@ -79,17 +79,21 @@ def load_arm(text: str, path: Path, choices: ModelChoices, package_paths: tuple[
     """``build_arm`` of a URDF text at ``path`` (parse, resolve and read its meshes), from
     the cache when it holds this very arm (module doc)."""
     resolver = PackageResolver(package_paths)
-    file = cache_dir() / "model" / f"{arm_key(text, path, choices, package_paths)}.pkl"
-    arm = cached_arm(file, path, resolver)
+    try:
+        file = cache_dir() / "model" / f"{arm_key(text, path, choices, package_paths)}.pkl"
+    except OSError:             # the modules' source is not readable (a bytecode-only install): no cache
+        file = None
+    arm = cached_arm(file, path, resolver) if file is not None else None
     if arm is not None:
         return arm
     parsed = parse_urdf(text, str(path))
     meshes = load_meshes(parsed, path, resolver)
     arm = build_arm(parsed, meshes, choices, str(path))
-    files = {}
-    for _, uri, _scale in mesh_refs(parsed):
-        if uri not in files:
-            f = resolver.resolve(uri, path.parent, str(path))
-            files[uri] = (uri, str(f), _sha(f.read_bytes()))
-    write_cached(file, pickle.dumps({"files": list(files.values()), "arm": arm}, protocol=pickle.HIGHEST_PROTOCOL))
+    if file is not None:
+        files = {}
+        for _, uri, _scale in mesh_refs(parsed):
+            if uri not in files:
+                f = resolver.resolve(uri, path.parent, str(path))
+                files[uri] = (uri, str(f), _sha(f.read_bytes()))
+        write_cached(file, pickle.dumps({"files": list(files.values()), "arm": arm}, protocol=pickle.HIGHEST_PROTOCOL))
     return arm
