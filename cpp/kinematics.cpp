@@ -159,7 +159,8 @@ double wrap_angle(double a) {     // (a + pi) mod 2 pi - pi, the remainder taken
   return r - M_PI;
 }
 
-// plan/ik.py's _within for one row: true and q moved/clipped into [lo, hi] when it fits.
+// Each angle of the row wrapped and moved by +-2 pi into [lo, hi] where that fits; true (and q
+// clipped into [lo, hi]) when the whole row fits.
 bool within(double* q, const double* lo, const double* hi, int n, double tol = 1e-9) {
   for (int j = 0; j < n; ++j) q[j] = wrap_angle(q[j]);
   auto in = [&](double v, int j) { return v >= lo[j] - tol && v <= hi[j] + tol; };

@@ -313,8 +313,7 @@ class Database:
         shapes = [o.shape for o in obstacles]
         if not shapes:
             return np.zeros(0, dtype=np.int64)
-        groups, vox = self._voxels_turned_by(shapes, np.eye(4)[None])
-        return vox
+        return self._voxels_turned_by(shapes, np.eye(4)[None])[1]
 
     def ocqd_blocked(self, obstacles, vox=None, out=None) -> np.ndarray:
         """Grid configurations whose bodies share a voxel with the obstacles (no SCQD);
@@ -358,8 +357,8 @@ class Database:
 
     def _voxels_turned_by(self, shapes, turns, columns=None):
         """(groups, ids): the voxels of the shapes turned by turns[k] (4x4) are
-        ids[groups[k]:groups[k + 1]], sorted (within ``columns``, the (lo, hi) z range of
-        each voxel column, when given). Spheres, boxes and cylinders in one C++ call; the
+        ids[groups[k]:groups[k + 1]], sorted (within ``columns``, each voxel column's (lo, hi)
+        k range, when given). Spheres, boxes and cylinders in one C++ call; the
         other kinds (meshes, planes, points) one turn at a time."""
         vg = self.voxels
         prim = [s for s in shapes if s.kind in _TURNED_IN_CORE]

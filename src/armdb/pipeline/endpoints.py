@@ -10,8 +10,9 @@ from ..settings import Settings
 def resolve_endpoints(robot, cspace, checker, scene, settings: Settings,
                       where: str) -> tuple[EndpointChoice, EndpointChoice]:
     """Start and goal, snapped to free grid points of ``cspace`` (None: not snapped, for
-    planners off the grid); the goal's Eq. (1) ties go to the solution nearest the start. Raises SceneError / PlanningError naming the margin when
-    the obstacles were grown by one."""
+    planners off the grid); the goal's Eq. (1) ties go to the solution nearest the start.
+    Raises SceneError / PlanningError naming the margin when the obstacles were grown by
+    one."""
     grid, blocked = (cspace.grid, cspace.blocked) if cspace is not None else (None, None)
     ik, step = settings.ik.phi_samples, settings.check.step_rad
     try:

@@ -226,7 +226,7 @@ def snappable(grid, blocked, qs) -> np.ndarray:
                      for k in range(len(f))], dtype=bool).reshape(len(f))
 
 
-EQ1_TIE_M = 1e-9    # m: Eq. (1) values this close are a tie, broken by the candidates' order
+EQ1_TIE_M = 1e-9    # m: Eq. (1) values this close are a tie (choose_configuration breaks it)
 
 
 def eq1_rank(dis) -> np.ndarray:
@@ -242,7 +242,7 @@ def _distance_to(candidates, prefer) -> np.ndarray:
     """Joint-space distances of the candidates to ``prefer`` (zeros without one)."""
     if prefer is None:
         return np.zeros(len(candidates))
-    d = candidates[:, :len(prefer)] - np.asarray(prefer)[None, :candidates.shape[1]]
+    d = candidates - np.asarray(prefer, dtype=np.float64)
     return np.sqrt((d * d).sum(axis=1))
 
 
