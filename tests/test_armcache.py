@@ -61,6 +61,11 @@ def test_a_cached_arm_loads_without_the_urdf_parser(tmp_path, monkeypatch):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env=dict(os.environ, ARMDB_CACHE=str(cache))).stdout.split()
     assert out == [parsed.sha256, "False", "False"]
+    spec = ("import sys; from armdb.commands.model_options import RobotSpec; "
+            f"r = RobotSpec(urdf={str(p)!r}, acm_samples=0).load(); print(r.sha256, 'yourdfpy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", spec], capture_output=True, text=True, check=True,
+                         env=dict(os.environ, ARMDB_CACHE=str(cache))).stdout.split()
+    assert out == [parsed.sha256, "False"]        # the command line's robot options: no --hold, no parse
     _same_model(load_robot(p, CHOICES), parsed)          # in this process, from the entry
     monkeypatch.setenv("ARMDB_CACHE", str(tmp_path / "empty"))
     _same_model(load_robot(p, CHOICES), parsed)          # parsed again with no cache

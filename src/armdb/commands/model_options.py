@@ -60,7 +60,8 @@ class RobotSpec:
         """The RobotModel (the shipped arm when nothing is given)."""
         from ..model.robot import default_urdf, load_robot, urdf_joint_types
         path = Path(self.urdf) if self.urdf is not None else default_urdf()
-        return load_robot(path, self.choices(urdf_joint_types(path)), self.package_path, acm=acm)
+        types = urdf_joint_types(path) if self.hold else {}      # --hold values are in the joint's units
+        return load_robot(path, self.choices(types), self.package_path, acm=acm)
 
 
 def _pair(item: str, opt: str, form: str) -> tuple[str, str]:
