@@ -51,15 +51,17 @@ class _Unpickler(pickle.Unpickler):
         raise pickle.UnpicklingError(f"{module}.{name} is not part of a built arm")
 
 
+def _file_record(resolver: PackageResolver, uri: str, path: Path) -> tuple[str, str, str]:
+    """(URI, the file it resolves to, the SHA-256 of its bytes) of a mesh URI of the URDF at path."""
+    f = resolver.resolve(uri, path.parent, str(path))
+    return uri, str(f), _sha(f.read_bytes())
+
+
 def _still_valid(files, path: Path, resolver: PackageResolver) -> bool:
-    for uri, resolved, digest in files:
-        try:
-            now = resolver.resolve(uri, path.parent, str(path))
-            if str(now) != resolved or _sha(now.read_bytes()) != digest:
-                return False
-        except (RobotError, OSError):
-            return False
-    return True
+    try:
+        return all(_file_record(resolver, uri, path) == (uri, resolved, digest) for uri, resolved, digest in files)
+    except (RobotError, OSError):
+        return False
 
 
 def cached_arm(file: Path, path: Path, resolver: PackageResolver) -> Arm | None:
@@ -90,10 +92,7 @@ def load_arm(text: str, path: Path, choices: ModelChoices, package_paths: tuple[
     meshes = load_meshes(parsed, path, resolver)
     arm = build_arm(parsed, meshes, choices, str(path))
     if file is not None:
-        files = {}
-        for _, uri, _scale in mesh_refs(parsed):
-            if uri not in files:
-                f = resolver.resolve(uri, path.parent, str(path))
-                files[uri] = (uri, str(f), _sha(f.read_bytes()))
-        write_cached(file, pickle.dumps({"files": list(files.values()), "arm": arm}, protocol=pickle.HIGHEST_PROTOCOL))
+        uris = dict.fromkeys(uri for _, uri, _scale in mesh_refs(parsed))
+        files = [_file_record(resolver, uri, path) for uri in uris]
+        write_cached(file, pickle.dumps({"files": files, "arm": arm}, protocol=pickle.HIGHEST_PROTOCOL))
     return arm
