@@ -62,7 +62,20 @@ void bind_grids(py::module_& m) {
         for (const auto& v : g.values) s.push_back(v.size());
         return s;
       })
-      .def_property_readonly("size", &JointGrid::size);
+      .def_property_readonly("size", &JointGrid::size)
+      .def("free_near", [](const JointGrid& g, Arr<double> q, double step, int radius, Arr<bool> blocked) {
+        const int n = int(g.values.size());
+        check_shape(q, {n}, "free_near: q");
+        std::vector<py::ssize_t> shape;
+        for (const auto& v : g.values) shape.push_back(py::ssize_t(v.size()));
+        check_shape(blocked, shape, "free_near: blocked");
+        if (!(step > 0) || radius < 0) throw std::invalid_argument("free_near: step must be positive, radius >= 0");
+        auto v = g.free_near(q.data(), step, radius, reinterpret_cast<const uint8_t*>(blocked.data()));
+        const py::ssize_t rows = py::ssize_t(v.size()) / n;
+        return to_numpy(std::move(v)).reshape({rows, py::ssize_t(n)});
+      }, py::arg("q"), py::arg("step"), py::arg("radius"), py::arg("blocked"),
+      "The free grid indices (K, n) in the floor/ceil box around q grown by radius cells, nearest first "
+      "(squared distances within 1e-12 rad^2 tie, in C order).");
   py::class_<VoxelGrid>(m, "VoxelGrid", "Cubic voxels of edge `edge` from `origin`; x-major or Morton ids.")
       .def(py::init([](Arr<double> origin, double edge, std::array<int, 3> shape, bool morton) {
         check_shape(origin, {3}, "voxel grid origin");

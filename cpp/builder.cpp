@@ -14,6 +14,40 @@ using Eigen::Isometry3d;
 using Eigen::Vector3d;
 
 int64_t JointGrid::size() const { return size_from(0); }
+
+std::vector<int64_t> JointGrid::free_near(const double* q, double step, int radius, const uint8_t* blocked) const {
+  const int n = int(values.size());
+  std::vector<int64_t> lo(n), len(n), stride(n), inner(n);   // box corner and sizes; grid and box strides
+  int64_t cells = 1;
+  for (int i = n - 1; i >= 0; --i) {
+    const int64_t m = int64_t(values[i].size());
+    const double f = (q[i] - values[i][0]) / step;
+    lo[i] = std::max<int64_t>(int64_t(std::floor(f + 1e-9)) - radius, 0);
+    len[i] = std::max<int64_t>(std::min<int64_t>(int64_t(std::ceil(f - 1e-9)) + radius, m - 1) - lo[i] + 1, 0);
+    stride[i] = i == n - 1 ? 1 : stride[i + 1] * int64_t(values[i + 1].size());
+    inner[i] = cells;
+    cells *= len[i];
+  }
+  std::vector<std::pair<int64_t, int64_t>> keyed;   // (squared distance in kSnapTie units, box cell)
+  std::vector<int64_t> k(n, 0);                     // the box cell's index, C order
+  for (int64_t c = 0; c < cells; ++c) {
+    int64_t id = 0;
+    double d2 = 0.0;
+    for (int i = 0; i < n; ++i) {
+      id += (lo[i] + k[i]) * stride[i];
+      const double e = values[i][lo[i] + k[i]] - q[i];
+      d2 += e * e;
+    }
+    if (!blocked[id]) keyed.emplace_back(std::llround(d2 / kSnapTie), c);
+    for (int i = n - 1; i >= 0 && ++k[i] == len[i]; --i) k[i] = 0;
+  }
+  std::sort(keyed.begin(), keyed.end());
+  std::vector<int64_t> out;
+  out.reserve(keyed.size() * n);
+  for (const auto& kc : keyed)
+    for (int i = 0; i < n; ++i) out.push_back(lo[i] + kc.second / inner[i] % len[i]);
+  return out;
+}
 int64_t JointGrid::size_from(int j) const {
   int64_t s = 1;
   for (size_t k = j; k < values.size(); ++k) s *= int64_t(values[k].size());

@@ -16,7 +16,12 @@ struct JointGrid {
   std::vector<std::vector<double>> values;  // rad, per joint
   int64_t size() const;
   int64_t size_from(int j) const;  // product of the sizes of joints j..n-1
+  // The free grid indices (rows of n) in the floor/ceil box around q (rad; the grid spaced
+  // `step` from each joint's first value) grown by `radius` cells an axis, nearest to q
+  // first; squared distances within kSnapTie rad^2 tie, in C order. blocked: C order.
+  std::vector<int64_t> free_near(const double* q, double step, int radius, const uint8_t* blocked) const;
 };
+constexpr double kSnapTie = 1e-12;
 
 struct CSR {
   std::vector<int64_t> indptr;

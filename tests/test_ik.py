@@ -1,6 +1,8 @@
 """Step 1: inverse kinematics (checked by forward kinematics) and the Eq. (1) choice."""
 
 import dataclasses
+import itertools
+import math
 
 import numpy as np
 import pytest
@@ -8,7 +10,7 @@ import pytest
 from armdb.errors import PlanningError, SceneError
 from armdb.grid import JointGrid
 from armdb.plan.ik import (_snap_chunks, analytic_ik, choose_configuration, ik_solutions, numeric_ik,
-                           resolve_endpoint, snap, snappable, yaw_planar_geometry)
+                           resolve_endpoint, snap, yaw_planar_geometry)
 from armdb.model.robot import load_robot
 from armdb.scene import Endpoint
 
@@ -175,22 +177,34 @@ def test_collision_checks_follow_the_eq1_ranking(robot, grid):
     assert ch.n_checks - len(cands) < len(cands) // 2
 
 
-def test_snappable_is_where_snap_can_succeed(robot, grid, rng):
-    """Brute force: a configuration is snappable when a free grid point lies within one
-    layer around its floor/ceil box; where it is not, snap (with a free-everywhere checker)
-    returns None, and where it is, snap finds a point."""
+def test_free_near_is_the_box_free_cells_nearest_first(robot, grid, rng):
+    """Brute force: ``JointGrid.free_near`` gives every free cell of the floor/ceil box
+    around q grown by the radius, by distance to q, ties (q between grid values) in C
+    order; snap (with a free-everywhere checker) succeeds exactly where the grown box has
+    a free cell."""
     blocked = rng.random(grid.shape) < 0.997
     q = robot.lower + (robot.upper - robot.lower) * rng.random((300, robot.dof))
-    got = snappable(grid, blocked, q)
+    q[::3] = np.clip(grid.first_rad + grid.step_rad * np.round(2 * (q[::3] - grid.first_rad) / grid.step_rad) / 2,
+                     robot.lower, robot.upper)     # on grid values and halfway between: ties
     v0 = np.array([g[0] for g in grid.values_rad])
-    for qk, ok in zip(q, got):
+    found = 0
+    for qk in q:
         f = (qk - v0) / grid.step_rad
-        lo = np.maximum(np.floor(f + 1e-9).astype(int) - 1, 0)
-        hi = np.minimum(np.ceil(f - 1e-9).astype(int) + 1, np.array(grid.shape) - 1)
-        box = blocked[tuple(slice(a, b + 1) for a, b in zip(lo, hi))]
-        assert ok == (not box.all())
-        assert (snap(grid, blocked, BoxChecker(), qk, np.radians(1)) is not None) == ok
-    assert 0 < got.sum() < len(got)
+        for radius in (0, 1):
+            lo = np.maximum(np.floor(f + 1e-9).astype(int) - radius, 0)
+            hi = np.minimum(np.ceil(f - 1e-9).astype(int) + radius, np.array(grid.shape) - 1)
+            cells = [c for c in itertools.product(*(range(a, b + 1) for a, b in zip(lo, hi))) if not blocked[c]]
+            # squared distances summed joint by joint, in units of the 1e-12 rad^2 tie
+            d = [math.floor(sum((float(grid.values_rad[i][c[i]]) - float(qk[i])) ** 2 for i in range(len(c)))
+                            / 1e-12 + 0.5) for c in cells]
+            want = [c for _, c in sorted(zip(d, cells))]        # Python's sort: stable on (d, C order)
+            got = grid.core.free_near(qk, grid.step_rad, radius, blocked)
+            assert [tuple(c) for c in got] == want
+        found += bool(want)
+        assert (snap(grid, blocked, BoxChecker(), qk, np.radians(1)) is not None) == bool(want)
+    assert 0 < found < len(q)
+    with pytest.raises(ValueError, match="blocked"):
+        grid.core.free_near(q[0], grid.step_rad, 0, blocked[:2])
 
 
 def test_screened_choice_is_the_brute_force_one(robot, grid, rng):

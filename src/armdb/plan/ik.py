@@ -152,26 +152,12 @@ class EndpointChoice:
     candidate_dis: np.ndarray  # Eq. (1) of each candidate (colliding ones too)
 
 
-def _snap_options(grid, q, radius: int):
-    """Grid indices near q, nearest first: radius 0 is the floor/ceil box around q, radius 1
-    adds one more layer."""
-    v0 = grid.first_rad
-    f = (q - v0) / grid.step_rad
-    lo = np.maximum(np.floor(f + 1e-9).astype(np.int64) - radius, 0)
-    hi = np.minimum(np.ceil(f - 1e-9).astype(np.int64) + radius, np.array(grid.shape) - 1)
-    # the box's indices in C order (np.indices: cheaper than a meshgrid of the axes)
-    idx = np.indices(np.maximum(hi - lo + 1, 0)).reshape(len(q), -1).T + lo
-    d = np.linalg.norm(grid.config_rad(idx) - q, axis=1)
-    return idx[np.argsort(d, kind="stable")]
-
-
 def _snap_chunks(grid, blocked, q, tries: int = 6):
-    """``snap``'s batches of free grid indices (each non-empty), in the order it checks them."""
+    """``snap``'s batches of free grid indices (each non-empty), in the order it checks them:
+    the floor/ceil box around q, then the box grown by one grid layer, each nearest first
+    (``JointGrid.free_near``, C++)."""
     for radius in (0, 1):
-        if radius == 1 and not snappable(grid, blocked, q)[0]:
-            return                      # every cell within reach is blocked
-        free = _snap_options(grid, q, radius)
-        free = free[~blocked[tuple(free.T)]]
+        free = grid.core.free_near(q, grid.step_rad, radius, blocked)
         chunks = ((0, 1), (1, tries)) + (((tries, len(free)),) if radius == 1 else ())
         for lo, hi in chunks:
             if len(free[lo:hi]):
@@ -212,20 +198,6 @@ def _choice(grid, q, g, dis=float("nan"), candidates=None, candidate_dis=None) -
                           candidate_dis=candidate_dis)
 
 
-def snappable(grid, blocked, qs) -> np.ndarray:
-    """bool (M,): whether each configuration has a free grid point within ``snap``'s reach
-    (the floor/ceil box around it and one more layer); ``snap`` fails for the others."""
-    v0 = grid.first_rad
-    f = (np.atleast_2d(qs) - v0) / grid.step_rad
-    top = np.array(grid.shape) - 1
-    a, b = np.floor(f + 1e-9).astype(np.int64), np.ceil(f - 1e-9).astype(np.int64)
-    boxes = [(np.maximum(a - r, 0).tolist(), (np.minimum(b + r, top) + 1).tolist()) for r in (0, 1)]
-    # slices of at most 2, then 4 cells an axis per configuration (the floor/ceil box has a
-    # free cell mostly): cheaper than gathering the boxes' cells for all configurations at once
-    return np.array([any(not blocked[tuple(map(slice, lo[k], hi[k]))].all() for lo, hi in boxes)
-                     for k in range(len(f))], dtype=bool).reshape(len(f))
-
-
 EQ1_TIE_M = 1e-9    # m: Eq. (1) values this close are a tie (choose_configuration breaks it)
 
 
@@ -255,7 +227,7 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     candidates: (M, 5) solutions with the preferred roll q5 = q5_values[0] (None: the last
     joint is not a free roll; candidates are used as they are). Pass 1 ranks all
     candidates by Eq. (1) (cheap: the links' axis segments), drops those with no free grid
-    point to snap to (``snappable``: the database screens them, no exact check), and
+    point within ``snap``'s reach (the database screens them, no exact check), and
     checks the rest exactly in that order (ties within EQ1_TIE_M to the candidate nearest
     ``prefer`` in joint space, the goal's to the chosen start; else in the candidates'
     order), one at a time, until one is free and snaps: the same choice as checking them
@@ -300,8 +272,8 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
 
 
 def _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, max_snaps):
-    """Pass 1: the candidates ``order`` in turn, each that has a free grid point in reach
-    (``snappable``, asked of the candidates reached only) checked exactly; the first free
+    """Pass 1: the candidates ``order`` in turn, each that has a free grid point within
+    ``snap``'s reach (asked of the candidates reached only) checked exactly; the first free
     one that snaps is (i, its grid index, free). Otherwise (None, None, free), where free
     marks the candidates found free (all of them checked when none is, so that "collides"
     can be told from "cannot snap")."""
@@ -336,7 +308,7 @@ def _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, m
             continue
         chunks = _snap_chunks(grid, blocked, q)
         first = next(chunks, None)
-        if first is None:               # not ``snappable``: left unchecked
+        if first is None:               # no free grid point in reach: left unchecked
             continue
         unchecked[i] = False
         free[i], g = _free_and_snap(grid, checker, q, first, chunks, max_step_rad, screened=screen)
