@@ -19,6 +19,7 @@
 #include "geometry.h"
 #include "kinematics.h"
 #include "mesh.h"
+#include "threads.h"
 
 namespace armdb::pyb {
 
@@ -75,7 +76,7 @@ inline VoxelGrid make_vox(Arr<double> origin, double edge, std::array<int, 3> sh
 // Run f(i) for i in [0, N) over `threads` threads (0 = hardware concurrency).
 template <class F>
 void parallel_for(int64_t N, int threads, F f) {
-  int T = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  int T = threads > 0 ? threads : hardware_threads();
   T = int(std::min<int64_t>(T, std::max<int64_t>(1, N / 64)));
   if (T <= 1) {
     for (int64_t i = 0; i < N; ++i) f(i);
@@ -94,7 +95,7 @@ void parallel_for(int64_t N, int threads, F f) {
 // parallel_for with one D (scratch) per thread: f(i, d).
 template <class D, class F>
 void parallel_for_data(int64_t N, int threads, F f) {
-  int T = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  int T = threads > 0 ? threads : hardware_threads();
   T = int(std::min<int64_t>(T, std::max<int64_t>(1, N / 64)));
   std::atomic<int64_t> next{0};
   auto work = [&] {

@@ -10,6 +10,7 @@
 
 #include "geometry.h"
 #include "mesh.h"
+#include "threads.h"
 
 namespace armdb {
 
@@ -986,7 +987,7 @@ void Certifier::release(std::unique_ptr<CertScratch> w) const {
 
 void certify_tasks(const Certifier& c, const CertSettings& s, int64_t N, int threads, int64_t per_thread,
                    const std::function<void(int64_t, CertScratch&)>& f) {
-  int T = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  int T = threads > 0 ? threads : hardware_threads();
   T = int(std::min<int64_t>(T, (N + per_thread - 1) / std::max<int64_t>(per_thread, 1)));
   if (T <= 1) {
     auto w = c.acquire(s.max_depth);
