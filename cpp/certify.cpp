@@ -54,6 +54,10 @@ Part coarse(const Part& p) {
   return c;
 }
 
+// |(x, y)|: std::hypot's overflow care costs several times the two products, and the
+// certifier's lengths are metres. Its GJK asks the cylinders' supports at every step.
+inline double norm2(double x, double y) { return std::sqrt(x * x + y * y); }
+
 double support(const Part& p, const Vector3d& v) {
   const Vector3d l = p.T.linear().transpose() * v;
   const Vector3d& s = p.size;
@@ -61,7 +65,7 @@ double support(const Part& p, const Vector3d& v) {
   switch (p.kind) {
     case SPHERE: return h + s[0] * v.norm();
     case BOX: return h + 0.5 * (s[0] * std::abs(l[0]) + s[1] * std::abs(l[1]) + s[2] * std::abs(l[2]));
-    case CYLINDER: return h + 0.5 * s[1] * std::abs(l[2]) + s[0] * std::hypot(l[0], l[1]);
+    case CYLINDER: return h + 0.5 * s[1] * std::abs(l[2]) + s[0] * norm2(l[0], l[1]);
     default: {
       double m = -kInf;
       for (const auto& x : p.verts()) m = std::max(m, x.dot(l));
@@ -92,7 +96,7 @@ Vector3d project(const Part& p, const Vector3d& x) {
     l = l.cwiseMax(-0.5 * s).cwiseMin(0.5 * s);
   } else {
     l.z() = std::clamp(l.z(), -0.5 * s[1], 0.5 * s[1]);
-    const double n = std::hypot(l.x(), l.y());
+    const double n = norm2(l.x(), l.y());
     if (n > s[0]) l.x() *= s[0] / n, l.y() *= s[0] / n;
   }
   return p.T * l;
@@ -203,7 +207,7 @@ Vector3d support_point(const Part& p, const Vector3d& v, int* at = nullptr) {
       x = Vector3d(std::copysign(0.5 * s[0], l[0]), std::copysign(0.5 * s[1], l[1]), std::copysign(0.5 * s[2], l[2]));
       break;
     case CYLINDER: {
-      const double r = std::hypot(l[0], l[1]);
+      const double r = norm2(l[0], l[1]);
       x = Vector3d(r > 0 ? s[0] * l[0] / r : 0.0, r > 0 ? s[0] * l[1] / r : 0.0, std::copysign(0.5 * s[1], l[2]));
       break;
     }
