@@ -1,4 +1,5 @@
-// armdb._core bindings: the decoded-chunk cache of the database reader and Fletcher-32.
+// armdb._core bindings: the database reader's row stores (the decoded-chunk cache, the mapped
+// plain dataset; the same row operations on both) and Fletcher-32.
 #include <algorithm>
 #include <atomic>
 #include <thread>
@@ -21,41 +22,15 @@ void check_rows(const Arr<int64_t>& a, const Arr<int64_t>& b) {
   if (a.ndim() != 1 || b.ndim() != 1 || a.size() != b.size()) throw std::invalid_argument("a, b: 1-D, same length");
 }
 
-}  // namespace
-
-void bind_chunks(py::module_& m) {
-  py::class_<ChunkCache>(m, "ChunkCache",
-                         "Decoded chunks of a 1-D uint32 dataset, kept; decodes chunks stored with the "
-                         "filters shuffle, deflate, fletcher32.")
-      .def(py::init<int64_t, int64_t>(), py::arg("n"), py::arg("chunk"))
-      .def_property_readonly("n_chunks", &ChunkCache::n_chunks)
-      .def_property_readonly("chunk", &ChunkCache::chunk)
-      .def("missing", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
+// The row operations every store has (RowOps, plus missing and nbytes), bound alike.
+template <class C>
+void bind_row_ops(py::class_<C>& cls) {
+  cls.def("missing", [](const C& c, Arr<int64_t> a, Arr<int64_t> b) {
         check_rows(a, b);
         return to_numpy(c.missing(a.data(), b.data(), size_t(a.size())));
-      }, "Chunks the rows [a, b) touch that are not decoded yet.")
-      .def("decode", [](ChunkCache& c, std::vector<int64_t> ks, std::vector<py::bytes> raws, int threads) {
-        std::vector<std::pair<const uint8_t*, size_t>> raw;
-        for (auto& b : raws) {          // raws keeps the bytes alive while the GIL is released
-          char* p;
-          Py_ssize_t n;
-          if (PyBytes_AsStringAndSize(b.ptr(), &p, &n) != 0) throw py::error_already_set();
-          raw.emplace_back(reinterpret_cast<const uint8_t*>(p), size_t(n));
-        }
-        std::vector<std::string> why;
-        std::vector<int64_t> failed;
-        {
-          py::gil_scoped_release nogil;
-          failed = c.decode(ks, raw, threads, &why);
-        }
-        return py::make_tuple(to_numpy(std::move(failed)), why);
-      }, py::arg("chunks"), py::arg("raw"), py::arg("threads") = 2,
-      "Decode chunks from their stored bytes; returns (failed chunks, reasons).")
-      .def("put", [](ChunkCache& c, int64_t k, Arr<uint32_t> v) {
-        if (v.ndim() != 1) throw std::invalid_argument("v: 1-D");
-        c.put(k, v.data(), v.size());
-      }, "Chunk k, decoded elsewhere (libhdf5).")
-      .def("gather", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
+      }, "Chunks the rows [a, b) touch that are not in memory yet (ascending).")
+      .def_property_readonly("nbytes", &C::nbytes, "Bytes of decoded chunks held.")
+      .def("gather", [](const C& c, Arr<int64_t> a, Arr<int64_t> b) {
         check_rows(a, b);
         int64_t total = 0;
         for (py::ssize_t i = 0; i < a.size(); ++i) total += std::max<int64_t>(0, b.data()[i] - a.data()[i]);
@@ -63,8 +38,7 @@ void bind_chunks(py::module_& m) {
         c.gather(a.data(), b.data(), size_t(a.size()), out.mutable_data());
         return out;
       }, "The rows' elements [a[i], b[i]), concatenated.")
-      .def("loaded", [](const ChunkCache& c) { return to_numpy(c.loaded()); })
-      .def("mark", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b, py::array out, int64_t span) {
+      .def("mark", [](const C& c, Arr<int64_t> a, Arr<int64_t> b, py::array out, int64_t span) {
         check_rows(a, b);
         if (!out.dtype().is(py::dtype::of<bool>()) || !(out.flags() & py::array::c_style) || !out.writeable())
           throw std::invalid_argument("out: a writeable C-contiguous bool array");
@@ -73,7 +47,7 @@ void bind_chunks(py::module_& m) {
         return c.mark(a.data(), b.data(), size_t(a.size()), o, int64_t(out.size()), span);
       }, py::arg("a"), py::arg("b"), py::arg("out"), py::arg("span") = 1,
       "Set out[id*span : id*span+span] for every id of the rows [a, b); False if an id is out of range.")
-      .def("count", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b, int delta, bool layer23,
+      .def("count", [](const C& c, Arr<int64_t> a, Arr<int64_t> b, int delta, bool layer23,
                        py::array c45, py::array c23, py::array scqd, py::array blocked) {
         check_rows(a, b);
         auto want = [](const py::array& x, bool i32, const char* what) {
@@ -96,7 +70,7 @@ void bind_chunks(py::module_& m) {
       py::arg("scqd"), py::arg("blocked"),
       "Add delta to the per-configuration counts of the rows [a, b) (layer23: c23, else c45) and update blocked "
       "= c45 > 0 | c23 > 0 (over each span) | scqd where a count changed; False if an id is out of range.")
-      .def("mark_groups", [](const ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b, Arr<int64_t> groups, py::array out,
+      .def("mark_groups", [](const C& c, Arr<int64_t> a, Arr<int64_t> b, Arr<int64_t> groups, py::array out,
                              int64_t span, int threads) {
         check_rows(a, b);
         if (!out.dtype().is(py::dtype::of<bool>()) || !(out.flags() & py::array::c_style) || !out.writeable() ||
@@ -135,12 +109,54 @@ void bind_chunks(py::module_& m) {
         return bool(ok);
       }, py::arg("a"), py::arg("b"), py::arg("groups"), py::arg("out"), py::arg("span") = 1, py::arg("threads") = 1,
       "mark() per group: the rows [groups[g], groups[g + 1]) into out[g], the groups shared among up to "
-      "`threads` threads (one per 2^17 ids at most); False if an id is out of range.")
-      .def_property_readonly("nbytes", &ChunkCache::nbytes)
+      "`threads` threads (one per 2^17 ids at most); False if an id is out of range.");
+}
+
+}  // namespace
+
+void bind_chunks(py::module_& m) {
+  py::class_<ChunkCache> cache(m, "ChunkCache",
+                               "Decoded chunks of a 1-D uint32 dataset, kept; decodes chunks stored with the "
+                               "filters shuffle, deflate, fletcher32.");
+  cache.def(py::init<int64_t, int64_t>(), py::arg("n"), py::arg("chunk"))
+      .def_property_readonly("n_chunks", &ChunkCache::n_chunks)
+      .def_property_readonly("chunk", &ChunkCache::chunk)
+      .def("decode", [](ChunkCache& c, std::vector<int64_t> ks, std::vector<py::bytes> raws, int threads) {
+        std::vector<std::pair<const uint8_t*, size_t>> raw;
+        for (auto& b : raws) {          // raws keeps the bytes alive while the GIL is released
+          char* p;
+          Py_ssize_t n;
+          if (PyBytes_AsStringAndSize(b.ptr(), &p, &n) != 0) throw py::error_already_set();
+          raw.emplace_back(reinterpret_cast<const uint8_t*>(p), size_t(n));
+        }
+        std::vector<std::string> why;
+        std::vector<int64_t> failed;
+        {
+          py::gil_scoped_release nogil;
+          failed = c.decode(ks, raw, threads, &why);
+        }
+        return py::make_tuple(to_numpy(std::move(failed)), why);
+      }, py::arg("chunks"), py::arg("raw"), py::arg("threads") = 2,
+      "Decode chunks from their stored bytes; returns (failed chunks, reasons).")
+      .def("put", [](ChunkCache& c, int64_t k, Arr<uint32_t> v) {
+        if (v.ndim() != 1) throw std::invalid_argument("v: 1-D");
+        c.put(k, v.data(), v.size());
+      }, "Chunk k, decoded elsewhere (libhdf5).")
+      .def("loaded", [](const ChunkCache& c) { return to_numpy(c.loaded()); })
       .def("retain", [](ChunkCache& c, Arr<int64_t> a, Arr<int64_t> b) {
         check_rows(a, b);
         c.retain(a.data(), b.data(), size_t(a.size()));
       }, "Drop the decoded chunks the rows [a, b) do not touch.");
+  bind_row_ops(cache);
+  py::class_<MappedRows> mapped(m, "MappedRows",
+                                "A contiguous, unfiltered little-endian uint32 dataset read in place from a "
+                                "read-only memory map of its file; the row operations of ChunkCache, none missing.");
+  mapped.def(py::init<std::string, int64_t, int64_t>(), py::arg("path"), py::arg("offset"), py::arg("n"),
+             "n elements at byte offset (a multiple of 4) of the file; ValueError if they are not within it, "
+             "RuntimeError if it cannot be opened or mapped.")
+      .def("close", &MappedRows::close, "Unmap (later reads raise RuntimeError).")
+      .def_property_readonly("closed", &MappedRows::closed);
+  bind_row_ops(mapped);
   m.def("fletcher32", [](py::bytes b) {
     std::string s = b;
     return fletcher32(reinterpret_cast<const uint8_t*>(s.data()), s.size());

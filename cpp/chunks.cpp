@@ -1,9 +1,14 @@
 #include "chunks.h"
 
+#include <fcntl.h>
 #include <libdeflate.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <cstring>
 #include <stdexcept>
 #include <thread>
@@ -47,6 +52,11 @@ bool ChunkCache::each_piece(const int64_t* a, const int64_t* b, size_t m, F f) c
     }
   }
   return true;
+}
+
+template <class F>
+bool ChunkCache::each_run(const int64_t* a, const int64_t* b, size_t m, F f) const {
+  return each_piece(a, b, m, [&](int64_t c, int64_t o, int64_t len) { return f(at(c, o), len); });
 }
 
 const uint32_t* ChunkCache::at(int64_t c, int64_t o) const {
@@ -143,54 +153,6 @@ void ChunkCache::put(int64_t k, const uint32_t* v, int64_t len) {
   data_[k] = std::move(p);
 }
 
-void ChunkCache::gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* out) const {
-  each_piece(a, b, m, [&](int64_t c, int64_t o, int64_t len) {
-    std::memcpy(out, at(c, o), size_t(len) * 4);
-    out += len;
-    return true;
-  });
-}
-
-bool ChunkCache::mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out,
-                      int64_t span) const {
-  if (span <= 0) throw std::invalid_argument("ChunkCache: span must be positive");
-  const uint64_t n_ids = uint64_t(n_out / span);
-  return each_piece(a, b, m, [&](int64_t c, int64_t o, int64_t len) {
-    const uint32_t* v = at(c, o);
-    for (int64_t j = 0; j < len; ++j) {
-      if (v[j] >= n_ids) return false;
-      if (span == 1)
-        out[v[j]] = 1;
-      else
-        std::memset(out + int64_t(v[j]) * span, 1, size_t(span));
-    }
-    return true;
-  });
-}
-
-bool ChunkCache::count(const int64_t* a, const int64_t* b, size_t m, int delta, bool layer23, CountState& s) const {
-  if (s.span <= 0 || s.n45 != s.n23 * s.span) throw std::invalid_argument("ChunkCache: inconsistent count sizes");
-  const uint64_t n = uint64_t(layer23 ? s.n23 : s.n45);
-  return each_piece(a, b, m, [&](int64_t c, int64_t o, int64_t len) {
-    const uint32_t* v = at(c, o);
-    for (int64_t j = 0; j < len; ++j) {
-      const uint32_t id = v[j];
-      if (id >= n) return false;
-      if (!layer23) {
-        s.c45[id] += delta;
-        s.blocked[id] = s.c45[id] > 0 || s.c23[id / s.span] > 0 || s.scqd[id];
-        continue;
-      }
-      const bool was = s.c23[id] > 0;
-      s.c23[id] += delta;
-      if (was == (s.c23[id] > 0)) continue;
-      for (int64_t x = int64_t(id) * s.span, e = x + s.span; x < e; ++x)
-        s.blocked[x] = !was || s.c45[x] > 0 || s.scqd[x];
-    }
-    return true;
-  });
-}
-
 void ChunkCache::retain(const int64_t* a, const int64_t* b, size_t m) {
   std::vector<char> keep(data_.size(), 0);
   each_piece(a, b, m, [&](int64_t c, int64_t, int64_t) {
@@ -210,5 +172,100 @@ std::vector<int64_t> ChunkCache::loaded() const {
     if (data_[k]) out.push_back(k);
   return out;
 }
+
+template <class S>
+void RowOps<S>::gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* out) const {
+  self().each_run(a, b, m, [&](const uint32_t* v, int64_t len) {
+    std::memcpy(out, v, size_t(len) * 4);
+    out += len;
+    return true;
+  });
+}
+
+template <class S>
+bool RowOps<S>::mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out, int64_t span) const {
+  if (span <= 0) throw std::invalid_argument("mark: span must be positive");
+  const uint64_t n_ids = uint64_t(n_out / span);
+  return self().each_run(a, b, m, [&](const uint32_t* v, int64_t len) {
+    for (int64_t j = 0; j < len; ++j) {
+      if (v[j] >= n_ids) return false;
+      if (span == 1)
+        out[v[j]] = 1;
+      else
+        std::memset(out + int64_t(v[j]) * span, 1, size_t(span));
+    }
+    return true;
+  });
+}
+
+template <class S>
+bool RowOps<S>::count(const int64_t* a, const int64_t* b, size_t m, int delta, bool layer23, CountState& s) const {
+  if (s.span <= 0 || s.n45 != s.n23 * s.span) throw std::invalid_argument("count: inconsistent count sizes");
+  const uint64_t n = uint64_t(layer23 ? s.n23 : s.n45);
+  return self().each_run(a, b, m, [&](const uint32_t* v, int64_t len) {
+    for (int64_t j = 0; j < len; ++j) {
+      const uint32_t id = v[j];
+      if (id >= n) return false;
+      if (!layer23) {
+        s.c45[id] += delta;
+        s.blocked[id] = s.c45[id] > 0 || s.c23[id / s.span] > 0 || s.scqd[id];
+        continue;
+      }
+      const bool was = s.c23[id] > 0;
+      s.c23[id] += delta;
+      if (was == (s.c23[id] > 0)) continue;
+      for (int64_t x = int64_t(id) * s.span, e = x + s.span; x < e; ++x)
+        s.blocked[x] = !was || s.c45[x] > 0 || s.scqd[x];
+    }
+    return true;
+  });
+}
+
+MappedRows::MappedRows(const std::string& path, int64_t offset, int64_t n) : n_(n) {
+  if (n <= 0 || offset < 0 || offset % 4) throw std::invalid_argument("MappedRows: bad offset or size");
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw std::runtime_error("cannot open " + path + " (" + std::strerror(errno) + ")");
+  struct stat st;
+  const bool sized = ::fstat(fd, &st) == 0;
+  if (!sized || offset > int64_t(st.st_size) || n > (int64_t(st.st_size) - offset) / 4) {
+    ::close(fd);
+    throw std::invalid_argument(sized ? "MappedRows: the dataset's bytes lie past the end of the file"
+                                      : "MappedRows: cannot stat the file");
+  }
+  const int64_t page = ::sysconf(_SC_PAGESIZE), start = offset / page * page;
+  map_len_ = size_t(offset + n * 4 - start);
+  void* p = ::mmap(nullptr, map_len_, PROT_READ, MAP_SHARED, fd, off_t(start));
+  const int err = errno;
+  ::close(fd);                  // the map keeps the file
+  if (p == MAP_FAILED) throw std::runtime_error(std::string("cannot map ") + path + " (" + std::strerror(err) + ")");
+  map_ = p;
+  ids_ = reinterpret_cast<const uint32_t*>(static_cast<const char*>(p) + (offset - start));
+}
+
+MappedRows::~MappedRows() { close(); }
+
+void MappedRows::close() {
+  if (map_) ::munmap(map_, map_len_);
+  map_ = nullptr;
+  ids_ = nullptr;
+}
+
+template <class F>
+bool MappedRows::each_run(const int64_t* a, const int64_t* b, size_t m, F f) const {
+  if (!ids_) throw std::logic_error("MappedRows: read after close");
+  for (size_t i = 0; i < m; ++i) {
+    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("MappedRows: row out of range");
+    if (b[i] > a[i] && !f(ids_ + a[i], b[i] - a[i])) return false;
+  }
+  return true;
+}
+
+std::vector<int64_t> MappedRows::missing(const int64_t* a, const int64_t* b, size_t m) const {
+  each_run(a, b, m, [](const uint32_t*, int64_t) { return true; });   // rows in range, map open
+  return {};
+}
+
+template class RowOps<ChunkCache>;
+template class RowOps<MappedRows>;
 
 }  // namespace armdb

@@ -1,8 +1,12 @@
-// Decoded chunks of one 1-D uint32 HDF5 dataset, kept for later reads. Chunks written with
-// the filters shuffle, deflate and fletcher32 (store.py's _put) are decoded here from their
-// stored bytes (h5py's read_direct_chunk), on several threads and with libdeflate; libhdf5's
-// own reads cost more in per-hyperslab, per-chunk bookkeeping than in inflating. Chunks can
-// also be handed in decoded (libhdf5's reads, for chunks this decoder does not take).
+// The database reader's stores of one 1-D uint32 HDF5 dataset (a layer's ids), both with
+// the row operations of RowOps:
+// - ChunkCache: decoded chunks, kept for later reads. Chunks written with the filters
+//   shuffle, deflate and fletcher32 (store.py's _put) are decoded here from their stored
+//   bytes (h5py's read_direct_chunk), on several threads and with libdeflate; libhdf5's own
+//   reads cost more in per-hyperslab, per-chunk bookkeeping than in inflating. Chunks can
+//   also be handed in decoded (libhdf5's reads, for chunks this decoder does not take).
+// - MappedRows: a contiguous, unfiltered little-endian dataset (storage "plain") read in
+//   place from a read-only memory map of the file: no copy, no decode.
 #pragma once
 
 #include <cstdint>
@@ -28,7 +32,28 @@ struct CountState {
   uint8_t* blocked;      // n45
 };
 
-class ChunkCache {
+// The operations on rows [a[i], b[i]) of ids, for a store S providing
+// each_run(a, b, m, f): f(const uint32_t* ids, int64_t len) over the rows' runs in order,
+// stopping (false) when f returns false; std::invalid_argument for a row out of range.
+template <class S>
+class RowOps {
+ public:
+  // The rows' elements, concatenated.
+  void gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* out) const;
+  // Set out[id * span, id * span + span) to 1 for every element id of the rows. False (out
+  // partly set) if an id is out of range.
+  bool mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out, int64_t span) const;
+  // Add delta to the counts of every id of the rows (layer23: s.c23, else s.c45) and bring
+  // s.blocked up to date where a count changed. False (counts partly updated) if an id is
+  // out of range.
+  bool count(const int64_t* a, const int64_t* b, size_t m, int delta, bool layer23, CountState& s) const;
+
+ private:
+  const S& self() const { return static_cast<const S&>(*this); }
+};
+
+// Every chunk the rows of a RowOps call touch must be decoded.
+class ChunkCache : public RowOps<ChunkCache> {
  public:
   // n: the dataset's elements; chunk: elements per chunk.
   ChunkCache(int64_t n, int64_t chunk);
@@ -43,20 +68,13 @@ class ChunkCache {
                               int threads, std::vector<std::string>* why);
   // Chunk k decoded elsewhere: `len` elements (a whole chunk, or what is left of the dataset).
   void put(int64_t k, const uint32_t* v, int64_t len);
-  // The rows' elements, concatenated; every chunk they touch must be decoded.
-  void gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* out) const;
   std::vector<int64_t> loaded() const;
-  // Set out[id * span, id * span + span) to 1 for every element id of the rows [a[i], b[i]);
-  // every chunk they touch must be decoded. False (out partly set) if an id is out of range.
-  bool mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out, int64_t span) const;
-  // Add delta to the counts of every id of the rows [a[i], b[i]) (layer23: s.c23, else
-  // s.c45) and bring s.blocked up to date where a count changed; every chunk they touch
-  // must be decoded. False (counts partly updated) if an id is out of range.
-  bool count(const int64_t* a, const int64_t* b, size_t m, int delta, bool layer23, CountState& s) const;
   // Bytes held by decoded chunks.
   int64_t nbytes() const { return n_loaded_ * chunk_ * 4; }
   // Drop every decoded chunk except those the rows [a[i], b[i]) touch.
   void retain(const int64_t* a, const int64_t* b, size_t m);
+  template <class F>
+  bool each_run(const int64_t* a, const int64_t* b, size_t m, F f) const;
 
  private:
   bool decode_one(int64_t k, const uint8_t* raw, size_t size, std::vector<uint8_t>& buf, void* inflater,
@@ -67,6 +85,34 @@ class ChunkCache {
   int64_t n_, chunk_;
   std::vector<std::unique_ptr<uint32_t[]>> data_;
   int64_t n_loaded_ = 0;
+};
+
+// The map is read-only. A file replaced by rename (armdb writes files so) leaves the map on
+// the old file; one truncated in place while mapped would fault (SIGBUS) on reading.
+class MappedRows : public RowOps<MappedRows> {
+ public:
+  // n little-endian uint32 at byte `offset` (a multiple of 4) of the file at `path`.
+  // std::invalid_argument if the range is not within the file, std::runtime_error if the
+  // file cannot be opened or mapped; the file descriptor is closed before returning.
+  MappedRows(const std::string& path, int64_t offset, int64_t n);
+  ~MappedRows();
+  MappedRows(const MappedRows&) = delete;
+  MappedRows& operator=(const MappedRows&) = delete;
+  // Unmap (idempotent); a later read throws std::logic_error.
+  void close();
+  bool closed() const { return map_ == nullptr; }
+  // The interface of ChunkCache: every row is in memory, so none is missing ...
+  std::vector<int64_t> missing(const int64_t* a, const int64_t* b, size_t m) const;
+  // ... and no decoded bytes are held (the rows are the page cache's).
+  int64_t nbytes() const { return 0; }
+  template <class F>
+  bool each_run(const int64_t* a, const int64_t* b, size_t m, F f) const;
+
+ private:
+  int64_t n_;
+  void* map_ = nullptr;
+  size_t map_len_ = 0;
+  const uint32_t* ids_ = nullptr;
 };
 
 }  // namespace armdb

@@ -58,10 +58,15 @@ def _stored_robot(path):
                    "into (q1-slice: joint 1's symmetry, a fraction of the size and build time). "
                    "Default: q1-slice for grids finer than step 20 / voxel 20 when joint 1 turns every moving "
                    "body, else full.")
+@click.option("--storage", default="deflate", metavar="deflate|plain",
+              help="How the OCQD ids are stored: deflate (compressed chunks, each checksummed; decoded per "
+                   "query) or plain (uncompressed, read in place from a memory map: a query's first extraction "
+                   "is about 5 times as fast, the file about 7 times the size: 214 MB instead of 32 MB at step 20 / voxel 20; "
+                   "and damage to the ids shows only in `armdb info`'s checksum check or as an id beyond the grid).")
 @robot_options
 @click.option("--force", is_flag=True, help="Overwrite an existing file even if it is not this robot's database.")
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, layout, robot, force, quiet):
+def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, layout, storage, robot, force, quiet):
     """Build the obstacle (OCQD) and self-collision (SCQD) databases into one HDF5 file.
 
     Tasks finished by a --resume, --workers or --scheduler build are kept as shards in
@@ -77,7 +82,7 @@ def build_cmd(step, voxel, out, scheme, threads, workers, scheduler, resume, lay
     robot = robot.load()
     t0 = time.perf_counter()
     rep = build(robot, step, voxel, out, scheme=scheme, threads=threads, progress=not quiet, force=force,
-                workers=workers, scheduler=scheduler, resume=resume, layout=layout)
+                workers=workers, scheduler=scheduler, resume=resume, layout=layout, storage=storage)
     path = rep.path
     extra = f"; {rep.reused} of {rep.n_tasks} tasks reused from shards" if rep.reused else ""
     click.echo(f"wrote {path} ({Path(path).stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.2f} s{extra}")
@@ -91,6 +96,12 @@ def _layout_line(db) -> str:
     scqd = "for that slice (q1-invariant)" if lay.scqd_invariant else "for every configuration"
     return (f"q1-slice (the OCQD of q1 = {q1:g} deg, index {lay.slice}; queries turn the obstacles into it; "
             f"SCQD {scqd})")
+
+
+def _reader(db, layer) -> str:
+    if db.mapped[layer]:
+        return "mapped by armdb"
+    return "decoded by armdb" if db.decodes[layer] else "read through libhdf5"
 
 
 def _echo_model(robot):
@@ -130,6 +141,7 @@ def info_cmd(path, robot, no_verify):
         _echo_model(robot)
         click.echo(f"scheme      {a['scheme']}, built in {a['build_seconds']:.2f} s")
         click.echo(f"layout      {_layout_line(db)}")
+        click.echo(f"storage     {a.get('storage', 'deflate')} (OCQD ids)")
         click.echo(f"joint grid  step {g.step_deg:g} deg, shape {g.shape} = {g.size:,} configurations")
         for i, vals in enumerate(g.values_deg):
             click.echo(f"  q{i + 1}        {vals[0]:g} .. {vals[-1]:g} deg ({len(vals)} values)")
@@ -144,7 +156,7 @@ def info_cmd(path, robot, no_verify):
             rows = int(((ip[1:] - ip[:-1]) > 0).sum())
             click.echo(f"{name:11s} {ids.shape[0]:,} entries in {rows:,} non-empty voxel rows, "
                        f"{ids.id.get_storage_size() / 1e6:.2f} MB stored ({ids.compression or 'none'}; rows "
-                       f"{'decoded by armdb' if db.decodes[name] else 'read through libhdf5'})")
+                       f"{_reader(db, name)})")
         if not no_verify:
             status = verify_checksums(f)
             bad = {k: s for k, s in status.items() if s != "ok"}

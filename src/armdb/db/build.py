@@ -38,7 +38,7 @@ from ..progress import Progress
 from .distributed import check_scheduler, run_on_cluster
 from .interrupt import Interrupt, hold_tasks, interruptible, trace
 from .shards import BuildSpec, ShardDir, ShardPart, check_shard, write_shard
-from .store import MemoryPart, file_attr, file_urdf_sha, write_database, write_database_parts
+from .store import MemoryPart, check_storage, file_attr, file_urdf_sha, write_database, write_database_parts
 from .symmetry import slice_applies
 from .tasks import SCHEMES, Layout, raster_task, self_task, voxel_sets
 
@@ -149,7 +149,7 @@ def build_database(robot, step_deg: float = 20, voxel_mm: float = 20, out: str |
                    **kw) -> Path:
     """Build the OCQD and SCQD of ``robot`` and write them to ``out`` (default: the cache).
 
-    Keywords of ``build``: workers, scheduler, resume, memory_budget, voxel_order, layout, slice_index."""
+    Keywords of ``build``: workers, scheduler, resume, memory_budget, voxel_order, layout, slice_index, storage."""
     return build(robot, step_deg, voxel_mm, out, scheme, threads, progress, force, **kw).path
 
 
@@ -157,7 +157,7 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
           scheme: str = "raster", threads: int = 0, progress: bool = True, force: bool = False,
           workers: int = 0, scheduler: str | None = None, resume: bool = False,
           memory_budget: int | None = None, voxel_order: str = "morton", layout: str | None = None,
-          slice_index: int | None = None) -> BuildReport:
+          slice_index: int | None = None, storage: str = "deflate") -> BuildReport:
     """``build_database`` with a report. workers > 0: a local Dask cluster of that many
     processes; scheduler: the address of an existing Dask scheduler; resume: build through
     shards and reuse the valid ones already there; memory_budget: bytes of task results
@@ -165,7 +165,8 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
     voxel_order: "morton" (default) or "xyz", the x-major ids of format armdb.db/1 (for
     comparisons: the file is still written in the current format); layout: "full" or
     "q1-slice" (tasks.Layout; slice_index: the q1 index stored, default the middle one;
-    layout None: ``default_layout``)."""
+    layout None: ``default_layout``); storage: of the OCQD ids, "deflate" (compressed) or
+    "plain" (uncompressed, read from a memory map: store.py)."""
     layout = layout or default_layout(robot, step_deg, voxel_mm)
     grid = JointGrid.for_robot(robot, step_deg)
     voxels = VoxelGrid.for_robot(robot, voxel_mm, voxel_order)
@@ -176,6 +177,7 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
         raise DatabaseError("--workers and --scheduler build with Morton voxel ids only")
     if scheme not in SCHEMES:
         raise DatabaseError(f"--scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
+    check_storage(storage)
     if workers is None or workers < 0:
         raise DatabaseError(f"--workers must be >= 0, got {workers}")
     if workers and scheduler:
@@ -194,10 +196,11 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
                 intr.check()
             except Interrupted as e:
                 raise Interrupted(f"{e}; nothing was kept (voxel-centric schemes build in memory)") from None
-            write_database(path, robot, grid, voxels, l23, l45, scqd, scheme, time.perf_counter() - t0)
+            write_database(path, robot, grid, voxels, l23, l45, scqd, scheme, time.perf_counter() - t0, storage)
             return BuildReport(path, seconds=time.perf_counter() - t0)
         job = _Job(robot, grid, voxels, voxel_mm, path, _threads(threads), progress, workers, scheduler, resume,
-                   memory_budget_default(lay.kind) if memory_budget is None else memory_budget, t0, intr, lay)
+                   memory_budget_default(lay.kind) if memory_budget is None else memory_budget, t0, intr, lay,
+                   storage)
         rep = _build_raster(job)
     rep.seconds = time.perf_counter() - t0
     return rep
@@ -247,6 +250,7 @@ class _Job:
     t0: float
     intr: Interrupt
     layout: Layout
+    storage: str
 
     @property
     def n_tasks(self) -> int:
@@ -405,7 +409,7 @@ def _assemble(job: _Job, parts) -> None:
 
     job.intr.check()
     write_database_parts(job.path, job.robot, job.grid, job.voxels, parts, "raster", time.perf_counter() - job.t0,
-                         on_block=block, before_commit=check, layout=job.layout)
+                         on_block=block, before_commit=check, layout=job.layout, storage=job.storage)
 
 
 def _discard_stale_shards(path: Path) -> None:
@@ -511,8 +515,10 @@ def check_target(path: Path, robot, force: bool) -> None:
             raise DatabaseError(f"{path}: is not writable")
 
 
-def ensure_db(robot, step_deg: float = 20, voxel_mm: float = 20, progress: bool = True, threads: int = 0) -> Path:
-    """The cached database for these parameters (the default layout), built on first use, and
+def ensure_db(robot, step_deg: float = 20, voxel_mm: float = 20, progress: bool = True, threads: int = 0,
+              storage: str = "deflate") -> Path:
+    """The cached database for these parameters (the default layout), built on first use
+    (storage: of a file built here; a cached file of either storage is used as it is), and
     built again when the cached file has x-major voxel ids (format armdb.db/1: it stays
     readable, but reads slower)."""
     path = default_db_path(robot, step_deg, voxel_mm)
@@ -520,5 +526,5 @@ def ensure_db(robot, step_deg: float = 20, voxel_mm: float = 20, progress: bool 
     if old and progress:
         print(f"{path.name}: cached in an older format; building it again", file=sys.stderr, flush=True)
     if old or not path.exists():
-        build_database(robot, step_deg, voxel_mm, path, threads=threads, progress=progress)
+        build_database(robot, step_deg, voxel_mm, path, threads=threads, progress=progress, storage=storage)
     return path

@@ -54,7 +54,8 @@ class Database:
 
     The chunks read from the file are kept, decoded, so extracting again after obstacles
     move reads only the chunks not read before. Past ``cache_mb`` per layer, a read keeps
-    only its own chunks.
+    only its own chunks. Ids stored plain (store.STORAGES) are read in place from a map of
+    the file instead.
     """
 
     def __init__(self, path: str | Path, robot=None, *, direct: bool = True, threads: int | None = None,
@@ -207,6 +208,9 @@ class Database:
         return cols
 
     def close(self):
+        for rows in self._chunks.values():
+            if isinstance(rows, _core.MappedRows):
+                rows.close()
         self.f.close()
 
     def __enter__(self):
@@ -216,21 +220,43 @@ class Database:
         self.close()
 
     # -- rows ------------------------------------------------------------------------------
-    # Rows are read a chunk at a time into per-layer ChunkCaches (C++), which keep what they
-    # decoded. Chunks stored as store._put writes them (shuffle, deflate, fletcher32 on
-    # little-endian uint32) are fetched raw by libhdf5 (read_direct_chunk) and decoded by the
-    # cache on several threads; any other dataset, or a chunk that fails there, is read
-    # through libhdf5, whose verdict on damage stands. libhdf5's own reads cost more in
-    # per-hyperslab and per-chunk bookkeeping than in inflating (BENCHMARKS.md, issue 3).
+    # Each layer's rows come from one store (C++) with the same row operations (missing,
+    # mark, mark_groups, gather, count, nbytes). Ids stored plain (contiguous, unfiltered,
+    # little-endian uint32 within the file) are a MappedRows: read in place from a read-only
+    # map of the file, nothing ever missing. Otherwise rows are read a chunk at a time into a
+    # ChunkCache, which keeps what it decoded. Chunks stored as store._put writes them
+    # (shuffle, deflate, fletcher32 on little-endian uint32) are fetched raw by libhdf5
+    # (read_direct_chunk) and decoded by the cache on several threads; any other dataset, or
+    # a chunk that fails there, is read through libhdf5, whose verdict on damage stands.
+    # libhdf5's own reads cost more in per-hyperslab and per-chunk bookkeeping than in
+    # inflating (BENCHMARKS.md, issue 3).
     _FILTERS = ((h5py.h5z.FILTER_SHUFFLE, (4,)), (h5py.h5z.FILTER_DEFLATE, None), (h5py.h5z.FILTER_FLETCHER32, ()))
 
     def _open_chunks(self):
-        # decodes[layer]: True when the layer's chunks are decoded here, False: read by libhdf5
-        self._chunks, self.decodes = {}, {}
+        # mapped[layer]: read from the map; decodes[layer]: chunks decoded here; neither: libhdf5
+        self._chunks, self.decodes, self.mapped = {}, {}, {}
         for name in ("layer23", "layer45"):
             ds = self.f[f"{name}/ids"]
-            self._chunks[name] = _core.ChunkCache(ds.shape[0], ds.chunks[0] if ds.chunks else CHUNK)
+            rows = self._map(ds) if self._direct else None
+            self.mapped[name] = rows is not None
+            self._chunks[name] = rows if rows is not None else \
+                _core.ChunkCache(ds.shape[0], ds.chunks[0] if ds.chunks else CHUNK)
             self.decodes[name] = self._direct and self._decodable(ds)
+
+    def _map(self, ds):
+        """A MappedRows over a plain ids dataset's bytes in the file, or None when it is not
+        contiguous, unfiltered, little-endian uint32 at a 4-byte multiple within the file."""
+        plist = ds.id.get_create_plist()
+        if ds.chunks or not ds.shape[0] or ds.dtype != np.dtype("<u4") or sys.byteorder != "little" \
+                or plist.get_layout() != h5py.h5d.CONTIGUOUS or plist.get_nfilters() or plist.get_external_count():
+            return None
+        offset = ds.id.get_offset()
+        if offset is None or offset % 4:
+            return None
+        try:        # the core checks the range lies within the file
+            return _core.MappedRows(os.fsdecode(self.path), offset, ds.shape[0])
+        except (ValueError, RuntimeError):
+            return None
 
     def _decodable(self, ds) -> bool:
         if not ds.chunks or ds.dtype != np.dtype("<u4") or sys.byteorder != "little":
@@ -339,12 +365,7 @@ class Database:
             return blocked
         groups, vox = self._turned_voxels([o.shape for o in obstacles])
         for layer, span in (("layer45", 1), ("layer23", int(np.prod(shape[3:])))):
-            ip = self.indptr[layer]
-            a, b = ip[vox], ip[vox + 1]
-            cache = self._chunks[layer]
-            need = cache.missing(a, b)
-            if need.size:
-                self._load(layer, need)     # every chunk any turn needs, decoded in one batch
+            cache, a, b = self._ready(layer, vox)   # every chunk any turn needs, decoded in one batch
             if not cache.mark_groups(a, b, groups, blocked, span, self.threads):
                 raise _err(self.path, f"damaged ({layer}/ids: an id beyond the joint grid)")
             self._trim(cache, a, b)

@@ -1,7 +1,8 @@
 """HDF5 database file, format ``armdb.db/3`` (``armdb.db/2`` and ``/1`` are still read).
 
 /                       attrs: format, armdb_version, created, robot_name, urdf_sha256,
-                        step_deg, voxel_m, scheme, build_seconds, layout ("full" or
+                        step_deg, voxel_m, scheme, build_seconds, storage ("deflate" or
+                        "plain"; a file without one is "deflate"), layout ("full" or
                         "q1-slice"; a file without one is "full"), and for "q1-slice":
                         q1_slice (the q1 index stored), q1_slice_deg, scqd_layout;
                         model (JSON: URDF path, choices, ACM) and model_sha256 (its hash,
@@ -26,6 +27,15 @@ checksums, so a damaged chunk fails on read (``Database`` decodes the ids' chunk
 checks the same checksum); each also has a ``sha256`` attribute of its
 whole content, which ``verify`` (``armdb info``) recomputes. Files are written under a
 temporary name and renamed when complete.
+
+Storage "plain" (``STORAGES``) writes the two ``ids`` datasets contiguous and unfiltered
+(little-endian uint32; objects of ``ALIGN`` bytes or more start at a multiple of it, the
+ids among them): ``Database`` maps them and
+reads rows in place, with neither a chunk read nor a decode, for about 7 times the size
+(the step-20 arm5 file: 214 MB instead of 32 MB; BENCHMARKS.md). They carry no chunk
+checksums: damage to them shows in ``verify`` (their ``sha256``) or, as an id beyond the
+joint grid, on reading. Any armdb.db/3 reader reads such a file (libhdf5 reads a
+contiguous dataset), so the format stays /3.
 
 Files use the HDF5 1.10 format (checksummed metadata) and start with a 4 KiB user block
 listing their string heaps, which readers check before libhdf5 parses them (see
@@ -60,22 +70,43 @@ READABLE_FORMATS = ("armdb.db/1", "armdb.db/2", FORMAT)   # /1: x-major voxel id
 # or crashing libhdf5. Readable by any HDF5 >= 1.10 (h5py >= 2.10).
 LIBVER = ("v110", "v110")
 CHUNK = 1 << 12   # 4 Ki elements: a scene decompresses little it does not need (BENCHMARKS.md)
+STORAGES = ("deflate", "plain")   # of the ids datasets: chunked + shuffle + gzip, or contiguous and unfiltered
+ALIGN = 4096      # plain storage: objects of at least this size start at a multiple of it (the map's pages)
+IDS = "<u4"       # the ids' type, little-endian in either storage
 
 
 def _sha(a: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
 
 
-def _put(group, name: str, data: np.ndarray, compress: bool = True):
+def check_storage(storage: str) -> None:
+    if storage not in STORAGES:
+        raise DatabaseError(f"--storage must be one of {', '.join(STORAGES)}, got {storage!r}")
+
+
+def _layout(n: int, compress: bool = True, plain: bool = False) -> dict:
+    """create_dataset keywords for n elements: chunked with fletcher32, shuffle + gzip unless
+    not compress; plain (or empty): contiguous and unfiltered."""
+    if plain or not n:
+        return {}
+    kw = dict(chunks=(min(CHUNK, n),), fletcher32=True)
+    if compress:
+        kw.update(compression="gzip", compression_opts=1, shuffle=True)
+    return kw
+
+
+def _put(group, name: str, data: np.ndarray, compress: bool = True, plain: bool = False):
     data = np.ascontiguousarray(data)
-    kw = {}
-    if data.size:
-        kw = dict(chunks=(min(CHUNK, data.size),), fletcher32=True)
-        if compress:
-            kw.update(compression="gzip", compression_opts=1, shuffle=True)
-    d = group.create_dataset(name, data=data, **kw)
+    d = group.create_dataset(name, data=data, **_layout(data.size, compress, plain))
     d.attrs["sha256"] = _sha(data)
     return d
+
+
+def _create(tmp: Path, storage: str) -> h5py.File:
+    """A new file to write a database of this storage into (plain: large objects aligned)."""
+    check_storage(storage)
+    kw = dict(alignment_threshold=ALIGN, alignment_interval=ALIGN) if storage == "plain" else {}
+    return h5py.File(tmp, "w", libver=LIBVER, userblock_size=USERBLOCK, **kw)
 
 
 # -- global heap guard ------------------------------------------------------------------------
@@ -172,12 +203,12 @@ def atomic_path(path: Path):
 
 
 def _write_header(f: h5py.File, robot, grid: JointGrid, voxels: VoxelGrid, scheme: str,
-                  build_seconds: float, layout: Layout) -> None:
+                  build_seconds: float, layout: Layout, storage: str) -> None:
     f.attrs.update(format=FORMAT, armdb_version=__version__,
                    created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                    robot_name=robot.name, urdf_sha256=robot.sha256, step_deg=grid.step_deg,
                    voxel_m=voxels.edge, scheme=scheme, build_seconds=float(build_seconds),
-                   **layout.attrs(grid))
+                   storage=storage, **layout.attrs(grid))
     model = json.dumps(describe(robot))
     # strings live in the unchecksummed global heap; a fixed-length hash lives in the
     # (checksummed) object header, so a damaged description is told from a real one
@@ -191,17 +222,18 @@ def _write_header(f: h5py.File, robot, grid: JointGrid, voxels: VoxelGrid, schem
 
 
 def write_database(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, layer23, layer45,
-                   scqd: np.ndarray, scheme: str, build_seconds: float) -> None:
-    """Write a complete database atomically. layer23/layer45: (indptr, ids); scqd: bool over the grid."""
+                   scqd: np.ndarray, scheme: str, build_seconds: float, storage: str = "deflate") -> None:
+    """Write a complete database atomically. layer23/layer45: (indptr, ids); scqd: bool over
+    the grid; storage: of the ids (STORAGES)."""
     with atomic_path(path) as tmp:
-        with h5py.File(tmp, "w", libver=LIBVER, userblock_size=USERBLOCK) as f:
-            _write_header(f, robot, grid, voxels, scheme, build_seconds, Layout())
+        with _create(tmp, storage) as f:
+            _write_header(f, robot, grid, voxels, scheme, build_seconds, Layout(), storage)
             _put(f, "scqd", np.packbits(np.asarray(scqd, dtype=bool).ravel()))
             f["scqd"].attrs["count"] = int(np.count_nonzero(scqd))
             for name, (indptr, ids) in (("layer23", layer23), ("layer45", layer45)):
                 grp = f.create_group(name)
                 _put(grp, "indptr", np.asarray(indptr, dtype=np.int64))
-                _put(grp, "ids", np.asarray(ids, dtype=np.uint32))
+                _put(grp, "ids", np.asarray(ids, dtype=IDS), plain=storage == "plain")
         seal_heaps(tmp)
 
 
@@ -290,7 +322,7 @@ class _Appender:
 
     def __init__(self, ds, dtype):
         self.ds, self.dtype = ds, dtype
-        self.chunk = ds.chunks[0] if ds.chunks else max(1, ds.shape[0])
+        self.chunk = ds.chunks[0] if ds.chunks else 1     # contiguous: any write is whole
         self.pos = 0
         self.pending = np.zeros(0, dtype=dtype)
         self.sha = hashlib.sha256()
@@ -323,12 +355,9 @@ class _Appender:
         return self.sha.hexdigest()
 
 
-def _empty_like_put(group, name: str, n: int, dtype):
+def _empty_like_put(group, name: str, n: int, dtype, plain: bool = False):
     """The dataset ``_put`` would create for an array of n elements, still unwritten."""
-    kw = {}
-    if n:
-        kw = dict(chunks=(min(CHUNK, n),), fletcher32=True, compression="gzip", compression_opts=1, shuffle=True)
-    return group.create_dataset(name, shape=(n,), dtype=dtype, **kw)
+    return group.create_dataset(name, shape=(n,), dtype=dtype, **_layout(n, plain=plain))
 
 
 def block_bounds(indptr: np.ndarray, block_entries: int = BLOCK_ENTRIES,
@@ -345,8 +374,10 @@ def block_bounds(indptr: np.ndarray, block_entries: int = BLOCK_ENTRIES,
     return out
 
 
-def merge_layer(group, layer: str, parts, n_rows: int, block_entries: int = BLOCK_ENTRIES, on_block=None) -> None:
-    """Write ``layer/indptr`` and ``layer/ids`` of the row-wise concatenation of parts (task order)."""
+def merge_layer(group, layer: str, parts, n_rows: int, block_entries: int = BLOCK_ENTRIES, on_block=None,
+                storage: str = "deflate") -> None:
+    """Write ``layer/indptr`` and ``layer/ids`` (storage: STORAGES) of the row-wise
+    concatenation of parts (task order)."""
     indptr = np.zeros(n_rows + 1, dtype=np.int64)
     for p in parts:
         ip = p.indptr(layer)
@@ -355,8 +386,8 @@ def merge_layer(group, layer: str, parts, n_rows: int, block_entries: int = BLOC
         indptr += ip
     grp = group.create_group(layer)
     _put(grp, "indptr", indptr)
-    ds = _empty_like_put(grp, "ids", int(indptr[-1]), np.uint32)
-    app = _Appender(ds, np.uint32)
+    ds = _empty_like_put(grp, "ids", int(indptr[-1]), IDS, plain=storage == "plain")
+    app = _Appender(ds, IDS)
     for v0, v1 in block_bounds(indptr, block_entries):
         local = []
         for p in parts:
@@ -374,17 +405,17 @@ def merge_layer(group, layer: str, parts, n_rows: int, block_entries: int = BLOC
 
 def write_database_parts(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, parts, scheme: str,
                          build_seconds: float, block_entries: int = BLOCK_ENTRIES, on_block=None,
-                         before_commit=None, layout: Layout = Layout()) -> None:
+                         before_commit=None, layout: Layout = Layout(), storage: str = "deflate") -> None:
     """Assemble the tasks' parts (objects with ``indptr(layer, lo, hi)``, ``ids(layer, a, b)``,
     ``self_slice()``, in task order: q1, or q2 of a q1 slice) into a database file,
-    atomically, streaming voxel blocks.
+    atomically, streaming voxel blocks; storage: of the ids (STORAGES).
 
     ``before_commit()`` runs after everything is written and before the rename (e.g. to
     check the parts' checksums); raising there leaves no file.
     """
     with atomic_path(path) as tmp:
-        with h5py.File(tmp, "w", libver=LIBVER, userblock_size=USERBLOCK) as f:
-            _write_header(f, robot, grid, voxels, scheme, build_seconds, layout)
+        with _create(tmp, storage) as f:
+            _write_header(f, robot, grid, voxels, scheme, build_seconds, layout, storage)
             scqd = layout.assemble_scqd(grid, [p.self_slice() for p in parts])
             want = int(np.prod(layout.scqd_shape(grid)))
             if scqd.size != want:
@@ -393,14 +424,14 @@ def write_database_parts(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, 
             f["scqd"].attrs["count"] = int(np.count_nonzero(scqd))
             del scqd
             for layer in LAYERS:
-                merge_layer(f, layer, parts, voxels.size, block_entries, on_block)
+                merge_layer(f, layer, parts, voxels.size, block_entries, on_block, storage)
         seal_heaps(tmp)
         if before_commit is not None:
             before_commit()
 
 
 # -- content hash ----------------------------------------------------------------------------
-VOLATILE_ATTRS = frozenset({"created", "build_seconds"})
+VOLATILE_ATTRS = frozenset({"created", "build_seconds", "storage"})
 
 
 def _hash_value(h, v) -> None:
@@ -417,9 +448,9 @@ def _hash_value(h, v) -> None:
 
 def content_hash(path, block: int = 1 << 24) -> str:
     """sha256 over every group, dataset (dtype, shape, values) and attribute of an HDF5 file,
-    in name order, leaving out the attributes that record when and how long (created,
-    build_seconds). Two builds of the same database have the same content hash, whatever
-    their chunking, compression, timing or the way they were computed."""
+    in name order, leaving out the attributes that record when, how long and how it is
+    stored (created, build_seconds, storage). Two builds of the same database have the same
+    content hash, whatever their chunking, compression, timing or the way they were computed."""
     h = hashlib.sha256()
     with h5py.File(path, "r") as f:
         names = []

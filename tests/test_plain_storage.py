@@ -1,0 +1,221 @@
+"""Storage "plain" (armdb build --storage plain): the OCQD ids contiguous and unfiltered,
+read from a memory map (_core.MappedRows). The same content and the same extractions as
+the deflate files, the checks of damage, and every writer path."""
+
+import math
+import os
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from armdb import _core
+from armdb.cli import main
+from armdb.db import build_database, open_db
+from armdb.db.build import build
+from armdb.db.live import LiveExtraction
+from armdb.db.store import content_hash, seal_heaps
+from armdb.errors import DatabaseError
+from armdb.scene import Obstacle, load_scene
+
+STEP, VOXEL = 30, 30
+ROOT = Path(__file__).resolve().parent.parent
+LAYERS = ("layer23", "layer45")
+
+
+@pytest.fixture(scope="module")
+def full(robot, tmp_path_factory):
+    """(deflate, plain) databases of the full layout, open."""
+    d = tmp_path_factory.mktemp("plain")
+    dbs = [open_db(build_database(robot, STEP, VOXEL, d / f"{s}.h5", progress=False, storage=s), robot)
+           for s in ("deflate", "plain")]
+    yield dbs
+    for db in dbs:
+        db.close()
+
+
+@pytest.fixture(scope="module")
+def sliced(robot, tmp_path_factory):
+    """(deflate, plain) databases of the q1-slice layout, open."""
+    d = tmp_path_factory.mktemp("plain-slice")
+    dbs = [open_db(build_database(robot, STEP, VOXEL, d / f"{s}.h5", progress=False, storage=s, layout="q1-slice"),
+                   robot) for s in ("deflate", "plain")]
+    yield dbs
+    for db in dbs:
+        db.close()
+
+
+def _scenes(seed, n):
+    """The paper's Table 2 scene, then n of 2-4 boxes, spheres and cylinders around the arm."""
+    rng = np.random.default_rng(seed)
+    out = [list(load_scene(ROOT / "examples" / "scenes" / "paper_table2.yaml").obstacles)]
+    for _ in range(n):
+        obs = []
+        for _ in range(int(rng.integers(2, 5))):
+            r, a, z = rng.uniform(0.12, 0.6), rng.uniform(-math.pi, math.pi), rng.uniform(0.03, 0.6)
+            c = np.array([r * math.cos(a), r * math.sin(a), z])
+            k = rng.integers(3)
+            if k == 0:
+                obs.append(Obstacle("box", c, size=rng.uniform(0.02, 0.15, 3)))
+            elif k == 1:
+                obs.append(Obstacle("sphere", c, radius=rng.uniform(0.01, 0.08)))
+            else:
+                obs.append(Obstacle("cylinder", c, radius=rng.uniform(0.01, 0.06), height=rng.uniform(0.02, 0.2)))
+        out.append(obs)
+    return out
+
+
+def test_plain_files_hold_the_same_content_contiguous_and_are_mapped(full):
+    deflate, plain = full
+    assert content_hash(deflate.path) == content_hash(plain.path)
+    assert deflate.attrs["storage"] == "deflate" and plain.attrs["storage"] == "plain"
+    for layer in LAYERS:
+        d = plain.f[f"{layer}/ids"]
+        assert d.chunks is None and d.compression is None and d.dtype == np.dtype("<u4")
+        assert d.id.get_offset() % 4096 == 0
+        assert plain.mapped[layer] and not plain.decodes[layer]
+        assert not deflate.mapped[layer] and deflate.decodes[layer]
+        assert isinstance(plain._chunks[layer], _core.MappedRows)
+    assert plain.path.stat().st_size > 3 * deflate.path.stat().st_size
+
+
+def test_rows_gather_the_same(full, rng):
+    deflate, plain = full
+    for layer in LAYERS:
+        occupied = np.flatnonzero(np.diff(plain.indptr[layer]))
+        for n in (1, 50, 2000):
+            v = rng.choice(occupied, size=n)
+            assert np.array_equal(plain.rows(layer, v), deflate.rows(layer, v))
+
+
+def _fresh(db):
+    return open_db(db.path, db.robot)
+
+
+@pytest.mark.parametrize("which", ["full", "sliced"])
+def test_extraction_equals_the_deflate_files(request, which):
+    """Cold (freshly opened) and live (a second, incremental extraction on the same open
+    database; full layout) extractions, bit for bit."""
+    pair = request.getfixturevalue(which)
+    scenes = _scenes(7, 5)
+    for obs, moved in zip(scenes, scenes[1:] + scenes[:1]):
+        got = []
+        for db in pair:
+            with _fresh(db) as d:
+                first = d.extract(obs).blocked
+                second = d.extract(moved).blocked
+                assert (d._live is not None) == (which == "full")
+                got.append((first, second))
+        (a1, a2), (b1, b2) = got
+        assert a1.any() and np.array_equal(a1, b1) and np.array_equal(a2, b2)
+    with _fresh(pair[1]) as d:                      # the last live result is the full one
+        assert np.array_equal(d.extract(moved).blocked, b2)
+
+
+def test_an_id_beyond_the_joint_grid_is_a_damaged_file(full, tmp_path):
+    p = tmp_path / "big_id.h5"
+    shutil.copy(full[1].path, p)
+    with h5py.File(p, "r+") as f:
+        ip = f["layer45/indptr"][()]
+        v = int(np.flatnonzero(np.diff(ip) > 0)[0])
+        f["layer45/ids"][ip[v]] = np.uint32(2 ** 31)
+    seal_heaps(p)
+    with open_db(p, full[1].robot) as db:
+        assert db.mapped["layer45"]
+        with pytest.raises(DatabaseError, match=r"damaged \(layer45/ids: an id beyond the joint grid\)") as e:
+            db.ocqd_blocked([], vox=np.array([v]))
+        assert "\n" not in str(e.value)
+        with pytest.raises(DatabaseError, match=r"damaged \(layer45/ids: an id beyond the joint grid\)"):
+            LiveExtraction(db)._count(np.array([v]), +1)     # the live extraction's counts refuse it too
+
+
+def test_info_verifies_the_plain_ids_and_a_flipped_byte_fails(full, tmp_path):
+    p = tmp_path / "flip.h5"
+    shutil.copy(full[1].path, p)
+    r = CliRunner().invoke(main, ["info", str(p)])
+    assert r.exit_code == 0, r.output
+    assert "storage     plain" in r.output and "checksums   ok" in r.output
+    assert r.output.count("(none; rows mapped by armdb)") == 2
+    with h5py.File(p) as f:
+        d = f["layer45/ids"]
+        at = d.id.get_offset() + d.shape[0] * 2         # a byte in the middle of the ids
+    raw = bytearray(p.read_bytes())
+    raw[at] ^= 0x01
+    p.write_bytes(bytes(raw))
+    r = CliRunner().invoke(main, ["info", str(p)])
+    assert r.exit_code == 2 and "Traceback" not in r.output
+    assert r.output.strip().splitlines()[-1] == f"error: {p}: checksum check failed: layer45/ids content hash mismatch"
+
+
+def test_cli_builds_plain_and_refuses_another_storage(tmp_path):
+    out = tmp_path / "p.h5"
+    r = CliRunner().invoke(main, ["build", "--step", "90", "--voxel", "150", "--storage", "plain", "--out", str(out),
+                                  "--quiet"])
+    assert r.exit_code == 0, r.output
+    with h5py.File(out) as f:
+        assert f.attrs["storage"] == "plain" and f["layer45/ids"].chunks is None
+    r = CliRunner().invoke(main, ["build", "--step", "90", "--voxel", "150", "--storage", "zip", "--out",
+                                  str(tmp_path / "z.h5")])
+    assert r.exit_code == 2 and not (tmp_path / "z.h5").exists()
+    assert r.output.strip().splitlines() == ["error: --storage must be one of deflate, plain, got 'zip'"]
+    assert "memory map" in CliRunner().invoke(main, ["build", "--help"]).output
+
+
+def test_every_writer_path_writes_plain_storage(robot, tmp_path):
+    """In-memory parts, shards (as --resume, --workers and --scheduler builds assemble
+    them) and a voxel-centric scheme's write_database: the deflate file's content."""
+    ref = content_hash(build_database(robot, 60, 60, tmp_path / "ref.h5", progress=False))
+    ref_scheme = content_hash(build_database(robot, 60, 60, tmp_path / "ref2.h5", progress=False, scheme="1-23-45"))
+    sharded = build(robot, 60, 60, tmp_path / "shards.h5", progress=False, resume=True, storage="plain")
+    assert sharded.sharded
+    paths = [(build_database(robot, 60, 60, tmp_path / "mem.h5", progress=False, storage="plain"), ref),
+             (sharded.path, ref),
+             (build_database(robot, 60, 60, tmp_path / "scheme.h5", progress=False, scheme="1-23-45",
+                             storage="plain"), ref_scheme)]
+    for p, want in paths:
+        with h5py.File(p) as f:
+            assert f.attrs["storage"] == "plain" and all(f[f"{layer}/ids"].chunks is None for layer in LAYERS)
+        assert content_hash(p) == want
+    with pytest.raises(DatabaseError, match="--storage must be one of"):
+        build_database(robot, 60, 60, tmp_path / "bad.h5", progress=False, storage="lz4")
+
+
+def test_the_map_is_checked_closed_and_keeps_no_descriptor(full, tmp_path):
+    plain = full[1]
+    d = plain.f["layer45/ids"]
+    off, n = d.id.get_offset(), d.shape[0]
+    size = plain.path.stat().st_size
+    with pytest.raises(ValueError, match="past the end of the file"):
+        _core.MappedRows(str(plain.path), size - 4 * (n - 1), n)
+    with pytest.raises(ValueError, match="bad offset"):
+        _core.MappedRows(str(plain.path), off + 2, n - 1)
+    with pytest.raises(RuntimeError, match="cannot open"):
+        _core.MappedRows(str(tmp_path / "none.h5"), 0, 1)
+    m = _core.MappedRows(str(plain.path), off, n)
+    ip = plain.indptr["layer45"]
+    assert np.array_equal(m.gather(ip[:-1], ip[1:]), d[()]) and m.missing(ip[:-1], ip[1:]).size == 0
+    with pytest.raises(ValueError, match="row out of range"):
+        m.gather(np.array([0]), np.array([n + 1]))
+    m.close()
+    with pytest.raises(RuntimeError, match="after close"):
+        m.gather(np.array([0]), np.array([1]))
+    fds = len(os.listdir("/proc/self/fd"))
+    for _ in range(5):
+        db = _fresh(plain)
+        rows = [db._chunks[layer] for layer in LAYERS]
+        db.extract([])
+        db.close()
+        assert all(r.closed for r in rows)
+    assert len(os.listdir("/proc/self/fd")) == fds
+
+
+def test_a_plain_file_reads_the_same_through_libhdf5(full):
+    plain = full[1]
+    with open_db(plain.path, plain.robot, direct=False) as slow:
+        assert not any(slow.mapped.values()) and not any(slow.decodes.values())
+        for layer in LAYERS:
+            v = np.flatnonzero(np.diff(plain.indptr[layer]))[::20]
+            assert np.array_equal(slow.rows(layer, v), plain.rows(layer, v))
