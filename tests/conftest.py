@@ -42,6 +42,15 @@ def db20_path(robot, armdb_cache):
 
 
 @pytest.fixture(scope="session")
+def db20_deflate_path(robot, tmp_path_factory):
+    """The default database stored deflate (compressed, checksummed chunks), for the tests
+    of the chunk reader (the default storage maps the step-20 file's ids instead)."""
+    from armdb.db import build_database
+    return build_database(robot, 20, 20, tmp_path_factory.mktemp("db20-deflate") / "s20-v20.h5", progress=False,
+                          storage="deflate")
+
+
+@pytest.fixture(scope="session")
 def db20(db20_path, robot):
     from armdb.db import open_db
     db = open_db(db20_path, robot)

@@ -21,13 +21,13 @@ def _random_rows(rng, ip, n):
     return v, ip[v], ip[v + 1]
 
 
-def test_fletcher32_by_hand_and_as_libhdf5_stores_it(db20_path):
+def test_fletcher32_by_hand_and_as_libhdf5_stores_it(db20_deflate_path):
     # words 0x0102 and 0x0300 (odd last byte as the high byte): s1 = 0x0402, s2 = 0x0102 + 0x0402
     assert _core.fletcher32(b"\x01\x02\x03") == 0x0504_0402
     assert _core.fletcher32(b"") == 0
     # 0xffff words: each sum folds to 0xffff
     assert _core.fletcher32(b"\xff\xff" * 1000) == 0xffff_ffff
-    with h5py.File(db20_path) as f:
+    with h5py.File(db20_deflate_path) as f:
         d = f["layer45/ids"]
         for k in (0, 1, d.id.get_num_chunks() // 2, d.id.get_num_chunks() - 1):
             mask, raw = d.id.read_direct_chunk((k * d.chunks[0],))
@@ -35,10 +35,10 @@ def test_fletcher32_by_hand_and_as_libhdf5_stores_it(db20_path):
 
 
 @pytest.mark.parametrize("threads", [1, 2, 4])
-def test_direct_rows_equal_h5py(db20_path, robot, rng, threads):
-    with h5py.File(db20_path) as f:
+def test_direct_rows_equal_h5py(db20_deflate_path, robot, rng, threads):
+    with h5py.File(db20_deflate_path) as f:
         ids = {l: f[f"{l}/ids"][()] for l in ("layer23", "layer45")}
-    db = open_db(db20_path, robot, threads=threads)
+    db = open_db(db20_deflate_path, robot, threads=threads)
     try:
         for _ in range(5):
             for layer, all_ids in ids.items():
@@ -51,8 +51,8 @@ def test_direct_rows_equal_h5py(db20_path, robot, rng, threads):
         db.close()
 
 
-def test_direct_and_libhdf5_reads_agree_on_every_voxel(db20_path, robot):
-    with open_db(db20_path, robot) as fast, open_db(db20_path, robot, direct=False) as slow:
+def test_direct_and_libhdf5_reads_agree_on_every_voxel(db20_deflate_path, robot):
+    with open_db(db20_deflate_path, robot) as fast, open_db(db20_deflate_path, robot, direct=False) as slow:
         assert not slow.decodes["layer45"] and fast.decodes["layer45"]
         every = np.arange(fast.voxels.size)
         for layer in ("layer23", "layer45"):
@@ -79,13 +79,13 @@ def _stored(db, layer, ks):
     return [d.id.read_direct_chunk((k * d.chunks[0],))[1] for k in ks]
 
 
-def test_a_damaged_chunk_is_left_to_libhdf5_and_reported(db20_path, robot, tmp_path):
+def test_a_damaged_chunk_is_left_to_libhdf5_and_reported(db20_deflate_path, robot, tmp_path):
     k = 7
 
     def flip(b):
         b[len(b) // 2] ^= 0x40
 
-    with open_db(_damaged_copy(db20_path, tmp_path / "bad.h5", "layer45", k, flip), robot) as db:
+    with open_db(_damaged_copy(db20_deflate_path, tmp_path / "bad.h5", "layer45", k, flip), robot) as db:
         cache = db._chunks["layer45"]
         failed, why = cache.decode([k - 1, k, k + 1], _stored(db, "layer45", [k - 1, k, k + 1]), 2)
         assert failed.tolist() == [k] and why == ["checksum mismatch"]
@@ -96,23 +96,23 @@ def test_a_damaged_chunk_is_left_to_libhdf5_and_reported(db20_path, robot, tmp_p
             db.rows("layer45", [v])
 
 
-def test_a_chunk_that_passes_the_checksum_but_does_not_inflate_fails(db20_path, robot, tmp_path):
+def test_a_chunk_that_passes_the_checksum_but_does_not_inflate_fails(db20_deflate_path, robot, tmp_path):
     k = 3
 
     def garble(b):                      # zeros after the zlib header, then a matching checksum
         b[2:-4] = bytes(len(b) - 6)
         b[-4:] = _core.fletcher32(bytes(b[:-4])).to_bytes(4, "little")
 
-    with open_db(_damaged_copy(db20_path, tmp_path / "bad2.h5", "layer23", k, garble), robot) as db:
+    with open_db(_damaged_copy(db20_deflate_path, tmp_path / "bad2.h5", "layer23", k, garble), robot) as db:
         failed, why = db._chunks["layer23"].decode([k], _stored(db, "layer23", [k]), 1)
         assert failed.tolist() == [k] and why == ["cannot inflate"]
         with pytest.raises(DatabaseError, match="damaged"):
             db.rows("layer23", np.arange(db.voxels.size))
 
 
-def test_another_filter_pipeline_is_read_through_libhdf5(db20_path, robot, tmp_path):
+def test_another_filter_pipeline_is_read_through_libhdf5(db20_deflate_path, robot, tmp_path):
     p = tmp_path / "noshuffle.h5"
-    shutil.copy(db20_path, p)
+    shutil.copy(db20_deflate_path, p)
     with h5py.File(p, "r+") as f:
         ids = f["layer23/ids"][()]
         attrs = dict(f["layer23/ids"].attrs)
@@ -120,7 +120,7 @@ def test_another_filter_pipeline_is_read_through_libhdf5(db20_path, robot, tmp_p
         d = f.create_dataset("layer23/ids", data=ids, chunks=(1000,), compression="gzip")   # no shuffle, other chunk
         d.attrs.update(attrs)
     seal_heaps(p)
-    with open_db(p, robot) as db, open_db(db20_path, robot) as ref:
+    with open_db(p, robot) as db, open_db(db20_deflate_path, robot) as ref:
         assert not db.decodes["layer23"] and db._chunks["layer23"].chunk == 1000
         assert db.decodes["layer45"]
         every = np.arange(db.voxels.size)
@@ -172,9 +172,9 @@ def test_mark_sets_spans_and_refuses_ids_beyond_the_grid():
         c.mark(np.array([0]), np.array([1]), np.zeros(6, np.uint8), 1)
 
 
-def test_an_id_beyond_the_joint_grid_is_a_damaged_file(db20_path, robot, tmp_path):
+def test_an_id_beyond_the_joint_grid_is_a_damaged_file(db20_deflate_path, robot, tmp_path):
     p = tmp_path / "big_id.h5"
-    shutil.copy(db20_path, p)
+    shutil.copy(db20_deflate_path, p)
     with h5py.File(p, "r+") as f:                  # rewritten through libhdf5: checksums stay valid
         ip = f["layer45/indptr"][()]
         v = int(np.flatnonzero(np.diff(ip) > 0)[0])

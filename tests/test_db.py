@@ -196,9 +196,12 @@ def test_file_roundtrip_and_extract(robot, small, tmp_path):
             assert f.attrs["format"] == FORMAT
             assert f.attrs["urdf_sha256"] == robot.sha256
             assert f["robot/urdf"][()].decode() == robot.urdf_text
-            for name in ("layer23/ids", "layer45/ids", "scqd"):
-                d = f[name]
-                assert d.chunks is not None and d.compression == "gzip" and d.fletcher32
+            d = f["scqd"]
+            assert d.chunks is not None and d.compression == "gzip" and d.fletcher32
+            # storage auto: a file this small keeps its ids plain (contiguous, unfiltered)
+            assert f.attrs["storage"] == "plain"
+            for name in ("layer23/ids", "layer45/ids"):
+                assert f[name].chunks is None and f[name].compression is None
     assert not list(tmp_path.glob(".*tmp*"))
 
 
@@ -224,7 +227,8 @@ def test_bad_files_give_one_line_errors(robot, tmp_path, what, msg):
 
 
 def test_flipped_bytes_are_detected(robot, tmp_path):
-    path = build_database(robot, 90, 150, tmp_path / "c.h5", progress=False)
+    """A deflate file's chunk checksums (plain files: tests/test_plain_storage.py)."""
+    path = build_database(robot, 90, 150, tmp_path / "c.h5", progress=False, storage="deflate")
     with h5py.File(path) as f:
         off = f["layer45/ids"].id.get_offset() if f["layer45/ids"].chunks is None else None
         chunk = f["layer45/ids"].id.get_chunk_info(0)

@@ -28,8 +28,20 @@ def _touched(db, layer, vox):
     return {k for v in vox for k in range(ip[v] // c, (ip[v + 1] - 1) // c + 1) if ip[v + 1] > ip[v]}
 
 
-def test_extract_matches_brute_force_and_reads_only_scene_chunks(robot, db20_path, monkeypatch):
-    db = Database(db20_path, robot)
+def test_the_default_step20_file_is_mapped_and_extracts_the_brute_force_grid(robot, db20_path, db20_deflate_path):
+    """Storage auto keeps the step-20 file's ids plain (mapped); its extraction is the
+    brute-force one and the deflate file's."""
+    a = [Obstacle("sphere", np.array([0.35, 0.1, 0.3]), radius=0.06),
+         Obstacle("box", np.array([-0.3, -0.2, 0.2]), size=np.array([0.1, 0.1, 0.1]))]
+    with Database(db20_path, robot) as db, Database(db20_deflate_path, robot) as ref:
+        assert db.mapped == {"layer23": True, "layer45": True} and not any(ref.mapped.values())
+        cs = db.extract(a)
+        np.testing.assert_array_equal(cs.blocked, _brute_blocked(db20_path, db, db.obstacle_voxels(a)))
+        np.testing.assert_array_equal(cs.blocked, ref.extract(a).blocked)
+
+
+def test_extract_matches_brute_force_and_reads_only_scene_chunks(robot, db20_deflate_path, monkeypatch):
+    db = Database(db20_deflate_path, robot)
     assert db.decodes == {"layer23": True, "layer45": True}
     loads = []
     orig = Database._load
@@ -43,7 +55,7 @@ def test_extract_matches_brute_force_and_reads_only_scene_chunks(robot, db20_pat
     cs = db.extract(a)
     vox = db.obstacle_voxels(a)
     assert set(cs.obstacle_voxels.tolist()) == set(vox.tolist()) and len(vox) > 20
-    np.testing.assert_array_equal(cs.blocked, _brute_blocked(db20_path, db, vox))
+    np.testing.assert_array_equal(cs.blocked, _brute_blocked(db20_deflate_path, db, vox))
     # exactly the chunks holding the scene's rows were decoded
     seen = {l: set(db._chunks[l].loaded().tolist()) for l in ("layer23", "layer45")}
     for l in seen:
@@ -58,7 +70,7 @@ def test_extract_matches_brute_force_and_reads_only_scene_chunks(robot, db20_pat
     assert loads
     for l, got in loads:
         assert got == _touched(db, l, vox2) - seen[l]
-    np.testing.assert_array_equal(cs2.blocked, _brute_blocked(db20_path, db, vox2))
+    np.testing.assert_array_equal(cs2.blocked, _brute_blocked(db20_deflate_path, db, vox2))
     # and the same scene again reads nothing
     loads.clear()
     db.extract(b)
@@ -66,17 +78,17 @@ def test_extract_matches_brute_force_and_reads_only_scene_chunks(robot, db20_pat
     db.close()
 
 
-def test_past_the_cache_limit_a_read_keeps_only_its_own_chunks(robot, db20_path):
+def test_past_the_cache_limit_a_read_keeps_only_its_own_chunks(robot, db20_deflate_path):
     a = [Obstacle("sphere", np.array([0.35, 0.1, 0.3]), radius=0.06)]
     b = [Obstacle("box", np.array([-0.3, -0.2, 0.2]), size=np.array([0.1, 0.1, 0.1]))]
-    with Database(db20_path, robot, cache_mb=0.01) as db:      # less than one chunk
+    with Database(db20_deflate_path, robot, cache_mb=0.01) as db:      # less than one chunk
         db.extract(a)
         cs = db.extract(b)
         vox = db.obstacle_voxels(b)
         for l in ("layer23", "layer45"):
             assert set(db._chunks[l].loaded().tolist()) == _touched(db, l, vox)
-        np.testing.assert_array_equal(cs.blocked, _brute_blocked(db20_path, db, vox))
-        np.testing.assert_array_equal(db.extract(a).blocked, _brute_blocked(db20_path, db, db.obstacle_voxels(a)))
+        np.testing.assert_array_equal(cs.blocked, _brute_blocked(db20_deflate_path, db, vox))
+        np.testing.assert_array_equal(db.extract(a).blocked, _brute_blocked(db20_deflate_path, db, db.obstacle_voxels(a)))
 
 
 def test_an_x_major_file_of_format_1_extracts_the_same(robot, db20, tmp_path):

@@ -17,7 +17,8 @@ from armdb.cli import main
 from armdb.db import build_database, open_db
 from armdb.db.build import build
 from armdb.db.live import LiveExtraction
-from armdb.db.store import content_hash, seal_heaps
+from armdb.db import store
+from armdb.db.store import content_hash, resolve_storage, seal_heaps
 from armdb.errors import DatabaseError
 from armdb.scene import Obstacle, load_scene
 
@@ -160,7 +161,7 @@ def test_cli_builds_plain_and_refuses_another_storage(tmp_path):
     r = CliRunner().invoke(main, ["build", "--step", "90", "--voxel", "150", "--storage", "zip", "--out",
                                   str(tmp_path / "z.h5")])
     assert r.exit_code == 2 and not (tmp_path / "z.h5").exists()
-    assert r.output.strip().splitlines() == ["error: --storage must be one of deflate, plain, got 'zip'"]
+    assert r.output.strip().splitlines() == ["error: --storage must be one of auto, deflate, plain, got 'zip'"]
     assert "memory map" in CliRunner().invoke(main, ["build", "--help"]).output
 
 
@@ -219,3 +220,37 @@ def test_a_plain_file_reads_the_same_through_libhdf5(full):
         for layer in LAYERS:
             v = np.flatnonzero(np.diff(plain.indptr[layer]))[::20]
             assert np.array_equal(slow.rows(layer, v), plain.rows(layer, v))
+
+
+def test_auto_storage_is_plain_up_to_the_limit(robot, tmp_path, monkeypatch):
+    """The default: plain while the ids take at most PLAIN_MAX_BYTES (4 bytes an id), else
+    deflate; both writer paths (in-memory parts and the voxel-centric scheme) resolve it
+    from their own ids, and record what they wrote."""
+    limit = store.PLAIN_MAX_BYTES // 4
+    assert resolve_storage("auto", limit) == "plain" and resolve_storage("auto", limit + 1) == "deflate"
+    assert resolve_storage("deflate", 0) == "deflate" and resolve_storage("plain", 10 * limit) == "plain"
+    kinds = {}
+    for cap, name in ((store.PLAIN_MAX_BYTES, "big"), (4, "small")):
+        monkeypatch.setattr(store, "PLAIN_MAX_BYTES", cap)
+        for scheme in ("raster", "1-23-45"):
+            p = build_database(robot, 60, 60, tmp_path / f"{name}-{scheme}.h5", progress=False, scheme=scheme)
+            with h5py.File(p) as f:
+                kinds[name, scheme] = (f.attrs["storage"], f["layer45/ids"].chunks is None)
+    assert kinds == {("big", "raster"): ("plain", True), ("big", "1-23-45"): ("plain", True),
+                     ("small", "raster"): ("deflate", False), ("small", "1-23-45"): ("deflate", False)}
+
+
+def test_the_cache_rebuilds_a_file_stored_otherwise_than_asked(robot, capsys):
+    """ensure_db: a cached deflate file where storage auto stores plain is built again
+    (once); a file stored as asked is used as it is."""
+    from armdb.db import ensure_db
+    p = ensure_db(robot, 60, 60, progress=False, storage="deflate")
+    with h5py.File(p) as f:
+        assert f.attrs["storage"] == "deflate"
+    assert ensure_db(robot, 60, 60, progress=True) == p
+    assert "cached with deflate ids, where storage auto stores them plain; building it again" in capsys.readouterr().err
+    with h5py.File(p) as f:
+        assert f.attrs["storage"] == "plain"
+    stamp = p.stat().st_mtime_ns
+    ensure_db(robot, 60, 60, progress=True)
+    assert p.stat().st_mtime_ns == stamp and "building" not in capsys.readouterr().err

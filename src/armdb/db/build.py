@@ -38,7 +38,8 @@ from ..progress import Progress
 from .distributed import check_scheduler, run_on_cluster
 from .interrupt import Interrupt, hold_tasks, interruptible, trace
 from .shards import BuildSpec, ShardDir, ShardPart, check_shard, write_shard
-from .store import MemoryPart, check_storage, file_attr, file_urdf_sha, write_database, write_database_parts
+from .store import (MemoryPart, check_storage, file_attr, file_storage, file_urdf_sha, resolve_storage, write_database,
+                    write_database_parts)
 from .symmetry import slice_applies
 from .tasks import SCHEMES, Layout, raster_task, self_task, voxel_sets
 
@@ -157,7 +158,7 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
           scheme: str = "raster", threads: int = 0, progress: bool = True, force: bool = False,
           workers: int = 0, scheduler: str | None = None, resume: bool = False,
           memory_budget: int | None = None, voxel_order: str = "morton", layout: str | None = None,
-          slice_index: int | None = None, storage: str = "deflate") -> BuildReport:
+          slice_index: int | None = None, storage: str = "auto") -> BuildReport:
     """``build_database`` with a report. workers > 0: a local Dask cluster of that many
     processes; scheduler: the address of an existing Dask scheduler; resume: build through
     shards and reuse the valid ones already there; memory_budget: bytes of task results
@@ -165,8 +166,9 @@ def build(robot, step_deg: float = 20, voxel_mm: float = 20, out: str | Path | N
     voxel_order: "morton" (default) or "xyz", the x-major ids of format armdb.db/1 (for
     comparisons: the file is still written in the current format); layout: "full" or
     "q1-slice" (tasks.Layout; slice_index: the q1 index stored, default the middle one;
-    layout None: ``default_layout``); storage: of the OCQD ids, "deflate" (compressed) or
-    "plain" (uncompressed, read from a memory map: store.py)."""
+    layout None: ``default_layout``); storage: of the OCQD ids, "deflate" (compressed),
+    "plain" (uncompressed, read from a memory map) or "auto" (plain up to
+    store.PLAIN_MAX_BYTES of ids: store.py)."""
     layout = layout or default_layout(robot, step_deg, voxel_mm)
     grid = JointGrid.for_robot(robot, step_deg)
     voxels = VoxelGrid.for_robot(robot, voxel_mm, voxel_order)
@@ -516,15 +518,22 @@ def check_target(path: Path, robot, force: bool) -> None:
 
 
 def ensure_db(robot, step_deg: float = 20, voxel_mm: float = 20, progress: bool = True, threads: int = 0,
-              storage: str = "deflate") -> Path:
-    """The cached database for these parameters (the default layout), built on first use
-    (storage: of a file built here; a cached file of either storage is used as it is), and
-    built again when the cached file has x-major voxel ids (format armdb.db/1: it stays
-    readable, but reads slower)."""
+              storage: str = "auto") -> Path:
+    """The cached database for these parameters (the default layout), built on first use,
+    and built again when the cached file has x-major voxel ids (format armdb.db/1) or ids
+    stored otherwise than ``storage`` asks (store.resolve_storage: e.g. a step-20 file of
+    deflate ids, written before plain ids were the default there). Both stay readable, but
+    read slower."""
     path = default_db_path(robot, step_deg, voxel_mm)
-    old = path.exists() and file_attr(path, "format") == "armdb.db/1"
-    if old and progress:
-        print(f"{path.name}: cached in an older format; building it again", file=sys.stderr, flush=True)
-    if old or not path.exists():
+    why = None
+    if path.exists():
+        held = file_storage(path)
+        if file_attr(path, "format") == "armdb.db/1":
+            why = "cached in an older format"
+        elif held is not None and held[0] != resolve_storage(storage, held[1]):
+            why = f"cached with {held[0]} ids, where storage {storage} stores them {resolve_storage(storage, held[1])}"
+    if why and progress:
+        print(f"{path.name}: {why}; building it again", file=sys.stderr, flush=True)
+    if why or not path.exists():
         build_database(robot, step_deg, voxel_mm, path, threads=threads, progress=progress, storage=storage)
     return path

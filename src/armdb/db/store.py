@@ -35,7 +35,9 @@ reads rows in place, with neither a chunk read nor a decode, for about 7 times t
 (the step-20 arm5 file: 214 MB instead of 32 MB; BENCHMARKS.md). They carry no chunk
 checksums: damage to them shows in ``verify`` (their ``sha256``) or, as an id beyond the
 joint grid, on reading. Any armdb.db/3 reader reads such a file (libhdf5 reads a
-contiguous dataset), so the format stays /3.
+contiguous dataset), so the format stays /3. The default, "auto" (``resolve_storage``),
+writes plain ids up to PLAIN_MAX_BYTES of them and deflate beyond: the step-20 files are
+mapped, the finer grids' files, tens of times larger uncompressed, stay compressed.
 
 Files use the HDF5 1.10 format (checksummed metadata) and start with a 4 KiB user block
 listing their string heaps, which readers check before libhdf5 parses them (see
@@ -70,7 +72,8 @@ READABLE_FORMATS = ("armdb.db/1", "armdb.db/2", FORMAT)   # /1: x-major voxel id
 # or crashing libhdf5. Readable by any HDF5 >= 1.10 (h5py >= 2.10).
 LIBVER = ("v110", "v110")
 CHUNK = 1 << 12   # 4 Ki elements: a scene decompresses little it does not need (BENCHMARKS.md)
-STORAGES = ("deflate", "plain")   # of the ids datasets: chunked + shuffle + gzip, or contiguous and unfiltered
+STORAGES = ("auto", "deflate", "plain")   # of the ids datasets: chunked + shuffle + gzip, or contiguous and unfiltered
+PLAIN_MAX_BYTES = 256 << 20   # storage "auto": plain while the ids take at most this much, else deflate
 ALIGN = 4096      # plain storage: objects of at least this size start at a multiple of it (the map's pages)
 IDS = "<u4"       # the ids' type, little-endian in either storage
 
@@ -82,6 +85,15 @@ def _sha(a: np.ndarray) -> str:
 def check_storage(storage: str) -> None:
     if storage not in STORAGES:
         raise DatabaseError(f"--storage must be one of {', '.join(STORAGES)}, got {storage!r}")
+
+
+def resolve_storage(storage: str, n_ids: int) -> str:
+    """The storage written for a file of n_ids ids in all: "auto" is plain up to
+    PLAIN_MAX_BYTES of them (the step-20 arm5 file: 204 MiB), deflate beyond."""
+    check_storage(storage)
+    if storage != "auto":
+        return storage
+    return "plain" if n_ids * np.dtype(IDS).itemsize <= PLAIN_MAX_BYTES else "deflate"
 
 
 def _layout(n: int, compress: bool = True, plain: bool = False) -> dict:
@@ -222,9 +234,10 @@ def _write_header(f: h5py.File, robot, grid: JointGrid, voxels: VoxelGrid, schem
 
 
 def write_database(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, layer23, layer45,
-                   scqd: np.ndarray, scheme: str, build_seconds: float, storage: str = "deflate") -> None:
+                   scqd: np.ndarray, scheme: str, build_seconds: float, storage: str = "auto") -> None:
     """Write a complete database atomically. layer23/layer45: (indptr, ids); scqd: bool over
-    the grid; storage: of the ids (STORAGES)."""
+    the grid; storage: of the ids (STORAGES, ``resolve_storage``)."""
+    storage = resolve_storage(storage, len(layer23[1]) + len(layer45[1]))
     with atomic_path(path) as tmp:
         with _create(tmp, storage) as f:
             _write_header(f, robot, grid, voxels, scheme, build_seconds, Layout(), storage)
@@ -405,14 +418,16 @@ def merge_layer(group, layer: str, parts, n_rows: int, block_entries: int = BLOC
 
 def write_database_parts(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, parts, scheme: str,
                          build_seconds: float, block_entries: int = BLOCK_ENTRIES, on_block=None,
-                         before_commit=None, layout: Layout = Layout(), storage: str = "deflate") -> None:
+                         before_commit=None, layout: Layout = Layout(), storage: str = "auto") -> None:
     """Assemble the tasks' parts (objects with ``indptr(layer, lo, hi)``, ``ids(layer, a, b)``,
     ``self_slice()``, in task order: q1, or q2 of a q1 slice) into a database file,
-    atomically, streaming voxel blocks; storage: of the ids (STORAGES).
+    atomically, streaming voxel blocks; storage: of the ids (STORAGES, ``resolve_storage``).
 
     ``before_commit()`` runs after everything is written and before the rename (e.g. to
     check the parts' checksums); raising there leaves no file.
     """
+    n_ids = sum(int(p.indptr(layer, voxels.size, voxels.size + 1)[-1]) for p in parts for layer in LAYERS)
+    storage = resolve_storage(storage, n_ids)
     with atomic_path(path) as tmp:
         with _create(tmp, storage) as f:
             _write_header(f, robot, grid, voxels, scheme, build_seconds, layout, storage)
@@ -491,6 +506,14 @@ def file_attr(path: Path, name: str) -> str | None:
     """A root attribute (as text, "" when absent) of an existing armdb file, or None when it
     is not one."""
     return _read_armdb_file(path, lambda f: str(f.attrs.get(name, "")))
+
+
+def file_storage(path: Path) -> tuple[str, int] | None:
+    """(storage of the ids, the ids in all) of an existing armdb file, or None when it is not one."""
+    def read(f):
+        n = sum(int(f[f"{layer}/ids"].shape[0]) for layer in LAYERS if f"{layer}/ids" in f)
+        return str(f.attrs.get("storage", "deflate")), n
+    return _read_armdb_file(path, read)
 
 
 def model_hash(model: str) -> str:
