@@ -150,10 +150,18 @@ void bind_chunks(py::module_& m) {
   bind_row_ops(cache);
   py::class_<MappedRows> mapped(m, "MappedRows",
                                 "A contiguous, unfiltered little-endian uint32 dataset read in place from a "
-                                "read-only memory map of its file; the row operations of ChunkCache, none missing.");
-  mapped.def(py::init<std::string, int64_t, int64_t>(), py::arg("path"), py::arg("offset"), py::arg("n"),
-             "n elements at byte offset (a multiple of 4) of the file; ValueError if they are not within it, "
-             "RuntimeError if it cannot be opened or mapped.")
+                                "read-only memory map of its file, each block checked by its CRC-32 on first touch; the row "
+                                "operations of ChunkCache.");
+  mapped.def(py::init([](const std::string& path, int64_t offset, int64_t n, Arr<uint32_t> crcs, int64_t block) {
+               if (crcs.ndim() != 1) throw std::invalid_argument("crcs: 1-D");
+               return std::make_unique<MappedRows>(path, offset, n,
+                                                   std::vector<uint32_t>(crcs.data(), crcs.data() + crcs.size()), block);
+             }), py::arg("path"),
+             py::arg("offset"), py::arg("n"), py::arg("crcs"), py::arg("block"),
+             "n elements at byte offset (a multiple of 4) of the file, with the CRC-32 of each block of `block` "
+             "elements; ValueError if they are not within it or the crcs do not fit, RuntimeError if it cannot be "
+             "opened or mapped. missing(a, b): the blocks the rows touch whose CRC-32 does not match (each checked "
+             "once); the row operations read checked blocks only.")
       .def("close", &MappedRows::close, "Unmap (later reads raise RuntimeError).")
       .def_property_readonly("closed", &MappedRows::closed);
   bind_row_ops(mapped);

@@ -221,8 +221,13 @@ bool RowOps<S>::count(const int64_t* a, const int64_t* b, size_t m, int delta, b
   });
 }
 
-MappedRows::MappedRows(const std::string& path, int64_t offset, int64_t n) : n_(n) {
+MappedRows::MappedRows(const std::string& path, int64_t offset, int64_t n, std::vector<uint32_t> crcs,
+                       int64_t block)
+    : n_(n), block_(block), crcs_(std::move(crcs)) {
   if (n <= 0 || offset < 0 || offset % 4) throw std::invalid_argument("MappedRows: bad offset or size");
+  if (block <= 0 || int64_t(crcs_.size()) != (n + block - 1) / block)
+    throw std::invalid_argument("MappedRows: one CRC-32 per block of ids is needed");
+  checked_.assign(crcs_.size(), 0);
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) throw std::runtime_error("cannot open " + path + " (" + std::strerror(errno) + ")");
   struct stat st;
@@ -255,14 +260,32 @@ bool MappedRows::each_run(const int64_t* a, const int64_t* b, size_t m, F f) con
   if (!ids_) throw std::logic_error("MappedRows: read after close");
   for (size_t i = 0; i < m; ++i) {
     if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("MappedRows: row out of range");
-    if (b[i] > a[i] && !f(ids_ + a[i], b[i] - a[i])) return false;
+    if (b[i] == a[i]) continue;
+    for (int64_t k = a[i] / block_; k <= (b[i] - 1) / block_; ++k)
+      if (!checked_[size_t(k)]) throw std::logic_error("MappedRows: read from a block not checked");
+    if (!f(ids_ + a[i], b[i] - a[i])) return false;
   }
   return true;
 }
 
 std::vector<int64_t> MappedRows::missing(const int64_t* a, const int64_t* b, size_t m) const {
-  each_run(a, b, m, [](const uint32_t*, int64_t) { return true; });   // rows in range, map open
-  return {};
+  if (!ids_) throw std::logic_error("MappedRows: read after close");
+  std::vector<int64_t> bad;
+  for (size_t i = 0; i < m; ++i) {
+    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("MappedRows: row out of range");
+    if (b[i] == a[i]) continue;
+    for (int64_t k = a[i] / block_; k <= (b[i] - 1) / block_; ++k) {
+      if (checked_[size_t(k)]) continue;
+      const int64_t len = std::min(block_, n_ - k * block_);
+      if (libdeflate_crc32(0, ids_ + k * block_, size_t(len) * 4) == crcs_[size_t(k)])
+        checked_[size_t(k)] = 1;
+      else
+        bad.push_back(k);
+    }
+  }
+  std::sort(bad.begin(), bad.end());
+  bad.erase(std::unique(bad.begin(), bad.end()), bad.end());
+  return bad;
 }
 
 template class RowOps<ChunkCache>;

@@ -89,19 +89,23 @@ class ChunkCache : public RowOps<ChunkCache> {
 
 // The map is read-only. A file replaced by rename (armdb writes files so) leaves the map on
 // the old file; one truncated in place while mapped would fault (SIGBUS) on reading.
+// Every block of `block` ids has a CRC-32 (zlib's), checked the first time a row touches
+// it (``missing``); rows are read from checked blocks only.
 class MappedRows : public RowOps<MappedRows> {
  public:
-  // n little-endian uint32 at byte `offset` (a multiple of 4) of the file at `path`.
-  // std::invalid_argument if the range is not within the file, std::runtime_error if the
-  // file cannot be opened or mapped; the file descriptor is closed before returning.
-  MappedRows(const std::string& path, int64_t offset, int64_t n);
+  // n little-endian uint32 at byte `offset` (a multiple of 4) of the file at `path`, and
+  // crcs: one per block of `block` ids. std::invalid_argument if the range is not within
+  // the file or the crcs do not fit it, std::runtime_error if the file cannot be opened or
+  // mapped; the file descriptor is closed before returning.
+  MappedRows(const std::string& path, int64_t offset, int64_t n, std::vector<uint32_t> crcs, int64_t block);
   ~MappedRows();
   MappedRows(const MappedRows&) = delete;
   MappedRows& operator=(const MappedRows&) = delete;
   // Unmap (idempotent); a later read throws std::logic_error.
   void close();
   bool closed() const { return map_ == nullptr; }
-  // The interface of ChunkCache: every row is in memory, so none is missing ...
+  // The interface of ChunkCache: every row is in memory; "missing" are the blocks the rows
+  // touch whose CRC-32 does not match (each block checked once, on its first touch) ...
   std::vector<int64_t> missing(const int64_t* a, const int64_t* b, size_t m) const;
   // ... and no decoded bytes are held (the rows are the page cache's).
   int64_t nbytes() const { return 0; }
@@ -109,7 +113,9 @@ class MappedRows : public RowOps<MappedRows> {
   bool each_run(const int64_t* a, const int64_t* b, size_t m, F f) const;
 
  private:
-  int64_t n_;
+  int64_t n_, block_;
+  std::vector<uint32_t> crcs_;
+  mutable std::vector<uint8_t> checked_;   // per block; set by missing() (with the GIL held)
   void* map_ = nullptr;
   size_t map_len_ = 0;
   const uint32_t* ids_ = nullptr;

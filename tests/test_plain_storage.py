@@ -3,6 +3,7 @@ read from a memory map (_core.MappedRows). The same content and the same extract
 the deflate files, the checks of damage, and every writer path."""
 
 import math
+import zlib
 import os
 import shutil
 from pathlib import Path
@@ -116,21 +117,69 @@ def test_extraction_equals_the_deflate_files(request, which):
         assert np.array_equal(d.extract(moved).blocked, b2)
 
 
-def test_an_id_beyond_the_joint_grid_is_a_damaged_file(full, tmp_path):
-    p = tmp_path / "big_id.h5"
-    shutil.copy(full[1].path, p)
-    with h5py.File(p, "r+") as f:
-        ip = f["layer45/indptr"][()]
-        v = int(np.flatnonzero(np.diff(ip) > 0)[0])
-        f["layer45/ids"][ip[v]] = np.uint32(2 ** 31)
-    seal_heaps(p)
-    with open_db(p, full[1].robot) as db:
-        assert db.mapped["layer45"]
-        with pytest.raises(DatabaseError, match=r"damaged \(layer45/ids: an id beyond the joint grid\)") as e:
-            db.ocqd_blocked([], vox=np.array([v]))
-        assert "\n" not in str(e.value)
-        with pytest.raises(DatabaseError, match=r"damaged \(layer45/ids: an id beyond the joint grid\)"):
-            LiveExtraction(db)._count(np.array([v]), +1)     # the live extraction's counts refuse it too
+def test_a_changed_id_fails_its_block_crc_and_one_beyond_the_grid_is_damage_too(full, tmp_path):
+    """A changed id: its block's CRC-32 fails on the first read of a row in it (marking,
+    live counts, gathering). With the CRC-32 made to match, an id beyond the joint grid is
+    still refused."""
+    for fix_crc, msg in ((False, r"damaged \(layer45/ids: block \d+ fails its CRC-32\)"),
+                         (True, r"damaged \(layer45/ids: an id beyond the joint grid\)")):
+        p = tmp_path / f"big_id_{fix_crc}.h5"
+        shutil.copy(full[1].path, p)
+        with h5py.File(p, "r+") as f:
+            ip = f["layer45/indptr"][()]
+            v = int(np.flatnonzero(np.diff(ip) > 0)[0])
+            f["layer45/ids"][ip[v]] = np.uint32(2 ** 31)
+            if fix_crc:
+                f[f"layer45/{store.CRC_NAME}"][...] = store.block_crcs(f["layer45/ids"][()])
+        seal_heaps(p)
+        with open_db(p, full[1].robot) as db:
+            assert db.mapped["layer45"]
+            with pytest.raises(DatabaseError, match=msg) as e:
+                db.ocqd_blocked([], vox=np.array([v]))
+            assert "\n" not in str(e.value)
+            with pytest.raises(DatabaseError, match=msg):
+                LiveExtraction(db)._count(np.array([v]), +1)     # the live extraction's counts refuse it too
+            if not fix_crc:
+                with pytest.raises(DatabaseError, match=msg):
+                    db.rows("layer45", np.array([v]))
+                assert db.rows("layer45", np.array([len(ip) - 2])).size == ip[-1] - ip[-2]   # other blocks read
+
+
+def test_the_block_crcs_are_zlibs_and_checked_once(full):
+    """Each plain ids dataset carries zlib's CRC-32 of every block of PLAIN_BLOCK ids (the
+    last shorter); the map checks a block on its first touch only."""
+    with h5py.File(full[1].path) as f:
+        for layer in LAYERS:
+            ids, crcs = f[f"{layer}/ids"][()], f[f"{layer}/{store.CRC_NAME}"]
+            assert crcs.attrs["block"] == store.PLAIN_BLOCK
+            b = store.PLAIN_BLOCK
+            want = [zlib.crc32(ids[k:k + b].astype("<u4").tobytes()) for k in range(0, len(ids), b)]
+            assert crcs[()].tolist() == want and len(want) == -(-len(ids) // b) > 1
+
+
+
+def test_the_map_checks_each_block_once_and_reads_checked_blocks_only(tmp_path):
+    ids = np.arange(3000, dtype="<u4")
+    p = tmp_path / "ids.bin"
+    p.write_bytes(ids.tobytes())
+    crcs = store.block_crcs(ids, 1024)
+    a, b = np.array([0, 2500]), np.array([10, 2600])
+    m = _core.MappedRows(str(p), 0, len(ids), crcs, 1024)
+    with pytest.raises(RuntimeError, match="not checked"):
+        m.gather(a, b)
+    assert m.missing(a, b).tolist() == [] and m.gather(a, b).tolist() == list(range(10)) + list(range(2500, 2600))
+    with open(p, "r+b") as f:       # changed in place after the check: not checked again
+        f.seek(4)
+        f.write(b"\xff\xff\xff\xff")
+    assert m.missing(a, b).tolist() == []
+    m.close()
+    m = _core.MappedRows(str(p), 0, len(ids), crcs, 1024)
+    assert m.missing(a, b).tolist() == [0]
+    with pytest.raises(RuntimeError, match="not checked"):
+        m.mark(a, b, np.zeros(4000, dtype=bool))
+    with pytest.raises(ValueError, match="one CRC-32 per block"):
+        _core.MappedRows(str(p), 0, len(ids), crcs[:2], 1024)
+    m.close()
 
 
 def test_info_verifies_the_plain_ids_and_a_flipped_byte_fails(full, tmp_path):
@@ -189,15 +238,19 @@ def test_the_map_is_checked_closed_and_keeps_no_descriptor(full, tmp_path):
     d = plain.f["layer45/ids"]
     off, n = d.id.get_offset(), d.shape[0]
     size = plain.path.stat().st_size
+    crcs = plain.f[f"layer45/{store.CRC_NAME}"][()]
+
+    def mapped(offset, k, path=plain.path):
+        return _core.MappedRows(str(path), offset, k, store.block_crcs(np.zeros(k, "<u4")), store.PLAIN_BLOCK)
     with pytest.raises(ValueError, match="past the end of the file"):
-        _core.MappedRows(str(plain.path), size - 4 * (n - 1), n)
+        mapped((size - 4 * (n - 1)) // 4 * 4, n)
     with pytest.raises(ValueError, match="bad offset"):
-        _core.MappedRows(str(plain.path), off + 2, n - 1)
+        mapped(off + 2, n - 1)
     with pytest.raises(RuntimeError, match="cannot open"):
-        _core.MappedRows(str(tmp_path / "none.h5"), 0, 1)
-    m = _core.MappedRows(str(plain.path), off, n)
+        mapped(0, 1, tmp_path / "none.h5")
+    m = _core.MappedRows(str(plain.path), off, n, crcs, store.PLAIN_BLOCK)
     ip = plain.indptr["layer45"]
-    assert np.array_equal(m.gather(ip[:-1], ip[1:]), d[()]) and m.missing(ip[:-1], ip[1:]).size == 0
+    assert m.missing(ip[:-1], ip[1:]).size == 0 and np.array_equal(m.gather(ip[:-1], ip[1:]), d[()])
     with pytest.raises(ValueError, match="row out of range"):
         m.gather(np.array([0]), np.array([n + 1]))
     m.close()

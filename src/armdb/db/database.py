@@ -16,7 +16,7 @@ from ..grid import VOXEL_ORDERS, JointGrid, VoxelGrid
 from ..cspace.cspace import CSpace
 from ..model.robot import load_robot
 from .live import MAX_CONFIGS, LiveExtraction
-from .store import CHUNK, READABLE_FORMATS, check_heaps
+from .store import CHUNK, CRC_NAME, READABLE_FORMATS, block_crcs, check_heaps
 from .symmetry import scqd_q1_invariant, turn_about_j1
 from .tasks import LAYOUTS, Layout
 
@@ -237,24 +237,40 @@ class Database:
         self._chunks, self.decodes, self.mapped = {}, {}, {}
         for name in ("layer23", "layer45"):
             ds = self.f[f"{name}/ids"]
-            rows = self._map(ds) if self._direct else None
+            crcs = self._block_crcs(ds)
+            rows = self._map(ds, crcs) if self._direct and crcs is not None else None
+            if rows is None and crcs is not None:     # plain ids read through libhdf5: all checked now
+                bad = np.flatnonzero(block_crcs(ds[()], crcs[1]) != crcs[0])
+                if bad.size:
+                    raise _err(self.path, f"damaged ({name}/ids: block {int(bad[0])} fails its CRC-32)")
             self.mapped[name] = rows is not None
             self._chunks[name] = rows if rows is not None else \
                 _core.ChunkCache(ds.shape[0], ds.chunks[0] if ds.chunks else CHUNK)
             self.decodes[name] = self._direct and self._decodable(ds)
 
-    def _map(self, ds):
-        """A MappedRows over a plain ids dataset's bytes in the file, or None when it is not
-        contiguous, unfiltered, little-endian uint32 at a 4-byte multiple within the file."""
+    def _block_crcs(self, ds):
+        """(CRC-32s, block) of plain ids (store.CRC_NAME beside them), or None for ids
+        without them (chunked ids carry their chunks' checksums)."""
+        if CRC_NAME not in ds.parent:
+            return None
+        crcs, block = ds.parent[CRC_NAME][()], int(ds.parent[CRC_NAME].attrs.get("block", 0))
+        if ds.chunks or block <= 0 or crcs.dtype != np.uint32 or crcs.shape != (-(-ds.shape[0] // block),):
+            raise _err(self.path, f"damaged ({ds.parent.name[1:]}/{CRC_NAME} does not fit the ids)")
+        return crcs, block
+
+    def _map(self, ds, crcs):
+        """A MappedRows over a plain ids dataset's bytes in the file (its blocks checked by
+        crcs, ``_block_crcs``), or None when it is not contiguous, unfiltered, little-endian
+        uint32 at a 4-byte multiple within the file."""
         plist = ds.id.get_create_plist()
-        if ds.chunks or not ds.shape[0] or ds.dtype != np.dtype("<u4") or sys.byteorder != "little" \
+        if not ds.shape[0] or ds.dtype != np.dtype("<u4") or sys.byteorder != "little" \
                 or plist.get_layout() != h5py.h5d.CONTIGUOUS or plist.get_nfilters() or plist.get_external_count():
             return None
         offset = ds.id.get_offset()
         if offset is None or offset % 4:
             return None
         try:        # the core checks the range lies within the file
-            return _core.MappedRows(os.fsdecode(self.path), offset, ds.shape[0])
+            return _core.MappedRows(os.fsdecode(self.path), offset, ds.shape[0], crcs[0], crcs[1])
         except (ValueError, RuntimeError):
             return None
 
@@ -285,6 +301,8 @@ class Database:
         a, b = ip[voxels], ip[voxels + 1]
         cache = self._chunks[layer]
         need = cache.missing(a, b)
+        if need.size and self.mapped[layer]:     # blocks whose CRC-32 does not match
+            raise _err(self.path, f"damaged ({layer}/ids: block {int(need[0])} fails its CRC-32)")
         if need.size:
             self._load(layer, need)
         return cache, a, b

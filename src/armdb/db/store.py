@@ -29,12 +29,13 @@ whole content, which ``verify`` (``armdb info``) recomputes. Files are written u
 temporary name and renamed when complete.
 
 Storage "plain" (``STORAGES``) writes the two ``ids`` datasets contiguous and unfiltered
-(little-endian uint32; objects of ``ALIGN`` bytes or more start at a multiple of it, the
-ids among them): ``Database`` maps them and
-reads rows in place, with neither a chunk read nor a decode, for about 7 times the size
-(the step-20 arm5 file: 214 MB instead of 32 MB; BENCHMARKS.md). They carry no chunk
-checksums: damage to them shows in ``verify`` (their ``sha256``) or, as an id beyond the
-joint grid, on reading. Any armdb.db/3 reader reads such a file (libhdf5 reads a
+(little-endian uint32; every object starts at a multiple of ``ALIGN`` bytes, the ids among
+them), with zlib's CRC-32 of every block of PLAIN_BLOCK ids beside each (``ids_crc32``,
+attribute ``block``): ``Database`` maps them, checks a block the first time a row touches it
+and reads rows in place, with neither a chunk read nor a decode, for about 7 times the size
+(the step-20 arm5 file: 214 MB instead of 32 MB; BENCHMARKS.md). Damage to them fails a
+block's CRC-32 on reading (where the map cannot be made, every block is checked at
+opening), and ``verify`` (their ``sha256``). Any armdb.db/3 reader reads such a file (libhdf5 reads a
 contiguous dataset), so the format stays /3. The default, "auto" (``resolve_storage``),
 writes plain ids up to PLAIN_MAX_BYTES of them and deflate beyond: the step-20 files are
 mapped, the finer grids' files, tens of times larger uncompressed, stay compressed.
@@ -52,6 +53,7 @@ import hashlib
 import json
 import os
 import time
+import zlib
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -74,7 +76,9 @@ LIBVER = ("v110", "v110")
 CHUNK = 1 << 12   # 4 Ki elements: a scene decompresses little it does not need (BENCHMARKS.md)
 STORAGES = ("auto", "deflate", "plain")   # of the ids datasets: chunked + shuffle + gzip, or contiguous and unfiltered
 PLAIN_MAX_BYTES = 256 << 20   # storage "auto": plain while the ids take at most this much, else deflate
-ALIGN = 4096      # plain storage: objects of at least this size start at a multiple of it (the map's pages)
+PLAIN_BLOCK = 1024            # plain ids: a CRC-32 per block of this many ids (4 KiB), checked on first read
+CRC_NAME = "ids_crc32"        # the dataset of those CRC-32s, beside each plain ids dataset
+ALIGN = 4096      # plain storage: every object starts at a multiple of it (the map's pages)
 IDS = "<u4"       # the ids' type, little-endian in either storage
 
 
@@ -114,10 +118,23 @@ def _put(group, name: str, data: np.ndarray, compress: bool = True, plain: bool 
     return d
 
 
+def block_crcs(ids: np.ndarray, block: int = PLAIN_BLOCK) -> np.ndarray:
+    """zlib's CRC-32 of each block of ``block`` ids (little-endian bytes; the last block may
+    be shorter)."""
+    b = np.ascontiguousarray(ids, dtype=IDS).view(np.uint8)
+    step = block * np.dtype(IDS).itemsize
+    return np.array([zlib.crc32(b[k:k + step]) for k in range(0, len(b), step)], dtype=np.uint32)
+
+
+def _put_crcs(group, crcs) -> None:
+    d = _put(group, CRC_NAME, np.asarray(crcs, dtype=np.uint32))
+    d.attrs["block"] = PLAIN_BLOCK
+
+
 def _create(tmp: Path, storage: str) -> h5py.File:
     """A new file to write a database of this storage into (plain: large objects aligned)."""
     check_storage(storage)
-    kw = dict(alignment_threshold=ALIGN, alignment_interval=ALIGN) if storage == "plain" else {}
+    kw = dict(alignment_threshold=1, alignment_interval=ALIGN) if storage == "plain" else {}
     return h5py.File(tmp, "w", libver=LIBVER, userblock_size=USERBLOCK, **kw)
 
 
@@ -247,6 +264,8 @@ def write_database(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, layer2
                 grp = f.create_group(name)
                 _put(grp, "indptr", np.asarray(indptr, dtype=np.int64))
                 _put(grp, "ids", np.asarray(ids, dtype=IDS), plain=storage == "plain")
+                if storage == "plain":
+                    _put_crcs(grp, block_crcs(ids))
         seal_heaps(tmp)
 
 
@@ -331,11 +350,13 @@ class MemoryPart:
 
 
 class _Appender:
-    """Append to a fixed-size 1-D dataset in whole chunks, hashing what it writes."""
+    """Append to a fixed-size 1-D dataset in whole chunks, hashing what it writes; a
+    contiguous one in whole PLAIN_BLOCKs, with their CRC-32s (``crcs``)."""
 
     def __init__(self, ds, dtype):
         self.ds, self.dtype = ds, dtype
-        self.chunk = ds.chunks[0] if ds.chunks else 1     # contiguous: any write is whole
+        self.chunk = ds.chunks[0] if ds.chunks else PLAIN_BLOCK
+        self.crcs = None if ds.chunks else []
         self.pos = 0
         self.pending = np.zeros(0, dtype=dtype)
         self.sha = hashlib.sha256()
@@ -359,6 +380,8 @@ class _Appender:
     def _write(self, a):
         self.ds[self.pos:self.pos + len(a)] = a
         self.pos += len(a)
+        if self.crcs is not None:       # whole blocks, but for the dataset's last
+            self.crcs.append(block_crcs(a))
 
     def close(self) -> str:
         if len(self.pending):
@@ -414,6 +437,8 @@ def merge_layer(group, layer: str, parts, n_rows: int, block_entries: int = BLOC
         if on_block is not None:
             on_block(layer, v1 - v0)
     ds.attrs["sha256"] = app.close()
+    if app.crcs is not None and len(ds):
+        _put_crcs(grp, np.concatenate(app.crcs))
 
 
 def write_database_parts(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, parts, scheme: str,
@@ -464,13 +489,13 @@ def _hash_value(h, v) -> None:
 def content_hash(path, block: int = 1 << 24) -> str:
     """sha256 over every group, dataset (dtype, shape, values) and attribute of an HDF5 file,
     in name order, leaving out the attributes that record when, how long and how it is
-    stored (created, build_seconds, storage). Two builds of the same database have the same
+    stored (created, build_seconds, storage) and the plain ids' block CRC-32s. Two builds of the same database have the same
     content hash, whatever their chunking, compression, timing or the way they were computed."""
     h = hashlib.sha256()
     with h5py.File(path, "r") as f:
         names = []
         f.visit(names.append)
-        for name in [""] + sorted(names):
+        for name in [""] + sorted(n for n in names if not n.endswith("/" + CRC_NAME)):   # storage, not content
             obj = f[name] if name else f
             h.update(b"\0" + name.encode() + b"\0")
             for k in sorted(obj.attrs):
@@ -550,7 +575,8 @@ DATASETS = ("grid/q1", "scqd", "layer23/indptr", "layer23/ids", "layer45/indptr"
 def verify_checksums(f: h5py.File) -> dict[str, str]:
     """Read every dataset whole; 'ok' or what is wrong, per dataset."""
     out = {}
-    names = [n for n in DATASETS if n in f] + [f"grid/q{i}" for i in range(2, 10) if f"grid/q{i}" in f]
+    names = [n for n in DATASETS + tuple(f"{layer}/{CRC_NAME}" for layer in LAYERS) if n in f] + \
+        [f"grid/q{i}" for i in range(2, 10) if f"grid/q{i}" in f]
     for name in names:
         try:
             data = f[name][()]
