@@ -37,6 +37,43 @@ def test_errors_name_the_scene_key():
         Settings.build({"objectives": ["time", "jerk", "energy"]}, {"weights": [1, 1]}, where="s.yaml: options")
 
 
+def test_build_reuses_the_checked_stages_of_equal_layers():
+    a = Settings.build({"e1": 3, "objectives": ["jerk"]}, None)
+    b = Settings.build({"e1": 3, "objectives": ["jerk"]}, None, where="other.yaml: options")
+    assert a.split is b.split and a.trajectory is b.trajectory and a.options == b.options
+    b.options["objectives"].append("energy")              # each build's options are its own
+    b.options["e1"] = 9
+    assert Settings.build({"e1": 3, "objectives": ["jerk"]}, None).options == a.options
+    assert Settings.build({"e1": np.float64(3)}).split.e1 == 3.0     # numpy values: built, not kept
+
+
+@pytest.mark.parametrize("first, then, differ", [
+    ({"e1": 2}, {"e1": 3}, lambda s: s.split.e1 == 3.0),                                    # the value
+    ({"e2": 3}, {"e1": 3}, lambda s: s.split.e1 == 3.0 and s.split.e2 == 2.0),              # the key
+    ({"objectives": ["jerk"]}, {"objectives": ["energy"]}, lambda s: s.trajectory.objectives == ("energy",)),
+    ({"margin": 0.0}, {"margin": -0.0}, lambda s: math.copysign(1, s.options["margin"]) == -1),   # float by repr
+])
+def test_build_cache_key_tells_apart_what_matters(first, then, differ):
+    Settings.build(first)
+    assert differ(Settings.build(then))
+
+
+def test_build_cache_key_tells_apart_layers_and_types():
+    Settings.build({"e1": 2}, {"e1": 3})
+    assert Settings.build({"e1": 3}, {"e1": 2}).split.e1 == 2.0          # the layers' order
+    Settings.build({"shortcut": True})
+    with pytest.raises(SceneError, match="shortcut: must be true or false"):
+        Settings.build({"shortcut": 1})                                  # 1 == True, but not a bool
+
+
+def test_build_cache_is_bounded():
+    from armdb import settings
+    for k in range(settings.BUILD_CACHE_SIZE + 5):
+        Settings.build({"max_rounds": k + 1})
+    assert len(settings._BUILT) == settings.BUILD_CACHE_SIZE
+    assert Settings.build({"max_rounds": 1}).split.validation_rounds == 1       # evicted: built again
+
+
 def test_direct_construction_is_checked_in_the_fields_units():
     assert CheckSettings(step_rad=math.radians(1.0)).step_rad == math.radians(1.0)      # the bound itself
     with pytest.raises(SettingsError, match=r"^CheckSettings.step_rad: must be <= 0.0174533$"):

@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -335,16 +336,24 @@ class Settings:
     @classmethod
     def build(cls, *layers: dict | None, where: str = "options") -> "Settings":
         """Defaults overlaid with each layer of scene options in turn (later wins); every
-        value checked once. Raises SceneError naming ``{where}.{key}``."""
-        opts = resolve_options(*layers, where=where)
-        stages = {}
-        for name, stage in _stage_fields(cls):
-            kw = {n: spec.to_field(opts[spec.key]) for n, spec, _, _ in _option_fields(stage)}
-            try:
-                stages[name] = stage(**kw)
-            except SettingsError as e:
-                raise SceneError(f"{where}.{e.key}: {e.reason}") from None
-        return cls(**stages, options=opts)
+        value checked once. Raises SceneError naming ``{where}.{key}``. Layers of plain
+        values (YAML's and the command line's types) equal to those of one of the last
+        BUILD_CACHE_SIZE builds reuse its stage instances (frozen) with a copy of its options."""
+        try:
+            key = (cls, tuple(_frozen(layer) for layer in layers))
+        except TypeError:                            # another type (numpy's): built anew
+            key = None
+        built = _BUILT.get(key)
+        if built is None:
+            built = _build_stages(cls, layers, where)
+            if key is not None:
+                _BUILT[key] = built
+                if len(_BUILT) > BUILD_CACHE_SIZE:
+                    _BUILT.popitem(last=False)
+        else:
+            _BUILT.move_to_end(key)
+        stages, opts = built
+        return cls(**stages, options={k: list(v) if isinstance(v, list) else v for k, v in opts.items()})
 
     def get(self, stage: type):
         """The instance of a stage class, e.g. ``settings.get(SplitSettings)``."""
@@ -356,6 +365,39 @@ class Settings:
     def with_options(self, where: str = "options", **overrides) -> "Settings":
         """The same settings with some scene options replaced (checked like the rest)."""
         return Settings.build(dict(self.options), overrides, where=where)
+
+
+BUILD_CACHE_SIZE = 64
+# Settings.build's last builds, least recent first: layers' key -> (stages by field name, options)
+_BUILT: OrderedDict = OrderedDict()
+_PLAIN = (bool, int, float, str, type(None))
+
+
+def _frozen(value):
+    """A hashable form of a plain option value that tells apart any two values a build
+    may treat differently: every value with its type (True is not 1, 1 is not 1.0), floats
+    by repr (-0.0 is not 0.0). TypeError for a value of another type."""
+    t = type(value)
+    if t is dict:
+        return t, tuple((_frozen(k), _frozen(v)) for k, v in value.items())
+    if t in (list, tuple):
+        return t, tuple(_frozen(v) for v in value)
+    if t in _PLAIN:
+        return t, repr(value) if t is float else value
+    raise TypeError(f"{t.__name__} is not a plain option value")
+
+
+def _build_stages(cls, layers, where: str) -> tuple[dict, dict]:
+    """(stage instances by Settings field name, options) of Settings.build."""
+    opts = resolve_options(*layers, where=where)
+    stages = {}
+    for name, stage in _stage_fields(cls):
+        kw = {n: spec.to_field(opts[spec.key]) for n, spec, _, _ in _option_fields(stage)}
+        try:
+            stages[name] = stage(**kw)
+        except SettingsError as e:
+            raise SceneError(f"{where}.{e.key}: {e.reason}") from None
+    return stages, opts
 
 
 @functools.cache
