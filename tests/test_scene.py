@@ -238,6 +238,18 @@ def _dist_and_inside(ob, p, m=0.0):
     return dist, (rad <= s[0] + m) & (np.abs(d[:, 2]) <= s[1] / 2 + m)
 
 
+def test_grown_obstacle_kept_for_its_margin_only():
+    from armdb.scene import Obstacle, grown
+    ob = Obstacle("box", np.array([0.3, -0.1, 0.2]), size=np.array([0.1, 0.04, 0.2]), margin=0.01)
+    a = grown([ob], 0.02)[0]
+    assert grown([ob], 0.02)[0] is a and a.margin == pytest.approx(0.03)
+    assert np.allclose(a.shape.size, ob.shape.size + 0.04)
+    b = grown([ob], 0.05)[0]                        # another margin: made anew
+    assert b.margin == pytest.approx(0.06) and np.allclose(b.shape.size, ob.shape.size + 0.1)
+    c = grown([ob], 0.02)[0]                        # only the last one is kept
+    assert c is not a and c.margin == pytest.approx(0.03)
+
+
 def test_grown_obstacles_contain_the_margin(rng):
     from armdb.scene import Obstacle, grown
     obs = [Obstacle("sphere", np.array([0.1, 0.2, 0.3]), radius=0.05),

@@ -48,7 +48,7 @@ def grown(obstacles, margin: float) -> tuple[Obstacle, ...]:
     m = float(margin)
     if m == 0.0:
         return tuple(obstacles)
-    return tuple(dataclasses.replace(o, margin=o.margin + m) for o in obstacles)
+    return tuple(o.grown(m) for o in obstacles)
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ cylinder along world z, a plane's normal +z. Kinds and their keys::
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -79,6 +80,16 @@ class Obstacle:
                       mesh=self.mesh, cloud=self.cloud).grown(self.margin)
             object.__setattr__(self, "_shape", s)
         return s
+
+    def grown(self, margin: float) -> "Obstacle":
+        """The obstacle grown by ``margin`` (m) more (``armdb.scene.grown``). The last one made
+        is kept: a plan's extraction and exact checker, and later plans of the same scene,
+        then share it and its ``shape``."""
+        last = self.__dict__.get("_grown")
+        if last is None or last[0] != margin:
+            last = (margin, dataclasses.replace(self, margin=self.margin + margin))
+            object.__setattr__(self, "_grown", last)
+        return last[1]
 
     def arrays(self) -> tuple[int, np.ndarray, np.ndarray]:
         """(kind code, 4x4 pose, size triple) for the C++ core's primitives and half-spaces
