@@ -179,10 +179,29 @@ def test_validation_does_not_recheck_edges_found_free(robot):
     check_grid_path(ch, grid, path5, q0, q1, np.radians(1.0), lazy)
     assert len(lazy.free5) == 3
     first = ch.n_checks
-    _, bad, ok = check_grid_path(ch, grid, path5, q0, q1, np.radians(1.0), lazy)
+    _, _, bad, ok = check_grid_path(ch, grid, path5, q0, q1, np.radians(1.0), lazy)
     assert ok and not bad
     # only the two exact end segments (3 deg: 2 interior samples each, 2 vertices each)
     assert ch.n_checks - first == 8 < first
+
+
+@pytest.mark.parametrize("ends_deg", [(0, 0), (3, 0), (0, 3), (3, 3)])     # exact ends this far off their grid points
+def test_merged_path_is_the_polyline_of_the_kept_points(robot, ends_deg):
+    from armdb.plan.validate import assemble, merged_path
+    grid = grid_of(robot)
+    path5 = np.array([[8, 6, 7, 7, 5], [9, 6, 7, 7, 5], [10, 6, 7, 7, 5], [11, 7, 7, 7, 5], [11, 8, 8, 7, 5]])
+    qg = grid.config_rad(path5)
+    q0, q1 = qg[0] + np.radians(ends_deg[0]), qg[-1] - np.radians(ends_deg[1])
+    qs, off = assemble(grid, path5, q0, q1)
+    certs = np.random.default_rng(0).random((2, len(qs) - 1))
+    keep = np.array([0, 2, 4])
+    got, merged = merged_path(qs, certs, keep, off, len(path5))
+    assert np.array_equal(got, assemble(grid, path5[keep], q0, q1)[0])
+    cols = ([certs[:, 0]] * off + [certs[:, off:off + 2].min(axis=1), certs[:, off + 2:off + 4].min(axis=1)]
+            + [certs[:, -1]] * bool(ends_deg[1]))          # a merged edge: the smallest bounds of those it replaces
+    assert np.array_equal(merged, np.column_stack(cols))
+    certs[0, 1] = np.nan
+    assert merged_path(qs, certs, keep, off, len(path5))[1] is None
 
 
 def test_ompl_rrtconnect_finds_the_gap_in_continuous_space(robot):

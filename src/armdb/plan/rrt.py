@@ -64,7 +64,7 @@ def solve(problem: PlanningProblem, settings: RRTSettings) -> PlanResult:
         info["iterations"].append(used)
         if path is None:
             raise PlanningError(f"{where}: RRT found no path within {cap} iterations (options.rrt_iterations)")
-        qs, bad = validate_round(problem, path, lazy, clock)
+        qs, _, bad = validate_round(problem, path, lazy, clock)
         if not bad:
             return PlanResult(qs, path, rnd, clock.stop(), info, lazy.certs)
     raise PlanningError(f"{where}: no exactly collision-free RRT path within {settings.validation_rounds} rounds "

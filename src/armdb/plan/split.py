@@ -22,7 +22,7 @@ from ..settings import SplitSettings
 from .astar import merge_straight_runs, point_values, search_joints123
 from .problem import PlanningProblem
 from .result import PlanResult
-from .validate import LazyConstraints, assemble, merged_certificates, validate_round
+from .validate import LazyConstraints, merged_path, validate_round
 from .wrist import match_wrist
 
 STAGES = ("astar", "wrist", "validate")      # what its clock reports
@@ -120,14 +120,13 @@ def solve(problem: PlanningProblem, settings: SplitSettings) -> PlanResult:
             step2.blame(wr.blame)
             continue
         path5 = wr.path
-        qs, bad = validate_round(problem, path5, lazy, clock)
+        qs, off, bad = validate_round(problem, path5, lazy, clock)
         if not bad:
             keep = merge_straight_runs(path5, step2.sur) if settings.merge_runs else np.arange(len(path5))
-            qs, off = assemble(grid, path5[keep], problem.start.q, problem.goal.q)
+            qs, certs = merged_path(qs, lazy.certs, keep, off, len(path5))
             info.update(unmerged_points=int(len(path5)), excluded_cells=len(step2.excluded),
                         forbidden_edges3=len(step2.forb3))
-            return PlanResult(qs, path5[keep], rnd, clock.stop(), info,
-                              merged_certificates(lazy.certs, keep, len(path5), off))
+            return PlanResult(qs, path5[keep], rnd, clock.stop(), info, certs)
         step2.failed_edges(grid, path5, bad)
     raise PlanningError(f"{where}: no exactly collision-free path within {settings.validation_rounds} rounds "
                         f"(options.max_rounds)")

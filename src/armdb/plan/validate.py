@@ -169,8 +169,9 @@ class LazyConstraints:
 def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: LazyConstraints):
     """Validate the assembled path exactly; record what failed in ``lazy``.
 
-    Returns (qs, bad grid edges as (i, i+1) index pairs into path5, ends_ok). ends_ok is
-    False when a segment between an exact end and its grid point collides.
+    Returns (qs, off, bad grid edges as (i, i+1) index pairs into path5, ends_ok): qs and
+    off as ``assemble`` returns them; ends_ok is False when a segment between an exact end
+    and its grid point collides.
     """
     path5 = np.asarray(path5)
     qs, off = assemble(grid, path5, q_start, q_goal)
@@ -206,32 +207,29 @@ def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: L
         elif certs is not None and pairs[i] in lazy.cert5:
             certs[:, i + off] = lazy.cert5[pairs[i]]
     lazy.certs = certs
-    return qs, bad, ends_ok
+    return qs, off, bad, ends_ok
 
 
-def merged_certificates(certs, keep, n_points: int, off: int):
-    """The (clearance, seen) of the edges of the polyline through path points ``keep`` (of
-    ``n_points`` grid points; exact start segment first when off = 1, exact goal segment
-    last when certs has one more edge), from ``certs`` (2, E) of the full polyline: a merged
-    edge runs through the points it drops, so it is the union of the edges it replaces and
-    their smallest bounds hold for it. None when some edge has none."""
-    if certs is None or len(keep) == 0 or np.isnan(certs).any():
-        return None
-    goal_seg = certs.shape[1] > off + n_points - 1
-    starts = np.concatenate([[0] * off, np.asarray(keep[:-1], dtype=np.int64) + off,
-                             [off + n_points - 1] * goal_seg]).astype(np.int64)
-    if len(starts) == 0:
-        return np.zeros((2, 0))
-    return np.minimum.reduceat(certs, starts, axis=1)
+def merged_path(qs, certs, keep, off: int, n_points: int):
+    """The polyline qs (as ``assemble`` returns it: grid point i is qs[i + off], of
+    ``n_points``) through the grid points ``keep`` only, and its edges' (clearance, seen)
+    from ``certs`` (2, M-1) of qs: a merged edge runs through the points it drops, so it is
+    the union of the edges it replaces and their smallest bounds hold for it (None when
+    some edge has none)."""
+    goal_seg = len(qs) > off + n_points
+    rows = np.concatenate([[0] * off, np.asarray(keep) + off, [len(qs) - 1] * goal_seg]).astype(np.int64)
+    if certs is None or np.isnan(certs).any():
+        return qs[rows], None
+    return qs[rows], np.minimum.reduceat(certs, rows[:-1], axis=1) if len(rows) > 1 else np.zeros((2, 0))
 
 
 def validate_round(problem, path5, lazy: LazyConstraints, clock):
     """One lazy-validation round of a grid planner on ``problem`` (a PlanningProblem):
-    ``check_grid_path`` in the clock's ``validate`` stage. Returns (qs, bad grid edges);
+    ``check_grid_path`` in the clock's ``validate`` stage. Returns (qs, off, bad grid edges);
     PlanningError when a segment between an exact end and its grid point collides."""
     with clock.stage("validate"):
-        qs, bad, ends_ok = check_grid_path(problem.checker, problem.cspace.grid, path5, problem.start.q,
-                                           problem.goal.q, problem.check_step_rad, lazy)
+        qs, off, bad, ends_ok = check_grid_path(problem.checker, problem.cspace.grid, path5, problem.start.q,
+                                                problem.goal.q, problem.check_step_rad, lazy)
     if not ends_ok:
         raise PlanningError(f"{problem.where}: the segment from an exact start/goal to its grid point collides")
-    return qs, bad
+    return qs, off, bad
