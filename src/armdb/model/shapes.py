@@ -332,9 +332,9 @@ class Shape:
             return dataclasses.replace(self, pose=T)
         return dataclasses.replace(self, margin=self.margin + m)
 
-    @property
+    @cached_property
     def bounding_radius(self) -> float:
-        """Every point lies within this of the pose's origin (inf for a half-space)."""
+        """Every point lies within this of the pose's origin (inf for a half-space; computed once)."""
         s = self.size
         if self.kind == "sphere":
             return float(s[0])
