@@ -239,9 +239,10 @@ def _refined_minimum(checker, qs, clearance, cap, batch: int = 4) -> tuple[float
     ascending order of that bound, ``batch`` at a time, until the next bound is no lower
     than the refined minimum (refining it could not lower the minimum: the same result
     as refining them all)."""
-    low = np.flatnonzero(clearance < cap - exact.REPORT_TIGHT_M)
+    below = clearance < cap - exact.REPORT_TIGHT_M
+    low = np.flatnonzero(below)
     low = low[np.argsort(clearance[low], kind="stable")]
-    best = float(np.delete(clearance, low).min(initial=np.inf))
+    best = float(clearance[~below].min(initial=np.inf))
     closest = cap
     for k in range(0, len(low), batch):
         idx = low[k:k + batch]

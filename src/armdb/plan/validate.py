@@ -92,7 +92,9 @@ def path_collisions(checker, qs, max_step_rad: float, todo=None, certs=None):
         return edges, vert
     if len(todo) == 0:
         return edges, vert
-    vs = np.unique(np.concatenate([todo, todo + 1]))
+    touched = np.zeros(m, dtype=bool)
+    touched[todo] = touched[todo + 1] = True
+    vs = np.flatnonzero(touched)                                # the vertices of the edges to check
     if certifies(checker):
         vert[vs] = np.asarray(checker.collides(qs[vs]), dtype=bool)
         c = checker.certify_edges(qs[todo], qs[todo + 1])
