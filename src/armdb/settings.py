@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field, fields
 
@@ -343,16 +344,7 @@ class Settings:
             key = (cls, tuple(_frozen(layer) for layer in layers))
         except TypeError:                            # another type (numpy's): built anew
             key = None
-        built = _BUILT.get(key)
-        if built is None:
-            built = _build_stages(cls, layers, where)
-            if key is not None:
-                _BUILT[key] = built
-                if len(_BUILT) > BUILD_CACHE_SIZE:
-                    _BUILT.popitem(last=False)
-        else:
-            _BUILT.move_to_end(key)
-        stages, opts = built
+        stages, opts = _kept(key, lambda: _build_stages(cls, layers, where))
         return cls(**stages, options={k: list(v) if isinstance(v, list) else v for k, v in opts.items()})
 
     def get(self, stage: type):
@@ -370,6 +362,7 @@ class Settings:
 BUILD_CACHE_SIZE = 64
 # Settings.build's last builds, least recent first: layers' key -> (stages by field name, options)
 _BUILT: OrderedDict = OrderedDict()
+_BUILT_LOCK = threading.Lock()
 _PLAIN = (bool, int, float, str, type(None))
 
 
@@ -385,6 +378,22 @@ def _frozen(value):
     if t in _PLAIN:
         return t, repr(value) if t is float else value
     raise TypeError(f"{t.__name__} is not a plain option value")
+
+
+def _kept(key, make):
+    """make()'s result, kept under ``key`` among the last BUILD_CACHE_SIZE (key None: not kept)."""
+    with _BUILT_LOCK:
+        hit = _BUILT.get(key)
+        if hit is not None:
+            _BUILT.move_to_end(key)
+            return hit
+    made = make()
+    if key is not None:
+        with _BUILT_LOCK:
+            _BUILT[key] = made
+            if len(_BUILT) > BUILD_CACHE_SIZE:
+                _BUILT.popitem(last=False)
+    return made
 
 
 def _build_stages(cls, layers, where: str) -> tuple[dict, dict]:
