@@ -26,6 +26,7 @@ blame so that Step 2 can run again without it.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,10 +38,11 @@ from .validate import id_pairs
 _BIG = 1.0e6
 
 
-def _corner_slices(m: int):
+@functools.cache
+def _corner_slices(m: int) -> tuple:
     """The 2^m index tuples that pick each corner of every cell of an m-D grid of points."""
-    return [tuple(slice(1, None) if (c >> i) & 1 else slice(None, -1) for i in range(m))
-            for c in range(2 ** m)]
+    return tuple(tuple(slice(1, None) if (c >> i) & 1 else slice(None, -1) for i in range(m))
+                 for c in range(2 ** m))
 
 
 def square_map(points: np.ndarray, m: int = 2) -> np.ndarray:
