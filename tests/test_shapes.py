@@ -183,3 +183,12 @@ def test_mujoco_geoms_match_the_shapes(rng):
             W = V @ data.geom_xmat[g.id].reshape(3, 3).T + data.geom_xpos[g.id]
             ours = s.mesh.vertices @ s.pose[:3, :3].T + s.pose[:3, 3]
             assert np.linalg.norm(ours[:, None] - W[None], axis=2).min(axis=1).max() < 1e-6
+
+
+@pytest.mark.parametrize("kind, size", [("sphere", (0.1, 0, 0)), ("box", (0.1, 0.2, 0.3)), ("cylinder", (0.1, 0.4, 0))])
+def test_bounding_radius_is_each_shapes_own(kind, size):
+    s = Shape(kind, size=np.array(size, dtype=float))
+    r = s.bounding_radius                          # kept on s, not on the shapes made from it
+    g = s.grown(0.05)
+    assert g.bounding_radius > r and s.bounding_radius == r
+    assert g.bounding_radius == Shape(kind, size=g.size.copy()).bounding_radius
