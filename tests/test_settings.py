@@ -44,7 +44,10 @@ def test_build_reuses_the_checked_stages_of_equal_layers():
     b.options["objectives"].append("energy")              # each build's options are its own
     b.options["e1"] = 9
     assert Settings.build({"e1": 3, "objectives": ["jerk"]}, None).options == a.options
-    assert Settings.build({"e1": np.float64(3)}).split.e1 == 3.0     # numpy values: built, not kept
+    from armdb import settings
+    settings._BUILT.clear()
+    assert Settings.build({"e1": np.float64(5)}).split.e1 == 5.0     # numpy values: built, not kept
+    assert not settings._BUILT
 
 
 @pytest.mark.parametrize("first, then, differ", [
@@ -71,7 +74,7 @@ def test_build_cache_is_bounded():
     for k in range(settings.BUILD_CACHE_SIZE + 5):
         Settings.build({"max_rounds": k + 1})
     assert len(settings._BUILT) == settings.BUILD_CACHE_SIZE
-    assert Settings.build({"max_rounds": 1}).split.validation_rounds == 1       # evicted: built again
+    assert Settings.build({"max_rounds": 1}).split.validation_rounds == 1       # evicted, built again
 
 
 def test_direct_construction_is_checked_in_the_fields_units():
