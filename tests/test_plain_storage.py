@@ -145,6 +145,16 @@ def test_a_changed_id_fails_its_block_crc_and_one_beyond_the_grid_is_damage_too(
                 assert db.rows("layer45", np.array([len(ip) - 2])).size == ip[-1] - ip[-2]   # other blocks read
 
 
+def test_plain_ids_without_their_crcs_are_refused(full, tmp_path):
+    p = tmp_path / "nocrc.h5"
+    shutil.copy(full[1].path, p)
+    with h5py.File(p, "r+") as f:
+        del f[f"layer23/{store.CRC_NAME}"]
+    seal_heaps(p)
+    with pytest.raises(DatabaseError, match=r"damaged \(layer23/ids is stored plain without its ids_crc32\)"):
+        open_db(p, full[1].robot)
+
+
 def test_the_block_crcs_are_zlibs_and_checked_once(full):
     """Each plain ids dataset carries zlib's CRC-32 of every block of PLAIN_BLOCK ids (the
     last shorter); the map checks a block on its first touch only."""

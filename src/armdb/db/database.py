@@ -249,9 +249,11 @@ class Database:
             self.decodes[name] = self._direct and self._decodable(ds)
 
     def _block_crcs(self, ds):
-        """(CRC-32s, block) of plain ids (store.CRC_NAME beside them), or None for ids
-        without them (chunked ids carry their chunks' checksums)."""
+        """(CRC-32s, block) of plain ids (store.CRC_NAME beside them), or None for chunked
+        ids (they carry their chunks' checksums); plain ids without them are damage."""
         if CRC_NAME not in ds.parent:
+            if not ds.chunks and ds.shape[0]:   # unchecked bytes: no armdb writer leaves them
+                raise _err(self.path, f"damaged ({ds.name[1:]} is stored plain without its {CRC_NAME})")
             return None
         crcs, block = ds.parent[CRC_NAME][()], int(ds.parent[CRC_NAME].attrs.get("block", 0))
         if ds.chunks or block <= 0 or crcs.dtype != np.uint32 or crcs.shape != (-(-ds.shape[0] // block),):
