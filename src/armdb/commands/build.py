@@ -62,7 +62,7 @@ def _stored_robot(path):
               help="How the OCQD ids are stored: deflate (compressed chunks, each checksummed; decoded per "
                    "query) or plain (uncompressed, read in place from a memory map: a query's first extraction "
                    "is about 5 times as fast, the file about 7 times the size, 214 MB instead of 32 MB at step 20 "
-                   "/ voxel 20; each 4 KiB block of ids checked by its CRC-32 when first read). Default auto: "
+                   "/ voxel 20; each 1 KiB block of ids checked by its CRC-32 when first read). Default auto: "
                    "plain while the ids take at most 256 MiB, else deflate.")
 @robot_options
 @click.option("--force", is_flag=True, help="Overwrite an existing file even if it is not this robot's database.")
