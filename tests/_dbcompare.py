@@ -1,9 +1,13 @@
-"""Comparing database files dataset by dataset (tests of distributed / resumed builds)."""
+"""Comparing database files dataset by dataset (tests of distributed / resumed builds), and
+random obstacles around the arm to extract them with."""
+
+import math
 
 import h5py
 import numpy as np
 
 from armdb.db.store import VOLATILE_ATTRS
+from armdb.scene import Obstacle
 
 
 def _attrs(obj):
@@ -34,3 +38,22 @@ def assert_same_database(a, b):
                 assert np.array_equal(x[()], y[()]), name
                 n_data += 1
         assert n_data >= 12      # robot/urdf, q1..q5, voxels, scqd, 2 x (indptr, ids)
+
+
+def random_obstacles(rng):
+    """2-4 obstacles around the arm at random azimuths: boxes (some long and thin, which
+    the turns make into rotated boards), spheres, cylinders."""
+    out = []
+    for _ in range(int(rng.integers(2, 5))):
+        r, a, z = rng.uniform(0.12, 0.7), rng.uniform(-math.pi, math.pi), rng.uniform(0.03, 0.8)
+        c = np.array([r * math.cos(a), r * math.sin(a), z])
+        k = rng.integers(4)
+        if k == 0:
+            out.append(Obstacle("box", c, size=rng.uniform(0.02, 0.15, 3)))
+        elif k == 1:
+            out.append(Obstacle("box", c, size=rng.permutation([rng.uniform(0.2, 0.4), 0.01, rng.uniform(0.05, 0.2)])))
+        elif k == 2:
+            out.append(Obstacle("sphere", c, radius=rng.uniform(0.01, 0.08)))
+        else:
+            out.append(Obstacle("cylinder", c, radius=rng.uniform(0.01, 0.06), height=rng.uniform(0.02, 0.2)))
+    return out

@@ -2,7 +2,6 @@
 read from a memory map (_core.MappedRows). The same content and the same extractions as
 the deflate files, the checks of damage, and every writer path."""
 
-import math
 import zlib
 import os
 import shutil
@@ -13,6 +12,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from _dbcompare import random_obstacles
 from armdb import _core
 from armdb.cli import main
 from armdb.db import build_database, open_db
@@ -21,7 +21,7 @@ from armdb.db.live import LiveExtraction
 from armdb.db import store
 from armdb.db.store import content_hash, resolve_storage, seal_heaps
 from armdb.errors import DatabaseError
-from armdb.scene import Obstacle, load_scene
+from armdb.scene import load_scene
 
 STEP, VOXEL = 30, 30
 ROOT = Path(__file__).resolve().parent.parent
@@ -51,23 +51,10 @@ def sliced(robot, tmp_path_factory):
 
 
 def _scenes(seed, n):
-    """The paper's Table 2 scene, then n of 2-4 boxes, spheres and cylinders around the arm."""
+    """The paper's Table 2 scene, then n of 2-4 obstacles around the arm."""
     rng = np.random.default_rng(seed)
-    out = [list(load_scene(ROOT / "examples" / "scenes" / "paper_table2.yaml").obstacles)]
-    for _ in range(n):
-        obs = []
-        for _ in range(int(rng.integers(2, 5))):
-            r, a, z = rng.uniform(0.12, 0.6), rng.uniform(-math.pi, math.pi), rng.uniform(0.03, 0.6)
-            c = np.array([r * math.cos(a), r * math.sin(a), z])
-            k = rng.integers(3)
-            if k == 0:
-                obs.append(Obstacle("box", c, size=rng.uniform(0.02, 0.15, 3)))
-            elif k == 1:
-                obs.append(Obstacle("sphere", c, radius=rng.uniform(0.01, 0.08)))
-            else:
-                obs.append(Obstacle("cylinder", c, radius=rng.uniform(0.01, 0.06), height=rng.uniform(0.02, 0.2)))
-        out.append(obs)
-    return out
+    return [list(load_scene(ROOT / "examples" / "scenes" / "paper_table2.yaml").obstacles)] + \
+        [random_obstacles(rng) for _ in range(n)]
 
 
 def test_plain_files_hold_the_same_content_contiguous_and_are_mapped(full):

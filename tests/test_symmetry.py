@@ -16,6 +16,7 @@ from armdb.db.symmetry import j1_axis, scqd_q1_invariant, turn_about_j1
 from armdb.model.robot import MESH, load_robot
 from armdb.scene import Obstacle
 
+from _dbcompare import random_obstacles
 from oracle import distance, link_objects, obj, obstacle_object, touches
 
 STEP, VOXEL = 30, 30            # q1 = -160, -130, ..., 140: indices 3, 6, 9 are quarter turns from index 0
@@ -37,25 +38,6 @@ def slice20(robot, tmp_path_factory):
     p = build_database(robot, 20, 20, tmp_path_factory.mktemp("s20") / "s20.h5", progress=False, layout="q1-slice")
     with open_db(p, robot) as db:
         yield db
-
-
-def _scene(rng):
-    """2-4 obstacles around the arm at random azimuths: boxes (some long and thin, which
-    the turns make into rotated boards), spheres, cylinders."""
-    out = []
-    for _ in range(int(rng.integers(2, 5))):
-        r, a, z = rng.uniform(0.12, 0.7), rng.uniform(-math.pi, math.pi), rng.uniform(0.03, 0.8)
-        c = np.array([r * math.cos(a), r * math.sin(a), z])
-        k = rng.integers(4)
-        if k == 0:
-            out.append(Obstacle("box", c, size=rng.uniform(0.02, 0.15, 3)))
-        elif k == 1:
-            out.append(Obstacle("box", c, size=rng.permutation([rng.uniform(0.2, 0.4), 0.01, rng.uniform(0.05, 0.2)])))
-        elif k == 2:
-            out.append(Obstacle("sphere", c, radius=rng.uniform(0.01, 0.08)))
-        else:
-            out.append(Obstacle("cylinder", c, radius=rng.uniform(0.01, 0.06), height=rng.uniform(0.02, 0.2)))
-    return out
 
 
 def test_turning_about_j1(robot):
@@ -84,7 +66,7 @@ def test_quarter_turns_give_the_full_layouts_rows(robot, pair):
     rng = np.random.default_rng(11)
     n_blocked = 0
     for _ in range(40):
-        obs = _scene(rng)
+        obs = random_obstacles(rng)
         a, b = full.ocqd_blocked(obs), sl.ocqd_blocked(obs)
         for k in quarter:
             np.testing.assert_array_equal(a[k], b[k], err_msg=f"q1 = {q1[k]:g} deg, {obs}")
@@ -113,7 +95,7 @@ def test_slice_extraction_crops_to_the_stored_rows_and_reports_the_obstacles_vox
     rng = np.random.default_rng(12)
     cropped = 0
     for i in range(12):
-        obs = _scene(rng) + _posed_extras(i)
+        obs = random_obstacles(rng) + _posed_extras(i)
         cs = sl.extract(obs)
         prim = [o.shape for o in obs if o.kind in ("sphere", "box", "cylinder")]
         g1, v1 = sl._turned_voxels(prim)
@@ -143,7 +125,7 @@ def test_other_turns_differ_only_within_a_voxel_of_contact(robot, pair):
     diag = math.sqrt(3) * full.voxels.edge
     checked = 0
     for _ in range(12):
-        obs = _scene(rng)
+        obs = random_obstacles(rng)
         a, b = full.ocqd_blocked(obs), sl.ocqd_blocked(obs)
         diff = np.argwhere(a ^ b)
         oo = [obstacle_object(o) for o in obs]
