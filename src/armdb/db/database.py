@@ -55,7 +55,7 @@ class Database:
     The chunks read from the file are kept, decoded, so extracting again after obstacles
     move reads only the chunks not read before. Past ``cache_mb`` per layer, a read keeps
     only its own chunks. Ids stored plain (store.STORAGES) are read in place from a map of
-    the file instead.
+    the file instead, each block checked by its CRC-32 when first read.
     """
 
     def __init__(self, path: str | Path, robot=None, *, direct: bool = True, threads: int | None = None,
@@ -223,7 +223,8 @@ class Database:
     # Each layer's rows come from one store (C++) with the same row operations (missing,
     # mark, mark_groups, gather, count, nbytes). Ids stored plain (contiguous, unfiltered,
     # little-endian uint32 within the file) are a MappedRows: read in place from a read-only
-    # map of the file, nothing ever missing. Otherwise rows are read a chunk at a time into a
+    # map of the file, each block of ids checked by its CRC-32 on its first touch (missing():
+    # the blocks that fail; damage). Otherwise rows are read a chunk at a time into a
     # ChunkCache, which keeps what it decoded. Chunks stored as store._put writes them
     # (shuffle, deflate, fletcher32 on little-endian uint32) are fetched raw by libhdf5
     # (read_direct_chunk) and decoded by the cache on several threads; any other dataset, or

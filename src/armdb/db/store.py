@@ -33,7 +33,7 @@ Storage "plain" (``STORAGES``) writes the two ``ids`` datasets contiguous and un
 them), with zlib's CRC-32 of every block of PLAIN_BLOCK ids beside each (``ids_crc32``,
 attribute ``block``): ``Database`` maps them, checks a block the first time a row touches it
 and reads rows in place, with neither a chunk read nor a decode, for about 7 times the size
-(the step-20 arm5 file: 214 MB instead of 32 MB; BENCHMARKS.md). Damage to them fails a
+(the step-20 arm5 file: 217 MB instead of 32 MB; BENCHMARKS.md). Damage to them fails a
 block's CRC-32 on reading (where the map cannot be made, every block is checked at
 opening), and ``verify`` (their ``sha256``). Any armdb.db/3 reader reads such a file (libhdf5 reads a
 contiguous dataset), so the format stays /3. The default, "auto" (``resolve_storage``),
@@ -132,7 +132,7 @@ def _put_crcs(group, crcs) -> None:
 
 
 def _create(tmp: Path, storage: str) -> h5py.File:
-    """A new file to write a database of this storage into (plain: large objects aligned)."""
+    """A new file to write a database of this storage into (plain: every object page-aligned)."""
     check_storage(storage)
     kw = dict(alignment_threshold=1, alignment_interval=ALIGN) if storage == "plain" else {}
     return h5py.File(tmp, "w", libver=LIBVER, userblock_size=USERBLOCK, **kw)
