@@ -38,7 +38,7 @@ from ..progress import Progress
 from .distributed import check_scheduler, run_on_cluster
 from .interrupt import Interrupt, hold_tasks, interruptible, trace
 from .shards import BuildSpec, ShardDir, ShardPart, check_shard, write_shard
-from .store import (MemoryPart, check_storage, file_attr, file_storage, file_urdf_sha, resolve_storage, write_database,
+from .store import (MemoryPart, check_storage, file_storage, file_urdf_sha, resolve_storage, write_database,
                     write_database_parts)
 from .symmetry import slice_applies
 from .tasks import SCHEMES, Layout, raster_task, self_task, voxel_sets
@@ -528,10 +528,11 @@ def ensure_db(robot, step_deg: float = 20, voxel_mm: float = 20, progress: bool 
     why = None
     if path.exists():
         held = file_storage(path)
-        if file_attr(path, "format") == "armdb.db/1":
+        want = None if held is None else resolve_storage(storage, held[2])
+        if held is not None and held[0] == "armdb.db/1":
             why = "cached in an older format"
-        elif held is not None and held[0] != resolve_storage(storage, held[1]):
-            why = f"cached with {held[0]} ids, where storage {storage} stores them {resolve_storage(storage, held[1])}"
+        elif held is not None and held[1] != want:
+            why = f"cached with {held[1]} ids, where storage {storage} stores them {want}"
     if why and progress:
         print(f"{path.name}: {why}; building it again", file=sys.stderr, flush=True)
     if why or not path.exists():

@@ -533,11 +533,12 @@ def file_attr(path: Path, name: str) -> str | None:
     return _read_armdb_file(path, lambda f: str(f.attrs.get(name, "")))
 
 
-def file_storage(path: Path) -> tuple[str, int] | None:
-    """(storage of the ids, the ids in all) of an existing armdb file, or None when it is not one."""
+def file_storage(path: Path) -> tuple[str, str, int] | None:
+    """(format, storage of the ids, the ids in all) of an existing armdb file, in one read,
+    or None when it is not one."""
     def read(f):
         n = sum(int(f[f"{layer}/ids"].shape[0]) for layer in LAYERS if f"{layer}/ids" in f)
-        return str(f.attrs.get("storage", "deflate")), n
+        return str(f.attrs.get("format", "")), str(f.attrs.get("storage", "deflate")), n
     return _read_armdb_file(path, read)
 
 
