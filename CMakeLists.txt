@@ -32,7 +32,9 @@ pybind11_add_module(_core
   cpp/bind_chunks.cpp
   cpp/bind_traj.cpp
   cpp/bind_certify.cpp
+  cpp/bind_endpoint.cpp
   cpp/certify.cpp
+  cpp/endpoint.cpp
   cpp/kinematics.cpp
   cpp/geometry.cpp
   cpp/exact.cpp

@@ -15,3 +15,4 @@ void bind_traj(pybind11::module_& m);
 void bind_certify(pybind11::module_& m);
 void bind_mesh(pybind11::module_& m);
 void bind_points(pybind11::module_& m);
+void bind_endpoint(pybind11::module_& m);

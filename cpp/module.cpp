@@ -10,6 +10,7 @@ PYBIND11_MODULE(_core, m) {
   bind_kinematics(m);     // Chain and Obstacles first: the later signatures name them
   bind_certify(m);
   bind_exact(m);
+  bind_endpoint(m);       // after the grids, Chain, Obstacles and Certifier it takes
   bind_search(m);
   bind_builder(m);
   bind_geometry(m);

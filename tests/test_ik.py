@@ -9,7 +9,7 @@ import pytest
 
 from armdb.errors import PlanningError, SceneError
 from armdb.grid import JointGrid
-from armdb.plan.ik import (_snap_chunks, analytic_ik, choose_configuration, ik_solutions, numeric_ik,
+from armdb.plan.ik import (analytic_ik, choose_configuration, ik_solutions, numeric_ik,
                            resolve_endpoint, snap, yaw_planar_geometry)
 from armdb.model.robot import load_robot
 from armdb.scene import Endpoint
@@ -355,7 +355,7 @@ def test_certifying_checker_choice_is_the_brute_force_one(robot, grid):
         obstb = [box(c, 1e-6) for c in cands[order[2 + 4 * trial:4 + 4 * trial]]]
         blocked = rng.random(grid.shape) < 0.3
         q = cands[order[4 + 4 * trial]]
-        first = grid.config_rad(next(_snap_chunks(grid, blocked, q))[0])
+        first = grid.config_rad(grid.core.free_near(q, grid.step_rad, 0, blocked)[0])   # snap's first edge's end
         obstb.append(((q + first) / 2 - 1e-3, (q + first) / 2 + 1e-3))
         ch = CertifyingBoxChecker(selfb, obstb, dis_fn)
         want_i, want_g = brute_force_choice(robot, grid, blocked, ch, cands)
@@ -389,6 +389,80 @@ def test_certified_snap_edge_certifies_its_start(robot, grid):
     hit = ch.collides(q)
     assert ok.sum() > 50 and hit.sum() > 20
     assert not hit[ok].any()
+
+
+class _Delegate:
+    """armdb's Checker seen through its methods only (not an instance): the core calls it
+    back instead of checking on its own geometry."""
+
+    def __init__(self, checker):
+        self.c = checker
+        self.mode = checker.mode
+
+    def __getattr__(self, name):
+        return getattr(self.c, name)
+
+
+def _edges_ok(ch, q, cells, step):
+    from armdb.plan.validate import edges_collide
+    return ~edges_collide(ch, np.repeat(q[None], len(cells), axis=0), cells, step)
+
+
+@pytest.mark.parametrize("mode", ["certified", "sampled"])
+def test_core_checks_choose_what_checking_every_candidate_chooses(robot, grid, mode):
+    """With armdb's Checker the core checks on its own geometry (``_core.EndpointChecks``).
+    Its choice is the brute force one: every candidate checked with the Checker's own
+    ``collides`` and every snap edge with ``edges_collide``, in the ranking's order (half a
+    step inside the limits first, Eq. (1) descending within 1e-9 m, then nearest
+    ``prefer``); snapping to the first free edge among the floor/ceil box's nearest 6 free
+    grid points and then the grown box's, nearest first. And it counts the configurations
+    the Checker's methods would count, called back one by one."""
+    from armdb.cspace.exact import Checker
+    from armdb.scene import Obstacle
+    rng = np.random.default_rng(8)
+    chosen = 0
+    skipped = 0          # targets near the floor, obstacles among the links: the best candidates are not free
+    for trial in range(8):
+        p = np.array([rng.uniform(0.15, 0.4), rng.uniform(-0.3, 0.3), rng.uniform(0.0, 0.08)])
+        cands = ik_solutions(robot, p, 36, (0.0,))
+        if not len(cands):
+            continue
+        mid = robot.fk(cands[len(cands) // 2])[3][:3, 3]
+        obs = [Obstacle("sphere", mid + rng.uniform(-0.05, 0.05, 3), radius=0.06),
+               Obstacle("box", p + rng.uniform(-0.15, 0.15, 3), size=np.full(3, 0.1))]
+        ch = Checker(robot, obs, margin=0.03, mode=mode)
+        blocked = rng.random(grid.shape) < 0.3
+        prefer = cands[0] + 0.01 if trial % 2 else None
+        step = np.radians(1)
+        dis = ch.axis_distance(cands)
+        room = np.min(np.minimum(cands - robot.lower, robot.upper - cands), axis=1)
+        near = np.zeros(len(cands)) if prefer is None else np.linalg.norm(cands - prefer, axis=1)
+        free = ~ch.collides(cands)
+        want = None
+        for i in np.lexsort((near, -np.round(dis / 1e-9), room < grid.step_rad / 2)):
+            if not free[i]:
+                skipped += 1
+                continue
+            cells = np.concatenate([grid.core.free_near(cands[i], grid.step_rad, 0, blocked)[:6],
+                                    grid.core.free_near(cands[i], grid.step_rad, 1, blocked)])
+            ok = np.flatnonzero(_edges_ok(ch, cands[i], grid.config_rad(cells), step)) if len(cells) else []
+            if len(ok):
+                want = (i, cells[ok[0]])
+                break
+        counts = []
+        for checker in (Checker(robot, obs, margin=0.03, mode=mode), _Delegate(Checker(robot, obs, margin=0.03,
+                                                                                       mode=mode))):
+            choice, why = choose_configuration(robot, grid, blocked, checker, cands, None, step, prefer=prefer)
+            assert (choice is None) == (want is None), why
+            if want is not None:
+                np.testing.assert_array_equal(choice.q, cands[want[0]])
+                np.testing.assert_array_equal(choice.index, want[1])
+                assert choice.dis == dis[want[0]]
+                np.testing.assert_array_equal(choice.candidate_dis, dis)
+            counts.append(checker.n_checks)
+        assert counts[0] == counts[1] > 0
+        chosen += want is not None
+    assert chosen >= 4 and skipped >= 4
 
 
 @pytest.fixture(scope="module")

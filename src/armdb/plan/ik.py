@@ -19,14 +19,13 @@ to a numerical solver (bounded least squares from several seeds).
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import _core
 from ..errors import PlanningError, SceneError
-from ..cspace.exact import certifies
+from ..cspace.exact import Checker, certifies
 from .validate import edges_collide
 
 
@@ -152,35 +151,51 @@ class EndpointChoice:
     candidate_dis: np.ndarray  # Eq. (1) of each candidate (colliding ones too)
 
 
-def _snap_chunks(grid, blocked, q, tries: int = 6):
-    """``snap``'s batches of free grid indices (each non-empty), in the order it checks them:
-    the floor/ceil box around q, then the box grown by one grid layer, each nearest first
-    (``JointGrid.free_near``, C++)."""
-    for radius in (0, 1):
-        free = grid.core.free_near(q, grid.step_rad, radius, blocked)
-        chunks = ((0, 1), (1, tries)) + (((tries, len(free)),) if radius == 1 else ())
-        for lo, hi in chunks:
-            if len(free[lo:hi]):
-                yield free[lo:hi]
+SNAP_TRIES = 6      # snap's second batch: the nearest free grid points after the first
 
 
-def _first_free_edge(grid, checker, q, opts, max_step_rad: float):
-    """The first of the grid indices opts whose straight segment from q is exactly free, or None."""
-    qa = np.repeat(q[None], len(opts), axis=0)
-    ok = np.flatnonzero(~edges_collide(checker, qa, grid.config_rad(opts), max_step_rad))
-    return opts[ok[0]] if len(ok) else None
+class _Callbacks:
+    """The checks Step 1 asks of a checker that is not an armdb Checker (any object with
+    collides, axis_distance, and self_hits and obstacle_hits where it certifies), for the
+    core to call back."""
+
+    def __init__(self, checker, max_step_rad: float):
+        self.checker, self.max_step_rad = checker, max_step_rad
+        self.certified = certifies(checker)
+        self.axis_distance, self.collides = checker.axis_distance, checker.collides
+        self.self_hits = getattr(checker, "self_hits", None)
+        self.obstacle_hits = getattr(checker, "obstacle_hits", None)
+
+    def edges_collide(self, qa, qb):
+        return edges_collide(self.checker, qa, qb, self.max_step_rad)
 
 
-def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = 6):
+def _checks(checker, max_step_rad: float):
+    """Step 1's checks of ``checker`` in the core (``_core.EndpointChecks``: its own
+    geometry; other checkers' methods are called back)."""
+    if isinstance(checker, Checker):
+        return _core.EndpointChecks(checker.chain, checker.obstacles,
+                                    checker.certifier if certifies(checker) else None, max_step_rad)
+    return _Callbacks(checker, max_step_rad)
+
+
+def _count(checker, checks) -> None:
+    """Add the configurations the core's checks evaluated to the checker's count."""
+    if isinstance(checks, _core.EndpointChecks):
+        checker.n_checks += int(checks.n_checks)
+
+
+def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = SNAP_TRIES):
     """The nearest free grid index whose straight segment from q is exactly free, or None.
-    Tries the nearest free one first, then the next few in one batch; when none of those
-    within one more grid layer is free, every other free one there in one batch (next to
-    a joint limit or an obstacle, the nearest few are often all blocked or too close)."""
-    for opts in _snap_chunks(grid, blocked, q, tries):
-        g = _first_free_edge(grid, checker, q, opts, max_step_rad)
-        if g is not None:
-            return g
-    return None
+    Tries the nearest free one of the floor/ceil box around q first, then the next few in
+    one batch; then the same of the box grown by one grid layer, and every other free one
+    there in one batch (next to a joint limit or an obstacle, the nearest few are often all
+    blocked or too close). Free grid points by ``JointGrid.free_near``; in C++
+    (``_core.snap_endpoint``)."""
+    checks = _checks(checker, max_step_rad)
+    g = _core.snap_endpoint(checks, grid.core, blocked, grid.step_rad, np.asarray(q, dtype=np.float64), tries)
+    _count(checker, checks)
+    return g
 
 
 def _snap(grid, blocked, checker, q, max_step_rad: float):
@@ -198,26 +213,6 @@ def _choice(grid, q, g, dis=float("nan"), candidates=None, candidate_dis=None) -
                           candidate_dis=candidate_dis)
 
 
-EQ1_TIE_M = 1e-9    # m: Eq. (1) values this close are a tie (choose_configuration breaks it)
-
-
-def eq1_rank(dis) -> np.ndarray:
-    """Sort keys (ascending = preferred) of Eq. (1) values: descending, values within
-    EQ1_TIE_M (rounded) equal. The mirror shoulder solutions of an arm whose TCP has no
-    lateral offset put the links on the same axes, so their Eq. (1) values differ by
-    rounding alone; without the tolerance the choice between them would follow the last
-    bits of the IK's arithmetic."""
-    return -np.round(np.asarray(dis, dtype=np.float64) / EQ1_TIE_M)
-
-
-def _distance_to(candidates, prefer) -> np.ndarray:
-    """Joint-space distances of the candidates to ``prefer`` (zeros without one)."""
-    if prefer is None:
-        return np.zeros(len(candidates))
-    d = candidates - np.asarray(prefer, dtype=np.float64)
-    return np.sqrt((d * d).sum(axis=1))
-
-
 def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, max_step_rad: float,
                          max_snaps: int = 24, prefer=None):
     """Step 1's choice: the Eq. (1) maximiser among the collision-free IK solutions that
@@ -228,10 +223,16 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     joint is not a free roll; candidates are used as they are). Pass 1 ranks all
     candidates by Eq. (1) (cheap: the links' axis segments), drops those with no free grid
     point within ``snap``'s reach (the database screens them, no exact check), and
-    checks the rest exactly in that order (ties within EQ1_TIE_M to the candidate nearest
-    ``prefer`` in joint space, the goal's to the chosen start; else in the candidates'
-    order), one at a time, until one is free and snaps: the same choice as checking them
-    all first. Pass 2, only if pass 1 finds none,
+    checks the rest exactly in that order, one at a time, until one is free and snaps: the
+    same choice as checking them all first (C++, ``_core.choose_endpoint``). Eq. (1) values
+    within 1e-9 m tie: the mirror shoulder solutions of an arm whose TCP has no lateral
+    offset put the links on the same axes, so their values differ by rounding alone. Ties
+    go to the candidate nearest ``prefer`` in joint space (the goal's to the chosen start),
+    else to the earlier candidate. With a certifying checker each candidate reached is
+    screened first (FCL's self-contact test, then the certified obstacle pairs, in batches
+    of 1, 1, 2, 4, ... along the ranking: where many fail in a row, few calls do), and its
+    first snap edge is certified before q itself is checked: an edge certified from q
+    certifies q as ``collides`` does. Pass 2, only if pass 1 finds none,
     gives the candidates that are not free the other roll values (nearest the preferred
     first). Eq. (1) measures the links' axis segments, which J5's roll leaves in place, so
     it is evaluated once per candidate. Returns (EndpointChoice or None, reason when None).
@@ -239,20 +240,16 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     m = len(candidates)
     if m == 0:
         return None, "unreachable"
-    dis = np.asarray(checker.axis_distance(candidates), dtype=np.float64)
+    checks = _checks(checker, max_step_rad)
+    i, g, free, dis, order = _core.choose_endpoint(checks, None if grid is None else grid.core, blocked,
+                                                   grid.step_rad if grid is not None else 0.0, candidates,
+                                                   robot.lower, robot.upper, prefer, max_snaps, SNAP_TRIES)
+    _count(checker, checks)
 
     def take(q, i, g):
         return _choice(grid, q, g, float(dis[i]), candidates, dis)
 
-    # solutions within half a grid step of a joint limit come last: a smooth trajectory
-    # cannot linger at a limit, and the planner may have to keep off limit cells
-    margin = grid.step_rad / 2 if grid is not None else 0.0
-    near_limit = np.min(np.minimum(candidates - robot.lower, robot.upper - candidates), axis=1) < margin
-    rank = eq1_rank(dis)
-    near = _distance_to(candidates, prefer)
-    order = np.lexsort((near, rank, near_limit))
-    i, g, free = _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, max_snaps)
-    if g is not None:
+    if i >= 0:
         return take(candidates[i], i, g), ""
     rest = np.flatnonzero(~free)
     any_free = bool(free.any())
@@ -260,7 +257,9 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
         rest, rolls = _free_rolls(checker, candidates, rest, q5_values[1:])
         if len(rest):
             any_free = True
-            for r in np.lexsort((near[rest], rank[rest], near_limit[rest]))[:max_snaps]:
+            rank = np.empty(m, dtype=np.int64)
+            rank[order] = np.arange(m)
+            for r in np.argsort(rank[rest], kind="stable")[:max_snaps]:
                 q = candidates[rest[r]].copy()
                 q[-1] = rolls[r]
                 g = _snap(grid, blocked, checker, q, max_step_rad)
@@ -269,86 +268,6 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     if not any_free:
         return None, "collides"
     return None, "no free grid configuration near any collision-free solution"
-
-
-def _first_that_snaps(grid, blocked, checker, candidates, order, max_step_rad, max_snaps):
-    """Pass 1: the candidates ``order`` in turn, each that has a free grid point within
-    ``snap``'s reach (asked of the candidates reached only) checked exactly; the first free
-    one that snaps is (i, its grid index, free). Otherwise (None, None, free), where free
-    marks the candidates found free (all of them checked when none is, so that "collides"
-    can be told from "cannot snap")."""
-    free = np.zeros(len(candidates), dtype=bool)
-    unchecked = np.ones(len(candidates), dtype=bool)
-    # with a certifying checker, FCL's self-contact test and then the certified obstacle
-    # pairs (both parts of ``collides``) first, in batches of 1, 1, 2, 4, ... candidates
-    # along the order: the first one mostly passes, and where many fail in a row (87 at one
-    # Panda start of the Table 6 scenes, 57 at one of paper_exp1's) few calls do
-    screen = grid is not None and certifies(checker)
-    self_free = np.ones(len(candidates), dtype=bool)
-    clear = np.ones(len(candidates), dtype=bool)
-    screened = 0
-    snaps = 0
-    for k, i in enumerate(order):
-        if screen and k >= screened:
-            nxt = order[screened:max(2 * screened, screened + 1)]
-            self_free[nxt] = ~np.asarray(checker.self_hits(candidates[nxt]), dtype=bool)
-            nxt = nxt[self_free[nxt]]
-            if len(nxt):
-                clear[nxt] = ~np.asarray(checker.obstacle_hits(candidates[nxt]), dtype=bool)
-            screened = max(2 * screened, screened + 1)
-        if not (self_free[i] and clear[i]):         # in contact: checked, not free
-            unchecked[i] = False
-            continue
-        q = candidates[i]
-        if grid is None:                # nothing to snap to: q itself stands
-            unchecked[i] = False
-            free[i] = not bool(np.asarray(checker.collides(q[None]))[0])
-            if free[i]:
-                return i, (), free
-            continue
-        chunks = _snap_chunks(grid, blocked, q)
-        first = next(chunks, None)
-        if first is None:               # no free grid point in reach: left unchecked
-            continue
-        unchecked[i] = False
-        free[i], g = _free_and_snap(grid, checker, q, first, chunks, max_step_rad, screened=screen)
-        if g is not None:
-            return i, g, free
-        snaps += int(free[i])
-        if snaps >= max_snaps:
-            return None, None, free
-    if not free.any() and unchecked.any():
-        u = np.flatnonzero(unchecked)
-        free[u] = ~np.asarray(checker.collides(candidates[u]), dtype=bool)
-    return None, None, free
-
-
-def _free_and_snap(grid, checker, q, first, rest, max_step_rad, screened: bool = False):
-    """(whether q is free, ``snap(q)`` when it is, else None): what checking q and then
-    snapping it finds, given ``snap``'s first batch of grid indices and the rest
-    (``_snap_chunks``), for a q that passed FCL's self-contact test when the checker
-    certifies. Then q's obstacle pairs are certified (``obstacle_hits``: a part of
-    ``collides``, cheap where they are far; ``screened``: already found clear) and the
-    first batch's edge next: an edge
-    certified from q certifies q's pairs as ``collides`` does, which adds the self-contact
-    test only, so where the edge is certified q is free (in the Table 6 scenes it nearly
-    always is: one certification instead of a check and a certification). An edge from a q
-    in contact with an obstacle fails only after many evaluations, hence the obstacle
-    pairs first."""
-    if certifies(checker):
-        if not screened and bool(np.asarray(checker.obstacle_hits(q[None]))[0]):
-            return False, None
-        g = _first_free_edge(grid, checker, q, first, max_step_rad)
-        if g is not None:
-            return True, g
-        first = None
-    if bool(np.asarray(checker.collides(q[None]))[0]):
-        return False, None
-    for opts in itertools.chain([] if first is None else [first], rest):
-        g = _first_free_edge(grid, checker, q, opts, max_step_rad)
-        if g is not None:
-            return True, g
-    return True, None
 
 
 def _free_rolls(checker, candidates, idx, q5_values):
