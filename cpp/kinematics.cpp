@@ -187,20 +187,34 @@ std::vector<double> yaw_planar_ik(const YawPlanar& g, const Eigen::Vector3d& p, 
   const double L2 = std::abs(g.c[0]), L3 = std::abs(g.c[1]);
   const double a2 = std::arg(g.c[0]), a3 = std::arg(g.c[1]);
   const int shoulders = xr0 > 1e-12 ? 2 : 1;
+  // per approach pitch phi_k: the wrist centre W relative to J2, and (where the elbow
+  // reaches it) acos of the elbow's cosine and W's direction, shared by both elbows
+  struct Pitch {
+    double phi, arg_w, elbow;
+    bool reach;
+  };
+  std::vector<Pitch> pitch(n_phi);
   for (int sh = 0; sh < shoulders; ++sh) {
     const double xr = sh ? -xr0 : xr0;
     const double q1 = std::atan2(vy, vx) - std::atan2(g.d, xr);
+    for (int k = 0; k < n_phi; ++k) {
+      Pitch& f = pitch[k];
+      f.phi = -M_PI + 2 * M_PI * k / n_phi;
+      const C e(std::cos(f.phi), std::sin(f.phi));
+      const C W = (C(vz, xr) - g.p2) - e * g.c[2];
+      const double w = std::hypot(W.real(), W.imag());
+      const double D = (w * w - L2 * L2 - L3 * L3) / (2 * L2 * L3);
+      f.reach = std::abs(D) <= 1 + 1e-12;
+      if (!f.reach) continue;
+      f.elbow = std::acos(std::min(std::max(D, -1.0), 1.0));
+      f.arg_w = std::arg(W);
+    }
     for (double elbow : {1.0, -1.0})
-      for (int k = 0; k < n_phi; ++k) {
-        const double phi = -M_PI + 2 * M_PI * k / n_phi;
-        const C e(std::cos(phi), std::sin(phi));
-        const C W = (C(vz, xr) - g.p2) - e * g.c[2];
-        const double w = std::hypot(W.real(), W.imag());
-        const double D = (w * w - L2 * L2 - L3 * L3) / (2 * L2 * L3);
-        if (!(std::abs(D) <= 1 + 1e-12)) continue;
-        const double t3 = a2 - a3 + elbow * std::acos(std::min(std::max(D, -1.0), 1.0));
-        const double t2 = std::arg(W) - std::arg(g.c[0] + g.c[1] * C(std::cos(t3), std::sin(t3)));
-        const double t4 = phi - t2 - t3;
+      for (const Pitch& f : pitch) {
+        if (!f.reach) continue;
+        const double t3 = a2 - a3 + elbow * f.elbow;
+        const double t2 = f.arg_w - std::arg(g.c[0] + g.c[1] * C(std::cos(t3), std::sin(t3)));
+        const double t4 = f.phi - t2 - t3;
         for (double v5 : q5) {
           double q[5] = {q1, t2 * g.s[0], t3 * g.s[1], t4 * g.s[2], v5};
           if (within(q, lo, hi, 5)) rows.insert(rows.end(), q, q + 5);
