@@ -651,8 +651,8 @@ namespace {
 struct EdgePath {
   const double *qa, *qb;
   int n;
-  void eval(double s, double* q) const {
-    for (int j = 0; j < n; ++j) q[j] = qa[j] + s * (qb[j] - qa[j]);
+  void eval(double s, double* q) const {   // the ends exactly: what certifies an edge certifies them
+    for (int j = 0; j < n; ++j) q[j] = s == 1.0 ? qb[j] : qa[j] + s * (qb[j] - qa[j]);
   }
   void rates(double, double, double* w) const {
     for (int j = 0; j < n; ++j) w[j] = std::abs(qb[j] - qa[j]);

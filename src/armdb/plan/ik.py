@@ -308,8 +308,11 @@ def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str 
                                 f"(step {grid.step_deg:g} deg); try a finer --step")
         return _choice(grid, q, idx)
     p = np.asarray(ep.position, dtype=np.float64)
-    pos = "[" + ", ".join(f"{x:g}" for x in p) + "]"
-    what = f"{field}.position: {pos}" + (f" with {field}.orientation" if ep.orientation is not None else "")
+
+    def what():         # the endpoint as an error names it
+        pos = "[" + ", ".join(f"{x:g}" for x in p) + "]"
+        return f"{field}.position: {pos}" + (f" with {field}.orientation" if ep.orientation is not None else "")
+
     geo = yaw_planar_geometry(robot) if ep.orientation is None else None
     # sample the approach angle (seeds) coarsely first; only when every solution collides, finely
     for n in (n_phi, 4 * n_phi):
@@ -320,17 +323,17 @@ def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str 
             cands = ik_solutions(robot, p, n_phi=n, q5_values=q5v[:1])
         if len(cands) == 0:
             if geo is not None and len(_raw_reach(robot, geo, p, n)) > 0:
-                raise SceneError(f"{where}: {what} is reachable only outside the joint limits")
-            raise SceneError(f"{where}: {what} is out of the arm's reach"
+                raise SceneError(f"{where}: {what()} is reachable only outside the joint limits")
+            raise SceneError(f"{where}: {what()} is out of the arm's reach"
                              + (" (or outside the joint limits)" if geo is None else ""))
         choice, why = choose_configuration(robot, grid, blocked, checker, cands, q5v, max_step_rad, prefer=prefer)
         if choice is not None or why != "collides":
             break
     if choice is None:
         if why == "collides":
-            raise SceneError(f"{where}: {what}: the arm collides there in every "
+            raise SceneError(f"{where}: {what()}: the arm collides there in every "
                              f"inverse-kinematics solution ({len(cands)} tried)")
-        raise PlanningError(f"{where}: {what}: {why} (step {grid.step_deg:g} deg)")
+        raise PlanningError(f"{where}: {what()}: {why} (step {grid.step_deg:g} deg)")
     return choice
 
 

@@ -96,9 +96,18 @@ def path_collisions(checker, qs, max_step_rad: float, todo=None, certs=None):
     touched[todo] = touched[todo + 1] = True
     vs = np.flatnonzero(touched)                                # the vertices of the edges to check
     if certifies(checker):
-        vert[vs] = np.asarray(checker.collides(qs[vs]), dtype=bool)
         c = checker.certify_edges(qs[todo], qs[todo + 1])
         edges[todo] = ~c.ok
+        # an end of a certified edge is certified there as ``collides`` certifies it, which
+        # adds FCL's self-contact test only
+        ends = np.zeros(m, dtype=bool)
+        ends[todo[c.ok]] = ends[todo[c.ok] + 1] = True
+        own = vs[ends[vs]]
+        rest = vs[~ends[vs]]
+        if len(own):
+            vert[own] = np.asarray(checker.self_hits(qs[own]), dtype=bool)
+        if len(rest):
+            vert[rest] = np.asarray(checker.collides(qs[rest]), dtype=bool)
         if certs is not None:
             certs[0, todo], certs[1, todo] = c.clearance, c.seen
         edges |= vert[:-1] | vert[1:]
