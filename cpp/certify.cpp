@@ -121,8 +121,10 @@ double cheap_bound(const Part& a, const Part& b, bool& exact, double& upper) {
   if (meshes) return d;
   Vector3d x = a.T.translation(), y = b.T.translation();
   for (int it = 0; it < 6; ++it) {
-    y = project(b, x);
-    x = project(a, y);
+    const Vector3d y1 = project(b, x), x1 = project(a, y1);
+    const bool fixed = y1 == y && x1 == x;      // every later step would give the same pair
+    y = y1, x = x1;
+    if (fixed) break;
   }
   upper = (y - x).norm();
   return std::max(d, gap_along(a, b, y - x));
