@@ -13,7 +13,7 @@ SRC = Path(__file__).resolve().parent.parent / "src" / "armdb"
 # module or package -> rank; the longest matching name wins
 RANKS = {
     "armdb._core": 0, "armdb._version": 0, "armdb.errors": 0, "armdb.progress": 0, "armdb.grid": 0,
-    "armdb.settings": 0, "armdb.clock": 0, "armdb.cachedir": 0,
+    "armdb.settings": 0, "armdb.clock": 0, "armdb.cachedir": 0, "armdb.files": 0,
     "armdb.model": 1,
     "armdb.scene": 2,
     "armdb.cspace": 3,

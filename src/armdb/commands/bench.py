@@ -78,7 +78,7 @@ def planners_cmd(scene_dir, planners, rrtc_time, budget, seed, shortcut, robot, 
     planners' paths are shortcut (--shortcut)."""
     from ..experiments.planner_bench import format_bench, run_bench, scene_files
     from ..pipeline import open_database
-    from ..traj.trajfile import atomic_write
+    from ..files import atomic_write
     from ..viz.plots import plot_planner_boxes
     names = parse_planners(planners)
     files = scene_files(scene_dir)

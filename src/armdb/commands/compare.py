@@ -42,7 +42,7 @@ def compare_cmd(n_scenes, seed, planners, pairs, robot, database, option_flags, 
     from ..experiments.compare import format_compare, run_compare
     from ..pipeline import open_database
     from ..settings import PLANNER_OPTIONS
-    from ..traj.trajfile import atomic_write
+    from ..files import atomic_write
     from .options import parse_option_flags
     names = parse_planners(planners)
     options = parse_option_flags(option_flags, allowed=PLANNER_OPTIONS)

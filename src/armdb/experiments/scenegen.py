@@ -15,10 +15,10 @@ import numpy as np
 
 from ..cspace.exact import Checker
 from ..errors import ArmdbError
+from ..files import atomic_write
 from ..plan.ik import ik_solutions, yaw_planar_geometry
 from ..scene import check_scene, parse_scene
 from ..scene.families import FAMILIES, Scale, family_name, layout
-from ..traj.trajfile import atomic_write
 from ..viz.plots3d import write_scene_png
 
 CLEARANCE_M = 0.015            # start and goal keep at least this from every obstacle

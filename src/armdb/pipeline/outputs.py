@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ArmdbError
+from ..files import atomic_write, plain
 from ..plan.validate import edge_samples
-from ..traj.trajfile import atomic_write, plain, trajectory_dict, validate_trajectory, write_csv
+from ..traj.trajfile import trajectory_dict, validate_trajectory, write_csv
 from ..viz.plots import write_plots
 from ..viz.plots3d import write_scene_png
 

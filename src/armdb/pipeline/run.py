@@ -11,13 +11,13 @@ import numpy as np
 from ..clock import StageClock
 from ..cspace import exact
 from ..errors import PlanningError
+from ..files import plain
 from ..model.robot import load_robot
 from ..plan import registry
 from ..plan.validate import tcp_path_length
 from ..scene import Scene, fit_scene, load_scene
 from ..scene.motion import check_static
 from ..settings import Settings
-from ..traj.trajfile import plain
 from .extract import DatabaseSource, open_database
 from .outputs import Outputs, trajectory_data, write_outputs
 from .search import PathResult, fallback_planner, path_clearance, plan_fallback, plan_path, scene_label

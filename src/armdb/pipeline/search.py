@@ -19,6 +19,7 @@ from .._version import __version__
 from ..clock import StageClock
 from ..cspace import exact
 from ..errors import PlannerUnsuitable, PlanningError
+from ..files import plain
 from ..plan import registry
 from ..plan.ik import EndpointChoice
 from ..plan.problem import PlanningProblem
@@ -26,7 +27,6 @@ from ..plan.shortcut import shortcut_path
 from ..plan.validate import tcp_path_length
 from ..scene import Scene, check_scene, grown
 from ..settings import Settings
-from ..traj.trajfile import plain
 from .endpoints import resolve_endpoints
 from .extract import is_cspace, scene_cspace
 

@@ -22,9 +22,6 @@ all of the above (``validate_trajectory`` checks a dict).
 from __future__ import annotations
 
 import json
-import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +29,7 @@ import numpy as np
 
 from .._version import __version__
 from ..errors import TrajectoryError
+from ..files import atomic_write, plain
 from ..model.robot import describe
 
 FORMAT = "armdb.trajectory/1"
@@ -71,26 +69,6 @@ class TrajectoryFile:
 
 
 # -- writing ------------------------------------------------------------------------------------
-def plain(x):
-    """JSON-ready copy of x: numpy arrays and scalars to lists and numbers, non-finite to None."""
-    if isinstance(x, dict):
-        return {str(k): plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        if x.dtype.kind in "biu" or (x.dtype.kind == "f" and np.isfinite(x).all()):
-            return x.tolist()                 # already plain: Python numbers, at C speed
-        return plain(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        x = float(x)
-        return x if math.isfinite(x) else None
-    if isinstance(x, Path):
-        return str(x)
-    return x
 
 
 def trajectory_dict(result, robot, *, scene=None, metrics=None) -> dict:
@@ -119,39 +97,6 @@ def trajectory_dict(result, robot, *, scene=None, metrics=None) -> dict:
         d[k] = a
     d["metrics"] = m
     return plain(d)
-
-
-def atomic_write(path, text: str) -> Path:
-    """Write text to a temporary file beside path, then rename it into place."""
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    except OSError as e:
-        raise TrajectoryError(f"{path}: cannot write ({e.strerror})") from None
-    try:
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except OSError as e:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise TrajectoryError(f"{path}: cannot write ({e.strerror})") from None
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
 
 
 def write_trajectory(path, result, robot, *, scene=None, metrics=None) -> Path:
