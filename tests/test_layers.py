@@ -1,7 +1,8 @@
 """Layers point one way: a module imports armdb modules of its own rank or lower only, and
 armdb-internal imports sit at module top except in the commands (lazy loading keeps
-``armdb --help`` fast). An AST walk over src/armdb; docs/architecture.md lists the ranks.
-And every Python function is shorter than MAX_FUNCTION_LINES."""
+``armdb --help`` fast) and the few imports in DEFERRED. An AST walk over src/armdb;
+docs/architecture.md lists the ranks. And every Python function is shorter than
+MAX_FUNCTION_LINES."""
 
 from __future__ import annotations
 
@@ -29,6 +30,14 @@ RANKS = {
 }
 # where armdb imports may sit inside functions: the commands, the CLI, the package's API
 LAZY_OK = ("armdb.commands", "armdb.cli", "armdb")
+# (importer, imported) pairs deferred elsewhere: what a path-only query does not need, the
+# trajectory code (armdb.traj, with scipy)
+DEFERRED = (
+    ("armdb.pipeline.run", "armdb.traj"),             # before the clock starts, with the trajectory only
+    ("armdb.pipeline.trajectory", "armdb.traj"),
+    ("armdb.pipeline.outputs", "armdb.traj.trajfile"),
+    ("armdb.pipeline.outputs", "armdb.viz.plots"),
+)
 
 
 def _rank(name: str, ranks: dict) -> int | None:
@@ -75,10 +84,11 @@ def _imports(tree):
             stack.append((child, in_fn or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))))
 
 
-def layer_violations(root: Path, package: str, ranks: dict, lazy_ok=()) -> list[str]:
+def layer_violations(root: Path, package: str, ranks: dict, lazy_ok=(), deferred=()) -> list[str]:
     """One line per upward import, import of a missing or unranked module, module without a
     rank, or package-internal import inside a function outside ``lazy_ok`` (names of
-    modules or packages, matched like ranks)."""
+    modules or packages, matched like ranks) that is not one of the (importer, imported)
+    pairs ``deferred``."""
     mods = _modules(root, package)
     known = set(mods) | set(ranks)
     out = []
@@ -99,13 +109,13 @@ def layer_violations(root: Path, package: str, ranks: dict, lazy_ok=()) -> list[
                     out.append(f"{where}:{node.lineno}: {name} imports {target}, which has no rank")
                 elif r_to > r_from:
                     out.append(f"{where}:{node.lineno}: {name} (rank {r_from}) imports {target} (rank {r_to})")
-                if in_fn and not lazy:
+                if in_fn and not lazy and (name, target) not in deferred:
                     out.append(f"{where}:{node.lineno}: {name} imports {target} inside a function")
     return out
 
 
 def test_armdb_imports_point_down_and_sit_at_module_top():
-    bad = layer_violations(SRC, "armdb", RANKS, LAZY_OK)
+    bad = layer_violations(SRC, "armdb", RANKS, LAZY_OK, DEFERRED)
     assert not bad, "\n".join(bad)
 
 
@@ -132,6 +142,12 @@ def test_checker_reports_upward_and_in_function_imports(tmp_path):
     bad = layer_violations(root, "pkg", ranks, lazy_ok=("pkg.cmd",))
     assert bad == ["pkg/low/a.py:4: pkg.low.a (rank 1) imports pkg.high (rank 2)",
                    "pkg/low/b.py:2: pkg.low.b imports pkg.base inside a function"], bad
+    # a deferred pair is allowed inside a function, and only that pair
+    _write(root, {"low/b.py": "def f():\n    import pkg.base\n    from . import c\n", "low/c.py": ""})
+    bad = layer_violations(root, "pkg", ranks, lazy_ok=("pkg.cmd",), deferred=(("pkg.low.b", "pkg.base"),))
+    assert bad == ["pkg/low/a.py:4: pkg.low.a (rank 1) imports pkg.high (rank 2)",
+                   "pkg/low/b.py:3: pkg.low.b imports pkg.low.c inside a function"], bad
+    (root / "low/c.py").unlink()
     # a module without a rank, and an upward import spelled absolutely
     del ranks["pkg"]
     _write(root, {"low/b.py": "import pkg.cmd\nfrom .c import Z\n"})

@@ -398,7 +398,7 @@ def test_path_along_a_limit_is_planned_again_off_the_limits(fake_env, tmp_path, 
 
 def test_second_attempt_off_the_limits_is_recorded(fake_env, tmp_path, monkeypatch):
     import armdb.pipeline.run as pipeline_run
-    import armdb.pipeline.trajectory as stage
+    import armdb.traj as stage                  # trajectory_stage imports plan_trajectory from here
     from armdb.errors import PlanningError
     real, seen = stage.plan_trajectory, []
 

@@ -1,5 +1,6 @@
 """The outputs stage: the files a query writes, each atomically and only after everything
-was planned and checked."""
+was planned and checked. The trajectory's writers (armdb.traj, scipy) are imported only
+when there is a trajectory to write: a path-only query does without them."""
 
 from __future__ import annotations
 
@@ -12,8 +13,6 @@ import numpy as np
 from ..errors import ArmdbError
 from ..files import atomic_write, plain
 from ..plan.validate import edge_samples
-from ..traj.trajfile import trajectory_dict, validate_trajectory, write_csv
-from ..viz.plots import write_plots
 from ..viz.plots3d import write_scene_png
 
 FIGURE_STEP_RAD = float(np.radians(1.0))      # scene.png of a path: its edges sampled this finely
@@ -53,6 +52,7 @@ def _file(path, flag: str) -> Path:
 
 def trajectory_data(tr, robot, scene, metrics) -> dict:
     """The trajectory file's content, validated."""
+    from ..traj.trajfile import trajectory_dict, validate_trajectory
     d = trajectory_dict(tr, robot, scene=plain(scene.raw) if scene.raw else None, metrics=metrics)
     validate_trajectory(d, "trajectory")
     return d
@@ -70,6 +70,7 @@ def write_outputs(robot, scene, path, tr, data, targets: dict) -> dict:
         d["joint_names"] = list(robot.joint_names)
         files["path"] = atomic_write(targets["path"], json.dumps(d, indent=1) + "\n")
     if "csv" in targets:
+        from ..traj.trajfile import write_csv
         files["csv"] = write_csv(targets["csv"], tr)
     if "trajectory" in targets:
         text = json.dumps(data, allow_nan=False, separators=(",", ":")) + "\n"
@@ -85,6 +86,7 @@ def write_figures(robot, scene, path, tr, directory) -> list[Path]:
     try:
         d.mkdir(parents=True, exist_ok=True)
         if tr is not None:
+            from ..viz.plots import write_plots
             written += write_plots(tr, d)
             q = tr.q
         else:

@@ -68,6 +68,8 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
     the path file's ``planner`` names the planner that produced the path. Every output is written atomically, and only after everything was planned
     and checked; a failure raises ArmdbError (one line) and writes nothing.
     """
+    if request.trajectory:        # trajectory_stage's armdb.traj (scipy), imported before the clock starts
+        from .. import traj  # noqa: F401
     clock = StageClock()
     robot = robot if robot is not None else load_robot()
     sc = scene if isinstance(scene, Scene) else load_scene(scene)

@@ -11,7 +11,6 @@ from ..cspace.exact import REPORT_MAX_EVALS_SPLINE, REPORT_TIGHT_M, certifies
 from ..errors import PlanningError
 from ..plan.validate import path_is_free
 from ..settings import TrajectorySettings
-from ..traj import plan_trajectory
 from .search import PathResult
 
 CLEARANCE_STEP_RAD = float(np.radians(1.0))   # clearance samples at most this far apart (every joint)
@@ -121,6 +120,7 @@ def trajectory_stage(robot, scene, path: PathResult, checker, settings: Trajecto
     """(TrajectoryResult, metrics) of the path with the planning checker (its clearances are
     to the obstacles as given). The stages go on ``clock``; an attempt that finds nothing
     goes on it as ``optimize_rejected`` (its work, mostly NSGA-II) and raises PlanningError."""
+    from ..traj import plan_trajectory      # here, not above: the path alone needs no armdb.traj (scipy)
     if len(path.waypoints_rad) < 2:
         raise PlanningError(f"{where}: start and goal are the same configuration; there is no motion to plan")
     attempt = StageClock(checker)
