@@ -30,8 +30,6 @@ import itertools
 from functools import lru_cache
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import dijkstra
 
 from .. import _core
 from .validate import id_pairs
@@ -115,6 +113,8 @@ def search_joints123(surrogate: np.ndarray, start, goal, e1: float = 1.0, e2: fl
 
 
 def _dijkstra(sur, ok, shape3, s, g, e1, e2, forbidden_edges):
+    import scipy.sparse as sp                   # here: only method="dijkstra" needs scipy.sparse
+    from scipy.sparse.csgraph import dijkstra
     indptr, dst, src, length = neighbour_graph(tuple(shape3))
     w = e1 * sur[dst].astype(np.float64) + e2 * length
     w[~(ok[src] & ok[dst])] = np.inf
