@@ -49,7 +49,7 @@ def test_rows_are_sorted_and_in_range(small):
 
 
 def test_cache_in_the_older_format_is_built_again(robot):
-    from armdb.db.build import default_db_path, ensure_db
+    from armdb.db import default_db_path, ensure_db
     from armdb.db.store import seal_heaps
     p = ensure_db(robot, 90, 150, progress=False)
     with h5py.File(p, "r+") as f:

@@ -30,13 +30,15 @@ RANKS = {
 }
 # where armdb imports may sit inside functions: the commands, the CLI, the package's API
 LAZY_OK = ("armdb.commands", "armdb.cli", "armdb")
-# (importer, imported) pairs deferred elsewhere: what a path-only query does not need, the
-# trajectory code (armdb.traj, with scipy)
+# (importer, imported) pairs deferred elsewhere: what a path-only query from a cached
+# database does not need, the trajectory code (armdb.traj, with scipy) and the build
 DEFERRED = (
     ("armdb.pipeline.run", "armdb.traj"),             # before the clock starts, with the trajectory only
     ("armdb.pipeline.trajectory", "armdb.traj"),
     ("armdb.pipeline.outputs", "armdb.traj.trajfile"),
     ("armdb.pipeline.outputs", "armdb.viz.plots"),
+    ("armdb.db", "armdb.db.build"),                   # build_database, by the package's __getattr__
+    ("armdb.db.cache", "armdb.db.build"),             # ensure_db, when the file is missing or stale
 )
 
 

@@ -372,7 +372,7 @@ def test_finer_grids_get_the_q1_slice_layout_by_default(robot, tmp_path):
     """Adopted where it wins: grids finer than step 20 / voxel 20 build as q1-slice unless
     told (and the cache names them so); step 20 / voxel 20 and robots it does not apply to
     stay full."""
-    from armdb.db.build import default_db_path, default_layout
+    from armdb.db.cache import default_db_path, default_layout
     assert default_layout(robot, 20, 20) == "full"
     assert default_layout(robot, 10, 20) == default_layout(robot, 20, 10) == "q1-slice"
     assert default_layout(_robot_with_mimic(tmp_path, "base_link", "joint1"), 10, 10) == "full"
