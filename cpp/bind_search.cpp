@@ -1,5 +1,5 @@
 // armdb._core bindings: the grid searches (surrogate counts, A* over joints 1-3, wrist
-// matching, grid RRT).
+// clearance maps and matching, grid RRT).
 #include <algorithm>
 #include <utility>
 
@@ -86,6 +86,19 @@ void bind_search(py::module_& m) {
     return to_numpy(std::move(path));
   }, py::arg("cost"), py::arg("allowed"), py::arg("start"), py::arg("goal"), py::arg("e2"), py::arg("forbidden"),
      "F-optimal 26-connected path (flat ids) on a 3-D grid: entering v costs cost[v] + e2 * step length; None if none.");
+
+  m.def("slice_edt", [](Arr<bool> obstacle) {
+    if (obstacle.ndim() < 1) throw std::invalid_argument("obstacle must be (K, wrist grid...)");
+    const std::vector<py::ssize_t> shape(obstacle.shape(), obstacle.shape() + obstacle.ndim());
+    const WristGrid grid(std::vector<int>(shape.begin() + 1, shape.end()));
+    py::array_t<double> dist(shape);
+    {
+      py::gil_scoped_release nogil;
+      slice_edt(reinterpret_cast<const uint8_t*>(obstacle.data()), int(shape[0]), grid, dist.mutable_data());
+    }
+    return dist;
+  }, py::arg("obstacle"),
+     "(K, wrist grid...) Euclidean distance (grid units) to the nearest True of the same slice; inf if it has none.");
 
   m.def("wrist_greedy", [](Arr<bool> maps, Arr<double> dist, std::vector<int> w, std::vector<int> wg, double cap,
                            Arr<int64_t> cell, Arr<int64_t> forbidden) -> py::object {

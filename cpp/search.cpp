@@ -141,6 +141,69 @@ void WristGrid::coords(int64_t f, int* x) const {
   }
 }
 
+namespace {
+
+constexpr int64_t kFar = std::numeric_limits<int64_t>::max();   // no obstacle on the line yet
+
+// One grid line: d[q] = min over p with f[p] < kFar of f[p] + (q - p)^2, kFar when no p.
+// v, z: scratch of n entries (the parabolas of the lower envelope and where each begins).
+// The envelope's boundaries are rationals of small integers, so the doubles compare them
+// exactly (equal ones round alike; distinct ones differ by far more than a rounding).
+void edt_line(const int64_t* f, int n, int64_t* d, int* v, double* z) {
+  int k = -1;
+  for (int q = 0; q < n; ++q) {
+    if (f[q] == kFar) continue;
+    double s = 0.0;
+    while (k >= 0) {
+      const int p = v[k];
+      s = double((f[q] + int64_t(q) * q) - (f[p] + int64_t(p) * p)) / (2.0 * (q - p));
+      if (s > z[k]) break;
+      --k;
+    }
+    ++k;
+    v[k] = q;
+    z[k] = k == 0 ? -std::numeric_limits<double>::infinity() : s;
+  }
+  if (k < 0) {
+    std::fill(d, d + n, kFar);
+    return;
+  }
+  for (int q = 0, j = 0; q < n; ++q) {
+    while (j < k && z[j + 1] < q) ++j;
+    const int64_t e = q - v[j];
+    d[q] = f[v[j]] + e * e;
+  }
+}
+
+}  // namespace
+
+void slice_edt(const uint8_t* obstacle, int K, const WristGrid& wg, double* dist) {
+  const int m = int(wg.dims.size());
+  const int64_t M = wg.size;
+  const int n_max = m ? *std::max_element(wg.dims.begin(), wg.dims.end()) : 1;
+  std::vector<int64_t> sq(M), line(n_max), out(n_max);
+  std::vector<int> v(n_max);
+  std::vector<double> z(n_max);
+  for (int k = 0; k < K; ++k) {
+    const uint8_t* ob = obstacle + k * M;
+    for (int64_t i = 0; i < M; ++i) sq[i] = ob[i] ? 0 : kFar;
+    for (int a = 0; a < m; ++a) {
+      // the lines along axis a: every index with coordinate a = 0
+      const int n = wg.dims[a];
+      const int64_t st = wg.stride[a];
+      for (int64_t i = 0; i < M; ++i) {
+        if (i / st % n) continue;
+        for (int q = 0; q < n; ++q) line[q] = sq[i + q * st];
+        edt_line(line.data(), n, out.data(), v.data(), z.data());
+        for (int q = 0; q < n; ++q) sq[i + q * st] = out[q];
+      }
+    }
+    double* dk = dist + k * M;
+    for (int64_t i = 0; i < M; ++i)
+      dk[i] = sq[i] == kFar ? std::numeric_limits<double>::infinity() : std::sqrt(double(sq[i]));
+  }
+}
+
 bool wrist_greedy(const uint8_t* maps, const double* dist, int K, const WristGrid& wg, const int* w0, const int* goal,
                   double cap, const int64_t* cell, const EdgeSet& forbidden, std::vector<int>& out) {
   // candidates: stay, then the other offsets in lexicographic order

@@ -51,6 +51,13 @@ struct WristGrid {
   void coords(int64_t f, int* x) const;
 };
 
+// Exact Euclidean distance transform of each of K slices of the wrist grid (Step 3's
+// clearance maps, armdb.plan.wrist.clearance_maps): dist[k, x] = the distance (grid units)
+// from x to the nearest obstacle point of slice k, +inf when slice k has none. Separable
+// (Felzenszwalb-Huttenlocher, one lower envelope of parabolas per grid line and axis) in
+// integer squared distances; the result is the correctly rounded square root of those.
+void slice_edt(const uint8_t* obstacle, int K, const WristGrid& wg, double* dist);
+
 // Greedy wrist matching (armdb.plan.wrist.match_greedy): maps (K, *dims) colliding points,
 // dist (K, *dims) clearance; cell (K) flat (q1,q2,q3) ids for the forbidden full-grid edges
 // (ids cell * wg.size + wrist flat id). Writes K wrist indices (m each); false on a dead end.

@@ -62,6 +62,62 @@ def test_clearance_is_distance_to_nearest_obstacle_square(rng, shape):
             assert d[(k,) + x] == pytest.approx(ref)
 
 
+def _scipy_slices(obst):
+    """Independent reference: scipy's EDT of each slice, inf for a slice without obstacles
+    (scipy has no answer there: with no background it measures to a point off the grid)."""
+    from scipy.ndimage import distance_transform_edt
+    return np.stack([distance_transform_edt(~o) if o.any() else np.full(o.shape, np.inf) for o in obst])
+
+
+EDT_SHAPES = [(3, 1), (4, 17), (6, 15, 11), (2, 1, 9), (3, 7, 1), (4, 5, 6, 4), (2, 3, 4, 3, 3)]
+
+
+@pytest.mark.parametrize("shape", EDT_SHAPES)
+def test_slice_edt_is_scipys_edt_of_each_slice(rng, shape):
+    """The core's exact EDT equals scipy's bit for bit, on maps from sparse to dense and
+    with free and fully blocked slices among them."""
+    from armdb import _core
+    for p in (0.02, 0.1, 0.3, 0.7):
+        obst = rng.random(shape) < p
+        obst[0] = False                      # a free slice
+        if len(obst) > 2:
+            obst[-1] = True                  # a fully blocked one
+        got = _core.slice_edt(obst)
+        assert got.dtype == np.float64 and got.shape == shape
+        assert np.array_equal(got, _scipy_slices(obst))
+    one = np.zeros(shape, dtype=bool)
+    one[(slice(None),) + tuple(n - 1 for n in shape[1:])] = True        # a single obstacle in a corner
+    assert np.array_equal(_core.slice_edt(one), _scipy_slices(one))
+    assert np.array_equal(_core.slice_edt(one[:, ::-1]), _scipy_slices(one[:, ::-1]))    # any strides
+    assert np.all(_core.slice_edt(np.zeros(shape, dtype=bool)) == np.inf)
+    assert np.all(_core.slice_edt(np.ones(shape, dtype=bool)) == 0)
+
+
+def test_slice_edt_rejects_an_array_without_slices():
+    from armdb import _core
+    with pytest.raises(ValueError, match="K, wrist grid"):
+        _core.slice_edt(np.array(True))
+
+
+@pytest.mark.parametrize("shape", [(15, 11), (9,), (6, 5, 4)])
+def test_clearance_maps_equal_the_former_scipy_formula(rng, shape):
+    """clearance_maps as it was computed with scipy: one EDT over the stacked maps, the path
+    points 1e6 apart, distances >= 5e5 (to another point's obstacles) made inf, and inf
+    everywhere when no point has an obstacle."""
+    from scipy.ndimage import distance_transform_edt
+    m = len(shape)
+    for p in (0.0, 0.03, 0.15, 0.4):
+        pts = rng.random((8,) + shape) < p
+        pts[2:4] = False                     # path points whose maps are clear
+        obst = square_corners(boolean_sum(square_map(pts, m)), m) | pts
+        if obst.any():
+            ref = distance_transform_edt(~obst, sampling=(1e6,) + (1.0,) * m)
+            ref[ref >= 5e5] = np.inf
+        else:
+            ref = np.full(pts.shape, np.inf)
+        assert np.array_equal(clearance_maps(pts), ref)
+
+
 def layered_reachable(maps, ws, wg):
     """Independent reference: BFS over (k, w) with advance (Chebyshev <= 1) and pause moves."""
     K, dims = maps.shape[0], maps.shape[1:]

@@ -6,9 +6,9 @@ squares by Eq. (5): the square between four neighbouring grid points collides wh
 least 2 of its 4 corners collide. With m wrist joints the cells are m-cubes, colliding
 when at least half of their 2^m corners do (Eq. (5) for m = 2). Except at the start and the
 end, the cells of the previous, current and next points are Boolean-summed. A grid point's
-distance to the nearest obstacle cell (``scipy.ndimage.distance_transform_edt`` on the
-grid points, where the corners of colliding cells and the point's own colliding wrist
-values are the obstacles) rates it.
+Euclidean distance to the nearest obstacle cell (an exact distance transform of each
+point's wrist grid, ``armdb._core.slice_edt``, where the corners of colliding cells and the
+point's own colliding wrist values are the obstacles) rates it.
 
 Greedy matching (the paper's rule): from the start's wrist, at each next point the wrist
 keeps its value or moves to one of its 3^m - 1 neighbours (8 for the paper's arm);
@@ -30,12 +30,9 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import distance_transform_edt
 
 from .. import _core
 from .validate import id_pairs
-
-_BIG = 1.0e6
 
 
 @functools.cache
@@ -73,17 +70,14 @@ def boolean_sum(squares: np.ndarray) -> np.ndarray:
 
 
 def clearance_maps(points: np.ndarray) -> np.ndarray:
-    """(K, wrist grid) distance (grid units) of each wrist point to the nearest obstacle:
-    the corners of the Boolean-summed colliding cells and the point's own collisions."""
+    """(K, wrist grid) Euclidean distance (grid units) of each wrist point to the nearest
+    obstacle of its path point: the corners of the Boolean-summed colliding cells and the
+    point's own collisions; inf at a path point without any."""
     m = points.ndim - 1
     if m == 0:                       # no wrist joints: nothing to choose
         return np.full(points.shape, np.inf)
     obst = square_corners(boolean_sum(square_map(points, m)), m) | points
-    if not obst.any():
-        return np.full(points.shape, np.inf)
-    d = distance_transform_edt(~obst, sampling=(_BIG,) + (1.0,) * m)
-    d[d >= _BIG * 0.5] = np.inf
-    return d
+    return _core.slice_edt(obst)
 
 
 @dataclass
