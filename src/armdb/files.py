@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +37,7 @@ def plain(x):
 
 def atomic_write(path, text: str) -> Path:
     """Write text to a temporary file beside path, then rename it into place."""
+    import tempfile                 # here: a query that writes nothing does without it
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
     try:

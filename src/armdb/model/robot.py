@@ -13,7 +13,6 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -216,7 +215,9 @@ def axis_angle(axis, angle) -> np.ndarray:
 
 
 def default_urdf() -> Path:
-    return Path(str(resources.files("armdb") / "robots" / "arm5.urdf"))
+    # the package's own directory, not importlib.resources: that and the tempfile it imports
+    # cost a fresh process ~10 ms, and a package with a compiled core never runs from a zip
+    return Path(__file__).parent.parent / "robots" / "arm5.urdf"
 
 
 def load_robot(path: str | Path | None = None, choices: ModelChoices | None = None,
