@@ -1,12 +1,17 @@
-"""The CLI imports a command's module only when that command is run or listed."""
+"""The CLI imports a command's module only when that command is run or listed, and a
+query imports only the stages it runs."""
 
+import json
 import subprocess
 import sys
+from pathlib import Path
 
 from click.testing import CliRunner
 
 from armdb.cli import main
 from armdb.commands import MODULES
+
+SCENE = Path(__file__).resolve().parents[1] / "examples" / "scenes" / "paper_table2.yaml"
 
 
 def test_help_lists_every_command():
@@ -25,3 +30,47 @@ def test_query_help_does_not_import_the_simulator():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().splitlines()[-1] == "['armdb.commands.query']"
+
+
+# runs `armdb ARGS...` in a fresh interpreter, then prints the modules of interest it imported
+_PROBE = """import json, sys
+from armdb.cli import main
+try:
+    main(sys.argv[1:], prog_name="armdb")
+except SystemExit as e:
+    assert not e.code, e.code
+print(json.dumps(sorted(m for m in sys.modules if m in ("scipy", "armdb.traj", "armdb.db.build")
+                        or m.startswith(("scipy.", "armdb.traj.")))))
+"""
+
+
+def _fresh_query(*args) -> tuple[str, list]:
+    r = subprocess.run([sys.executable, "-c", _PROBE, "query", str(SCENE), *args], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    *out, modules = r.stdout.strip().splitlines()
+    return "\n".join(out), json.loads(modules)
+
+
+def test_a_path_only_query_imports_no_trajectory_code_scipy_or_build(db20_path):
+    """A fresh `armdb query --no-trajectory` on a cached database: the path is planned and
+    printed, and neither armdb.traj, any of scipy nor the database build was imported."""
+    out, modules = _fresh_query("--no-trajectory")
+    assert "paper-table2: " in out and "path points, planner split" in out and "path clearance: >=" in out
+    assert modules == []
+
+
+def test_a_query_with_the_trajectory_imports_it(db20_path):
+    """The control of the test above: with the trajectory, the probe sees armdb.traj and
+    scipy.linalg (deferred, not gone); the database still is not built."""
+    out, modules = _fresh_query()
+    assert "trajectory length: " in out
+    assert {"armdb.traj", "armdb.traj.bspline", "scipy.linalg"} <= set(modules)
+    assert "armdb.db.build" not in modules
+
+
+def test_build_database_is_still_armdb_db_s():
+    import armdb.db
+    import armdb.db.build
+    assert armdb.db.build_database is armdb.db.build.build_database
+    assert not hasattr(armdb.db, "no_such_name")
