@@ -165,6 +165,25 @@ void bind_chunks(py::module_& m) {
       .def("close", &MappedRows::close, "Unmap (later reads raise RuntimeError).")
       .def_property_readonly("closed", &MappedRows::closed);
   bind_row_ops(mapped);
+  m.def("crc32", [](py::buffer b) {
+    py::buffer_info info = b.request();
+    bool contiguous = true;     // C order: each stride the size of what it steps over
+    for (py::ssize_t i = info.ndim - 1, want = info.itemsize; i >= 0; want *= info.shape[size_t(i)], --i)
+      contiguous &= info.shape[size_t(i)] < 2 || info.strides[size_t(i)] == want;
+    if (!contiguous) throw std::invalid_argument("crc32: a C-contiguous buffer");
+    const void* p = info.ptr;
+    const size_t n = size_t(info.size * info.itemsize);
+    py::gil_scoped_release nogil;
+    return crc32(p, n);
+  }, py::arg("data"), "zlib's CRC-32 of a C-contiguous buffer's bytes (libdeflate).");
+  m.def("indptr_ok", [](py::array_t<int64_t, py::array::c_style> ip, int64_t n_ids) {
+    if (ip.ndim() != 1) throw std::invalid_argument("indptr_ok: ip must be 1-D");
+    const int64_t* p = ip.data();
+    const size_t n = size_t(ip.size());
+    py::gil_scoped_release nogil;
+    return indptr_ok(p, n, n_ids);
+  }, py::arg("ip"), py::arg("n_ids"),
+  "Whether ip (int64) indexes a CSR of n_ids elements: ip[0] == 0, ip[-1] == n_ids, never decreasing.");
   m.def("fletcher32", [](py::bytes b) {
     std::string s = b;
     return fletcher32(reinterpret_cast<const uint8_t*>(s.data()), s.size());

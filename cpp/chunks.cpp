@@ -39,6 +39,15 @@ uint32_t fletcher32(const uint8_t* data, size_t n) {
   return (s2 << 16) | s1;
 }
 
+uint32_t crc32(const void* data, size_t n) { return libdeflate_crc32(0, data, n); }
+
+bool indptr_ok(const int64_t* ip, size_t n, int64_t n_ids) {
+  if (n == 0 || ip[0] != 0 || ip[n - 1] != n_ids) return false;
+  bool down = false;      // no early exit: the loop vectorizes
+  for (size_t i = 1; i < n; ++i) down |= ip[i] < ip[i - 1];
+  return !down;
+}
+
 // Calls f(chunk, offset in it, length) for the pieces of the rows [a[i], b[i]) in order; stops
 // and returns false as soon as f does.
 template <class F>

@@ -19,6 +19,13 @@ namespace armdb {
 // HDF5's Fletcher-32 of n bytes (16-bit big-endian words; an odd last byte is the high byte).
 uint32_t fletcher32(const uint8_t* data, size_t n);
 
+// zlib's CRC-32 of n bytes (libdeflate's).
+uint32_t crc32(const void* data, size_t n);
+
+// Whether ip[0..n) is the index of a CSR over n_ids elements: n > 0, ip[0] == 0,
+// ip[n - 1] == n_ids and no entry below the one before it.
+bool indptr_ok(const int64_t* ip, size_t n, int64_t n_ids);
+
 // Per-configuration counts of an open database's incremental extraction: c45[x] counts the
 // occupied voxels whose layer45 row holds full-grid id x, c23[y] those whose layer23 row
 // holds (q1,q2,q3) id y; blocked[x] = c45[x] > 0 || c23[x / span] > 0 || scqd[x].

@@ -3,6 +3,7 @@ computed as libhdf5 stores it, and damage or an unknown filter pipeline falls ba
 libhdf5, whose verdict stands."""
 
 import shutil
+import zlib
 
 import h5py
 import numpy as np
@@ -215,3 +216,26 @@ def test_mark_groups_on_threads_marks_what_one_thread_and_numpy_do(threads):
         np.testing.assert_array_equal(many, want)
     small = np.zeros((groups_n, per - 1), dtype=bool)           # the largest id is beyond it
     assert not c.mark_groups(a, b, groups, small, 1, threads)
+
+
+def test_crc32_is_zlibs_and_indptr_ok_checks_a_csr_index(rng):
+    for n in (0, 1, 3, 4, 1023, 1 << 20):
+        b = rng.integers(0, 256, n, dtype=np.uint8)
+        assert _core.crc32(b) == zlib.crc32(b.tobytes()) == _core.crc32(b.tobytes())
+    a = rng.integers(0, 2 ** 40, 1000).astype("<i8")
+    assert _core.crc32(a) == zlib.crc32(a.tobytes())
+    with pytest.raises(ValueError, match="C-contiguous"):
+        _core.crc32(a[::2])
+
+    def brute(ip, n):
+        return len(ip) > 0 and ip[0] == 0 and ip[-1] == n and all(ip[i] >= ip[i - 1] for i in range(1, len(ip)))
+    ip = np.concatenate([[0], np.cumsum(rng.integers(0, 4, 999))]).astype(np.int64)
+    cases = [(ip, ip[-1]), (ip, ip[-1] + 1), (np.zeros(0, np.int64), 0), (np.zeros(1, np.int64), 0),
+             (np.array([1, 1], np.int64), 1)]
+    for k in (1, 500, 998):
+        bad = ip.copy()
+        bad[k] = bad[k + 1] + 1         # a step down after it
+        cases.append((bad, bad[-1]))
+    for x, n in cases:
+        assert _core.indptr_ok(x, int(n)) == brute(x, n)
+    assert sum(_core.indptr_ok(x, int(n)) for x, n in cases) == 2

@@ -96,7 +96,7 @@ class Database:
         for name in ("layer23", "layer45"):
             ip = self.f[f"{name}/indptr"][()]
             n_ids = self.f[f"{name}/ids"].shape[0]
-            if ip.shape != (self.voxels.size + 1,) or ip[0] != 0 or ip[-1] != n_ids or np.any(np.diff(ip) < 0):
+            if ip.shape != (self.voxels.size + 1,) or not _core.indptr_ok(ip, n_ids):
                 raise _err(self.path, f"damaged ({name}/indptr is inconsistent)")
             self.indptr[name] = ip
         self._check_layout(robot, self.f.attrs)
