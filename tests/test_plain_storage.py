@@ -304,3 +304,193 @@ def test_the_cache_rebuilds_a_file_stored_otherwise_than_asked(robot, capsys):
     stamp = p.stat().st_mtime_ns
     ensure_db(robot, 60, 60, progress=True)
     assert p.stat().st_mtime_ns == stamp and "building" not in capsys.readouterr().err
+
+
+# -- the indptrs of plain files: one chunk, read raw, checked by their CRC-32 --------------
+
+def _old_layout(monkeypatch):
+    """Make the writers lay out plain files as armdb did before the indptrs were one chunk
+    (c45143e): indptrs and ids_crc32 chunked, shuffle + gzip, fletcher32."""
+    def put_indptr(group, indptr, plain=False):
+        return store._put(group, "indptr", np.asarray(indptr, dtype=np.int64))
+
+    def put_crcs(group, crcs):
+        store._put(group, store.CRC_NAME, np.asarray(crcs, dtype=np.uint32)).attrs["block"] = store.PLAIN_BLOCK
+    monkeypatch.setattr(store, "_put_indptr", put_indptr)
+    monkeypatch.setattr(store, "_put_crcs", put_crcs)
+
+
+@pytest.fixture(scope="module")
+def old(robot, tmp_path_factory):
+    """{layout: plain database of the old layout, open}, the same builds as ``full`` and
+    ``sliced``."""
+    d = tmp_path_factory.mktemp("plain-old")
+    mp = pytest.MonkeyPatch()
+    _old_layout(mp)
+    try:
+        dbs = {lay: open_db(build_database(robot, STEP, VOXEL, d / f"{lay}.h5", progress=False, storage="plain",
+                                           layout=lay), robot) for lay in ("full", "q1-slice")}
+    finally:
+        mp.undo()
+    yield dbs
+    for db in dbs.values():
+        db.close()
+
+
+def _flip(path, at, x=0x01):
+    raw = bytearray(path.read_bytes())
+    raw[at] ^= x
+    path.write_bytes(bytes(raw))
+
+
+def test_plain_indptrs_are_one_aligned_chunk_with_their_crc32(full, old):
+    """Each plain indptr is one chunk, 4 KiB-aligned, whose only filter is fletcher32, with
+    zlib's CRC-32 of its little-endian bytes; the block CRC-32s are contiguous. Deflate
+    files and old plain files keep their gzip chunks. The content is the same in all."""
+    deflate, plain = full
+    for layer in LAYERS:
+        d = plain.f[f"{layer}/indptr"]
+        plist = d.id.get_create_plist()
+        assert d.chunks == d.shape and d.dtype == np.dtype("<i8")
+        assert [plist.get_filter(i)[0] for i in range(plist.get_nfilters())] == [h5py.h5z.FILTER_FLETCHER32]
+        assert d.id.get_chunk_info(0).byte_offset % 4096 == 0
+        assert int(d.attrs[store.CRC_ATTR]) == zlib.crc32(d[()].astype("<i8").tobytes())
+        assert plain.f[f"{layer}/{store.CRC_NAME}"].chunks is None
+        assert np.array_equal(plain.indptr[layer], d[()]) and not plain.indptr[layer].flags.writeable
+        for db in (deflate, old["full"]):
+            d = db.f[f"{layer}/indptr"]
+            assert d.chunks == (store.CHUNK,) and d.compression == "gzip" and store.CRC_ATTR not in d.attrs
+            assert np.array_equal(db.indptr[layer], plain.indptr[layer])
+        assert old["full"].f[f"{layer}/{store.CRC_NAME}"].compression == "gzip"
+    assert content_hash(old["full"].path) == content_hash(plain.path) == content_hash(deflate.path)
+
+
+def _monotone_flip(path, layer):
+    """(byte offset, index) of an indptr entry whose lowest bit, flipped, leaves the indptr
+    a valid one (so only its checksum tells)."""
+    with h5py.File(path) as f:
+        d = f[f"{layer}/indptr"]
+        ip, base = d[()], d.id.get_chunk_info(0).byte_offset
+    k = next(k for k in range(len(ip) // 2, len(ip) - 1) if ip[k - 1] < ip[k] < ip[k + 1])
+    flipped = ip.copy()
+    flipped[k] ^= 1
+    assert flipped[0] == 0 and flipped[-1] == ip[-1] and np.all(np.diff(flipped) >= 0)
+    return base + 8 * k, k
+
+
+@pytest.mark.parametrize("layer", LAYERS)
+def test_a_flipped_byte_in_a_plain_indptr_is_damage(full, tmp_path, layer):
+    """A flipped bit that leaves a valid-looking indptr: its CRC-32 fails at opening, in
+    one line; libhdf5's reads (direct=False, any armdb.db/3 reader) fail its fletcher32;
+    armdb info and armdb query refuse it with exit code 2."""
+    p = tmp_path / "flip.h5"
+    shutil.copy(full[1].path, p)
+    at, _ = _monotone_flip(p, layer)
+    _flip(p, at)
+    with pytest.raises(DatabaseError, match=rf"^{p}: damaged \({layer}/indptr fails its CRC-32\)$"):
+        open_db(p, full[1].robot)
+    with pytest.raises(DatabaseError, match=rf"^{p}: damaged \(.*\)$") as e:
+        open_db(p, full[1].robot, direct=False)
+    assert "\n" not in str(e.value)
+    with h5py.File(p) as f, pytest.raises(OSError):
+        f[f"{layer}/indptr"][()]
+    r = CliRunner().invoke(main, ["info", str(p)])
+    assert r.exit_code == 2 and r.output.strip().splitlines() == [
+        f"error: {p}: damaged ({layer}/indptr fails its CRC-32)"]
+    scene = str(ROOT / "examples" / "scenes" / "paper_table2.yaml")
+    r = CliRunner().invoke(main, ["query", scene, "--no-trajectory", "--db", str(p)])
+    assert r.exit_code == 2 and "Traceback" not in r.output
+    assert r.output.strip().splitlines()[-1] == f"error: {p}: damaged ({layer}/indptr fails its CRC-32)"
+
+
+def test_an_indptr_rewritten_without_its_crc32_is_refused_and_info_says_so(full, tmp_path):
+    """Values changed through libhdf5 (its fletcher32 and the sha256 made to match, the
+    indptr still valid): only the CRC-32 tells, at opening and in armdb info's check."""
+    p = tmp_path / "edit.h5"
+    shutil.copy(full[1].path, p)
+    _, k = _monotone_flip(p, "layer23")
+    with h5py.File(p, "r+") as f:
+        d = f["layer23/indptr"]
+        ip = d[()]
+        ip[k] ^= 1
+        d[k] = ip[k]
+        d.attrs["sha256"] = store._sha(ip)
+    seal_heaps(p)
+    with pytest.raises(DatabaseError, match=r"damaged \(layer23/indptr fails its CRC-32\)"):
+        open_db(p, full[1].robot)
+    with h5py.File(p) as f:
+        assert store.verify_checksums(f)["layer23/indptr"] == "CRC-32 mismatch"
+        assert store.verify_checksums(f)["layer45/indptr"] == "ok"
+
+
+def test_a_damaged_fletcher32_of_an_indptr_is_for_libhdf5_readers(full, tmp_path):
+    """The reader checks the raw chunk by its CRC-32, not the fletcher32 after it: values
+    intact, it opens and reads the same; libhdf5's reads and armdb info refuse the file."""
+    p = tmp_path / "fl.h5"
+    shutil.copy(full[1].path, p)
+    with h5py.File(p) as f:
+        c = f["layer45/indptr"].id.get_chunk_info(0)
+    _flip(p, c.byte_offset + c.size - 1)
+    scene = _scenes(3, 0)[0]
+    with open_db(p, full[1].robot) as db, _fresh(full[1]) as ref:
+        assert np.array_equal(db.indptr["layer45"], ref.indptr["layer45"])
+        assert np.array_equal(db.extract(scene).blocked, ref.extract(scene).blocked)
+    with pytest.raises(DatabaseError, match="damaged"):
+        open_db(p, full[1].robot, direct=False)
+    r = CliRunner().invoke(main, ["info", str(p)])
+    assert r.exit_code == 2 and "layer45/indptr damaged" in r.output and "Traceback" not in r.output
+
+
+@pytest.mark.parametrize("which", ["full", "sliced"])
+def test_old_layout_files_extract_the_same(request, old, which):
+    """Plain files of the old layout (gzip indptrs and block CRC-32s) open and extract,
+    cold and live, bit for bit as the new ones and the deflate files; a flipped bit in one
+    of their indptrs fails its chunk's fletcher32."""
+    deflate, plain = request.getfixturevalue(which)
+    was = old["full" if which == "full" else "q1-slice"]
+    assert was.mapped["layer45"] and store.CRC_ATTR not in was.f["layer45/indptr"].attrs
+    scenes = _scenes(11, 3)
+    for obs, moved in zip(scenes, scenes[1:] + scenes[:1]):
+        got = []
+        for db in (deflate, plain, was):
+            with _fresh(db) as d:
+                got.append((d.extract(obs).blocked, d.extract(moved).blocked))
+        assert got[0][0].any()
+        assert all(np.array_equal(a, b) for g in got[1:] for a, b in zip(got[0], g))
+
+
+def test_a_flipped_byte_in_an_old_layout_indptr_is_damage(old, tmp_path):
+    p = tmp_path / "oldflip.h5"
+    shutil.copy(old["full"].path, p)
+    with h5py.File(p) as f:
+        c = f["layer45/indptr"].id.get_chunk_info(3)
+    _flip(p, c.byte_offset + c.size // 2, 0x40)
+    with pytest.raises(DatabaseError, match=rf"^{p}: damaged \(.*\)$") as e:
+        open_db(p, old["full"].robot)
+    assert "\n" not in str(e.value)
+
+
+def test_the_cache_keeps_an_old_layout_plain_file(robot, monkeypatch, capsys):
+    """ensure_db uses a cached plain file of the old layout as it is (as it did before)."""
+    from armdb.db import ensure_db
+    from armdb.db.build import default_db_path
+    with monkeypatch.context() as mp:
+        _old_layout(mp)
+        p = build_database(robot, 60, 90, default_db_path(robot, 60, 90), progress=False)
+    with h5py.File(p) as f:
+        assert f.attrs["storage"] == "plain" and store.CRC_ATTR not in f["layer45/indptr"].attrs
+    stamp = p.stat().st_mtime_ns
+    assert ensure_db(robot, 60, 90, progress=True) == p
+    assert p.stat().st_mtime_ns == stamp and "building" not in capsys.readouterr().err
+
+
+def test_an_indptr_too_large_for_one_chunk_is_written_in_gzip_chunks(robot, tmp_path, monkeypatch):
+    ref = build_database(robot, 60, 90, tmp_path / "one.h5", progress=False, storage="plain")
+    monkeypatch.setattr(store, "WHOLE_MAX_BYTES", 8)
+    p = build_database(robot, 60, 90, tmp_path / "gz.h5", progress=False, storage="plain")
+    with h5py.File(p) as f:
+        d = f["layer45/indptr"]
+        assert d.compression == "gzip" and d.chunks == (store.CHUNK,) and store.CRC_ATTR not in d.attrs
+    assert content_hash(p) == content_hash(ref)
+    with open_db(p, robot) as db, open_db(ref, robot) as want:
+        assert all(np.array_equal(db.indptr[layer], want.indptr[layer]) for layer in LAYERS)

@@ -247,9 +247,15 @@ def test_format_3_names_its_layout_and_format_2_still_reads(robot, pair, tmp_pat
     r = CliRunner().invoke(main, ["info", str(sl.path)])
     assert r.exit_code == 0, r.output
     assert "layout      q1-slice (the OCQD of q1 = -160 deg, index 0" in r.output and "q1-invariant" in r.output
-    # a fraction of the entries (of the bytes too, in either storage)
+    # a fraction of the entries, and of their bytes in either storage (the indptrs, a row per
+    # voxel in either layout, are the same size: in plain files, uncompressed)
     assert all(sl.f[f"{layer}/ids"].shape[0] * 5 < full.f[f"{layer}/ids"].shape[0] for layer in ("layer23", "layer45"))
-    assert sl.path.stat().st_size * 4 < full.path.stat().st_size
+
+    def ids_bytes(db):
+        return sum(db.f[f"{layer}/ids"].id.get_storage_size() for layer in ("layer23", "layer45"))
+    assert ids_bytes(sl) * 4 < ids_bytes(full)
+    assert full.attrs["storage"] == sl.attrs["storage"] == "plain"
+    assert sl.f["layer45/indptr"].id.get_storage_size() == full.f["layer45/indptr"].id.get_storage_size()
     # the same full file, as the previous format wrote it
     old = tmp_path / "old.h5"
     old.write_bytes(full.path.read_bytes())

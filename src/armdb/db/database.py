@@ -16,7 +16,7 @@ from ..grid import VOXEL_ORDERS, JointGrid, VoxelGrid
 from ..cspace.cspace import CSpace
 from ..model.robot import load_robot
 from .live import MAX_CONFIGS, LiveExtraction
-from .store import CHUNK, CRC_NAME, READABLE_FORMATS, block_crcs, check_heaps
+from .store import CHUNK, CRC_ATTR, CRC_NAME, READABLE_FORMATS, block_crcs, check_heaps
 from .symmetry import scqd_q1_invariant, turn_about_j1
 from .tasks import LAYOUTS, Layout
 
@@ -92,19 +92,42 @@ class Database:
         self.robot = robot
         self.grid = self._read_joint_grid(robot)
         self.voxels = self._read_voxel_grid(robot, fmt)
-        self.indptr = {}
-        for name in ("layer23", "layer45"):
-            ip = self.f[f"{name}/indptr"][()]
-            n_ids = self.f[f"{name}/ids"].shape[0]
-            if ip.shape != (self.voxels.size + 1,) or not _core.indptr_ok(ip, n_ids):
-                raise _err(self.path, f"damaged ({name}/indptr is inconsistent)")
-            self.indptr[name] = ip
+        self.indptr = {name: self._read_indptr(name) for name in ("layer23", "layer45")}
         self._check_layout(robot, self.f.attrs)
         self.scqd = self._read_scqd()
         self.attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in self.f.attrs.items()}
         for k, v in self.attrs.items():     # heap strings carry no checksum: bad UTF-8 is damage
             if isinstance(v, str) and not _is_utf8(v):
                 raise _err(self.path, f"damaged (attribute {k!r} is not valid text)")
+
+    def _read_indptr(self, name: str) -> np.ndarray:
+        """layer/indptr, checked: against its CRC-32 when it has one (storage plain, where
+        it is one chunk read raw: store._put_indptr), and that it indexes the ids."""
+        ds = self.f[f"{name}/indptr"]
+        crc = ds.attrs.get(CRC_ATTR)
+        ip = self._one_chunk(ds) if self._direct and crc is not None else None
+        if ip is None:
+            ip = ds[()]
+        if crc is not None and _core.crc32(ip) != int(crc):
+            raise _err(self.path, f"damaged ({name}/indptr fails its CRC-32)")
+        if ip.shape != (self.voxels.size + 1,) or not _core.indptr_ok(ip, self.f[f"{name}/ids"].shape[0]):
+            raise _err(self.path, f"damaged ({name}/indptr is inconsistent)")
+        return ip
+
+    @staticmethod
+    def _one_chunk(ds):
+        """The little-endian int64 values of a dataset stored as one chunk whose only filter
+        is fletcher32, read raw (read-only; the caller checks them, not that checksum), or
+        None when it is stored otherwise."""
+        if ds.chunks != ds.shape or ds.dtype != np.dtype("<i8") or sys.byteorder != "little":
+            return None
+        plist = ds.id.get_create_plist()
+        if plist.get_nfilters() != 1 or plist.get_filter(0)[0] != h5py.h5z.FILTER_FLETCHER32:
+            return None
+        mask, raw = ds.id.read_direct_chunk((0,))
+        if mask or len(raw) != ds.shape[0] * 8 + 4:     # libhdf5 then reads it, checksum and all
+            return None
+        return np.frombuffer(raw, dtype="<i8", count=ds.shape[0])
 
     def _check_header(self, robot) -> str:
         """The format, robot hash and datasets' types; returns the format."""

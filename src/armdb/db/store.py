@@ -31,12 +31,16 @@ temporary name and renamed when complete.
 Storage "plain" (``STORAGES``) writes the two ``ids`` datasets contiguous and unfiltered
 (little-endian uint32; every object starts at a multiple of ``ALIGN`` bytes, the ids among
 them), with zlib's CRC-32 of every block of PLAIN_BLOCK ids beside each (``ids_crc32``,
-attribute ``block``): ``Database`` maps them, checks a block the first time a row touches it
-and reads rows in place, with neither a chunk read nor a decode, for about 7 times the size
-(the step-20 arm5 file: 217 MB instead of 32 MB; BENCHMARKS.md). Damage to them fails a
-block's CRC-32 on reading (where the map cannot be made, every block is checked at
-opening), and ``verify`` (their ``sha256``). Any armdb.db/3 reader reads such a file (libhdf5 reads a
-contiguous dataset), so the format stays /3. The default, "auto" (``resolve_storage``),
+attribute ``block``, contiguous too): ``Database`` maps them, checks a block the first time
+a row touches it and reads rows in place, with neither a chunk read nor a decode, for about
+7 times the size (the step-20 arm5 file: 232 MB instead of 32 MB). Damage to
+them fails a block's CRC-32 on reading (where the map cannot be made, every block is checked
+at opening), and ``verify`` (their ``sha256``). Each ``indptr`` (read whole at opening) is
+one chunk whose only filter is fletcher32, with zlib's CRC-32 of its bytes (attribute
+``crc32``, ``_put_indptr``): ``Database`` reads the chunk raw in one read and checks that
+CRC-32 (libdeflate), instead of inflating 256 gzip chunks (files written before: still read).
+Any armdb.db/3 reader reads such a file through libhdf5 (a contiguous dataset; a chunk
+whose fletcher32 libhdf5 checks), so the format stays /3. The default, "auto" (``resolve_storage``),
 writes plain ids up to PLAIN_MAX_BYTES of them and deflate beyond: the step-20 files are
 mapped, the finer grids' files, tens of times larger uncompressed, stay compressed.
 
@@ -78,6 +82,8 @@ STORAGES = ("auto", "deflate", "plain")   # of the ids datasets: chunked + shuff
 PLAIN_MAX_BYTES = 256 << 20   # storage "auto": plain while the ids take at most this much, else deflate
 PLAIN_BLOCK = 256             # plain ids: a CRC-32 per block of this many ids (1 KiB), checked on first read
 CRC_NAME = "ids_crc32"        # the dataset of those CRC-32s, beside each plain ids dataset
+CRC_ATTR = "crc32"            # plain storage: zlib's CRC-32 of an indptr's little-endian bytes
+WHOLE_MAX_BYTES = 1 << 30     # plain storage: an indptr up to this size is one chunk (HDF5: < 4 GiB)
 ALIGN = 4096      # plain storage: every object starts at a multiple of it (the map's pages)
 IDS = "<u4"       # the ids' type, little-endian in either storage
 
@@ -127,8 +133,21 @@ def block_crcs(ids: np.ndarray, block: int = PLAIN_BLOCK) -> np.ndarray:
 
 
 def _put_crcs(group, crcs) -> None:
-    d = _put(group, CRC_NAME, np.asarray(crcs, dtype=np.uint32))
+    d = _put(group, CRC_NAME, np.asarray(crcs, dtype=np.uint32), plain=True)
     d.attrs["block"] = PLAIN_BLOCK
+
+
+def _put_indptr(group, indptr: np.ndarray, plain: bool = False):
+    """layer/indptr: chunked like every dataset; storage plain: one chunk whose only filter
+    is fletcher32 (libhdf5 checks it), with its CRC-32 (CRC_ATTR), which ``Database``
+    checks on the chunk's bytes read raw."""
+    ip = np.ascontiguousarray(indptr, dtype="<i8")
+    if not plain or ip.nbytes > WHOLE_MAX_BYTES:
+        return _put(group, "indptr", ip)
+    d = group.create_dataset("indptr", data=ip, chunks=ip.shape, fletcher32=True)
+    d.attrs["sha256"] = _sha(ip)
+    d.attrs[CRC_ATTR] = np.uint32(zlib.crc32(ip))
+    return d
 
 
 def _create(tmp: Path, storage: str) -> h5py.File:
@@ -262,7 +281,7 @@ def write_database(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, layer2
             f["scqd"].attrs["count"] = int(np.count_nonzero(scqd))
             for name, (indptr, ids) in (("layer23", layer23), ("layer45", layer45)):
                 grp = f.create_group(name)
-                _put(grp, "indptr", np.asarray(indptr, dtype=np.int64))
+                _put_indptr(grp, indptr, plain=storage == "plain")
                 _put(grp, "ids", np.asarray(ids, dtype=IDS), plain=storage == "plain")
                 if storage == "plain":
                     _put_crcs(grp, block_crcs(ids))
@@ -421,7 +440,7 @@ def merge_layer(group, layer: str, parts, n_rows: int, block_entries: int = BLOC
             raise DatabaseError(f"{getattr(p, 'name', 'part')}: {layer}/indptr is inconsistent")
         indptr += ip
     grp = group.create_group(layer)
-    _put(grp, "indptr", indptr)
+    _put_indptr(grp, indptr, plain=storage == "plain")
     ds = _empty_like_put(grp, "ids", int(indptr[-1]), IDS, plain=storage == "plain")
     app = _Appender(ds, IDS)
     for v0, v1 in block_bounds(indptr, block_entries):
@@ -471,7 +490,7 @@ def write_database_parts(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, 
 
 
 # -- content hash ----------------------------------------------------------------------------
-VOLATILE_ATTRS = frozenset({"created", "build_seconds", "storage"})
+VOLATILE_ATTRS = frozenset({"created", "build_seconds", "storage", CRC_ATTR})
 
 
 def _hash_value(h, v) -> None:
@@ -489,7 +508,8 @@ def _hash_value(h, v) -> None:
 def content_hash(path, block: int = 1 << 24) -> str:
     """sha256 over every group, dataset (dtype, shape, values) and attribute of an HDF5 file,
     in name order, leaving out the attributes that record when, how long and how it is
-    stored (created, build_seconds, storage) and the plain ids' block CRC-32s. Two builds of the same database have the same
+    stored (created, build_seconds, storage, the plain indptrs' crc32) and the plain ids'
+    block CRC-32s. Two builds of the same database have the same
     content hash, whatever their chunking, compression, timing or the way they were computed."""
     h = hashlib.sha256()
     with h5py.File(path, "r") as f:
@@ -584,6 +604,11 @@ def verify_checksums(f: h5py.File) -> dict[str, str]:
         except (OSError, ValueError, RuntimeError) as e:
             out[name] = f"damaged ({first_line(e)})"
             continue
-        want = f[name].attrs.get("sha256")
-        out[name] = "ok" if want == _sha(data) else "content hash mismatch"
+        want, crc = f[name].attrs.get("sha256"), f[name].attrs.get(CRC_ATTR)
+        if want != _sha(data):
+            out[name] = "content hash mismatch"
+        elif crc is not None and int(crc) != zlib.crc32(np.ascontiguousarray(data)):
+            out[name] = "CRC-32 mismatch"
+        else:
+            out[name] = "ok"
     return out
