@@ -88,14 +88,17 @@ class Database:
                "layer45/indptr": ("i", 8), "layer45/ids": ("u", 4)}
 
     def _check(self, robot):
-        fmt = self._check_header(robot)
+        # h5py opens the root group for each f.attrs and an object for each f[name]: the
+        # root attributes are read once, each dataset is looked up once (self._ds)
+        a = dict(self.f.attrs.items())
+        fmt = self._check_header(robot, a)
         self.robot = robot
-        self.grid = self._read_joint_grid(robot)
-        self.voxels = self._read_voxel_grid(robot, fmt)
+        self.grid = self._read_joint_grid(robot, a)
+        self.voxels = self._read_voxel_grid(robot, fmt, a)
         self.indptr = {name: self._read_indptr(name) for name in ("layer23", "layer45")}
-        self._check_layout(robot, self.f.attrs)
+        self._check_layout(robot, a)
         self.scqd = self._read_scqd()
-        self.attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in self.f.attrs.items()}
+        self.attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in a.items()}
         for k, v in self.attrs.items():     # heap strings carry no checksum: bad UTF-8 is damage
             if isinstance(v, str) and not _is_utf8(v):
                 raise _err(self.path, f"damaged (attribute {k!r} is not valid text)")
@@ -103,14 +106,14 @@ class Database:
     def _read_indptr(self, name: str) -> np.ndarray:
         """layer/indptr, checked: against its CRC-32 when it has one (storage plain, where
         it is one chunk read raw: store._put_indptr), and that it indexes the ids."""
-        ds = self.f[f"{name}/indptr"]
+        ds = self._ds[f"{name}/indptr"]
         crc = ds.attrs.get(CRC_ATTR)
         ip = self._one_chunk(ds) if self._direct and crc is not None else None
         if ip is None:
             ip = ds[()]
         if crc is not None and _core.crc32(ip) != int(crc):
             raise _err(self.path, f"damaged ({name}/indptr fails its CRC-32)")
-        if ip.shape != (self.voxels.size + 1,) or not _core.indptr_ok(ip, self.f[f"{name}/ids"].shape[0]):
+        if ip.shape != (self.voxels.size + 1,) or not _core.indptr_ok(ip, self._ds[f"{name}/ids"].shape[0]):
             raise _err(self.path, f"damaged ({name}/indptr is inconsistent)")
         return ip
 
@@ -129,9 +132,9 @@ class Database:
             return None
         return np.frombuffer(raw, dtype="<i8", count=ds.shape[0])
 
-    def _check_header(self, robot) -> str:
-        """The format, robot hash and datasets' types; returns the format."""
-        a, f = self.f.attrs, self.f
+    def _check_header(self, robot, a: dict) -> str:
+        """The format, robot hash (a: the root attributes) and datasets' types (self._ds:
+        the datasets); returns the format."""
         fmt = a.get("format")
         if fmt is None:
             raise _err(self.path, "not an armdb database (no format attribute)")
@@ -141,30 +144,32 @@ class Database:
         if a.get("urdf_sha256") != robot.sha256:
             raise _err(self.path, f"built for another robot (URDF sha256 {_printable(a.get('urdf_sha256'), 12)}…, "
                                   f"this robot is {robot.sha256[:12]}…)")
+        self._ds = {}
         for name, kind in self._DTYPES.items():
-            if name not in f or not isinstance(f[name], h5py.Dataset):
+            d = self.f.get(name)
+            if not isinstance(d, h5py.Dataset):
                 raise _err(self.path, f"damaged ({name} is missing)")
-            d = f[name]
             if d.dtype.kind != kind[0] or d.dtype.itemsize != kind[1] or d.ndim != 1:
                 raise _err(self.path, f"damaged ({name} has type {d.dtype} and shape {d.shape})")
+            self._ds[name] = d
         return fmt
 
-    def _read_joint_grid(self, robot) -> JointGrid:
-        f = self.f
+    def _read_joint_grid(self, robot, a: dict) -> JointGrid:
         vals = []
         for i in range(robot.dof):
             name = f"grid/q{i + 1}"
-            if name not in f or f[name].dtype != np.float64 or f[name].ndim != 1:
+            d = self.f.get(name)
+            if not isinstance(d, h5py.Dataset) or d.dtype != np.float64 or d.ndim != 1:
                 raise _err(self.path, f"damaged ({name} is missing or not float64)")
-            vals.append(np.asarray(f[name][()], dtype=np.float64))
-        step = float(f.attrs["step_deg"])
+            vals.append(np.asarray(d[()], dtype=np.float64))
+        step = float(a["step_deg"])
         want = _or_none(JointGrid.for_robot, robot, step)
         if want is None or want.shape != tuple(len(x) for x in vals) or \
                 not all(np.allclose(x, y, rtol=0, atol=1e-6) for x, y in zip(vals, want.values_deg)):
             raise _err(self.path, "damaged (joint grid does not match the robot's limits and step_deg)")
         return JointGrid(tuple(vals), step)
 
-    def _read_voxel_grid(self, robot, fmt: str) -> VoxelGrid:
+    def _read_voxel_grid(self, robot, fmt: str, a: dict) -> VoxelGrid:
         v = self.f["grid/voxels"].attrs
         edge = float(v["edge"])
         order = v.get("order")
@@ -180,7 +185,7 @@ class Database:
                        order)
         want = _or_none(VoxelGrid.for_robot, robot, edge * 1000)
         if want is None or want.shape != vg.shape or not np.allclose(want.origin, vg.origin, rtol=0, atol=1e-9) \
-                or not np.isclose(float(self.f.attrs.get("voxel_m", edge)), edge, rtol=1e-12, atol=0):
+                or not np.isclose(float(a.get("voxel_m", edge)), edge, rtol=1e-12, atol=0):
             raise _err(self.path, "damaged (voxel grid does not match the robot's reach and voxel edge)")
         return vg
 
@@ -188,12 +193,13 @@ class Database:
         """The SCQD over the whole grid: a read-only view over q1 when stored for one slice."""
         shape = self.layout.scqd_shape(self.grid)
         n = int(np.prod(shape))
-        bits = self.f["scqd"][()]
+        d = self._ds["scqd"]
+        bits = d[()]
         if bits.size != (n + 7) // 8:
             raise _err(self.path, "damaged (scqd has the wrong size)")
-        scqd = np.unpackbits(bits, count=n).astype(bool).reshape(shape)
-        count = self.f["scqd"].attrs.get("count")
-        if count is not None and int(count) != int(scqd.sum()):
+        scqd = np.unpackbits(bits, count=n).view(bool).reshape(shape)     # 0s and 1s
+        count = d.attrs.get("count")
+        if count is not None and int(count) != np.count_nonzero(scqd):
             raise _err(self.path, "damaged (scqd count attribute does not match its content)")
         scqd = np.broadcast_to(scqd, self.grid.shape)
         scqd.setflags(write=False)
@@ -260,8 +266,8 @@ class Database:
         # mapped[layer]: read from the map; decodes[layer]: chunks decoded here; neither: libhdf5
         self._chunks, self.decodes, self.mapped = {}, {}, {}
         for name in ("layer23", "layer45"):
-            ds = self.f[f"{name}/ids"]
-            crcs = self._block_crcs(ds)
+            ds = self._ds[f"{name}/ids"]
+            crcs = self._block_crcs(name, ds)
             rows = self._map(ds, crcs) if self._direct and crcs is not None else None
             if rows is None and crcs is not None:     # plain ids read through libhdf5: all checked now
                 bad = np.flatnonzero(block_crcs(ds[()], crcs[1]) != crcs[0])
@@ -272,16 +278,17 @@ class Database:
                 _core.ChunkCache(ds.shape[0], ds.chunks[0] if ds.chunks else CHUNK)
             self.decodes[name] = self._direct and self._decodable(ds)
 
-    def _block_crcs(self, ds):
-        """(CRC-32s, block) of plain ids (store.CRC_NAME beside them), or None for chunked
-        ids (they carry their chunks' checksums); plain ids without them are damage."""
-        if CRC_NAME not in ds.parent:
+    def _block_crcs(self, layer: str, ds):
+        """(CRC-32s, block) of plain ids ``ds`` (store.CRC_NAME beside them), or None for
+        chunked ids (they carry their chunks' checksums); plain ids without them are damage."""
+        c = self.f.get(f"{layer}/{CRC_NAME}")
+        if c is None:
             if not ds.chunks and ds.shape[0]:   # unchecked bytes: no armdb writer leaves them
-                raise _err(self.path, f"damaged ({ds.name[1:]} is stored plain without its {CRC_NAME})")
+                raise _err(self.path, f"damaged ({layer}/ids is stored plain without its {CRC_NAME})")
             return None
-        crcs, block = ds.parent[CRC_NAME][()], int(ds.parent[CRC_NAME].attrs.get("block", 0))
+        crcs, block = c[()], int(c.attrs.get("block", 0))
         if ds.chunks or block <= 0 or crcs.dtype != np.uint32 or crcs.shape != (-(-ds.shape[0] // block),):
-            raise _err(self.path, f"damaged ({ds.parent.name[1:]}/{CRC_NAME} does not fit the ids)")
+            raise _err(self.path, f"damaged ({layer}/{CRC_NAME} does not fit the ids)")
         return crcs, block
 
     def _map(self, ds, crcs):
