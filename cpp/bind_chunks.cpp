@@ -1,7 +1,11 @@
 // armdb._core bindings: the database reader's row stores (the decoded-chunk cache, the mapped
-// plain dataset; the same row operations on both) and Fletcher-32.
+// plain dataset; the same row operations on both), a mapped indptr and its checks, CRC-32
+// and Fletcher-32.
+#include <sys/mman.h>
+
 #include <algorithm>
 #include <atomic>
+#include <cstdint>
 #include <thread>
 #include <vector>
 
@@ -184,6 +188,26 @@ void bind_chunks(py::module_& m) {
     return indptr_ok(p, n, n_ids);
   }, py::arg("ip"), py::arg("n_ids"),
   "Whether ip (int64) indexes a CSR of n_ids elements: ip[0] == 0, ip[-1] == n_ids, never decreasing.");
+  m.def("map_int64", [](const std::string& path, int64_t offset, int64_t n) {
+    if (n <= 0 || offset < 0 || offset % 8 || n > INT64_MAX / 8) throw std::invalid_argument("map_int64: bad offset or size");
+    FileMap fm;
+    {
+      py::gil_scoped_release nogil;
+      fm = map_file(path, offset, n * 8, true, "map_int64");
+    }
+    auto* keep = new FileMap(fm);
+    py::capsule owner(keep, [](void* p) {
+      auto* m = static_cast<FileMap*>(p);
+      ::munmap(m->base, m->len);
+      delete m;
+    });
+    py::array_t<int64_t> a({py::ssize_t(n)}, {py::ssize_t(8)}, reinterpret_cast<const int64_t*>(fm.data), owner);
+    py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;   // PROT_READ
+    return a;
+  }, py::arg("path"), py::arg("offset"), py::arg("n"),
+  "n native int64 at byte offset (a multiple of 8) of the file, as a read-only array over a read-only map of "
+  "it (released with the array; no descriptor kept). ValueError if they are not within the file, "
+  "RuntimeError if it cannot be opened or mapped.");
   m.def("fletcher32", [](py::bytes b) {
     std::string s = b;
     return fletcher32(reinterpret_cast<const uint8_t*>(s.data()), s.size());

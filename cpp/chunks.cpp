@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
+#include <cstdint>
 #include <cstring>
 #include <stdexcept>
 #include <thread>
@@ -237,23 +238,38 @@ MappedRows::MappedRows(const std::string& path, int64_t offset, int64_t n, std::
   if (block <= 0 || int64_t(crcs_.size()) != (n + block - 1) / block)
     throw std::invalid_argument("MappedRows: one CRC-32 per block of ids is needed");
   checked_.assign(crcs_.size(), 0);
+  if (n > (INT64_MAX - offset) / 4) throw std::invalid_argument("MappedRows: bad offset or size");
+  const FileMap m = map_file(path, offset, n * 4, false, "MappedRows");
+  map_ = m.base;
+  map_len_ = m.len;
+  ids_ = reinterpret_cast<const uint32_t*>(m.data);
+}
+
+FileMap map_file(const std::string& path, int64_t offset, int64_t n, bool populate, const std::string& what) {
+  if (n <= 0 || offset < 0) throw std::invalid_argument(what + ": bad offset or size");
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) throw std::runtime_error("cannot open " + path + " (" + std::strerror(errno) + ")");
   struct stat st;
   const bool sized = ::fstat(fd, &st) == 0;
-  if (!sized || offset > int64_t(st.st_size) || n > (int64_t(st.st_size) - offset) / 4) {
+  if (!sized || offset > int64_t(st.st_size) || n > int64_t(st.st_size) - offset) {
     ::close(fd);
-    throw std::invalid_argument(sized ? "MappedRows: the dataset's bytes lie past the end of the file"
-                                      : "MappedRows: cannot stat the file");
+    throw std::invalid_argument(what + (sized ? ": the dataset's bytes lie past the end of the file"
+                                              : ": cannot stat the file"));
   }
   const int64_t page = ::sysconf(_SC_PAGESIZE), start = offset / page * page;
-  map_len_ = size_t(offset + n * 4 - start);
-  void* p = ::mmap(nullptr, map_len_, PROT_READ, MAP_SHARED, fd, off_t(start));
+  FileMap m;
+  m.len = size_t(offset + n - start);
+  int flags = MAP_SHARED;
+#ifdef MAP_POPULATE
+  if (populate) flags |= MAP_POPULATE;
+#endif
+  void* p = ::mmap(nullptr, m.len, PROT_READ, flags, fd, off_t(start));
   const int err = errno;
   ::close(fd);                  // the map keeps the file
   if (p == MAP_FAILED) throw std::runtime_error(std::string("cannot map ") + path + " (" + std::strerror(err) + ")");
-  map_ = p;
-  ids_ = reinterpret_cast<const uint32_t*>(static_cast<const char*>(p) + (offset - start));
+  m.base = p;
+  m.data = static_cast<const char*>(p) + (offset - start);
+  return m;
 }
 
 MappedRows::~MappedRows() { close(); }

@@ -26,6 +26,20 @@ uint32_t crc32(const void* data, size_t n);
 // ip[n - 1] == n_ids and no entry below the one before it.
 bool indptr_ok(const int64_t* ip, size_t n, int64_t n_ids);
 
+// A read-only map of the n bytes at byte `offset` of the file at `path`: munmap(base, len)
+// releases it; data is the bytes' address. The map starts at the page holding offset;
+// populate: the pages are read in now (they are about to be read whole). The descriptor is
+// closed before returning (the map keeps the file; as for MappedRows, a file truncated in
+// place while mapped would fault on reading). std::invalid_argument if the bytes are not
+// within the file, std::runtime_error if it cannot be opened, sized or mapped; `what`
+// begins the messages.
+struct FileMap {
+  void* base = nullptr;
+  size_t len = 0;
+  const char* data = nullptr;
+};
+FileMap map_file(const std::string& path, int64_t offset, int64_t n, bool populate, const std::string& what);
+
 // Per-configuration counts of an open database's incremental extraction: c45[x] counts the
 // occupied voxels whose layer45 row holds full-grid id x, c23[y] those whose layer23 row
 // holds (q1,q2,q3) id y; blocked[x] = c45[x] > 0 || c23[x / span] > 0 || scqd[x].

@@ -2,6 +2,7 @@
 computed as libhdf5 stores it, and damage or an unknown filter pipeline falls back to
 libhdf5, whose verdict stands."""
 
+import os
 import shutil
 import zlib
 
@@ -239,3 +240,24 @@ def test_crc32_is_zlibs_and_indptr_ok_checks_a_csr_index(rng):
     for x, n in cases:
         assert _core.indptr_ok(x, int(n)) == brute(x, n)
     assert sum(_core.indptr_ok(x, int(n)) for x, n in cases) == 2
+
+
+def test_map_int64_maps_read_only_within_the_file_and_keeps_no_descriptor(tmp_path):
+    a = np.arange(5000, dtype=np.int64) * 3
+    p = tmp_path / "a.bin"
+    p.write_bytes(b"\0" * 4104 + a.tobytes())          # values at an offset within a page
+    fds = len(os.listdir("/proc/self/fd"))
+    m = _core.map_int64(str(p), 4104, len(a))
+    assert len(os.listdir("/proc/self/fd")) == fds
+    assert np.array_equal(m, a) and m.dtype == np.int64 and not m.flags.writeable
+    with pytest.raises(ValueError):
+        m[0] = 1
+    assert np.array_equal(_core.map_int64(str(p), 4104 + 8 * 4999, 1), a[-1:])
+    with pytest.raises(ValueError, match="past the end of the file"):
+        _core.map_int64(str(p), 4104 + 8, len(a))
+    for off, n in ((4100, 10), (-8, 1), (0, 0)):
+        with pytest.raises(ValueError, match="bad offset or size"):
+            _core.map_int64(str(p), off, n)
+    with pytest.raises(RuntimeError, match="cannot open"):
+        _core.map_int64(str(tmp_path / "none"), 0, 1)
+    del m

@@ -356,7 +356,8 @@ def test_plain_indptrs_are_one_aligned_chunk_with_their_crc32(full, old):
         assert d.id.get_chunk_info(0).byte_offset % 4096 == 0
         assert int(d.attrs[store.CRC_ATTR]) == zlib.crc32(d[()].astype("<i8").tobytes())
         assert plain.f[f"{layer}/{store.CRC_NAME}"].chunks is None
-        assert np.array_equal(plain.indptr[layer], d[()]) and not plain.indptr[layer].flags.writeable
+        ip = plain.indptr[layer]         # mapped: a read-only array over the core's map
+        assert np.array_equal(ip, d[()]) and not ip.flags.writeable and type(ip.base).__name__ == "PyCapsule"
         for db in (deflate, old["full"]):
             d = db.f[f"{layer}/indptr"]
             assert d.chunks == (store.CHUNK,) and d.compression == "gzip" and store.CRC_ATTR not in d.attrs
@@ -494,3 +495,20 @@ def test_an_indptr_too_large_for_one_chunk_is_written_in_gzip_chunks(robot, tmp_
     assert content_hash(p) == content_hash(ref)
     with open_db(p, robot) as db, open_db(ref, robot) as want:
         assert all(np.array_equal(db.indptr[layer], want.indptr[layer]) for layer in LAYERS)
+
+
+def test_a_chunk_address_reported_otherwise_is_read_through_libhdf5(full, tmp_path, monkeypatch):
+    """libhdf5 before 1.14.4 reports chunk addresses without the user block: a map at the
+    wrong address fails the CRC-32, and libhdf5's read of the chunk decides (the values,
+    or damage)."""
+    from armdb.db import database
+    monkeypatch.setattr(database, "_CHUNK_AFTER_USERBLOCK", not database._CHUNK_AFTER_USERBLOCK)
+    with _fresh(full[1]) as db:
+        for layer in LAYERS:
+            assert np.array_equal(db.indptr[layer], full[1].indptr[layer])
+            assert type(db.indptr[layer].base).__name__ != "PyCapsule"
+    p = tmp_path / "flip.h5"
+    shutil.copy(full[1].path, p)
+    _flip(p, _monotone_flip(p, "layer45")[0])
+    with pytest.raises(DatabaseError, match=rf"^{p}: damaged \(layer45/indptr fails its CRC-32\)$"):
+        open_db(p, full[1].robot)

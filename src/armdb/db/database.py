@@ -23,6 +23,8 @@ from .tasks import LAYOUTS, Layout
 
 # the kinds _core.voxelize_turned takes; the rest are turned and voxelized one turn at a time
 _TURNED_IN_CORE = ("sphere", "box", "cylinder")
+# libhdf5 before 1.14.4 gives chunk addresses without the user block before them (HDF5 #3003)
+_CHUNK_AFTER_USERBLOCK = h5py.version.hdf5_version_tuple < (1, 14, 4)
 
 
 def _or_none(make, robot, x):
@@ -105,32 +107,42 @@ class Database:
 
     def _read_indptr(self, name: str) -> np.ndarray:
         """layer/indptr, checked: against its CRC-32 when it has one (storage plain, where
-        it is one chunk read raw: store._put_indptr), and that it indexes the ids."""
+        it is one chunk, mapped: store._put_indptr), and that it indexes the ids."""
         ds = self._ds[f"{name}/indptr"]
         crc = ds.attrs.get(CRC_ATTR)
-        ip = self._one_chunk(ds) if self._direct and crc is not None else None
-        if ip is None:
+        if crc is None:         # chunks checked by their fletcher32 (deflate, older plain files)
             ip = ds[()]
-        if crc is not None and _core.crc32(ip) != int(crc):
-            raise _err(self.path, f"damaged ({name}/indptr fails its CRC-32)")
+        else:
+            crc = int(crc)
+            ip = self._one_chunk(ds) if self._direct else None
+            if ip is None or _core.crc32(ip) != crc:    # not mapped, or other bytes: libhdf5 reads it
+                try:
+                    ip = ds[()]
+                except OSError:                         # its fletcher32 fails too
+                    ip = None
+                if ip is None or _core.crc32(ip) != crc:
+                    raise _err(self.path, f"damaged ({name}/indptr fails its CRC-32)")
         if ip.shape != (self.voxels.size + 1,) or not _core.indptr_ok(ip, self._ds[f"{name}/ids"].shape[0]):
             raise _err(self.path, f"damaged ({name}/indptr is inconsistent)")
         return ip
 
-    @staticmethod
-    def _one_chunk(ds):
+    def _one_chunk(self, ds):
         """The little-endian int64 values of a dataset stored as one chunk whose only filter
-        is fletcher32, read raw (read-only; the caller checks them, not that checksum), or
-        None when it is stored otherwise."""
+        is fletcher32, mapped read-only as stored (that checksum unchecked: the caller checks
+        them), or None when it is stored otherwise."""
         if ds.chunks != ds.shape or ds.dtype != np.dtype("<i8") or sys.byteorder != "little":
             return None
         plist = ds.id.get_create_plist()
         if plist.get_nfilters() != 1 or plist.get_filter(0)[0] != h5py.h5z.FILTER_FLETCHER32:
             return None
-        mask, raw = ds.id.read_direct_chunk((0,))
-        if mask or len(raw) != ds.shape[0] * 8 + 4:     # libhdf5 then reads it, checksum and all
+        n, info = ds.shape[0], ds.id.get_chunk_info(0)
+        if info.filter_mask or info.size != n * 8 + 4 or info.byte_offset is None:
+            return None     # libhdf5 then reads it, checksum and all
+        offset = info.byte_offset + (self.f.userblock_size if _CHUNK_AFTER_USERBLOCK else 0)
+        try:        # the core checks the bytes lie within the file
+            return _core.map_int64(os.fsdecode(self.path), offset, n)
+        except (ValueError, RuntimeError):
             return None
-        return np.frombuffer(raw, dtype="<i8", count=ds.shape[0])
 
     def _check_header(self, robot, a: dict) -> str:
         """The format, robot hash (a: the root attributes) and datasets' types (self._ds:

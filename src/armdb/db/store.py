@@ -37,8 +37,8 @@ a row touches it and reads rows in place, with neither a chunk read nor a decode
 them fails a block's CRC-32 on reading (where the map cannot be made, every block is checked
 at opening), and ``verify`` (their ``sha256``). Each ``indptr`` (read whole at opening) is
 one chunk whose only filter is fletcher32, with zlib's CRC-32 of its bytes (attribute
-``crc32``, ``_put_indptr``): ``Database`` reads the chunk raw in one read and checks that
-CRC-32 (libdeflate), instead of inflating 256 gzip chunks (files written before: still read).
+``crc32``, ``_put_indptr``): ``Database`` maps the chunk's values and checks that CRC-32
+(libdeflate), instead of inflating 256 gzip chunks (files written before: still read).
 Any armdb.db/3 reader reads such a file through libhdf5 (a contiguous dataset; a chunk
 whose fletcher32 libhdf5 checks), so the format stays /3. The default, "auto" (``resolve_storage``),
 writes plain ids up to PLAIN_MAX_BYTES of them and deflate beyond: the step-20 files are
