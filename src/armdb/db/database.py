@@ -238,7 +238,8 @@ class Database:
         voxel with a stored row in either layer (first > last: none). A turned obstacle
         blocks nothing outside it."""
         vg = self.voxels
-        occ = np.flatnonzero((np.diff(self.indptr["layer45"]) > 0) | (np.diff(self.indptr["layer23"]) > 0))
+        a, b = self.indptr["layer45"], self.indptr["layer23"]     # checked: never decreasing
+        occ = np.flatnonzero((a[1:] != a[:-1]) | (b[1:] != b[:-1]))
         ijk = vg.index(occ)
         s0, s1, s2 = vg.shape
         col = ijk[:, 0] * s1 + ijk[:, 1]
