@@ -471,8 +471,10 @@ def test_a_flipped_byte_in_an_old_layout_indptr_is_damage(old, tmp_path):
     assert "\n" not in str(e.value)
 
 
-def test_the_cache_keeps_an_old_layout_plain_file(robot, monkeypatch, capsys):
-    """ensure_db uses a cached plain file of the old layout as it is (as it did before)."""
+def test_the_cache_rebuilds_an_old_layout_plain_file_once(robot, monkeypatch, capsys):
+    """ensure_db builds a cached plain file of the old layout (compressed indptrs) again,
+    once; a plain file whose indptrs are too large for one chunk (compressed as well) is
+    used as it is."""
     from armdb.db import ensure_db
     from armdb.db.build import default_db_path
     with monkeypatch.context() as mp:
@@ -480,8 +482,19 @@ def test_the_cache_keeps_an_old_layout_plain_file(robot, monkeypatch, capsys):
         p = build_database(robot, 60, 90, default_db_path(robot, 60, 90), progress=False)
     with h5py.File(p) as f:
         assert f.attrs["storage"] == "plain" and store.CRC_ATTR not in f["layer45/indptr"].attrs
-    stamp = p.stat().st_mtime_ns
     assert ensure_db(robot, 60, 90, progress=True) == p
+    assert "cached with compressed indptrs" in capsys.readouterr().err
+    with h5py.File(p) as f:
+        assert all(store.CRC_ATTR in f[f"{layer}/indptr"].attrs for layer in LAYERS)
+    stamp = p.stat().st_mtime_ns
+    ensure_db(robot, 60, 90, progress=True)
+    assert p.stat().st_mtime_ns == stamp and "building" not in capsys.readouterr().err
+    monkeypatch.setattr(store, "WHOLE_MAX_BYTES", 8)
+    p = build_database(robot, 60, 90, default_db_path(robot, 60, 90), progress=False, force=True)
+    with h5py.File(p) as f:
+        assert store.CRC_ATTR not in f["layer45/indptr"].attrs
+    stamp = p.stat().st_mtime_ns
+    ensure_db(robot, 60, 90, progress=True)
     assert p.stat().st_mtime_ns == stamp and "building" not in capsys.readouterr().err
 
 

@@ -41,8 +41,8 @@ def ensure_db(robot, step_deg: float = 20, voxel_mm: float = 20, progress: bool 
     """The cached database for these parameters (the default layout), built on first use,
     and built again when the cached file has x-major voxel ids (format armdb.db/1) or ids
     stored otherwise than ``storage`` asks (store.resolve_storage: e.g. a step-20 file of
-    deflate ids, written before plain ids were the default there). Both stay readable, but
-    read slower."""
+    deflate ids, written before plain ids were the default there), or plain ids beside
+    compressed indptrs (store.file_storage). All stay readable, but read slower."""
     path = default_db_path(robot, step_deg, voxel_mm)
     why = None
     if path.exists():
@@ -52,6 +52,8 @@ def ensure_db(robot, step_deg: float = 20, voxel_mm: float = 20, progress: bool 
             why = "cached in an older format"
         elif held is not None and held[1] != want:
             why = f"cached with {held[1]} ids, where storage {storage} stores them {want}"
+        elif held is not None and held[3]:
+            why = "cached with compressed indptrs, which every opening inflates (about 35 ms)"
     if why and progress:
         print(f"{path.name}: {why}; building it again", file=sys.stderr, flush=True)
     if why or not path.exists():

@@ -553,12 +553,18 @@ def file_attr(path: Path, name: str) -> str | None:
     return _read_armdb_file(path, lambda f: str(f.attrs.get(name, "")))
 
 
-def file_storage(path: Path) -> tuple[str, str, int] | None:
-    """(format, storage of the ids, the ids in all) of an existing armdb file, in one read,
-    or None when it is not one."""
+def file_storage(path: Path) -> tuple[str, str, int, bool] | None:
+    """(format, storage of the ids, the ids in all, whether a plain file has an indptr
+    ``_put_indptr`` would write as one chunk stored compressed: a file written before
+    7dd46c3, whose opening inflates it) of an existing armdb file, in one read, or None
+    when it is not one."""
     def read(f):
         n = sum(int(f[f"{layer}/ids"].shape[0]) for layer in LAYERS if f"{layer}/ids" in f)
-        return str(f.attrs.get("format", "")), str(f.attrs.get("storage", "deflate")), n
+        storage = str(f.attrs.get("storage", "deflate"))
+        ips = [f[f"{layer}/indptr"] for layer in LAYERS if f"{layer}/indptr" in f]
+        inflated = storage == "plain" and any(CRC_ATTR not in d.attrs and d.shape[0] * 8 <= WHOLE_MAX_BYTES
+                                              for d in ips)
+        return str(f.attrs.get("format", "")), storage, n, inflated
     return _read_armdb_file(path, read)
 
 
