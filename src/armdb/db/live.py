@@ -90,7 +90,8 @@ class LiveExtraction:
         if not changes:
             empty = np.zeros(0, dtype=np.int64)
             return empty, empty
-        touched = np.unique(np.concatenate([ids for ids, _ in changes]))
+        touched = np.sort(np.concatenate([ids for ids, _ in changes]))
+        touched = touched[np.r_[True, touched[1:] != touched[:-1]]]     # unique (np.unique imports numpy.ma)
         was = self.vcount[touched] > 0
         for ids, d in changes:
             self.vcount[ids] += d                 # ids are unique within one obstacle
