@@ -137,9 +137,8 @@ void bind_kinematics(py::module_& m) {
           std::vector<double> d(n), q(n);
           const Vector3d tool = pc.chain.tool.translation();
           for (int64_t e = 0; e < E; ++e) {
-            double big = 0.0;
-            for (int j = 0; j < n; ++j) big = std::max(big, std::abs(d[j] = B[e * n + j] - A[e * n + j]));
-            const double pieces = std::max(1.0, std::ceil(big / step - 1e-9));
+            for (int j = 0; j < n; ++j) d[j] = B[e * n + j] - A[e * n + j];
+            const double pieces = double(edge_pieces(A + e * n, B + e * n, n, step));
             double len = 0.0;
             Vector3d last;
             for (int64_t k = 0; k <= int64_t(pieces); ++k) {

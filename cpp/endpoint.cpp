@@ -58,10 +58,7 @@ void CoreChecks::edges_collide(const double* q, const double* targets, int m, ui
       out[k] = r.status != CERT_OK;
       continue;
     }
-    // samples every max_step rad or less, the ends included (plan/validate.py's edge_samples)
-    double dmax = 0.0;
-    for (int j = 0; j < n; ++j) dmax = std::max(dmax, std::abs(b[j] - q[j]));
-    const int64_t steps = std::max<int64_t>(1, int64_t(std::ceil(dmax / max_step_ - 1e-9)));
+    const int64_t steps = edge_pieces(q, b, n, max_step_);
     bool hit = false;
     for (int64_t s = 0; s <= steps; ++s) {
       const double t = double(s) / double(steps);

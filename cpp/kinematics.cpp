@@ -238,4 +238,10 @@ std::vector<double> yaw_planar_ik(const YawPlanar& g, const Eigen::Vector3d& p, 
   return out;
 }
 
+int64_t edge_pieces(const double* a, const double* b, int n, double step) {
+  double big = 0.0;
+  for (int j = 0; j < n; ++j) big = std::max(big, std::abs(b[j] - a[j]));
+  return std::max<int64_t>(1, int64_t(std::ceil(big / step - 1e-9)));
+}
+
 }  // namespace armdb

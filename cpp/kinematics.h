@@ -95,4 +95,9 @@ struct YawPlanar {
 std::vector<double> yaw_planar_ik(const YawPlanar& g, const Eigen::Vector3d& p, int n_phi,
                                   const std::vector<double>& q5, const double* lo, const double* hi);
 
+// The equal pieces a straight joint edge a -> b (n joints) is sampled in, its ends included,
+// so that no joint moves more than step between samples: max(1, ceil(max_j |b_j - a_j| /
+// step - 1e-9)) (plan/validate.py's edge samples); sample k is a + (k / pieces) (b - a).
+int64_t edge_pieces(const double* a, const double* b, int n, double step);
+
 }  // namespace armdb
