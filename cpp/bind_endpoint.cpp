@@ -67,6 +67,14 @@ py::object cell_or_none(const std::vector<int64_t>& cell) {
   return to_numpy(std::vector<int64_t>(cell));
 }
 
+py::object cert_or_none(const EdgeCert& c) {
+  if (!c.known) return py::none();
+  py::array_t<double> a(2);
+  a.mutable_data()[0] = c.clearance;
+  a.mutable_data()[1] = c.seen;
+  return a;
+}
+
 }  // namespace
 
 void bind_endpoint(py::module_& m) {
@@ -105,11 +113,14 @@ void bind_endpoint(py::module_& m) {
     });
     py::array_t<bool> free(m);
     std::copy(p.free.begin(), p.free.end(), free.mutable_data());
-    return py::make_tuple(p.index, cell_or_none(p.cell), free, to_numpy(std::move(p.dis)), to_numpy(std::move(p.order)));
+    return py::make_tuple(p.index, cell_or_none(p.cell), free, to_numpy(std::move(p.dis)), to_numpy(std::move(p.order)),
+                          cert_or_none(p.cert));
   }, py::arg("checks"), py::arg("grid"), py::arg("blocked"), py::arg("step"), py::arg("candidates"), py::arg("lo"),
      py::arg("hi"), py::arg("prefer"), py::arg("max_snaps"), py::arg("tries"),
      "Pass 1 of Step 1's choice (plan/ik.py's choose_configuration): (index or -1, its grid index or None, free "
-     "(M,) bool: the candidates found free, Eq. (1) (M,), the ranking (M,): candidate indices, preferred first). checks: EndpointChecks, or any object with "
+     "(M,) bool: the candidates found free, Eq. (1) (M,), the ranking (M,): candidate indices, preferred first, "
+     "the certificate (clearance, seen) of the segment from the chosen candidate to its grid point, or None where "
+     "the core's certifier did not certify it). checks: EndpointChecks, or any object with "
      "axis_distance, self_hits, obstacle_hits, collides, edges_collide(qa, qb) and certified. grid None: no "
      "snapping.");
 
@@ -119,8 +130,10 @@ void bind_endpoint(py::module_& m) {
     check_shape(q, {n}, "q");
     if (!(step > 0) || tries < 1) throw std::invalid_argument("step must be positive and tries >= 1");
     const uint8_t* b = blocked_of(grid, blocked);
-    auto cell = with_checks(checks, n, [&](EndpointChecks& c) { return snap(grid, b, step, c, q.data(), tries); });
-    return cell_or_none(cell);
+    EdgeCert cert;
+    auto cell = with_checks(checks, n, [&](EndpointChecks& c) { return snap(grid, b, step, c, q.data(), tries, &cert); });
+    return py::make_tuple(cell_or_none(cell), cert_or_none(cert));
   }, py::arg("checks"), py::arg("grid"), py::arg("blocked"), py::arg("step"), py::arg("q"), py::arg("tries"),
-     "The nearest free grid index whose straight segment from q is free (plan/ik.py's snap), or None.");
+     "(the nearest free grid index whose straight segment from q is free (plan/ik.py's snap) or None, that "
+     "segment's certificate (clearance, seen) or None where the core's certifier did not certify it).");
 }

@@ -50,12 +50,15 @@ void CoreChecks::collides(const double* q, int m, uint8_t* out) {
 
 void CoreChecks::edges_collide(const double* q, const double* targets, int m, uint8_t* out) {
   std::vector<double> x(n);
+  if (cert_) certs_.assign(size_t(2) * m, 0.0);
   for (int k = 0; k < m; ++k) {
     const double* b = targets + size_t(k) * n;
     if (cert_) {
       const CertResult r = cert_->edge(q, b, CertSettings(), *w_);
       n_checks += r.evals;
       out[k] = r.status != CERT_OK;
+      certs_[2 * size_t(k)] = r.clearance;
+      certs_[2 * size_t(k) + 1] = r.seen;
       continue;
     }
     const int64_t steps = edge_pieces(q, b, n, max_step_);
@@ -68,6 +71,13 @@ void CoreChecks::edges_collide(const double* q, const double* targets, int m, ui
     n_checks += steps + 1;
     out[k] = hit;
   }
+}
+
+bool CoreChecks::edge_certificate(int k, double* cs) const {
+  if (!cert_ || k < 0 || 2 * size_t(k) + 1 >= certs_.size()) return false;
+  cs[0] = certs_[2 * size_t(k)];
+  cs[1] = certs_[2 * size_t(k) + 1];
+  return true;
 }
 
 SnapBatches::SnapBatches(const JointGrid& g, const uint8_t* blocked, double step, const double* q, int tries)
@@ -95,8 +105,10 @@ bool SnapBatches::next(std::vector<int64_t>& cells) {
 
 namespace {
 
-// The first of the grid cells (rows of n) whose edge from q is free: its row, or -1.
-int64_t first_free_edge(const JointGrid& g, EndpointChecks& c, const double* q, const std::vector<int64_t>& cells) {
+// The first of the grid cells (rows of n) whose edge from q is free: its row, or -1; cert
+// (when given) gets its certificate.
+int64_t first_free_edge(const JointGrid& g, EndpointChecks& c, const double* q, const std::vector<int64_t>& cells,
+                        EdgeCert* cert) {
   const size_t n = g.values.size(), k = cells.size() / n;
   std::vector<double> targets(cells.size());
   for (size_t r = 0; r < k; ++r)
@@ -104,7 +116,11 @@ int64_t first_free_edge(const JointGrid& g, EndpointChecks& c, const double* q, 
   std::vector<uint8_t> hit(k);
   c.edges_collide(q, targets.data(), int(k), hit.data());
   for (size_t r = 0; r < k; ++r)
-    if (!hit[r]) return int64_t(r);
+    if (!hit[r]) {
+      double cs[2];
+      if (cert && c.edge_certificate(int(r), cs)) *cert = {true, cs[0], cs[1]};
+      return int64_t(r);
+    }
   return -1;
 }
 
@@ -115,11 +131,11 @@ std::vector<int64_t> row(const std::vector<int64_t>& cells, int64_t r, size_t n)
 }  // namespace
 
 std::vector<int64_t> snap(const JointGrid& g, const uint8_t* blocked, double step, EndpointChecks& c, const double* q,
-                          int tries) {
+                          int tries, EdgeCert* cert) {
   SnapBatches batches(g, blocked, step, q, tries);
   std::vector<int64_t> cells;
   while (batches.next(cells)) {
-    const int64_t r = first_free_edge(g, c, q, cells);
+    const int64_t r = first_free_edge(g, c, q, cells, cert);
     if (r >= 0) return row(cells, r, g.values.size());
   }
   return {};
@@ -200,7 +216,7 @@ EndpointPick choose_endpoint(const JointGrid* g, const uint8_t* blocked, double 
     // (screened too), so where it is certified q is free.
     bool first_tried = false;
     if (c.certified) {
-      const int64_t r = first_free_edge(*g, c, q, cells);
+      const int64_t r = first_free_edge(*g, c, q, cells, &pick.cert);
       if (r >= 0) {
         pick.free[i] = 1;
         pick.index = i;
@@ -213,7 +229,7 @@ EndpointPick choose_endpoint(const JointGrid* g, const uint8_t* blocked, double 
     pick.free[i] = !in_contact;
     if (pick.free[i]) {
       for (bool have = !first_tried || batches.next(cells); have; have = batches.next(cells)) {
-        const int64_t r = first_free_edge(*g, c, q, cells);
+        const int64_t r = first_free_edge(*g, c, q, cells, &pick.cert);
         if (r >= 0) {
           pick.index = i;
           pick.cell = row(cells, r, size_t(n));

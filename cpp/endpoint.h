@@ -22,6 +22,9 @@ struct EndpointChecks {
   // Whether each straight edge q -> targets[k] (rows of n) is not free (certified: not
   // certified). Every edge is checked.
   virtual void edges_collide(const double* q, const double* targets, int m, uint8_t* out) = 0;
+  // The certificate (clearance, seen) of edge k of the last edges_collide call, where the
+  // checks certify it on the core's geometry; false otherwise.
+  virtual bool edge_certificate(int /*k*/, double* /*cs*/) const { return false; }
   int n = 0;                // joints
   bool certified = false;   // the checker certifies: candidates are screened first
 };
@@ -38,6 +41,7 @@ struct CoreChecks final : EndpointChecks {
   void obstacle_hits(const double* q, int m, uint8_t* out) override;
   void collides(const double* q, int m, uint8_t* out) override;
   void edges_collide(const double* q, const double* targets, int m, uint8_t* out) override;
+  bool edge_certificate(int k, double* cs) const override;
   int64_t n_checks = 0;
 
  private:
@@ -49,6 +53,14 @@ struct CoreChecks final : EndpointChecks {
   double max_step_;
   ChainData d_;
   std::unique_ptr<CertScratch> w_;
+  std::vector<double> certs_;   // (clearance, seen) of each edge of the last edges_collide call
+};
+
+// A free snap edge's certificate: its certified obstacle clearance and the closest
+// distance its certification saw (CertResult's clearance and seen), when known.
+struct EdgeCert {
+  bool known = false;
+  double clearance = 0.0, seen = 0.0;
 };
 
 // Where a configuration snaps to: the free grid indices (rows of n) snap checks, in the
@@ -70,9 +82,10 @@ class SnapBatches {
   std::vector<int64_t> free_;
 };
 
-// The nearest free grid index (n) whose straight segment from q is free, or empty.
+// The nearest free grid index (n) whose straight segment from q is free, or empty; cert
+// (when given) gets that segment's certificate.
 std::vector<int64_t> snap(const JointGrid& g, const uint8_t* blocked, double step, EndpointChecks& c, const double* q,
-                          int tries);
+                          int tries, EdgeCert* cert = nullptr);
 
 // Pass 1 of Step 1's choice among the m candidates (rows of n): ranked by the joint-limit
 // margin (within half a step of a limit last), Eq. (1) descending (values within 1e-9 m
@@ -83,6 +96,7 @@ std::vector<int64_t> snap(const JointGrid& g, const uint8_t* blocked, double ste
 struct EndpointPick {
   int64_t index = -1;              // the chosen candidate, -1: none
   std::vector<int64_t> cell;       // its grid index (empty without a grid)
+  EdgeCert cert;                   // the certificate of the segment from it to that grid point
   std::vector<uint8_t> free;       // the candidates found free (every one checked when none is)
   std::vector<double> dis;         // Eq. (1) of every candidate
   std::vector<int64_t> order;      // the ranking (candidate indices, preferred first)

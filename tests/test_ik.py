@@ -253,6 +253,27 @@ def test_snapping_avoids_blocked_grid_points(robot, grid):
     assert d <= dist[~blocked].min() + 1e-12
 
 
+def test_joint_endpoint_carries_its_snap_segment_certificate(robot, grid):
+    """A joints_deg endpoint snapped with armdb's certifying Checker carries the certificate
+    of its segment to the grid point, the Checker's own certification of that segment."""
+    from armdb.cspace.exact import Checker
+    from armdb.scene import Obstacle
+    q = np.radians([-5.0, 3.0, 2.0, 1.0, 0.0])
+    tcp = robot.fk(q)[-1][:3, 3]
+    blocked = np.zeros(grid.shape, dtype=bool)
+    blocked[tuple(grid.nearest_index(q))] = True
+    for mode in ("certified", "sampled"):
+        ch = Checker(robot, [Obstacle("sphere", tcp + np.array([0.0, 0.2, 0.05]), radius=0.05)], margin=0.01,
+                     mode=mode)
+        c = resolve_endpoint(robot, grid, blocked, ch, Endpoint(joints_rad=q), "start")
+        if mode == "sampled":
+            assert c.edge_cert is None
+            continue
+        e = ch.certify_edges(q[None], c.q_grid[None])
+        assert e.ok[0] and np.isfinite(e.clearance[0])
+        np.testing.assert_array_equal(c.edge_cert, [e.clearance[0], e.seen[0]])
+
+
 def test_snap_segment_must_be_exactly_free(robot, grid):
     q = np.radians([-5.0, 3.0, 2.0, 1.0, 0.0])
     near = grid.nearest_index(q)
@@ -459,6 +480,13 @@ def test_core_checks_choose_what_checking_every_candidate_chooses(robot, grid, m
                 np.testing.assert_array_equal(choice.index, want[1])
                 assert choice.dis == dis[want[0]]
                 np.testing.assert_array_equal(choice.candidate_dis, dis)
+                # the certificate of the segment to the grid point: the Checker's own, the
+                # core's checks certified it (not a checker called back, nor sampled edges)
+                if mode == "certified" and isinstance(checker, Checker):
+                    c = ch.certify_edges(choice.q[None], choice.q_grid[None])
+                    np.testing.assert_array_equal(choice.edge_cert, [c.clearance[0], c.seen[0]])
+                else:
+                    assert choice.edge_cert is None
             counts.append(checker.n_checks)
         assert counts[0] == counts[1] > 0
         chosen += want is not None

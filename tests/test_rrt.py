@@ -185,6 +185,50 @@ def test_validation_does_not_recheck_edges_found_free(robot):
     assert ch.n_checks - first == 8 < first
 
 
+@pytest.mark.parametrize("which", ["start", "goal", "both"])
+def test_validation_takes_the_end_segments_certified_in_step1(robot, which):
+    """Given the certificates Step 1 made of the segments between the exact ends and their
+    grid points, validation certifies the rest alone: the same verdicts and grid edge
+    certificates as without them, the given ones at the end segments, and fewer
+    evaluations by exactly those segments' (their certification alone) and the two exact
+    ends' self-contact tests."""
+    from armdb.cspace.exact import Checker
+    from armdb.plan.validate import LazyConstraints, assemble, check_grid_path
+    from armdb.scene import Obstacle
+    grid = grid_of(robot)
+    cs = cspace_from_boxes(grid, [])
+    path5 = np.array([[8, 6, 7, 7, 5], [9, 6, 7, 7, 5], [10, 7, 7, 7, 5], [10, 8, 8, 7, 5]])
+    qs5 = grid.config_rad(path5)
+    q0, q1 = qs5[0] + np.radians(4), qs5[-1] - np.radians(4)
+    tcp = robot.fk(qs5[1])[-1][:3, 3]
+    ch = Checker(robot, [Obstacle("sphere", tcp + np.array([0.0, 0.25, 0.1]), radius=0.05)], margin=0.01)
+    qs, off = assemble(grid, path5, q0, q1)
+    assert off == 1 and len(qs) == len(path5) + 2
+    ends = ch.certify_edges(np.array([qs[0], qs[-1]]), np.array([qs[1], qs[-2]]))   # as Step 1 certifies them
+    assert ends.ok.all() and np.isfinite(ends.clearance).all()
+    given = [np.array([ends.clearance[k], ends.seen[k]]) if which in (w, "both") else None
+             for k, w in enumerate(("start", "goal"))]
+    runs = []
+    for e in ((None, None), tuple(given)):
+        lazy = LazyConstraints(cs.blocked)
+        n0 = ch.n_checks
+        got_qs, got_off, bad, ok = check_grid_path(ch, grid, path5, q0, q1, np.radians(1.0), lazy, e)
+        runs.append((ch.n_checks - n0, bad, ok, lazy.certs))
+        np.testing.assert_array_equal(got_qs, qs)
+    (n_all, bad_all, ok_all, c_all), (n_given, bad_given, ok_given, c_given) = runs
+    assert bad_all == bad_given == [] and ok_all and ok_given
+    np.testing.assert_array_equal(c_given[:, 1:-1], c_all[:, 1:-1])
+    saved = 0
+    for k, col in ((0, 0), (1, -1)):
+        if given[k] is None:
+            np.testing.assert_array_equal(c_given[:, col], c_all[:, col])
+        else:
+            np.testing.assert_array_equal(c_given[:, col], given[k])
+            one = ch.certify_edges(qs[[0]], qs[[1]]) if k == 0 else ch.certify_edges(qs[[-2]], qs[[-1]])
+            saved += int(one.evals[0]) + 1      # its certification, and the exact end's self-contact test
+    assert n_all - n_given == saved > 2
+
+
 @pytest.mark.parametrize("ends_deg", [(0, 0), (3, 0), (0, 3), (3, 3)])     # exact ends this far off their grid points
 def test_merged_path_is_the_polyline_of_the_kept_points(robot, ends_deg):
     from armdb.plan.validate import assemble, merged_path

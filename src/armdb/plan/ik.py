@@ -149,6 +149,10 @@ class EndpointChoice:
     dis: float               # Eq. (1) of q (nan for joints_deg endpoints)
     candidates: np.ndarray   # IK candidates within limits (rad), one per branch and phi sample
     candidate_dis: np.ndarray  # Eq. (1) of each candidate (colliding ones too)
+    # (clearance, seen) of the straight segment q - q_grid as the checker's certifier certified
+    # it in Step 1 (EdgeCertificates' fields; validation takes it instead of certifying it
+    # again), or None
+    edge_cert: np.ndarray | None = None
 
 
 SNAP_TRIES = 6      # snap's second batch: the nearest free grid points after the first
@@ -192,25 +196,30 @@ def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = SNAP_TRIES
     there in one batch (next to a joint limit or an obstacle, the nearest few are often all
     blocked or too close). Free grid points by ``JointGrid.free_near``; in C++
     (``_core.snap_endpoint``)."""
+    return _snap_cert(grid, blocked, checker, q, max_step_rad, tries)[0]
+
+
+def _snap_cert(grid, blocked, checker, q, max_step_rad: float, tries: int = SNAP_TRIES):
+    """(``snap``'s index, the certificate of the segment to it or None)."""
     checks = _checks(checker, max_step_rad)
-    g = _core.snap_endpoint(checks, grid.core, blocked, grid.step_rad, np.asarray(q, dtype=np.float64), tries)
+    g, cert = _core.snap_endpoint(checks, grid.core, blocked, grid.step_rad, np.asarray(q, dtype=np.float64), tries)
     _count(checker, checks)
-    return g
+    return g, cert
 
 
 def _snap(grid, blocked, checker, q, max_step_rad: float):
-    """``snap``; without a grid (planners that do not search it) q itself stands: index ()."""
-    return () if grid is None else snap(grid, blocked, checker, q, max_step_rad)
+    """``_snap_cert``; without a grid (planners that do not search it) q itself stands: index ()."""
+    return ((), None) if grid is None else _snap_cert(grid, blocked, checker, q, max_step_rad)
 
 
-def _choice(grid, q, g, dis=float("nan"), candidates=None, candidate_dis=None) -> EndpointChoice:
+def _choice(grid, q, g, dis=float("nan"), candidates=None, candidate_dis=None, cert=None) -> EndpointChoice:
     if candidates is None:
         candidates, candidate_dis = q[None], np.array([dis])
     if grid is None:
         return EndpointChoice(q=q.copy(), index=None, q_grid=None, dis=dis, candidates=candidates,
                               candidate_dis=candidate_dis)
     return EndpointChoice(q=q.copy(), index=g, q_grid=grid.config_rad(g), dis=dis, candidates=candidates,
-                          candidate_dis=candidate_dis)
+                          candidate_dis=candidate_dis, edge_cert=cert)
 
 
 def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, max_step_rad: float,
@@ -241,16 +250,16 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     if m == 0:
         return None, "unreachable"
     checks = _checks(checker, max_step_rad)
-    i, g, free, dis, order = _core.choose_endpoint(checks, None if grid is None else grid.core, blocked,
+    i, g, free, dis, order, cert = _core.choose_endpoint(checks, None if grid is None else grid.core, blocked,
                                                    grid.step_rad if grid is not None else 0.0, candidates,
                                                    robot.lower, robot.upper, prefer, max_snaps, SNAP_TRIES)
     _count(checker, checks)
 
-    def take(q, i, g):
-        return _choice(grid, q, g, float(dis[i]), candidates, dis)
+    def take(q, i, g, cert):
+        return _choice(grid, q, g, float(dis[i]), candidates, dis, cert)
 
     if i >= 0:
-        return take(candidates[i], i, g), ""
+        return take(candidates[i], i, g, cert), ""
     rest = np.flatnonzero(~free)
     any_free = bool(free.any())
     if q5_values is not None and len(q5_values) > 1 and len(rest):
@@ -262,9 +271,9 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
             for r in np.argsort(rank[rest], kind="stable")[:max_snaps]:
                 q = candidates[rest[r]].copy()
                 q[-1] = rolls[r]
-                g = _snap(grid, blocked, checker, q, max_step_rad)
+                g, cert = _snap(grid, blocked, checker, q, max_step_rad)
                 if g is not None:
-                    return take(q, rest[r], g), ""
+                    return take(q, rest[r], g, cert), ""
     if not any_free:
         return None, "collides"
     return None, "no free grid configuration near any collision-free solution"
@@ -302,11 +311,11 @@ def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str 
         q = np.clip(q, robot.lower, robot.upper)
         if bool(np.asarray(checker.collides(q[None]))[0]):
             raise SceneError(f"{where}: {field}.joints_deg: the arm collides there (obstacle, itself or the floor)")
-        idx = _snap(grid, blocked, checker, q, max_step_rad)
+        idx, cert = _snap(grid, blocked, checker, q, max_step_rad)
         if idx is None:
             raise PlanningError(f"{where}: {field}: no free grid configuration next to it "
                                 f"(step {grid.step_deg:g} deg); try a finer --step")
-        return _choice(grid, q, idx)
+        return _choice(grid, q, idx, cert=cert)
     p = np.asarray(ep.position, dtype=np.float64)
 
     def what():         # the endpoint as an error names it

@@ -177,9 +177,14 @@ class LazyConstraints:
         self.edges5.add((int(id_a), int(id_b)))
 
 
-def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: LazyConstraints):
+def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: LazyConstraints, ends=(None, None)):
     """Validate the assembled path exactly; record what failed in ``lazy``.
 
+    ends: the certificates (clearance, seen) of the segments from the exact start to its
+    grid point and from the goal's grid point to the exact goal, where the same certifying
+    checker certified them in Step 1 (EndpointChoice.edge_cert), else None: a segment with
+    one is not certified again, and its exact end is not checked again (Step 1 checked it
+    with FCL's self-contact test before certifying the segment).
     Returns (qs, off, bad grid edges as (i, i+1) index pairs into path5, ends_ok): qs and
     off as ``assemble`` returns them; ends_ok is False when a segment between an exact end
     and its grid point collides.
@@ -194,6 +199,11 @@ def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: L
         if pr in lazy.free5:
             todo[i + off] = False
     certs = np.full((2, len(qs) - 1), np.nan) if certifies(checker) else None
+    if certs is not None:
+        for e, cert in ((0, ends[0] if off else None), (len(qs) - 2, ends[1] if len(qs) > L + off else None)):
+            if cert is not None:
+                todo[e] = False
+                certs[:, e] = cert
     edges, vert = path_collisions(checker, qs, max_step_rad, np.flatnonzero(todo), certs)
     ends_ok = True
     if off and edges[0] and not vert[1]:
@@ -240,7 +250,8 @@ def validate_round(problem, path5, lazy: LazyConstraints, clock):
     PlanningError when a segment between an exact end and its grid point collides."""
     with clock.stage("validate"):
         qs, off, bad, ends_ok = check_grid_path(problem.checker, problem.cspace.grid, path5, problem.start.q,
-                                                problem.goal.q, problem.check_step_rad, lazy)
+                                                problem.goal.q, problem.check_step_rad, lazy,
+                                                (problem.start.edge_cert, problem.goal.edge_cert))
     if not ends_ok:
         raise PlanningError(f"{problem.where}: the segment from an exact start/goal to its grid point collides")
     return qs, off, bad
