@@ -87,6 +87,22 @@ void bind_search(py::module_& m) {
   }, py::arg("cost"), py::arg("allowed"), py::arg("start"), py::arg("goal"), py::arg("e2"), py::arg("forbidden"),
      "F-optimal 26-connected path (flat ids) on a 3-D grid: entering v costs cost[v] + e2 * step length; None if none.");
 
+  m.def("wrist_obstacles", [](Arr<bool> points) {
+    if (points.ndim() < 2) throw std::invalid_argument("points must be (K, wrist grid...) with at least one wrist joint");
+    const std::vector<py::ssize_t> shape(points.shape(), points.shape() + points.ndim());
+    const WristGrid grid(std::vector<int>(shape.begin() + 1, shape.end()));
+    py::array_t<bool> out(shape);
+    {
+      py::gil_scoped_release nogil;
+      wrist_obstacles(reinterpret_cast<const uint8_t*>(points.data()), int(shape[0]), grid,
+                      reinterpret_cast<uint8_t*>(out.mutable_data()));
+    }
+    return out;
+  }, py::arg("points"),
+     "(K, wrist grid...) Step 3's obstacles of each path point's wrist map: the corners of the cells where at least "
+     "half of the 2^m corners collide (Eq. (5)), the cells of the neighbouring points OR-ed in but at the ends, and the "
+     "colliding points themselves.");
+
   m.def("slice_edt", [](Arr<bool> obstacle) {
     if (obstacle.ndim() < 1) throw std::invalid_argument("obstacle must be (K, wrist grid...)");
     const std::vector<py::ssize_t> shape(obstacle.shape(), obstacle.shape() + obstacle.ndim());

@@ -7,24 +7,48 @@
 #include <queue>
 #include <tuple>
 #include <unordered_map>
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
 
 namespace armdb {
+
+namespace {
+
+// The number of nonzero bytes of b[0..n), and of those where z (when given) is zero.
+inline void count_row(const uint8_t* b, const uint8_t* z, int64_t n, int32_t& all, int32_t& own) {
+  int64_t j = 0;
+  int32_t a = 0, o = 0;
+#ifdef __SSE2__
+  // 16 bytes at a time: each clamped to 0/1, summed by psadbw
+  const __m128i one = _mm_set1_epi8(1), zero = _mm_setzero_si128();
+  __m128i sa = zero, so = zero;
+  for (; j + 16 <= n; j += 16) {
+    const __m128i v = _mm_min_epu8(_mm_loadu_si128(reinterpret_cast<const __m128i*>(b + j)), one);
+    sa = _mm_add_epi64(sa, _mm_sad_epu8(v, zero));
+    if (z) {
+      const __m128i w = _mm_min_epu8(_mm_loadu_si128(reinterpret_cast<const __m128i*>(z + j)), one);
+      so = _mm_add_epi64(so, _mm_sad_epu8(_mm_andnot_si128(w, v), zero));
+    }
+  }
+  a = int32_t(_mm_cvtsi128_si32(sa) + _mm_cvtsi128_si32(_mm_srli_si128(sa, 8)));
+  o = int32_t(_mm_cvtsi128_si32(so) + _mm_cvtsi128_si32(_mm_srli_si128(so, 8)));
+#endif
+  for (; j < n; ++j) {
+    a += b[j] != 0;
+    if (z) o += (b[j] != 0) & (z[j] == 0);
+  }
+  all = a;
+  own = z ? o : a;
+}
+
+}  // namespace
 
 void point_counts(const uint8_t* blocked, const uint8_t* base, int64_t n123, int64_t n45, int32_t* count,
                   uint8_t* dead) {
   for (int64_t i = 0; i < n123; ++i) {
-    const uint8_t* b = blocked + i * n45;
-    int32_t all = 0, own = 0;
-    if (base) {
-      const uint8_t* z = base + i * n45;
-      for (int64_t j = 0; j < n45; ++j) {
-        all += b[j] != 0;
-        own += (b[j] != 0) & (z[j] == 0);
-      }
-    } else {
-      for (int64_t j = 0; j < n45; ++j) all += b[j] != 0;
-      own = all;
-    }
+    int32_t all, own;
+    count_row(blocked + i * n45, base ? base + i * n45 : nullptr, n45, all, own);
     count[i] = own;
     dead[i] = all == n45;
   }
@@ -176,6 +200,43 @@ void edt_line(const int64_t* f, int n, int64_t* d, int* v, double* z) {
 }
 
 }  // namespace
+
+void wrist_obstacles(const uint8_t* points, int K, const WristGrid& wg, uint8_t* obstacle) {
+  const int m = int(wg.dims.size());
+  const int64_t M = wg.size;
+  // a cell by its first corner (all coordinates below dims - 1); its 2^m corners' offsets
+  std::vector<int64_t> base, corner(size_t(1) << m, 0);
+  for (int c = 0; c < (1 << m); ++c)
+    for (int a = 0; a < m; ++a)
+      if (c >> a & 1) corner[size_t(c)] += wg.stride[a];
+  std::vector<int> x(m, 0);
+  for (int64_t i = 0; i < M; ++i) {
+    bool cell = true;
+    for (int a = 0; a < m; ++a) cell = cell && x[a] < wg.dims[a] - 1;
+    if (cell) base.push_back(i);
+    for (int a = m - 1; a >= 0 && ++x[a] == wg.dims[a]; --a) x[a] = 0;
+  }
+  const int need = std::max(1, 1 << (m - 1));
+  std::vector<uint8_t> sq(size_t(K) * base.size());
+  for (int k = 0; k < K; ++k)
+    for (size_t c = 0; c < base.size(); ++c) {
+      const uint8_t* p = points + k * M + base[c];
+      int n = 0;
+      for (const int64_t o : corner) n += p[o] != 0;
+      sq[size_t(k) * base.size() + c] = n >= need;
+    }
+  for (int k = 0; k < K; ++k) {
+    uint8_t* ob = obstacle + k * M;
+    const uint8_t* own = points + k * M;
+    for (int64_t i = 0; i < M; ++i) ob[i] = own[i] != 0;
+    const bool inner = K > 2 && k > 0 && k < K - 1;
+    for (size_t c = 0; c < base.size(); ++c) {
+      const size_t at = size_t(k) * base.size() + c;
+      if (!(sq[at] || (inner && (sq[at - base.size()] || sq[at + base.size()])))) continue;
+      for (const int64_t o : corner) ob[base[c] + o] = 1;
+    }
+  }
+}
 
 void slice_edt(const uint8_t* obstacle, int K, const WristGrid& wg, double* dist) {
   const int m = int(wg.dims.size());

@@ -51,6 +51,13 @@ struct WristGrid {
   void coords(int64_t f, int* x) const;
 };
 
+// Step 3's obstacles of each of K slices of the wrist grid (armdb.plan.wrist.clearance_maps):
+// the cells between 2^m neighbouring points collide when at least max(1, 2^(m-1)) of their
+// corners do (Eq. (5): 2 of 4 for m = 2); the cells of slices k-1 and k+1 are OR-ed into
+// slice k's except at the first and last slice; obstacle[k, x] = x is a corner of a
+// colliding cell of slice k, or points[k, x].
+void wrist_obstacles(const uint8_t* points, int K, const WristGrid& wg, uint8_t* obstacle);
+
 // Exact Euclidean distance transform of each of K slices of the wrist grid (Step 3's
 // clearance maps, armdb.plan.wrist.clearance_maps): dist[k, x] = the distance (grid units)
 // from x to the nearest obstacle point of slice k, +inf when slice k has none. Separable

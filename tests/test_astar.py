@@ -55,18 +55,19 @@ def test_surrogate_values_count_colliding_wrist_pairs(rng):
         assert s[idx] == sum(bool(b[idx + (i, j)]) for i in range(5) for j in range(6))
 
 
-def test_surrogate_values_leave_out_the_base_and_dead_points(rng):
-    b = rng.random((3, 4, 2, 5, 6)) < 0.4
+@pytest.mark.parametrize("wrist", [(5, 6), (15, 11), (4, 4), (3, 1)])     # 16 bytes at a time, a tail, or both
+def test_surrogate_values_leave_out_the_base_and_dead_points(rng, wrist):
+    b = rng.random((3, 4, 2) + wrist) < 0.4
     base = rng.random(b.shape) < 0.3
     b |= base                                   # the base is part of blocked, as in a CSpace
     b[1, 2, 1] = True                           # one point without a free wrist pair
     s, dead = point_values(b, base)
     assert np.array_equal(point_values(b)[1], dead)
     for idx in itertools.product(range(3), range(4), range(2)):
-        pairs = [idx + (i, j) for i in range(5) for j in range(6)]
+        pairs = [idx + (i, j) for i in range(wrist[0]) for j in range(wrist[1])]
         assert s[idx] == sum(bool(b[p] and not base[p]) for p in pairs)
         assert dead[idx] == all(b[p] for p in pairs)
-    assert dead[1, 2, 1] and dead.sum() == 1
+    assert dead[1, 2, 1]
     with pytest.raises(ValueError, match="base"):
         point_values(b, base[:2])
 

@@ -6,55 +6,71 @@ from collections import deque
 import numpy as np
 import pytest
 
-from armdb.plan.wrist import (boolean_sum, clearance_maps, match_greedy, match_wrist, square_corners,
-                              square_map)
+from armdb.plan.wrist import clearance_maps, match_greedy, match_wrist
 
 
-def test_square_map_eq5(rng):
-    m = rng.random((6, 7)) < 0.35
-    s = square_map(m)
-    assert s.shape == (5, 6)
-    for i, j in itertools.product(range(5), range(6)):
-        n = int(m[i, j]) + int(m[i + 1, j]) + int(m[i, j + 1]) + int(m[i + 1, j + 1])
-        assert s[i, j] == (n >= 2)
+def _brute_obstacles(pts):
+    """Step 3's obstacles by their definition, cell by cell: a cell (2^m neighbouring wrist
+    points) collides when at least half of its corners do (Eq. (5): 2 of 4 for m = 2, and
+    at least 1 for m = 1); a path point's cells are OR-ed with its neighbours' except at
+    the first and last point; a wrist point is an obstacle when it is a corner of a
+    colliding cell of its path point, or collides itself."""
+    K, shape = len(pts), pts.shape[1:]
+    m = len(shape)
+    cells = list(itertools.product(*(range(n - 1) for n in shape)))
+    corners = list(itertools.product((0, 1), repeat=m))
+    sq = [{c for c in cells if sum(bool(pts[(k,) + tuple(np.add(c, d))]) for d in corners) >= max(1, 2 ** (m - 1))}
+          for k in range(K)]
+    out = pts.copy()
+    for k in range(K):
+        hit = sq[k] | (sq[k - 1] | sq[k + 1] if 0 < k < K - 1 and K > 2 else set())
+        for c in hit:
+            for d in corners:
+                out[(k,) + tuple(np.add(c, d))] = True
+    return out
 
 
-@pytest.mark.parametrize("m", [1, 3])
-def test_square_map_in_m_dimensions_counts_half_the_corners(rng, m):
-    """m wrist joints: a cell collides when at least half of its 2^m corners do (Eq. (5) is m = 2)."""
-    shape = (4, 5, 4)[:m]
-    pts = rng.random((3,) + shape) < 0.4
-    s = square_map(pts, m)
-    assert s.shape == (3,) + tuple(n - 1 for n in shape)
-    for idx in itertools.product(*(range(n) for n in s.shape)):
-        k, c = idx[0], np.array(idx[1:])
-        n = sum(int(pts[(k,) + tuple(c + np.array(d))]) for d in itertools.product((0, 1), repeat=m))
-        assert s[idx] == (n >= max(1, 2 ** (m - 1)))
-    corners = square_corners(s, m)
-    for idx in itertools.product(*(range(n) for n in pts.shape)):
-        k, x = idx[0], np.array(idx[1:])
-        ref = any(s[(k,) + tuple(x - np.array(d))] for d in itertools.product((0, 1), repeat=m)
-                  if np.all(x - np.array(d) >= 0) and np.all(x - np.array(d) < np.array(s.shape[1:])))
-        assert corners[idx] == ref
+def test_wrist_obstacles_eq5_by_hand():
+    """Two wrist joints: a square collides when 2 of its 4 corners do; its 4 corners become
+    obstacles; a lone colliding point stays one on its own."""
+    from armdb import _core
+    pts = np.zeros((1, 4, 5), dtype=bool)
+    pts[0, 0, 0] = pts[0, 1, 1] = True          # square (0, 0): 2 of 4
+    pts[0, 3, 4] = True                         # alone: 1 of 4 in its square
+    want = np.zeros_like(pts)
+    want[0, 0:2, 0:2] = True
+    want[0, 3, 4] = True
+    assert np.array_equal(_core.wrist_obstacles(pts), want)
 
 
-def test_boolean_sum_uses_neighbours_except_at_the_ends():
-    sq = np.zeros((4, 2, 2), dtype=bool)
-    sq[0, 0, 0] = True
-    sq[3, 1, 1] = True
-    u = boolean_sum(sq)
-    assert u[0, 0, 0] and not u[0, 1, 1]          # start: its own squares only
-    assert u[1, 0, 0] and not u[1, 1, 1]
-    assert u[2, 1, 1] and not u[2, 0, 0]
-    assert u[3, 1, 1] and not u[3, 0, 0]          # end: its own only
+def test_wrist_obstacles_or_the_neighbours_cells_except_at_the_ends():
+    from armdb import _core
+    pts = np.zeros((4, 3, 3), dtype=bool)
+    pts[0, 0, 0] = pts[0, 0, 1] = True          # a square of point 0
+    pts[3, 2, 1] = pts[3, 2, 2] = True          # a square of point 3
+    o = _core.wrist_obstacles(pts)
+    square0 = np.zeros((3, 3), dtype=bool); square0[0:2, 0:2] = True
+    square3 = np.zeros((3, 3), dtype=bool); square3[1:3, 1:3] = True
+    assert np.array_equal(o[0], square0)        # start: its own squares only
+    assert np.array_equal(o[1], square0)        # point 0's squares; point 2 has none
+    assert np.array_equal(o[2], square3)
+    assert np.array_equal(o[3], square3)        # end: its own only
+
+
+@pytest.mark.parametrize("shape", [(5, 6), (15, 11), (9,), (4, 5, 4), (1, 3), (2, 2)])
+@pytest.mark.parametrize("K", [1, 2, 5])
+def test_wrist_obstacles_are_the_definitions(rng, shape, K):
+    from armdb import _core
+    for p in (0.1, 0.35, 0.7):
+        pts = rng.random((K,) + shape) < p
+        assert np.array_equal(_core.wrist_obstacles(pts), _brute_obstacles(pts))
 
 
 @pytest.mark.parametrize("shape", [(8, 9), (12,), (5, 6, 4)])
 def test_clearance_is_distance_to_nearest_obstacle_square(rng, shape):
-    m = len(shape)
     pts = rng.random((5,) + shape) < 0.15
     d = clearance_maps(pts)
-    obst = square_corners(boolean_sum(square_map(pts, m)), m) | pts
+    obst = _brute_obstacles(pts)
     for k in range(5):
         o = np.argwhere(obst[k])
         for x in itertools.product(*(range(n) for n in shape)):
@@ -109,7 +125,7 @@ def test_clearance_maps_equal_the_former_scipy_formula(rng, shape):
     for p in (0.0, 0.03, 0.15, 0.4):
         pts = rng.random((8,) + shape) < p
         pts[2:4] = False                     # path points whose maps are clear
-        obst = square_corners(boolean_sum(square_map(pts, m)), m) | pts
+        obst = _brute_obstacles(pts)
         if obst.any():
             ref = distance_transform_edt(~obst, sampling=(1e6,) + (1.0,) * m)
             ref[ref >= 5e5] = np.inf

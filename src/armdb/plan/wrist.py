@@ -8,7 +8,7 @@ when at least half of their 2^m corners do (Eq. (5) for m = 2). Except at the st
 end, the cells of the previous, current and next points are Boolean-summed. A grid point's
 Euclidean distance to the nearest obstacle cell (an exact distance transform of each
 point's wrist grid, ``armdb._core.slice_edt``, where the corners of colliding cells and the
-point's own colliding wrist values are the obstacles) rates it.
+point's own colliding wrist values are the obstacles: ``armdb._core.wrist_obstacles``) rates it.
 
 Greedy matching (the paper's rule): from the start's wrist, at each next point the wrist
 keeps its value or moves to one of its 3^m - 1 neighbours (8 for the paper's arm);
@@ -26,7 +26,6 @@ blame so that Step 2 can run again without it.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,49 +34,13 @@ from .. import _core
 from .validate import id_pairs
 
 
-@functools.cache
-def _corner_slices(m: int) -> tuple:
-    """The 2^m index tuples that pick each corner of every cell of an m-D grid of points."""
-    return tuple(tuple(slice(1, None) if (c >> i) & 1 else slice(None, -1) for i in range(m))
-                 for c in range(2 ** m))
-
-
-def square_map(points: np.ndarray, m: int = 2) -> np.ndarray:
-    """Eq. (5) over the last m axes: cells (..., n4-1, n5-1, ...) colliding when at least
-    half of their 2^m corners collide (2 of 4 for the paper's two wrist joints)."""
-    p = points.astype(np.int8)
-    lead = (slice(None),) * (p.ndim - m)
-    c = sum(p[lead + s] for s in _corner_slices(m))
-    return c >= max(1, 2 ** (m - 1))
-
-
-def square_corners(squares: np.ndarray, m: int = 2) -> np.ndarray:
-    """Grid points (..., n4, n5, ...) that are a corner of a colliding cell (last m axes)."""
-    sh = squares.shape[:squares.ndim - m] + tuple(n + 1 for n in squares.shape[squares.ndim - m:])
-    out = np.zeros(sh, dtype=bool)
-    lead = (slice(None),) * (squares.ndim - m)
-    for s in _corner_slices(m):
-        out[lead + s] |= squares
-    return out
-
-
-def boolean_sum(squares: np.ndarray) -> np.ndarray:
-    """(K, a, b): squares of the previous, current and next points OR-ed, except at the ends."""
-    u = squares.copy()
-    if len(squares) > 2:
-        u[1:-1] |= squares[:-2] | squares[2:]
-    return u
-
-
 def clearance_maps(points: np.ndarray) -> np.ndarray:
     """(K, wrist grid) Euclidean distance (grid units) of each wrist point to the nearest
     obstacle of its path point: the corners of the Boolean-summed colliding cells and the
     point's own collisions; inf at a path point without any."""
-    m = points.ndim - 1
-    if m == 0:                       # no wrist joints: nothing to choose
+    if points.ndim == 1:             # no wrist joints: nothing to choose
         return np.full(points.shape, np.inf)
-    obst = square_corners(boolean_sum(square_map(points, m)), m) | points
-    return _core.slice_edt(obst)
+    return _core.slice_edt(_core.wrist_obstacles(points))
 
 
 @dataclass
