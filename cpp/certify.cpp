@@ -764,23 +764,26 @@ struct SplinePath {
 // the covering recursion
 // ---------------------------------------------------------------------------------------
 
-CertScratch::CertScratch(const Certifier& c, int depth) {
-  const size_t np = c.pairs.size(), ng = c.chain.geoms.size();
+CertScratch::CertScratch(const Certifier& c, int depth)
+    : n_pairs_(c.pairs.size()), n_geoms_(c.chain.geoms.size()), n_joints_(c.chain.n) {
   nodes.resize(size_t(depth) + 3);
-  for (auto& nd : nodes) {
-    nd.q.assign(c.chain.n, 0.0);
-    nd.P.resize(ng);
-    nd.bnd.assign(np, 0.0);
-    nd.stamp.assign(np, 0);
-    nd.final.assign(np, 0);
-    nd.level.assign(np, 0);
-  }
-  lists.assign(size_t(depth) + 2, std::vector<int>(np));
-  all.resize(np);
-  for (size_t p = 0; p < np; ++p) all[p] = int(p);
+  lists.resize(size_t(depth) + 2);
+  all.resize(n_pairs_);
+  for (size_t p = 0; p < n_pairs_; ++p) all[p] = int(p);
   F.resize(c.chain.bodies());
-  P.resize(ng);
-  w.assign(c.chain.n, 0.0);
+  P.resize(n_geoms_);
+  w.assign(n_joints_, 0.0);
+}
+
+void CertScratch::make(CertNode& nd) const {
+  nd.q.assign(size_t(n_joints_), 0.0);
+  nd.P.resize(n_geoms_);
+  nd.bnd.assign(n_pairs_, 0.0);
+  nd.stamp.assign(n_pairs_, 0);
+  nd.final.assign(n_pairs_, 0);
+  nd.level.assign(n_pairs_, 0);
+  nd.gen = 0;
+  nd.ready = true;
 }
 
 namespace {
@@ -842,7 +845,7 @@ struct CertRun {
   void closest_where_hulls_were() {
     if (!(S.tight > 0) || hull_p < 0) return;
     set_span(path, hull_span);
-    CertNode& nd = W.nodes[2];
+    CertNode& nd = W.node(2);
     eval(nd, hull_s);
     bool fin;
     double upper;
@@ -867,7 +870,7 @@ struct CertRun {
     const int n = C.chain.n;
     const double ds = b.s - a.s;
     path.rates(a.s, b.s, W.w.data());
-    int* U = W.lists[depth].data();
+    int* U = W.list(depth);
     int nu = 0, first_uncovered = -1;
     bool grazing = false;
     for (int k = 0; k < na; ++k) {
@@ -927,7 +930,7 @@ struct CertRun {
       if (grazing || depth + 1 >= S.max_depth) return fail(sm, first_uncovered, CERT_GRAZING);
       if (R.evals >= S.max_evals) return fail(sm, first_uncovered, CERT_BUDGET);
     }
-    CertNode& m = W.nodes[size_t(depth) + 2];
+    CertNode& m = W.node(size_t(depth) + 2);
     eval(m, sm);
     if (!interval(a, m, U, nu, depth + 1)) return false;
     return interval(m, b, U, nu, depth + 1);
@@ -940,9 +943,10 @@ CertResult Certifier::edge(const double* qa, const double* qb, const CertSetting
   CertResult r;
   const EdgePath path{qa, qb, chain.n};
   CertRun<EdgePath> run{*this, s, path, w, r, false};
-  run.eval(w.nodes[0], 0.0);
-  run.eval(w.nodes[1], 1.0);
-  run.interval(w.nodes[0], w.nodes[1], w.all.data(), int(w.all.size()), 0);
+  CertNode &a = w.node(0), &b = w.node(1);
+  run.eval(a, 0.0);
+  run.eval(b, 1.0);
+  run.interval(a, b, w.all.data(), int(w.all.size()), 0);
   if (r.status == CERT_OK) run.closest_where_hulls_were();
   return r;
 }
@@ -952,7 +956,7 @@ CertResult Certifier::spline(const SplineData& sp, int first, int last, const Ce
   CertResult r;
   SplinePath path(sp);
   CertRun<SplinePath> run{*this, s, path, w, r, true};
-  CertNode *a = &w.nodes[0], *b = &w.nodes[1];
+  CertNode *a = &w.node(0), *b = &w.node(1);
   bool have_a = false;
   for (int k = std::max(first, sp.p); k < std::min(last, sp.n_ctrl); ++k) {
     if (!(sp.knots[k + 1] > sp.knots[k])) continue;

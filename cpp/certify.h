@@ -129,6 +129,7 @@ struct Certifier {
 struct CertNode {
   double s = 0.0;
   bool failed = false;
+  bool ready = false;            // its arrays are allocated (CertScratch::node)
   uint32_t gen = 0;
   std::vector<double> q;
   std::vector<Eigen::Isometry3d> P;
@@ -138,14 +139,31 @@ struct CertNode {
   std::vector<uint8_t> final;    // no higher level can do better
 };
 
-// Work buffers of one thread: allocated once, reused by every edge and span it certifies.
+// Work buffers of one thread: reused by every edge and span it certifies. A node's and a
+// depth's arrays are allocated the first time they are used (most certifications stay a
+// few levels deep of the 48 allowed).
 struct CertScratch {
-  std::vector<CertNode> nodes;            // two ends + one midpoint per depth
+  std::vector<CertNode> nodes;            // two ends + one midpoint per depth; never resized
   std::vector<std::vector<int>> lists;    // pairs still to cover, per depth
   std::vector<int> all;
   std::vector<Eigen::Isometry3d> F, P;
   std::vector<double> w;
   CertScratch(const Certifier& c, int depth);
+  CertNode& node(size_t i) {
+    CertNode& nd = nodes[i];
+    if (!nd.ready) make(nd);
+    return nd;
+  }
+  int* list(int depth) {
+    auto& l = lists[size_t(depth)];
+    if (l.size() != n_pairs_) l.resize(n_pairs_);
+    return l.data();
+  }
+
+ private:
+  void make(CertNode& nd) const;
+  size_t n_pairs_, n_geoms_;
+  int n_joints_;
 };
 
 // Run f(i, scratch) for i in [0, N) on up to `threads` threads (0 = all cores), one
