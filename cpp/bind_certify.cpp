@@ -2,9 +2,11 @@
 // pair_distance. Work runs without the GIL, edges and knot spans split over threads.
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include "bind.h"
 #include "bind_common.h"
+#include "builder.h"
 #include "certify.h"
 
 using namespace armdb;
@@ -75,6 +77,115 @@ py::dict edges(const Certifier& c, Arr<double> qa, Arr<double> qb, double tight,
   d["status"] = status, d["fail_kind"] = kind, d["fail_s"] = fail_s, d["clearance"] = clear, d["seen"] = seen;
   d["evals"] = evals;
   return d;
+}
+
+// A grid path validated as plan/validate.py's check_grid_path and path_collisions do with
+// a certifying Checker, in one call: the polyline (exact start, the grid points, exact
+// goal; an exact end within 1e-9 rad of its grid point is left out), its edges certified
+// but those between grid points that `free5` lists (pairs (smaller id, larger id) of
+// flat grid ids) and the end segments a certificate is given for, the vertices of the
+// certified edges checked (FCL's self contact where an edge is certified, else also the
+// certified pairs), and an edge marked when it is not certified or a vertex of it collides.
+py::tuple check_grid_path(const Certifier& c, const PyChain& pc, const JointGrid& g, Arr<int64_t> path5,
+                          Arr<double> q0, Arr<double> q1, Arr<int64_t> free5, std::optional<Arr<double>> start_cert,
+                          std::optional<Arr<double>> goal_cert, int threads) {
+  const int n = c.chain.n;
+  need(int(g.values.size()) == n && pc.chain.n == n, "the grid and the chain must have the certifier's joints");
+  need(path5.ndim() == 2 && path5.shape(1) == n && path5.shape(0) >= 1, "path5 must have shape (L >= 1, dof)");
+  need(q0.ndim() == 1 && q0.shape(0) == n && q1.ndim() == 1 && q1.shape(0) == n, "q_start, q_goal must be (dof,)");
+  need(free5.ndim() == 2 && free5.shape(1) == 2, "free5 must have shape (F, 2)");
+  for (auto* cert : {&start_cert, &goal_cert})
+    need(!*cert || ((*cert)->ndim() == 1 && (*cert)->shape(0) == 2), "an end certificate is (clearance, seen)");
+  const int64_t L = path5.shape(0);
+  const int64_t* P5 = path5.data();
+  std::vector<double> qg(size_t(L) * n);
+  std::vector<int64_t> ids(L, 0);
+  for (int64_t i = 0; i < L; ++i)
+    for (int j = 0; j < n; ++j) {
+      const int64_t k = P5[i * n + j];
+      need(k >= 0 && k < int64_t(g.values[j].size()), "path5 has an index off the grid");
+      qg[size_t(i) * n + j] = g.values[j][size_t(k)];
+      ids[i] = ids[i] * int64_t(g.values[j].size()) + k;
+    }
+  auto far = [&](const double* q, const double* x) {
+    double d = 0.0;
+    for (int j = 0; j < n; ++j) d = std::max(d, std::abs(q[j] - x[j]));
+    return d > 1e-9;
+  };
+  const int off = far(q0.data(), qg.data()) ? 1 : 0;
+  const bool tail = far(q1.data(), qg.data() + size_t(L - 1) * n);
+  const int64_t M = off + L + (tail ? 1 : 0);
+  py::array_t<double> qs_a({py::ssize_t(M), py::ssize_t(n)});
+  double* qs = qs_a.mutable_data();
+  if (off) std::copy_n(q0.data(), n, qs);
+  std::copy(qg.begin(), qg.end(), qs + size_t(off) * n);
+  if (tail) std::copy_n(q1.data(), n, qs + size_t(M - 1) * n);
+
+  const int64_t E = M - 1;
+  py::array_t<bool> edges_a(E), vert_a(M);
+  py::array_t<double> certs_a({py::ssize_t(2), py::ssize_t(E)});
+  bool* edges = edges_a.mutable_data();
+  bool* vert = vert_a.mutable_data();
+  double* certs = certs_a.mutable_data();
+  std::fill(edges, edges + E, false);
+  std::fill(vert, vert + M, false);
+  std::fill(certs, certs + 2 * E, std::numeric_limits<double>::quiet_NaN());
+  std::vector<std::pair<int64_t, int64_t>> known(size_t(free5.shape(0)));
+  for (size_t k = 0; k < known.size(); ++k) known[k] = {free5.data()[2 * k], free5.data()[2 * k + 1]};
+  std::sort(known.begin(), known.end());
+  std::vector<uint8_t> todo(E, 1);
+  for (int64_t i = 0; i + 1 < L; ++i) {
+    const auto key = std::minmax(ids[i], ids[i + 1]);
+    if (std::binary_search(known.begin(), known.end(), std::make_pair(key.first, key.second))) todo[i + off] = 0;
+  }
+  auto given = [&](int64_t e, const std::optional<Arr<double>>& cert) {
+    todo[e] = 0;
+    certs[e] = cert->data()[0];
+    certs[E + e] = cert->data()[1];
+  };
+  if (off && start_cert) given(0, start_cert);
+  if (tail && goal_cert) given(E - 1, goal_cert);
+
+  int64_t n_checks = 0;
+  {
+    py::gil_scoped_release nogil;
+    if (M < 2) {          // a single configuration: checked as collides checks it
+      ChainData d;
+      std::vector<Isometry3d> F, P;
+      vert[0] = hits_self(pc.chain, *pc.shapes, qs, d) || c.violates(qs, F, P, false);
+      n_checks = 1;
+    } else {
+      std::vector<int64_t> ev;
+      for (int64_t e = 0; e < E; ++e)
+        if (todo[e]) ev.push_back(e);
+      std::vector<CertResult> res(ev.size());
+      const CertSettings s;
+      certify_tasks(c, s, int64_t(ev.size()), threads, 16, [&](int64_t i, CertScratch& w) {
+        res[size_t(i)] = c.edge(qs + size_t(ev[size_t(i)]) * n, qs + size_t(ev[size_t(i)] + 1) * n, s, w);
+      });
+      std::vector<uint8_t> touched(M, 0), ends(M, 0);
+      for (size_t i = 0; i < ev.size(); ++i) {
+        const int64_t e = ev[i];
+        const bool ok = res[i].status == CERT_OK;
+        edges[e] = !ok;
+        certs[e] = res[i].clearance;
+        certs[E + e] = res[i].seen;
+        n_checks += res[i].evals;
+        touched[e] = touched[e + 1] = 1;
+        if (ok) ends[e] = ends[e + 1] = 1;
+      }
+      ChainData d;
+      std::vector<Isometry3d> F, P;
+      for (int64_t v = 0; v < M; ++v) {
+        if (!touched[v]) continue;
+        const double* x = qs + size_t(v) * n;
+        vert[v] = hits_self(pc.chain, *pc.shapes, x, d) || (!ends[v] && c.violates(x, F, P, false));
+        ++n_checks;
+      }
+      for (int64_t e = 0; e < E; ++e) edges[e] = edges[e] || vert[e] || vert[e + 1];
+    }
+  }
+  return py::make_tuple(qs_a, off, py::cast(ids), edges_a, vert_a, certs_a, n_checks);
 }
 
 py::dict spline(const Certifier& c, Arr<double> knots, Arr<double> ctrl, double tight, int threads, int64_t max_evals) {
@@ -161,6 +272,12 @@ void bind_certify(py::module_& m) {
         return per_config<double>(c, q, threads, [&](const double* x, CertScratch& w) { return c.clearance(x, w.F, w.P); });
       }, py::arg("q"), py::arg("threads") = 0,
          "Per configuration: a lower bound of the smallest obstacle distance (m; 0 at contact).")
+      .def("check_grid_path", &check_grid_path, py::arg("chain"), py::arg("grid"), py::arg("path5"),
+           py::arg("q_start"), py::arg("q_goal"), py::arg("free5"), py::arg("start_cert"), py::arg("goal_cert"),
+           py::arg("threads") = 0,
+           "plan/validate.py's check_grid_path with a certifying Checker in one call: (qs (M, dof), off, the grid "
+           "points' flat ids (list), edges (M-1,) bool, vertices (M,) bool, certificates (2, M-1): clearance and seen "
+           "of each edge certified or given (nan for the grid edges free5 lists), configurations evaluated).")
       .def("edges", &edges, py::arg("qa"), py::arg("qb"), py::arg("tight") = 0.0, py::arg("threads") = 0,
            py::arg("max_evals") = 100000, py::arg("cap") = std::numeric_limits<double>::infinity(),
            "Certify the straight edges qa[i] -> qb[i]: dict of arrays status (0 certified, 1 too close, 2 grazing, "

@@ -229,6 +229,63 @@ def test_validation_takes_the_end_segments_certified_in_step1(robot, which):
     assert n_all - n_given == saved > 2
 
 
+class _Methods:
+    """armdb's Checker seen through its methods only: validation takes its Python path."""
+
+    def __init__(self, checker):
+        self.c = checker
+
+    def __getattr__(self, name):
+        return getattr(self.c, name)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_validation_in_the_core_equals_the_python_one(robot, seed):
+    """check_grid_path with armdb's certifying Checker runs in one core call; with the same
+    Checker seen through its methods it runs path_collisions in Python. Both give the same
+    polyline, verdicts, certificates, recorded constraints and evaluation counts, round
+    after round (edges found free are skipped), with and without Step 1's end certificates,
+    exact ends on and off their grid points, and colliding grid points and edges."""
+    from armdb.cspace.exact import Checker
+    from armdb.plan.validate import LazyConstraints, check_grid_path
+    from armdb.scene import Obstacle
+    rng = np.random.default_rng(seed)
+    grid = grid_of(robot)
+    cs = cspace_from_boxes(grid, [])
+    shape = np.array(grid.shape)
+    obs = [Obstacle("sphere", rng.uniform([-0.3, -0.3, 0.1], [0.3, 0.3, 0.5]), radius=rng.uniform(0.03, 0.08)),
+           Obstacle("box", rng.uniform([-0.3, -0.3, 0.1], [0.3, 0.3, 0.5]), size=rng.uniform(0.05, 0.15, 3))]
+    seen_bad = seen_free = 0
+    for trial in range(6):
+        ch = Checker(robot, obs, margin=0.01)
+        p = [rng.integers(1, shape - 1)]
+        for _ in range(int(rng.integers(0, 7))):
+            p.append(np.clip(p[-1] + rng.integers(-1, 2, 5), 0, shape - 1))
+        path5 = np.array(p)
+        qg = grid.config_rad(path5)
+        q0 = qg[0] + (np.radians(rng.uniform(-4, 4, 5)) if trial % 3 else 0.0)
+        q1 = qg[-1] + (np.radians(rng.uniform(-4, 4, 5)) if trial % 2 else 0.0)
+        c0 = ch.certify_edges(q0[None], qg[:1]) if trial % 3 else None
+        c1 = ch.certify_edges(qg[-1:], q1[None]) if trial % 2 else None
+        ends = tuple(None if c is None or not c.ok[0] or trial % 4 == 1 else np.array([c.clearance[0], c.seen[0]])
+                     for c in (c0, c1))
+        lazies = [LazyConstraints(cs.blocked), LazyConstraints(cs.blocked)]
+        for rnd in range(2):        # the second round skips the edges the first found free
+            got = []
+            for who, lazy in zip((ch, _Methods(ch)), lazies):
+                n0 = ch.n_checks
+                qs, off, bad, ok = check_grid_path(who, grid, path5, q0, q1, np.radians(1.0), lazy, ends)
+                got.append((qs, off, bad, ok, lazy.certs, ch.n_checks - n0, sorted(lazy.free5), sorted(lazy.edges5),
+                            lazy.log, sorted(lazy.cert5)))
+            a, b = got
+            np.testing.assert_array_equal(a[0], b[0])
+            assert a[1:4] == b[1:4] and a[5:] == b[5:]
+            np.testing.assert_array_equal(a[4], b[4])
+            seen_bad += bool(a[2])
+            seen_free += not a[2]
+    assert seen_bad and seen_free
+
+
 @pytest.mark.parametrize("ends_deg", [(0, 0), (3, 0), (0, 3), (3, 3)])     # exact ends this far off their grid points
 def test_merged_path_is_the_polyline_of_the_kept_points(robot, ends_deg):
     from armdb.plan.validate import assemble, merged_path

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PlanningError
-from ..cspace.exact import certifies
+from ..cspace.exact import Checker, certifies
 
 
 def _steps(d: np.ndarray, max_step_rad: float) -> np.ndarray:
@@ -190,21 +190,29 @@ def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: L
     and its grid point collides.
     """
     path5 = np.asarray(path5)
-    qs, off = assemble(grid, path5, q_start, q_goal)
     L = len(path5)
-    ids = grid.ids(path5).tolist()
-    pairs = [(min(a, b), max(a, b)) for a, b in zip(ids[:-1], ids[1:])]
-    todo = np.ones(len(qs) - 1, dtype=bool)
-    for i, pr in enumerate(pairs):
-        if pr in lazy.free5:
-            todo[i + off] = False
-    certs = np.full((2, len(qs) - 1), np.nan) if certifies(checker) else None
-    if certs is not None:
-        for e, cert in ((0, ends[0] if off else None), (len(qs) - 2, ends[1] if len(qs) > L + off else None)):
-            if cert is not None:
-                todo[e] = False
-                certs[:, e] = cert
-    edges, vert = path_collisions(checker, qs, max_step_rad, np.flatnonzero(todo), certs)
+    if isinstance(checker, Checker) and certifies(checker):     # all of it in one call of the core
+        qs, off, ids, edges, vert, certs, n = checker.certifier.check_grid_path(
+            checker.chain, grid.core, np.ascontiguousarray(path5, dtype=np.int64), q_start, q_goal,
+            id_pairs(lazy.free5), ends[0], ends[1], checker.threads)
+        checker.n_checks += n
+        pairs = [(min(a, b), max(a, b)) for a, b in zip(ids[:-1], ids[1:])]
+        todo = ~np.isnan(certs[0])       # the edges certified here (or given)
+    else:
+        qs, off = assemble(grid, path5, q_start, q_goal)
+        ids = grid.ids(path5).tolist()
+        pairs = [(min(a, b), max(a, b)) for a, b in zip(ids[:-1], ids[1:])]
+        todo = np.ones(len(qs) - 1, dtype=bool)
+        for i, pr in enumerate(pairs):
+            if pr in lazy.free5:
+                todo[i + off] = False
+        certs = np.full((2, len(qs) - 1), np.nan) if certifies(checker) else None
+        if certs is not None:
+            for e, cert in ((0, ends[0] if off else None), (len(qs) - 2, ends[1] if len(qs) > L + off else None)):
+                if cert is not None:
+                    todo[e] = False
+                    certs[:, e] = cert
+        edges, vert = path_collisions(checker, qs, max_step_rad, np.flatnonzero(todo), certs)
     ends_ok = True
     if off and edges[0] and not vert[1]:
         ends_ok = False
