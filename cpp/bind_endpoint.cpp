@@ -5,6 +5,7 @@
 #include "bind.h"
 #include "bind_common.h"
 #include "endpoint.h"
+#include "kinematics.h"
 
 using namespace armdb;
 using namespace armdb::pyb;
@@ -123,6 +124,50 @@ void bind_endpoint(py::module_& m) {
      "the core's certifier did not certify it). checks: EndpointChecks, or any object with "
      "axis_distance, self_hits, obstacle_hits, collides, edges_collide(qa, qb) and certified. grid None: no "
      "snapping.");
+
+  m.def("choose_ik_endpoint", [](py::object checks, const YawPlanar& ik, Arr<double> p, int n_phi, std::vector<double> q5,
+                                 const JointGrid* grid, std::optional<Arr<bool>> blocked, double step, Arr<double> lo,
+                                 Arr<double> hi, std::optional<Arr<double>> prefer, int max_snaps, int tries) {
+    check_shape(p, {3}, "p");
+    check_shape(lo, {5}, "lo");
+    check_shape(hi, {5}, "hi");
+    if (prefer) check_shape(*prefer, {5}, "prefer");
+    if (n_phi < 1 || max_snaps < 1 || tries < 1) throw std::invalid_argument("n_phi, max_snaps and tries must be >= 1");
+    const uint8_t* b = nullptr;
+    if (grid) {
+      if (grid->values.size() != 5) throw std::invalid_argument("the grid has another number of joints");
+      if (!blocked) throw std::invalid_argument("a grid needs its blocked map");
+      if (!(step > 0)) throw std::invalid_argument("step must be positive");
+      b = blocked_of(*grid, *blocked);
+    }
+    std::vector<double> rows;
+    {
+      py::gil_scoped_release nogil;
+      rows = yaw_planar_ik(ik, Vector3d(p.at(0), p.at(1), p.at(2)), n_phi, q5, lo.data(), hi.data());
+    }
+    const int m = int(rows.size() / 5);
+    py::array_t<double> cands({py::ssize_t(m), py::ssize_t(5)});
+    std::copy(rows.begin(), rows.end(), cands.mutable_data());
+    EndpointPick pk;
+    if (m) pk = with_checks(checks, 5, [&](EndpointChecks& c) {
+      return choose_endpoint(grid, b, step, c, rows.data(), m, lo.data(), hi.data(), prefer ? prefer->data() : nullptr,
+                             max_snaps, tries);
+    });
+    py::array_t<bool> free(m);
+    std::copy(pk.free.begin(), pk.free.end(), free.mutable_data());
+    py::object q_grid = py::none();
+    if (!pk.cell.empty()) {
+      py::array_t<double> qg(5);
+      for (int j = 0; j < 5; ++j) qg.mutable_data()[j] = grid->values[size_t(j)][size_t(pk.cell[size_t(j)])];
+      q_grid = qg;
+    }
+    return py::make_tuple(cands, py::make_tuple(pk.index, cell_or_none(pk.cell), free, to_numpy(std::move(pk.dis)),
+                                                to_numpy(std::move(pk.order)), cert_or_none(pk.cert)), q_grid);
+  }, py::arg("checks"), py::arg("ik"), py::arg("p"), py::arg("n_phi"), py::arg("q5"), py::arg("grid"),
+     py::arg("blocked"), py::arg("step"), py::arg("lo"), py::arg("hi"), py::arg("prefer"), py::arg("max_snaps"),
+     py::arg("tries"),
+     "YawPlanarIK.solve and choose_endpoint in one call: (candidates (M, 5), choose_endpoint's tuple (with M = 0: "
+     "index -1 and empty arrays), the chosen grid point's joint angles or None).");
 
   m.def("snap_endpoint", [](py::object checks, const JointGrid& grid, Arr<bool> blocked, double step, Arr<double> q,
                             int tries) {

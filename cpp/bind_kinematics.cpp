@@ -231,27 +231,32 @@ void bind_kinematics(py::module_& m) {
       .def("rest_reach", [](const PyChain& pc, int b) { return rest_reach(pc.chain, b); })
       .def("plane_halfwidth", [](const PyChain& pc) { return plane_halfwidth(pc.chain); })
       .def_property_readonly("self_pairs", [](const PyChain& pc) { return pc.shapes->self_pairs; });
-  m.def("yaw_planar_ik", [](Arr<double> p1, Arr<double> ex, Arr<double> ey, Arr<double> ez, std::complex<double> p2,
-                            double d, std::vector<std::complex<double>> c, Arr<double> s, Arr<double> p, int n_phi,
-                            std::vector<double> q5, Arr<double> lo, Arr<double> hi) {
-    for (auto* a : {&p1, &ex, &ey, &ez, &s, &p}) check_shape(*a, {3}, "yaw_planar_ik: vectors");
-    check_shape(lo, {5}, "lo");
-    check_shape(hi, {5}, "hi");
-    if (c.size() != 3) throw std::invalid_argument("yaw_planar_ik: three link vectors");
-    if (n_phi < 1) throw std::invalid_argument("yaw_planar_ik: n_phi must be >= 1");
-    auto v3 = [](const Arr<double>& a) { return Vector3d(a.at(0), a.at(1), a.at(2)); };
-    YawPlanar g{v3(p1), v3(ex), v3(ey), v3(ez), p2, d, {c[0], c[1], c[2]}, {s.at(0), s.at(1), s.at(2)}};
-    std::vector<double> rows;
-    {
-      py::gil_scoped_release nogil;
-      rows = yaw_planar_ik(g, v3(p), n_phi, q5, lo.data(), hi.data());
-    }
-    py::array_t<double> out({py::ssize_t(rows.size() / 5), py::ssize_t(5)});
-    std::copy(rows.begin(), rows.end(), out.mutable_data());
-    return out;
-  }, py::arg("p1"), py::arg("ex"), py::arg("ey"), py::arg("ez"), py::arg("p2"), py::arg("d"), py::arg("c"),
-     py::arg("s"), py::arg("p"), py::arg("n_phi"), py::arg("q5"), py::arg("lo"), py::arg("hi"),
-     "Step 1's analytic IK of an arm of the shipped arm's shape (plan/ik.py's YawPlanarGeometry): every branch "
-     "(shoulder x elbow x n_phi approach pitches x q5 values) within [lo, hi], duplicates at 1e-7 rad dropped; "
-     "(M, 5) rad.");
+  py::class_<YawPlanar>(m, "YawPlanarIK",
+                        "Step 1's analytic IK of an arm of the shipped arm's shape (plan/ik.py's YawPlanarGeometry).")
+      .def(py::init([](Arr<double> p1, Arr<double> ex, Arr<double> ey, Arr<double> ez, std::complex<double> p2,
+                       double d, std::vector<std::complex<double>> c, Arr<double> s) {
+             for (auto* a : {&p1, &ex, &ey, &ez, &s}) check_shape(*a, {3}, "YawPlanarIK: vectors");
+             if (c.size() != 3) throw std::invalid_argument("YawPlanarIK: three link vectors");
+             auto v3 = [](const Arr<double>& a) { return Vector3d(a.at(0), a.at(1), a.at(2)); };
+             return YawPlanar{v3(p1), v3(ex), v3(ey), v3(ez), p2, d, {c[0], c[1], c[2]}, {s.at(0), s.at(1), s.at(2)}};
+           }),
+           py::arg("p1"), py::arg("ex"), py::arg("ey"), py::arg("ez"), py::arg("p2"), py::arg("d"), py::arg("c"),
+           py::arg("s"))
+      .def("solve", [](const YawPlanar& g, Arr<double> p, int n_phi, std::vector<double> q5, Arr<double> lo,
+                       Arr<double> hi) {
+        check_shape(p, {3}, "p");
+        check_shape(lo, {5}, "lo");
+        check_shape(hi, {5}, "hi");
+        if (n_phi < 1) throw std::invalid_argument("YawPlanarIK.solve: n_phi must be >= 1");
+        std::vector<double> rows;
+        {
+          py::gil_scoped_release nogil;
+          rows = yaw_planar_ik(g, Vector3d(p.at(0), p.at(1), p.at(2)), n_phi, q5, lo.data(), hi.data());
+        }
+        py::array_t<double> out({py::ssize_t(rows.size() / 5), py::ssize_t(5)});
+        std::copy(rows.begin(), rows.end(), out.mutable_data());
+        return out;
+      }, py::arg("p"), py::arg("n_phi"), py::arg("q5"), py::arg("lo"), py::arg("hi"),
+         "Every branch (shoulder x elbow x n_phi approach pitches x q5 values) within [lo, hi], duplicates at 1e-7 "
+         "rad dropped; (M, 5) rad.");
 }

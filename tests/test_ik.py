@@ -253,6 +253,46 @@ def test_snapping_avoids_blocked_grid_points(robot, grid):
     assert d <= dist[~blocked].min() + 1e-12
 
 
+@pytest.mark.parametrize("mode", ["certified", "sampled"])
+def test_position_endpoint_in_one_core_call_equals_the_two_step_choice(robot, grid, mode):
+    """resolve_endpoint has the core solve the analytic IK and run pass 1 in one call
+    (``_core.choose_ik_endpoint``); the choice, its candidates, Eq. (1) values, grid
+    point, segment certificate and the checks counted equal those of analytic_ik followed
+    by choose_configuration, for armdb's Checker and for a checker called back."""
+    from armdb.cspace.exact import Checker
+    from armdb.plan.ik import MAX_SNAPS, q5_samples, yaw_planar_geometry
+    from armdb.scene import Obstacle
+    rng = np.random.default_rng(21)
+    geo = yaw_planar_geometry(robot)
+    chosen = 0
+    for trial in range(12):
+        p = np.array([rng.uniform(0.15, 0.4), rng.uniform(-0.3, 0.3), rng.uniform(0.0, 0.2)])
+        obs = [Obstacle("sphere", p + rng.uniform(-0.2, 0.2, 3), radius=0.06),
+               Obstacle("box", p + rng.uniform(-0.2, 0.2, 3), size=np.full(3, 0.1))]
+        blocked = rng.random(grid.shape) < 0.3
+        prefer = robot.lower + (robot.upper - robot.lower) * rng.random(5) if trial % 2 else None
+        for wrap in (lambda c: c, _Delegate):
+            one, two = wrap(Checker(robot, obs, margin=0.02, mode=mode)), wrap(Checker(robot, obs, margin=0.02, mode=mode))
+            try:
+                a = resolve_endpoint(robot, grid, blocked, one, Endpoint(position=p), "goal", prefer=prefer)
+            except (SceneError, PlanningError):
+                a = None
+            cands = analytic_ik(robot, geo, p, 36, q5_samples(robot, grid)[:1])
+            b, _ = choose_configuration(robot, grid, blocked, two, cands, q5_samples(robot, grid), np.radians(1.0),
+                                        MAX_SNAPS, prefer=prefer)
+            if b is None:       # resolve_endpoint tries finer approach angles then: not this comparison
+                continue
+            assert a is not None and one.n_checks == two.n_checks
+            chosen += 1
+            for f in ("q", "index", "q_grid", "candidates", "candidate_dis"):
+                np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+            assert a.dis == b.dis
+            assert (a.edge_cert is None) == (b.edge_cert is None)
+            if a.edge_cert is not None:
+                np.testing.assert_array_equal(a.edge_cert, b.edge_cert)
+    assert chosen >= 6
+
+
 def test_joint_endpoint_carries_its_snap_segment_certificate(robot, grid):
     """A joints_deg endpoint snapped with armdb's certifying Checker carries the certificate
     of its segment to the grid point, the Checker's own certification of that segment."""

@@ -20,6 +20,7 @@ to a numerical solver (bounded least squares from several seeds).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -43,6 +44,12 @@ class YawPlanarGeometry:
     d: float              # lateral (ey) coordinate of the TCP relative to p1: constant
     c: tuple              # link vectors J2->J3, J3->J4, J4->TCP in the plane at q = 0
     s: np.ndarray         # signs of the J2..J4 axes relative to ey
+
+    @cached_property
+    def core(self):
+        """The geometry in the C++ core (``_core.YawPlanarIK``), made once."""
+        return _core.YawPlanarIK(self.p1, self.ex, self.ey, self.ez, self.p2, self.d, list(self.c),
+                                 self.s.astype(np.float64))
 
 
 def _planar(v, ex, ez) -> complex:
@@ -92,10 +99,9 @@ def analytic_ik(robot, geo: YawPlanarGeometry, p, n_phi: int = 36, q5_values=(0.
     """All branch solutions (M, 5) rad within the limits: 2 shoulder x 2 elbow x n_phi x q5,
     in that order; each angle wrapped, moved by +-2 pi into the limits where that fits,
     rows outside them dropped, and rows equal to an earlier one at 1e-7 rad dropped (C++,
-    ``_core.yaw_planar_ik``)."""
-    return _core.yaw_planar_ik(geo.p1, geo.ex, geo.ey, geo.ez, geo.p2, geo.d, list(geo.c), geo.s.astype(np.float64),
-                               np.asarray(p, dtype=np.float64), int(n_phi),
-                               [float(v) for v in np.atleast_1d(q5_values)], robot.lower, robot.upper)
+    ``_core.YawPlanarIK``)."""
+    return geo.core.solve(np.asarray(p, dtype=np.float64), int(n_phi), [float(v) for v in np.atleast_1d(q5_values)],
+                          robot.lower, robot.upper)
 
 
 def _dedupe(q, tol=1e-7):
@@ -156,6 +162,7 @@ class EndpointChoice:
 
 
 SNAP_TRIES = 6      # snap's second batch: the nearest free grid points after the first
+MAX_SNAPS = 24      # free candidates whose snapping pass 1 tries before it gives up
 
 
 class _Callbacks:
@@ -212,18 +219,19 @@ def _snap(grid, blocked, checker, q, max_step_rad: float):
     return ((), None) if grid is None else _snap_cert(grid, blocked, checker, q, max_step_rad)
 
 
-def _choice(grid, q, g, dis=float("nan"), candidates=None, candidate_dis=None, cert=None) -> EndpointChoice:
+def _choice(grid, q, g, dis=float("nan"), candidates=None, candidate_dis=None, cert=None,
+            q_grid=None) -> EndpointChoice:
     if candidates is None:
         candidates, candidate_dis = q[None], np.array([dis])
     if grid is None:
         return EndpointChoice(q=q.copy(), index=None, q_grid=None, dis=dis, candidates=candidates,
                               candidate_dis=candidate_dis)
-    return EndpointChoice(q=q.copy(), index=g, q_grid=grid.config_rad(g), dis=dis, candidates=candidates,
-                          candidate_dis=candidate_dis, edge_cert=cert)
+    return EndpointChoice(q=q.copy(), index=g, q_grid=grid.config_rad(g) if q_grid is None else q_grid, dis=dis,
+                          candidates=candidates, candidate_dis=candidate_dis, edge_cert=cert)
 
 
 def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, max_step_rad: float,
-                         max_snaps: int = 24, prefer=None):
+                         max_snaps: int = MAX_SNAPS, prefer=None, _pass1=None):
     """Step 1's choice: the Eq. (1) maximiser among the collision-free IK solutions that
     snap to a free grid configuration, preferring solutions at least half a grid step
     inside every joint limit.
@@ -245,21 +253,28 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     gives the candidates that are not free the other roll values (nearest the preferred
     first). Eq. (1) measures the links' axis segments, which J5's roll leaves in place, so
     it is evaluated once per candidate. Returns (EndpointChoice or None, reason when None).
+    _pass1: (pass 1's result, the chosen grid point's joint angles) where resolve_endpoint
+    had the core solve the IK and run pass 1 in one call (``_core.choose_ik_endpoint``).
     """
     m = len(candidates)
     if m == 0:
         return None, "unreachable"
-    checks = _checks(checker, max_step_rad)
-    i, g, free, dis, order, cert = _core.choose_endpoint(checks, None if grid is None else grid.core, blocked,
-                                                   grid.step_rad if grid is not None else 0.0, candidates,
-                                                   robot.lower, robot.upper, prefer, max_snaps, SNAP_TRIES)
-    _count(checker, checks)
+    if _pass1 is None:
+        checks = _checks(checker, max_step_rad)
+        pick = _core.choose_endpoint(checks, None if grid is None else grid.core, blocked,
+                                     grid.step_rad if grid is not None else 0.0, candidates,
+                                     robot.lower, robot.upper, prefer, max_snaps, SNAP_TRIES)
+        _count(checker, checks)
+        q_grid = None
+    else:
+        pick, q_grid = _pass1
+    i, g, free, dis, order, cert = pick
 
-    def take(q, i, g, cert):
-        return _choice(grid, q, g, float(dis[i]), candidates, dis, cert)
+    def take(q, i, g, cert, q_grid=None):
+        return _choice(grid, q, g, float(dis[i]), candidates, dis, cert, q_grid)
 
     if i >= 0:
-        return take(candidates[i], i, g, cert), ""
+        return take(candidates[i], i, g, cert, q_grid), ""
     rest = np.flatnonzero(~free)
     any_free = bool(free.any())
     if q5_values is not None and len(q5_values) > 1 and len(rest):
@@ -326,16 +341,23 @@ def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str 
     # sample the approach angle (seeds) coarsely first; only when every solution collides, finely
     for n in (n_phi, 4 * n_phi):
         q5v = q5_samples(robot, grid)
+        pass1 = None
         if geo is None:      # generic arm or an orientation: the last joint may move the TCP
             cands, q5v = ik_solutions(robot, p, n_phi=n, q5_values=None, rotation=ep.orientation), None
-        else:
-            cands = ik_solutions(robot, p, n_phi=n, q5_values=q5v[:1])
+        else:                # the IK and pass 1 of the choice in one call of the core
+            checks = _checks(checker, max_step_rad)
+            cands, pick, q_grid = _core.choose_ik_endpoint(
+                checks, geo.core, p, int(n), [float(q5v[0])], None if grid is None else grid.core, blocked,
+                grid.step_rad if grid is not None else 0.0, robot.lower, robot.upper, prefer, MAX_SNAPS, SNAP_TRIES)
+            _count(checker, checks)
+            pass1 = (pick, q_grid)
         if len(cands) == 0:
             if geo is not None and len(_raw_reach(robot, geo, p, n)) > 0:
                 raise SceneError(f"{where}: {what()} is reachable only outside the joint limits")
             raise SceneError(f"{where}: {what()} is out of the arm's reach"
                              + (" (or outside the joint limits)" if geo is None else ""))
-        choice, why = choose_configuration(robot, grid, blocked, checker, cands, q5v, max_step_rad, prefer=prefer)
+        choice, why = choose_configuration(robot, grid, blocked, checker, cands, q5v, max_step_rad, prefer=prefer,
+                                           _pass1=pass1)
         if choice is not None or why != "collides":
             break
     if choice is None:
