@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <utility>
 
+#include <optional>
+
 #include "bind.h"
 #include "bind_common.h"
 #include "search.h"
@@ -70,23 +72,6 @@ void bind_search(py::module_& m) {
   }, py::arg("blocked"), py::arg("base") = py::none(),
      "(count, dead) over the first three axes: blocked pairs not in base, and points with every pair blocked.");
 
-  m.def("astar3", [](Arr<double> cost, Arr<bool> allowed, int64_t s, int64_t g, double e2, Arr<int64_t> forbidden)
-            -> py::object {
-    if (cost.ndim() != 3) throw std::invalid_argument("cost must be 3-D");
-    check_shape(allowed, {cost.shape(0), cost.shape(1), cost.shape(2)}, "allowed");
-    const int n[3] = {int(cost.shape(0)), int(cost.shape(1)), int(cost.shape(2))};
-    if (s < 0 || g < 0 || s >= cost.size() || g >= cost.size()) throw std::invalid_argument("start/goal id out of range");
-    const EdgeSet fe = edge_set(forbidden);
-    std::vector<int64_t> path;
-    {
-      py::gil_scoped_release nogil;
-      path = astar3(cost.data(), reinterpret_cast<const uint8_t*>(allowed.data()), n, s, g, e2, fe);
-    }
-    if (path.empty()) return py::none();
-    return to_numpy(std::move(path));
-  }, py::arg("cost"), py::arg("allowed"), py::arg("start"), py::arg("goal"), py::arg("e2"), py::arg("forbidden"),
-     "F-optimal 26-connected path (flat ids) on a 3-D grid: entering v costs cost[v] + e2 * step length; None if none.");
-
   m.def("wrist_obstacles", [](Arr<bool> points) {
     if (points.ndim() < 2) throw std::invalid_argument("points must be (K, wrist grid...) with at least one wrist joint");
     const std::vector<py::ssize_t> shape(points.shape(), points.shape() + points.ndim());
@@ -102,6 +87,52 @@ void bind_search(py::module_& m) {
      "(K, wrist grid...) Step 3's obstacles of each path point's wrist map: the corners of the cells where at least "
      "half of the 2^m corners collide (Eq. (5)), the cells of the neighbouring points OR-ed in but at the ends, and the "
      "colliding points themselves.");
+
+  m.def("astar_points", [](Arr<int32_t> sur, std::optional<Arr<bool>> dead, std::array<int64_t, 3> start,
+                           std::array<int64_t, 3> goal, double e1, double e2, int64_t qnum, int64_t n45,
+                           Arr<int64_t> excluded, Arr<int64_t> forbidden) -> py::object {
+    if (sur.ndim() != 3) throw std::invalid_argument("the surrogate values must be 3-D");
+    const int n[3] = {int(sur.shape(0)), int(sur.shape(1)), int(sur.shape(2))};
+    if (dead) check_shape(*dead, {sur.shape(0), sur.shape(1), sur.shape(2)}, "dead");
+    auto flat = [&](const std::array<int64_t, 3>& x) {
+      for (int a = 0; a < 3; ++a)
+        if (x[a] < 0 || x[a] >= n[a]) throw std::invalid_argument("start/goal index out of range");
+      return (x[0] * n[1] + x[1]) * n[2] + x[2];
+    };
+    const int64_t s = flat(start), g = flat(goal), N = sur.size();
+    const EdgeSet fe = edge_set(forbidden);
+    std::vector<double> cost(N);
+    std::vector<uint8_t> ok(N);
+    const int32_t* v = sur.data();
+    const uint8_t* d = dead ? reinterpret_cast<const uint8_t*>(dead->data()) : nullptr;
+    for (int64_t i = 0; i < N; ++i) {
+      cost[i] = e1 * double(v[i]);
+      ok[i] = v[i] <= qnum && (d ? !d[i] : v[i] < n45);
+    }
+    for (py::ssize_t k = 0; k < excluded.size(); ++k) {
+      const int64_t x = excluded.data()[k];
+      if (x < 0 || x >= N) throw std::invalid_argument("excluded point out of range");
+      ok[x] = 0;
+    }
+    ok[s] = ok[g] = 1;
+    std::vector<int64_t> path;
+    {
+      py::gil_scoped_release nogil;
+      path = s == g ? std::vector<int64_t>{s} : astar3(cost.data(), ok.data(), n, s, g, e2, fe);
+    }
+    if (path.empty()) return py::none();
+    py::array_t<int64_t> out({py::ssize_t(path.size()), py::ssize_t(3)});
+    for (size_t k = 0; k < path.size(); ++k) {
+      out.mutable_at(k, 0) = path[k] / (int64_t(n[1]) * n[2]);
+      out.mutable_at(k, 1) = path[k] / n[2] % n[1];
+      out.mutable_at(k, 2) = path[k] % n[2];
+    }
+    return out;
+  }, py::arg("surrogate"), py::arg("dead"), py::arg("start"), py::arg("goal"), py::arg("e1"), py::arg("e2"),
+     py::arg("qnum"), py::arg("n45"), py::arg("excluded"), py::arg("forbidden"),
+     "plan/astar.py's search_joints123 (method astar) in one call: the points with value <= qnum and a free wrist "
+     "pair (not dead; without dead: value < n45), not excluded, allowed, start and goal always; entering a point "
+     "costs e1 * its value + e2 * the step length. The path (K, 3) of grid indices, or None.");
 
   m.def("slice_edt", [](Arr<bool> obstacle) {
     if (obstacle.ndim() < 1) throw std::invalid_argument("obstacle must be (K, wrist grid...)");

@@ -15,10 +15,11 @@ with G the surrogate values summed over the points entered, Steps the path lengt
 steps (1, sqrt 2 or sqrt 3 per move), and the A* look-ahead H: a lower bound of what is
 still to come, e2 times the 3-D octile distance to the goal plus e1 times the smallest
 value among the points that may be entered times the Chebyshev distance (consistent, so
-the path found is the F-optimum). ``method="astar"`` (default) is that search in C++
-(``armdb._core.astar3``); ``method="dijkstra"`` hands the same weighted 26-neighbour
-graph to SciPy's Dijkstra (no heuristic) and gives the same optimum - the tests hold one
-against the other and against a brute-force search.
+the path found is the F-optimum). ``method="astar"`` (default) is that search in C++,
+the points it may enter picked there too (``armdb._core.astar_points``);
+``method="dijkstra"`` hands the same weighted 26-neighbour graph, its points picked by
+``allowed_cells``, to SciPy's Dijkstra (no heuristic) and gives the same optimum - the
+tests hold one against the other and against a brute-force search.
 
 Straight runs: consecutive moves in the same direction whose intermediate points have
 surrogate value 0 are merged into one segment (``merge_straight_runs``).
@@ -27,6 +28,7 @@ surrogate value 0 are merged into one segment (``merge_straight_runs``).
 from __future__ import annotations
 
 import itertools
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -94,6 +96,13 @@ def search_joints123(surrogate: np.ndarray, start, goal, e1: float = 1.0, e2: fl
     """
     shape3 = surrogate.shape
     n45 = int(n45) if n45 is not None else int(surrogate.max()) + 1
+    if method == "astar":               # all of it in one core call
+        q = default_qnum_std(n45) if qnum_std is None else qnum_std
+        return _core.astar_points(np.ascontiguousarray(surrogate, dtype=np.int32), dead, tuple(int(i) for i in start),
+                                  tuple(int(i) for i in goal), float(e1), float(e2), math.floor(q), n45,
+                                  np.asarray(list(excluded), dtype=np.int64), id_pairs(forbidden_edges))
+    if method != "dijkstra":
+        raise ValueError(f"method must be 'astar' or 'dijkstra', got {method!r}")
     s = int(np.ravel_multi_index(tuple(start), shape3))
     g = int(np.ravel_multi_index(tuple(goal), shape3))
     ok = allowed_cells(surrogate, n45, qnum_std, excluded, dead)
@@ -101,12 +110,7 @@ def search_joints123(surrogate: np.ndarray, start, goal, e1: float = 1.0, e2: fl
     flat_ok[s] = flat_ok[g] = True
     if s == g:
         return np.asarray([start], dtype=np.int64)
-    if method == "astar":
-        ids = _core.astar3(e1 * surrogate.astype(np.float64), ok, s, g, e2, id_pairs(forbidden_edges))
-    elif method == "dijkstra":
-        ids = _dijkstra(surrogate.reshape(-1), flat_ok, shape3, s, g, e1, e2, forbidden_edges)
-    else:
-        raise ValueError(f"method must be 'astar' or 'dijkstra', got {method!r}")
+    ids = _dijkstra(surrogate.reshape(-1), flat_ok, shape3, s, g, e1, e2, forbidden_edges)
     if ids is None:
         return None
     return np.stack(np.unravel_index(np.asarray(ids), shape3), axis=-1)
