@@ -169,6 +169,41 @@ void bind_chunks(py::module_& m) {
       .def("close", &MappedRows::close, "Unmap (later reads raise RuntimeError).")
       .def_property_readonly("closed", &MappedRows::closed);
   bind_row_ops(mapped);
+  m.def("mark_mapped", [](const MappedRows& r45, const MappedRows& r23, Arr<int64_t> ip45, Arr<int64_t> ip23,
+                          Arr<int64_t> voxels, py::array out, int64_t span23) -> py::tuple {
+    if (!out.dtype().is(py::dtype::of<bool>()) || !(out.flags() & py::array::c_style) || !out.writeable())
+      throw std::invalid_argument("out: a writeable C-contiguous bool array");
+    if (ip45.ndim() != 1 || ip23.ndim() != 1 || voxels.ndim() != 1) throw std::invalid_argument("indptrs, voxels: 1-D");
+    const size_t m = size_t(voxels.size());
+    auto* o = static_cast<uint8_t*>(out.mutable_data());
+    std::vector<int64_t> a(m), b(m);
+    const MappedRows* rows[2] = {&r45, &r23};
+    const Arr<int64_t>* ips[2] = {&ip45, &ip23};
+    const int64_t spans[2] = {1, span23};
+    for (int l = 0; l < 2; ++l) {
+      const int64_t* ip = ips[l]->data();
+      const int64_t n_rows = int64_t(ips[l]->size()) - 1;
+      for (size_t i = 0; i < m; ++i) {
+        const int64_t v = voxels.data()[i];
+        if (v < 0 || v >= n_rows) throw std::invalid_argument("mark_mapped: a voxel beyond the indptr");
+        a[i] = ip[v];
+        b[i] = ip[v + 1];
+      }
+      const std::vector<int64_t> bad = rows[l]->missing(a.data(), b.data(), m);    // with the GIL (checked_)
+      if (!bad.empty()) return py::make_tuple(l, bad[0]);
+      bool ok;
+      {
+        py::gil_scoped_release nogil;
+        ok = rows[l]->mark(a.data(), b.data(), m, o, int64_t(out.size()), spans[l]);
+      }
+      if (!ok) return py::make_tuple(l, -1);
+    }
+    return py::make_tuple(-1, -1);
+  }, py::arg("rows45"), py::arg("rows23"), py::arg("indptr45"), py::arg("indptr23"), py::arg("voxels"),
+     py::arg("out"), py::arg("span23"),
+     "The OCQD of the voxels marked into out in one call, both layers mapped (db/database.py's ocqd_blocked): "
+     "layer45's ids one by one, layer23's over span23 each. (-1, -1) when done; (layer 0 or 1, block) when a block "
+     "fails its CRC-32; (layer, -1) when an id lies beyond out.");
   m.def("crc32", [](py::buffer b) {
     py::buffer_info info = b.request();
     bool contiguous = true;     // C order: each stride the size of what it steps over

@@ -414,8 +414,17 @@ class Database:
         vox = np.asarray(vox, dtype=np.int64)
         shape = self.grid.shape
         blocked = np.zeros(shape, dtype=bool) if out is None else out
+        span = int(np.prod(shape[3:]))                                   # all (q4, q5) of a (q1, q2, q3)
+        if self.mapped["layer45"] and self.mapped["layer23"]:            # both layers in one core call
+            layer, block = _core.mark_mapped(self._chunks["layer45"], self._chunks["layer23"], self.indptr["layer45"],
+                                             self.indptr["layer23"], vox, blocked, span)
+            if layer >= 0:
+                name = ("layer45", "layer23")[layer]
+                raise _err(self.path, f"damaged ({name}/ids: " + (f"block {block} fails its CRC-32)" if block >= 0
+                                                                  else "an id beyond the joint grid)"))
+            return blocked
         self._mark("layer45", vox, blocked, 1)
-        self._mark("layer23", vox, blocked, int(np.prod(shape[3:])))    # all (q4, q5) of a (q1, q2, q3)
+        self._mark("layer23", vox, blocked, span)
         return blocked
 
     def _ocqd_sliced(self, obstacles, out=None) -> np.ndarray:
