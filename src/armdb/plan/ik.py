@@ -280,18 +280,28 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     if q5_values is not None and len(q5_values) > 1 and len(rest):
         rest, rolls = _free_rolls(checker, candidates, rest, q5_values[1:])
         if len(rest):
+            got = _other_rolls(grid, blocked, checker, candidates, order, rest, rolls, max_snaps, max_step_rad)
+            if got is not None:
+                return take(*got), ""
             any_free = True
-            rank = np.empty(m, dtype=np.int64)
-            rank[order] = np.arange(m)
-            for r in np.argsort(rank[rest], kind="stable")[:max_snaps]:
-                q = candidates[rest[r]].copy()
-                q[-1] = rolls[r]
-                g, cert = _snap(grid, blocked, checker, q, max_step_rad)
-                if g is not None:
-                    return take(q, rest[r], g, cert), ""
     if not any_free:
         return None, "collides"
     return None, "no free grid configuration near any collision-free solution"
+
+
+def _other_rolls(grid, blocked, checker, candidates, order, rest, rolls, max_snaps, max_step_rad):
+    """Pass 2: the candidates ``rest`` with their free roll values ``rolls``, in the
+    ranking's ``order``, snapped until one snaps: (q, candidate index, grid index,
+    certificate), or None."""
+    rank = np.empty(len(candidates), dtype=np.int64)
+    rank[order] = np.arange(len(candidates))
+    for r in np.argsort(rank[rest], kind="stable")[:max_snaps]:
+        q = candidates[rest[r]].copy()
+        q[-1] = rolls[r]
+        g, cert = _snap(grid, blocked, checker, q, max_step_rad)
+        if g is not None:
+            return q, rest[r], g, cert
+    return None
 
 
 def _free_rolls(checker, candidates, idx, q5_values):

@@ -191,28 +191,9 @@ def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: L
     """
     path5 = np.asarray(path5)
     L = len(path5)
-    if isinstance(checker, Checker) and certifies(checker):     # all of it in one call of the core
-        qs, off, ids, edges, vert, certs, n = checker.certifier.check_grid_path(
-            checker.chain, grid.core, np.ascontiguousarray(path5, dtype=np.int64), q_start, q_goal,
-            id_pairs(lazy.free5), ends[0], ends[1], checker.threads)
-        checker.n_checks += n
-        pairs = [(min(a, b), max(a, b)) for a, b in zip(ids[:-1], ids[1:])]
-        todo = ~np.isnan(certs[0])       # the edges certified here (or given)
-    else:
-        qs, off = assemble(grid, path5, q_start, q_goal)
-        ids = grid.ids(path5).tolist()
-        pairs = [(min(a, b), max(a, b)) for a, b in zip(ids[:-1], ids[1:])]
-        todo = np.ones(len(qs) - 1, dtype=bool)
-        for i, pr in enumerate(pairs):
-            if pr in lazy.free5:
-                todo[i + off] = False
-        certs = np.full((2, len(qs) - 1), np.nan) if certifies(checker) else None
-        if certs is not None:
-            for e, cert in ((0, ends[0] if off else None), (len(qs) - 2, ends[1] if len(qs) > L + off else None)):
-                if cert is not None:
-                    todo[e] = False
-                    certs[:, e] = cert
-        edges, vert = path_collisions(checker, qs, max_step_rad, np.flatnonzero(todo), certs)
+    qs, off, ids, edges, vert, certs, todo = _check_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy,
+                                                         ends)
+    pairs = [(min(a, b), max(a, b)) for a, b in zip(ids[:-1], ids[1:])]
     ends_ok = True
     if off and edges[0] and not vert[1]:
         ends_ok = False
@@ -237,6 +218,33 @@ def check_grid_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: L
             certs[:, i + off] = lazy.cert5[pairs[i]]
     lazy.certs = certs
     return qs, off, bad, ends_ok
+
+
+def _check_path(checker, grid, path5, q_start, q_goal, max_step_rad, lazy: LazyConstraints, ends):
+    """check_grid_path's checks: (qs, off, grid ids (list), edges, vertices, certificates
+    or None, the edges checked here). With armdb's certifying Checker all in one core call
+    (``Certifier.check_grid_path``), else through path_collisions."""
+    L = len(path5)
+    if isinstance(checker, Checker) and certifies(checker):
+        qs, off, ids, edges, vert, certs, n = checker.certifier.check_grid_path(
+            checker.chain, grid.core, np.ascontiguousarray(path5, dtype=np.int64), q_start, q_goal,
+            id_pairs(lazy.free5), ends[0], ends[1], checker.threads)
+        checker.n_checks += n
+        return qs, off, ids, edges, vert, certs, ~np.isnan(certs[0])
+    qs, off = assemble(grid, path5, q_start, q_goal)
+    ids = grid.ids(path5).tolist()
+    todo = np.ones(len(qs) - 1, dtype=bool)
+    for i, (a, b) in enumerate(zip(ids[:-1], ids[1:])):
+        if (min(a, b), max(a, b)) in lazy.free5:
+            todo[i + off] = False
+    certs = np.full((2, len(qs) - 1), np.nan) if certifies(checker) else None
+    if certs is not None:
+        for e, cert in ((0, ends[0] if off else None), (len(qs) - 2, ends[1] if len(qs) > L + off else None)):
+            if cert is not None:
+                todo[e] = False
+                certs[:, e] = cert
+    edges, vert = path_collisions(checker, qs, max_step_rad, np.flatnonzero(todo), certs)
+    return qs, off, ids, edges, vert, certs, todo
 
 
 def merged_path(qs, certs, keep, off: int, n_points: int):
