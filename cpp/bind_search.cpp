@@ -165,6 +165,51 @@ void bind_search(py::module_& m) {
   }, py::arg("maps"), py::arg("dist"), py::arg("w_start"), py::arg("w_goal"), py::arg("cap"), py::arg("cell_ids"),
      py::arg("forbidden"), "Greedy wrist matching: (K, m) wrist indices, or None at a dead end.");
 
+  m.def("wrist_greedy_path", [](Arr<bool> blocked, Arr<int64_t> path3, std::vector<int> w, std::vector<int> wg,
+                                double cap, Arr<int64_t> forbidden) -> py::object {
+    if (blocked.ndim() < 4) throw std::invalid_argument("blocked must have 3 + wrist joints axes");
+    check_shape(path3, {-1, 3}, "path3");
+    const int K = int(path3.shape(0)), m = int(blocked.ndim()) - 3;
+    std::vector<int> dims(m);
+    for (int i = 0; i < m; ++i) dims[i] = int(blocked.shape(i + 3));
+    const WristGrid grid(dims);
+    for (const auto& x : {w, wg}) {
+      if (K < 1 || int(x.size()) != m) throw std::invalid_argument("wrist index has the wrong length");
+      for (int i = 0; i < m; ++i)
+        if (x[i] < 0 || x[i] >= dims[i]) throw std::invalid_argument("wrist index out of range");
+    }
+    const int64_t n1 = blocked.shape(1), n2 = blocked.shape(2), M = grid.size;
+    std::vector<int64_t> cell(K);
+    for (int k = 0; k < K; ++k) {
+      const int64_t* x = path3.data() + 3 * k;
+      for (int a = 0; a < 3; ++a)
+        if (x[a] < 0 || x[a] >= blocked.shape(a)) throw std::invalid_argument("path3 has a point off the grid");
+      cell[k] = (x[0] * n1 + x[1]) * n2 + x[2];
+    }
+    const EdgeSet fe = edge_set(forbidden);
+    std::vector<int> out;
+    bool ok;
+    {
+      py::gil_scoped_release nogil;
+      const uint8_t* b = reinterpret_cast<const uint8_t*>(blocked.data());
+      std::vector<uint8_t> maps(size_t(K) * M), obst(size_t(K) * M);
+      for (int k = 0; k < K; ++k) std::copy_n(b + cell[k] * M, M, maps.begin() + size_t(k) * M);
+      std::vector<double> dist(size_t(K) * M);
+      wrist_obstacles(maps.data(), K, grid, obst.data());
+      slice_edt(obst.data(), K, grid, dist.data());
+      ok = wrist_greedy(maps.data(), dist.data(), K, grid, w.data(), wg.data(), cap, cell.data(), fe, out);
+    }
+    if (!ok) return py::none();
+    py::array_t<int64_t> a({py::ssize_t(K), py::ssize_t(3 + m)});
+    for (int k = 0; k < K; ++k) {
+      for (int j = 0; j < 3; ++j) a.mutable_at(k, j) = path3.at(k, j);
+      for (int j = 0; j < m; ++j) a.mutable_at(k, 3 + j) = out[size_t(k) * m + j];
+    }
+    return std::move(a);
+  }, py::arg("blocked"), py::arg("path3"), py::arg("w_start"), py::arg("w_goal"), py::arg("cap"), py::arg("forbidden"),
+     "plan/wrist.py's match_wrist, greedy, in one call: the wrist maps of the path's points (blocked[path3]), their "
+     "obstacles and clearance maps, then the greedy matching. The full grid path (K, 3 + m), or None at a dead end.");
+
   m.def("wrist_dp", [](Arr<bool> maps, Arr<double> dist, std::vector<int> w, std::vector<int> wg, double cap,
                        Arr<int64_t> cell, Arr<int64_t> forbidden, double pause_cost) {
     const auto [K, grid] = wrist_shape(maps, dist, cell, w, wg);

@@ -193,6 +193,36 @@ def test_matching_is_complete_and_safe(seed, m):
         assert (what in ids) if kind == "cell" else set(what) <= ids
 
 
+@pytest.mark.parametrize("seed, m", [(s, 2) for s in range(12)] + [(s, 1) for s in range(4)] + [(s, 3) for s in range(4)])
+def test_greedy_in_one_core_call_equals_the_steps(seed, m):
+    """match_wrist's greedy matching runs in one core call (the maps gathered, their
+    obstacles and clearance, the matching); it equals match_greedy on the maps and
+    clearance_maps computed step by step, forbidden edges included."""
+    rng = np.random.default_rng(100 + seed)
+    dims = tuple(int(x) for x in rng.integers(3, 7 if m < 3 else 5, size=m))
+    shape3 = (4, 3, 5)
+    blocked = rng.random(shape3 + dims) < rng.uniform(0.05, 0.4)
+    K = int(rng.integers(2, 8))
+    path3 = [rng.integers(0, shape3)]
+    for _ in range(K - 1):
+        path3.append(np.clip(path3[-1] + rng.integers(-1, 2, 3), 0, np.array(shape3) - 1))
+    path3 = np.array(path3)
+    ws, wg = rng.integers(0, dims), rng.integers(0, dims)
+    blocked[tuple(path3[0])][tuple(ws)] = blocked[tuple(path3[-1])][tuple(wg)] = False
+    maps = blocked[tuple(path3.T)]
+    cells = np.ravel_multi_index(tuple(path3.T), shape3)
+    size = int(np.prod(dims))
+    forbidden = {(int(cells[0]) * size + int(np.ravel_multi_index(tuple(ws), dims)),
+                  int(cells[1]) * size + int(rng.integers(0, size)))}
+    want = match_greedy(maps, clearance_maps(maps), ws, wg, 2.0, cells, forbidden)
+    got = match_wrist(blocked, path3, ws, wg, cap=2.0, forbidden5=forbidden)
+    if want is None:
+        assert got.method != "greedy"
+    else:
+        assert got.method == "greedy"
+        np.testing.assert_array_equal(got.path, np.column_stack([path3, want]))
+
+
 def test_greedy_keeps_away_from_obstacles():
     """Free space everywhere except a block on one side: the wrist moves away from it
     before heading to the goal."""

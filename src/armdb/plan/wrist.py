@@ -78,12 +78,17 @@ def match_dp(maps, dist, w_start, w_goal, cap: float, cell_ids=None, forbidden5=
 def match_wrist(blocked: np.ndarray, path3: np.ndarray, w_start, w_goal, cap: float = 2.0,
                 forbidden5=(), use_greedy: bool = True) -> WristResult:
     """Step 3 along a (q1,q2,q3) path (K, 3): full grid path (L >= K, dof) or the blame."""
-    path3 = np.asarray(path3, dtype=np.int64)
+    path3 = np.ascontiguousarray(path3, dtype=np.int64)
     K = len(path3)
+    if use_greedy and blocked.ndim > 3:     # the maps, their clearance and the greedy matching in one core call
+        path = _core.wrist_greedy_path(blocked, path3, [int(x) for x in w_start], [int(x) for x in w_goal],
+                                       float(cap), id_pairs(forbidden5))
+        if path is not None:
+            return WristResult(path, "greedy")
     maps = blocked[tuple(path3.T)]                       # (K, n4, n5, ...)
     cell_ids = np.ravel_multi_index(tuple(path3.T), blocked.shape[:3])
     dist = clearance_maps(maps)
-    if use_greedy:
+    if use_greedy and blocked.ndim == 3:
         w = match_greedy(maps, dist, w_start, w_goal, cap, cell_ids, forbidden5)
         if w is not None:
             return WristResult(np.column_stack([path3, w]), "greedy")
