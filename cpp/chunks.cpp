@@ -241,9 +241,9 @@ MappedRows::MappedRows(const std::string& path, int64_t offset, int64_t n, std::
   if (n > (INT64_MAX - offset) / 4) throw std::invalid_argument("MappedRows: bad offset or size");
   const FileMap m = map_file(path, offset, n * 4, false, "MappedRows");
 #ifdef MADV_HUGEPAGE
-  // where the file is not in the page cache yet, faults read it in 2 MiB folios and map
-  // each with one entry (store.read_back_later drops new files for this); no effect on
-  // pages cached already. Advice only: its failure changes nothing.
+  // where the file is not in the page cache (its pages reclaimed), faults read it back in
+  // 2 MiB folios, and a later fault maps one with one entry; no effect on pages cached
+  // already. Advice only: its failure changes nothing.
   ::madvise(m.base, m.len, MADV_HUGEPAGE);
 #endif
   map_ = m.base;

@@ -527,51 +527,12 @@ def test_a_chunk_address_reported_otherwise_is_read_through_libhdf5(full, tmp_pa
         open_db(p, full[1].robot)
 
 
-def _resident(path) -> float:
-    """The fraction of the file's pages in the page cache (the kernel's mincore on an
-    untouched map of it)."""
-    import ctypes
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.mmap.restype = ctypes.c_void_p
-    libc.mmap.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_long]
-    libc.mincore.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_char_p]
-    libc.munmap.argtypes = [ctypes.c_void_p, ctypes.c_size_t]
-    size, page = os.path.getsize(path), os.sysconf("SC_PAGE_SIZE")
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        addr = libc.mmap(None, size, 1, 1, fd, 0)          # PROT_READ, MAP_SHARED
-        assert addr not in (None, ctypes.c_void_p(-1).value)
-        vec = ctypes.create_string_buffer((size + page - 1) // page)
-        try:
-            assert libc.mincore(addr, size, vec) == 0, os.strerror(ctypes.get_errno())
-        finally:
-            libc.munmap(addr, size)
-    finally:
-        os.close(fd)
-    return sum(b & 1 for b in vec.raw) / len(vec.raw)
-
-
-@pytest.mark.skipif(not hasattr(os, "posix_fadvise"), reason="no posix_fadvise")
-def test_a_new_plain_file_leaves_the_page_cache_and_a_deflate_one_stays(robot, tmp_path):
-    """A plain file is read through a memory map: once written it is dropped from the page
-    cache, so that its first reader brings it back by readahead (large folios, faults of
-    up to 2 MiB). A deflate file is read, not mapped, and stays as written. It opens and
-    extracts the same either way."""
-    got = {}
-    for s in ("plain", "deflate"):
-        p = build_database(robot, STEP, VOXEL, tmp_path / f"{s}.h5", progress=False, storage=s)
-        got[s] = _resident(p)
-    assert got["plain"] < 0.05 < 0.5 < got["deflate"], got
-    with open_db(tmp_path / "plain.h5", robot) as a, open_db(tmp_path / "deflate.h5", robot) as b:
-        obs = _scenes(3, 1)[1]
-        assert np.array_equal(a.extract(obs).blocked, b.extract(obs).blocked)
-
-
 @pytest.mark.skipif(not Path("/sys/kernel/mm/transparent_hugepage").exists(), reason="no transparent huge pages")
 def test_the_mapped_ids_ask_for_huge_pages(full):
     """The ids' memory map carries the huge-page advice (VmFlags hg in /proc/self/smaps):
-    where the file is not cached yet, its faults read 2 MiB folios and map each at once;
-    the indptrs' maps (read whole at opening) do not need it."""
+    where the file is not in the page cache (new, or its pages reclaimed), its faults read
+    2 MiB folios and later faults map each at once; the indptrs' maps (read whole at
+    opening) do not need it."""
     import re
     path = os.path.realpath(full[1].path)
     maps = [blk for blk in re.split(r"\n(?=[0-9a-f]+-[0-9a-f]+ )", Path("/proc/self/smaps").read_text())

@@ -238,39 +238,16 @@ def check_heaps(path: Path) -> str | None:
 
 
 @contextmanager
-def atomic_path(path: Path, mapped: bool = False):
-    """Yield a temporary path beside ``path``; rename it to ``path`` only on success.
-    mapped: readers will map the file (plain ids): once renamed, it leaves the page cache
-    (``read_back_later``)."""
+def atomic_path(path: Path):
+    """Yield a temporary path beside ``path``; rename it to ``path`` only on success."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         yield tmp
         os.replace(tmp, path)
-        if mapped:
-            read_back_later(path)
     finally:
         if tmp.exists():
             tmp.unlink()
-
-
-def read_back_later(path: Path) -> None:
-    """Write a new file back and drop its pages from the page cache, so that its first
-    reader brings it back by readahead. As written, the file sits in the page cache in the
-    small folios of its writes, and a memory map's fault maps 64 KiB of them (5 us here);
-    read back, it sits in large folios, and a fault maps up to 2 MiB (1 us). Best effort:
-    nothing happens where the system has no such advice."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fdatasync(fd)                                    # only clean pages are dropped
-        os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
-    except (OSError, AttributeError):
-        pass
-    finally:
-        os.close(fd)
 
 
 def _write_header(f: h5py.File, robot, grid: JointGrid, voxels: VoxelGrid, scheme: str,
@@ -297,7 +274,7 @@ def write_database(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, layer2
     """Write a complete database atomically. layer23/layer45: (indptr, ids); scqd: bool over
     the grid; storage: of the ids (STORAGES, ``resolve_storage``)."""
     storage = resolve_storage(storage, len(layer23[1]) + len(layer45[1]))
-    with atomic_path(path, mapped=storage == "plain") as tmp:
+    with atomic_path(path) as tmp:
         with _create(tmp, storage) as f:
             _write_header(f, robot, grid, voxels, scheme, build_seconds, Layout(), storage)
             _put(f, "scqd", np.packbits(np.asarray(scqd, dtype=bool).ravel()))
@@ -495,7 +472,7 @@ def write_database_parts(path: Path, robot, grid: JointGrid, voxels: VoxelGrid, 
     """
     n_ids = sum(int(p.indptr(layer, voxels.size, voxels.size + 1)[-1]) for p in parts for layer in LAYERS)
     storage = resolve_storage(storage, n_ids)
-    with atomic_path(path, mapped=storage == "plain") as tmp:
+    with atomic_path(path) as tmp:
         with _create(tmp, storage) as f:
             _write_header(f, robot, grid, voxels, scheme, build_seconds, layout, storage)
             scqd = layout.assemble_scqd(grid, [p.self_slice() for p in parts])
