@@ -141,6 +141,45 @@ def test_choice_is_the_eq1_maximiser(robot, grid):
     assert np.array_equal(choice.index, grid.nearest_index(choice.q))
 
 
+@pytest.mark.parametrize("blocked_share", [0.0, 0.6])
+def test_pass2_takes_the_other_rolls_in_ranking_order(robot, grid, blocked_share):
+    """Every candidate collides at roll 0 and the best few at the next roll values too:
+    pass 2 gives the candidates their other rolls in the ranking's order, each its first
+    free one, and takes the first that snaps (brute force over candidates and rolls), having
+    checked only the candidates up to it."""
+    p = np.array([0.45, 0.1, 0.3])
+    cands = ik_solutions(robot, p, 36, (0.0,))
+    w = np.random.default_rng(4).normal(size=5)
+    dis_fn = lambda q: q[:, :4] @ w[:4]                       # a stand-in for Eq. (1)
+    q5v = grid.values_rad[4][np.argsort(np.abs(grid.values_rad[4]), kind="stable")]
+    dis = dis_fn(cands)
+    room = np.min(np.minimum(cands - robot.lower, robot.upper - cands), axis=1)
+    order = np.lexsort((np.zeros(len(cands)), -np.round(dis / 1e-9), room < grid.step_rad / 2))
+    boxes = [(np.r_[np.full(4, -10.0), -1e-3], np.r_[np.full(4, 10.0), 1e-3])]     # roll 0, everywhere
+    for k, c in enumerate(cands[order[:3]]):       # the best three: their first 1, 2, 3 other rolls too
+        top = q5v[1 + k]
+        boxes.append((np.r_[c[:4] - 1e-6, -abs(top) - 1e-3], np.r_[c[:4] + 1e-6, abs(top) + 1e-3]))
+    blocked = np.random.default_rng(5).random(grid.shape) < blocked_share
+    ch = BoxChecker(boxes, dis_fn=dis_fn)
+    want = None
+    for i in order:                                   # brute force
+        free = ~ch.collides(np.column_stack([np.repeat(cands[i:i + 1, :4], len(q5v) - 1, axis=0), q5v[1:]]))
+        if not free.any():
+            continue
+        q = np.r_[cands[i, :4], q5v[1:][np.argmax(free)]]
+        g = snap(grid, blocked, ch, q, np.radians(1))
+        if g is not None:
+            want = (q, g)
+            break
+    assert want is not None
+    ch = BoxChecker(boxes, dis_fn=dis_fn)
+    choice, why = choose_configuration(robot, grid, blocked, ch, cands, q5v, np.radians(1))
+    assert choice is not None, why
+    np.testing.assert_array_equal(choice.q, want[0])
+    np.testing.assert_array_equal(choice.index, want[1])
+    assert ch.n_checks < len(cands) * (len(q5v) - 1)      # not every candidate in every roll
+
+
 def test_collision_checks_follow_the_eq1_ranking(robot, grid):
     """Eq. (1) once for every candidate, then collision checks in its order until one snaps:
     the Eq. (1) maximiser (Table 6's scene 4 start, whose best two are the mirror shoulder

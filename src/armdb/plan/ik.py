@@ -278,41 +278,40 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     rest = np.flatnonzero(~free)
     any_free = bool(free.any())
     if q5_values is not None and len(q5_values) > 1 and len(rest):
-        rest, rolls = _free_rolls(checker, candidates, rest, q5_values[1:])
-        if len(rest):
-            got = _other_rolls(grid, blocked, checker, candidates, order, rest, rolls, max_snaps, max_step_rad)
-            if got is not None:
-                return take(*got), ""
-            any_free = True
+        got, rolled = _other_rolls(grid, blocked, checker, candidates, order, rest, q5_values[1:], max_snaps,
+                                   max_step_rad)
+        if got is not None:
+            return take(*got), ""
+        any_free = any_free or rolled
     if not any_free:
         return None, "collides"
     return None, "no free grid configuration near any collision-free solution"
 
 
-def _other_rolls(grid, blocked, checker, candidates, order, rest, rolls, max_snaps, max_step_rad):
-    """Pass 2: the candidates ``rest`` with their free roll values ``rolls``, in the
-    ranking's ``order``, snapped until one snaps: (q, candidate index, grid index,
-    certificate), or None."""
+def _other_rolls(grid, blocked, checker, candidates, order, rest, q5_values, max_snaps, max_step_rad):
+    """Pass 2: the candidates ``rest`` in the ranking's ``order``, each with the first of
+    the roll values q5_values it is free with (all of one candidate's in one check),
+    snapped until one snaps or max_snaps of them with a free roll did not. Returns ((q,
+    candidate index, grid index, certificate) or None, whether any was free with a roll).
+    Checked in that order, candidates after the one chosen are not checked at all."""
     rank = np.empty(len(candidates), dtype=np.int64)
     rank[order] = np.arange(len(candidates))
-    for r in np.argsort(rank[rest], kind="stable")[:max_snaps]:
-        q = candidates[rest[r]].copy()
-        q[-1] = rolls[r]
+    q5v = np.asarray(q5_values, dtype=np.float64)
+    tried = 0
+    for i in rest[np.argsort(rank[rest], kind="stable")]:
+        qs = np.repeat(candidates[i][None], len(q5v), axis=0)
+        qs[:, -1] = q5v
+        free = ~np.asarray(checker.collides(qs), dtype=bool)
+        if not free.any():
+            continue
+        q = qs[int(np.argmax(free))].copy()
         g, cert = _snap(grid, blocked, checker, q, max_step_rad)
         if g is not None:
-            return q, rest[r], g, cert
-    return None
-
-
-def _free_rolls(checker, candidates, idx, q5_values):
-    """The candidates ``idx`` that are free with one of the roll values q5_values, and
-    for each the first such value."""
-    q5v = np.asarray(q5_values, dtype=np.float64)
-    qs = np.repeat(candidates[idx], len(q5v), axis=0)
-    qs[:, -1] = np.tile(q5v, len(idx))
-    free = ~np.asarray(checker.collides(qs), dtype=bool).reshape(len(idx), len(q5v))
-    ok = free.any(axis=1)
-    return idx[ok], q5v[np.argmax(free[ok], axis=1)]
+            return (q, i, g, cert), True
+        tried += 1
+        if tried >= max_snaps:
+            break
+    return None, tried > 0
 
 
 def q5_samples(robot, grid):
