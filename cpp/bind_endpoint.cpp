@@ -76,6 +76,23 @@ py::object cert_or_none(const EdgeCert& c) {
   return a;
 }
 
+// The blocked map of an n-joint grid (null without a grid), its arguments checked.
+const uint8_t* grid_blocked(const JointGrid* grid, const std::optional<Arr<bool>>& blocked, double step, int n) {
+  if (!grid) return nullptr;
+  if (int(grid->values.size()) != n) throw std::invalid_argument("the grid has another number of joints");
+  if (!blocked) throw std::invalid_argument("a grid needs its blocked map");
+  if (!(step > 0)) throw std::invalid_argument("step must be positive");
+  return blocked_of(*grid, *blocked);
+}
+
+// choose_endpoint's result as Python gets it (m candidates).
+py::tuple pick_tuple(EndpointPick&& p, int m) {
+  py::array_t<bool> free(m);
+  std::copy(p.free.begin(), p.free.end(), free.mutable_data());
+  return py::make_tuple(p.index, cell_or_none(p.cell), free, to_numpy(std::move(p.dis)), to_numpy(std::move(p.order)),
+                        cert_or_none(p.cert));
+}
+
 }  // namespace
 
 void bind_endpoint(py::module_& m) {
@@ -100,22 +117,12 @@ void bind_endpoint(py::module_& m) {
     check_shape(lo, {n}, "lo");
     check_shape(hi, {n}, "hi");
     if (prefer) check_shape(*prefer, {n}, "prefer");
-    const uint8_t* b = nullptr;
-    if (grid) {
-      if (int(grid->values.size()) != n) throw std::invalid_argument("the grid has another number of joints");
-      if (!blocked) throw std::invalid_argument("a grid needs its blocked map");
-      if (!(step > 0)) throw std::invalid_argument("step must be positive");
-      b = blocked_of(*grid, *blocked);
-    }
+    const uint8_t* b = grid_blocked(grid, blocked, step, n);
     if (max_snaps < 1 || tries < 1) throw std::invalid_argument("max_snaps and tries must be >= 1");
-    EndpointPick p = with_checks(checks, n, [&](EndpointChecks& c) {
+    return pick_tuple(with_checks(checks, n, [&](EndpointChecks& c) {
       return choose_endpoint(grid, b, step, c, cands.data(), m, lo.data(), hi.data(), prefer ? prefer->data() : nullptr,
                              max_snaps, tries);
-    });
-    py::array_t<bool> free(m);
-    std::copy(p.free.begin(), p.free.end(), free.mutable_data());
-    return py::make_tuple(p.index, cell_or_none(p.cell), free, to_numpy(std::move(p.dis)), to_numpy(std::move(p.order)),
-                          cert_or_none(p.cert));
+    }), m);
   }, py::arg("checks"), py::arg("grid"), py::arg("blocked"), py::arg("step"), py::arg("candidates"), py::arg("lo"),
      py::arg("hi"), py::arg("prefer"), py::arg("max_snaps"), py::arg("tries"),
      "Pass 1 of Step 1's choice (plan/ik.py's choose_configuration): (index or -1, its grid index or None, free "
@@ -133,13 +140,7 @@ void bind_endpoint(py::module_& m) {
     check_shape(hi, {5}, "hi");
     if (prefer) check_shape(*prefer, {5}, "prefer");
     if (n_phi < 1 || max_snaps < 1 || tries < 1) throw std::invalid_argument("n_phi, max_snaps and tries must be >= 1");
-    const uint8_t* b = nullptr;
-    if (grid) {
-      if (grid->values.size() != 5) throw std::invalid_argument("the grid has another number of joints");
-      if (!blocked) throw std::invalid_argument("a grid needs its blocked map");
-      if (!(step > 0)) throw std::invalid_argument("step must be positive");
-      b = blocked_of(*grid, *blocked);
-    }
+    const uint8_t* b = grid_blocked(grid, blocked, step, 5);
     std::vector<double> rows;
     {
       py::gil_scoped_release nogil;
@@ -153,16 +154,13 @@ void bind_endpoint(py::module_& m) {
       return choose_endpoint(grid, b, step, c, rows.data(), m, lo.data(), hi.data(), prefer ? prefer->data() : nullptr,
                              max_snaps, tries);
     });
-    py::array_t<bool> free(m);
-    std::copy(pk.free.begin(), pk.free.end(), free.mutable_data());
     py::object q_grid = py::none();
     if (!pk.cell.empty()) {
       py::array_t<double> qg(5);
       for (int j = 0; j < 5; ++j) qg.mutable_data()[j] = grid->values[size_t(j)][size_t(pk.cell[size_t(j)])];
       q_grid = qg;
     }
-    return py::make_tuple(cands, py::make_tuple(pk.index, cell_or_none(pk.cell), free, to_numpy(std::move(pk.dis)),
-                                                to_numpy(std::move(pk.order)), cert_or_none(pk.cert)), q_grid);
+    return py::make_tuple(cands, pick_tuple(std::move(pk), m), q_grid);
   }, py::arg("checks"), py::arg("ik"), py::arg("p"), py::arg("n_phi"), py::arg("q5"), py::arg("grid"),
      py::arg("blocked"), py::arg("step"), py::arg("lo"), py::arg("hi"), py::arg("prefer"), py::arg("max_snaps"),
      py::arg("tries"),

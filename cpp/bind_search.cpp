@@ -28,6 +28,16 @@ EdgeSet edge_set(const Arr<int64_t>& pairs) {
   return e;
 }
 
+// Both wrist indices (start, goal) within the wrist grid dims, of a path of K >= 1 points.
+void check_wrist(int K, const std::vector<int>& dims, const std::vector<int>& w, const std::vector<int>& wg) {
+  const int m = int(dims.size());
+  for (const auto& x : {w, wg}) {
+    if (K < 1 || int(x.size()) != m) throw std::invalid_argument("wrist index has the wrong length");
+    for (int i = 0; i < m; ++i)
+      if (x[i] < 0 || x[i] >= dims[i]) throw std::invalid_argument("wrist index out of range");
+  }
+}
+
 // (K, wrist grid) of stacked wrist maps; checks dist, the cell ids and both wrist indices.
 std::pair<int, WristGrid> wrist_shape(const Arr<bool>& maps, const Arr<double>& dist, const Arr<int64_t>& cell,
                                       const std::vector<int>& w, const std::vector<int>& wg) {
@@ -39,12 +49,16 @@ std::pair<int, WristGrid> wrist_shape(const Arr<bool>& maps, const Arr<double>& 
   if (dist.ndim() != maps.ndim() || !std::equal(full.begin(), full.end(), dist.shape()))
     throw std::invalid_argument("dist must have the shape of maps");
   check_shape(cell, {K}, "cell ids");
-  for (const auto& x : {w, wg}) {
-    if (K < 1 || int(x.size()) != m) throw std::invalid_argument("wrist index has the wrong length");
-    for (int i = 0; i < m; ++i)
-      if (x[i] < 0 || x[i] >= dims[i]) throw std::invalid_argument("wrist index out of range");
-  }
+  check_wrist(K, dims, w, wg);
   return {K, WristGrid(dims)};
+}
+
+// (shape, the wrist grid of its axes after the first) of a (K, wrist grid...) array.
+template <class T>
+std::pair<std::vector<py::ssize_t>, WristGrid> slices_of(const Arr<T>& a) {
+  std::vector<py::ssize_t> shape(a.shape(), a.shape() + a.ndim());
+  WristGrid grid(std::vector<int>(shape.begin() + 1, shape.end()));
+  return {std::move(shape), std::move(grid)};
 }
 
 }  // namespace
@@ -74,8 +88,7 @@ void bind_search(py::module_& m) {
 
   m.def("wrist_obstacles", [](Arr<bool> points) {
     if (points.ndim() < 2) throw std::invalid_argument("points must be (K, wrist grid...) with at least one wrist joint");
-    const std::vector<py::ssize_t> shape(points.shape(), points.shape() + points.ndim());
-    const WristGrid grid(std::vector<int>(shape.begin() + 1, shape.end()));
+    const auto [shape, grid] = slices_of(points);
     py::array_t<bool> out(shape);
     {
       py::gil_scoped_release nogil;
@@ -136,8 +149,7 @@ void bind_search(py::module_& m) {
 
   m.def("slice_edt", [](Arr<bool> obstacle) {
     if (obstacle.ndim() < 1) throw std::invalid_argument("obstacle must be (K, wrist grid...)");
-    const std::vector<py::ssize_t> shape(obstacle.shape(), obstacle.shape() + obstacle.ndim());
-    const WristGrid grid(std::vector<int>(shape.begin() + 1, shape.end()));
+    const auto [shape, grid] = slices_of(obstacle);
     py::array_t<double> dist(shape);
     {
       py::gil_scoped_release nogil;
@@ -173,11 +185,7 @@ void bind_search(py::module_& m) {
     std::vector<int> dims(m);
     for (int i = 0; i < m; ++i) dims[i] = int(blocked.shape(i + 3));
     const WristGrid grid(dims);
-    for (const auto& x : {w, wg}) {
-      if (K < 1 || int(x.size()) != m) throw std::invalid_argument("wrist index has the wrong length");
-      for (int i = 0; i < m; ++i)
-        if (x[i] < 0 || x[i] >= dims[i]) throw std::invalid_argument("wrist index out of range");
-    }
+    check_wrist(K, dims, w, wg);
     const int64_t n1 = blocked.shape(1), n2 = blocked.shape(2), M = grid.size;
     std::vector<int64_t> cell(K);
     for (int k = 0; k < K; ++k) {

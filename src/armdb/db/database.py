@@ -16,7 +16,7 @@ from ..grid import VOXEL_ORDERS, JointGrid, VoxelGrid
 from ..cspace.cspace import CSpace
 from ..model.robot import load_robot
 from .live import MAX_CONFIGS, LiveExtraction
-from .store import CHUNK, CRC_ATTR, CRC_NAME, READABLE_FORMATS, block_crcs, check_heaps
+from .store import CHUNK, CRC_ATTR, CRC_NAME, READABLE_FORMATS, bad_block, bad_id, block_crcs, check_heaps
 from .symmetry import scqd_q1_invariant, turn_about_j1
 from .tasks import LAYOUTS, Layout
 
@@ -285,7 +285,7 @@ class Database:
             if rows is None and crcs is not None:     # plain ids read through libhdf5: all checked now
                 bad = np.flatnonzero(block_crcs(ds[()], crcs[1]) != crcs[0])
                 if bad.size:
-                    raise _err(self.path, f"damaged ({name}/ids: block {int(bad[0])} fails its CRC-32)")
+                    raise _err(self.path, bad_block(name, int(bad[0])))
             self.mapped[name] = rows is not None
             self._chunks[name] = rows if rows is not None else \
                 _core.ChunkCache(ds.shape[0], ds.chunks[0] if ds.chunks else CHUNK)
@@ -339,7 +339,7 @@ class Database:
         """out.flat[id * span : (id + 1) * span] = True for every id of the voxels' rows."""
         cache, a, b = self._ready(layer, voxels)
         if not cache.mark(a, b, out, span):
-            raise _err(self.path, f"damaged ({layer}/ids: an id beyond the joint grid)")
+            raise _err(self.path, bad_id(layer))
         self._trim(cache, a, b)
 
     def _ready(self, layer: str, voxels: np.ndarray):
@@ -348,7 +348,7 @@ class Database:
         cache = self._chunks[layer]
         need = cache.missing(a, b)
         if need.size and self.mapped[layer]:     # blocks whose CRC-32 does not match
-            raise _err(self.path, f"damaged ({layer}/ids: block {int(need[0])} fails its CRC-32)")
+            raise _err(self.path, bad_block(layer, int(need[0])))
         if need.size:
             self._load(layer, need)
         return cache, a, b
@@ -420,8 +420,7 @@ class Database:
                                              self.indptr["layer23"], vox, blocked, span)
             if layer >= 0:
                 name = ("layer45", "layer23")[layer]
-                raise _err(self.path, f"damaged ({name}/ids: " + (f"block {block} fails its CRC-32)" if block >= 0
-                                                                  else "an id beyond the joint grid)"))
+                raise _err(self.path, bad_block(name, block) if block >= 0 else bad_id(name))
             return blocked
         self._mark("layer45", vox, blocked, 1)
         self._mark("layer23", vox, blocked, span)
@@ -440,7 +439,7 @@ class Database:
         for layer, span in (("layer45", 1), ("layer23", int(np.prod(shape[3:])))):
             cache, a, b = self._ready(layer, vox)   # every chunk any turn needs, decoded in one batch
             if not cache.mark_groups(a, b, groups, blocked, span, self.threads):
-                raise _err(self.path, f"damaged ({layer}/ids: an id beyond the joint grid)")
+                raise _err(self.path, bad_id(layer))
             self._trim(cache, a, b)
         return blocked
 

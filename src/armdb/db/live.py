@@ -18,6 +18,7 @@ import numpy as np
 
 from ..cspace.cspace import CSpace
 from ..errors import DatabaseError
+from .store import bad_id
 
 # the counts take 4 bytes a configuration: grids larger than this extract in full each time
 MAX_CONFIGS = 50_000_000
@@ -105,5 +106,5 @@ class LiveExtraction:
             cache, a, b = self.db._ready(layer, voxels)
             if not cache.count(a, b, delta, layer == "layer23", self.c45, self.c23, self.scqd, self.blocked):
                 self.db._live = None              # counts partly updated: start over next time
-                raise DatabaseError(f"{self.db.path}: damaged ({layer}/ids: an id beyond the joint grid)")
+                raise DatabaseError(f"{self.db.path}: {bad_id(layer)}")
             self.db._trim(cache, a, b)

@@ -209,6 +209,16 @@ def seal_heaps(path: Path) -> None:
         fh.write(text.ljust(USERBLOCK, b"\0"))
 
 
+def bad_block(layer: str, block: int) -> str:
+    """What a reader says of an ids block whose CRC-32 fails."""
+    return f"damaged ({layer}/ids: block {block} fails its CRC-32)"
+
+
+def bad_id(layer: str) -> str:
+    """What a reader says of an id beyond the joint grid."""
+    return f"damaged ({layer}/ids: an id beyond the joint grid)"
+
+
 def check_heaps(path: Path) -> str | None:
     """None if the file's recorded global heap collections are well formed (or it records
     none: written by an older armdb or another program); otherwise what is wrong."""
