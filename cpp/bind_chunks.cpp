@@ -5,12 +5,15 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
+#include <cstring>
 #include <cstdint>
 #include <thread>
 #include <vector>
 
 #include "bind.h"
 #include "bind_common.h"
+#include "builder.h"
 #include "chunks.h"
 
 namespace py = pybind11;
@@ -116,6 +119,38 @@ void bind_row_ops(py::class_<C>& cls) {
       "`threads` threads (one per 2^17 ids at most); False if an id is out of range.");
 }
 
+void check_bool(const py::array& a, const char* name, bool writeable = true) {
+  if (!a.dtype().is(py::dtype::of<bool>()) || !(a.flags() & py::array::c_style) || (writeable && !a.writeable()))
+    throw std::invalid_argument(std::string(name) + (writeable ? ": a writeable" : ": a") + " C-contiguous bool array");
+}
+
+// Both mapped layers' rows of m voxels marked into out (n_out bytes): layer45's ids one by
+// one, layer23's over span23 each, each block checked by its CRC-32 on first touch (with
+// the GIL held: the blocks' checked flags). (-1, -1) when done; (layer, block) when a block
+// fails its CRC-32, (layer, -1) when an id lies beyond out.
+std::pair<int, int64_t> mark_layers(const MappedRows& r45, const MappedRows& r23, const Arr<int64_t>& ip45,
+                                    const Arr<int64_t>& ip23, const int64_t* voxels, size_t m, uint8_t* out,
+                                    int64_t n_out, int64_t span23) {
+  if (ip45.ndim() != 1 || ip23.ndim() != 1) throw std::invalid_argument("indptrs: 1-D");
+  std::vector<int64_t> a(m), b(m);
+  const MappedRows* rows[2] = {&r45, &r23};
+  const Arr<int64_t>* ips[2] = {&ip45, &ip23};
+  const int64_t spans[2] = {1, span23};
+  for (int l = 0; l < 2; ++l) {
+    const int64_t* ip = ips[l]->data();
+    const int64_t n_rows = int64_t(ips[l]->size()) - 1;
+    for (size_t i = 0; i < m; ++i) {
+      const int64_t v = voxels[i];
+      if (v < 0 || v >= n_rows) throw std::invalid_argument("mark_mapped: a voxel beyond the indptr");
+      a[i] = ip[v];
+      b[i] = ip[v + 1];
+    }
+    const int64_t r = rows[l]->check_and_mark(a.data(), b.data(), m, out, n_out, spans[l]);
+    if (r) return {l, r > 0 ? r - 1 : -1};
+  }
+  return {-1, -1};
+}
+
 }  // namespace
 
 void bind_chunks(py::module_& m) {
@@ -171,39 +206,44 @@ void bind_chunks(py::module_& m) {
   bind_row_ops(mapped);
   m.def("mark_mapped", [](const MappedRows& r45, const MappedRows& r23, Arr<int64_t> ip45, Arr<int64_t> ip23,
                           Arr<int64_t> voxels, py::array out, int64_t span23) -> py::tuple {
-    if (!out.dtype().is(py::dtype::of<bool>()) || !(out.flags() & py::array::c_style) || !out.writeable())
-      throw std::invalid_argument("out: a writeable C-contiguous bool array");
-    if (ip45.ndim() != 1 || ip23.ndim() != 1 || voxels.ndim() != 1) throw std::invalid_argument("indptrs, voxels: 1-D");
-    const size_t m = size_t(voxels.size());
-    auto* o = static_cast<uint8_t*>(out.mutable_data());
-    std::vector<int64_t> a(m), b(m);
-    const MappedRows* rows[2] = {&r45, &r23};
-    const Arr<int64_t>* ips[2] = {&ip45, &ip23};
-    const int64_t spans[2] = {1, span23};
-    for (int l = 0; l < 2; ++l) {
-      const int64_t* ip = ips[l]->data();
-      const int64_t n_rows = int64_t(ips[l]->size()) - 1;
-      for (size_t i = 0; i < m; ++i) {
-        const int64_t v = voxels.data()[i];
-        if (v < 0 || v >= n_rows) throw std::invalid_argument("mark_mapped: a voxel beyond the indptr");
-        a[i] = ip[v];
-        b[i] = ip[v + 1];
-      }
-      const std::vector<int64_t> bad = rows[l]->missing(a.data(), b.data(), m);    // with the GIL (checked_)
-      if (!bad.empty()) return py::make_tuple(l, bad[0]);
-      bool ok;
-      {
-        py::gil_scoped_release nogil;
-        ok = rows[l]->mark(a.data(), b.data(), m, o, int64_t(out.size()), spans[l]);
-      }
-      if (!ok) return py::make_tuple(l, -1);
-    }
-    return py::make_tuple(-1, -1);
+    check_bool(out, "out");
+    if (voxels.ndim() != 1) throw std::invalid_argument("voxels: 1-D");
+    const auto [layer, block] = mark_layers(r45, r23, ip45, ip23, voxels.data(), size_t(voxels.size()),
+                                            static_cast<uint8_t*>(out.mutable_data()), int64_t(out.size()), span23);
+    return py::make_tuple(layer, block);
   }, py::arg("rows45"), py::arg("rows23"), py::arg("indptr45"), py::arg("indptr23"), py::arg("voxels"),
      py::arg("out"), py::arg("span23"),
      "The OCQD of the voxels marked into out in one call, both layers mapped (db/database.py's ocqd_blocked): "
      "layer45's ids one by one, layer23's over span23 each. (-1, -1) when done; (layer 0 or 1, block) when a block "
      "fails its CRC-32; (layer, -1) when an id lies beyond out.");
+  m.def("extract_mapped", [](Arr<int> kinds, Arr<double> poses, Arr<double> sizes, const VoxelGrid& vg,
+                             py::array scqd, const MappedRows& r45, const MappedRows& r23, Arr<int64_t> ip45,
+                             Arr<int64_t> ip23, int64_t span23) {
+    const py::ssize_t m = kinds.size();
+    check_shape(poses, {m, 4, 4}, "poses");
+    check_shape(sizes, {m, 3}, "sizes");
+    check_bool(scqd, "scqd", false);
+    using clock = std::chrono::steady_clock;
+    const auto t0 = clock::now();
+    std::vector<int64_t> vox = voxelize_all(kinds.data(), poses.data(), sizes.data(), size_t(m),
+                                            Isometry3d::Identity(), vg);
+    const auto t1 = clock::now();
+    py::array blocked(scqd.dtype(), std::vector<py::ssize_t>(scqd.shape(), scqd.shape() + scqd.ndim()));
+    std::memcpy(blocked.mutable_data(), scqd.data(), size_t(scqd.nbytes()));
+    const auto t2 = clock::now();
+    const auto [layer, block] = mark_layers(r45, r23, ip45, ip23, vox.data(), vox.size(),
+                                            static_cast<uint8_t*>(blocked.mutable_data()), int64_t(blocked.size()),
+                                            span23);
+    const auto t3 = clock::now();
+    auto s = [](clock::time_point a, clock::time_point b) { return std::chrono::duration<double>(b - a).count(); };
+    return py::make_tuple(blocked, to_numpy(std::move(vox)), layer, block,
+                          py::make_tuple(s(t0, t1), s(t2, t3), s(t1, t2)));
+  }, py::arg("kinds"), py::arg("poses"), py::arg("sizes"), py::arg("voxels"), py::arg("scqd"), py::arg("rows45"),
+     py::arg("rows23"), py::arg("indptr45"), py::arg("indptr23"), py::arg("span23"),
+     "A scene's extraction in one call, both layers mapped (db/database.py's extract): the voxels the primitives "
+     "meet (voxelize_turned's, one identity turn), and a copy of scqd with their OCQD rows marked (mark_mapped's). "
+     "Returns (blocked, voxel ids, layer, block, (voxelize, read, combine) seconds); layer and block as "
+     "mark_mapped's.");
   m.def("crc32", [](py::buffer b) {
     py::buffer_info info = b.request();
     bool contiguous = true;     // C order: each stride the size of what it steps over

@@ -37,12 +37,7 @@ py::array_t<T> to_numpy(std::vector<T>&& v) {
   return py::array_t<T>({py::ssize_t(p->size())}, {py::ssize_t(sizeof(T))}, p->data(), owner);
 }
 
-inline Isometry3d iso(const double* m) {
-  Isometry3d T = Isometry3d::Identity();
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 4; ++c) T.matrix()(r, c) = m[r * 4 + c];
-  return T;
-}
+inline Isometry3d iso(const double* m) { return pose_of(m); }
 
 inline void put(const Isometry3d& T, double* m) {
   for (int r = 0; r < 4; ++r)

@@ -34,18 +34,12 @@ void bind_geometry(py::module_& m) {
       check_shape(*columns, {py::ssize_t(shape[0]) * shape[1], 2}, "columns");
       cols = columns->data();
     }
-    std::vector<int64_t> indptr(1, 0), ids, one;
+    std::vector<int64_t> indptr(1, 0), ids;
     {
       py::gil_scoped_release nogil;
       for (py::ssize_t t = 0; t < n; ++t) {
-        one.clear();
-        const Isometry3d W = iso(turns.data() + 16 * t);
-        for (py::ssize_t i = 0; i < m; ++i) {
-          const Vector3d s(sizes.at(i, 0), sizes.at(i, 1), sizes.at(i, 2));
-          rasterize(kinds.at(i), W * iso(poses.data() + 16 * i), s, bounding_radius(kinds.at(i), s), vg, one, cols);
-        }
-        std::sort(one.begin(), one.end());
-        one.erase(std::unique(one.begin(), one.end()), one.end());
+        const std::vector<int64_t> one = voxelize_all(kinds.data(), poses.data(), sizes.data(), size_t(m),
+                                                      iso(turns.data() + 16 * t), vg, cols);
         ids.insert(ids.end(), one.begin(), one.end());
         indptr.push_back(int64_t(ids.size()));
       }

@@ -444,4 +444,16 @@ std::vector<int64_t> voxelize(int kind, const Isometry3d& T, const Vector3d& siz
   return out;
 }
 
+std::vector<int64_t> voxelize_all(const int* kinds, const double* poses, const double* sizes, size_t m,
+                                  const Isometry3d& W, const VoxelGrid& vg, const int32_t* cols) {
+  std::vector<int64_t> out;
+  for (size_t i = 0; i < m; ++i) {
+    const Vector3d s(sizes[3 * i], sizes[3 * i + 1], sizes[3 * i + 2]);
+    rasterize(kinds[i], W * pose_of(poses + 16 * i), s, bounding_radius(kinds[i], s), vg, out, cols);
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
 }  // namespace armdb

@@ -63,6 +63,11 @@ std::vector<uint8_t> self_task(const Chain& c, const ChainShapes& cs, const Join
 // Voxels a posed primitive meets.
 std::vector<int64_t> voxelize(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, const VoxelGrid& vg);
 
+// The sorted, distinct ids of the voxels m primitives posed W * poses[i] (4x4, row-major)
+// meet (kinds[i], sizes[i] (3)), within cols when given (rasterize's).
+std::vector<int64_t> voxelize_all(const int* kinds, const double* poses, const double* sizes, size_t m,
+                                  const Eigen::Isometry3d& W, const VoxelGrid& vg, const int32_t* cols = nullptr);
+
 // Bounds used by the voxel-centric schemes (exposed for tests).
 double rest_reach(const Chain& c, int body);      // bodies >= body lie within this of joint `body`'s origin
 double plane_halfwidth(const Chain& c);           // bodies >= 2 lie within this of joint 2's plane

@@ -319,6 +319,37 @@ std::vector<int64_t> MappedRows::missing(const int64_t* a, const int64_t* b, siz
   return bad;
 }
 
+int64_t MappedRows::check_and_mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out,
+                                   int64_t span) const {
+  if (!ids_) throw std::logic_error("MappedRows: read after close");
+  if (span <= 0) throw std::invalid_argument("mark: span must be positive");
+  const uint32_t n_ids = uint32_t(std::min<int64_t>(n_out / span, UINT32_MAX));
+  for (size_t i = 0; i < m; ++i) {
+    if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("MappedRows: row out of range");
+    if (b[i] == a[i]) continue;
+    for (int64_t k = a[i] / block_; k <= (b[i] - 1) / block_; ++k) {
+      if (checked_[size_t(k)]) continue;
+      const int64_t len = std::min(block_, n_ - k * block_);
+      if (libdeflate_crc32(0, ids_ + k * block_, size_t(len) * 4) != crcs_[size_t(k)]) return 1 + k;
+      checked_[size_t(k)] = 1;
+    }
+    const uint32_t* v = ids_ + a[i];
+    const int64_t len = b[i] - a[i];
+    uint32_t top = 0;                 // the largest id, checked once per row
+    if (span == 1) {
+      for (int64_t j = 0; j < len; ++j) top = std::max(top, v[j]);
+      if (top >= n_ids) return -1;
+      for (int64_t j = 0; j < len; ++j) out[v[j]] = 1;
+    } else {
+      for (int64_t j = 0; j < len; ++j) {
+        if (v[j] >= n_ids) return -1;
+        std::memset(out + int64_t(v[j]) * span, 1, size_t(span));
+      }
+    }
+  }
+  return 0;
+}
+
 template class RowOps<ChunkCache>;
 template class RowOps<MappedRows>;
 

@@ -130,6 +130,11 @@ class MappedRows : public RowOps<MappedRows> {
   std::vector<int64_t> missing(const int64_t* a, const int64_t* b, size_t m) const;
   // ... and no decoded bytes are held (the rows are the page cache's).
   int64_t nbytes() const { return 0; }
+  // missing() and mark() row by row: each row's unchecked blocks checked, then the row
+  // marked while its bytes are in the cache. 0 when done; else (out partly set) 1 + the
+  // first block that fails its CRC-32, or -1 when an id is out of range.
+  int64_t check_and_mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out,
+                         int64_t span) const;
   template <class F>
   bool each_run(const int64_t* a, const int64_t* b, size_t m, F f) const;
 

@@ -60,6 +60,14 @@ double segment_distance(int kind, const Eigen::Isometry3d& T, const Eigen::Vecto
                         const Eigen::Vector3d& a, const Eigen::Vector3d& b);
 double point_segment_distance(const Eigen::Vector3d& x, const Eigen::Vector3d& a, const Eigen::Vector3d& b);
 
+// The pose of a row-major 4x4 matrix (its last row ignored).
+inline Eigen::Isometry3d pose_of(const double* m) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c) T.matrix()(r, c) = m[r * 4 + c];
+  return T;
+}
+
 // Append the ids of every voxel the posed primitive meets (closed boxes). A half-space
 // meets the voxels of the grid on its side: the grid bounds it (it covers the arm's reach).
 // cols (optional): per voxel column (i * shape[1] + j) the k range [cols[2c], cols[2c + 1]]

@@ -21,7 +21,7 @@ from armdb.db.live import LiveExtraction
 from armdb.db import store
 from armdb.db.store import content_hash, resolve_storage, seal_heaps
 from armdb.errors import DatabaseError
-from armdb.scene import load_scene
+from armdb.scene import Obstacle, load_scene
 
 STEP, VOXEL = 30, 30
 ROOT = Path(__file__).resolve().parent.parent
@@ -126,6 +126,11 @@ def test_a_changed_id_fails_its_block_crc_and_one_beyond_the_grid_is_damage_too(
             assert "\n" not in str(e.value)
             with pytest.raises(DatabaseError, match=msg):
                 LiveExtraction(db)._count(np.array([v]), +1)     # the live extraction's counts refuse it too
+        with open_db(p, full[1].robot) as db:                     # a scene's first extraction (one core call)
+            ball = Obstacle("sphere", db.voxels.centers(np.array([v]))[0], radius=1e-4)
+            with pytest.raises(DatabaseError, match=msg):
+                db.extract([ball])
+        with open_db(p, full[1].robot) as db:
             if not fix_crc:
                 with pytest.raises(DatabaseError, match=msg):
                     db.rows("layer45", np.array([v]))

@@ -68,6 +68,15 @@ class JointGrid:
         return out
 
     @cached_property
+    def zero_first_rad(self) -> tuple[np.ndarray, ...]:
+        """Each joint's grid values in rad, nearest 0 first (stable: of two as near, the
+        lower; computed once; read-only)."""
+        out = tuple(v[np.argsort(np.abs(v), kind="stable")] for v in self.values_rad)
+        for v in out:
+            v.flags.writeable = False
+        return out
+
+    @cached_property
     def first_rad(self) -> np.ndarray:
         """(n,) each joint's lowest grid value in rad (read-only)."""
         out = np.array([v[0] for v in self.values_rad])
@@ -80,7 +89,7 @@ class JointGrid:
         return _core.JointGrid(list(self.values_rad))
 
     def __getstate__(self):
-        return {k: v for k, v in self.__dict__.items() if k not in ("core", "values_rad", "first_rad")}
+        return {k: v for k, v in self.__dict__.items() if k not in ("core", "values_rad", "zero_first_rad", "first_rad")}
 
     def __setstate__(self, state):
         self.__dict__.update(state)

@@ -97,6 +97,7 @@ class Database:
         self.robot = robot
         self.grid = self._read_joint_grid(robot, a)
         self.voxels = self._read_voxel_grid(robot, fmt, a)
+        self.grid.core, self.grid.zero_first_rad, self.voxels.core     # made here, not in a query
         self.indptr = {name: self._read_indptr(name) for name in ("layer23", "layer45")}
         self._check_layout(robot, a)
         self.scqd = self._read_scqd()
@@ -455,10 +456,7 @@ class Database:
         other kinds (meshes, planes, points) one turn at a time."""
         vg = self.voxels
         prim = [s for s in shapes if s.kind in _TURNED_IN_CORE]
-        kinds = np.array([s.code for s in prim], dtype=np.int32)
-        poses = np.array([s.pose for s in prim], dtype=np.float64).reshape(-1, 4, 4)
-        sizes = np.array([s.size for s in prim], dtype=np.float64).reshape(-1, 3)
-        groups, vox = _core.voxelize_turned(kinds, poses, sizes, turns, vg.origin, vg.edge, vg.shape, vg.morton,
+        groups, vox = _core.voxelize_turned(*_primitive_arrays(prim), turns, vg.origin, vg.edge, vg.shape, vg.morton,
                                             columns)
         others = [s for s in shapes if s.kind not in _TURNED_IN_CORE]
         if not others:
@@ -479,6 +477,10 @@ class Database:
                 self._live = LiveExtraction(self)
             return self._live.extract(obstacles)
         self._extracted = True
+        if not self.layout.sliced and self.mapped["layer45"] and self.mapped["layer23"]:
+            shapes = [o.shape for o in obstacles]
+            if all(s.kind in _TURNED_IN_CORE for s in shapes):
+                return self._extract_mapped(shapes)
         t0 = time.perf_counter()
         blocked = self.scqd.copy()      # the SCQD, the OCQD's rows marked into it
         t1 = time.perf_counter()
@@ -493,6 +495,24 @@ class Database:
         t3 = time.perf_counter()
         return CSpace(self.grid, blocked, self.scqd, self.voxels, vox,
                       {"voxelize": t2 - t1, "read": t3 - t2, "combine": t1 - t0})
+
+    def _extract_mapped(self, shapes) -> CSpace:
+        """extract's common case in one core call: primitives only, both layers mapped."""
+        vg = self.voxels
+        blocked, vox, layer, block, (tv, tr, tc) = _core.extract_mapped(
+            *_primitive_arrays(shapes), vg.core, self.scqd, self._chunks["layer45"], self._chunks["layer23"],
+            self.indptr["layer45"], self.indptr["layer23"], int(np.prod(self.grid.shape[3:])))
+        if layer >= 0:
+            name = ("layer45", "layer23")[layer]
+            raise _err(self.path, bad_block(name, block) if block >= 0 else bad_id(name))
+        return CSpace(self.grid, blocked, self.scqd, vg, vox, {"voxelize": tv, "read": tr, "combine": tc})
+
+
+def _primitive_arrays(shapes):
+    """(kinds, poses, sizes) of core primitives for the core's voxelization."""
+    return (np.array([s.code for s in shapes], dtype=np.int32),
+            np.array([s.pose for s in shapes], dtype=np.float64).reshape(-1, 4, 4),
+            np.array([s.size for s in shapes], dtype=np.float64).reshape(-1, 3))
 
 
 def open_db(path: str | Path, robot=None, **kw) -> Database:

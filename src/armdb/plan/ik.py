@@ -57,15 +57,22 @@ def _planar(v, ex, ez) -> complex:
 
 
 _GEO_CACHE: dict = {}
+_GEO_OF: dict = {}      # id(robot) -> (robot, tol, geometry): the last robots asked, found without hashing
 
 
 def yaw_planar_geometry(robot, tol: float = 1e-9) -> YawPlanarGeometry | None:
     """The planar-chain description of the robot, or None if it is not of that shape."""
-    key = (robot.dof, robot.joint_origins.tobytes(), robot.joint_axes.tobytes(), robot.tool.tobytes())
+    hit = _GEO_OF.get(id(robot))
+    if hit is not None and hit[0] is robot and hit[1] == tol:
+        return hit[2]
+    key = (robot.dof, robot.joint_origins.tobytes(), robot.joint_axes.tobytes(), robot.tool.tobytes(), tol)
     if key not in _GEO_CACHE:
         if len(_GEO_CACHE) > 16:
             _GEO_CACHE.clear()
         _GEO_CACHE[key] = _yaw_planar_geometry(robot, tol)
+    if len(_GEO_OF) > 16:
+        _GEO_OF.clear()
+    _GEO_OF[id(robot)] = (robot, tol, _GEO_CACHE[key])
     return _GEO_CACHE[key]
 
 
@@ -181,7 +188,7 @@ class _Callbacks:
         return edges_collide(self.checker, qa, qb, self.max_step_rad)
 
 
-def _checks(checker, max_step_rad: float):
+def endpoint_checks(checker, max_step_rad: float):
     """Step 1's checks of ``checker`` in the core (``_core.EndpointChecks``: its own
     geometry; other checkers' methods are called back)."""
     if isinstance(checker, Checker):
@@ -190,10 +197,12 @@ def _checks(checker, max_step_rad: float):
     return _Callbacks(checker, max_step_rad)
 
 
-def _count(checker, checks) -> None:
+
+def count_checks(checker, checks) -> None:
     """Add the configurations the core's checks evaluated to the checker's count."""
     if isinstance(checks, _core.EndpointChecks):
         checker.n_checks += int(checks.n_checks)
+
 
 
 def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = SNAP_TRIES):
@@ -208,9 +217,9 @@ def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = SNAP_TRIES
 
 def _snap_cert(grid, blocked, checker, q, max_step_rad: float, tries: int = SNAP_TRIES):
     """(``snap``'s index, the certificate of the segment to it or None)."""
-    checks = _checks(checker, max_step_rad)
+    checks = endpoint_checks(checker, max_step_rad)
     g, cert = _core.snap_endpoint(checks, grid.core, blocked, grid.step_rad, np.asarray(q, dtype=np.float64), tries)
-    _count(checker, checks)
+    count_checks(checker, checks)
     return g, cert
 
 
@@ -260,11 +269,11 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     if m == 0:
         return None, "unreachable"
     if _pass1 is None:
-        checks = _checks(checker, max_step_rad)
+        checks = endpoint_checks(checker, max_step_rad)
         pick = _core.choose_endpoint(checks, None if grid is None else grid.core, blocked,
                                      grid.step_rad if grid is not None else 0.0, candidates,
                                      robot.lower, robot.upper, prefer, max_snaps, SNAP_TRIES)
-        _count(checker, checks)
+        count_checks(checker, checks)
         q_grid = None
     else:
         pick, q_grid = _pass1
@@ -316,15 +325,17 @@ def _other_rolls(grid, blocked, checker, candidates, order, rest, q5_values, max
 
 def q5_samples(robot, grid):
     """J5 values tried for position endpoints: J5's grid values, nearest to 0 first."""
-    v = grid.values_rad[4] if grid is not None and robot.dof == 5 else np.array([0.0])
-    return v[np.argsort(np.abs(v), kind="stable")]
+    return grid.zero_first_rad[4] if grid is not None and robot.dof == 5 else np.array([0.0])
 
 
 def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str = "",
-                     n_phi: int = 36, max_step_rad: float = np.radians(1.0), prefer=None) -> EndpointChoice:
+                     n_phi: int = 36, max_step_rad: float = np.radians(1.0), prefer=None,
+                     checks=None) -> EndpointChoice:
     """Step 1 for one start or goal (``prefer``: the configuration its Eq. (1) ties go
-    nearest to, see choose_configuration). Raises SceneError (unreachable, collides,
-    limits) or PlanningError (no free grid configuration near it)."""
+    nearest to, see choose_configuration). checks: ``endpoint_checks(checker,
+    max_step_rad)`` shared with the other endpoint, whose caller then counts them
+    (``count_checks``); None: made and counted here. Raises SceneError (unreachable,
+    collides, limits) or PlanningError (no free grid configuration near it)."""
     where = source or "scene"
     if ep.joints_rad is not None:
         q = np.array(ep.joints_rad, dtype=np.float64)
@@ -354,11 +365,12 @@ def resolve_endpoint(robot, grid, blocked, checker, ep, field: str, source: str 
         if geo is None:      # generic arm or an orientation: the last joint may move the TCP
             cands, q5v = ik_solutions(robot, p, n_phi=n, q5_values=None, rotation=ep.orientation), None
         else:                # the IK and pass 1 of the choice in one call of the core
-            checks = _checks(checker, max_step_rad)
+            own = endpoint_checks(checker, max_step_rad) if checks is None else checks
             cands, pick, q_grid = _core.choose_ik_endpoint(
-                checks, geo.core, p, int(n), [float(q5v[0])], None if grid is None else grid.core, blocked,
+                own, geo.core, p, int(n), [float(q5v[0])], None if grid is None else grid.core, blocked,
                 grid.step_rad if grid is not None else 0.0, robot.lower, robot.upper, prefer, MAX_SNAPS, SNAP_TRIES)
-            _count(checker, checks)
+            if checks is None:
+                count_checks(checker, own)
             pass1 = (pick, q_grid)
         if len(cands) == 0:
             if geo is not None and len(_raw_reach(robot, geo, p, n)) > 0:
