@@ -299,20 +299,22 @@ bool MappedRows::each_run(const int64_t* a, const int64_t* b, size_t m, F f) con
   return true;
 }
 
+bool MappedRows::check_block(int64_t k) const {
+  if (checked_[size_t(k)]) return true;
+  const int64_t len = std::min(block_, n_ - k * block_);
+  if (libdeflate_crc32(0, ids_ + k * block_, size_t(len) * 4) != crcs_[size_t(k)]) return false;
+  checked_[size_t(k)] = 1;
+  return true;
+}
+
 std::vector<int64_t> MappedRows::missing(const int64_t* a, const int64_t* b, size_t m) const {
   if (!ids_) throw std::logic_error("MappedRows: read after close");
   std::vector<int64_t> bad;
   for (size_t i = 0; i < m; ++i) {
     if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("MappedRows: row out of range");
     if (b[i] == a[i]) continue;
-    for (int64_t k = a[i] / block_; k <= (b[i] - 1) / block_; ++k) {
-      if (checked_[size_t(k)]) continue;
-      const int64_t len = std::min(block_, n_ - k * block_);
-      if (libdeflate_crc32(0, ids_ + k * block_, size_t(len) * 4) == crcs_[size_t(k)])
-        checked_[size_t(k)] = 1;
-      else
-        bad.push_back(k);
-    }
+    for (int64_t k = a[i] / block_; k <= (b[i] - 1) / block_; ++k)
+      if (!check_block(k)) bad.push_back(k);
   }
   std::sort(bad.begin(), bad.end());
   bad.erase(std::unique(bad.begin(), bad.end()), bad.end());
@@ -327,12 +329,8 @@ int64_t MappedRows::check_and_mark(const int64_t* a, const int64_t* b, size_t m,
   for (size_t i = 0; i < m; ++i) {
     if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("MappedRows: row out of range");
     if (b[i] == a[i]) continue;
-    for (int64_t k = a[i] / block_; k <= (b[i] - 1) / block_; ++k) {
-      if (checked_[size_t(k)]) continue;
-      const int64_t len = std::min(block_, n_ - k * block_);
-      if (libdeflate_crc32(0, ids_ + k * block_, size_t(len) * 4) != crcs_[size_t(k)]) return 1 + k;
-      checked_[size_t(k)] = 1;
-    }
+    for (int64_t k = a[i] / block_; k <= (b[i] - 1) / block_; ++k)
+      if (!check_block(k)) return 1 + k;
     const uint32_t* v = ids_ + a[i];
     const int64_t len = b[i] - a[i];
     uint32_t top = 0;                 // the largest id, checked once per row

@@ -142,6 +142,8 @@ class MappedRows : public RowOps<MappedRows> {
   int64_t n_, block_;
   std::vector<uint32_t> crcs_;
   mutable std::vector<uint8_t> checked_;   // per block; set by missing() (with the GIL held)
+  // Block k's ids against its CRC-32, once: true when it is (or was) found intact.
+  bool check_block(int64_t k) const;
   void* map_ = nullptr;
   size_t map_len_ = 0;
   const uint32_t* ids_ = nullptr;
