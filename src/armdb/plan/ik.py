@@ -79,7 +79,7 @@ def yaw_planar_geometry(robot, tol: float = 1e-9) -> YawPlanarGeometry | None:
 def _yaw_planar_geometry(robot, tol):
     if robot.dof != 5:
         return None
-    F = robot.fk(np.zeros(robot.dof))
+    F = robot.chain.fk(np.zeros((1, robot.dof)))[0]     # the core's: numpy's first fk costs a fresh process 0.5 ms
     pts = [F[i + 1][:3, 3] for i in range(5)]
     axes = [F[i + 1][:3, :3] @ robot.joint_axes[i] for i in range(5)]
     tcp = (F[5] @ robot.tool)[:3, 3]
