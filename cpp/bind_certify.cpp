@@ -295,8 +295,9 @@ void bind_certify(py::module_& m) {
     py::dict r;
     r["fcl_indep"] = d.fcl_indep, r["fcl_libccd"] = d.fcl_libccd, r["gap_indep"] = d.gap_indep;
     r["gap_libccd"] = d.gap_libccd, r["cheap"] = d.cheap, r["lower"] = d.lower, r["upper"] = d.upper;
+    r["gap_gjk"] = d.gap_gjk;
     return r;
   }, "Two posed primitives: FCL's distances (fcl_indep, fcl_libccd), the separating gaps along each solver's "
-     "witness direction (gap_*), the level-1 bound (cheap), the certified bound (lower) and the distance between "
-     "two points of the solids found (upper).");
+     "witness direction (gap_indep, gap_libccd) and along armdb's GJK's (gap_gjk), the level-1 bound (cheap), "
+     "the certified bound (lower) and the distance between two points of the solids found (upper).");
 }

@@ -388,7 +388,11 @@ PairDistance pair_distance(int ka, const Isometry3d& Ta, const Vector3d& sa, int
   out.cheap = lower;
   out.gap_indep = witness_gap(a, b, fcl::GST_INDEP, out.fcl_indep, out.upper);
   out.gap_libccd = witness_gap(a, b, fcl::GST_LIBCCD, out.fcl_libccd, out.upper);
-  out.lower = exact ? lower : std::max({lower, out.gap_indep, out.gap_libccd});
+  bool overlap;
+  double gd = kInf;
+  out.gap_gjk = gjk_gap(a, b, overlap, &gd);
+  out.upper = std::min(out.upper, gd);
+  out.lower = exact ? lower : std::max({lower, out.gap_gjk, out.gap_indep, out.gap_libccd});
   return out;
 }
 
@@ -573,6 +577,19 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
   // each GJK solver's witness direction is off by centimetres in some poses; the better of
   // the two came within 35 um of coal's distance in 17,000 random pairs
   double dist = 0.0;
+  if (wanted(l) && !pr.hull && a.kind != MESH && b.kind != MESH) {
+    // two primitives: armdb's GJK on their supports first; a gap within kHullTight of its
+    // distance (two points of the solids) is final, and FCL is not asked
+    bool overlap;
+    double gd = kInf;
+    const double g = gjk_gap(a, b, overlap, &gd);
+    d = std::max(d, g);
+    upper = std::min(upper, gd);
+    if (!overlap && d >= gd - kHullTight) {
+      final = true;
+      return d;
+    }
+  }
   if (wanted(l)) {
     d = std::max(d, witness_gap(a, b, fcl::GST_INDEP, dist, upper));
     // two of the arm's own meshes: FCL's distance of their triangles (no GJK) bounds them
@@ -827,7 +844,9 @@ struct CertRun {
     nd.bnd[p] = have ? std::max(nd.bnd[p], d) : d;
     nd.stamp[p] = nd.gen;
     nd.level[p] = uint8_t(level);
-    nd.final[p] = fin;
+    // two points of the solids closer than the pair's clearance: this configuration fails
+    // whatever a higher level bounds (the next, GJK_LIBCCD's, is the slowest call here)
+    nd.final[p] = fin || upper < C.pairs[p].clear;
     if (C.pairs[p].kind == PAIR_OBSTACLE) {
       R.seen = std::min(R.seen, upper);
       if (hull_upper < R.seen_hull) {

@@ -99,7 +99,8 @@ struct Certifier {
   double clearance(const double* q, std::vector<Eigen::Isometry3d>& F, std::vector<Eigen::Isometry3d>& P) const;
   // Lower bound of pair p's distance at the world geometry poses P: level 1 (cheap: centre
   // and face directions, capsules; exact with a sphere), then GJK_INDEP's witness direction,
-  // then GJK_LIBCCD's (levels 2 and 3; final). A pair with a mesh that has a convex hull
+  // then GJK_LIBCCD's (levels 2 and 3; final; two primitives: armdb's GJK first at level 2,
+  // final where its gap is within kHullTight of its distance). A pair with a mesh that has a convex hull
   // takes each mesh as its outer polytope (Mesh::outer, a few dozen vertices holding the
   // hull; the hull where it has none) at level 1 and in armdb's GJK at level 2, its hulls at
   // level 3: GJK between the hulls (a hull holds its mesh, so the gap bounds the mesh too),
@@ -175,6 +176,7 @@ void certify_tasks(const Certifier& c, const CertSettings& s, int64_t N, int thr
 struct PairDistance {
   double fcl_indep, fcl_libccd;      // FCL's distances, GJK solvers GST_INDEP and GST_LIBCCD
   double gap_indep, gap_libccd;      // separating gaps along each solver's witness direction
+  double gap_gjk;                    // the gap along armdb's GJK's closest direction
   double cheap, lower;               // level-1 bound; the best certified bound
   double upper;                      // the distance between two points of the solids found
 };

@@ -130,13 +130,17 @@ def test_no_point_moves_farther_than_its_motion_bound(arm, two_link, tree_arm, r
 
 
 def test_distance_lower_bounds_against_coal(rng):
-    """The certified bound never exceeds coal's distance and stays within 0.1 mm of it; FCL
-    0.7's own GJK distance (GST_INDEP) is reported for the record (it overestimates)."""
+    """The certified bound never exceeds coal's distance and stays within 0.1 mm of it; so
+    does the gap along armdb's GJK, and where that gap is within 10 um of a distance the
+    pair's points reach (the certifier then takes it as final, FCL not asked: nearly every
+    pair), it is within 10 um of coal's. FCL 0.7's own GJK distance (GST_INDEP) is
+    reported for the record (it overestimates)."""
     import coal
     from scipy.spatial.transform import Rotation
 
     from armdb import _core
     worst_fcl, worst_gap = 0.0, 0.0
+    separated = final = 0
     for _ in range(3000):
         k = rng.integers(0, 3, 2)
         s = [np.array([rng.uniform(0.005, 0.1), 0, 0]) if x == 0 else rng.uniform(0.002, 0.3, 3) if x == 1 else
@@ -154,10 +158,16 @@ def test_distance_lower_bounds_against_coal(rng):
             continue
         d = _core.pair_distance(int(k[0]), T[0], s[0], int(k[1]), T[1], s[1])
         assert want - 1e-4 <= d["lower"] <= want + 1e-7
+        assert d["gap_gjk"] <= want + 1e-7 and d["upper"] >= want - 2e-6     # coal: within ~1 um
+        separated += 1
+        if d["upper"] - d["gap_gjk"] <= 1e-5:
+            assert d["gap_gjk"] >= want - 1e-5
+            final += 1
         worst_gap = max(worst_gap, want - d["lower"])
         worst_fcl = max(worst_fcl, d["fcl_indep"] - want)
     print(f"FCL GST_INDEP overestimates by up to {worst_fcl * 1e3:.3f} mm; certified bound within "
           f"{worst_gap * 1e6:.1f} um below coal")
+    assert separated >= 2000 and final >= 0.99 * separated
 
 
 @pytest.mark.parametrize("margin", [0.0, 0.01])
@@ -189,6 +199,28 @@ def test_certified_edge_clearance_never_exceeds_the_oracle_minimum(robot, margin
             contact += oracle.polyline([qa[i], qb[i]], 0.05)[0].any()
     assert certified >= 30 and contact >= 3
     assert tight_near >= 0.9 * certified
+
+
+def test_an_edge_rejected_as_too_close_is_too_close_where_it_fails(robot):
+    """A configuration where certification fails with "too close" on an obstacle pair is
+    within the margin (0.1 mm of bound slack) by the oracle: the certifier rejects a motion
+    for a real approach, not for a loose bound (a pair is final once two of its points
+    come closer than the margin, or armdb's GJK's gap meets its distance)."""
+    rng = np.random.default_rng(11)
+    margin, checked = 0.01, 0
+    for _ in range(6):
+        obs = random_obstacles(rng, 5)
+        ch = Checker(robot, obs, margin=margin)
+        oracle = PinOracle(robot.urdf_path, obs)
+        qa = rng.uniform(robot.lower, robot.upper, (80, 5))
+        qb = np.clip(qa + rng.normal(0, np.radians(25), qa.shape), robot.lower, robot.upper)
+        c = ch.certify_edges(qa, qb)
+        bad = np.flatnonzero((c.status == 1) & (c.fail_kind == 0))
+        q = qa[bad] + c.fail_s[bad, None] * (qb[bad] - qa[bad])
+        _, clear = oracle.evaluate(q)
+        assert (clear <= margin + 1e-4).all(), clear.max()
+        checked += len(bad)
+    assert checked >= 30
 
 
 def test_collision_check_option_is_checked_like_the_others():
