@@ -845,7 +845,7 @@ struct CertRun {
     nd.stamp[p] = nd.gen;
     nd.level[p] = uint8_t(level);
     // two points of the solids closer than the pair's clearance: this configuration fails
-    // whatever a higher level bounds (the next, GJK_LIBCCD's, is the slowest call here)
+    // whatever a higher level bounds, so none is asked
     nd.final[p] = fin || upper < C.pairs[p].clear;
     if (C.pairs[p].kind == PAIR_OBSTACLE) {
       R.seen = std::min(R.seen, upper);

@@ -100,8 +100,8 @@ struct Certifier {
   // Lower bound of pair p's distance at the world geometry poses P: level 1 (cheap: centre
   // and face directions, capsules; exact with a sphere), then GJK_INDEP's witness direction,
   // then GJK_LIBCCD's (levels 2 and 3; final; two primitives: armdb's GJK first at level 2,
-  // final where its gap is within kHullTight of its distance). A pair with a mesh that has a convex hull
-  // takes each mesh as its outer polytope (Mesh::outer, a few dozen vertices holding the
+  // final where its gap is within kHullTight of its distance). A pair with a mesh that has
+  // a convex hull takes each mesh as its outer polytope (Mesh::outer, a few dozen vertices holding the
   // hull; the hull where it has none) at level 1 and in armdb's GJK at level 2, its hulls at
   // level 3: GJK between the hulls (a hull holds its mesh, so the gap bounds the mesh too),
   // armdb's GJK on the supports and where it is not tight FCL's GJK_LIBCCD (final for an
