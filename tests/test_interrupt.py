@@ -146,9 +146,10 @@ def test_interrupt_while_a_task_runs(tmp_path, sig):
 
 @pytest.mark.slow
 def test_interrupt_cancels_real_work(tmp_path):
-    """No pause: a step-10 task (seconds of C++ work) stops at its next poll."""
+    """No pause: a step-10 task of the full layout (seconds of C++ work; the q1-slice
+    layout's tasks can end before the signal lands) stops at its next poll."""
     out = tmp_path / "r.h5"
-    b = Build(out, step=10, voxel=20)
+    b = Build(out, "--layout", "full", step=10, voxel=20)
     b.wait_for("trace: task 0 start")
     code, err, _ = b.interrupt(signal.SIGINT)
     _check_message(code, err, signal.SIGINT, "nothing was kept (an in-memory build")
