@@ -192,20 +192,33 @@ void RowOps<S>::gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* o
   });
 }
 
+namespace {
+
+// One row's ids v[0..len) marked into out, span bytes an id; false (out partly set) when
+// an id is n_ids or more. With span 1 the largest id is checked first, so that the marking
+// loop has no branch.
+bool mark_run(const uint32_t* v, int64_t len, uint8_t* out, uint64_t n_ids, int64_t span) {
+  if (span == 1) {
+    uint32_t top = 0;
+    for (int64_t j = 0; j < len; ++j) top = std::max(top, v[j]);
+    if (len > 0 && top >= n_ids) return false;
+    for (int64_t j = 0; j < len; ++j) out[v[j]] = 1;
+    return true;
+  }
+  for (int64_t j = 0; j < len; ++j) {
+    if (v[j] >= n_ids) return false;
+    std::memset(out + int64_t(v[j]) * span, 1, size_t(span));
+  }
+  return true;
+}
+
+}  // namespace
+
 template <class S>
 bool RowOps<S>::mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out, int64_t span) const {
   if (span <= 0) throw std::invalid_argument("mark: span must be positive");
   const uint64_t n_ids = uint64_t(n_out / span);
-  return self().each_run(a, b, m, [&](const uint32_t* v, int64_t len) {
-    for (int64_t j = 0; j < len; ++j) {
-      if (v[j] >= n_ids) return false;
-      if (span == 1)
-        out[v[j]] = 1;
-      else
-        std::memset(out + int64_t(v[j]) * span, 1, size_t(span));
-    }
-    return true;
-  });
+  return self().each_run(a, b, m, [&](const uint32_t* v, int64_t len) { return mark_run(v, len, out, n_ids, span); });
 }
 
 template <class S>
@@ -325,25 +338,13 @@ int64_t MappedRows::check_and_mark(const int64_t* a, const int64_t* b, size_t m,
                                    int64_t span) const {
   if (!ids_) throw std::logic_error("MappedRows: read after close");
   if (span <= 0) throw std::invalid_argument("mark: span must be positive");
-  const uint32_t n_ids = uint32_t(std::min<int64_t>(n_out / span, UINT32_MAX));
+  const uint64_t n_ids = uint64_t(n_out / span);
   for (size_t i = 0; i < m; ++i) {
     if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("MappedRows: row out of range");
     if (b[i] == a[i]) continue;
     for (int64_t k = a[i] / block_; k <= (b[i] - 1) / block_; ++k)
       if (!check_block(k)) return 1 + k;
-    const uint32_t* v = ids_ + a[i];
-    const int64_t len = b[i] - a[i];
-    uint32_t top = 0;                 // the largest id, checked once per row
-    if (span == 1) {
-      for (int64_t j = 0; j < len; ++j) top = std::max(top, v[j]);
-      if (top >= n_ids) return -1;
-      for (int64_t j = 0; j < len; ++j) out[v[j]] = 1;
-    } else {
-      for (int64_t j = 0; j < len; ++j) {
-        if (v[j] >= n_ids) return -1;
-        std::memset(out + int64_t(v[j]) * span, 1, size_t(span));
-      }
-    }
+    if (!mark_run(ids_ + a[i], b[i] - a[i], out, n_ids, span)) return -1;
   }
   return 0;
 }
