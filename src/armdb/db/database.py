@@ -16,7 +16,7 @@ from ..grid import VOXEL_ORDERS, JointGrid, VoxelGrid
 from ..cspace.cspace import CSpace
 from ..model.robot import load_robot
 from .live import MAX_CONFIGS, LiveExtraction
-from .store import CHUNK, CRC_ATTR, CRC_NAME, READABLE_FORMATS, bad_block, bad_id, block_crcs, check_heaps
+from .store import CHUNK, CRC_ATTR, CRC_NAME, READABLE_FORMATS, bad_block, bad_id, bad_mark, block_crcs, check_heaps
 from .symmetry import scqd_q1_invariant, turn_about_j1
 from .tasks import LAYOUTS, Layout
 
@@ -420,8 +420,7 @@ class Database:
             layer, block = _core.mark_mapped(self._chunks["layer45"], self._chunks["layer23"], self.indptr["layer45"],
                                              self.indptr["layer23"], vox, blocked, span)
             if layer >= 0:
-                name = ("layer45", "layer23")[layer]
-                raise _err(self.path, bad_block(name, block) if block >= 0 else bad_id(name))
+                raise _err(self.path, bad_mark(layer, block))
             return blocked
         self._mark("layer45", vox, blocked, 1)
         self._mark("layer23", vox, blocked, span)
@@ -503,8 +502,7 @@ class Database:
             *_primitive_arrays(shapes), vg.core, self.scqd, self._chunks["layer45"], self._chunks["layer23"],
             self.indptr["layer45"], self.indptr["layer23"], int(np.prod(self.grid.shape[3:])))
         if layer >= 0:
-            name = ("layer45", "layer23")[layer]
-            raise _err(self.path, bad_block(name, block) if block >= 0 else bad_id(name))
+            raise _err(self.path, bad_mark(layer, block))
         return CSpace(self.grid, blocked, self.scqd, vg, vox, {"voxelize": tv, "read": tr, "combine": tc})
 
 

@@ -219,6 +219,13 @@ def bad_id(layer: str) -> str:
     return f"damaged ({layer}/ids: an id beyond the joint grid)"
 
 
+def bad_mark(layer: int, block: int) -> str:
+    """What a reader says of the core's marking failure (layer 0: layer45, 1: layer23; the
+    block that fails its CRC-32, or -1: an id beyond the joint grid)."""
+    name = ("layer45", "layer23")[layer]
+    return bad_block(name, block) if block >= 0 else bad_id(name)
+
+
 def check_heaps(path: Path) -> str | None:
     """None if the file's recorded global heap collections are well formed (or it records
     none: written by an older armdb or another program); otherwise what is wrong."""
