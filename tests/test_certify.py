@@ -170,6 +170,15 @@ def test_distance_lower_bounds_against_coal(rng):
     assert separated >= 2000 and final >= 0.99 * separated
 
 
+def _random_edges(robot, rng, margin, n):
+    """Five random obstacles, their checker (with the margin) and oracle, and n random edges
+    of about 25 deg a joint: (checker, oracle, qa, qb)."""
+    obs = random_obstacles(rng, 5)
+    qa = rng.uniform(robot.lower, robot.upper, (n, 5))
+    qb = np.clip(qa + rng.normal(0, np.radians(25), qa.shape), robot.lower, robot.upper)
+    return Checker(robot, obs, margin=margin), PinOracle(robot.urdf_path, obs), qa, qb
+
+
 @pytest.mark.parametrize("margin", [0.0, 0.01])
 def test_certified_edge_clearance_never_exceeds_the_oracle_minimum(robot, margin):
     """Random edges among random obstacles: a certified edge's clearance bound is at least
@@ -178,11 +187,7 @@ def test_certified_edge_clearance_never_exceeds_the_oracle_minimum(robot, margin
     rng = np.random.default_rng(7)
     certified = contact = tight_near = 0
     for _ in range(8):
-        obs = random_obstacles(rng, 5)
-        ch = Checker(robot, obs, margin=margin)
-        oracle = PinOracle(robot.urdf_path, obs)
-        qa = rng.uniform(robot.lower, robot.upper, (60, 5))
-        qb = np.clip(qa + rng.normal(0, np.radians(25), qa.shape), robot.lower, robot.upper)
+        ch, oracle, qa, qb = _random_edges(robot, rng, margin, 60)
         keep = ~(ch.collides(qa) | ch.collides(qb))
         qa, qb = qa[keep], qb[keep]
         loose = ch.certify_edges(qa, qb)
@@ -209,11 +214,7 @@ def test_an_edge_rejected_as_too_close_is_too_close_where_it_fails(robot):
     rng = np.random.default_rng(11)
     margin, checked = 0.01, 0
     for _ in range(6):
-        obs = random_obstacles(rng, 5)
-        ch = Checker(robot, obs, margin=margin)
-        oracle = PinOracle(robot.urdf_path, obs)
-        qa = rng.uniform(robot.lower, robot.upper, (80, 5))
-        qb = np.clip(qa + rng.normal(0, np.radians(25), qa.shape), robot.lower, robot.upper)
+        ch, oracle, qa, qb = _random_edges(robot, rng, margin, 80)
         c = ch.certify_edges(qa, qb)
         bad = np.flatnonzero((c.status == 1) & (c.fail_kind == 0))
         q = qa[bad] + c.fail_s[bad, None] * (qb[bad] - qa[bad])

@@ -197,12 +197,10 @@ def endpoint_checks(checker, max_step_rad: float):
     return _Callbacks(checker, max_step_rad)
 
 
-
 def count_checks(checker, checks) -> None:
     """Add the configurations the core's checks evaluated to the checker's count."""
     if isinstance(checks, _core.EndpointChecks):
         checker.n_checks += int(checks.n_checks)
-
 
 
 def snap(grid, blocked, checker, q, max_step_rad: float, tries: int = SNAP_TRIES):
