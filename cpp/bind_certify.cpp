@@ -60,7 +60,8 @@ py::dict edges(const Certifier& c, Arr<double> qa, Arr<double> qb, double tight,
     py::gil_scoped_release nogil;
     const double *A = qa.data(), *B = qb.data();
     // a thread costs tens of microseconds to start, as much as a few edges
-    certify_tasks(c, s, E, threads, 16, [&](int64_t i, CertScratch& w) { res[i] = c.edge(A + i * n, B + i * n, s, w); });
+    certify_tasks(c, s, E, threads, kEdgesPerThread,
+                  [&](int64_t i, CertScratch& w) { res[i] = c.edge(A + i * n, B + i * n, s, w); }, edge_run(E));
   }
   py::array_t<int8_t> status(E), kind(E);
   py::array_t<double> fail_s(E), clear(E), seen(E);
@@ -160,9 +161,10 @@ py::tuple check_grid_path(const Certifier& c, const PyChain& pc, const JointGrid
         if (todo[e]) ev.push_back(e);
       std::vector<CertResult> res(ev.size());
       const CertSettings s;
-      certify_tasks(c, s, int64_t(ev.size()), threads, 16, [&](int64_t i, CertScratch& w) {
+      const int64_t N = int64_t(ev.size());
+      certify_tasks(c, s, N, threads, kEdgesPerThread, [&](int64_t i, CertScratch& w) {
         res[size_t(i)] = c.edge(qs + size_t(ev[size_t(i)]) * n, qs + size_t(ev[size_t(i)] + 1) * n, s, w);
-      });
+      }, edge_run(N));
       std::vector<uint8_t> touched(M, 0), ends(M, 0);
       for (size_t i = 0; i < ev.size(); ++i) {
         const int64_t e = ev[i];

@@ -792,6 +792,8 @@ CertScratch::CertScratch(const Certifier& c, int depth)
   w.assign(n_joints_, 0.0);
 }
 
+void CertScratch::forget() { ends_valid = false; }
+
 void CertScratch::make(CertNode& nd) const {
   nd.q.assign(size_t(n_joints_), 0.0);
   nd.P.resize(n_geoms_);
@@ -828,10 +830,26 @@ struct CertRun {
       std::fill(nd.stamp.begin(), nd.stamp.end(), 0);
       nd.gen = 1;
     }
+    nd.seen = nd.seen_hull = kInf;
+    nd.hull_p = -1;
     path.eval(s, nd.q.data());
     C.chain.fk(nd.q.data(), W.F.data());
     for (size_t g = 0; g < nd.P.size(); ++g) nd.P[g] = W.F[C.chain.geoms[g].body] * C.chain.geoms[g].pose;
     ++R.evals;
+  }
+
+  // An end evaluated by an earlier edge, at the same configuration: its bounds hold as they
+  // are; what it saw there is this edge's too.
+  void reuse(CertNode& nd, double s) {
+    nd.s = s;
+    nd.failed = false;
+    R.seen = std::min(R.seen, nd.seen);
+    if (nd.seen_hull < R.seen_hull) {
+      R.seen_hull = nd.seen_hull;
+      hull_s = s;
+      hull_span = span_of(path);
+      hull_p = nd.hull_p;
+    }
   }
 
   double get(CertNode& nd, int p, int level) {
@@ -849,6 +867,8 @@ struct CertRun {
     nd.final[p] = fin || upper < C.pairs[p].clear;
     if (C.pairs[p].kind == PAIR_OBSTACLE) {
       R.seen = std::min(R.seen, upper);
+      nd.seen = std::min(nd.seen, upper);
+      if (hull_upper < nd.seen_hull) nd.seen_hull = hull_upper, nd.hull_p = p;
       if (hull_upper < R.seen_hull) {
         R.seen_hull = hull_upper;
         hull_s = nd.s;
@@ -963,8 +983,20 @@ CertResult Certifier::edge(const double* qa, const double* qb, const CertSetting
   const EdgePath path{qa, qb, chain.n};
   CertRun<EdgePath> run{*this, s, path, w, r, false};
   CertNode &a = w.node(0), &b = w.node(1);
-  run.eval(a, 0.0);
-  run.eval(b, 1.0);
+  // an end of the scratch's last edge again (a path's next edge, the next edge from the
+  // same start): its bounds are kept, not computed anew
+  const int n = chain.n;
+  auto at = [n](const CertNode& nd, const double* q) { return std::equal(q, q + n, nd.q.data()); };
+  bool ra = false, rb = false;
+  if (w.ends_valid && w.ends_tol == s.tol) {
+    if (!at(a, qa) && at(b, qa)) std::swap(a, b);
+    ra = at(a, qa);
+    rb = at(b, qb);
+  }
+  ra ? run.reuse(a, 0.0) : run.eval(a, 0.0);
+  rb ? run.reuse(b, 1.0) : run.eval(b, 1.0);
+  w.ends_valid = true;
+  w.ends_tol = s.tol;
   run.interval(a, b, w.all.data(), int(w.all.size()), 0);
   if (r.status == CERT_OK) run.closest_where_hulls_were();
   return r;
@@ -975,6 +1007,7 @@ CertResult Certifier::spline(const SplineData& sp, int first, int last, const Ce
   CertResult r;
   SplinePath path(sp);
   CertRun<SplinePath> run{*this, s, path, w, r, true};
+  w.ends_valid = false;     // nodes 0 and 1 are the spans' ends now
   CertNode *a = &w.node(0), *b = &w.node(1);
   bool have_a = false;
   for (int k = std::max(first, sp.p); k < std::min(last, sp.n_ctrl); ++k) {
@@ -1015,21 +1048,30 @@ void Certifier::release(std::unique_ptr<CertScratch> w) const {
 }
 
 void certify_tasks(const Certifier& c, const CertSettings& s, int64_t N, int threads, int64_t per_thread,
-                   const std::function<void(int64_t, CertScratch&)>& f) {
+                   const std::function<void(int64_t, CertScratch&)>& f, int64_t run) {
   int T = threads > 0 ? threads : hardware_threads();
   T = int(std::min<int64_t>(T, (N + per_thread - 1) / std::max<int64_t>(per_thread, 1)));
+  run = std::max<int64_t>(run, 1);
+  // a run's tasks on one scratch, forgotten at the run's start: the same results and counts
+  // on any number of threads
+  auto runs = [&](CertScratch& w, std::atomic<int64_t>& next) {
+    for (int64_t i0; (i0 = next.fetch_add(run)) < N;) {
+      w.forget();
+      for (int64_t i = i0; i < std::min(N, i0 + run); ++i) f(i, w);
+    }
+  };
+  std::atomic<int64_t> next{0};
   if (T <= 1) {
     auto w = c.acquire(s.max_depth);
-    for (int64_t i = 0; i < N; ++i) f(i, *w);
+    runs(*w, next);
     c.release(std::move(w));
     return;
   }
-  std::atomic<int64_t> next{0};
   std::vector<std::thread> pool;
   for (int t = 0; t < T; ++t)
     pool.emplace_back([&] {
       auto w = c.acquire(s.max_depth);
-      for (int64_t i; (i = next.fetch_add(1)) < N;) f(i, *w);
+      runs(*w, next);
       c.release(std::move(w));
     });
   for (auto& th : pool) th.join();

@@ -18,6 +18,7 @@
 // distance is computed analytically); the full level takes FCL's witness points for v.
 // Only uncovered pairs are refined, and only uncovered intervals bisected.
 #pragma once
+#include <algorithm>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -138,6 +139,9 @@ struct CertNode {
   std::vector<uint32_t> stamp;   // bnd[p] is valid when stamp[p] == gen
   std::vector<uint8_t> level;    // the bound level computed (Certifier::bound)
   std::vector<uint8_t> final;    // no higher level can do better
+  double seen = 0.0;             // the smallest obstacle pair's `upper` found here (CertResult::seen)
+  double seen_hull = 0.0;        // ... and hull distance, of pair hull_p (CertResult::seen_hull)
+  int hull_p = -1;
 };
 
 // Work buffers of one thread: reused by every edge and span it certifies. A node's and a
@@ -149,6 +153,13 @@ struct CertScratch {
   std::vector<int> all;
   std::vector<Eigen::Isometry3d> F, P;
   std::vector<double> w;
+  // nodes 0 and 1 hold the ends of the last edge certified with this scratch (bounds at
+  // distance tolerance ends_tol): Certifier::edge takes an end it meets again from them.
+  // forget() drops them (certify_tasks, at each run's start: a call's results and counts
+  // depend on its own edges alone).
+  bool ends_valid = false;
+  double ends_tol = 0.0;
+  void forget();
   CertScratch(const Certifier& c, int depth);
   CertNode& node(size_t i) {
     CertNode& nd = nodes[i];
@@ -168,9 +179,16 @@ struct CertScratch {
 };
 
 // Run f(i, scratch) for i in [0, N) on up to `threads` threads (0 = all cores), one
-// scratch per thread, at least `per_thread` tasks per thread started.
+// scratch per thread, at least `per_thread` tasks per thread started, in runs of `run`
+// consecutive tasks, each on one scratch that forgets (CertScratch::forget) at its start.
 void certify_tasks(const Certifier& c, const CertSettings& s, int64_t N, int threads, int64_t per_thread,
-                   const std::function<void(int64_t, CertScratch&)>& f);
+                   const std::function<void(int64_t, CertScratch&)>& f, int64_t run = 1);
+
+// The runs of a batch of E edges (certify_tasks): all of them up to kEdgesPerThread (one
+// thread certifies those), else runs of kEdgeRun: a run's edges share their ends
+// (Certifier::edge), and runs balance edges whose costs differ a hundredfold.
+constexpr int64_t kEdgesPerThread = 16, kEdgeRun = 8;
+inline int64_t edge_run(int64_t E) { return E <= kEdgesPerThread ? std::max<int64_t>(E, 1) : kEdgeRun; }
 
 // Distances of two posed primitives, for tests: FCL's and the certified bounds.
 struct PairDistance {

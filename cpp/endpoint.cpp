@@ -54,6 +54,7 @@ void CoreChecks::edges_collide(const double* q, const double* targets, int m, ui
   for (int k = 0; k < m; ++k) {
     const double* b = targets + size_t(k) * n;
     if (cert_) {
+      if (k % edge_run(m) == 0) w_->forget();     // the runs a certify_edges call of these m edges makes
       const CertResult r = cert_->edge(q, b, CertSettings(), *w_);
       n_checks += r.evals;
       out[k] = r.status != CERT_OK;

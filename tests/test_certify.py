@@ -224,6 +224,42 @@ def test_an_edge_rejected_as_too_close_is_too_close_where_it_fails(robot):
     assert checked >= 30
 
 
+def test_a_path_certified_in_one_call_keeps_the_verdicts_of_its_edges_alone(robot):
+    """One call's consecutive edges share their ends (the core keeps an edge's ends for the
+    next, in runs of 8 edges in a batch of more than 16): random polylines among random
+    obstacles, certified in one call and edge by edge, give the same verdicts in fewer
+    evaluations, the same certificates and counts on one thread and on two, and a kept end's
+    clearance is still at most the oracle's minimum; an end too close fails both edges that
+    meet there, at that end; a call's results do not depend on the calls before it."""
+    rng = np.random.default_rng(5)
+    certified = shared_fail = 0
+    for _ in range(6):
+        ch, oracle, qa, _ = _random_edges(robot, rng, 0.01, 1)
+        steps = rng.normal(0, np.radians(12), (40, 5))
+        qs = np.clip(qa[0] + np.cumsum(steps, axis=0), robot.lower, robot.upper)
+        a, b = qs[:-1], qs[1:]
+        alone = [ch.certify_edges(a[i:i + 1], b[i:i + 1]) for i in range(len(a))]
+        ch.threads = 1
+        one = ch.certify_edges(a, b)
+        ch.threads = 2
+        two = ch.certify_edges(a, b)
+        again = ch.certify_edges(a[:1], b[:1])
+        np.testing.assert_array_equal(one.ok, [c.ok[0] for c in alone])
+        for f in ("ok", "status", "fail_s", "clearance", "seen", "evals"):
+            np.testing.assert_array_equal(getattr(one, f), getattr(two, f))
+        np.testing.assert_array_equal(again.evals, alone[0].evals)
+        shared = len(a) - 1 - (len(a) - 1) // 8            # the ends two edges of a run share
+        assert one.evals.sum() <= sum(int(c.evals[0]) for c in alone) - shared // 2
+        for i in np.flatnonzero(one.ok)[:6]:
+            _, clear = oracle.polyline([a[i], b[i]], 0.05)
+            assert 0.01 - 1e-9 <= one.clearance[i] <= clear.min() + 1e-9 and one.clearance[i] <= one.seen[i]
+            certified += 1
+        for i in np.flatnonzero((one.status[:-1] == 1) & (one.fail_s[:-1] == 1.0)):
+            assert one.status[i + 1] == 1 and one.fail_s[i + 1] == 0.0
+            shared_fail += 1
+    assert certified >= 10 and shared_fail >= 1
+
+
 def test_collision_check_option_is_checked_like_the_others():
     from armdb.errors import SceneError
     from armdb.settings import check_option, resolve_options

@@ -190,8 +190,9 @@ def test_validation_takes_the_end_segments_certified_in_step1(robot, which):
     """Given the certificates Step 1 made of the segments between the exact ends and their
     grid points, validation certifies the rest alone: the same verdicts and grid edge
     certificates as without them, the given ones at the end segments, and fewer
-    evaluations by exactly those segments' (their certification alone) and the two exact
-    ends' self-contact tests."""
+    evaluations by exactly those segments' (their certification alone, but for the grid
+    end each shares with the next edge: one call certifies a path's edges, and an end two
+    edges share is evaluated once) and the two exact ends' self-contact tests."""
     from armdb.cspace.exact import Checker
     from armdb.plan.validate import LazyConstraints, assemble, check_grid_path
     from armdb.scene import Obstacle
@@ -225,8 +226,8 @@ def test_validation_takes_the_end_segments_certified_in_step1(robot, which):
         else:
             np.testing.assert_array_equal(c_given[:, col], given[k])
             one = ch.certify_edges(qs[[0]], qs[[1]]) if k == 0 else ch.certify_edges(qs[[-2]], qs[[-1]])
-            saved += int(one.evals[0]) + 1      # its certification, and the exact end's self-contact test
-    assert n_all - n_given == saved > 2
+            saved += int(one.evals[0]) - 1 + 1  # its certification but the shared end, the exact end's self test
+    assert n_all - n_given == saved >= 2
 
 
 class _Methods:

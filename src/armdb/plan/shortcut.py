@@ -274,12 +274,14 @@ def _move_vertices(edges: _Edges, P, C, L, ks) -> np.ndarray:
         s = good[(rank == depth) & ~moved[owner[good]]]
         if not len(s):
             break
-        ok, c = edges(np.concatenate([a[s], v[s]]), np.concatenate([v[s], b[s]]))
-        ok = ok[:len(s)] & ok[len(s):]
+        # a -> v, v -> b, interleaved: each pair of edges shares its end v (the certifier keeps it)
+        ok, c = edges(np.stack([a[s], v[s]], axis=1).reshape(-1, a.shape[1]),
+                      np.stack([v[s], b[s]], axis=1).reshape(-1, a.shape[1]))
+        ok = ok[0::2] & ok[1::2]
         for t in np.flatnonzero(ok):
             st, k = s[t], ks[owner[s[t]]]
             P[k], L[k - 1], L[k] = v[st], lt[0, st], lt[1, st]
-            C[:, k - 1], C[:, k] = c[:, t], c[:, len(s) + t]
+            C[:, k - 1], C[:, k] = c[:, 2 * t], c[:, 2 * t + 1]
         moved[owner[s[ok]]] = True
     return moved
 
