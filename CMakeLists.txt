@@ -34,6 +34,7 @@ pybind11_add_module(_core
   cpp/bind_certify.cpp
   cpp/bind_endpoint.cpp
   cpp/certify.cpp
+  cpp/shortcut.cpp
   cpp/endpoint.cpp
   cpp/kinematics.cpp
   cpp/geometry.cpp

@@ -8,6 +8,7 @@
 #include "bind_common.h"
 #include "builder.h"
 #include "certify.h"
+#include "shortcut.h"
 
 using namespace armdb;
 using namespace armdb::pyb;
@@ -228,6 +229,53 @@ py::dict spline(const Certifier& c, Arr<double> knots, Arr<double> ctrl, double 
   return d;
 }
 
+// plan/shortcut.py's passes 1-4 in one call (shortcut.h).
+py::dict shortcut(const Certifier& c, Arr<double> P, Arr<double> certs, Arr<double> L, double l_goal, Arr<double> lo,
+                  Arr<double> hi, double tcp_step, double split, double tcp_per_rad, double same_tol,
+                  std::vector<double> cut_steps, double cut_min_gain, std::vector<double> relax_steps,
+                  double relax_min_gain, int relax_rounds, double jac_eps, double jac_rcond, int threads) {
+  const int n = c.chain.n;
+  need(P.ndim() == 2 && P.shape(1) == n && P.shape(0) >= 2, "P must have shape (M >= 2, dof)");
+  const py::ssize_t E = P.shape(0) - 1;
+  need(certs.ndim() == 2 && certs.shape(0) == 2 && certs.shape(1) == E, "certs must have shape (2, M - 1)");
+  need(L.ndim() == 1 && L.shape(0) == E, "L must have shape (M - 1,)");
+  need(lo.ndim() == 1 && lo.shape(0) == n && hi.ndim() == 1 && hi.shape(0) == n, "lo, hi must be (dof,)");
+  need(tcp_step > 0 && split >= 0 && relax_rounds >= 0 && jac_eps > 0, "tcp_step, jac_eps > 0; split, relax_rounds >= 0");
+  for (double f : cut_steps) need(f > 0 && f <= 0.5, "cut steps must be in (0, 1/2]");
+  ShortcutParams prm;
+  prm.tcp_step = tcp_step, prm.split = split, prm.tcp_per_rad = tcp_per_rad, prm.same_tol = same_tol;
+  prm.cut_steps = std::move(cut_steps), prm.cut_min_gain = cut_min_gain;
+  prm.relax_steps = std::move(relax_steps), prm.relax_min_gain = relax_min_gain, prm.relax_rounds = relax_rounds;
+  prm.jac_eps = jac_eps, prm.jac_rcond = jac_rcond, prm.threads = threads;
+  const std::vector<double> p(P.data(), P.data() + P.size()), cl(certs.data(), certs.data() + E),
+      se(certs.data() + E, certs.data() + 2 * E), l(L.data(), L.data() + E);
+  ShortcutResult r;
+  {
+    py::gil_scoped_release nogil;
+    r = shortcut_passes(c, p, cl, se, l, l_goal, lo.data(), hi.data(), prm);
+  }
+  const py::ssize_t M = py::ssize_t(r.P.size()) / n, E2 = M - 1;
+  py::array_t<double> P2({M, py::ssize_t(n)}), C2({py::ssize_t(2), E2}), L2(E2);
+  std::copy(r.P.begin(), r.P.end(), P2.mutable_data());
+  std::copy(r.clear.begin(), r.clear.end(), C2.mutable_data());
+  std::copy(r.seen.begin(), r.seen.end(), C2.mutable_data() + E2);
+  std::copy(r.L.begin(), r.L.end(), L2.mutable_data());
+  py::list pieces;
+  for (const auto& pc : r.pieces) {
+    const py::ssize_t k = py::ssize_t(pc.clearance.size());
+    py::array_t<double> qa(n), qb(n), cc({py::ssize_t(2), k});
+    std::copy(pc.qa.begin(), pc.qa.end(), qa.mutable_data());
+    std::copy(pc.qb.begin(), pc.qb.end(), qb.mutable_data());
+    std::copy(pc.clearance.begin(), pc.clearance.end(), cc.mutable_data());
+    std::copy(pc.seen.begin(), pc.seen.end(), cc.mutable_data() + k);
+    pieces.append(py::make_tuple(qa, qb, cc));
+  }
+  py::dict d;
+  d["P"] = P2, d["certs"] = C2, d["L"] = L2, d["cuts"] = r.cuts, d["moves"] = r.moves;
+  d["n_edges"] = r.n_edges, d["evals"] = r.evals, d["pieces"] = pieces;
+  return d;
+}
+
 }  // namespace
 
 void bind_certify(py::module_& m) {
@@ -285,6 +333,13 @@ void bind_certify(py::module_& m) {
            "Certify the straight edges qa[i] -> qb[i]: dict of arrays status (0 certified, 1 too close, 2 grazing, "
            "3 budget), fail_kind, fail_s, clearance (certified lower bound, obstacles; with tight > 0 within tight "
            "of min(seen, cap)), seen (the smallest arm-obstacle point distance found), evals.")
+      .def("shortcut", &shortcut, py::arg("P"), py::arg("certs"), py::arg("L"), py::arg("l_goal"), py::arg("lo"),
+           py::arg("hi"), py::arg("tcp_step"), py::arg("split"), py::arg("tcp_per_rad"), py::arg("same_tol"),
+           py::arg("cut_steps"), py::arg("cut_min_gain"), py::arg("relax_steps"), py::arg("relax_min_gain"),
+           py::arg("relax_rounds"), py::arg("jac_eps"), py::arg("jac_rcond"), py::arg("threads") = 0,
+           "plan/shortcut.py's passes 1-4 (greedy, corner cuts, relax, corner cuts) on the path P (M, dof) with "
+           "its edges' certificates (2, M-1) and TCP lengths (M-1,): dict P, certs, L, cuts, moves, n_edges "
+           "(edges certified), evals, pieces (greedy edges to the goal certified as pieces: (qa, qb, certs (2, k))).")
       .def("spline", &spline, py::arg("knots"), py::arg("ctrl"), py::arg("tight") = 0.0, py::arg("threads") = 0,
            py::arg("max_evals") = 100000,
            "Certify a quintic B-spline over u in [0, 1]: dict status, fail_kind, fail_u, fails (every failing "

@@ -133,24 +133,9 @@ void bind_kinematics(py::module_& m) {
         const double *A = qa.data(), *B = qb.data();
         {
           py::gil_scoped_release nogil;
-          std::vector<Isometry3d> F(pc.chain.bodies());
-          std::vector<double> d(n), q(n);
-          const Vector3d tool = pc.chain.tool.translation();
-          for (int64_t e = 0; e < E; ++e) {
-            for (int j = 0; j < n; ++j) d[j] = B[e * n + j] - A[e * n + j];
-            const double pieces = double(edge_pieces(A + e * n, B + e * n, n, step));
-            double len = 0.0;
-            Vector3d last;
-            for (int64_t k = 0; k <= int64_t(pieces); ++k) {
-              const double t = double(k) / pieces;
-              for (int j = 0; j < n; ++j) q[j] = A[e * n + j] + t * d[j];
-              pc.chain.fk(q.data(), F.data());
-              const Vector3d p = F[n] * tool;
-              if (k) len += (p - last).norm();
-              last = p;
-            }
-            o[e] = len;
-          }
+          std::vector<Isometry3d> F;
+          std::vector<double> q;
+          for (int64_t e = 0; e < E; ++e) o[e] = tcp_length(pc.chain, A + e * n, B + e * n, step, F, q);
         }
         return out;
       }, py::arg("qa"), py::arg("qb"), py::arg("step"),

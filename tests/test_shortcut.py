@@ -211,6 +211,53 @@ def test_shortcut_paths_against_the_oracle(robot, db20, family_files, planner):
     assert planned >= 3 and shorter >= planned - 1
 
 
+def test_core_passes_equal_the_numpy_reference(robot, db20, family_files):
+    """Passes 1-4 run in the core (cpp/shortcut.cpp); on the split's validated paths of the
+    paper scenes and 20 Table 6 scenes they give what the numpy passes they replaced give
+    (tests/shortcut_reference.py, run with the same checker): the same vertex count, cuts,
+    relax moves and pieces kept for re-densifying, the vertices and TCP lengths within 1e-9
+    (the Jacobian's pseudo-inverse is Eigen's SVD there, LAPACK's here), most bit for bit,
+    and the same configurations evaluated where they are."""
+    from armdb.experiments.compare import random_scene
+    from armdb.plan import shortcut as sc_mod
+    from shortcut_reference import passes
+    rng = np.random.default_rng(3)
+    scenes = [load_scene(f) for f in family_files] + [random_scene(robot, db20, rng, i)[0] for i in range(20)]
+    step, split = np.radians(1.0), np.radians(60.0)
+    compared = exact = 0
+    for scene in scenes:
+        try:
+            res = plan_path(robot, db20, scene, {"shortcut": False, "fallback": "none"})
+        except ArmdbError:
+            continue
+        P = res.waypoints_rad
+        if len(P) <= 2:
+            continue
+        ch = Checker(robot, scene.obstacles, margin=MARGIN)
+        C = _certs(ch, P)
+        edges = sc_mod._Edges(ch, step, split)
+        L = edges.tcp(P[:-1], P[1:])
+        l_goal = float(edges.tcp(P[:1], P[-1:])[0])
+        n0 = ch.n_checks
+        Pc, Cc, Lc, cuts, moves = sc_mod._passes(edges, P, C, L, l_goal)
+        n_core = ch.n_checks - n0
+        n0 = ch.n_checks
+        Pr, Cr, Lr, cuts_r, moves_r, parts_r = passes(ch, P, C, L, l_goal, step, split)
+        n_ref = ch.n_checks - n0
+        compared += 1
+        assert Pc.shape == Pr.shape and (cuts, moves) == (cuts_r, moves_r)
+        assert set(edges.parts) == set(parts_r)
+        np.testing.assert_allclose(Pc, Pr, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(Lc, Lr, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(Pc[0], P[0])
+        np.testing.assert_array_equal(Pc[-1], P[-1])
+        if np.array_equal(Pc, Pr):
+            exact += 1
+            assert n_core == n_ref
+            np.testing.assert_array_equal(Cc, Cr)
+    assert compared >= 15 and exact >= compared // 2
+
+
 def test_tcp_path_never_longer_against_pinocchio(robot, db20, family_files):
     """The split's validated paths shortcut directly: the TCP path length by pinocchio at
     0.25 deg never grows, nor the objective (TCP + TCP_PER_RAD * joint length; the stage
