@@ -36,7 +36,8 @@ path (median 3.6 against 14.3 ms; on the 49 paths the greedy pass makes straight
 1.3 ms, on the others 5.5 against 24 ms) for TCP paths 0.4 % shorter on average (median
 ratio 1.000; 20 paths more than 1 % longer, at worst 10 %, 20 more than 1 % shorter). 50
 random shortcuts after passes 1-4 gain another 0.3 % at 1.6 times the time. In the core,
-passes 1-4 take half the time of the numpy ones (BENCHMARKS.md).
+passes 1-4 take 2.2 times less time than the numpy ones over those 105 paths
+(BENCHMARKS.md).
 
 The objective: the TCP path length (m; the tool centre point's path, each edge sampled at
 most ``tcp_step_rad`` apart per joint, as ``plan.validate.tcp_path_length`` measures it)
