@@ -167,6 +167,32 @@ void bind_endpoint(py::module_& m) {
      "YawPlanarIK.solve and choose_endpoint in one call: (candidates (M, 5), choose_endpoint's tuple (with M = 0: "
      "index -1 and empty arrays), the chosen grid point's joint angles or None).");
 
+  m.def("other_rolls", [](py::object checks, const JointGrid& grid, Arr<bool> blocked, double step, Arr<double> cands,
+                          Arr<int64_t> order, Arr<bool> free, std::vector<double> q5, int max_snaps, int tries) {
+    const int n = int(grid.values.size());
+    check_shape(cands, {-1, n}, "candidates");
+    const int64_t m = cands.shape(0);
+    check_shape(order, {int(m)}, "order");
+    check_shape(free, {int(m)}, "free");
+    if (!(step > 0) || max_snaps < 1 || tries < 1) throw std::invalid_argument("step > 0, max_snaps and tries >= 1");
+    std::vector<int64_t> ord(order.data(), order.data() + m);
+    for (int64_t i : ord)
+      if (i < 0 || i >= m) throw std::invalid_argument("order has an index off the candidates");
+    std::vector<uint8_t> fr(free.data(), free.data() + m);
+    const uint8_t* b = blocked_of(grid, blocked);
+    RollPick r = with_checks(checks, n, [&](EndpointChecks& c) {
+      return other_rolls(grid, b, step, c, cands.data(), ord, fr, q5, max_snaps, tries);
+    });
+    py::object q = py::none();
+    if (r.index >= 0) q = to_numpy(std::move(r.q));
+    return py::make_tuple(r.index, q, cell_or_none(r.cell), cert_or_none(r.cert), r.rolled);
+  }, py::arg("checks"), py::arg("grid"), py::arg("blocked"), py::arg("step"), py::arg("candidates"), py::arg("order"),
+     py::arg("free"), py::arg("q5"), py::arg("max_snaps"), py::arg("tries"),
+     "Pass 2 of Step 1's choice (plan/ik.py's choose_configuration): the candidates not free, in the ranking's "
+     "order, each with the first roll value (its last joint from q5) it is free with, snapped: (candidate index "
+     "or -1, it with that roll or None, its grid index or None, the segment's certificate or None, whether any "
+     "candidate was free with a roll).");
+
   m.def("snap_endpoint", [](py::object checks, const JointGrid& grid, Arr<bool> blocked, double step, Arr<double> q,
                             int tries) {
     const int n = int(grid.values.size());

@@ -142,6 +142,36 @@ std::vector<int64_t> snap(const JointGrid& g, const uint8_t* blocked, double ste
   return {};
 }
 
+RollPick other_rolls(const JointGrid& g, const uint8_t* blocked, double step, EndpointChecks& c, const double* cands,
+                     const std::vector<int64_t>& order, const std::vector<uint8_t>& free, const std::vector<double>& q5,
+                     int max_snaps, int tries) {
+  const int n = c.n, k = int(q5.size());
+  RollPick out;
+  std::vector<double> qs(size_t(k) * n);
+  std::vector<uint8_t> hit(static_cast<size_t>(k));
+  int tried = 0;
+  for (const int64_t i : order) {
+    if (free[size_t(i)] || k == 0) continue;
+    for (int r = 0; r < k; ++r) {
+      std::copy_n(cands + size_t(i) * n, n, qs.begin() + size_t(r) * n);
+      qs[size_t(r) * n + n - 1] = q5[size_t(r)];
+    }
+    c.collides(qs.data(), k, hit.data());
+    const int r = int(std::find(hit.begin(), hit.end(), 0) - hit.begin());
+    if (r == k) continue;
+    std::vector<double> q(qs.begin() + size_t(r) * n, qs.begin() + size_t(r + 1) * n);
+    EdgeCert cert;
+    auto cell = snap(g, blocked, step, c, q.data(), tries, &cert);
+    out.rolled = true;
+    if (!cell.empty()) {
+      out.index = i, out.q = std::move(q), out.cell = std::move(cell), out.cert = cert;
+      return out;
+    }
+    if (++tried >= max_snaps) break;
+  }
+  return out;
+}
+
 EndpointPick choose_endpoint(const JointGrid* g, const uint8_t* blocked, double step, EndpointChecks& c,
                              const double* cands, int m, const double* lo, const double* hi, const double* prefer,
                              int max_snaps, int tries) {

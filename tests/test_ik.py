@@ -644,3 +644,49 @@ def test_the_goal_breaks_eq1_ties_toward_the_start(robot, db20):
             assert abs(goal.dis - resolve_endpoint(*args).dis) <= 1e-9      # a tie, not a worse Eq. (1)
             assert np.linalg.norm(goal.q - start.q) < np.linalg.norm(first - start.q)
     assert differs >= 1
+
+
+def test_pass2_in_the_core_checks_as_the_checker_called_back(robot, db20):
+    """The paper scenes' ends that need pass 2 (paper_exp1's and paper_exp4's: every pass-1
+    candidate collides or does not snap): resolved with armdb's Checker (the core checks on
+    its own geometry, in pass 2 too) and with the same Checker called back through its
+    methods, the same choice (joint angles, grid index) and the same
+    configurations counted; the core's certificate of the snap segment is the Checker's."""
+    from pathlib import Path
+    from armdb.cspace.exact import scene_checker
+    from armdb.scene import grown, load_scene
+    from armdb.settings import Settings
+    import armdb.plan.ik as ik
+    rolled = 0
+    calls = []
+    orig = ik._other_rolls
+
+    def spy(*a, **k):
+        calls.append(1)
+        return orig(*a, **k)
+    ik._other_rolls = spy
+    try:
+        for name in ("paper_exp1", "paper_exp4"):
+            scene = load_scene(Path(__file__).parent.parent / "examples" / "scenes" / f"{name}.yaml")
+            settings = Settings.build(scene.options, None, where="t")
+            cs = db20.extract(grown(scene.obstacles, settings.check.margin_m))
+            for field in ("start", "goal"):
+                got = []
+                for wrap in (lambda c: c, _Delegate):
+                    checker = scene_checker(robot, scene.obstacles, settings.check)
+                    before = len(calls)
+                    e = resolve_endpoint(robot, cs.grid, cs.blocked, wrap(checker), getattr(scene, field), field, "t",
+                                         settings.ik.phi_samples, settings.check.step_rad)
+                    got.append((e, checker.n_checks, len(calls) - before))
+                (e0, n0, r0), (e1, n1, r1) = got
+                np.testing.assert_array_equal(e0.q, e1.q)
+                np.testing.assert_array_equal(e0.index, e1.index)
+                assert n0 == n1 > 0 and r0 == r1
+                # the segment's certificate: the Checker's own (called back, none is passed on)
+                c = scene_checker(robot, scene.obstacles, settings.check).certify_edges(e0.q[None], e0.q_grid[None])
+                np.testing.assert_array_equal(e0.edge_cert, [c.clearance[0], c.seen[0]])
+                assert e1.edge_cert is None
+                rolled += r0 > 0
+    finally:
+        ik._other_rolls = orig
+    assert rolled >= 2

@@ -285,7 +285,7 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     rest = np.flatnonzero(~free)
     any_free = bool(free.any())
     if q5_values is not None and len(q5_values) > 1 and len(rest):
-        got, rolled = _other_rolls(grid, blocked, checker, candidates, order, rest, q5_values[1:], max_snaps,
+        got, rolled = _other_rolls(grid, blocked, checker, candidates, order, free, q5_values[1:], max_snaps,
                                    max_step_rad)
         if got is not None:
             return take(*got), ""
@@ -295,30 +295,20 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
     return None, "no free grid configuration near any collision-free solution"
 
 
-def _other_rolls(grid, blocked, checker, candidates, order, rest, q5_values, max_snaps, max_step_rad):
-    """Pass 2: the candidates ``rest`` in the ranking's ``order``, each with the first of
-    the roll values q5_values it is free with (all of one candidate's in one check),
-    snapped until one snaps or max_snaps of them with a free roll did not. Returns ((q,
-    candidate index, grid index, certificate) or None, whether any was free with a roll).
-    Checked in that order, candidates after the one chosen are not checked at all."""
-    rank = np.empty(len(candidates), dtype=np.int64)
-    rank[order] = np.arange(len(candidates))
-    q5v = np.asarray(q5_values, dtype=np.float64)
-    tried = 0
-    for i in rest[np.argsort(rank[rest], kind="stable")]:
-        qs = np.repeat(candidates[i][None], len(q5v), axis=0)
-        qs[:, -1] = q5v
-        free = ~np.asarray(checker.collides(qs), dtype=bool)
-        if not free.any():
-            continue
-        q = qs[int(np.argmax(free))].copy()
-        g, cert = _snap(grid, blocked, checker, q, max_step_rad)
-        if g is not None:
-            return (q, i, g, cert), True
-        tried += 1
-        if tried >= max_snaps:
-            break
-    return None, tried > 0
+def _other_rolls(grid, blocked, checker, candidates, order, free, q5_values, max_snaps, max_step_rad):
+    """Pass 2, in the core (``_core.other_rolls``): the candidates not ``free``, in the
+    ranking's ``order``, each with the first of the roll values q5_values it is free with (all
+    of one candidate's in one check), snapped until one snaps or max_snaps of them with a free
+    roll did not. Returns ((q, candidate index, grid index, certificate) or None, whether any
+    was free with a roll). Checked in that order, candidates after the one chosen are not
+    checked at all."""
+    checks = endpoint_checks(checker, max_step_rad)
+    i, q, g, cert, rolled = _core.other_rolls(checks, grid.core, blocked, grid.step_rad,
+                                              np.ascontiguousarray(candidates, dtype=np.float64),
+                                              np.asarray(order, dtype=np.int64), np.asarray(free, dtype=bool),
+                                              [float(v) for v in q5_values], max_snaps, SNAP_TRIES)
+    count_checks(checker, checks)
+    return ((q, i, g, cert) if i >= 0 else None), rolled
 
 
 def q5_samples(robot, grid):
