@@ -52,8 +52,12 @@ class YawPlanarGeometry:
                                  self.s.astype(np.float64))
 
 
+def _dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 def _planar(v, ex, ez) -> complex:
-    return complex(float(v @ ez), float(v @ ex))
+    return complex(_dot(v, ez), _dot(v, ex))
 
 
 _GEO_CACHE: dict = {}
@@ -77,29 +81,41 @@ def yaw_planar_geometry(robot, tol: float = 1e-9) -> YawPlanarGeometry | None:
 
 
 def _yaw_planar_geometry(robot, tol):
+    # in Python floats: numpy's small-array calls cost a fresh process 0.4 ms on first use
     if robot.dof != 5:
         return None
-    F = robot.chain.fk(np.zeros((1, robot.dof)))[0]     # the core's: numpy's first fk costs a fresh process 0.5 ms
-    pts = [F[i + 1][:3, 3] for i in range(5)]
-    axes = [F[i + 1][:3, :3] @ robot.joint_axes[i] for i in range(5)]
-    tcp = (F[5] @ robot.tool)[:3, 3]
+    F = robot.chain.fk(np.zeros((1, robot.dof)))[0].tolist()     # the core's FK, at q = 0
+    tool = robot.tool.tolist()
+    ja = robot.joint_axes.tolist()
+
+    def apply(T, v, w=1.0):      # T (4x4) applied to v (w = 1: a point, 0: a direction)
+        return tuple(T[r][0] * v[0] + T[r][1] * v[1] + T[r][2] * v[2] + T[r][3] * w for r in range(3))
+
+    def sub(a, b):
+        return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+    pts = [tuple(F[i + 1][r][3] for r in range(3)) for i in range(5)]
+    axes = [apply(F[i + 1], ja[i], 0.0) for i in range(5)]
+    tcp = apply(F[5], [tool[r][3] for r in range(3)])
     ez, ey = axes[0], axes[1]
-    if abs(ez @ ey) > tol:
+    if abs(_dot(ez, ey)) > tol:
         return None
-    s = np.array([ey @ axes[k] for k in (1, 2, 3)])
-    if np.any(np.abs(np.abs(s) - 1.0) > tol):
+    s = [_dot(ey, axes[k]) for k in (1, 2, 3)]
+    if any(abs(abs(x) - 1.0) > tol for x in s):
         return None
     # TCP on J5's axis: then J5 does not move it
-    r5 = tcp - pts[4]
-    if np.linalg.norm(r5 - (r5 @ axes[4]) * axes[4]) > 1e-9:
+    r5 = sub(tcp, pts[4])
+    a5 = _dot(r5, axes[4])
+    if sum((r5[k] - a5 * axes[4][k]) ** 2 for k in range(3)) ** 0.5 > 1e-9:
         return None
-    ex = np.cross(ey, ez)
+    ex = (ey[1] * ez[2] - ey[2] * ez[1], ey[2] * ez[0] - ey[0] * ez[2], ey[0] * ez[1] - ey[1] * ez[0])
     p1 = pts[0]
-    c = (_planar(pts[2] - pts[1], ex, ez), _planar(pts[3] - pts[2], ex, ez), _planar(tcp - pts[3], ex, ez))
+    c = (_planar(sub(pts[2], pts[1]), ex, ez), _planar(sub(pts[3], pts[2]), ex, ez), _planar(sub(tcp, pts[3]), ex, ez))
     if abs(c[0]) < 1e-9 or abs(c[1]) < 1e-9:
         return None
-    return YawPlanarGeometry(p1=p1, ex=ex, ey=ey, ez=ez, p2=_planar(pts[1] - p1, ex, ez),
-                             d=float((tcp - p1) @ ey), c=c, s=np.sign(s))
+    return YawPlanarGeometry(p1=np.array(p1), ex=np.array(ex), ey=np.array(ey), ez=np.array(ez),
+                             p2=_planar(sub(pts[1], p1), ex, ez), d=_dot(sub(tcp, p1), ey), c=c,
+                             s=np.sign(np.array(s)))
 
 
 def analytic_ik(robot, geo: YawPlanarGeometry, p, n_phi: int = 36, q5_values=(0.0,)) -> np.ndarray:
