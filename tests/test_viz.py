@@ -171,13 +171,19 @@ def test_scene_tree_has_the_expected_objects(viewer, traj):
 @needs_chromium
 def test_chromium_renders_the_scene_and_the_animation(viewer, tmp_path):
     early = screenshot(viewer.url, tmp_path / "early.png", tmp_path, budget_ms=150)
-    late = screenshot(viewer.url, tmp_path / "late.png", tmp_path, budget_ms=4000)
+    # the scene comes from the viewer's server in real time, while Chromium's virtual clock
+    # runs on: on a loaded machine the 2 s animation can start late in it, so a later
+    # moment is taken again with more virtual time (the animation holds its last pose)
+    for budget in (4000, 8000, 16000):
+        late = screenshot(viewer.url, tmp_path / f"late{budget}.png", tmp_path, budget_ms=budget)
+        moved = np.any(np.abs(early - late) > 40, axis=-1)
+        if moved.mean() > 0.005:
+            break
     for img in (early, late):
         quant = {tuple(c) for c in (img.reshape(-1, 3) // 16)}
         assert len(quant) > 40                       # not blank: many distinct colours
         assert rendered(img), colour_counts(img)
     # the arm moved between the two moments (the animation plays), the obstacles did not
-    moved = np.any(np.abs(early - late) > 40, axis=-1)
     assert moved.mean() > 0.005
     assert abs(colour_counts(early)["red obstacles"] - colour_counts(late)["red obstacles"]) < \
         0.5 * colour_counts(early)["red obstacles"]
