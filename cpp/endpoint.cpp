@@ -147,11 +147,12 @@ RollPick other_rolls(const JointGrid& g, const uint8_t* blocked, double step, En
                      int max_snaps, int tries) {
   const int n = c.n, k = int(q5.size());
   RollPick out;
+  if (k == 0) return out;
   std::vector<double> qs(size_t(k) * n);
   std::vector<uint8_t> hit(static_cast<size_t>(k));
   int tried = 0;
   for (const int64_t i : order) {
-    if (free[size_t(i)] || k == 0) continue;
+    if (free[size_t(i)]) continue;
     for (int r = 0; r < k; ++r) {
       std::copy_n(cands + size_t(i) * n, n, qs.begin() + size_t(r) * n);
       qs[size_t(r) * n + n - 1] = q5[size_t(r)];

@@ -93,6 +93,18 @@ std::vector<int64_t> snap(const JointGrid& g, const uint8_t* blocked, double ste
 // self contact, then the certified obstacle pairs, in batches of 1, 1, 2, 4, ... along the
 // ranking), checked and snapped, until one snaps or max_snaps free ones did not. Without a
 // grid (null) a free candidate stands as it is.
+struct EndpointPick {
+  int64_t index = -1;              // the chosen candidate, -1: none
+  std::vector<int64_t> cell;       // its grid index (empty without a grid)
+  EdgeCert cert;                   // the certificate of the segment from it to that grid point
+  std::vector<uint8_t> free;       // the candidates found free (every one checked when none is)
+  std::vector<double> dis;         // Eq. (1) of every candidate
+  std::vector<int64_t> order;      // the ranking (candidate indices, preferred first)
+};
+EndpointPick choose_endpoint(const JointGrid* g, const uint8_t* blocked, double step, EndpointChecks& c,
+                             const double* cands, int m, const double* lo, const double* hi, const double* prefer,
+                             int max_snaps, int tries);
+
 // Pass 2 of Step 1's choice (plan/ik.py's choose_configuration): the candidates pass 1 did
 // not find free, in the ranking's order, each with the first of the roll values q5 (the last
 // joint) it is free with (all of one candidate's checked in one call), snapped until one
@@ -107,17 +119,5 @@ struct RollPick {
 RollPick other_rolls(const JointGrid& g, const uint8_t* blocked, double step, EndpointChecks& c, const double* cands,
                      const std::vector<int64_t>& order, const std::vector<uint8_t>& free, const std::vector<double>& q5,
                      int max_snaps, int tries);
-
-struct EndpointPick {
-  int64_t index = -1;              // the chosen candidate, -1: none
-  std::vector<int64_t> cell;       // its grid index (empty without a grid)
-  EdgeCert cert;                   // the certificate of the segment from it to that grid point
-  std::vector<uint8_t> free;       // the candidates found free (every one checked when none is)
-  std::vector<double> dis;         // Eq. (1) of every candidate
-  std::vector<int64_t> order;      // the ranking (candidate indices, preferred first)
-};
-EndpointPick choose_endpoint(const JointGrid* g, const uint8_t* blocked, double step, EndpointChecks& c,
-                             const double* cands, int m, const double* lo, const double* hi, const double* prefer,
-                             int max_snaps, int tries);
 
 }  // namespace armdb

@@ -298,9 +298,8 @@ def choose_configuration(robot, grid, blocked, checker, candidates, q5_values, m
 
     if i >= 0:
         return take(candidates[i], i, g, cert, q_grid), ""
-    rest = np.flatnonzero(~free)
     any_free = bool(free.any())
-    if q5_values is not None and len(q5_values) > 1 and len(rest):
+    if q5_values is not None and len(q5_values) > 1 and not free.all():
         got, rolled = _other_rolls(grid, blocked, checker, candidates, order, free, q5_values[1:], max_snaps,
                                    max_step_rad)
         if got is not None:
