@@ -56,13 +56,10 @@ py::dict edges(const Certifier& c, Arr<double> qa, Arr<double> qb, double tight,
        "qa, qb must both have shape (E, dof)");
   const CertSettings s = settings(tight, max_evals, cap);
   const int64_t E = qa.shape(0);
-  std::vector<CertResult> res(E);
+  std::vector<CertResult> res;
   {
     py::gil_scoped_release nogil;
-    const double *A = qa.data(), *B = qb.data();
-    // a thread costs tens of microseconds to start, as much as a few edges
-    certify_tasks(c, s, E, threads, kEdgesPerThread,
-                  [&](int64_t i, CertScratch& w) { res[i] = c.edge(A + i * n, B + i * n, s, w); }, edge_run(E));
+    res = certify_edges(c, qa.data(), qb.data(), E, s, threads);
   }
   py::array_t<int8_t> status(E), kind(E);
   py::array_t<double> fail_s(E), clear(E), seen(E);
@@ -160,12 +157,13 @@ py::tuple check_grid_path(const Certifier& c, const PyChain& pc, const JointGrid
       std::vector<int64_t> ev;
       for (int64_t e = 0; e < E; ++e)
         if (todo[e]) ev.push_back(e);
-      std::vector<CertResult> res(ev.size());
-      const CertSettings s;
-      const int64_t N = int64_t(ev.size());
-      certify_tasks(c, s, N, threads, kEdgesPerThread, [&](int64_t i, CertScratch& w) {
-        res[size_t(i)] = c.edge(qs + size_t(ev[size_t(i)]) * n, qs + size_t(ev[size_t(i)] + 1) * n, s, w);
-      }, edge_run(N));
+      std::vector<double> A(ev.size() * n), B(ev.size() * n);
+      for (size_t i = 0; i < ev.size(); ++i) {
+        std::copy_n(qs + size_t(ev[i]) * n, n, A.begin() + i * n);
+        std::copy_n(qs + size_t(ev[i] + 1) * n, n, B.begin() + i * n);
+      }
+      const std::vector<CertResult> res = certify_edges(c, A.data(), B.data(), int64_t(ev.size()), CertSettings(),
+                                                        threads);
       std::vector<uint8_t> touched(M, 0), ends(M, 0);
       for (size_t i = 0; i < ev.size(); ++i) {
         const int64_t e = ev[i];

@@ -1077,4 +1077,15 @@ void certify_tasks(const Certifier& c, const CertSettings& s, int64_t N, int thr
   for (auto& th : pool) th.join();
 }
 
+std::vector<CertResult> certify_edges(const Certifier& c, const double* qa, const double* qb, int64_t E,
+                                      const CertSettings& s, int threads) {
+  constexpr int64_t kPerThread = 16, kRun = 8;   // a thread costs tens of microseconds to start, as much as a few edges
+  const int n = c.chain.n;
+  std::vector<CertResult> res(static_cast<size_t>(E));
+  certify_tasks(c, s, E, threads, kPerThread,
+                [&](int64_t i, CertScratch& w) { res[size_t(i)] = c.edge(qa + i * n, qb + i * n, s, w); },
+                E <= kPerThread ? E : kRun);
+  return res;
+}
+
 }  // namespace armdb

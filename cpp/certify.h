@@ -18,7 +18,6 @@
 // distance is computed analytically); the full level takes FCL's witness points for v.
 // Only uncovered pairs are refined, and only uncovered intervals bisected.
 #pragma once
-#include <algorithm>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -184,11 +183,13 @@ struct CertScratch {
 void certify_tasks(const Certifier& c, const CertSettings& s, int64_t N, int threads, int64_t per_thread,
                    const std::function<void(int64_t, CertScratch&)>& f, int64_t run = 1);
 
-// The runs of a batch of E edges (certify_tasks): all of them up to kEdgesPerThread (one
-// thread certifies those), else runs of kEdgeRun: a run's edges share their ends
-// (Certifier::edge), and runs balance edges whose costs differ a hundredfold.
-constexpr int64_t kEdgesPerThread = 16, kEdgeRun = 8;
-inline int64_t edge_run(int64_t E) { return E <= kEdgesPerThread ? std::max<int64_t>(E, 1) : kEdgeRun; }
+// Certify the straight edges qa[i] -> qb[i] (E rows of the chain's n joints each) on up
+// to `threads` threads: up to 16 edges on one thread, all in one run, else in runs of 8
+// consecutive edges (certify_tasks). A run's edges share their ends (Certifier::edge), and
+// runs balance edges whose costs differ a hundredfold; the results and counts are the same
+// on any number of threads.
+std::vector<CertResult> certify_edges(const Certifier& c, const double* qa, const double* qb, int64_t E,
+                                      const CertSettings& s, int threads);
 
 // Distances of two posed primitives, for tests: FCL's and the certified bounds.
 struct PairDistance {

@@ -49,19 +49,22 @@ void CoreChecks::collides(const double* q, int m, uint8_t* out) {
 }
 
 void CoreChecks::edges_collide(const double* q, const double* targets, int m, uint8_t* out) {
+  if (cert_) {     // as a certify_edges call of these m edges certifies them
+    std::vector<double> from(size_t(m) * n);
+    for (int k = 0; k < m; ++k) std::copy_n(q, n, from.begin() + size_t(k) * n);
+    const std::vector<CertResult> res = certify_edges(*cert_, from.data(), targets, m, CertSettings(), 1);
+    certs_.assign(size_t(2) * m, 0.0);
+    for (int k = 0; k < m; ++k) {
+      n_checks += res[size_t(k)].evals;
+      out[k] = res[size_t(k)].status != CERT_OK;
+      certs_[2 * size_t(k)] = res[size_t(k)].clearance;
+      certs_[2 * size_t(k) + 1] = res[size_t(k)].seen;
+    }
+    return;
+  }
   std::vector<double> x(n);
-  if (cert_) certs_.assign(size_t(2) * m, 0.0);
   for (int k = 0; k < m; ++k) {
     const double* b = targets + size_t(k) * n;
-    if (cert_) {
-      if (k % edge_run(m) == 0) w_->forget();     // the runs a certify_edges call of these m edges makes
-      const CertResult r = cert_->edge(q, b, CertSettings(), *w_);
-      n_checks += r.evals;
-      out[k] = r.status != CERT_OK;
-      certs_[2 * size_t(k)] = r.clearance;
-      certs_[2 * size_t(k) + 1] = r.seen;
-      continue;
-    }
     const int64_t steps = edge_pieces(q, b, n, max_step_);
     bool hit = false;
     for (int64_t s = 0; s <= steps; ++s) {

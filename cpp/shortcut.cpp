@@ -58,11 +58,7 @@ struct Passes {
   void certify(const std::vector<double>& qa, const std::vector<double>& qb, std::vector<uint8_t>& ok,
                std::vector<double>& cl, std::vector<double>& se) {
     const int64_t E = int64_t(qa.size()) / n;
-    std::vector<CertResult> res(static_cast<size_t>(E));
-    const CertSettings s;
-    certify_tasks(C, s, E, prm.threads, kEdgesPerThread,
-                  [&](int64_t i, CertScratch& w) { res[size_t(i)] = C.edge(qa.data() + i * n, qb.data() + i * n, s, w); },
-                  edge_run(E));
+    const std::vector<CertResult> res = certify_edges(C, qa.data(), qb.data(), E, CertSettings(), prm.threads);
     ok.resize(size_t(E)), cl.resize(size_t(E)), se.resize(size_t(E));
     for (int64_t i = 0; i < E; ++i) {
       ok[size_t(i)] = res[size_t(i)].status == CERT_OK;
