@@ -115,8 +115,7 @@ void bind_kinematics(py::module_& m) {
           py::gil_scoped_release nogil;
           std::vector<Isometry3d> F(pc.chain.bodies());
           for (int64_t i = 0; i < N; ++i) {
-            pc.chain.fk(Q + i * n, F.data());
-            const Vector3d p = F[n] * pc.chain.tool.translation();
+            const Vector3d p = tcp_point(pc.chain, Q + i * n, F.data());
             for (int a = 0; a < 3; ++a) o[3 * i + a] = p[a];
           }
         }

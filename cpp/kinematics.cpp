@@ -244,20 +244,23 @@ int64_t edge_pieces(const double* a, const double* b, int n, double step) {
   return std::max<int64_t>(1, int64_t(std::ceil(big / step - 1e-9)));
 }
 
+Eigen::Vector3d tcp_point(const Chain& c, const double* q, Eigen::Isometry3d* F) {
+  c.fk(q, F);
+  return F[c.n] * c.tool.translation();
+}
+
 double tcp_length(const Chain& c, const double* a, const double* b, double step, std::vector<Eigen::Isometry3d>& F,
                   std::vector<double>& q) {
   const int n = c.n;
   F.resize(c.bodies());
   q.resize(size_t(n));
   const double pieces = double(edge_pieces(a, b, n, step));
-  const Eigen::Vector3d tool = c.tool.translation();
   double len = 0.0;
   Eigen::Vector3d last;
   for (int64_t k = 0; k <= int64_t(pieces); ++k) {
     const double t = double(k) / pieces;
     for (int j = 0; j < n; ++j) q[j] = a[j] + t * (b[j] - a[j]);
-    c.fk(q.data(), F.data());
-    const Eigen::Vector3d p = F[n] * tool;
+    const Eigen::Vector3d p = tcp_point(c, q.data(), F.data());
     if (k) len += (p - last).norm();
     last = p;
   }

@@ -100,6 +100,9 @@ std::vector<double> yaw_planar_ik(const YawPlanar& g, const Eigen::Vector3d& p, 
 // step - 1e-9)) (plan/validate.py's edge samples); sample k is a + (k / pieces) (b - a).
 int64_t edge_pieces(const double* a, const double* b, int n, double step);
 
+// The TCP's position at joint angles q (F: the chain's body frames, scratch of bodies()).
+Eigen::Vector3d tcp_point(const Chain& c, const double* q, Eigen::Isometry3d* F);
+
 // The TCP's path length along the straight joint edge a -> b, sampled at its edge_pieces(step)
 // (F: the chain's body frames, q: n joint values; scratch).
 double tcp_length(const Chain& c, const double* a, const double* b, double step, std::vector<Eigen::Isometry3d>& F,

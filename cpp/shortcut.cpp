@@ -50,8 +50,7 @@ struct Passes {
 
   Eigen::Vector3d point(const double* x) {
     F.resize(C.chain.bodies());
-    C.chain.fk(x, F.data());
-    return F[n] * C.chain.tool.translation();
+    return tcp_point(C.chain, x, F.data());
   }
 
   // Certify the edges qa[i] -> qb[i] (E x n) in one batch, as a certify_edges call does.
