@@ -44,9 +44,10 @@ std::vector<Vector3d> points3(const Arr<double>& V, const char* what) {
   return vs;
 }
 
-std::shared_ptr<Mesh> make_mesh(Arr<double> V, Arr<int64_t> F, bool closed, std::vector<int> support,
-                                std::optional<Arr<int64_t>> hull_faces, std::optional<Arr<double>> outer,
-                                std::optional<Arr<int64_t>> outer_faces, std::optional<Arr<double>> outer_planes) {
+std::shared_ptr<Mesh> build_mesh(Arr<double> V, Arr<int64_t> F, bool closed, const std::vector<int>& support,
+                                 const std::optional<Arr<int64_t>>& hull_faces, const std::optional<Arr<double>>& outer,
+                                 const std::optional<Arr<int64_t>>& outer_faces,
+                                 const std::optional<Arr<double>>& outer_planes, BvhFits* fits) {
   auto vs = points3(V, "vertices");
   auto fs = triangles(F, V.shape(0), "face");
   const auto hf = hull_faces ? triangles(*hull_faces, V.shape(0), "hull face") : std::vector<std::array<int, 3>>{};
@@ -60,12 +61,47 @@ std::shared_ptr<Mesh> make_mesh(Arr<double> V, Arr<int64_t> F, bool closed, std:
     if (P.ndim() != 2 || P.shape(1) != 4) throw std::invalid_argument("outer_planes: need shape (Q, 4)");
     for (py::ssize_t i = 0; i < P.shape(0); ++i) op.emplace_back(P.at(i, 0), P.at(i, 1), P.at(i, 2), P.at(i, 3));
   }
-  return std::make_shared<Mesh>(std::move(vs), std::move(fs), closed, support, hf, std::move(ov), of, op);
+  py::gil_scoped_release nogil;           // the BVH's build: other meshes build beside it (shapes.build_cores)
+  return std::make_shared<Mesh>(std::move(vs), std::move(fs), closed, support, hf, std::move(ov), of, op, fits);
+}
+
+std::shared_ptr<Mesh> make_mesh(Arr<double> V, Arr<int64_t> F, bool closed, std::vector<int> support,
+                                std::optional<Arr<int64_t>> hull_faces, std::optional<Arr<double>> outer,
+                                std::optional<Arr<int64_t>> outer_faces, std::optional<Arr<double>> outer_planes) {
+  return build_mesh(V, F, closed, support, hull_faces, outer, outer_faces, outer_planes, nullptr);
+}
+
+// make_mesh replaying the BVH's fits (K, kFitCols) where given, and (mesh, the fits it
+// recorded) back; None in their place when the replay matched.
+py::tuple mesh_and_fits(Arr<double> V, Arr<int64_t> F, bool closed, std::vector<int> support,
+                        std::optional<Arr<int64_t>> hull_faces, std::optional<Arr<double>> outer,
+                        std::optional<Arr<int64_t>> outer_faces, std::optional<Arr<double>> outer_planes,
+                        std::optional<Arr<double>> fits) {
+  std::vector<double> rec;
+  BvhFits f;
+  f.record = &rec;
+  if (fits) {
+    if (fits->ndim() != 2 || fits->shape(1) != kFitCols)
+      throw std::invalid_argument("bvh fits: need shape (K, " + std::to_string(kFitCols) + ")");
+    f.replay = fits->data();
+    f.rows = fits->shape(0);
+  }
+  auto m = build_mesh(V, F, closed, support, hull_faces, outer, outer_faces, outer_planes, &f);
+  if (f.replayed) return py::make_tuple(m, py::none());
+  const py::ssize_t rows = py::ssize_t(rec.size() / kFitCols);
+  return py::make_tuple(m, to_numpy(std::move(rec)).reshape({rows, py::ssize_t(kFitCols)}));
 }
 
 }  // namespace
 
 void bind_mesh(py::module_& m) {
+  m.attr("BVH_FITS_FORMAT") = kFitsFormat;
+  m.def("mesh_and_fits", &mesh_and_fits, py::arg("vertices"), py::arg("faces"), py::arg("closed"),
+        py::arg("support"), py::arg("hull_faces"), py::arg("outer"), py::arg("outer_faces"), py::arg("outer_planes"),
+        py::arg("fits"),
+        "(Mesh(...), fits): the mesh with its BVH built from `fits` (K, 21), the volumes a build "
+        "recorded for its internal nodes in FCL's order, when they match its tree (bit for bit the "
+        "build that fits them); else fitted, and the fits it recorded returned (None when replayed).");
   py::class_<Mesh, std::shared_ptr<Mesh>>(m, "Mesh", "A triangle mesh in its own frame (held once, posed per call).")
       .def(py::init(&make_mesh), py::arg("vertices"), py::arg("faces"), py::arg("closed"),
            py::arg("support") = std::vector<int>{}, py::arg("hull_faces") = py::none(),

@@ -3,6 +3,8 @@
 #include <fcl/geometry/shape/convex.h>
 
 #include <fcl/geometry/bvh/BVH_model.h>
+#include <fcl/geometry/bvh/detail/BV_fitter.h>
+#include <fcl/math/bv/utility.h>
 #include <fcl/narrowphase/collision.h>
 
 #include <algorithm>
@@ -134,11 +136,96 @@ void vertex_graph(int n, const std::vector<std::array<int, 3>>& tris, std::vecto
   for (int i = 0; i < n; ++i) start[i + 1] += start[i];
 }
 
+using Fitter = fcl::detail::BVFitterBase<fcl::OBBRSSd>;
+
+void pack(const fcl::OBBRSSd& b, double* o) {
+  Eigen::Map<Eigen::Matrix3d>{o} = b.obb.axis;
+  Eigen::Map<Vector3d>{o + 9} = b.obb.To;
+  Eigen::Map<Vector3d>{o + 12} = b.obb.extent;
+  Eigen::Map<Vector3d>{o + 15} = b.rss.To;
+  o[18] = b.rss.l[0], o[19] = b.rss.l[1], o[20] = b.rss.r;
+}
+
+struct ReplayFailed {};
+
+// FCL's fitter for internal nodes, each node's volume recorded; a leaf (one triangle) by
+// FCL's fit of three points (axes along its longest edge and its normal: no eigen-solve,
+// half the nodes), not recorded.
+struct RecordFitter : Fitter {
+  fcl::detail::BVFitter<fcl::OBBRSSd> fcl_fit;
+  std::vector<double>* out;
+  const Vector3d* V = nullptr;
+  const fcl::Triangle* T = nullptr;
+  explicit RecordFitter(std::vector<double>* o) : out(o) {}
+  void set(Vector3d* v, fcl::Triangle* t, fcl::BVHModelType ty) override { V = v, T = t, fcl_fit.set(v, t, ty); }
+  void set(Vector3d*, Vector3d*, fcl::Triangle*, fcl::BVHModelType) override {
+    throw std::logic_error("mesh BVH: no deformable models");
+  }
+  fcl::OBBRSSd leaf(unsigned int i) const {
+    const Vector3d ps[3] = {V[T[i][0]], V[T[i][1]], V[T[i][2]]};
+    fcl::OBBRSSd b;
+    fcl::fit(ps, 3, b);
+    return b;
+  }
+  fcl::OBBRSSd fit(unsigned int* idx, int n) override {
+    if (n == 1) return leaf(*idx);
+    const fcl::OBBRSSd b = fcl_fit.fit(idx, n);
+    if (out) {
+      out->resize(out->size() + kFitCols);
+      pack(b, out->data() + out->size() - kFitCols);
+    }
+    return b;
+  }
+  void clear() override { fcl_fit.clear(); }
+};
+
+// The recorded volumes in the order the build asks for them; ReplayFailed where they run
+// out or one is not a volume (not finite, axes not orthonormal, negative sizes).
+struct ReplayFitter : RecordFitter {
+  const double* in;
+  int64_t rows, k = 0;
+  ReplayFitter(const double* i, int64_t r) : RecordFitter(nullptr), in(i), rows(r) {}
+  fcl::OBBRSSd fit(unsigned int* idx, int n) override {
+    if (n == 1) return leaf(*idx);
+    if (k >= rows) throw ReplayFailed{};
+    const double* o = in + kFitCols * k++;
+    fcl::OBBRSSd b;
+    const Eigen::Map<const Eigen::Matrix3d> A(o);
+    if (!Eigen::Map<const Eigen::Matrix<double, kFitCols, 1>>(o).allFinite() ||
+        !(A.transpose() * A).isApprox(Eigen::Matrix3d::Identity(), 1e-12) || o[12] < 0 || o[13] < 0 || o[14] < 0 ||
+        o[18] < 0 || o[19] < 0 || o[20] < 0)
+      throw ReplayFailed{};
+    b.obb.axis = b.rss.axis = A;
+    b.obb.To = Eigen::Map<const Vector3d>(o + 9);
+    b.obb.extent = Eigen::Map<const Vector3d>(o + 12);
+    b.rss.To = Eigen::Map<const Vector3d>(o + 15);
+    b.rss.l[0] = o[18], b.rss.l[1] = o[19], b.rss.r = o[20];
+    return b;
+  }
+};
+
+std::shared_ptr<fcl::BVHModel<fcl::OBBRSSd>> build_bvh(const std::vector<Vector3d>& V,
+                                                        const std::vector<std::array<int, 3>>& F,
+                                                        std::shared_ptr<Fitter> fitter) {
+  auto model = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
+  model->bv_fitter = std::move(fitter);
+  std::vector<fcl::Triangle> tris;
+  tris.reserve(F.size());
+  for (const auto& t : F) tris.emplace_back(t[0], t[1], t[2]);
+  model->beginModel(int(F.size()), int(V.size()));
+  model->addSubModel(V, tris);
+  model->endModel();
+  model->computeLocalAABB();
+  model->bv_fitter = std::make_shared<fcl::detail::BVFitter<fcl::OBBRSSd>>();   // FCL's, for any refit
+  return model;
+}
+
 }  // namespace
 
 Mesh::Mesh(std::vector<Vector3d> V_, std::vector<std::array<int, 3>> F_, bool closed_, const std::vector<int>& sup,
            const std::vector<std::array<int, 3>>& hull_faces, std::vector<Vector3d> outer_,
-           const std::vector<std::array<int, 3>>& outer_faces, const std::vector<Eigen::Vector4d>& outer_planes)
+           const std::vector<std::array<int, 3>>& outer_faces, const std::vector<Eigen::Vector4d>& outer_planes,
+           BvhFits* fits)
     : V(std::move(V_)), F(std::move(F_)), closed(closed_), outer(std::move(outer_)) {
   if (F.empty()) throw std::invalid_argument("mesh has no triangles");
   const int nv = int(V.size());
@@ -180,15 +267,18 @@ Mesh::Mesh(std::vector<Vector3d> V_, std::vector<std::array<int, 3>> F_, bool cl
   }
   if (!outer.empty()) set_outer(outer_faces, outer_planes);
 
-  auto* model = new fcl::BVHModel<fcl::OBBRSSd>();
-  bvh.reset(model);
-  std::vector<fcl::Triangle> tris;
-  tris.reserve(F.size());
-  for (const auto& t : F) tris.emplace_back(t[0], t[1], t[2]);
-  model->beginModel(int(F.size()), nv);
-  model->addSubModel(V, tris);
-  model->endModel();
-  model->computeLocalAABB();
+  if (fits && fits->replay) {
+    auto replay = std::make_shared<ReplayFitter>(fits->replay, fits->rows);
+    try {
+      bvh = build_bvh(V, F, replay);
+      fits->replayed = replay->k == fits->rows;
+    } catch (const ReplayFailed&) {
+    }
+  }
+  if (!fits || !fits->replayed) {
+    if (fits && fits->record) fits->record->clear();
+    bvh = build_bvh(V, F, std::make_shared<RecordFitter>(fits ? fits->record : nullptr));
+  }
 
   // buckets over local (x, y) for contains(): about 4 triangles' bounds per bucket side
   const int nb = std::clamp(int(std::sqrt(double(F.size()) / 4.0)), 1, 64);

@@ -3,6 +3,7 @@
 // of closed meshes by column crossings), point containment, and the FCL BVH used by the
 // exact checks.
 #pragma once
+#include <fcl/config.h>
 #include <fcl/geometry/collision_geometry.h>
 
 #include <Eigen/Geometry>
@@ -17,6 +18,20 @@ namespace armdb {
 
 constexpr double kOuterTol = 1e-9;     // m: Mesh's check that its outer polytope holds the hull
 constexpr double kOuterSlack = 1e-8;   // m: what the certifier grows an outer polytope by for it
+
+// The bounding volumes of a BVH's internal nodes in the order FCL's build fits them
+// (kFitCols doubles each: OBBRSS axes column-major, OBB centre and half extents, RSS origin,
+// rectangle and radius). Given them, a build replays them instead of fitting (FCL fits a
+// node by a Jacobi eigen-decomposition of its covariance), 4-5x faster, bit for bit the
+// same tree. kFitsFormat names what makes two builds' fits the same.
+constexpr int kFitCols = 21;
+inline constexpr const char* kFitsFormat = "fcl " FCL_VERSION " OBBRSS mean-split 21";
+struct BvhFits {
+  const double* replay = nullptr;  // rows x kFitCols, or null: fit
+  int64_t rows = 0;
+  std::vector<double>* record = nullptr;  // where a build that fits appends them (may be null)
+  bool replayed = false;           // out: the build used `replay` (it matched the tree)
+};
 
 struct Mesh {
   std::vector<Eigen::Vector3d> V;
@@ -38,10 +53,12 @@ struct Mesh {
   // outer, outer_faces, outer_planes: a convex polytope (its vertices, its boundary's
   // triangles and their planes n . x + b = 0, n unit and outward) that must hold every
   // support vertex (checked within kOuterTol: std::invalid_argument otherwise); needs a hull.
+  // fits: the BVH's fits to replay (fitted where they do not match: too few, too many, not
+  // finite or axes not orthonormal) and where to record them.
   Mesh(std::vector<Eigen::Vector3d> V, std::vector<std::array<int, 3>> F, bool closed,
        const std::vector<int>& support = {}, const std::vector<std::array<int, 3>>& hull_faces = {},
        std::vector<Eigen::Vector3d> outer = {}, const std::vector<std::array<int, 3>>& outer_faces = {},
-       const std::vector<Eigen::Vector4d>& outer_planes = {});
+       const std::vector<Eigen::Vector4d>& outer_planes = {}, BvhFits* fits = nullptr);
 
   // The index of a vertex of the hull (`support`; outer: of `outer`) farthest along the
   // local direction l, climbed over their triangles' vertex graph from vertex `from` to one

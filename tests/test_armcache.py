@@ -57,10 +57,11 @@ def test_a_cached_arm_loads_without_the_urdf_parser(tmp_path, monkeypatch):
     assert len(_entries(cache)) == 1
     code = ("import sys; from armdb.model.robot import load_robot; from armdb.model.urdf import ModelChoices; "
             f"r = load_robot({str(p)!r}, ModelChoices(acm_samples=0)); "
-            "print(r.sha256, 'yourdfpy' in sys.modules, 'trimesh' in sys.modules)")
+            "print(r.sha256, 'yourdfpy' in sys.modules, 'trimesh' in sys.modules); "
+            "r.chain; print('scipy.spatial' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env=dict(os.environ, ARMDB_CACHE=str(cache))).stdout.split()
-    assert out == [parsed.sha256, "False", "False"]
+    assert out == [parsed.sha256, "False", "False", "False"]    # the meshes' hulls come with the entry
     spec = ("import sys; from armdb.commands.model_options import RobotSpec; "
             f"r = RobotSpec(urdf={str(p)!r}, acm_samples=0).load(); print(r.sha256, 'yourdfpy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", spec], capture_output=True, text=True, check=True,

@@ -316,6 +316,110 @@ def test_containment_counts_as_contact():
     assert _core.mesh_distance(M, T, BOX, small, far) == pytest.approx(0.2 - 0.05 - 0.005, abs=1e-9)
 
 
+# -- replaying a BVH's recorded fits ------------------------------------------------------------
+
+def _with_fits(m: trimesh.Trimesh, fits):
+    V, F = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+    return _core.mesh_and_fits(V, F, bool(m.is_watertight), [], None, None, None, None, fits)
+
+
+def _same_answers(M, M2, B, m, rng, n=150):
+    """M and M2 give the same contacts and distances, bit for bit, against boxes and a
+    sphere mesh, and those agree with python-fcl's BVH of the same mesh (B)."""
+    other = trimesh.creation.icosphere(subdivisions=1, radius=0.012)
+    S = core_mesh(other)
+    for _ in range(n):
+        T, Tb = random_pose(rng, 0.05), random_pose(rng, 0.05)
+        s = rng.uniform(0.005, 0.03, 3)
+        hit = _core.mesh_collide(M, T, BOX, s, Tb)
+        assert hit == _core.mesh_collide(M2, T, BOX, s, Tb)
+        assert _core.mesh_mesh_collide(M, T, S, Tb) == _core.mesh_mesh_collide(M2, T, S, Tb)
+        d = _core.mesh_distance(M, T, BOX, s, Tb)
+        assert d == _core.mesh_distance(M2, T, BOX, s, Tb)
+        assert _core.mesh_mesh_distance(M, T, S, Tb) == _core.mesh_mesh_distance(M2, T, S, Tb)
+        if not hit:      # FCL's GJK triangle-box distances: to some micrometres
+            assert d == pytest.approx(fcl_gap(B, T, fcl.Box(*s), Tb), abs=1e-5)
+
+
+def test_a_bvh_built_from_recorded_fits_answers_as_the_fitted_one(rng):
+    m = trimesh.creation.torus(major_radius=0.04, minor_radius=0.012, major_sections=64, minor_sections=32)
+    M, fits = _with_fits(m, None)
+    assert fits.shape == (len(m.faces) - 1, 21)      # a binary tree's internal nodes, one per leaf but one
+    A = fits[:, :9].reshape(-1, 3, 3)
+    np.testing.assert_allclose(A @ A.transpose(0, 2, 1), np.broadcast_to(np.eye(3), A.shape), atol=1e-12)
+    assert np.all(fits[:, 12:15] >= 0) and np.all(fits[:, 18:] >= 0)
+    # the root's box holds every vertex (its axes are the columns of the first 9, column-major)
+    R, c, e = fits[0, :9].reshape(3, 3).T, fits[0, 9:12], fits[0, 12:15]
+    assert np.all(np.abs((m.vertices - c) @ R) <= e + 1e-12)
+    M2, again = _with_fits(m, fits)
+    assert again is None                             # replayed
+    _same_answers(M, M2, fcl_mesh(m), m, rng)
+
+
+@pytest.mark.parametrize("damage", ["short", "long", "not finite", "skewed axes", "negative radius"])
+def test_fits_that_do_not_match_the_tree_are_fitted_again(damage, rng):
+    m = shapely_torus()
+    M, fits = _with_fits(m, None)
+    bad = fits.copy()
+    if damage == "short":
+        bad = bad[:-1]
+    elif damage == "long":
+        bad = np.vstack([bad, bad[-1:]])
+    elif damage == "not finite":
+        bad[len(bad) // 2, 10] = np.nan
+    elif damage == "skewed axes":
+        bad[3, 0] *= 1.01
+    else:
+        bad[-1, 20] = -1e-3
+    M2, again = _with_fits(m, np.ascontiguousarray(bad))
+    np.testing.assert_array_equal(again, fits)       # fitted: the same volumes as the first build
+    _same_answers(M, M2, fcl_mesh(m), m, rng, n=40)
+    with pytest.raises(ValueError, match="shape"):
+        _with_fits(m, np.zeros((3, 20)))
+
+
+def test_build_cores_keeps_each_bvh_s_fits_and_replays_them(tmp_path, monkeypatch, rng):
+    from armdb.model import shapes
+    monkeypatch.setenv("ARMDB_CACHE", str(tmp_path))
+    monkeypatch.setattr(shapes, "FITS_MIN_TRIANGLES", 100)
+    tor = shapely_torus()
+    tor2 = tor.copy()
+    tor2.vertices *= 1.5                            # the same triangles, moved: other fits
+    small = trimesh.creation.box([0.02, 0.03, 0.04])  # under the threshold: never kept
+
+    def data(m):
+        return shapes.MeshData(np.array(m.vertices, dtype=np.float64), np.array(m.faces, dtype=np.int64),
+                               bool(m.is_watertight))
+    calls = []
+    real = _core.mesh_and_fits
+
+    def spy(*a):
+        out = real(*a)
+        calls.append((len(a[1]), a[-1] is not None, out[1] is None))   # (triangles, given fits, replayed)
+        return out
+    monkeypatch.setattr(shapes._core, "mesh_and_fits", spy)
+    first = [data(tor), data(tor2), data(small)]
+    shapes.build_cores(first + first[:1])           # one listed twice is built once
+    n = len(tor.faces)
+    assert sorted(calls) == sorted([(n, False, False), (n, False, False), (12, False, False)])
+    files = sorted((tmp_path / "bvh").glob("*.npy"))
+    assert len(files) == 2 and all(np.load(f).shape == (n - 1, 21) for f in files)
+    calls.clear()
+    again = [data(tor), data(tor2), data(small)]
+    shapes.build_cores(again)
+    assert sorted(calls) == sorted([(n, True, True), (n, True, True), (12, False, False)])
+    for m, a in ((tor, again[0]), (tor2, again[1])):
+        fresh, _ = real(*a._core_args(), None)
+        _same_answers(a.core, fresh, fcl_mesh(m), m, rng, n=40)
+    for f in files:
+        f.write_bytes(b"not a numpy file")
+    calls.clear()
+    third = data(tor)
+    assert third.core.n_triangles == n              # the cached_property builds through build_cores
+    assert calls == [(n, False, False)]
+    assert sum(np.load(f).shape == (n - 1, 21) for f in files if f.stat().st_size > 100) == 1   # written again
+
+
 def test_bad_meshes_are_refused():
     with pytest.raises(ValueError, match="no triangles"):
         _core.Mesh(np.zeros((3, 3)), np.zeros((0, 3), dtype=np.int64), True)

@@ -1,4 +1,4 @@
-"""The per-user cache: databases, ACMs, meshes' outer polytopes and built arms
+"""The per-user cache: databases, ACMs, meshes' outer polytopes and BVH fits, and built arms
 ($ARMDB_CACHE, else $XDG_CACHE_HOME/armdb or ~/.cache/armdb)."""
 
 from __future__ import annotations

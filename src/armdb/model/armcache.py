@@ -2,10 +2,11 @@
 does not parse its URDF again: yourdfpy and the trimesh it imports take about 0.6 s to
 import, half of a fresh ``armdb query``'s wall time on the shipped arm.
 
-An entry holds ``build_arm``'s result and, for every collision mesh, its URI, scale, the
-file it resolved to and the SHA-256 of that file's bytes. It is keyed by the URDF text,
-the resolved URDF path (relative URIs resolve beside it), the choices, the package paths,
-the armdb version and the source of the modules that build an arm (``_SOURCES``). It is
+An entry holds ``build_arm``'s result (its meshes' convex hulls and outer polytopes
+included) and, for every collision mesh, its URI, scale, the file it resolved to and the
+SHA-256 of that file's bytes. It is keyed by the URDF text, the resolved URDF path
+(relative URIs resolve beside it), the choices, the package paths, the armdb version and
+the source of the modules that build an arm (``_SOURCES``). It is
 used only when every mesh URI resolves to the same file again (``PackageResolver``: the
 environment's ROS_PACKAGE_PATH and installed packages included) with the same bytes;
 else the URDF is parsed and the entry written again. The entries are pickles read back
@@ -92,6 +93,9 @@ def load_arm(text: str, path: Path, choices: ModelChoices, package_paths: tuple[
     meshes = load_meshes(parsed, path, resolver)
     arm = build_arm(parsed, meshes, choices, str(path))
     if file is not None:
+        for g in arm.geoms:         # their hulls (qhull) and outer polytopes go into the entry too
+            if g.shape.mesh is not None:
+                g.shape.mesh.outer
         uris = dict.fromkeys(uri for _, uri, _scale in mesh_refs(parsed))
         files = [_file_record(resolver, uri, path) for uri in uris]
         write_cached(file, pickle.dumps({"files": files, "arm": arm}, protocol=pickle.HIGHEST_PROTOCOL))

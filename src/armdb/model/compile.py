@@ -19,7 +19,7 @@ from .. import _core
 from ..cachedir import cache_dir, write_cached
 from ..errors import RobotError
 from .acm import ACM, adjacent_pairs, compute_acm, srdf_pairs
-from .shapes import BOX, MESH
+from .shapes import BOX, MESH, build_cores
 
 AUTO_TRIANGLES = 4000
 COVER_FRACTION = 0.25       # cover cell edge / voxel edge
@@ -32,6 +32,7 @@ def _geom_tuple(body, code, pose, size, mesh):
 
 
 def geom_tuples(robot) -> list:
+    build_cores([g.mesh for g in robot.geoms if g.mesh is not None])
     return [_geom_tuple(g.body, g.kind, g.pose, g.size, g.mesh.core if g.mesh is not None else None)
             for g in robot.geoms]
 

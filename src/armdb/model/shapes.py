@@ -18,6 +18,8 @@ import dataclasses
 import hashlib
 import io
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -128,10 +130,14 @@ class MeshData:
 
     @cached_property
     def core(self):
-        """The C++ mesh (BVH for FCL, rasterization); built once, not pickled."""
+        """The C++ mesh (BVH for FCL, rasterization); built once (build_cores), not pickled."""
+        build_cores([self])
+        return self.__dict__["core"]
+
+    def _core_args(self) -> tuple:
         outer = self.outer
-        return _core.Mesh(self.vertices, self.faces, self.closed, self.hull_indices.tolist(), self.hull_faces,
-                          *(outer if outer is not None else (None, None, None)))
+        return (self.vertices, self.faces, self.closed, self.hull_indices.tolist(), self.hull_faces,
+                *(outer if outer is not None else (None, None, None)))
 
     @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -198,6 +204,50 @@ class MeshData:
 
     def __setstate__(self, state):
         self.__dict__.update(state)
+
+
+# build_cores keeps the BVH fits of meshes of at least this many triangles (smaller ones fit
+# in under a few milliseconds)
+FITS_MIN_TRIANGLES = 2000
+
+
+def _fits_file(m: MeshData) -> Path:
+    h = hashlib.sha256(np.ascontiguousarray(m.vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(m.faces, dtype=np.int64).tobytes())
+    h.update(_core.BVH_FITS_FORMAT.encode())
+    return cache_dir() / "bvh" / f"{h.hexdigest()[:32]}.npy"
+
+
+def _cached_fits(path: Path) -> np.ndarray | None:
+    try:
+        f = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError, EOFError):
+        return None
+    return f if f.ndim == 2 and f.shape[1] == 21 and f.dtype == np.float64 else None
+
+
+def build_cores(meshes) -> None:
+    """Build the C++ mesh (``MeshData.core``) of every one of ``meshes`` not built yet, up to
+    one per core at once. Their BVHs' builds (about 4 us a triangle) are most of the time a
+    published arm takes to load: each BVH's fitted volumes are kept in the per-user cache,
+    keyed by its vertices and faces, and a later build replays them (about 5x faster, the
+    same tree bit for bit; _core.mesh_and_fits). Hulls and outer polytopes are made first,
+    in this thread."""
+    todo = sorted({id(m): m for m in meshes if "core" not in m.__dict__}.values(), key=lambda m: -len(m.faces))
+    files = [_fits_file(m) if len(m.faces) >= FITS_MIN_TRIANGLES else None for m in todo]
+    args = [(*m._core_args(), None if f is None else _cached_fits(f)) for m, f in zip(todo, files)]
+    workers = min(len(todo), len(os.sched_getaffinity(0)))
+    if workers <= 1:
+        built = [_core.mesh_and_fits(*a) for a in args]
+    else:
+        with ThreadPoolExecutor(workers) as ex:
+            built = list(ex.map(lambda a: _core.mesh_and_fits(*a), args))
+    for m, f, (core, fits) in zip(todo, files, built):
+        m.__dict__["core"] = core    # what the cached_property keeps
+        if f is not None and fits is not None:
+            buf = io.BytesIO()
+            np.save(buf, fits, allow_pickle=False)
+            write_cached(f, buf.getbuffer())
 
 
 @dataclass(frozen=True, eq=False)
@@ -484,6 +534,7 @@ def core_obstacles(shapes) -> "_core.Obstacles":
     kinds = np.array([s.code for s in prim], dtype=np.int32)
     poses = np.array([s.pose for s in prim], dtype=np.float64).reshape(-1, 4, 4)
     sizes = np.array([s.size for s in prim], dtype=np.float64).reshape(-1, 3)
+    build_cores([s.mesh for s in shapes if s.kind == "mesh"])
     meshes = [(s.mesh.core, s.pose, s.margin) for s in shapes if s.kind == "mesh"]
     clouds = [(s.cloud.core, s.pose, float(s.size[0])) for s in shapes if s.kind == "points"]
     return _core.Obstacles(kinds, poses, sizes, meshes, clouds)
