@@ -1,6 +1,7 @@
 """The paper's scenes (examples/scenes) planned on the real step-20 database, and the
 result re-checked independently against the exact geometry."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -180,3 +181,9 @@ def test_query_reports_clearance_to_the_obstacles_as_given(request, robot):
             f"{m['min_clearance_m'] * 1e3:.1f} mm at t = ") in format_trajectory_extras(m)
     assert (f"path clearance: >= {path['certified_m'] * 1e3:.1f} mm certified (closest found "
             f"{path['closest_m'] * 1e3:.1f} mm); margin 20 mm") in format_summary(q.path)
+    tm = m["timings"]          # the setup (robot, scene, database) named apart, in no other part
+    assert 0 < tm["setup"] < tm["total"]
+    line = format_trajectory_extras(m).splitlines()[-1]
+    assert line.startswith(f"total time: {tm['total']:.3f} s (setup {tm['setup']:.3f} s: robot, scene, database; ")
+    parts = [float(x) for x in re.findall(r"(?:setup|path|trajectory) ([\d.]+) s", line)]
+    assert len(parts) == 3 and sum(parts) <= tm["total"] + 2e-3

@@ -49,7 +49,7 @@ def format_summary(result) -> str:
 
 def format_trajectory_extras(metrics: dict) -> str:
     """What the pipeline adds to the trajectory summary: lengths, clearance, checks, time."""
-    from ..pipeline import PATH_STAGES
+    from ..pipeline import PATH_STAGES, SETUP_STAGE
     c = metrics.get("min_clearance_m")
     where = ("" if c is None else f" at t = {metrics['min_clearance_t_s']:.3f} s, {metrics['clearance_samples']} "
              f"samples <= {metrics['clearance_max_step_deg']:.2f} deg apart")
@@ -57,7 +57,7 @@ def format_trajectory_extras(metrics: dict) -> str:
                              metrics.get("margin_m", 0.0), where)
     tm = metrics["timings"]
     plan = sum(v for k, v in tm.items() if k in PATH_STAGES)
-    traj = sum(v for k, v in tm.items() if k not in PATH_STAGES and k != "total")
+    traj = sum(v for k, v in tm.items() if k not in PATH_STAGES and k not in (SETUP_STAGE, "total"))
     return "\n".join([
         f"trajectory length: {metrics['trajectory_joint_length_rad']:.4f} rad in joint space, "
         f"{metrics['trajectory_ee_length_m']:.4f} m end-effector "
@@ -65,7 +65,8 @@ def format_trajectory_extras(metrics: dict) -> str:
         f"minimum clearance: {clear}",
         f"exact collision checks: {metrics['exact_checks']} "
         f"(path {metrics['exact_checks_path']}, trajectory {metrics['exact_checks_trajectory']})",
-        f"total time: {tm['total']:.3f} s (path {plan:.3f} s, trajectory {traj:.3f} s)"])
+        f"total time: {tm['total']:.3f} s (setup {tm.get(SETUP_STAGE, 0.0):.3f} s: robot, scene, database; "
+        f"path {plan:.3f} s, trajectory {traj:.3f} s)"])
 
 
 def _check_no_trajectory(outputs, show: bool, overrides) -> None:

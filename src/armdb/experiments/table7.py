@@ -21,7 +21,7 @@ on the wrist), enough to touch where a plan leaves less than a millimetre.
 
 Planning and optimisation times come from the query's summary: ``summary["timings"]`` maps
 stage names to seconds; stages whose name contains "optim" or "nsga" count as
-optimisation, all others as planning.
+optimisation, all others but the setup (robot, scene, database) as planning.
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def stage_times(summary: dict | None, metrics: dict | None = None) -> tuple[floa
                     continue
                 if "optim" in k.lower() or "nsga" in k.lower():
                     opt += float(v)
-                elif k.lower() not in ("total", "total_s"):
+                elif k.lower() not in ("total", "total_s", "setup"):
                     plan += float(v)
             return plan, opt
     return None, None

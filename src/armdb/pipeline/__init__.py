@@ -22,11 +22,11 @@ is planned or written: a path-only query does without it.
 from .extract import DatabaseSource, joint_limit_mask, open_database
 from .outputs import Outputs, write_figures
 from .run import QueryRequest, QueryResult, query, run_query
-from .search import PATH_STAGES, PathResult, path_clearance, plan_path, scene_label
+from .search import PATH_STAGES, SETUP_STAGE, PathResult, path_clearance, plan_path, scene_label
 from .trajectory import (clearance_along, interior_limit_points, joint_length, spaced_indices,
                          trajectory_clearance)
 
-__all__ = ["DatabaseSource", "Outputs", "PATH_STAGES", "PathResult", "QueryRequest", "QueryResult",
+__all__ = ["DatabaseSource", "Outputs", "PATH_STAGES", "PathResult", "SETUP_STAGE", "QueryRequest", "QueryResult",
            "clearance_along", "interior_limit_points", "joint_length", "joint_limit_mask", "open_database",
            "path_clearance", "plan_path", "query", "run_query", "scene_label", "spaced_indices",
            "trajectory_clearance", "write_figures"]

@@ -20,7 +20,8 @@ from ..scene.motion import check_static
 from ..settings import Settings
 from .extract import DatabaseSource, open_database
 from .outputs import Outputs, trajectory_data, write_outputs
-from .search import PathResult, fallback_planner, path_clearance, plan_fallback, plan_path, scene_label
+from .search import (SETUP_STAGE, PathResult, fallback_planner, path_clearance, plan_fallback, plan_path,
+                     scene_label)
 from .trajectory import interior_limit_points, pull_off_limits, trajectory_stage
 
 SUMMARY_FORMAT = "armdb.query/1"
@@ -71,16 +72,17 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
     if request.trajectory:        # trajectory_stage's armdb.traj (scipy), imported before the clock starts
         from .. import traj  # noqa: F401
     clock = StageClock()
-    robot = robot if robot is not None else load_robot()
-    sc = scene if isinstance(scene, Scene) else load_scene(scene)
-    where = scene_label(sc)
-    settings = Settings.build(sc.options, request.options, where=f"{where}: options")
-    sc = fit_scene(robot, sc, settings.check.margin_m)     # check_scene, clouds cropped to the reach
-    check_static(sc)
-    entry = registry.get(request.planner)
-    targets = request.outputs.targets(request.trajectory)
-    checker = exact.scene_checker(robot, sc.obstacles, settings.check)
-    dbh, opened = open_database(robot, request.database) if entry.needs_database else (None, False)
+    with clock.stage(SETUP_STAGE):     # the robot (its meshes into the core), the scene, the database
+        robot = robot if robot is not None else load_robot()
+        sc = scene if isinstance(scene, Scene) else load_scene(scene)
+        where = scene_label(sc)
+        settings = Settings.build(sc.options, request.options, where=f"{where}: options")
+        sc = fit_scene(robot, sc, settings.check.margin_m)     # check_scene, clouds cropped to the reach
+        check_static(sc)
+        entry = registry.get(request.planner)
+        targets = request.outputs.targets(request.trajectory)
+        checker = exact.scene_checker(robot, sc.obstacles, settings.check)
+        dbh, opened = open_database(robot, request.database) if entry.needs_database else (None, False)
     try:
         path, tr, metrics, rejected = _attempts(robot, sc, dbh, settings, request, checker, clock)
     finally:

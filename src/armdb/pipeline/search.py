@@ -32,6 +32,7 @@ from .extract import is_cspace, scene_cspace
 
 # what a path's clock can report
 PATH_STAGES = ("extract", "ik") + registry.stage_names() + ("shortcut", "path_clearance")
+SETUP_STAGE = "setup"      # query's: the robot's meshes into the core, the scene, the database opened
 
 
 def scene_label(scene: Scene) -> str:
