@@ -309,6 +309,17 @@ void bind_certify(py::module_& m) {
         }
         return out;
       }, py::arg("q"), py::arg("level") = kFullLevel, "Per pair: the distance lower bound at q (m).")
+      .def("motion_bounds", [](const Certifier& c, Arr<double> qa, Arr<double> qb) {
+        need(qa.ndim() == 1 && qa.shape(0) == c.chain.n && qb.ndim() == 1 && qb.shape(0) == c.chain.n,
+             "qa, qb must be (dof,)");
+        const auto b = c.motion_bounds(qa.data(), qb.data());
+        py::array_t<double> out({py::ssize_t(b.size()), py::ssize_t(2)});
+        for (size_t p = 0; p < b.size(); ++p) out.mutable_at(p, 0) = b[p][0], out.mutable_at(p, 1) = b[p][1];
+        return out;
+      }, py::arg("qa"), py::arg("qb"),
+         "(pairs, 2): each pair's bound of how far its distance can change along the edge qa -> qb: by "
+         "the global rates, and the one the certification uses (at most that: from the geometry's "
+         "distances to the joint axes at the edge's ends).")
       .def("violates", [](const Certifier& c, Arr<double> q, bool obstacles_only, int threads) {
         return per_config<bool>(c, q, threads, [&](const double* x, CertScratch& w) {
           return c.violates(x, w.F, w.P, obstacles_only);

@@ -501,9 +501,11 @@ Certifier::Certifier(const Chain& c, const ChainShapes& cs, const Obstacles& o, 
     for (int k = 0; k < int(obs.kind.size()); ++k) {
       pairs.push_back({PAIR_OBSTACLE, g, k, margin, hull_of(chain.geoms[g]) || (obs.mesh[k] && obs.mesh[k]->hull)});
       for (int j = 0; j < n; ++j) rate.push_back(row(g, j));
+      pair_geom.push_back(chain.geoms[g].body <= n ? g : -1), pair_j0.push_back(1.0);
     }
     pairs.push_back({PAIR_FLOOR, g, -1, 0.0});
     for (int j = 0; j < n; ++j) rate.push_back(row(g, j) * (j == 0 && !mimic0[g] ? tilt : 1.0));
+    pair_geom.push_back(chain.geoms[g].body <= n ? g : -1), pair_j0.push_back(tilt);
   }
   for (auto [i, k] : shapes.self_pairs) {
     if (chain.geoms[i].body > chain.geoms[k].body) std::swap(i, k);
@@ -511,6 +513,7 @@ Certifier::Certifier(const Chain& c, const ChainShapes& cs, const Obstacles& o, 
     pairs.push_back({PAIR_SELF, k, i, 0.0, hull_of(chain.geoms[i]) || hull_of(chain.geoms[k])});
     for (int j = 0; j < n; ++j)   // along the chain: the joints between them move k's body; else both move
       rate.push_back(B <= n ? (j >= A && j < B ? row(k, j) : 0.0) : row(i, j) + row(k, j));
+    pair_geom.push_back(B <= n ? k : -1), pair_j0.push_back(1.0);   // k's motion about body A's frame
   }
 }
 
@@ -797,6 +800,7 @@ void CertScratch::forget() { ends_valid = false; }
 void CertScratch::make(CertNode& nd) const {
   nd.q.assign(size_t(n_joints_), 0.0);
   nd.P.resize(n_geoms_);
+  nd.reach.assign(n_geoms_ * size_t(n_joints_), 0.0);
   nd.bnd.assign(n_pairs_, 0.0);
   nd.stamp.assign(n_pairs_, 0);
   nd.final.assign(n_pairs_, 0);
@@ -834,7 +838,17 @@ struct CertRun {
     nd.hull_p = -1;
     path.eval(s, nd.q.data());
     C.chain.fk(nd.q.data(), W.F.data());
-    for (size_t g = 0; g < nd.P.size(); ++g) nd.P[g] = W.F[C.chain.geoms[g].body] * C.chain.geoms[g].pose;
+    const int n = C.chain.n;
+    for (size_t g = 0; g < nd.P.size(); ++g) {
+      const Geom& ge = C.chain.geoms[g];
+      nd.P[g] = W.F[ge.body] * ge.pose;
+      if (ge.body > n) continue;
+      const Vector3d x = nd.P[g].translation();
+      for (int j = 0; j < ge.body; ++j) {      // joint j turns body j + 1 about its axis
+        const Vector3d u = W.F[j + 1].linear() * C.chain.axes[j], d = x - W.F[j + 1].translation();
+        nd.reach[g * size_t(n) + j] = (d - d.dot(u) * u).norm() + ge.bound;
+      }
+    }
     ++R.evals;
   }
 
@@ -915,9 +929,7 @@ struct CertRun {
     for (int k = 0; k < na; ++k) {
       const int p = act[k];
       const CertPair& pr = C.pairs[p];
-      double L = 0.0;
-      for (int j = 0; j < n; ++j) L += W.w[j] * C.rate[size_t(p) * n + j];
-      L *= ds;
+      const double L = C.motion(p, W.w.data(), a, b, ds);
       const double c = pr.clear;
       const bool tight = S.tight > 0 && pr.kind == PAIR_OBSTACLE;
       for (;;) {
@@ -1023,9 +1035,50 @@ CertResult Certifier::spline(const SplineData& sp, int first, int last, const Ce
   return r;
 }
 
+double Certifier::motion(int p, const double* w, const CertNode& a, const CertNode& b, double ds) const {
+  const int n = chain.n;
+  const double* r = &rate[size_t(p) * n];
+  double global = 0.0;
+  for (int j = 0; j < n; ++j) global += w[j] * r[j];
+  global *= ds;
+  const int g = pair_geom[p];
+  if (g < 0) return global;
+  const double *ra = &a.reach[size_t(g) * n], *rb = &b.reach[size_t(g) * n];
+  double la = 0.0, lb = 0.0, drift = 0.0, after = 0.0;
+  for (int j = n - 1; j >= 0; --j) {
+    if (r[j] > 0) {
+      const double wj = w[j] * (j == 0 ? pair_j0[p] : 1.0);
+      la += wj * ra[j], lb += wj * rb[j], drift += wj * after;
+    }
+    after += w[j] * r[j];
+  }
+  return std::min(global, ds * std::min(la, lb) + 0.5 * ds * ds * drift);
+}
+
+std::vector<std::array<double, 2>> Certifier::motion_bounds(const double* qa, const double* qb) const {
+  auto w = acquire(0);
+  CertResult r;
+  const EdgePath path{qa, qb, chain.n};
+  CertRun<EdgePath> run{*this, CertSettings(), path, *w, r, false};
+  w->forget();
+  CertNode &a = w->node(0), &b = w->node(1);
+  run.eval(a, 0.0);
+  run.eval(b, 1.0);
+  path.rates(0.0, 1.0, w->w.data());
+  std::vector<std::array<double, 2>> out(pairs.size());
+  for (size_t p = 0; p < pairs.size(); ++p) {
+    double global = 0.0;
+    for (int j = 0; j < chain.n; ++j) global += w->w[j] * rate[p * chain.n + j];
+    out[p] = {global, motion(int(p), w->w.data(), a, b, 1.0)};
+  }
+  release(std::move(w));
+  return out;
+}
+
 Certifier::Certifier(Certifier&& o) noexcept
     : chain(std::move(o.chain)), shapes(std::move(o.shapes)), obs(std::move(o.obs)), margin(o.margin),
-      pairs(std::move(o.pairs)), geom_rate(std::move(o.geom_rate)), rate(std::move(o.rate)), pool_(std::move(o.pool_)) {}
+      pairs(std::move(o.pairs)), geom_rate(std::move(o.geom_rate)), rate(std::move(o.rate)),
+      pair_geom(std::move(o.pair_geom)), pair_j0(std::move(o.pair_j0)), pool_(std::move(o.pool_)) {}
 
 Certifier::~Certifier() = default;
 

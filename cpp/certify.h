@@ -8,7 +8,10 @@
 // joints that move them apart. On an interval [s0, s1] of a path whose joint speeds are
 // bounded by w_j, the pair's distance changes at most L = sum_j w_j rate_j per unit s, and
 // the interval is covered when (d(s0) - c) + (d(s1) - c) >= L (s1 - s0), c the clearance
-// required; then d >= (d(s0) + d(s1) - L (s1 - s0)) / 2 >= c on all of it.
+// required; then d >= (d(s0) + d(s1) - L (s1 - s0)) / 2 >= c on all of it. Where g is on the
+// chain, L is also bounded from the interval's ends (Certifier::motion): g's bounding
+// sphere's distance r_j to joint j's axis there, grown on the way by the joints after j,
+// sum_j w_j r_j + (s1 - s0) / 2 sum_j w_j sum_{k > j} w_k rate_k; the smaller bound is used.
 //
 // Distance lower bounds. Every distance is a separating-plane certificate: for a unit
 // direction v, d(A, B) >= min_B v.x - max_A v.x, computed from the exact support
@@ -18,6 +21,7 @@
 // distance is computed analytically); the full level takes FCL's witness points for v.
 // Only uncovered pairs are refined, and only uncovered intervals bisected.
 #pragma once
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -63,6 +67,7 @@ struct CertResult {
 };
 
 struct CertScratch;
+struct CertNode;
 
 // A quintic (or any degree) clamped B-spline over u in [0, 1]: knots (m), control points
 // (m - p - 1) x n, row-major.
@@ -83,11 +88,20 @@ struct Certifier {
   std::vector<CertPair> pairs;
   std::vector<double> geom_rate; // geoms x n: rate(g, j), 0 for joints that do not move g
   std::vector<double> rate;      // pairs x n
+  // The local motion bound: pair p's moving geometry (-1: the global rates alone) and the
+  // factor of joint 1's term (the floor: its axis' tilt).
+  std::vector<int> pair_geom;
+  std::vector<double> pair_j0;
 
   Certifier(const Chain& chain, const ChainShapes& shapes, const Obstacles& obstacles, double margin);
   Certifier(Certifier&& o) noexcept;
   ~Certifier();
   CertResult edge(const double* qa, const double* qb, const CertSettings& s, CertScratch& w) const;
+  // Pair p's motion bound on [a, b] (ds long; w the joints' speed bounds there): the global
+  // rates' sum_j w_j rate_j ds, or less from g's distances to the joint axes at a and b.
+  double motion(int p, const double* w, const CertNode& a, const CertNode& b, double ds) const;
+  // Per pair: (the global rates' bound, the bound used) on the whole edge qa -> qb.
+  std::vector<std::array<double, 2>> motion_bounds(const double* qa, const double* qb) const;
   // The spline's knot spans [first, last) (knot indices), every failure collected.
   CertResult spline(const SplineData& sp, int first, int last, const CertSettings& s, CertScratch& w) const;
   // Whether the configuration q cannot be certified: some pair is not provably at least its
@@ -134,6 +148,7 @@ struct CertNode {
   uint32_t gen = 0;
   std::vector<double> q;
   std::vector<Eigen::Isometry3d> P;
+  std::vector<double> reach;     // geoms x n: g's bounding sphere's farthest distance from joint j's axis here
   std::vector<double> bnd;
   std::vector<uint32_t> stamp;   // bnd[p] is valid when stamp[p] == gen
   std::vector<uint8_t> level;    // the bound level computed (Certifier::bound)

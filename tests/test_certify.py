@@ -129,6 +129,76 @@ def test_no_point_moves_farther_than_its_motion_bound(arm, two_link, tree_arm, r
     assert worst > 0.5      # the bounds are not vacuous
 
 
+def test_a_pair_s_motion_bound_by_hand_from_the_edge_s_ends(two_link):
+    """Joint 1 alone turning 1 rad with joint 2 at 0: link 2's sphere (r 0.02, its centre
+    0.03 off joint 1's axis) moves 0.05 by its distances to the axis at the edge's ends,
+    against the 0.35 of its rate over all configurations; with joint 2 at pi/2 the centre is
+    0.33 off the axis."""
+    ch = Checker(two_link, [Obstacle("sphere", np.array([0.5, 0.0, 0.3]), radius=0.05)])
+    pairs = ch.certifier.pairs.tolist()
+    sphere = pairs.index([0, 2, 0])               # the sphere (geometry 2) vs the obstacle
+    box = pairs.index([0, 3, 0])
+    for q2, want in ((0.0, 0.05), (np.pi / 2, 0.33 + 0.02)):
+        b = ch.certifier.motion_bounds(np.array([0.0, q2]), np.array([1.0, q2]))
+        assert b[sphere, 0] == pytest.approx(0.35, abs=1e-12)
+        assert b[sphere, 1] == pytest.approx(want, abs=1e-12)
+        assert b[box, 1] <= b[box, 0]
+    # joint 2 moving too: the distance to joint 1's axis grows on the way (the drift term):
+    # from q2 = 0 to 0.5 the sphere's centre goes 0.03 -> 0.03 + 0.32 sin(0.5) off the axis
+    b = ch.certifier.motion_bounds(np.array([0.0, 0.0]), np.array([1.0, 0.5]))
+    end = 0.03 + 0.32 * np.sin(0.5) + 0.02
+    assert b[sphere, 1] == pytest.approx(min(0.05, end) + 0.5 * 0.32 * 0.5 + 0.32 * 0.5, abs=1e-12)
+
+
+def _path_lengths(r, qa, qb, steps=160):
+    """Per geometry, the longest path of one of its surface points along the edge qa -> qb:
+    in the world, in height, and (per body A) in A's frame."""
+    qs = [qa + t * (qb - qa) for t in np.linspace(0, 1, steps + 1)]
+    pts = [_surface_points(r, q) for q in qs]
+    frames = [r.fk(q) for q in qs]
+    G = len(r.geoms)
+
+    def longest(x):                  # x (steps + 1, points, d): the longest point's path
+        return np.linalg.norm(np.diff(x, axis=0), axis=2).sum(axis=0).max()
+    world = np.array([longest(np.stack([p[g] for p in pts])) for g in range(G)])
+    height = np.array([longest(np.stack([p[g][:, 2:] for p in pts])) for g in range(G)])
+    rel = np.zeros((len(frames[0]), G))
+    for A in range(len(frames[0])):
+        inv = [np.linalg.inv(f[A]) for f in frames]
+        for g in range(G):
+            rel[A, g] = longest(np.stack([p[g] @ T[:3, :3].T + T[:3, 3] for p, T in zip(pts, inv)]))
+    return world, height, rel
+
+
+@pytest.mark.parametrize("arm", ["two", "tree", "arm5"])
+def test_no_pair_s_distance_changes_more_than_its_motion_bound(arm, two_link, tree_arm, robot, rng):
+    """Along random edges, every pair's motion bound (the one certification uses) holds the
+    path length of its geometry's points (sampled at 160 steps): in the world for an
+    obstacle pair, in height for the floor, relative to the nearer body for a self pair (a
+    mesh link and a mimic finger included); and it is no larger than the global rates'
+    and clearly smaller on average."""
+    r = {"two": two_link, "tree": tree_arm, "arm5": robot}[arm]
+    ch = Checker(r, [Obstacle("sphere", np.array([0.4, 0.1, 0.3]), radius=0.05)])
+    pairs = ch.certifier.pairs
+    ratio = []
+    for _ in range(12):
+        qa = rng.uniform(r.lower, r.upper)
+        qb = np.clip(qa + rng.normal(0, 0.6, r.dof), r.lower, r.upper)
+        b = ch.certifier.motion_bounds(qa, qb)
+        world, height, rel = _path_lengths(r, qa, qb)
+        for (kind, g, other), (glob, used) in zip(pairs.tolist(), b):
+            assert used <= glob + 1e-15
+            if kind == 0:
+                moved = world[g]
+            elif kind == 2:
+                moved = height[g]
+            else:
+                moved = rel[r.geoms[other].body, g]
+            assert moved <= used + 1e-9, (kind, g, other, moved, used)
+        ratio.append(np.sum(b[:, 1]) / np.sum(b[:, 0]))
+    assert np.mean(ratio) < (0.99 if arm == "tree" else 0.9)   # tree: a mimic body keeps the global rates
+
+
 def test_distance_lower_bounds_against_coal(rng):
     """The certified bound never exceeds coal's distance and stays within 0.1 mm of it; so
     does the gap along armdb's GJK, and where that gap is within 10 um of a distance the
