@@ -800,7 +800,8 @@ void CertScratch::forget() { ends_valid = false; }
 void CertScratch::make(CertNode& nd) const {
   nd.q.assign(size_t(n_joints_), 0.0);
   nd.P.resize(n_geoms_);
-  nd.reach.assign(n_geoms_ * size_t(n_joints_), 0.0);
+  nd.axis_o.resize(size_t(n_joints_));
+  nd.axis_u.resize(size_t(n_joints_));
   nd.bnd.assign(n_pairs_, 0.0);
   nd.stamp.assign(n_pairs_, 0);
   nd.final.assign(n_pairs_, 0);
@@ -838,16 +839,10 @@ struct CertRun {
     nd.hull_p = -1;
     path.eval(s, nd.q.data());
     C.chain.fk(nd.q.data(), W.F.data());
-    const int n = C.chain.n;
-    for (size_t g = 0; g < nd.P.size(); ++g) {
-      const Geom& ge = C.chain.geoms[g];
-      nd.P[g] = W.F[ge.body] * ge.pose;
-      if (ge.body > n) continue;
-      const Vector3d x = nd.P[g].translation();
-      for (int j = 0; j < ge.body; ++j) {      // joint j turns body j + 1 about its axis
-        const Vector3d u = W.F[j + 1].linear() * C.chain.axes[j], d = x - W.F[j + 1].translation();
-        nd.reach[g * size_t(n) + j] = (d - d.dot(u) * u).norm() + ge.bound;
-      }
+    for (size_t g = 0; g < nd.P.size(); ++g) nd.P[g] = W.F[C.chain.geoms[g].body] * C.chain.geoms[g].pose;
+    for (int j = 0; j < C.chain.n; ++j) {     // joint j turns body j + 1 about its axis
+      nd.axis_o[j] = W.F[j + 1].translation();
+      nd.axis_u[j] = W.F[j + 1].linear() * C.chain.axes[j];
     }
     ++R.evals;
   }
@@ -929,7 +924,8 @@ struct CertRun {
     for (int k = 0; k < na; ++k) {
       const int p = act[k];
       const CertPair& pr = C.pairs[p];
-      const double L = C.motion(p, W.w.data(), a, b, ds);
+      double L = C.global_motion(p, W.w.data(), ds);
+      bool local = C.pair_geom[p] < 0;        // tried (or not to be): the bound from a's and b's axes
       const double c = pr.clear;
       const bool tight = S.tight > 0 && pr.kind == PAIR_OBSTACLE;
       for (;;) {
@@ -939,12 +935,19 @@ struct CertRun {
             e->failed = true;
             return fail(e->s, pr.kind, CERT_TOO_CLOSE);
           }
-        const double lb = 0.5 * (da + db - L);
-        const bool safe = da >= c && db >= c && da + db - 2 * c >= L;
         // a report wants it tighter: within S.tight of the closest distance found (of the
         // hulls, for a pair with a mesh: no bound of it can exceed theirs)
         const double target = std::min(pr.hull ? std::min(R.seen, R.seen_hull) : R.seen, S.cap);
-        const bool loose = tight && lb < target - S.tight;
+        double lb = 0.5 * (da + db - L);
+        bool safe = da >= c && db >= c && da + db - 2 * c >= L;
+        bool loose = tight && lb < target - S.tight;
+        if ((!safe || loose) && !local) {      // not covered by the global rates: the local bound
+          local = true;
+          L = std::min(L, C.local_motion(p, W.w.data(), a, b, ds));
+          lb = 0.5 * (da + db - L);
+          safe = da >= c && db >= c && da + db - 2 * c >= L;
+          loose = tight && lb < target - S.tight;
+        }
         if (safe && !loose) {
           if (pr.kind == PAIR_OBSTACLE) R.clearance = std::min(R.clearance, lb);
           break;
@@ -1035,24 +1038,37 @@ CertResult Certifier::spline(const SplineData& sp, int first, int last, const Ce
   return r;
 }
 
-double Certifier::motion(int p, const double* w, const CertNode& a, const CertNode& b, double ds) const {
+double Certifier::global_motion(int p, const double* w, double ds) const {
+  const double* r = &rate[size_t(p) * chain.n];
+  double L = 0.0;
+  for (int j = 0; j < chain.n; ++j) L += w[j] * r[j];
+  return L * ds;
+}
+
+double Certifier::local_motion(int p, const double* w, const CertNode& a, const CertNode& b, double ds) const {
+  const int g = pair_geom[p];
+  if (g < 0) return kInf;
   const int n = chain.n;
   const double* r = &rate[size_t(p) * n];
-  double global = 0.0;
-  for (int j = 0; j < n; ++j) global += w[j] * r[j];
-  global *= ds;
-  const int g = pair_geom[p];
-  if (g < 0) return global;
-  const double *ra = &a.reach[size_t(g) * n], *rb = &b.reach[size_t(g) * n];
+  const Vector3d xa = a.P[g].translation(), xb = b.P[g].translation();
+  auto perp = [](const Vector3d& x, const Vector3d& o, const Vector3d& u) {
+    const Vector3d d = x - o;
+    return (d - d.dot(u) * u).norm();
+  };
   double la = 0.0, lb = 0.0, drift = 0.0, after = 0.0;
   for (int j = n - 1; j >= 0; --j) {
     if (r[j] > 0) {
       const double wj = w[j] * (j == 0 ? pair_j0[p] : 1.0);
-      la += wj * ra[j], lb += wj * rb[j], drift += wj * after;
+      la += wj * perp(xa, a.axis_o[j], a.axis_u[j]);
+      lb += wj * perp(xb, b.axis_o[j], b.axis_u[j]);
+      drift += wj * after;
     }
     after += w[j] * r[j];
   }
-  return std::min(global, ds * std::min(la, lb) + 0.5 * ds * ds * drift);
+  double wsum = 0.0;       // the bounding sphere's radius, once per joint that counts
+  for (int j = 0; j < n; ++j)
+    if (r[j] > 0) wsum += w[j] * (j == 0 ? pair_j0[p] : 1.0);
+  return ds * (std::min(la, lb) + wsum * chain.geoms[g].bound) + 0.5 * ds * ds * drift;
 }
 
 std::vector<std::array<double, 2>> Certifier::motion_bounds(const double* qa, const double* qb) const {
@@ -1067,9 +1083,8 @@ std::vector<std::array<double, 2>> Certifier::motion_bounds(const double* qa, co
   path.rates(0.0, 1.0, w->w.data());
   std::vector<std::array<double, 2>> out(pairs.size());
   for (size_t p = 0; p < pairs.size(); ++p) {
-    double global = 0.0;
-    for (int j = 0; j < chain.n; ++j) global += w->w[j] * rate[p * chain.n + j];
-    out[p] = {global, motion(int(p), w->w.data(), a, b, 1.0)};
+    const double global = global_motion(int(p), w->w.data(), 1.0);
+    out[p] = {global, std::min(global, local_motion(int(p), w->w.data(), a, b, 1.0))};
   }
   release(std::move(w));
   return out;

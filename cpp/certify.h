@@ -97,9 +97,11 @@ struct Certifier {
   Certifier(Certifier&& o) noexcept;
   ~Certifier();
   CertResult edge(const double* qa, const double* qb, const CertSettings& s, CertScratch& w) const;
-  // Pair p's motion bound on [a, b] (ds long; w the joints' speed bounds there): the global
-  // rates' sum_j w_j rate_j ds, or less from g's distances to the joint axes at a and b.
-  double motion(int p, const double* w, const CertNode& a, const CertNode& b, double ds) const;
+  // Pair p's motion bound on [a, b] (ds long; w the joints' speed bounds there): by the
+  // global rates, sum_j w_j rate_j ds; and (inf where p's geometry is off the chain) from
+  // its bounding sphere's distances to the joint axes at a and b.
+  double global_motion(int p, const double* w, double ds) const;
+  double local_motion(int p, const double* w, const CertNode& a, const CertNode& b, double ds) const;
   // Per pair: (the global rates' bound, the bound used) on the whole edge qa -> qb.
   std::vector<std::array<double, 2>> motion_bounds(const double* qa, const double* qb) const;
   // The spline's knot spans [first, last) (knot indices), every failure collected.
@@ -148,7 +150,7 @@ struct CertNode {
   uint32_t gen = 0;
   std::vector<double> q;
   std::vector<Eigen::Isometry3d> P;
-  std::vector<double> reach;     // geoms x n: g's bounding sphere's farthest distance from joint j's axis here
+  std::vector<Eigen::Vector3d> axis_o, axis_u;   // joint j's axis here: a point, its direction (world)
   std::vector<double> bnd;
   std::vector<uint32_t> stamp;   // bnd[p] is valid when stamp[p] == gen
   std::vector<uint8_t> level;    // the bound level computed (Certifier::bound)
