@@ -98,6 +98,7 @@ class Database:
         self.grid = self._read_joint_grid(robot, a)
         self.voxels = self._read_voxel_grid(robot, fmt, a)
         self.grid.core, self.grid.zero_first_rad, self.voxels.core     # made here, not in a query
+        self._span23 = int(np.prod(self.grid.shape[3:]))               # layer 2-3 rows' span (wrist configurations)
         self.indptr = {name: self._read_indptr(name) for name in ("layer23", "layer45")}
         self._check_layout(robot, a)
         self.scqd = self._read_scqd()
@@ -500,7 +501,7 @@ class Database:
         vg = self.voxels
         blocked, vox, layer, block, (tv, tr, tc) = _core.extract_mapped(
             *_primitive_arrays(shapes), vg.core, self.scqd, self._chunks["layer45"], self._chunks["layer23"],
-            self.indptr["layer45"], self.indptr["layer23"], int(np.prod(self.grid.shape[3:])))
+            self.indptr["layer45"], self.indptr["layer23"], self._span23)
         if layer >= 0:
             raise _err(self.path, bad_mark(layer, block))
         return CSpace(self.grid, blocked, self.scqd, vg, vox, {"voxelize": tv, "read": tr, "combine": tc})
