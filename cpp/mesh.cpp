@@ -150,7 +150,8 @@ struct ReplayFailed {};
 
 // FCL's fitter for internal nodes, each node's volume recorded; a leaf (one triangle) by
 // FCL's fit of three points (axes along its longest edge and its normal: no eigen-solve,
-// half the nodes), not recorded.
+// half the nodes), not recorded; by FCL's fitter where that has no orthonormal axes (a
+// degenerate triangle).
 struct RecordFitter : Fitter {
   fcl::detail::BVFitter<fcl::OBBRSSd> fcl_fit;
   std::vector<double>* out;
@@ -161,14 +162,17 @@ struct RecordFitter : Fitter {
   void set(Vector3d*, Vector3d*, fcl::Triangle*, fcl::BVHModelType) override {
     throw std::logic_error("mesh BVH: no deformable models");
   }
-  fcl::OBBRSSd leaf(unsigned int i) const {
-    const Vector3d ps[3] = {V[T[i][0]], V[T[i][1]], V[T[i][2]]};
+  fcl::OBBRSSd leaf(unsigned int* idx) {
+    const Vector3d ps[3] = {V[T[*idx][0]], V[T[*idx][1]], V[T[*idx][2]]};
     fcl::OBBRSSd b;
     fcl::fit(ps, 3, b);
-    return b;
+    auto frame = [](const Eigen::Matrix3d& A) {
+      return A.allFinite() && (A.transpose() * A - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-9;
+    };
+    return frame(b.obb.axis) && frame(b.rss.axis) ? b : fcl_fit.fit(idx, 1);
   }
   fcl::OBBRSSd fit(unsigned int* idx, int n) override {
-    if (n == 1) return leaf(*idx);
+    if (n == 1) return leaf(idx);
     const fcl::OBBRSSd b = fcl_fit.fit(idx, n);
     if (out) {
       out->resize(out->size() + kFitCols);
@@ -186,7 +190,7 @@ struct ReplayFitter : RecordFitter {
   int64_t rows, k = 0;
   ReplayFitter(const double* i, int64_t r) : RecordFitter(nullptr), in(i), rows(r) {}
   fcl::OBBRSSd fit(unsigned int* idx, int n) override {
-    if (n == 1) return leaf(*idx);
+    if (n == 1) return leaf(idx);
     if (k >= rows) throw ReplayFailed{};
     const double* o = in + kFitCols * k++;
     fcl::OBBRSSd b;

@@ -356,6 +356,30 @@ def test_a_bvh_built_from_recorded_fits_answers_as_the_fitted_one(rng):
     _same_answers(M, M2, fcl_mesh(m), m, rng)
 
 
+def test_degenerate_triangles_get_volumes_that_hold_them(rng):
+    """A leaf takes FCL's three-point fit, or FCL's fitter where that has no frame: a box
+    with a collinear triangle and one with a repeated vertex on its edges, and a mesh of only
+    such triangles, give python-fcl's contacts; the box its distances. (The degenerate
+    triangles' own distances are FCL's GJK's: Debian's FCL 0.7.0 puts a box up to 0.1 mm
+    farther from a collinear triangle than python-fcl's build does, with FCL's own fitter as
+    well.)"""
+    m = trimesh.creation.box([0.04, 0.03, 0.02])
+    V = np.vstack([m.vertices, 0.5 * (m.vertices[0] + m.vertices[1])])
+    F = np.vstack([m.faces, [0, 1, len(V) - 1], [2, 2, 3]])
+    seg = np.array([[0.0, 0, 0], [0.1, 0, 0], [0.05, 0, 0], [0.0, 0.1, 0]])
+    for k, mesh in enumerate((trimesh.Trimesh(V, F, process=False),
+                              trimesh.Trimesh(seg, np.array([[0, 1, 2], [0, 3, 3]]), process=False))):
+        M, _ = _with_fits(mesh, None)
+        B = fcl_mesh(mesh)
+        for _ in range(200):
+            T, Tb = random_pose(rng, 0.04), random_pose(rng, 0.04)
+            s = rng.uniform(0.002, 0.012, 3)
+            hit = _core.mesh_collide(M, T, BOX, s, Tb)
+            assert hit == fcl_touch(B, T, fcl.Box(*s), Tb)
+            if not hit and k == 0:
+                assert _core.mesh_distance(M, T, BOX, s, Tb) == pytest.approx(fcl_gap(B, T, fcl.Box(*s), Tb), abs=1e-5)
+
+
 @pytest.mark.parametrize("damage", ["short", "long", "not finite", "skewed axes", "negative radius"])
 def test_fits_that_do_not_match_the_tree_are_fitted_again(damage, rng):
     m = shapely_torus()

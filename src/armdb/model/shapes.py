@@ -228,11 +228,11 @@ def _cached_fits(path: Path) -> np.ndarray | None:
 
 def build_cores(meshes) -> None:
     """Build the C++ mesh (``MeshData.core``) of every one of ``meshes`` not built yet, up to
-    one per core at once. Their BVHs' builds (about 4 us a triangle) are most of the time a
+    one per core at once. Their BVHs' builds (about 3 us a triangle) are most of the time a
     published arm takes to load: each BVH's fitted volumes are kept in the per-user cache,
-    keyed by its vertices and faces, and a later build replays them (about 5x faster, the
-    same tree bit for bit; _core.mesh_and_fits). Hulls and outer polytopes are made first,
-    in this thread."""
+    keyed by its vertices and faces, and a later build replays them (3-4x faster, the same
+    tree bit for bit; _core.mesh_and_fits). Hulls and outer polytopes are made first, in
+    this thread."""
     todo = sorted({id(m): m for m in meshes if "core" not in m.__dict__}.values(), key=lambda m: -len(m.faces))
     files = [_fits_file(m) if len(m.faces) >= FITS_MIN_TRIANGLES else None for m in todo]
     args = [(*m._core_args(), None if f is None else _cached_fits(f)) for m, f in zip(todo, files)]
