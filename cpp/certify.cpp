@@ -628,10 +628,13 @@ double raised(const Certifier& c, int p, const Isometry3d* P, double d, bool fin
 }  // namespace
 
 bool Certifier::violates(const double* q, std::vector<Isometry3d>& F, std::vector<Isometry3d>& P,
-                         bool obstacles_only) const {
+                         bool obstacles_only, int below) const {
   poses_at(chain, q, F, P);
   for (int p = 0; p < int(pairs.size()); ++p) {
     if (obstacles_only && pairs[p].kind != PAIR_OBSTACLE) continue;
+    if (chain.geoms[pairs[p].a].body >= below ||
+        (pairs[p].kind == PAIR_SELF && chain.geoms[pairs[p].b].body >= below))
+      continue;
     const double c = pairs[p].clear;
     bool fin;
     double up;

@@ -108,9 +108,10 @@ struct Certifier {
   CertResult spline(const SplineData& sp, int first, int last, const CertSettings& s, CertScratch& w) const;
   // Whether the configuration q cannot be certified: some pair is not provably at least its
   // clearance apart (obstacles: the margin; self and floor: contact). obstacles_only: the
-  // obstacle pairs alone. An edge between two configurations that pass never fails at its ends.
+  // obstacle pairs alone; below: the pairs of geometry on bodies below it alone (as
+  // hits_self's). An edge between two configurations that pass never fails at its ends.
   bool violates(const double* q, std::vector<Eigen::Isometry3d>& F, std::vector<Eigen::Isometry3d>& P,
-                bool obstacles_only) const;
+                bool obstacles_only, int below = std::numeric_limits<int>::max()) const;
   // Lower bound of the smallest obstacle distance at q (0 at contact, inf without obstacles).
   double clearance(const double* q, std::vector<Eigen::Isometry3d>& F, std::vector<Eigen::Isometry3d>& P) const;
   // Lower bound of pair p's distance at the world geometry poses P: level 1 (cheap: centre

@@ -48,6 +48,16 @@ void CoreChecks::collides(const double* q, int m, uint8_t* out) {
   for (int i = 0; i < m; ++i) out[i] = collides_one(q + size_t(i) * n);
 }
 
+void CoreChecks::collides_rolls(const double* q, int m, uint8_t* out) {
+  // bodies 0 .. n - 1 do not move with joint n - 1: their pairs' verdicts are every row's
+  const bool fixed = m > 1 && (hits_self(chain_, shapes_, q, d_, n) ||
+                               (cert_ ? cert_->violates(q, w_->F, w_->P, false, n)
+                                      : hits_obstacles(chain_, shapes_, grown_, q, d_, n)));
+  if (!fixed) return collides(q, m, out);
+  n_checks += m;
+  std::fill(out, out + m, uint8_t(1));
+}
+
 void CoreChecks::edges_collide(const double* q, const double* targets, int m, uint8_t* out) {
   if (cert_) {     // as a certify_edges call of these m edges certifies them
     std::vector<double> from(size_t(m) * n);
@@ -160,7 +170,7 @@ RollPick other_rolls(const JointGrid& g, const uint8_t* blocked, double step, En
       std::copy_n(cands + size_t(i) * n, n, qs.begin() + size_t(r) * n);
       qs[size_t(r) * n + n - 1] = q5[size_t(r)];
     }
-    c.collides(qs.data(), k, hit.data());
+    c.collides_rolls(qs.data(), k, hit.data());
     const int r = int(std::find(hit.begin(), hit.end(), 0) - hit.begin());
     if (r == k) continue;
     std::vector<double> q(qs.begin() + size_t(r) * n, qs.begin() + size_t(r + 1) * n);

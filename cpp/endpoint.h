@@ -19,6 +19,8 @@ struct EndpointChecks {
   virtual void self_hits(const double* q, int m, uint8_t* out) = 0;
   virtual void obstacle_hits(const double* q, int m, uint8_t* out) = 0;
   virtual void collides(const double* q, int m, uint8_t* out) = 0;
+  // collides() of m rows that differ in the last joint alone (the same count of checks).
+  virtual void collides_rolls(const double* q, int m, uint8_t* out) { collides(q, m, out); }
   // Whether each straight edge q -> targets[k] (rows of n) is not free (certified: not
   // certified). Every edge is checked.
   virtual void edges_collide(const double* q, const double* targets, int m, uint8_t* out) = 0;
@@ -40,6 +42,8 @@ struct CoreChecks final : EndpointChecks {
   void self_hits(const double* q, int m, uint8_t* out) override;
   void obstacle_hits(const double* q, int m, uint8_t* out) override;
   void collides(const double* q, int m, uint8_t* out) override;
+  // The geometry the last joint does not move first, once: where it collides, every row does.
+  void collides_rolls(const double* q, int m, uint8_t* out) override;
   void edges_collide(const double* q, const double* targets, int m, uint8_t* out) override;
   bool edge_certificate(int k, double* cs) const override;
   int64_t n_checks = 0;

@@ -167,11 +167,13 @@ bool below_floor(const Geom& g, const Eigen::Isometry3d& P) {
 
 }  // namespace
 
-bool hits_obstacles(const Chain& c, const ChainShapes& cs, const Obstacles& obs, const double* q, ChainData& d) {
+bool hits_obstacles(const Chain& c, const ChainShapes& cs, const Obstacles& obs, const double* q, ChainData& d,
+                    int below) {
   if (obs.kind.empty()) return false;
   geom_poses(c, q, d);
   for (size_t g = 0; g < d.P.size(); ++g) {
-    if (c.geoms[g].body == 0) continue;  // the fixed base: scene validation keeps obstacles off it
+    // the fixed base: scene validation keeps obstacles off it
+    if (c.geoms[g].body == 0 || c.geoms[g].body >= below) continue;
     for (size_t o = 0; o < obs.kind.size(); ++o) {
       const double reach = c.geoms[g].bound + obs.bound[o];
       if ((d.P[g].translation() - obs.pose[o].translation()).squaredNorm() > reach * reach) continue;
@@ -181,12 +183,13 @@ bool hits_obstacles(const Chain& c, const ChainShapes& cs, const Obstacles& obs,
   return false;
 }
 
-bool hits_self(const Chain& c, const ChainShapes& cs, const double* q, ChainData& d) {
+bool hits_self(const Chain& c, const ChainShapes& cs, const double* q, ChainData& d, int below) {
   geom_poses(c, q, d);
   // links in sequence, nearest the base first: the floor, then the self pairs
   for (size_t g = 0; g < d.P.size(); ++g)
-    if (c.geoms[g].body > 0 && below_floor(c.geoms[g], d.P[g])) return true;
+    if (c.geoms[g].body > 0 && c.geoms[g].body < below && below_floor(c.geoms[g], d.P[g])) return true;
   for (const auto& [i, j] : cs.self_pairs) {
+    if (c.geoms[i].body >= below || c.geoms[j].body >= below) continue;
     const double reach = c.geoms[i].bound + c.geoms[j].bound;
     if ((d.P[i].translation() - d.P[j].translation()).squaredNorm() > reach * reach) continue;
     if (solids_collide(geom_solid(c, cs, d, i), geom_solid(c, cs, d, j))) return true;

@@ -4,6 +4,7 @@
 #pragma once
 #include <fcl/geometry/collision_geometry.h>
 
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -76,8 +77,12 @@ struct ChainData {
 void geom_poses(const Chain& c, const double* q, ChainData& d);
 void geom_poses(const Chain& c, const double* q, std::vector<Eigen::Isometry3d>& out);
 
-bool hits_obstacles(const Chain& c, const ChainShapes& cs, const Obstacles& obs, const double* q, ChainData& d);
-bool hits_self(const Chain& c, const ChainShapes& cs, const double* q, ChainData& d);
+// below: only the geometry on bodies below this index (bodies 0 .. below - 1: what the
+// joints from joint below - 1 on do not move), every pair of it
+bool hits_obstacles(const Chain& c, const ChainShapes& cs, const Obstacles& obs, const double* q, ChainData& d,
+                    int below = std::numeric_limits<int>::max());
+bool hits_self(const Chain& c, const ChainShapes& cs, const double* q, ChainData& d,
+               int below = std::numeric_limits<int>::max());
 double axis_distance_sum(const Chain& c, const Obstacles& obs, const double* q, ChainData& d);
 // Per self pair, whether it is in contact at q (out: one byte per pair of `pairs`).
 void pair_contacts(const Chain& c, const ChainShapes& cs, const std::vector<std::pair<int, int>>& pairs,

@@ -649,9 +649,11 @@ def test_the_goal_breaks_eq1_ties_toward_the_start(robot, db20):
 def test_pass2_in_the_core_checks_as_the_checker_called_back(robot, db20):
     """The paper scenes' ends that need pass 2 (paper_exp1's and paper_exp4's: every pass-1
     candidate collides or does not snap): resolved with armdb's Checker (the core checks on
-    its own geometry, in pass 2 too) and with the same Checker called back through its
-    methods, the same choice (joint angles, grid index) and the same
-    configurations counted; the core's certificate of the snap segment is the Checker's."""
+    its own geometry, in pass 2 too, where a candidate's geometry the roll does not move is
+    checked first, once for all its roll values) and with the same Checker called back
+    through its methods (every roll value checked whole), the same choice (joint angles,
+    grid index) and the same configurations counted; the core's certificate of the snap
+    segment is the Checker's."""
     from pathlib import Path
     from armdb.cspace.exact import scene_checker
     from armdb.scene import grown, load_scene
@@ -690,3 +692,46 @@ def test_pass2_in_the_core_checks_as_the_checker_called_back(robot, db20):
     finally:
         ik._other_rolls = orig
     assert rolled >= 2
+
+
+def test_the_roll_screen_keeps_pass_2_s_choices_and_counts(robot, db20, rng):
+    """Goals drawn among paper_exp4's obstacles, where pass 1 often fails: the core's pass 2
+    (the geometry the roll does not move checked once per candidate) makes the choice and
+    the count of the Checker called back, which checks every roll value whole."""
+    from pathlib import Path
+    from armdb.cspace.exact import scene_checker
+    from armdb.errors import ArmdbError
+    from armdb.scene import Endpoint, grown, load_scene
+    from armdb.settings import Settings
+    import armdb.plan.ik as ik
+    scene = load_scene(Path(__file__).parent.parent / "examples" / "scenes" / "paper_exp4.yaml")
+    settings = Settings.build(scene.options, None, where="t")
+    cs = db20.extract(grown(scene.obstacles, settings.check.margin_m))
+    lo = np.min([o.shape.pose[:3, 3] - o.shape.bounding_radius for o in scene.obstacles], axis=0)
+    hi = np.max([o.shape.pose[:3, 3] + o.shape.bounding_radius for o in scene.obstacles], axis=0)
+    calls = []
+    orig = ik._other_rolls
+
+    def spy(*a, **k):
+        calls.append(1)
+        return orig(*a, **k)
+    ik._other_rolls = spy
+    rolled = 0
+    try:
+        for _ in range(30):
+            ep = Endpoint(position=rng.uniform(lo, hi))
+            got = []
+            for wrap in (lambda c: c, _Delegate):
+                checker = scene_checker(robot, scene.obstacles, settings.check)
+                before = len(calls)
+                try:
+                    e = resolve_endpoint(robot, cs.grid, cs.blocked, wrap(checker), ep, "goal", "t",
+                                         settings.ik.phi_samples, settings.check.step_rad)
+                    got.append((e.q.tolist(), e.index.tolist(), checker.n_checks, len(calls) - before))
+                except ArmdbError as err:
+                    got.append((str(err), checker.n_checks, len(calls) - before))
+            assert got[0] == got[1]
+            rolled += got[0][-1] > 0
+    finally:
+        ik._other_rolls = orig
+    assert rolled >= 5
