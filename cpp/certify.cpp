@@ -918,7 +918,6 @@ struct CertRun {
   // Cover [a, b] for the pairs act[0..na); false: stop (a failure, not collecting).
   bool interval(CertNode& a, CertNode& b, const int* act, int na, int depth) {
     if (a.failed || b.failed) return collect;
-    const int n = C.chain.n;
     const double ds = b.s - a.s;
     path.rates(a.s, b.s, W.w.data());
     int* U = W.list(depth);
@@ -941,15 +940,18 @@ struct CertRun {
         // a report wants it tighter: within S.tight of the closest distance found (of the
         // hulls, for a pair with a mesh: no bound of it can exceed theirs)
         const double target = std::min(pr.hull ? std::min(R.seen, R.seen_hull) : R.seen, S.cap);
-        double lb = 0.5 * (da + db - L);
-        bool safe = da >= c && db >= c && da + db - 2 * c >= L;
-        bool loose = tight && lb < target - S.tight;
-        if ((!safe || loose) && !local) {      // not covered by the global rates: the local bound
-          local = true;
-          L = std::min(L, C.local_motion(p, W.w.data(), a, b, ds));
+        double lb;
+        bool safe, loose;
+        auto judge = [&] {
           lb = 0.5 * (da + db - L);
           safe = da >= c && db >= c && da + db - 2 * c >= L;
           loose = tight && lb < target - S.tight;
+        };
+        judge();
+        if ((!safe || loose) && !local) {      // not covered by the global rates: the local bound
+          local = true;
+          L = std::min(L, C.local_motion(p, W.w.data(), a, b, ds));
+          judge();
         }
         if (safe && !loose) {
           if (pr.kind == PAIR_OBSTACLE) R.clearance = std::min(R.clearance, lb);

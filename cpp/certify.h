@@ -9,9 +9,10 @@
 // bounded by w_j, the pair's distance changes at most L = sum_j w_j rate_j per unit s, and
 // the interval is covered when (d(s0) - c) + (d(s1) - c) >= L (s1 - s0), c the clearance
 // required; then d >= (d(s0) + d(s1) - L (s1 - s0)) / 2 >= c on all of it. Where g is on the
-// chain, L is also bounded from the interval's ends (Certifier::motion): g's bounding
-// sphere's distance r_j to joint j's axis there, grown on the way by the joints after j,
-// sum_j w_j r_j + (s1 - s0) / 2 sum_j w_j sum_{k > j} w_k rate_k; the smaller bound is used.
+// chain and that does not cover the interval, L is also bounded from its ends
+// (Certifier::local_motion): g's bounding sphere's distance r_j to joint j's axis there,
+// grown on the way by the joints after j, sum_j w_j r_j + (s1 - s0) / 2 sum_j w_j
+// sum_{k > j} w_k rate_k; the smaller bound is used.
 //
 // Distance lower bounds. Every distance is a separating-plane certificate: for a unit
 // direction v, d(A, B) >= min_B v.x - max_A v.x, computed from the exact support
