@@ -646,7 +646,40 @@ def test_the_goal_breaks_eq1_ties_toward_the_start(robot, db20):
     assert differs >= 1
 
 
-def test_pass2_in_the_core_checks_as_the_checker_called_back(robot, db20):
+@pytest.fixture
+def pass2_calls(monkeypatch):
+    """A list that gets one entry per call of Step 1's pass 2 (ik._other_rolls)."""
+    import armdb.plan.ik as ik
+    calls = []
+    orig = ik._other_rolls
+
+    def spy(*a, **k):
+        calls.append(1)
+        return orig(*a, **k)
+    monkeypatch.setattr(ik, "_other_rolls", spy)
+    return calls
+
+
+def _both_ways(robot, scene, settings, cs, ep, field, calls):
+    """resolve_endpoint of ``ep`` with armdb's Checker (the core checks on its own geometry)
+    and with it called back through its methods (_Delegate): per way (the EndpointChoice, or
+    the ArmdbError's message; configurations counted; pass-2 calls)."""
+    from armdb.cspace.exact import scene_checker
+    from armdb.errors import ArmdbError
+    out = []
+    for wrap in (lambda c: c, _Delegate):
+        checker = scene_checker(robot, scene.obstacles, settings.check)
+        before = len(calls)
+        try:
+            e = resolve_endpoint(robot, cs.grid, cs.blocked, wrap(checker), ep, field, "t",
+                                 settings.ik.phi_samples, settings.check.step_rad)
+        except ArmdbError as err:
+            e = str(err)
+        out.append((e, checker.n_checks, len(calls) - before))
+    return out
+
+
+def test_pass2_in_the_core_checks_as_the_checker_called_back(robot, db20, pass2_calls):
     """The paper scenes' ends that need pass 2 (paper_exp1's and paper_exp4's: every pass-1
     candidate collides or does not snap): resolved with armdb's Checker (the core checks on
     its own geometry, in pass 2 too, where a candidate's geometry the roll does not move is
@@ -658,80 +691,45 @@ def test_pass2_in_the_core_checks_as_the_checker_called_back(robot, db20):
     from armdb.cspace.exact import scene_checker
     from armdb.scene import grown, load_scene
     from armdb.settings import Settings
-    import armdb.plan.ik as ik
     rolled = 0
-    calls = []
-    orig = ik._other_rolls
-
-    def spy(*a, **k):
-        calls.append(1)
-        return orig(*a, **k)
-    ik._other_rolls = spy
-    try:
-        for name in ("paper_exp1", "paper_exp4"):
-            scene = load_scene(Path(__file__).parent.parent / "examples" / "scenes" / f"{name}.yaml")
-            settings = Settings.build(scene.options, None, where="t")
-            cs = db20.extract(grown(scene.obstacles, settings.check.margin_m))
-            for field in ("start", "goal"):
-                got = []
-                for wrap in (lambda c: c, _Delegate):
-                    checker = scene_checker(robot, scene.obstacles, settings.check)
-                    before = len(calls)
-                    e = resolve_endpoint(robot, cs.grid, cs.blocked, wrap(checker), getattr(scene, field), field, "t",
-                                         settings.ik.phi_samples, settings.check.step_rad)
-                    got.append((e, checker.n_checks, len(calls) - before))
-                (e0, n0, r0), (e1, n1, r1) = got
-                np.testing.assert_array_equal(e0.q, e1.q)
-                np.testing.assert_array_equal(e0.index, e1.index)
-                assert n0 == n1 > 0 and r0 == r1
-                # the segment's certificate: the Checker's own (called back, none is passed on)
-                c = scene_checker(robot, scene.obstacles, settings.check).certify_edges(e0.q[None], e0.q_grid[None])
-                np.testing.assert_array_equal(e0.edge_cert, [c.clearance[0], c.seen[0]])
-                assert e1.edge_cert is None
-                rolled += r0 > 0
-    finally:
-        ik._other_rolls = orig
+    for name in ("paper_exp1", "paper_exp4"):
+        scene = load_scene(Path(__file__).parent.parent / "examples" / "scenes" / f"{name}.yaml")
+        settings = Settings.build(scene.options, None, where="t")
+        cs = db20.extract(grown(scene.obstacles, settings.check.margin_m))
+        for field in ("start", "goal"):
+            (e0, n0, r0), (e1, n1, r1) = _both_ways(robot, scene, settings, cs, getattr(scene, field), field,
+                                                    pass2_calls)
+            np.testing.assert_array_equal(e0.q, e1.q)
+            np.testing.assert_array_equal(e0.index, e1.index)
+            assert n0 == n1 > 0 and r0 == r1
+            # the segment's certificate: the Checker's own (called back, none is passed on)
+            c = scene_checker(robot, scene.obstacles, settings.check).certify_edges(e0.q[None], e0.q_grid[None])
+            np.testing.assert_array_equal(e0.edge_cert, [c.clearance[0], c.seen[0]])
+            assert e1.edge_cert is None
+            rolled += r0 > 0
     assert rolled >= 2
 
 
-def test_the_roll_screen_keeps_pass_2_s_choices_and_counts(robot, db20, rng):
+def test_the_roll_screen_keeps_pass_2_s_choices_and_counts(robot, db20, rng, pass2_calls):
     """Goals drawn among paper_exp4's obstacles, where pass 1 often fails: the core's pass 2
     (the geometry the roll does not move checked once per candidate) makes the choice and
     the count of the Checker called back, which checks every roll value whole."""
     from pathlib import Path
-    from armdb.cspace.exact import scene_checker
-    from armdb.errors import ArmdbError
     from armdb.scene import Endpoint, grown, load_scene
     from armdb.settings import Settings
-    import armdb.plan.ik as ik
     scene = load_scene(Path(__file__).parent.parent / "examples" / "scenes" / "paper_exp4.yaml")
     settings = Settings.build(scene.options, None, where="t")
     cs = db20.extract(grown(scene.obstacles, settings.check.margin_m))
     lo = np.min([o.shape.pose[:3, 3] - o.shape.bounding_radius for o in scene.obstacles], axis=0)
     hi = np.max([o.shape.pose[:3, 3] + o.shape.bounding_radius for o in scene.obstacles], axis=0)
-    calls = []
-    orig = ik._other_rolls
-
-    def spy(*a, **k):
-        calls.append(1)
-        return orig(*a, **k)
-    ik._other_rolls = spy
     rolled = 0
-    try:
-        for _ in range(30):
-            ep = Endpoint(position=rng.uniform(lo, hi))
-            got = []
-            for wrap in (lambda c: c, _Delegate):
-                checker = scene_checker(robot, scene.obstacles, settings.check)
-                before = len(calls)
-                try:
-                    e = resolve_endpoint(robot, cs.grid, cs.blocked, wrap(checker), ep, "goal", "t",
-                                         settings.ik.phi_samples, settings.check.step_rad)
-                    got.append((e.q.tolist(), e.index.tolist(), checker.n_checks, len(calls) - before))
-                except ArmdbError as err:
-                    got.append((str(err), checker.n_checks, len(calls) - before))
-            assert got[0] == got[1]
-            rolled += got[0][-1] > 0
-    finally:
-        ik._other_rolls = orig
+    for _ in range(30):
+        got = _both_ways(robot, scene, settings, cs, Endpoint(position=rng.uniform(lo, hi)), "goal", pass2_calls)
+        (e0, n0, r0), (e1, n1, r1) = got
+        if isinstance(e0, str):
+            assert e0 == e1
+        else:
+            assert e0.q.tolist() == e1.q.tolist() and e0.index.tolist() == e1.index.tolist()
+        assert n0 == n1 and r0 == r1
+        rolled += r0 > 0
     assert rolled >= 5
