@@ -217,6 +217,45 @@ double segment_box_distance(const Vector3d& la, const Vector3d& d, const Vector3
   return std::sqrt(std::max(best, 0.0));
 }
 
+// Distance from the segment la + t d, t in [0, 1], to the solid cylinder rho <= R, |z| <= h
+// (its frame). The squared distance g is convex and C1 along the segment, g'(t) / 2 =
+// d . (p(t) - c(p(t))) with c the cylinder's closest point, so its minimum is an end or the
+// root of g', found by regula falsi (Illinois), which keeps the root bracketed.
+double segment_cylinder_distance(const Vector3d& la, const Vector3d& d, double R, double h) {
+  auto gap = [&](double t) {                 // p(t) - c(p(t))
+    const Vector3d p = la + t * d;
+    const double rho = std::hypot(p.x(), p.y());
+    Vector3d c(p.x(), p.y(), std::clamp(p.z(), -h, h));
+    if (rho > R) c.head<2>() *= R / rho;
+    return Vector3d(p - c);
+  };
+  Vector3d ga = gap(0.0), gb = gap(1.0);
+  double a = 0.0, b = 1.0, Da = d.dot(ga), Db = d.dot(gb);
+  if (Da >= 0) return ga.norm();
+  if (Db <= 0) return gb.norm();
+  double best = std::min(ga.norm(), gb.norm()), t_prev = -1.0;
+  int side = 0;
+  for (int it = 0; it < 200; ++it) {
+    const double t = std::clamp((a * Db - b * Da) / (Db - Da), a, b);
+    const Vector3d gt = gap(t);
+    const double Dt = d.dot(gt);
+    best = std::min(best, gt.norm());
+    if (Dt == 0.0 || best == 0.0 || std::abs(t - t_prev) < 1e-15) break;
+    t_prev = t;
+    if (Dt > 0) {
+      b = t, Db = Dt;
+      if (side == 1) Da *= 0.5;
+      side = 1;
+    } else {
+      a = t, Da = Dt;
+      if (side == -1) Db *= 0.5;
+      side = -1;
+    }
+    if (b - a < 1e-15) break;
+  }
+  return best;
+}
+
 }  // namespace
 
 double segment_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Vector3d& a, const Vector3d& b) {
@@ -226,17 +265,7 @@ double segment_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s,
   const Eigen::Isometry3d Ti = T.inverse();
   const Vector3d la = Ti * a, lb = Ti * b;
   if (kind == BOX) return segment_box_distance(la, lb - la, 0.5 * s);
-  auto f = [&](double t) {                  // the cylinder's point distance, convex along the segment
-    const Vector3d l = la + t * (lb - la);
-    return std::hypot(std::max(0.0, l.head<2>().norm() - s[0]), std::max(0.0, std::abs(l.z()) - 0.5 * s[1]));
-  };
-  const double g = 0.5 * (std::sqrt(5.0) - 1.0);
-  double lo = 0.0, hi = 1.0, x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = f(x1), f2 = f(x2);
-  for (int it = 0; it < 60; ++it) {   // 0.618^60 ~ 3e-13 of the segment
-    if (f1 <= f2) { hi = x2; x2 = x1; f2 = f1; x1 = hi - g * (hi - lo); f1 = f(x1); }
-    else { lo = x1; x1 = x2; f1 = f2; x2 = lo + g * (hi - lo); f2 = f(x2); }
-  }
-  return std::min({f(0.0), f(1.0), f1, f2});
+  return segment_cylinder_distance(la, lb - la, s[0], 0.5 * s[1]);
 }
 
 double point_segment_distance(const Vector3d& x, const Vector3d& a, const Vector3d& b) {

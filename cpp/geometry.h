@@ -54,8 +54,8 @@ bool meets_box(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size
 bool contains_point(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, const Eigen::Vector3d& x);
 // Exact distance from a point to a posed primitive (0 inside).
 double point_distance(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, const Eigen::Vector3d& x);
-// Distance from the segment [a, b] to a posed primitive: the point distance is convex
-// along the segment, so a golden-section search converges to the exact minimum.
+// Distance from the segment [a, b] to a posed primitive (exact: closed forms, and for a
+// cylinder the root of the convex squared distance's derivative).
 double segment_distance(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size,
                         const Eigen::Vector3d& a, const Eigen::Vector3d& b);
 double point_segment_distance(const Eigen::Vector3d& x, const Eigen::Vector3d& a, const Eigen::Vector3d& b);

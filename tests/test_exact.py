@@ -130,6 +130,80 @@ def test_axis_distance_to_rotated_boxes_matches_scipy(robot, rng):
         assert abs(Checker(robot, boxes).axis_distance(x[None])[0] - want) < 1e-8
 
 
+def test_axis_distance_to_rotated_cylinders_matches_scipy(robot, rng):
+    """Eq. (1) against cylinders at random poses, some crossing the links, some lying over
+    their rims: each segment's distance by scipy's bounded minimisation of the (convex)
+    point-cylinder distance."""
+    from scipy.optimize import minimize_scalar
+    from scipy.spatial.transform import Rotation
+
+    def seg_cyl(a, b, T, r, h):
+        la, lb = (T[:3, :3].T @ (p - T[:3, 3]) for p in (a, b))
+
+        def f(t):
+            p = la + t * (lb - la)
+            return np.hypot(max(0.0, np.hypot(p[0], p[1]) - r), max(0.0, abs(p[2]) - h / 2))
+        res = minimize_scalar(f, bounds=(0, 1), method="bounded", options={"xatol": 1e-12})
+        return min(res.fun, f(0.0), f(1.0))
+
+    zeros = 0
+    for k, x in enumerate(rng.uniform(robot.lower, robot.upper, (24, 5))):
+        F = robot.fk(x)
+        pts = [(F[i - 1] @ robot.joint_origins[i - 1])[:3, 3] for i in range(1, 6)] + [(F[5] @ robot.tool)[:3, 3]]
+        cyls = []
+        for _ in range(3):
+            T = np.eye(4)
+            if k % 3:
+                T[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+            T[:3, 3] = pts[int(rng.integers(1, 6))] + rng.uniform(-0.15, 0.15, 3)
+            cyls.append(Obstacle("cylinder", T[:3, 3].copy(), radius=float(rng.uniform(0.01, 0.12)),
+                                 height=float(rng.uniform(0.01, 0.3)), rotation=T[:3, :3].copy()))
+        each = [seg_cyl(pts[i], pts[i + 1], o.pose, o.radius, o.height) for i in range(5) for o in cyls]
+        zeros += sum(d < 1e-9 for d in each)
+        assert abs(Checker(robot, cyls).axis_distance(x[None])[0] - sum(each)) < 1e-8
+    assert zeros > 0        # some segments cross a cylinder: distance 0
+
+
+def test_axis_distance_to_a_cylinder_by_hand():
+    """The link of joint 2 at q = 0 against cylinders whose axis is perpendicular to it:
+    beyond either face, beside it, past the rim, through it, beyond the link's end (the
+    other links' distances by dense sampling)."""
+    from armdb.model.robot import load_robot
+    robot = load_robot()
+    F = robot.fk(np.zeros(5))
+    pts = [(F[i - 1] @ robot.joint_origins[i - 1])[:3, 3] for i in range(1, 6)] + [(F[5] @ robot.tool)[:3, 3]]
+    a, b = pts[1], pts[2]           # the link of joint 2 at q = 0
+    u = (b - a) / np.linalg.norm(b - a)
+    w = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+    w /= np.linalg.norm(w)
+    v = np.cross(u, w)
+    mid = (a + b) / 2
+    L = np.linalg.norm(b - a)
+    # the cylinder's frame: axis along w; its centre off the segment's middle
+    R = np.column_stack([u, v, w])
+    cases = [
+        (mid + 0.35 * w, 0.1, 0.2, 0.25),             # beyond a face (the axis through the segment): 0.35 - 0.1
+        (mid - 0.35 * w, 0.1, 0.2, 0.25),             # beyond the other face
+        (mid + 0.3 * v, 0.1, 0.2, 0.2),               # beside, the segment parallel to the face: 0.3 - 0.1
+        (mid + 0.3 * v + 0.25 * w, 0.1, 0.2, np.hypot(0.2, 0.15)),   # past the rim: to the rim circle
+        (mid + 0.05 * v, 0.1, 0.2, 0.0),              # through it
+        (b + 0.2 * u, 0.05, 0.2, 0.15),               # beyond the segment's end, axis across it
+    ]
+    for c, r, h, want in cases:
+        o = Obstacle("cylinder", c, radius=r, height=h, rotation=R)
+        got = Checker(robot, [o]).axis_distance(np.zeros((1, 5)))[0]
+        others = sum(seg for seg in (_seg_cyl_sampled(pts[i], pts[i + 1], o) for i in range(5) if i != 1))
+        assert abs(got - others - want) < 1e-6, (c, got - others, want)
+    assert L > 0.2
+
+
+def _seg_cyl_sampled(a, b, o):
+    s = a + np.linspace(0, 1, 20001)[:, None] * (b - a)
+    lo = (s - o.center) @ o.pose[:3, :3]
+    dr = np.maximum(0.0, np.hypot(lo[:, 0], lo[:, 1]) - o.radius)
+    dz = np.maximum(0.0, np.abs(lo[:, 2]) - o.height / 2)
+    return float(np.hypot(dr, dz).min())
+
 def test_path_collisions_finds_the_edge(robot):
     from armdb.plan.validate import path_collisions
     q0 = np.zeros(5)
