@@ -175,7 +175,7 @@ double point_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, c
     default: {
       const double dr = std::max(0.0, l.head<2>().norm() - s[0]);
       const double dz = std::max(0.0, std::abs(l.z()) - 0.5 * s[1]);
-      return std::hypot(dr, dz);
+      return std::sqrt(dr * dr + dz * dz);   // not std::hypot: its overflow care is slow, and these are metres
     }
   }
 }
@@ -224,7 +224,7 @@ double segment_box_distance(const Vector3d& la, const Vector3d& d, const Vector3
 double segment_cylinder_distance(const Vector3d& la, const Vector3d& d, double R, double h) {
   auto gap = [&](double t) {                 // p(t) - c(p(t))
     const Vector3d p = la + t * d;
-    const double rho = std::hypot(p.x(), p.y());
+    const double rho = std::sqrt(p.x() * p.x() + p.y() * p.y());
     Vector3d c(p.x(), p.y(), std::clamp(p.z(), -h, h));
     if (rho > R) c.head<2>() *= R / rho;
     return Vector3d(p - c);
