@@ -194,31 +194,42 @@ void RowOps<S>::gather(const int64_t* a, const int64_t* b, size_t m, uint32_t* o
 
 namespace {
 
-// One row's ids v[0..len) marked into out, span bytes an id; false (out partly set) when
-// an id is n_ids or more. With span 1 the largest id is checked first, so that the marking
-// loop has no branch.
-bool mark_run(const uint32_t* v, int64_t len, uint8_t* out, uint64_t n_ids, int64_t span) {
-  if (span == 1) {
-    uint32_t top = 0;
-    for (int64_t j = 0; j < len; ++j) top = std::max(top, v[j]);
-    if (len > 0 && top >= n_ids) return false;
-    for (int64_t j = 0; j < len; ++j) out[v[j]] = 1;
-    return true;
-  }
-  for (int64_t j = 0; j < len; ++j) {
-    if (v[j] >= n_ids) return false;
-    std::memset(out + int64_t(v[j]) * span, 1, size_t(span));
-  }
+// One row's ids v[0..len) marked into out (a byte each); false (out partly set) when an id
+// is n_ids or more. The largest id is checked first, so that the marking loop has no branch.
+bool mark_run(const uint32_t* v, int64_t len, uint8_t* out, uint64_t n_ids) {
+  uint32_t top = 0;
+  for (int64_t j = 0; j < len; ++j) top = std::max(top, v[j]);
+  if (len > 0 && top >= n_ids) return false;
+  for (int64_t j = 0; j < len; ++j) out[v[j]] = 1;
   return true;
 }
+
+// Marks of ids span bytes each, gathered per id first: rows repeat ids (a (q1,q2,q3) point's
+// links meet many of an obstacle's voxels), and each id's span is set once, by finish().
+struct SpanMarks {
+  uint8_t* out;
+  uint64_t n_ids;
+  int64_t span;
+  std::vector<uint8_t> hit;
+  SpanMarks(uint8_t* o, uint64_t n, int64_t s) : out(o), n_ids(n), span(s), hit(s > 1 ? n : 0, 0) {}
+  bool run(const uint32_t* v, int64_t len) {
+    return mark_run(v, len, span == 1 ? out : hit.data(), n_ids);
+  }
+  void finish() {
+    for (uint64_t i = 0; i < hit.size(); ++i)
+      if (hit[i]) std::memset(out + int64_t(i) * span, 1, size_t(span));
+  }
+};
 
 }  // namespace
 
 template <class S>
 bool RowOps<S>::mark(const int64_t* a, const int64_t* b, size_t m, uint8_t* out, int64_t n_out, int64_t span) const {
   if (span <= 0) throw std::invalid_argument("mark: span must be positive");
-  const uint64_t n_ids = uint64_t(n_out / span);
-  return self().each_run(a, b, m, [&](const uint32_t* v, int64_t len) { return mark_run(v, len, out, n_ids, span); });
+  SpanMarks marks(out, uint64_t(n_out / span), span);
+  if (!self().each_run(a, b, m, [&](const uint32_t* v, int64_t len) { return marks.run(v, len); })) return false;
+  marks.finish();
+  return true;
 }
 
 template <class S>
@@ -338,14 +349,15 @@ int64_t MappedRows::check_and_mark(const int64_t* a, const int64_t* b, size_t m,
                                    int64_t span) const {
   if (!ids_) throw std::logic_error("MappedRows: read after close");
   if (span <= 0) throw std::invalid_argument("mark: span must be positive");
-  const uint64_t n_ids = uint64_t(n_out / span);
+  SpanMarks marks(out, uint64_t(n_out / span), span);
   for (size_t i = 0; i < m; ++i) {
     if (a[i] < 0 || b[i] < a[i] || b[i] > n_) throw std::invalid_argument("MappedRows: row out of range");
     if (b[i] == a[i]) continue;
     for (int64_t k = a[i] / block_; k <= (b[i] - 1) / block_; ++k)
       if (!check_block(k)) return 1 + k;
-    if (!mark_run(ids_ + a[i], b[i] - a[i], out, n_ids, span)) return -1;
+    if (!marks.run(ids_ + a[i], b[i] - a[i])) return -1;
   }
+  marks.finish();
   return 0;
 }
 

@@ -169,6 +169,9 @@ def test_mark_sets_spans_and_refuses_ids_beyond_the_grid():
     out = np.zeros((6, 2), bool)
     assert c.mark(np.array([1]), np.array([3]), out, 2)                  # ids 2 and 5: whole rows
     assert out.any(axis=1).tolist() == [False, False, True, False, False, True] and out[[2, 5]].all()
+    out = np.zeros((6, 3), bool)
+    assert c.mark(np.array([0, 1, 4]), np.array([2, 3, 5]), out, 3)      # ids 0, 2; 2, 5; 3: id 2 twice
+    assert out.all(axis=1).tolist() == out.any(axis=1).tolist() == [True, False, True, True, False, True]
     assert not c.mark(np.array([5]), np.array([6]), np.zeros(6, bool), 1)   # id 9 beyond 6
     with pytest.raises(ValueError, match="writeable"):
         c.mark(np.array([0]), np.array([1]), np.zeros(6, np.uint8), 1)
