@@ -124,6 +124,22 @@ void check_bool(const py::array& a, const char* name, bool writeable = true) {
     throw std::invalid_argument(std::string(name) + (writeable ? ": a writeable" : ": a") + " C-contiguous bool array");
 }
 
+// A copy of the C-contiguous array a in memory of its own, 2 MiB aligned and advised for
+// transparent huge pages: a fresh process's grid (0.55 MB at step 20) is then paged in by one
+// fault instead of one per 4 KiB page.
+py::array huge_page_copy(const py::array& a) {
+  constexpr size_t kHuge = size_t(1) << 21;
+  const size_t n = size_t(a.nbytes()), len = std::max<size_t>(kHuge, (n + kHuge - 1) / kHuge * kHuge);
+  void* p = std::aligned_alloc(kHuge, len);
+  if (!p) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+  ::madvise(p, len, MADV_HUGEPAGE);     // advice only: without it, ordinary pages
+#endif
+  std::memcpy(p, a.data(), n);
+  py::capsule owner(p, [](void* q) { std::free(q); });
+  return py::array(a.dtype(), std::vector<py::ssize_t>(a.shape(), a.shape() + a.ndim()), p, owner);
+}
+
 // Both mapped layers' rows of m voxels marked into out (n_out bytes): layer45's ids one by
 // one, layer23's over span23 each, each block checked by its CRC-32 on first touch (with
 // the GIL held: the blocks' checked flags). (-1, -1) when done; (layer, block) when a block
@@ -228,8 +244,7 @@ void bind_chunks(py::module_& m) {
     std::vector<int64_t> vox = voxelize_all(kinds.data(), poses.data(), sizes.data(), size_t(m),
                                             Isometry3d::Identity(), vg);
     const auto t1 = clock::now();
-    py::array blocked(scqd.dtype(), std::vector<py::ssize_t>(scqd.shape(), scqd.shape() + scqd.ndim()));
-    std::memcpy(blocked.mutable_data(), scqd.data(), size_t(scqd.nbytes()));
+    py::array blocked = huge_page_copy(scqd);
     const auto t2 = clock::now();
     const auto [layer, block] = mark_layers(r45, r23, ip45, ip23, vox.data(), vox.size(),
                                             static_cast<uint8_t*>(blocked.mutable_data()), int64_t(blocked.size()),

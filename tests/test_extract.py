@@ -40,6 +40,25 @@ def test_the_default_step20_file_is_mapped_and_extracts_the_brute_force_grid(rob
         np.testing.assert_array_equal(cs.blocked, ref.extract(a).blocked)
 
 
+def test_the_mapped_extraction_s_grid_outlives_its_database_and_is_writeable(robot, db20_path):
+    """The blocked grid of the one-call extraction lives in memory of its own (huge-page
+    aligned): after the database is closed and collected it still holds the brute-force
+    grid, and it takes writes like any numpy array."""
+    import gc
+    a = [Obstacle("box", np.array([0.3, 0.2, 0.25]), size=np.array([0.12, 0.1, 0.2]))]
+    with Database(db20_path, robot) as db:
+        want = _brute_blocked(db20_path, db, db.obstacle_voxels(a))
+        blocked = db.extract(a).blocked
+    del db
+    gc.collect()
+    filler = [np.ones(blocked.shape, bool) for _ in range(4)]   # reuse of freed memory would show
+    assert blocked.flags.writeable and blocked.flags.c_contiguous and blocked.any() and not blocked.all()
+    np.testing.assert_array_equal(blocked, want)
+    blocked[...] = ~want
+    np.testing.assert_array_equal(blocked, ~want)
+    del filler
+
+
 def test_extract_matches_brute_force_and_reads_only_scene_chunks(robot, db20_deflate_path, monkeypatch):
     db = Database(db20_deflate_path, robot)
     assert db.decodes == {"layer23": True, "layer45": True}
