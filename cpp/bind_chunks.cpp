@@ -2,6 +2,7 @@
 // plain dataset; the same row operations on both), a mapped indptr and its checks, CRC-32
 // and Fletcher-32.
 #include <sys/mman.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
@@ -124,20 +125,29 @@ void check_bool(const py::array& a, const char* name, bool writeable = true) {
     throw std::invalid_argument(std::string(name) + (writeable ? ": a writeable" : ": a") + " C-contiguous bool array");
 }
 
-// A copy of the C-contiguous array a in memory of its own, 2 MiB aligned and advised for
-// transparent huge pages: a fresh process's grid (0.55 MB at step 20) is then paged in by one
-// fault instead of one per 4 KiB page.
-py::array huge_page_copy(const py::array& a) {
+// A copy of the C-contiguous array a. Where the allocator hands out fresh memory (its first
+// whole page not resident: a fresh process's first grid, 0.55 MB at step 20), the copy goes
+// to 2 MiB-aligned memory advised for transparent huge pages instead: one page fault, not
+// one per 4 KiB page. Memory the allocator reuses is resident, and is used as it is.
+py::array grid_copy(const py::array& a) {
+  py::array out(a.dtype(), std::vector<py::ssize_t>(a.shape(), a.shape() + a.ndim()));
+  const size_t n = size_t(a.nbytes());
+  const uintptr_t page = uintptr_t(::sysconf(_SC_PAGESIZE)), at = reinterpret_cast<uintptr_t>(out.mutable_data());
+  const uintptr_t lo = (at + page - 1) / page * page;
+  unsigned char resident = 1;
   constexpr size_t kHuge = size_t(1) << 21;
-  const size_t n = size_t(a.nbytes()), len = std::max<size_t>(kHuge, (n + kHuge - 1) / kHuge * kHuge);
-  void* p = std::aligned_alloc(kHuge, len);
-  if (!p) throw std::bad_alloc();
+  if (n >= kHuge / 4 && ::mincore(reinterpret_cast<void*>(lo), page, &resident) == 0 && !(resident & 1)) {
+    const size_t len = (n + kHuge - 1) / kHuge * kHuge;
+    if (void* p = std::aligned_alloc(kHuge, len)) {
 #ifdef MADV_HUGEPAGE
-  ::madvise(p, len, MADV_HUGEPAGE);     // advice only: without it, ordinary pages
+      ::madvise(p, len, MADV_HUGEPAGE);     // advice only: without it, ordinary pages
 #endif
-  std::memcpy(p, a.data(), n);
-  py::capsule owner(p, [](void* q) { std::free(q); });
-  return py::array(a.dtype(), std::vector<py::ssize_t>(a.shape(), a.shape() + a.ndim()), p, owner);
+      py::capsule owner(p, [](void* q) { std::free(q); });
+      out = py::array(a.dtype(), std::vector<py::ssize_t>(a.shape(), a.shape() + a.ndim()), p, owner);
+    }
+  }
+  std::memcpy(out.mutable_data(), a.data(), n);
+  return out;
 }
 
 // Both mapped layers' rows of m voxels marked into out (n_out bytes): layer45's ids one by
@@ -244,7 +254,7 @@ void bind_chunks(py::module_& m) {
     std::vector<int64_t> vox = voxelize_all(kinds.data(), poses.data(), sizes.data(), size_t(m),
                                             Isometry3d::Identity(), vg);
     const auto t1 = clock::now();
-    py::array blocked = huge_page_copy(scqd);
+    py::array blocked = grid_copy(scqd);
     const auto t2 = clock::now();
     const auto [layer, block] = mark_layers(r45, r23, ip45, ip23, vox.data(), vox.size(),
                                             static_cast<uint8_t*>(blocked.mutable_data()), int64_t(blocked.size()),

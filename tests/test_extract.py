@@ -40,22 +40,27 @@ def test_the_default_step20_file_is_mapped_and_extracts_the_brute_force_grid(rob
         np.testing.assert_array_equal(cs.blocked, ref.extract(a).blocked)
 
 
-def test_the_mapped_extraction_s_grid_outlives_its_database_and_is_writeable(robot, db20_path):
-    """The blocked grid of the one-call extraction lives in memory of its own (huge-page
-    aligned): after the database is closed and collected it still holds the brute-force
-    grid, and it takes writes like any numpy array."""
+def test_the_mapped_extraction_s_grids_outlive_their_database_and_take_writes(robot, db20_path):
+    """The blocked grid of the one-call extraction is a copy of its own: in memory numpy
+    allocated, or (where that was fresh) 2 MiB-aligned memory a capsule owns. Grids of
+    several extractions, kept while the database is closed and collected, each hold the
+    brute-force grid and take writes like any numpy array."""
     import gc
     a = [Obstacle("box", np.array([0.3, 0.2, 0.25]), size=np.array([0.12, 0.1, 0.2]))]
-    with Database(db20_path, robot) as db:
-        want = _brute_blocked(db20_path, db, db.obstacle_voxels(a))
-        blocked = db.extract(a).blocked
-    del db
+    grids = []
+    for _ in range(3):
+        with Database(db20_path, robot) as db:
+            want = _brute_blocked(db20_path, db, db.obstacle_voxels(a))
+            grids.append(db.extract(a).blocked)
+        del db
     gc.collect()
-    filler = [np.ones(blocked.shape, bool) for _ in range(4)]   # reuse of freed memory would show
-    assert blocked.flags.writeable and blocked.flags.c_contiguous and blocked.any() and not blocked.all()
-    np.testing.assert_array_equal(blocked, want)
-    blocked[...] = ~want
-    np.testing.assert_array_equal(blocked, ~want)
+    filler = [np.ones(want.shape, bool) for _ in range(4)]     # reuse of freed memory would show
+    for g in grids:
+        assert g.flags.writeable and g.flags.c_contiguous and want.any() and not want.all()
+        assert g.base is None or (type(g.base).__name__ == "PyCapsule" and g.ctypes.data % (1 << 21) == 0)
+        np.testing.assert_array_equal(g, want)
+        g[...] = ~want
+        np.testing.assert_array_equal(g, ~want)
     del filler
 
 
