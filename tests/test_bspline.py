@@ -144,7 +144,34 @@ def test_batch_solver_matches_scipy_solve_banded(rng):
     rhs = rng.normal(size=(B, n, 3))
     x = bs.solve_banded_batch(A, rhs)
     for b in range(B):
-        np.testing.assert_allclose(x[b], solve_banded((3, 3), bs.to_band(A[b]), rhs[b]), atol=1e-12)
+        np.testing.assert_allclose(x[b], solve_banded((3, 3), _to_band(A[b]), rhs[b]), atol=1e-12)
+
+
+def _to_band(A, l=3, u=3):
+    """Dense (n, n) -> LAPACK band storage (l + u + 1, n), as scipy's solve_banded wants."""
+    n = len(A)
+    ab = np.zeros((l + u + 1, n))
+    for k in range(-l, u + 1):                  # diagonal k: A[i, i + k]
+        d = np.diagonal(A, offset=k)
+        if k >= 0:
+            ab[u - k, k:] = d
+        else:
+            ab[u - k, :n + k] = d
+    return ab
+
+
+def test_a_fit_solves_as_scipy_s_banded_solver(rng):
+    """A single fit's dense solve: the control points scipy's solve_banded gives for the
+    same collocation system, with end derivatives, for a few sizes."""
+    for f in (2, 3, 7, 25):
+        P = rng.normal(size=(f, 4))
+        u = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0.05, 0.95, f - 2)]))
+        ends = rng.normal(size=(2, 3, 4))
+        s = bs.fit(P, u, ends)
+        _, A = bs.collocation_matrix(u[None])
+        want = solve_banded((3, 3), _to_band(A[0]), bs._rhs(P, ends))
+        np.testing.assert_allclose(s.ctrl, want, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(s(u), P, atol=1e-9)
 
 
 def test_fit_batch_matches_single_fits(rng):

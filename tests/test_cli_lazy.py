@@ -60,12 +60,14 @@ def test_a_path_only_query_imports_no_trajectory_code_scipy_or_build(db20_path):
     assert modules == []
 
 
-def test_a_query_with_the_trajectory_imports_it(db20_path):
-    """The control of the test above: with the trajectory, the probe sees armdb.traj and
-    scipy.linalg (deferred, not gone); the database still is not built."""
+def test_a_query_with_the_trajectory_imports_it_and_no_scipy(db20_path):
+    """The control of the test above: with the trajectory, the probe sees armdb.traj. Its
+    spline fit solves with numpy, so no scipy is imported (scipy.linalg alone took a fresh
+    process ~0.2 s); the database still is not built."""
     out, modules = _fresh_query()
     assert "trajectory length: " in out
-    assert {"armdb.traj", "armdb.traj.bspline", "scipy.linalg"} <= set(modules)
+    assert {"armdb.traj", "armdb.traj.bspline"} <= set(modules)
+    assert not [m for m in modules if m == "scipy" or m.startswith("scipy.")]
     assert "armdb.db.build" not in modules
 
 

@@ -15,7 +15,7 @@ Every stage reports on a StageClock (armdb.clock): seconds and exact checks per 
 ``PathResult.timings`` / ``n_checks`` and the trajectory file's ``metrics.timings``.
 Settings come from armdb.settings.Settings, built once from the scene's options and the
 request's overrides. ``armdb query`` and ``armdb experiments`` both run ``query``.
-The trajectory code (armdb.traj, and scipy with it) is imported only where a trajectory
+The trajectory code (armdb.traj) is imported only where a trajectory
 is planned or written: a path-only query does without it.
 """
 

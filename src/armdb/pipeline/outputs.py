@@ -1,5 +1,5 @@
 """The outputs stage: the files a query writes, each atomically and only after everything
-was planned and checked. The trajectory's writers (armdb.traj, scipy) are imported only
+was planned and checked. The trajectory's writers (armdb.traj) are imported only
 when there is a trajectory to write: a path-only query does without them."""
 
 from __future__ import annotations

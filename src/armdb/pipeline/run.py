@@ -69,7 +69,7 @@ def query(scene, request: QueryRequest = QueryRequest(), robot=None) -> QueryRes
     the path file's ``planner`` names the planner that produced the path. Every output is written atomically, and only after everything was planned
     and checked; a failure raises ArmdbError (one line) and writes nothing.
     """
-    if request.trajectory:        # trajectory_stage's armdb.traj (scipy), imported before the clock starts
+    if request.trajectory:        # trajectory_stage's armdb.traj, imported before the clock starts
         from .. import traj  # noqa: F401
     clock = StageClock()
     with clock.stage(SETUP_STAGE):     # the robot (its meshes into the core), the scene, the database

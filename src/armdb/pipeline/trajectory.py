@@ -120,7 +120,7 @@ def trajectory_stage(robot, scene, path: PathResult, checker, settings: Trajecto
     """(TrajectoryResult, metrics) of the path with the planning checker (its clearances are
     to the obstacles as given). The stages go on ``clock``; an attempt that finds nothing
     goes on it as ``optimize_rejected`` (its work, mostly NSGA-II) and raises PlanningError."""
-    from ..traj import plan_trajectory      # here, not above: the path alone needs no armdb.traj (scipy)
+    from ..traj import plan_trajectory      # here, not above: the path alone needs no armdb.traj
     if len(path.waypoints_rad) < 2:
         raise PlanningError(f"{where}: start and goal are the same configuration; there is no motion to plan")
     attempt = StageClock(checker)

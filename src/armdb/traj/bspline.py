@@ -22,7 +22,8 @@ Linear system
 -------------
 Rows are ordered  [C(0), C'(0), C''(0), C'''(0), C(u_1) ... C(u_{f-2}), C'''(1), C''(1),
 C'(1), C(1)], which makes the matrix banded with 3 sub- and 3 super-diagonals. A single
-fit uses ``scipy.linalg.solve_banded``; the optimiser's batch of fits uses
+fit solves it densely (``numpy.linalg.solve``, partial pivoting; the matrix is small, and
+scipy.linalg would cost a fresh process ~0.2 s to import); the optimiser's batch of fits uses
 :func:`solve_banded_batch`, a vectorised banded elimination without pivoting. That is
 stable here: the leading 4x4 block is lower triangular, the trailing one upper
 triangular and the middle block is a B-spline collocation matrix at increasing sites,
@@ -38,7 +39,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_banded
 
 from ..errors import TrajectoryError
 
@@ -280,20 +280,6 @@ def _rhs(points, ends):
     return K
 
 
-def to_band(A, lu=BAND) -> np.ndarray:
-    """Dense (..., n, n) -> LAPACK band storage (..., l + u + 1, n) as scipy's solve_banded wants."""
-    l, up = lu
-    n = A.shape[-1]
-    ab = np.zeros(A.shape[:-2] + (l + up + 1, n))
-    for k in range(-l, up + 1):                 # diagonal k: A[i, i + k]
-        d = np.diagonal(A, offset=k, axis1=-2, axis2=-1)
-        if k >= 0:
-            ab[..., up - k, k:] = d
-        else:
-            ab[..., up - k, :n + k] = d
-    return ab
-
-
 def solve_banded_batch(A, b, lu=BAND) -> np.ndarray:
     """Solve A x = b for a batch (B, n, n) of banded matrices, b (B, n, J).
 
@@ -349,7 +335,7 @@ def fit(points, params=None, ends=None) -> QuinticBSpline:
     _check_params(u, len(P))
     ends = np.zeros((2, 3, P.shape[1])) if ends is None else np.asarray(ends, dtype=np.float64)
     knots, A = collocation_matrix(u[None])
-    ctrl = solve_banded(BAND, to_band(A[0]), _rhs(P, ends), check_finite=False)
+    ctrl = np.linalg.solve(A[0], _rhs(P, ends))
     return QuinticBSpline(knots[0], ctrl, u)
 
 
