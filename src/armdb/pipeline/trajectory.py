@@ -34,7 +34,8 @@ def spaced_indices(q, max_step_rad: float) -> np.ndarray:
     travel = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(q, axis=0)).max(axis=1))])
     bucket = np.floor(travel / max_step_rad).astype(np.int64)
     keep = np.flatnonzero(np.diff(bucket) > 0) + 1
-    return np.unique(np.concatenate([[0], keep, [len(q) - 1]]))
+    idx = np.concatenate([[0], keep, [len(q) - 1]])      # increasing; the last may repeat
+    return idx[np.r_[True, idx[1:] != idx[:-1]]]          # not np.unique: it imports numpy.ma (~15 ms)
 
 
 def clearance_along(checker, t, q, max_step_rad: float = CLEARANCE_STEP_RAD) -> dict:
