@@ -1061,18 +1061,17 @@ double Certifier::local_motion(int p, const double* w, const CertNode& a, const 
     return (d - d.dot(u) * u).norm();
   };
   double la = 0.0, lb = 0.0, drift = 0.0, after = 0.0;
+  double wsum = 0.0;       // the bounding sphere's radius counts once per joint that moves g
   for (int j = n - 1; j >= 0; --j) {
     if (r[j] > 0) {
       const double wj = w[j] * (j == 0 ? pair_j0[p] : 1.0);
       la += wj * perp(xa, a.axis_o[j], a.axis_u[j]);
       lb += wj * perp(xb, b.axis_o[j], b.axis_u[j]);
       drift += wj * after;
+      wsum += wj;
     }
     after += w[j] * r[j];
   }
-  double wsum = 0.0;       // the bounding sphere's radius, once per joint that counts
-  for (int j = 0; j < n; ++j)
-    if (r[j] > 0) wsum += w[j] * (j == 0 ? pair_j0[p] : 1.0);
   return ds * (std::min(la, lb) + wsum * chain.geoms[g].bound) + 0.5 * ds * ds * drift;
 }
 

@@ -416,7 +416,7 @@ class Database:
         vox = np.asarray(vox, dtype=np.int64)
         shape = self.grid.shape
         blocked = np.zeros(shape, dtype=bool) if out is None else out
-        span = int(np.prod(shape[3:]))                                   # all (q4, q5) of a (q1, q2, q3)
+        span = self._span23                                              # all (q4, q5) of a (q1, q2, q3)
         if self.mapped["layer45"] and self.mapped["layer23"]:            # both layers in one core call
             layer, block = _core.mark_mapped(self._chunks["layer45"], self._chunks["layer23"], self.indptr["layer45"],
                                              self.indptr["layer23"], vox, blocked, span)
@@ -437,7 +437,7 @@ class Database:
         if not len(obstacles):
             return blocked
         groups, vox = self._turned_voxels([o.shape for o in obstacles])
-        for layer, span in (("layer45", 1), ("layer23", int(np.prod(shape[3:])))):
+        for layer, span in (("layer45", 1), ("layer23", self._span23)):
             cache, a, b = self._ready(layer, vox)   # every chunk any turn needs, decoded in one batch
             if not cache.mark_groups(a, b, groups, blocked, span, self.threads):
                 raise _err(self.path, bad_id(layer))

@@ -32,7 +32,7 @@ def _key(shape) -> tuple:
 class LiveExtraction:
     def __init__(self, db):
         self.db = db
-        n45, span = db.grid.size, int(np.prod(db.grid.shape[3:]))
+        n45, span = db.grid.size, db._span23
         self.span = span
         self.c45 = np.zeros(n45, dtype=np.int32)
         self.c23 = np.zeros(n45 // span, dtype=np.int32)
