@@ -50,11 +50,12 @@ py::array_t<R> per_config(const Certifier& c, const Arr<double>& q, int threads,
 }
 
 py::dict edges(const Certifier& c, Arr<double> qa, Arr<double> qb, double tight, int threads, int64_t max_evals,
-               double cap) {
+               double cap, bool second_order) {
   const int n = c.chain.n;
   need(qa.ndim() == 2 && qa.shape(1) == n && qb.ndim() == 2 && qb.shape(1) == n && qa.shape(0) == qb.shape(0),
        "qa, qb must both have shape (E, dof)");
-  const CertSettings s = settings(tight, max_evals, cap);
+  CertSettings s = settings(tight, max_evals, cap);
+  s.second_order = second_order;
   const int64_t E = qa.shape(0);
   std::vector<CertResult> res;
   {
@@ -320,6 +321,16 @@ void bind_certify(py::module_& m) {
          "(pairs, 2): each pair's bound of how far its distance can change along the edge qa -> qb: by "
          "the global rates, and the one the certification uses (at most that: from the geometry's "
          "distances to the joint axes at the edge's ends).")
+      .def("second_order_bounds", [](const Certifier& c, Arr<double> qa, Arr<double> qb) {
+        need(qa.ndim() == 1 && qa.shape(0) == c.chain.n && qb.ndim() == 1 && qb.shape(0) == c.chain.n,
+             "qa, qb must be (dof,)");
+        const auto b = c.second_order_bounds(qa.data(), qb.data());
+        py::array_t<double> out(py::ssize_t(b.size()));
+        std::copy(b.begin(), b.end(), out.mutable_data());
+        return out;
+      }, py::arg("qa"), py::arg("qb"),
+         "(pairs,): each pair's second-order lower bound of its distance along the edge qa -> qb (m; from "
+         "each end's separating plane to the midpoint), -inf where the pair has none.")
       .def("violates", [](const Certifier& c, Arr<double> q, bool obstacles_only, int threads) {
         return per_config<bool>(c, q, threads, [&](const double* x, CertScratch& w) {
           return c.violates(x, w.F, w.P, obstacles_only);
@@ -339,9 +350,11 @@ void bind_certify(py::module_& m) {
            "of each edge certified or given (nan for the grid edges free5 lists), configurations evaluated).")
       .def("edges", &edges, py::arg("qa"), py::arg("qb"), py::arg("tight") = 0.0, py::arg("threads") = 0,
            py::arg("max_evals") = 100000, py::arg("cap") = std::numeric_limits<double>::infinity(),
+           py::arg("second_order") = true,
            "Certify the straight edges qa[i] -> qb[i]: dict of arrays status (0 certified, 1 too close, 2 grazing, "
            "3 budget), fail_kind, fail_s, clearance (certified lower bound, obstacles; with tight > 0 within tight "
-           "of min(seen, cap)), seen (the smallest arm-obstacle point distance found), evals.")
+           "of min(seen, cap)), seen (the smallest arm-obstacle point distance found), evals. second_order: "
+           "the second-order test where the first-order one leaves an interval uncovered.")
       .def("shortcut", &shortcut, py::arg("P"), py::arg("certs"), py::arg("L"), py::arg("l_goal"), py::arg("lo"),
            py::arg("hi"), py::arg("tcp_step"), py::arg("split"), py::arg("tcp_per_rad"), py::arg("same_tol"),
            py::arg("cut_steps"), py::arg("cut_min_gain"), py::arg("relax_steps"), py::arg("relax_min_gain"),

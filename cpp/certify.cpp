@@ -106,18 +106,27 @@ Vector3d project(const Part& p, const Vector3d& x) {
 // distance is analytic); else the better of the separating gaps along the centre-to-centre
 // direction and, between primitives, along the direction a few alternating projections
 // between them arrive at (they converge to a closest pair). Sets `exact`, and `upper` to
-// the distance between two points of the solids (an upper bound of their distance).
-double cheap_bound(const Part& a, const Part& b, bool& exact, double& upper) {
+// the distance between two points of the solids (an upper bound of their distance), and
+// `dir` (when given) to the bound's direction from a toward b where it has one (else zero).
+double cheap_bound(const Part& a, const Part& b, bool& exact, double& upper, Vector3d* dir = nullptr) {
   const bool meshes = a.kind == MESH || b.kind == MESH;
   exact = !meshes && (a.kind == SPHERE || b.kind == SPHERE);
   if (exact) {
     const double d = a.kind == SPHERE ? point_distance(b.kind, b.T, b.size, a.T.translation()) - a.size[0]
                                       : point_distance(a.kind, a.T, a.size, b.T.translation()) - b.size[0];
     upper = std::max(d, 0.0);
+    if (dir) {      // from the sphere's centre to its closest point, or back
+      const Vector3d v = a.kind == SPHERE ? Vector3d(project(b, a.T.translation()) - a.T.translation())
+                                          : Vector3d(b.T.translation() - project(a, b.T.translation()));
+      const double n = v.norm();
+      *dir = n > 0 ? Vector3d(v / n) : Vector3d::Zero();
+    }
     return d;
   }
-  const double d = gap_along(a, b, centre(b) - centre(a));
+  const Vector3d vc = centre(b) - centre(a);
+  const double d = gap_along(a, b, vc);
   upper = kInf;
+  if (dir) *dir = vc.squaredNorm() > 0 ? Vector3d(vc.normalized()) : Vector3d::Zero();
   if (meshes) return d;
   Vector3d x = a.T.translation(), y = b.T.translation();
   for (int it = 0; it < 6; ++it) {
@@ -127,7 +136,9 @@ double cheap_bound(const Part& a, const Part& b, bool& exact, double& upper) {
     if (fixed) break;
   }
   upper = (y - x).norm();
-  return std::max(d, gap_along(a, b, y - x));
+  const double dp = gap_along(a, b, y - x);
+  if (dir && dp > d) *dir = (y - x) / upper;
+  return std::max(d, dp);
 }
 
 // Whether x lies in the solid primitive p (on its surface, for a witness point).
@@ -339,13 +350,14 @@ Gjk gjk(const Part& a, const Part& b) {
 
 // The hull gap of GJK above: the gap along its closest points' direction; -inf and
 // `overlap` where it finds the solids meeting; `hull_upper` lowered to its distance.
-double gjk_gap(const Part& a, const Part& b, bool& overlap, double* hull_upper) {
+double gjk_gap(const Part& a, const Part& b, bool& overlap, double* hull_upper, Vector3d* dir = nullptr) {
   overlap = false;
   if ((a.kind == MESH && !a.convex()) || (b.kind == MESH && !b.convex())) return -kInf;
   const Gjk g = gjk(a, b);
   overlap = g.overlap || !(g.dist > 0);
   if (overlap) return -kInf;
   if (hull_upper) *hull_upper = std::min(*hull_upper, std::max(g.dist - a.grow - b.grow, 0.0));
+  if (dir) *dir = (g.pb - g.pa) / g.dist;
   return gap_along(a, b, g.pb - g.pa);
 }
 
@@ -375,6 +387,24 @@ double hull_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, bool& o
 }
 
 bool hull_of(const Geom& g) { return g.kind == MESH && g.mesh && g.mesh->hull; }
+
+// Pair p's two solids at the geometry poses P: the arm's geometry, and the obstacle or the
+// second geometry.
+Part part_a(const Certifier& c, int p, const Isometry3d* P) {
+  const int g = c.pairs[p].a;
+  const Geom& ga = c.chain.geoms[g];
+  return Part{ga.kind, P[g], ga.size, ga.mesh.get(), c.shapes.shape[g].get()};
+}
+
+Part part_b(const Certifier& c, int p, const Isometry3d* P) {
+  const CertPair& pr = c.pairs[p];
+  if (pr.kind == PAIR_SELF) {
+    const Geom& gb = c.chain.geoms[pr.b];
+    return Part{gb.kind, P[pr.b], gb.size, gb.mesh.get(), c.shapes.shape[pr.b].get()};
+  }
+  const Obstacles& o = c.obs;
+  return Part{o.kind[pr.b], o.pose[pr.b], o.size[pr.b], o.mesh[pr.b].get(), o.shape[pr.b].get(), o.margin[pr.b]};
+}
 
 }  // namespace
 
@@ -493,6 +523,8 @@ Certifier::Certifier(const Chain& c, const ChainShapes& cs, const Obstacles& o, 
       if (j == 0 && mimicked) mimic0[g] = 1;
     }
   auto row = [&](int g, int j) { return geom_rate[size_t(g) * n + j]; };
+  auto on_chain = [&](int g) { return chain.geoms[g].body <= n; };
+  auto convex = [](const Geom& g) { return g.kind != MESH || hull_of(g); };   // GJK's direction needs a hull
   // joint 1's axis is fixed in the world: turning about it moves a point vertically only by its tilt
   const Vector3d a0 = chain.origins[0].linear() * chain.axes[0];
   const double tilt = a0.cross(Vector3d::UnitZ()).norm();
@@ -501,11 +533,14 @@ Certifier::Certifier(const Chain& c, const ChainShapes& cs, const Obstacles& o, 
     for (int k = 0; k < int(obs.kind.size()); ++k) {
       pairs.push_back({PAIR_OBSTACLE, g, k, margin, hull_of(chain.geoms[g]) || (obs.mesh[k] && obs.mesh[k]->hull)});
       for (int j = 0; j < n; ++j) rate.push_back(row(g, j));
-      pair_geom.push_back(chain.geoms[g].body <= n ? g : -1), pair_j0.push_back(1.0);
+      pair_geom.push_back(on_chain(g) ? g : -1), pair_j0.push_back(1.0);
+      const bool solid = obs.kind[k] != PLANE && obs.kind[k] != POINTS && (obs.kind[k] != MESH || (obs.mesh[k] && obs.mesh[k]->hull));
+      pair_first.push_back(on_chain(g) && convex(chain.geoms[g]) && solid ? 0 : -1);
     }
     pairs.push_back({PAIR_FLOOR, g, -1, 0.0});
     for (int j = 0; j < n; ++j) rate.push_back(row(g, j) * (j == 0 && !mimic0[g] ? tilt : 1.0));
-    pair_geom.push_back(chain.geoms[g].body <= n ? g : -1), pair_j0.push_back(tilt);
+    pair_geom.push_back(on_chain(g) ? g : -1), pair_j0.push_back(tilt);
+    pair_first.push_back(on_chain(g) ? 0 : -1);
   }
   for (auto [i, k] : shapes.self_pairs) {
     if (chain.geoms[i].body > chain.geoms[k].body) std::swap(i, k);
@@ -514,11 +549,12 @@ Certifier::Certifier(const Chain& c, const ChainShapes& cs, const Obstacles& o, 
     for (int j = 0; j < n; ++j)   // along the chain: the joints between them move k's body; else both move
       rate.push_back(B <= n ? (j >= A && j < B ? row(k, j) : 0.0) : row(i, j) + row(k, j));
     pair_geom.push_back(B <= n ? k : -1), pair_j0.push_back(1.0);   // k's motion about body A's frame
+    pair_first.push_back(B <= n && convex(chain.geoms[i]) && convex(chain.geoms[k]) ? A : -1);
   }
 }
 
 double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, double& upper, int done,
-                        double* hull_upper) const {
+                        double* hull_upper, Vector3d* dir) const {
   const CertPair& pr = pairs[p];
   const Geom& ga = chain.geoms[pr.a];
   if (pr.kind == PAIR_FLOOR) {
@@ -537,34 +573,36 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
                               obs, size_t(pr.b));
     return upper;
   }
-  const Part a{ga.kind, P[pr.a], ga.size, ga.mesh.get(), shapes.shape[pr.a].get()};
-  const Geom* gb = pr.kind == PAIR_SELF ? &chain.geoms[pr.b] : nullptr;
-  const Part b = gb ? Part{gb->kind, P[pr.b], gb->size, gb->mesh.get(), shapes.shape[pr.b].get()}
-                    : Part{obs.kind[pr.b], obs.pose[pr.b], obs.size[pr.b], obs.mesh[pr.b].get(),
-                           obs.shape[pr.b].get(), obs.margin[pr.b]};
+  const Part a = part_a(*this, p, P), b = part_b(*this, p, P);
   upper = kInf;
   final = false;
   double d = -kInf;
   const Part ac = coarse(a), bc = coarse(b);   // meshes as their outer polytopes (where they have one)
   if (done < 1) {
-    d = cheap_bound(pr.hull ? ac : a, pr.hull ? bc : b, final, upper);
+    d = cheap_bound(pr.hull ? ac : a, pr.hull ? bc : b, final, upper, dir);
     if (final) return d;
   }
+  Vector3d v;
+  auto raise = [&](double g) {      // d raised by GJK's gap along v (dir follows it)
+    if (!(g > d)) return;
+    d = g;
+    if (dir) *dir = v;
+  };
   auto wanted = [&](int l) { return done < l && level >= l; };
   int l = 2;
   if (pr.hull) {   // the outer polytopes (level 2), the hulls (3), then the BVH (4, final)
     const bool outer = (a.kind == MESH && a.mesh->outer_hull) || (b.kind == MESH && b.mesh->outer_hull);
     if (wanted(2) && outer && level == 2) {   // asked for the hulls outright: they bound better
       bool overlap;
-      d = std::max(d, gjk_gap(ac, bc, overlap, nullptr));
+      raise(gjk_gap(ac, bc, overlap, nullptr, &v));
     }
     if (wanted(3)) {
       // armdb's GJK's gap, and FCL's GJK_LIBCCD's where that is not within kHullTight of the
       // first's own distance (a distance of two points of the hulls: no gap can exceed it)
       bool overlap = false;
       double hd = kInf;
-      const double g = gjk_gap(a, b, overlap, &hd);
-      d = std::max(d, g);
+      const double g = gjk_gap(a, b, overlap, &hd, &v);
+      raise(g);
       if (overlap || g < hd - kHullTight) d = std::max(d, hull_gap(a, b, fcl::GST_LIBCCD, overlap, &hd));
       if (hull_upper) *hull_upper = std::min(*hull_upper, hd);
       // every separating gap of an obstacle and a mesh is one of hulls (the supports are the
@@ -585,8 +623,8 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
     // distance (two points of the solids) is final, and FCL is not asked
     bool overlap;
     double gd = kInf;
-    const double g = gjk_gap(a, b, overlap, &gd);
-    d = std::max(d, g);
+    const double g = gjk_gap(a, b, overlap, &gd, &v);
+    raise(g);
     upper = std::min(upper, gd);
     if (!overlap && d >= gd - kHullTight) {
       final = true;
@@ -674,6 +712,7 @@ double Certifier::clearance(const double* q, std::vector<Isometry3d>& F, std::ve
 namespace {
 
 struct EdgePath {
+  static constexpr bool straight = true;   // joint speeds constant: the second-order test
   const double *qa, *qb;
   int n;
   void eval(double s, double* q) const {   // the ends exactly: what certifies an edge certifies them
@@ -742,6 +781,7 @@ namespace {
 // The spline on one knot span at a time (set `span`): values by de Boor, joint-speed bounds
 // on a sub-interval from the Bernstein form of the derivative's polynomial piece.
 struct SplinePath {
+  static constexpr bool straight = false;
   const SplineData& sp;
   mutable int span = 0;
 
@@ -796,6 +836,7 @@ CertScratch::CertScratch(const Certifier& c, int depth)
   F.resize(c.chain.bodies());
   P.resize(n_geoms_);
   w.assign(n_joints_, 0.0);
+  dq.assign(n_joints_, 0.0);
 }
 
 void CertScratch::forget() { ends_valid = false; }
@@ -809,6 +850,10 @@ void CertScratch::make(CertNode& nd) const {
   nd.stamp.assign(n_pairs_, 0);
   nd.final.assign(n_pairs_, 0);
   nd.level.assign(n_pairs_, 0);
+  nd.plane.resize(n_pairs_);
+  nd.plane_gap.assign(n_pairs_, 0.0);
+  nd.plane_b.assign(n_pairs_, 0.0);
+  nd.plane_stamp.assign(n_pairs_, 0);
   nd.gen = 0;
   nd.ready = true;
 }
@@ -836,6 +881,7 @@ struct CertRun {
     nd.failed = false;
     if (++nd.gen == 0) {                  // wrapped: invalidate explicitly
       std::fill(nd.stamp.begin(), nd.stamp.end(), 0);
+      std::fill(nd.plane_stamp.begin(), nd.plane_stamp.end(), 0);
       nd.gen = 1;
     }
     nd.seen = nd.seen_hull = kInf;
@@ -870,7 +916,13 @@ struct CertRun {
     bool fin;
     double upper;
     double hull_upper = kInf;
-    const double d = C.bound(p, nd.P.data(), level, fin, upper, have ? nd.level[p] : 0, &hull_upper) - S.tol;
+    Vector3d v = Vector3d::Zero();
+    const double d = C.bound(p, nd.P.data(), level, fin, upper, have ? nd.level[p] : 0, &hull_upper, &v) - S.tol;
+    if (v.squaredNorm() > 0) {     // the second-order test's plane, its gaps computed when asked
+      nd.plane[p] = v;
+      nd.plane_stamp[p] = nd.gen;
+      nd.plane_gap[p] = std::numeric_limits<double>::quiet_NaN();
+    }
     nd.bnd[p] = have ? std::max(nd.bnd[p], d) : d;
     nd.stamp[p] = nd.gen;
     nd.level[p] = uint8_t(level);
@@ -928,6 +980,8 @@ struct CertRun {
       const CertPair& pr = C.pairs[p];
       double L = C.global_motion(p, W.w.data(), ds);
       bool local = C.pair_geom[p] < 0;        // tried (or not to be): the bound from a's and b's axes
+      bool second = !Path::straight || !S.second_order || C.pair_first[p] < 0;   // ... the second-order test
+      double lb2 = -kInf;
       const double c = pr.clear;
       const bool tight = S.tight > 0 && pr.kind == PAIR_OBSTACLE;
       for (;;) {
@@ -943,8 +997,8 @@ struct CertRun {
         double lb;
         bool safe, loose;
         auto judge = [&] {
-          lb = 0.5 * (da + db - L);
-          safe = da >= c && db >= c && da + db - 2 * c >= L;
+          lb = std::max(0.5 * (da + db - L), lb2);
+          safe = (da >= c && db >= c && da + db - 2 * c >= L) || lb2 >= c;
           loose = tight && lb < target - S.tight;
         };
         judge();
@@ -970,6 +1024,16 @@ struct CertRun {
         if (up) {   // a report's obstacle pair with a mesh: from level 1 to its hulls outright
           get(*up, p, up->level[p] + 1 + (tight && pr.hull && up->level[p] == 1));
           continue;
+        }
+        if ((!safe || loose) && !second) {   // the ends as good as they get: the second-order test
+          second = true;
+          lb2 = std::min(C.second_order(p, a, W.dq.data(), 1.0, 0.5 * ds),
+                         C.second_order(p, b, W.dq.data(), -1.0, 0.5 * ds)) - S.tol;
+          judge();
+          if (safe && !loose) {
+            if (pr.kind == PAIR_OBSTACLE) R.clearance = std::min(R.clearance, lb);
+            break;
+          }
         }
         if (!safe) {
           if (first_uncovered < 0) first_uncovered = pr.kind;
@@ -1015,6 +1079,7 @@ CertResult Certifier::edge(const double* qa, const double* qb, const CertSetting
   }
   ra ? run.reuse(a, 0.0) : run.eval(a, 0.0);
   rb ? run.reuse(b, 1.0) : run.eval(b, 1.0);
+  for (int j = 0; j < n; ++j) w.dq[j] = qb[j] - qa[j];
   w.ends_valid = true;
   w.ends_tol = s.tol;
   run.interval(a, b, w.all.data(), int(w.all.size()), 0);
@@ -1075,29 +1140,110 @@ double Certifier::local_motion(int p, const double* w, const CertNode& a, const 
   return ds * (std::min(la, lb) + wsum * chain.geoms[g].bound) + 0.5 * ds * ds * drift;
 }
 
-std::vector<std::array<double, 2>> Certifier::motion_bounds(const double* qa, const double* qb) const {
-  auto w = acquire(0);
+double Certifier::second_order(int p, CertNode& e, const double* dq, double sign, double h) const {
+  const int j0 = pair_first[p];
+  const CertPair& pr = pairs[p];
+  const Geom& ga = chain.geoms[pr.a];
+  const int B = ga.body, n = chain.n;
+  constexpr int kMax = 32;
+  if (j0 < 0 || B - j0 > kMax) return -kInf;
+  const Part a = part_a(*this, p, e.P.data());
+  // the plane at e: the floor's; the direction of e's bound, else GJK's; once per node
+  const bool known = e.plane_stamp[p] == e.gen;
+  if (!known || std::isnan(e.plane_gap[p])) {
+    Vector3d v = known ? e.plane[p] : Vector3d(0, 0, -1);
+    double far = 0.0, gap = -kInf;        // the floor: z >= 0 along -z
+    if (pr.kind == PAIR_FLOOR) {
+      v = Vector3d(0, 0, -1);
+      gap = -support(a, v);
+    } else {
+      const Part b = part_b(*this, p, e.P.data());
+      const Gjk g = known ? Gjk() : gjk(a, b);   // (the bound's direction was none: rare)
+      if (!known && !g.overlap && g.dist > 0) v = (g.pb - g.pa) / g.dist;
+      if (known || (!g.overlap && g.dist > 0)) {
+        far = -support(b, -v) - b.grow;
+        gap = far - support(a, v);
+      }
+    }
+    e.plane_stamp[p] = e.gen;
+    e.plane[p] = v, e.plane_b[p] = far, e.plane_gap[p] = gap;
+  }
+  const double gap0 = e.plane_gap[p];
+  if (!(gap0 > -kInf)) return -kInf;
+  const Vector3d& v = e.plane[p];
+  const Vector3d x = e.P[pr.a].translation();
+  const double* rate_g = &geom_rate[size_t(pr.a) * n];
+  double D[kMax], w[kMax];
+  Vector3d om = Vector3d::Zero(), c = Vector3d::Zero();
+  double moved = 0.0, W = 0.0;            // sum_{j >= k} w_j rate_j; sum of all w_j
+  for (int k = B - 1; k >= j0; --k) {
+    const double q = sign * dq[k];
+    w[k - j0] = std::abs(q);
+    W += w[k - j0];
+    moved += w[k - j0] * rate_g[k];
+    D[k - j0] = (x - e.axis_o[k]).norm() + ga.bound + h * moved;
+    om += q * e.axis_u[k];
+    c += q * e.axis_o[k].cross(e.axis_u[k]);
+  }
+  double M = 0.0, after = 0.0, wafter = 0.0;   // sum_{j >= k} w_j min(D_j, rate_j); sum_{j >= k} w_j
+  for (int k = B - 1; k >= j0; --k) {
+    const int i = k - j0;
+    after += w[i] * std::min(D[i], rate_g[k]);
+    wafter += w[i];
+    M += w[i] * (2.0 * (W - wafter) * D[i] + after);
+  }
+  const double phi = e.plane_b[p] - support(a, v + h * v.cross(om)) - h * v.dot(c);
+  return std::min(gap0, phi - 0.5 * M * h * h);
+}
+
+namespace {
+// f(run, a, b) with the edge qa -> qb's ends evaluated as a and b on a scratch of their own
+// (its dq and w set).
+template <class F>
+void at_edge_ends(const Certifier& c, const double* qa, const double* qb, F f) {
+  auto w = c.acquire(0);
   CertResult r;
-  const EdgePath path{qa, qb, chain.n};
-  CertRun<EdgePath> run{*this, CertSettings(), path, *w, r, false};
+  const CertSettings s;
+  const EdgePath path{qa, qb, c.chain.n};
+  CertRun<EdgePath> run{c, s, path, *w, r, false};
   w->forget();
   CertNode &a = w->node(0), &b = w->node(1);
   run.eval(a, 0.0);
   run.eval(b, 1.0);
+  for (int j = 0; j < c.chain.n; ++j) w->dq[j] = qb[j] - qa[j];
   path.rates(0.0, 1.0, w->w.data());
+  f(run, a, b, *w);
+  c.release(std::move(w));
+}
+}  // namespace
+
+std::vector<double> Certifier::second_order_bounds(const double* qa, const double* qb) const {
+  std::vector<double> out(pairs.size());
+  at_edge_ends(*this, qa, qb, [&](CertRun<EdgePath>& run, CertNode& a, CertNode& b, CertScratch& w) {
+    for (size_t p = 0; p < pairs.size(); ++p) {
+      run.get(a, int(p), kFullLevel), run.get(b, int(p), kFullLevel);   // the ends' best planes
+      out[p] = std::min(second_order(int(p), a, w.dq.data(), 1.0, 0.5), second_order(int(p), b, w.dq.data(), -1.0, 0.5));
+    }
+  });
+  return out;
+}
+
+std::vector<std::array<double, 2>> Certifier::motion_bounds(const double* qa, const double* qb) const {
   std::vector<std::array<double, 2>> out(pairs.size());
-  for (size_t p = 0; p < pairs.size(); ++p) {
-    const double global = global_motion(int(p), w->w.data(), 1.0);
-    out[p] = {global, std::min(global, local_motion(int(p), w->w.data(), a, b, 1.0))};
-  }
-  release(std::move(w));
+  at_edge_ends(*this, qa, qb, [&](CertRun<EdgePath>&, CertNode& a, CertNode& b, CertScratch& w) {
+    for (size_t p = 0; p < pairs.size(); ++p) {
+      const double global = global_motion(int(p), w.w.data(), 1.0);
+      out[p] = {global, std::min(global, local_motion(int(p), w.w.data(), a, b, 1.0))};
+    }
+  });
   return out;
 }
 
 Certifier::Certifier(Certifier&& o) noexcept
     : chain(std::move(o.chain)), shapes(std::move(o.shapes)), obs(std::move(o.obs)), margin(o.margin),
       pairs(std::move(o.pairs)), geom_rate(std::move(o.geom_rate)), rate(std::move(o.rate)),
-      pair_geom(std::move(o.pair_geom)), pair_j0(std::move(o.pair_j0)), pool_(std::move(o.pool_)) {}
+      pair_geom(std::move(o.pair_geom)), pair_j0(std::move(o.pair_j0)), pair_first(std::move(o.pair_first)),
+      pool_(std::move(o.pool_)) {}
 
 Certifier::~Certifier() = default;
 

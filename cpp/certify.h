@@ -14,6 +14,18 @@
 // grown on the way by the joints after j, sum_j w_j r_j + (s1 - s0) / 2 sum_j w_j
 // sum_{k > j} w_k rate_k; the smaller bound is used.
 //
+// Second order. On a straight edge (joint speeds dq constant) an interval not covered so
+// is tried from each end e toward its midpoint, h = (s1 - s0) / 2 away: the separating
+// plane at e (GJK's direction v between the pair's solids; the floor's -z) moves with the
+// geometry's velocity field x' = w x x + c there (the joints that move it relative to the
+// other side), and every point's acceleration is bounded by M (below). Then for t in
+// [0, h] the gap along v is at least phi(t) - M t^2 / 2, phi(t) = -supp(B, -v) -
+// supp(A, v + t v x w) - t v.c, which is concave in t: its minimum on [0, h] is at t = 0
+// or t = h. Near a grazing minimum the gap changes to second order only, so intervals of
+// length ~ sqrt(gap / M) are covered where the first-order test needs ~ gap / L.
+// M: |x''| <= sum_k w_k (2 W_k D_k + sum_{j >= k} w_j min(D_j, rate_j)), D_k bounding the
+// point's distance from joint k's origin over the interval, W_k = sum_{j < k} w_j.
+//
 // Distance lower bounds. Every distance is a separating-plane certificate: for a unit
 // direction v, d(A, B) >= min_B v.x - max_A v.x, computed from the exact support
 // functions of the primitives, so it never exceeds the true distance (FCL 0.7's GJK
@@ -54,6 +66,7 @@ struct CertSettings {
   int64_t max_evals = 100000; // configurations per edge, or per trajectory
   double tight = 0.0;         // > 0: refine obstacle pairs until the bound is within this of `seen`
   double cap = std::numeric_limits<double>::infinity();  // ... or of this (a distance known elsewhere)
+  bool second_order = true;   // straight edges: the second-order test where the first-order one fails
 };
 
 struct CertResult {
@@ -93,6 +106,9 @@ struct Certifier {
   // factor of joint 1's term (the floor: its axis' tilt).
   std::vector<int> pair_geom;
   std::vector<double> pair_j0;
+  // The second-order test: the first joint that moves pair p's geometry relative to the
+  // other side (-1: no test for the pair: off the chain, a plane or a cloud, a mesh without hull).
+  std::vector<int> pair_first;
 
   Certifier(const Chain& chain, const ChainShapes& shapes, const Obstacles& obstacles, double margin);
   Certifier(Certifier&& o) noexcept;
@@ -105,6 +121,13 @@ struct Certifier {
   double local_motion(int p, const double* w, const CertNode& a, const CertNode& b, double ds) const;
   // Per pair: (the global rates' bound, the bound used) on the whole edge qa -> qb.
   std::vector<std::array<double, 2>> motion_bounds(const double* qa, const double* qb) const;
+  // Pair p's second-order lower bound of its distance on the interval of length h from node
+  // e (an edge's configuration; sign * dq its joints' speeds toward the interval, per unit
+  // s); -inf where the pair has no test or its solids' hulls meet at e.
+  double second_order(int p, CertNode& e, const double* dq, double sign, double h) const;
+  // Per pair: the second-order lower bound on the whole edge qa -> qb (from each end to the
+  // midpoint), -inf where there is none.
+  std::vector<double> second_order_bounds(const double* qa, const double* qb) const;
   // The spline's knot spans [first, last) (knot indices), every failure collected.
   CertResult spline(const SplineData& sp, int first, int last, const CertSettings& s, CertScratch& w) const;
   // Whether the configuration q cannot be certified: some pair is not provably at least its
@@ -131,8 +154,10 @@ struct Certifier {
   // set to the distance between two points of the pair's solids found on the way (inf: none).
   // `hull_upper`, when given, is lowered to GJK's distance of the pair's hulls where a hull
   // level runs (the distance of two points of the hulls: what a hull bound can reach).
+  // `dir`, when given, is set to the unit direction (a toward b) of the gap that gave the
+  // bound, where it came from a primitive's projection or GJK (else left as it is).
   double bound(int p, const Eigen::Isometry3d* P, int level, bool& final, double& upper, int done = 0,
-               double* hull_upper = nullptr) const;
+               double* hull_upper = nullptr, Eigen::Vector3d* dir = nullptr) const;
 
   // Scratch kept for later calls (one per thread that used it), so that a call allocates
   // nothing once warm.
@@ -157,6 +182,10 @@ struct CertNode {
   std::vector<uint32_t> stamp;   // bnd[p] is valid when stamp[p] == gen
   std::vector<uint8_t> level;    // the bound level computed (Certifier::bound)
   std::vector<uint8_t> final;    // no higher level can do better
+  std::vector<Eigen::Vector3d> plane;   // per pair: the second-order test's direction here
+  std::vector<double> plane_gap;        // ... the gap along it (-inf: none)
+  std::vector<double> plane_b;          // ... and the other side's least extent along it
+  std::vector<uint32_t> plane_stamp;    // valid when == gen
   double seen = 0.0;             // the smallest obstacle pair's `upper` found here (CertResult::seen)
   double seen_hull = 0.0;        // ... and hull distance, of pair hull_p (CertResult::seen_hull)
   int hull_p = -1;
@@ -171,6 +200,7 @@ struct CertScratch {
   std::vector<int> all;
   std::vector<Eigen::Isometry3d> F, P;
   std::vector<double> w;
+  std::vector<double> dq;                 // an edge's qb - qa
   // nodes 0 and 1 hold the ends of the last edge certified with this scratch (bounds at
   // distance tolerance ends_tol): Certifier::edge takes an end it meets again from them.
   // forget() drops them (certify_tasks, at each run's start: a call's results and counts

@@ -13,7 +13,7 @@ from armdb.model.robot import load_robot
 from armdb.scene import Obstacle, parse_scene
 from armdb.settings import TrajectorySettings
 
-from oracle import PinOracle, coal_shape, polyline_samples, spline_samples
+from oracle import PinOracle, coal_shape, obstacle_object, polyline_samples, spline_samples
 from test_exact import random_obstacles
 
 TWO_LINK = """<?xml version="1.0"?>
@@ -197,6 +197,186 @@ def test_no_pair_s_distance_changes_more_than_its_motion_bound(arm, two_link, tr
             assert moved <= used + 1e-9, (kind, g, other, moved, used)
         ratio.append(np.sum(b[:, 1]) / np.sum(b[:, 0]))
     assert np.mean(ratio) < (0.99 if arm == "tree" else 0.9)   # tree: a mimic body keeps the global rates
+
+
+def _geom_solid(g):
+    """coal's geometry of an arm geometry: the primitive, or a BVH of the mesh's triangles."""
+    import coal
+    if g.kind != 3:
+        return coal_shape(g.kind, g.size)
+    bvh = coal.BVHModelOBBRSS()
+    bvh.beginModel(len(g.mesh.faces), len(g.mesh.vertices))
+    bvh.addVertices(np.ascontiguousarray(g.mesh.vertices, dtype=np.float64))
+    bvh.addTriangles(np.ascontiguousarray(g.mesh.faces, dtype=np.int64))
+    bvh.endModel()
+    return bvh
+
+
+def _lowest(g, T):
+    """The lowest height of geometry g posed at T, analytically (a mesh: its lowest vertex)."""
+    R, c = T[:3, :3], T[:3, 3]
+    if g.kind == 0:
+        return c[2] - g.size[0]
+    if g.kind == 1:
+        return c[2] - 0.5 * np.abs(R[2]) @ g.size
+    if g.kind == 2:
+        az = R[2, 2]
+        return c[2] - 0.5 * g.size[1] * abs(az) - g.size[0] * np.sqrt(max(0.0, 1 - az * az))
+    return float((g.mesh.vertices @ R.T + c)[:, 2].min())
+
+
+def _pair_distances(r, obstacles, pairs, q, solids):
+    """Per certifier pair, coal's distance at q (the floor: the lowest point's height)."""
+    import coal
+    F = r.fk(q)
+    T = [F[g.body] @ g.pose for g in r.geoms]
+    tf = [coal.Transform3s(t[:3, :3].copy(), t[:3, 3].copy()) for t in T]
+    out = []
+    for kind, g, other in pairs:
+        if kind == 2:
+            out.append(_lowest(r.geoms[g], T[g]))
+            continue
+        if kind == 0:
+            o = obstacle_object(obstacles[other])
+            b, tb = o.coal, o.tf
+        else:
+            b, tb = solids[other], tf[other]
+        out.append(coal.distance(solids[g], tf[g], b, tb, coal.DistanceRequest(), coal.DistanceResult()))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("arm", ["two", "tree", "arm5"])
+def test_second_order_bounds_never_exceed_the_distance_along_the_edge(arm, two_link, tree_arm, robot, rng):
+    """Along random edges, each pair's second-order bound (the separating planes at the
+    edge's ends carried to its midpoint by the geometry's velocity, less the acceleration
+    term) is at most coal's distance at 161 samples of the edge (the floor: the lowest
+    point's height): for obstacles, the floor and self pairs, a mesh link included; on edges
+    of about 1 and 10 deg a joint, and on short edges about a pair's minimum along a line
+    (where certification needs it). Pairs on a mimic body have none. On the random edges it
+    beats the first-order bound (the ends' bounds less the motion bound) for most pairs."""
+    r = {"two": two_link, "tree": tree_arm, "arm5": robot}[arm]
+    obstacles = [Obstacle("sphere", np.array([0.3, 0.1, 0.3]), radius=0.05),
+                 Obstacle("box", np.array([0.1, -0.3, 0.2]), size=np.array([0.1, 0.2, 0.3]))]
+    ch = Checker(r, obstacles)
+    C = ch.certifier
+    pairs = C.pairs.tolist()
+    solids = [_geom_solid(g) for g in r.geoms]
+    mimic = np.array([r.geoms[g].body > r.dof or (k == 1 and r.geoms[o].body > r.dof) for k, g, o in pairs])
+    finite = better = total = 0
+    for i in range(16):
+        qa = rng.uniform(r.lower, r.upper)
+        qb = np.clip(qa + rng.normal(0, (0.02, 0.2)[i % 2], r.dof), r.lower, r.upper)   # short: first order dominates
+        bound = C.second_order_bounds(qa, qb)
+        assert np.all(np.isneginf(bound[mimic]))
+        d = np.array([_pair_distances(r, obstacles, pairs, qa + t * (qb - qa), solids)
+                      for t in np.linspace(0, 1, 161)])
+        ok = np.isfinite(bound)
+        assert np.all(bound[ok] <= d.min(axis=0)[ok] + 1e-9), np.max(bound[ok] - d.min(axis=0)[ok])
+        first = 0.5 * (C.bounds(qa) + C.bounds(qb) - C.motion_bounds(qa, qb)[:, 1])
+        finite += ok.sum()
+        better += (bound[ok] > first[ok]).sum()
+        total += (~mimic).sum()
+    assert finite >= 0.95 * total and better >= 0.6 * finite, (finite, better, total)
+    # where the test matters: short edges about a pair's minimum along a line
+    ts, grazing = np.linspace(0, 1, 81), 0
+    for _ in range(8):
+        qm, dq = rng.uniform(r.lower, r.upper), rng.normal(0, 1.0, r.dof)
+        d = np.array([_pair_distances(r, obstacles, pairs, qm + (t - 0.5) * dq, solids) for t in ts])
+        for p in np.flatnonzero(~mimic):
+            k = int(np.argmin(d[:, p]))
+            if not 5 <= k <= 75:
+                continue
+            for half in (2, 5):
+                qa, qb = qm + (ts[k - half] - 0.5) * dq, qm + (ts[k + half] - 0.5) * dq
+                bound = C.second_order_bounds(qa, qb)[p]
+                on = [_pair_distances(r, obstacles, [pairs[p]], qa + t * (qb - qa), solids)[0]
+                      for t in np.linspace(0, 1, 41)]
+                assert bound <= min(on) + 1e-9, (pairs[p], bound, min(on))
+                grazing += 1
+    assert grazing >= 10
+
+
+def test_a_second_order_bound_by_hand(two_link):
+    """Joint 1 alone turning 1 rad with joint 2 at 0. The floor pair of link 2's sphere
+    (centre 0.6 high, radius 0.02): the planes carry no motion along z, so the bound is the
+    height 0.58 less M h^2 / 2, h = 0.5, M = w1 min(D_1, rate_1) = 0.35 (the sphere's rate
+    about joint 1). The sphere against an obstacle sphere: from each end, the gap along the
+    centre line with the sphere turned about z by h at its linearised velocity. Both joints
+    moving: the floor pair by the same formulas, joint 2's frame turned by joint 1."""
+    ob, rob = np.array([0.5, 0.0, 0.3]), 0.05
+    ch = Checker(two_link, [Obstacle("sphere", ob, radius=rob)])
+    pairs = ch.certifier.pairs.tolist()
+    b = ch.certifier.second_order_bounds(np.array([0.0, 0.0]), np.array([1.0, 0.0]))
+    h, M = 0.5, 0.35
+    assert b[pairs.index([2, 2, -1])] == pytest.approx(0.58 - 0.5 * M * h * h, abs=1e-12)
+    want = np.inf
+    for q1, w in ((0.0, 1.0), (1.0, -1.0)):            # from each end toward the midpoint
+        x = np.array([0.03 * np.cos(q1), 0.03 * np.sin(q1), 0.6])
+        v = (ob - x) / np.linalg.norm(ob - x)
+        u = v + h * np.cross(v, [0.0, 0.0, w])        # the plane turned by the velocity w z x x
+        gap0 = np.linalg.norm(ob - x) - rob - 0.02
+        phi = v @ ob - rob - (u @ x + 0.02 * np.linalg.norm(u))
+        want = min(want, gap0, phi - 0.5 * M * h * h)
+    assert b[pairs.index([0, 2, 0])] == pytest.approx(want, abs=1e-12)
+    # both joints moving, (0, 0) -> (0.4, 0.6): the floor pair again, M with the cross term
+    # 2 w1 w2 D_2, D_j = |x - o_j| + 0.02 + h sum_{k >= j} w_k rate_k
+    qb, rate = np.array([0.4, 0.6]), np.array([0.35, 0.32])
+    want = np.inf
+    for q, sign in ((np.zeros(2), 1.0), (qb, -1.0)):
+        Rz = np.array([[np.cos(q[0]), -np.sin(q[0]), 0], [np.sin(q[0]), np.cos(q[0]), 0], [0, 0, 1]])
+        o = [np.array([0, 0, 0.1]), Rz @ [0.03, 0, 0.2] + [0, 0, 0.1]]
+        ax = [np.array([0.0, 0, 1]), Rz @ [0, 1.0, 0]]
+        x = o[1] + Rz @ np.array([np.sin(q[1]), 0, np.cos(q[1])]) * 0.3
+        w = np.abs(qb)
+        moved = np.array([w @ rate, w[1] * rate[1]])
+        D = np.array([np.linalg.norm(x - o[j]) for j in range(2)]) + 0.02 + h * moved
+        M = w[1] * (2 * w[0] * D[1] + w[1] * min(D[1], rate[1])) + w[0] * (w[0] * min(D[0], rate[0]) + w[1] * min(D[1], rate[1]))
+        om = sign * (qb[0] * ax[0] + qb[1] * ax[1])
+        c = sign * (qb[0] * np.cross(o[0], ax[0]) + qb[1] * np.cross(o[1], ax[1]))
+        v = np.array([0, 0, -1.0])
+        u = v + h * np.cross(v, om)
+        phi = -(u @ x + 0.02 * np.linalg.norm(u)) - h * v @ c
+        want = min(want, x[2] - 0.02, phi - 0.5 * M * h * h)
+    b = ch.certifier.second_order_bounds(np.zeros(2), qb)
+    assert b[pairs.index([2, 2, -1])] == pytest.approx(want, abs=1e-12)
+
+
+def test_the_second_order_test_certifies_a_grazing_edge_in_fewer_configurations(two_link, robot):
+    """Link 2's sphere swept by joint 1 past an obstacle sphere 0.3 mm beyond its reach:
+    both tests certify the edge, coal's distance at 2001 samples stays above the certified
+    clearance, and the second-order test needs a quarter of the configurations or fewer. On
+    random edges among random obstacles it keeps every verdict and saves configurations."""
+    import coal
+    eps, rob = 3e-4, 0.05
+    reach = 0.33 + 0.02 + rob + eps                  # q2 = pi/2: the centre circles 0.33 off z at 0.3 high
+    ob = reach * np.array([np.cos(0.5), np.sin(0.5), 0.0]) + [0, 0, 0.3]
+    ch = Checker(two_link, [Obstacle("sphere", ob, radius=rob)])
+    qa, qb = np.array([[0.0, np.pi / 2]]), np.array([[1.0, np.pi / 2]])
+    first = ch.certifier.edges(qa, qb, second_order=False)
+    second = ch.certifier.edges(qa, qb)
+    assert first["status"][0] == 0 and second["status"][0] == 0
+    assert second["evals"][0] * 4 <= first["evals"][0], (first["evals"], second["evals"])
+    sphere, obs = coal.Sphere(0.02), coal.Sphere(rob)
+    d = []
+    for t in np.linspace(0, 1, 2001):
+        T = two_link.fk(qa[0] + t * (qb[0] - qa[0]))[2] @ two_link.geoms[2].pose
+        d.append(coal.distance(sphere, coal.Transform3s(T[:3, :3].copy(), T[:3, 3].copy()), obs,
+                               coal.Transform3s(np.eye(3), ob), coal.DistanceRequest(), coal.DistanceResult()))
+    assert 0 <= second["clearance"][0] <= min(d) <= eps + 1e-9
+    rng = np.random.default_rng(3)
+    evals = [0, 0]
+    for _ in range(4):
+        ch = Checker(robot, random_obstacles(rng, 5), margin=0.01)
+        qa = rng.uniform(robot.lower, robot.upper, (60, 5))
+        qb = np.clip(qa + rng.normal(0, np.radians(25), qa.shape), robot.lower, robot.upper)
+        keep = ~(ch.collides(qa) | ch.collides(qb))
+        a = ch.certifier.edges(qa[keep], qb[keep], second_order=False)
+        b = ch.certifier.edges(qa[keep], qb[keep])
+        np.testing.assert_array_equal(a["status"] == 0, b["status"] == 0)
+        assert np.all(b["clearance"][b["status"] == 0] >= 0.01 - 1e-9)
+        evals[0] += a["evals"].sum()
+        evals[1] += b["evals"].sum()
+    assert evals[1] < 0.8 * evals[0], evals
 
 
 def test_distance_lower_bounds_against_coal(rng):
