@@ -980,7 +980,9 @@ struct CertRun {
       const CertPair& pr = C.pairs[p];
       double L = C.global_motion(p, W.w.data(), ds);
       bool local = C.pair_geom[p] < 0;        // tried (or not to be): the bound from a's and b's axes
-      bool second = !Path::straight || !S.second_order || C.pair_first[p] < 0;   // ... the second-order test
+      // the second-order test: the pair has one, and the ends' planes changed since it was last tried
+      const bool second = Path::straight && S.second_order && C.pair_first[p] >= 0;
+      bool stale = second;
       double lb2 = -kInf;
       const double c = pr.clear;
       const bool tight = S.tight > 0 && pr.kind == PAIR_OBSTACLE;
@@ -1007,6 +1009,12 @@ struct CertRun {
           L = std::min(L, C.local_motion(p, W.w.data(), a, b, ds));
           judge();
         }
+        if ((!safe || loose) && stale) {      // the ends' planes, before refining them (GJK) and after
+          stale = false;
+          lb2 = std::max(lb2, std::min(C.second_order(p, a, W.dq.data(), 1.0, 0.5 * ds),
+                                       C.second_order(p, b, W.dq.data(), -1.0, 0.5 * ds)) - S.tol);
+          judge();
+        }
         if (safe && !loose) {
           if (pr.kind == PAIR_OBSTACLE) R.clearance = std::min(R.clearance, lb);
           break;
@@ -1023,17 +1031,8 @@ struct CertRun {
           up = nullptr;
         if (up) {   // a report's obstacle pair with a mesh: from level 1 to its hulls outright
           get(*up, p, up->level[p] + 1 + (tight && pr.hull && up->level[p] == 1));
+          stale = second;
           continue;
-        }
-        if ((!safe || loose) && !second) {   // the ends as good as they get: the second-order test
-          second = true;
-          lb2 = std::min(C.second_order(p, a, W.dq.data(), 1.0, 0.5 * ds),
-                         C.second_order(p, b, W.dq.data(), -1.0, 0.5 * ds)) - S.tol;
-          judge();
-          if (safe && !loose) {
-            if (pr.kind == PAIR_OBSTACLE) R.clearance = std::min(R.clearance, lb);
-            break;
-          }
         }
         if (!safe) {
           if (first_uncovered < 0) first_uncovered = pr.kind;

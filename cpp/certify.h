@@ -16,7 +16,8 @@
 //
 // Second order. On a straight edge (joint speeds dq constant) an interval not covered so
 // is tried from each end e toward its midpoint, h = (s1 - s0) / 2 away: the separating
-// plane at e (GJK's direction v between the pair's solids; the floor's -z) moves with the
+// plane at e (the direction v of e's bound for the pair, before its refinement and after;
+// the floor's -z) moves with the
 // geometry's velocity field x' = w x x + c there (the joints that move it relative to the
 // other side), and every point's acceleration is bounded by M (below). Then for t in
 // [0, h] the gap along v is at least phi(t) - M t^2 / 2, phi(t) = -supp(B, -v) -
