@@ -82,6 +82,34 @@ def test_oracle_finds_a_contact(robot):
     assert not arm_hits(robot, far, box) and not arm_hits(robot, q2, box)
 
 
+def test_oracles_of_one_arm_share_its_geometry_not_their_obstacles(robot, tmp_path):
+    """The arm's geometry is loaded once and copied: an oracle among no obstacles after one
+    with a box about a link holds the arm and the floor alone and finds no contact there; a
+    third with the box finds it again; the URDF file changed, it is loaded anew."""
+    import os
+    from armdb.model.robot import load_robot
+    from armdb.scene import parse_obstacles
+    from armdb.verify import oracle as O
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(robot.urdf_text)
+    arm = load_robot(urdf)
+    q0 = np.zeros(arm.dof)
+    g = arm.geoms[-1]                                      # a box about the last link's geometry
+    box = parse_obstacles([{"type": "box", "center": (arm.fk(q0)[g.body] @ g.pose)[:3, 3].tolist(), "size": 0.05}])
+    before = set(O._GEOMETRY)
+    with_box = PathOracle(arm, box)
+    bare = PathOracle(arm, [])
+    assert len(set(O._GEOMETRY) - before) == 1            # loaded once
+    assert bare.geom.ngeoms == with_box.geom.ngeoms - 1
+    assert with_box.hits(q0) and not bare.hits(q0)
+    assert PathOracle(arm, box).hits(q0)
+    st = urdf.stat()
+    os.utime(urdf, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    seen = set(O._GEOMETRY)
+    PathOracle(arm, [])
+    assert len(set(O._GEOMETRY) - seen) == 1
+
+
 def test_cli_writes_json_and_png(db20_path, scene_dir, tmp_path):
     out, png = tmp_path / "b.json", tmp_path / "b.png"
     r = CliRunner().invoke(main, ["bench", "planners", str(scene_dir), "--planners", "split,ompl",

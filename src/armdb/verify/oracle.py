@@ -16,6 +16,8 @@ import numpy as np
 from ..errors import ArmdbError
 
 FLOOR_TOL_M = 1e-4          # a link may rest this far below z = 0 (the base sits on the floor)
+_GEOMETRY: dict = {}        # (URDF file, its stat, armdb's model key, mesh folders) -> the arm's geometry alone
+_GEOMETRY_KEEP = 4
 
 
 def _pin():
@@ -38,6 +40,25 @@ def _coal_shape(coal, shape):
     raise ArmdbError(f"the independent path check does not know obstacles of kind {shape.kind}")
 
 
+def _arm_geometry(pin, model, robot, dirs):
+    """A copy of the arm's collision geometry as pinocchio loads it (its meshes' BVHs shared):
+    loaded once per URDF file, model key and mesh folders (a published arm's meshes take
+    about a second), so that oracles of the same arm among other obstacles cost little."""
+    path = Path(robot.urdf_path).resolve()
+    st = path.stat()
+    key = (str(path), st.st_mtime_ns, st.st_size, robot.sha256, tuple(dirs))
+    geom = _GEOMETRY.get(key)
+    if geom is None:
+        try:
+            geom = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION, package_dirs=list(dirs))
+        except ValueError as e:
+            raise ArmdbError(f"{robot.urdf_path}: the independent path check cannot load the geometry ({e})") from None
+        if len(_GEOMETRY) >= _GEOMETRY_KEEP:
+            _GEOMETRY.pop(next(iter(_GEOMETRY)))
+        _GEOMETRY[key] = geom
+    return geom.copy()
+
+
 class PathOracle:
     def __init__(self, robot, obstacles, package_dirs=()):
         pin, coal = _pin()
@@ -45,11 +66,7 @@ class PathOracle:
         self.model = pin.buildModelFromUrdf(str(robot.urdf_path))
         # package://NAME/... resolves in the folders given, then in every folder above the URDF
         dirs = [str(d) for d in package_dirs] + [str(d) for d in Path(robot.urdf_path).resolve().parents]
-        try:
-            self.geom = pin.buildGeomFromUrdf(self.model, str(robot.urdf_path), pin.GeometryType.COLLISION,
-                                              package_dirs=dirs)
-        except ValueError as e:
-            raise ArmdbError(f"{robot.urdf_path}: the independent path check cannot load the geometry ({e})") from None
+        self.geom = _arm_geometry(pin, self.model, robot, dirs)
         moving = [i for i, g in enumerate(self.geom.geometryObjects) if g.parentJoint != 0]
         others = []
         for k, ob in enumerate(obstacles):
