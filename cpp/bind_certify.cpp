@@ -232,7 +232,8 @@ py::dict spline(const Certifier& c, Arr<double> knots, Arr<double> ctrl, double 
 py::dict shortcut(const Certifier& c, Arr<double> P, Arr<double> certs, Arr<double> L, double l_goal, Arr<double> lo,
                   Arr<double> hi, double tcp_step, double split, double tcp_per_rad, double same_tol,
                   std::vector<double> cut_steps, double cut_min_gain, std::vector<double> relax_steps,
-                  double relax_min_gain, int relax_rounds, double jac_eps, double jac_rcond, int threads) {
+                  double relax_min_gain, int relax_rounds, double jac_eps, double jac_rcond, int threads,
+                  bool densify) {
   const int n = c.chain.n;
   need(P.ndim() == 2 && P.shape(1) == n && P.shape(0) >= 2, "P must have shape (M >= 2, dof)");
   const py::ssize_t E = P.shape(0) - 1;
@@ -245,7 +246,7 @@ py::dict shortcut(const Certifier& c, Arr<double> P, Arr<double> certs, Arr<doub
   prm.tcp_step = tcp_step, prm.split = split, prm.tcp_per_rad = tcp_per_rad, prm.same_tol = same_tol;
   prm.cut_steps = std::move(cut_steps), prm.cut_min_gain = cut_min_gain;
   prm.relax_steps = std::move(relax_steps), prm.relax_min_gain = relax_min_gain, prm.relax_rounds = relax_rounds;
-  prm.jac_eps = jac_eps, prm.jac_rcond = jac_rcond, prm.threads = threads;
+  prm.jac_eps = jac_eps, prm.jac_rcond = jac_rcond, prm.threads = threads, prm.densify = densify;
   const std::vector<double> p(P.data(), P.data() + P.size()), cl(certs.data(), certs.data() + E),
       se(certs.data() + E, certs.data() + 2 * E), l(L.data(), L.data() + E);
   ShortcutResult r;
@@ -359,9 +360,11 @@ void bind_certify(py::module_& m) {
            py::arg("hi"), py::arg("tcp_step"), py::arg("split"), py::arg("tcp_per_rad"), py::arg("same_tol"),
            py::arg("cut_steps"), py::arg("cut_min_gain"), py::arg("relax_steps"), py::arg("relax_min_gain"),
            py::arg("relax_rounds"), py::arg("jac_eps"), py::arg("jac_rcond"), py::arg("threads") = 0,
+           py::arg("densify") = false,
            "plan/shortcut.py's passes 1-4 (greedy, corner cuts, relax, corner cuts) on the path P (M, dof) with "
            "its edges' certificates (2, M-1) and TCP lengths (M-1,): dict P, certs, L, cuts, moves, n_edges "
-           "(edges certified), evals, pieces (greedy edges to the goal certified as pieces: (qa, qb, certs (2, k))).")
+           "(edges certified), evals, pieces (greedy edges to the goal certified as pieces: (qa, qb, certs (2, k))). "
+           "densify: then split edges longer than split into pieces (plan/shortcut.py's _densify).")
       .def("spline", &spline, py::arg("knots"), py::arg("ctrl"), py::arg("tight") = 0.0, py::arg("threads") = 0,
            py::arg("max_evals") = 100000,
            "Certify a quintic B-spline over u in [0, 1]: dict status, fail_kind, fail_u, fails (every failing "

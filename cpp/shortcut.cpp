@@ -318,6 +318,70 @@ struct Passes {
     return moved;
   }
 
+  // Edges on which a joint moves more than prm.split split into equal pieces, each with its
+  // certificate (kept where the greedy pass certified the edge as these pieces, else
+  // certified now, all in one batch) and TCP length; an edge whose pieces are not all
+  // accepted stays whole (plan/shortcut.py's _densify).
+  void densify(Path& p) {
+    const int64_t E = p.m() - 1;
+    std::vector<int64_t> k(static_cast<size_t>(E)), first(static_cast<size_t>(E) + 1, 0);
+    for (int64_t e = 0; e < E; ++e) {
+      k[e] = edge_pieces(p.at(e), p.at(e + 1), n, prm.split);
+      first[e + 1] = first[e] + (k[e] > 1 ? k[e] : 0);
+    }
+    const int64_t S = first[E];
+    if (S == 0) return;
+    const size_t Sn = static_cast<size_t>(S);
+    std::vector<double> pa(Sn * n), pb(Sn * n), cl(Sn), se(Sn), lp(Sn);
+    std::vector<uint8_t> ok(Sn, 1), todo(Sn, 0);
+    for (int64_t e = 0; e < E; ++e) {
+      if (k[e] == 1) continue;
+      const double *a = p.at(e), *b = p.at(e + 1);
+      for (int64_t i = 0; i < k[e]; ++i)
+        for (int j = 0; j < n; ++j) {
+          const double d = b[j] - a[j];
+          pa[size_t(first[e] + i) * n + j] = a[j] + double(i) / double(k[e]) * d;
+          pb[size_t(first[e] + i) * n + j] = i + 1 == k[e] ? b[j] : a[j] + double(i + 1) / double(k[e]) * d;
+        }
+      const auto kept = std::find_if(out.pieces.rbegin(), out.pieces.rend(), [&](const ShortcutPieces& pc) {
+        return std::equal(a, a + n, pc.qa.begin()) && std::equal(b, b + n, pc.qb.begin());
+      });                                    // the last one, as _densify's dict keeps it
+      for (int64_t i = 0; i < k[e]; ++i) {
+        const size_t s = size_t(first[e] + i);
+        if (kept != out.pieces.rend()) cl[s] = kept->clearance[size_t(i)], se[s] = kept->seen[size_t(i)];
+        else todo[s] = 1;
+      }
+    }
+    std::vector<double> qa, qb;
+    for (int64_t s = 0; s < S; ++s)
+      if (todo[s]) qa.insert(qa.end(), &pa[size_t(s) * n], &pa[size_t(s) * n] + n),
+                   qb.insert(qb.end(), &pb[size_t(s) * n], &pb[size_t(s) * n] + n);
+    if (!qa.empty()) {
+      std::vector<uint8_t> o;
+      std::vector<double> c0, c1;
+      certify(qa, qb, o, c0, c1);
+      for (int64_t s = 0, r = 0; s < S; ++s)
+        if (todo[s]) ok[s] = o[r], cl[s] = c0[r], se[s] = c1[r], ++r;
+    }
+    for (int64_t s = 0; s < S; ++s) lp[s] = tcp(&pa[size_t(s) * n], &pb[size_t(s) * n]);
+    Path r;
+    r.n = n;
+    r.P.assign(p.at(0), p.at(0) + n);
+    for (int64_t e = 0; e < E; ++e) {
+      const int64_t f = first[e];
+      if (k[e] > 1 && std::all_of(ok.begin() + f, ok.begin() + f + k[e], [](uint8_t x) { return x != 0; })) {
+        r.P.insert(r.P.end(), pb.begin() + f * n, pb.begin() + (f + k[e]) * n);
+        r.clear.insert(r.clear.end(), cl.begin() + f, cl.begin() + f + k[e]);
+        r.seen.insert(r.seen.end(), se.begin() + f, se.begin() + f + k[e]);
+        r.L.insert(r.L.end(), lp.begin() + f, lp.begin() + f + k[e]);
+      } else {
+        r.P.insert(r.P.end(), p.at(e + 1), p.at(e + 1) + n);
+        r.clear.push_back(p.clear[e]), r.seen.push_back(p.seen[e]), r.L.push_back(p.L[e]);
+      }
+    }
+    p = std::move(r);
+  }
+
   // Relax rounds (plan/shortcut.py's _relax); returns the moves.
   int relax(Path& p) {
     int moves = 0, clock = 0;
@@ -361,6 +425,7 @@ ShortcutResult shortcut_passes(const Certifier& c, const std::vector<double>& P,
     out.moves = run.relax(p);
     out.cuts += run.cut(p);
   }
+  if (prm.densify && prm.split > 0 && p.m() > 1) run.densify(p);
   out.P = std::move(p.P), out.clear = std::move(p.clear), out.seen = std::move(p.seen), out.L = std::move(p.L);
   return out;
 }

@@ -1,7 +1,8 @@
 // The shortcut's passes over a validated joint path (plan/shortcut.py has the method):
 // greedy straight edges from the start, corner cuts, relax moves, corner cuts again, each
 // accepted edge certified (Certifier::edge) and each kept change shortening the TCP path.
-// The random shortcuts and the re-densifying stay in Python.
+// Then, with `densify`, the re-densifying (plan/shortcut.py's _densify); the random
+// shortcuts stay in Python (which then re-densifies itself).
 #pragma once
 #include <cstdint>
 #include <vector>
@@ -13,6 +14,7 @@ namespace armdb {
 struct ShortcutParams {
   double tcp_step = 0.0;        // rad: TCP lengths sampled this far apart per joint (tcp_length)
   double split = 0.0;           // rad, > 0: a greedy edge to the goal is certified as pieces this long
+  bool densify = false;         // after the passes: edges longer than `split` split into pieces
   double tcp_per_rad = 0.3;     // m/rad: objective = TCP length + tcp_per_rad x joint length
   double same_tol = 1e-12;      // rad: points this close are one vertex
   std::vector<double> cut_steps, relax_steps;

@@ -258,6 +258,56 @@ def test_core_passes_equal_the_numpy_reference(robot, db20, family_files):
     assert compared >= 15 and exact >= compared // 2
 
 
+def test_core_densify_equals_the_python_one(robot, db20, family_files):
+    """With no random shortcuts the core re-densifies after its passes (cpp/shortcut.cpp's
+    densify); on the split's validated paths of the paper scenes and 20 Table 6 scenes, and
+    on straight two-vertex edges, that is bit for bit ``_densify`` (which runs after random
+    shortcuts) applied to the passes' result: vertices, certificates, TCP lengths and the
+    configurations evaluated."""
+    from armdb.experiments.compare import random_scene
+    from armdb.plan import shortcut as sc_mod
+    rng = np.random.default_rng(5)
+    scenes = [load_scene(f) for f in family_files] + [random_scene(robot, db20, rng, i)[0] for i in range(20)]
+    step, split = np.radians(1.0), np.radians(60.0)
+    paths = []
+    for scene in scenes:
+        try:
+            res = plan_path(robot, db20, scene, {"shortcut": False, "fallback": "none"})
+        except ArmdbError:
+            continue
+        paths.append((scene.obstacles, res.waypoints_rad))
+    free = Checker(robot, (), margin=MARGIN)
+    straight = 0
+    while straight < 4:                              # free straight edges, longer than the split
+        qa = rng.uniform(robot.lower, robot.upper)
+        qb = np.clip(qa + rng.normal(0, 1.5, robot.dof), robot.lower, robot.upper)
+        if np.abs(qb - qa).max() > split and free.certify_edges(qa, qb).ok[0]:
+            paths.append(((), np.stack([qa, qb])))
+            straight += 1
+    split_edges = compared = 0
+    for obstacles, P in paths:
+        runs = []
+        for core in (False, True):
+            ch = Checker(robot, obstacles, margin=MARGIN)
+            C = _certs(ch, P)
+            edges = sc_mod._Edges(ch, step, split)
+            L = edges.tcp(P[:-1], P[1:])
+            l_goal = float(edges.tcp(P[:1], P[-1:])[0])
+            n0 = ch.n_checks
+            out = sc_mod._passes(edges, P, C, L, l_goal, densify=core)[:3]
+            if not core:
+                split_edges += int((np.abs(np.diff(out[0], axis=0)).max(axis=1) > split).sum())
+                out = sc_mod._densify(edges, *out)
+            runs.append(out + (ch.n_checks - n0, edges.n_edges))
+        (Pp, Cp, Lp, np_, ep), (Pc, Cc, Lc, nc, ec) = runs
+        np.testing.assert_array_equal(Pc, Pp)
+        np.testing.assert_array_equal(Cc, Cp)
+        np.testing.assert_array_equal(Lc, Lp)
+        assert (nc, ec) == (np_, ep)
+        compared += 1
+    assert compared >= 20 and split_edges >= 5, (compared, split_edges)
+
+
 def test_tcp_path_never_longer_against_pinocchio(robot, db20, family_files):
     """The split's validated paths shortcut directly: the TCP path length by pinocchio at
     0.25 deg never grows, nor the objective (TCP + TCP_PER_RAD * joint length; the stage

@@ -24,8 +24,9 @@ such a path in passes, each keeping the exact start and goal:
    vertices keep it near the certified polyline).
 
 Passes 1-4 run in the core in one call (``Certifier.shortcut``, cpp/shortcut.cpp; the numpy
-passes they replaced are tests/shortcut_reference.py, which a test holds them to); passes 5
-and 6 run here. Each pass certifies its candidates in batches (one certification batch per
+passes they replaced are tests/shortcut_reference.py, which a test holds them to); pass 5
+runs here, and pass 6 in the same core call when there is no pass 5 (``_densify`` here
+otherwise; a test holds the two equal). Each pass certifies its candidates in batches (one certification batch per
 round of candidates, at most one candidate per vertex or stretch of the path, so no
 certification is spent on a candidate a better one makes moot); the greedy pass certifies
 its candidates one at a time, farthest first, since the first accepted one ends its search.
@@ -126,15 +127,16 @@ def _piece(C, e):
     return [C[0, e], np.inf]
 
 
-def _passes(edges: _Edges, P, C, L, l_goal: float):
+def _passes(edges: _Edges, P, C, L, l_goal: float, densify: bool = False):
     """Passes 1-4 in the core (``Certifier.shortcut``, cpp/shortcut.cpp): greedy, corner cuts,
     relax, corner cuts; returns (P, C, L, cuts, moves). The greedy edges to the goal it
-    certified as pieces are kept for re-densifying (``edges.parts``)."""
+    certified as pieces are kept for re-densifying (``edges.parts``); ``densify``: the core
+    re-densifies as ``_densify`` does (with no random shortcuts after the passes)."""
     ch = edges.checker
     r = ch.certifier.shortcut(np.ascontiguousarray(P), np.ascontiguousarray(C), np.ascontiguousarray(L), float(l_goal),
                               edges.robot.lower, edges.robot.upper, edges.step, edges.split or 0.0, TCP_PER_RAD,
                               SAME_TOL, list(CUT_STEPS), CUT_MIN_GAIN, list(RELAX_STEPS), RELAX_MIN_GAIN,
-                              RELAX_ROUNDS, JAC_EPS, JAC_RCOND, ch.threads)
+                              RELAX_ROUNDS, JAC_EPS, JAC_RCOND, ch.threads, densify)
     edges.n_edges += int(r["n_edges"])
     ch.n_checks += int(r["evals"])
     for qa, qb, c in r["pieces"]:
@@ -275,11 +277,12 @@ def shortcut_path(checker, qs, certs, tries: int, max_step_rad: float | None, se
     info = {"points_before": int(len(P)), "joint_length_before_rad": joint_length(P),
             "tcp_length_before_m": float(L.sum())}
     accepted = cuts = moves = 0
-    if len(P) > 2:
-        P, C, L, cuts, moves = _passes(edges, P, C, L, l_goal)
+    in_core = max_step_rad is not None and tries <= 0 and len(P) > 1   # the core re-densifies too
+    if len(P) > 2 or in_core:
+        P, C, L, cuts, moves = _passes(edges, P, C, L, l_goal, in_core)
     if len(P) > 2 and tries > 0:
         P, C, L, accepted = _random(edges, P, C, L, tries, np.random.default_rng(seed))
-    if max_step_rad is not None and len(P) > 1:
+    if max_step_rad is not None and len(P) > 1 and not in_core:
         P, C, L = _densify(edges, P, C, L)
     P[0], P[-1] = qs[0], qs[-1]                    # bit-for-bit (they are never moved)
     info.update(points_after=int(len(P)), joint_length_after_rad=joint_length(P), tcp_length_after_m=float(L.sum()),
