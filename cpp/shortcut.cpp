@@ -68,6 +68,16 @@ struct Passes {
     out.n_edges += E;
   }
 
+  // Edge a -> b as k equal pieces: their starts and ends (k x n each; the last ends at b exactly).
+  void split_edge(const double* a, const double* b, int64_t k, double* qa, double* qb) const {
+    for (int64_t i = 0; i < k; ++i)
+      for (int j = 0; j < n; ++j) {
+        const double d = b[j] - a[j];
+        qa[size_t(i) * n + j] = a[j] + double(i) / double(k) * d;
+        qb[size_t(i) * n + j] = i + 1 == k ? b[j] : a[j] + double(i + 1) / double(k) * d;
+      }
+  }
+
   // One edge a -> b; as pieces (prm.split > 0) when `pieces`: accepted when every piece is,
   // its certificate theirs merged, and theirs kept (ShortcutResult::pieces).
   bool edge(const double* a, const double* b, bool pieces, double& cl, double& se) {
@@ -76,12 +86,7 @@ struct Passes {
     if (pieces && prm.split > 0) {
       k = edge_pieces(a, b, n, prm.split);
       qa.resize(size_t(k) * n), qb.resize(size_t(k) * n);
-      for (int64_t i = 0; i < k; ++i)
-        for (int j = 0; j < n; ++j) {
-          const double d = b[j] - a[j];
-          qa[size_t(i) * n + j] = a[j] + double(i) / double(k) * d;
-          qb[size_t(i) * n + j] = i + 1 == k ? b[j] : a[j] + double(i + 1) / double(k) * d;
-        }
+      split_edge(a, b, k, qa.data(), qb.data());
     }
     std::vector<uint8_t> ok;
     std::vector<double> c0, c1;
@@ -337,12 +342,7 @@ struct Passes {
     for (int64_t e = 0; e < E; ++e) {
       if (k[e] == 1) continue;
       const double *a = p.at(e), *b = p.at(e + 1);
-      for (int64_t i = 0; i < k[e]; ++i)
-        for (int j = 0; j < n; ++j) {
-          const double d = b[j] - a[j];
-          pa[size_t(first[e] + i) * n + j] = a[j] + double(i) / double(k[e]) * d;
-          pb[size_t(first[e] + i) * n + j] = i + 1 == k[e] ? b[j] : a[j] + double(i + 1) / double(k[e]) * d;
-        }
+      split_edge(a, b, k[e], &pa[size_t(first[e]) * n], &pb[size_t(first[e]) * n]);
       const auto kept = std::find_if(out.pieces.rbegin(), out.pieces.rend(), [&](const ShortcutPieces& pc) {
         return std::equal(a, a + n, pc.qa.begin()) && std::equal(b, b + n, pc.qb.begin());
       });                                    // the last one, as _densify's dict keeps it
