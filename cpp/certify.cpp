@@ -980,7 +980,7 @@ struct CertRun {
       const CertPair& pr = C.pairs[p];
       double L = C.global_motion(p, W.w.data(), ds);
       bool local = C.pair_geom[p] < 0;        // tried (or not to be): the bound from a's and b's axes
-      // the second-order test: the pair has one, and the ends' planes changed since it was last tried
+      // the second-order test: the pair has one, and the ends' bounds were refined since it was last tried
       const bool second = Path::straight && S.second_order && C.pair_first[p] >= 0;
       bool stale = second;
       double lb2 = -kInf;
@@ -1147,22 +1147,23 @@ double Certifier::second_order(int p, CertNode& e, const double* dq, double sign
   constexpr int kMax = 32;
   if (j0 < 0 || B - j0 > kMax) return -kInf;
   const Part a = part_a(*this, p, e.P.data());
-  // the plane at e: the floor's; the direction of e's bound, else GJK's; once per node
-  const bool known = e.plane_stamp[p] == e.gen;
-  if (!known || std::isnan(e.plane_gap[p])) {
-    Vector3d v = known ? e.plane[p] : Vector3d(0, 0, -1);
+  // the plane at e, once per node: the floor's -z; else the direction of e's bound, or GJK's
+  // where the bound had none (rare)
+  if (e.plane_stamp[p] != e.gen || std::isnan(e.plane_gap[p])) {
+    Vector3d v(0, 0, -1);
     double far = 0.0, gap = -kInf;        // the floor: z >= 0 along -z
     if (pr.kind == PAIR_FLOOR) {
-      v = Vector3d(0, 0, -1);
       gap = -support(a, v);
     } else {
       const Part b = part_b(*this, p, e.P.data());
-      const Gjk g = known ? Gjk() : gjk(a, b);   // (the bound's direction was none: rare)
-      if (!known && !g.overlap && g.dist > 0) v = (g.pb - g.pa) / g.dist;
-      if (known || (!g.overlap && g.dist > 0)) {
-        far = -support(b, -v) - b.grow;
-        gap = far - support(a, v);
+      bool have = e.plane_stamp[p] == e.gen;
+      if (have) {
+        v = e.plane[p];
+      } else if (const Gjk g = gjk(a, b); !g.overlap && g.dist > 0) {
+        v = (g.pb - g.pa) / g.dist;
+        have = true;
       }
+      if (have) far = -support(b, -v) - b.grow, gap = far - support(a, v);
     }
     e.plane_stamp[p] = e.gen;
     e.plane[p] = v, e.plane_b[p] = far, e.plane_gap[p] = gap;

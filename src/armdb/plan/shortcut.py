@@ -26,10 +26,11 @@ such a path in passes, each keeping the exact start and goal:
 Passes 1-4 run in the core in one call (``Certifier.shortcut``, cpp/shortcut.cpp; the numpy
 passes they replaced are tests/shortcut_reference.py, which a test holds them to); pass 5
 runs here, and pass 6 in the same core call when there is no pass 5 (``_densify`` here
-otherwise; a test holds the two equal). Each pass certifies its candidates in batches (one certification batch per
-round of candidates, at most one candidate per vertex or stretch of the path, so no
-certification is spent on a candidate a better one makes moot); the greedy pass certifies
-its candidates one at a time, farthest first, since the first accepted one ends its search.
+otherwise; a test holds the two equal). Each pass certifies its candidates in batches (one
+certification batch per round of candidates, at most one candidate per vertex or stretch of
+the path, so no certification is spent on a candidate a better one makes moot); the greedy
+pass certifies its candidates one at a time, farthest first, since the first accepted one
+ends its search.
 Measured on arm5's step-20 database (the paper's five scenes and 100 Table 6 scenes, the
 validated paths of the 3-2 split) against the passes of commit 71cc75e (greedy, 50 random
 tries one at a time, greedy, relax in up to four rounds, greedy): a quarter of the time per
