@@ -276,6 +276,15 @@ py::dict shortcut(const Certifier& c, Arr<double> P, Arr<double> certs, Arr<doub
   return d;
 }
 
+// The world poses of the certifier's geometries at q (dof,).
+std::vector<Isometry3d> posed_geoms(const Certifier& c, const Arr<double>& q) {
+  need(q.ndim() == 1 && q.shape(0) == c.chain.n, "q must be (dof,)");
+  std::vector<Isometry3d> F(c.chain.bodies()), P(c.chain.geoms.size());
+  c.chain.fk(q.data(), F.data());
+  for (size_t g = 0; g < P.size(); ++g) P[g] = F[c.chain.geoms[g].body] * c.chain.geoms[g].pose;
+  return P;
+}
+
 }  // namespace
 
 void bind_certify(py::module_& m) {
@@ -299,10 +308,8 @@ void bind_certify(py::module_& m) {
         return a;
       }, "(pairs, 3): kind (0 obstacle, 1 self, 2 floor), geometry, obstacle or second geometry")
       .def("bounds", [](const Certifier& c, Arr<double> q, int level) {
-        need(q.ndim() == 1 && q.shape(0) == c.chain.n && level >= 1 && level <= kFullLevel, "q (dof,), level 1 to 4");
-        std::vector<Isometry3d> F(c.chain.bodies()), P(c.chain.geoms.size());
-        c.chain.fk(q.data(), F.data());
-        for (size_t g = 0; g < P.size(); ++g) P[g] = F[c.chain.geoms[g].body] * c.chain.geoms[g].pose;
+        need(level >= 1 && level <= kFullLevel, "level 1 to 4");
+        const auto P = posed_geoms(c, q);
         py::array_t<double> out(py::ssize_t(c.pairs.size()));
         for (size_t p = 0; p < c.pairs.size(); ++p) {
           bool fin;
@@ -311,6 +318,24 @@ void bind_certify(py::module_& m) {
         }
         return out;
       }, py::arg("q"), py::arg("level") = kFullLevel, "Per pair: the distance lower bound at q (m).")
+      .def("vertex_uppers", [](const Certifier& c, Arr<double> q) {
+        const auto P = posed_geoms(c, q);
+        py::array_t<double> out(py::ssize_t(c.pairs.size()));
+        for (size_t p = 0; p < c.pairs.size(); ++p) out.mutable_data()[p] = c.vertex_upper(int(p), P.data());
+        return out;
+      }, py::arg("q"),
+         "Per pair at q: a mesh-primitive obstacle pair's upper bound of its distance from the mesh's hull "
+         "vertices (m; inf for other pairs), what a clearance report takes before FCL's BVH.")
+      .def("bvh_uppers", [](const Certifier& c, Arr<double> q, Arr<double> seed) {
+        need(seed.ndim() == 1 && seed.shape(0) == py::ssize_t(c.pairs.size()), "seed must be (pairs,)");
+        const auto P = posed_geoms(c, q);
+        py::array_t<double> out(py::ssize_t(c.pairs.size()));
+        for (size_t p = 0; p < c.pairs.size(); ++p)
+          out.mutable_data()[p] = c.bvh_upper(int(p), P.data(), seed.data()[p]);
+        return out;
+      }, py::arg("q"), py::arg("seed"),
+         "Per pair at q: the distance FCL finds (its BVH for a mesh) as an upper bound, where below the pair's "
+         "seed (m; FCL's search pruned by it), else the seed.")
       .def("motion_bounds", [](const Certifier& c, Arr<double> qa, Arr<double> qb) {
         need(qa.ndim() == 1 && qa.shape(0) == c.chain.n && qb.ndim() == 1 && qb.shape(0) == c.chain.n,
              "qa, qb must be (dof,)");

@@ -180,14 +180,18 @@ int witness_readings(const Part& a, const Part& b, const fcl::DistanceResultd& r
 // contact. `upper` is lowered to the
 // distance between the verified reading's points (projected onto primitives; FCL's points
 // on a mesh lie on its triangles), less the grown margins.
-double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, double& dist, double& upper) {
+// seed: an upper bound of the solids' distance known already; FCL prunes what cannot come
+// closer, and where nothing does there is no witness (-inf, upper left as it is).
+double witness_gap(const Part& a, const Part& b, fcl::GJKSolverType solver, double& dist, double& upper,
+                   double seed = kInf) {
   fcl::DistanceRequestd req;
   req.enable_nearest_points = true;
   req.gjk_solver_type = solver;
   fcl::DistanceResultd res;
+  if (seed < kInf) res.min_distance = seed + a.grow + b.grow;
   fcl::distance(a.fcl, a.T, b.fcl, b.T, req, res);
   dist = res.min_distance;
-  if (!(dist > 0)) return -kInf;
+  if (!(dist > 0) || (seed < kInf && res.o1 == nullptr)) return -kInf;
   Vector3d r[3][2];
   int verified;
   const int n = witness_readings(a, b, res, dist, r, verified);
@@ -646,6 +650,29 @@ double Certifier::bound(int p, const Isometry3d* P, int level, bool& final, doub
   return d;
 }
 
+double Certifier::bvh_upper(int p, const Isometry3d* P, double seed) const {
+  const CertPair& pr = pairs[p];
+  if (pr.kind == PAIR_FLOOR || (pr.kind == PAIR_OBSTACLE && (obs.kind[pr.b] == PLANE || obs.kind[pr.b] == POINTS)))
+    return seed;     // no FCL geometry: bound() has their distances itself
+  const Part a = part_a(*this, p, P), b = part_b(*this, p, P);
+  double dist, upper = seed;
+  witness_gap(a, b, fcl::GST_INDEP, dist, upper, seed);
+  return upper;
+}
+
+double Certifier::vertex_upper(int p, const Isometry3d* P) const {
+  if (pairs[p].kind != PAIR_OBSTACLE) return kInf;
+  const Part a = part_a(*this, p, P), b = part_b(*this, p, P);
+  if ((a.kind == MESH) == (b.kind == MESH)) return kInf;
+  const Part& m = a.kind == MESH ? a : b;
+  const Part& s = a.kind == MESH ? b : a;
+  if (s.kind != SPHERE && s.kind != BOX && s.kind != CYLINDER) return kInf;
+  const Isometry3d to_s = s.T.inverse() * m.T;      // mesh frame -> the primitive's
+  double best = kInf;
+  for (const Vector3d& v : m.mesh->support) best = std::min(best, point_distance_local(s.kind, s.size, to_s * v));
+  return std::max(0.0, best - a.grow - b.grow);
+}
+
 namespace {
 void poses_at(const Chain& c, const double* q, std::vector<Isometry3d>& F, std::vector<Isometry3d>& P) {
   F.resize(c.bodies());
@@ -943,16 +970,17 @@ struct CertRun {
     return nd.bnd[p];
   }
 
-  // A report's closest distance of the pairs with a mesh: the BVH once, of the pair whose
-  // hulls came closest, where they did (the refinement does not ask it).
+  // A report's closest distance of the pairs with a mesh, of the pair whose hulls came
+  // closest, where they did (the refinement does not ask it): the nearest vertex of the
+  // mesh's hull, where that is within S.tight of the certified clearance, else the BVH once
+  // (pruned by it).
   void closest_where_hulls_were() {
     if (!(S.tight > 0) || hull_p < 0) return;
     set_span(path, hull_span);
     CertNode& nd = W.node(2);
     eval(nd, hull_s);
-    bool fin;
-    double upper;
-    C.bound(hull_p, nd.P.data(), kFullLevel, fin, upper);
+    double upper = C.vertex_upper(hull_p, nd.P.data());
+    if (!(upper <= R.clearance + S.tight)) upper = C.bvh_upper(hull_p, nd.P.data(), upper);
     R.seen = std::min(R.seen, upper);
   }
 

@@ -159,6 +159,16 @@ struct Certifier {
   // bound, where it came from a primitive's projection or GJK (else left as it is).
   double bound(int p, const Eigen::Isometry3d* P, int level, bool& final, double& upper, int done = 0,
                double* hull_upper = nullptr, Eigen::Vector3d* dir = nullptr) const;
+  // Obstacle pair p of a mesh and a sphere, box or cylinder at the world geometry poses P:
+  // the smallest distance from a vertex of the mesh's hull (a point of the mesh) to the
+  // primitive, less the grown margins: an upper bound of the pair's distance; inf for other
+  // pairs.
+  double vertex_upper(int p, const Eigen::Isometry3d* P) const;
+  // Pair p's distance as FCL finds it (its BVH for a mesh, GJK_INDEP) at P, as an upper
+  // bound: the distance of its witness points less the grown margins where that is below
+  // `seed` (an upper bound known already, which prunes FCL's search), else seed (and for the
+  // floor, half-spaces and point clouds).
+  double bvh_upper(int p, const Eigen::Isometry3d* P, double seed) const;
 
   // Scratch kept for later calls (one per thread that used it), so that a call allocates
   // nothing once warm.

@@ -167,7 +167,10 @@ bool contains_point(int kind, const Eigen::Isometry3d& T, const Vector3d& s, con
 }
 
 double point_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Vector3d& x) {
-  const Vector3d l = T.inverse() * x;
+  return point_distance_local(kind, s, T.inverse() * x);
+}
+
+double point_distance_local(int kind, const Vector3d& s, const Vector3d& l) {
   switch (kind) {
     case SPHERE: return std::max(0.0, l.norm() - s[0]);
     case BOX: return (l.cwiseAbs() - 0.5 * s).cwiseMax(0.0).norm();

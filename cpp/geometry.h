@@ -54,6 +54,8 @@ bool meets_box(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size
 bool contains_point(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, const Eigen::Vector3d& x);
 // Exact distance from a point to a posed primitive (0 inside).
 double point_distance(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size, const Eigen::Vector3d& x);
+// The same with x given in the primitive's own frame (l = T^-1 x).
+double point_distance_local(int kind, const Eigen::Vector3d& size, const Eigen::Vector3d& l);
 // Distance from the segment [a, b] to a posed primitive (exact: closed forms, and for a
 // cylinder the root of the convex squared distance's derivative).
 double segment_distance(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size,

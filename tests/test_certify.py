@@ -13,7 +13,7 @@ from armdb.model.robot import load_robot
 from armdb.scene import Obstacle, parse_scene
 from armdb.settings import TrajectorySettings
 
-from oracle import PinOracle, coal_shape, obstacle_object, polyline_samples, spline_samples
+from oracle import PinOracle, coal_shape, distance, obj, obstacle_object, polyline_samples, spline_samples
 from test_exact import random_obstacles
 
 TWO_LINK = """<?xml version="1.0"?>
@@ -610,6 +610,122 @@ def test_hull_levels_bound_a_concave_mesh_by_its_convex_hull(tmp_path):
             assert ch.obstacle_hits(q[None])[0]
             n_hole += hole and d_ring > 1e-3
     assert n_clear >= 30 and n_hole >= 10, (n_clear, n_hole)
+
+def _ring_arm(tmp_path):
+    import trimesh
+    trimesh.creation.torus(0.06, 0.015, major_sections=48, minor_sections=24).export(tmp_path / "ring.stl")
+    (tmp_path / "ring.urdf").write_text(RING)
+    arm = load_robot(tmp_path / "ring.urdf")
+    g = next(g for g in arm.geoms if g.mesh is not None)
+    return arm, g, _coal_bvh(g.mesh.vertices, g.mesh.faces)
+
+
+def _random_primitive(rng, c, hole):
+    from scipy.spatial.transform import Rotation
+    R = Rotation.random(random_state=rng).as_matrix()
+    pick = rng.random()
+    if hole or pick < 0.4:
+        return Obstacle("sphere", c, radius=0.01)
+    if pick < 0.7:
+        return Obstacle("box", c, size=rng.uniform(0.01, 0.04, 3), rotation=R)
+    return Obstacle("cylinder", c, radius=rng.uniform(0.005, 0.02), height=rng.uniform(0.01, 0.05), rotation=R)
+
+
+def _coal_to_ring(ring, T, ob):
+    import coal
+    kind, dims = {"sphere": (0, [ob.radius]), "box": (1, ob.size), "cylinder": (2, [ob.radius, ob.height])}[ob.kind]
+    tf = coal.Transform3s(T[:3, :3].copy(), T[:3, 3].copy())
+    otf = coal.Transform3s(np.eye(3) if ob.rotation is None else ob.rotation, np.asarray(ob.center, dtype=np.float64))
+    return coal.distance(ring, tf, coal_shape(kind, dims), otf, coal.DistanceRequest(), coal.DistanceResult())
+
+
+def test_report_uppers_of_a_mesh_bound_its_distance_from_above(tmp_path):
+    """A clearance report's closest distance of a mesh and an obstacle comes from the mesh's
+    hull vertices where that is within the report's tightness of the certified clearance,
+    else from FCL's BVH seeded with it (closest_where_hulls_were). The ring-shaped (concave)
+    link beside spheres, posed boxes and posed cylinders, some in its hole, against coal's
+    distance to the ring's triangles: the hull-vertex bound is never below it (a vertex is a
+    point of the mesh) and within 0.5 mm of it in some poses; the BVH's bound seeded with it
+    is never above the seed nor below coal's, is the unseeded BVH's wherever that lies below
+    the seed (the unseeded within 0.1 mm of coal's), and is the seed itself when seeded below
+    coal's (FCL finds nothing closer); pairs without a mesh get inf."""
+    arm, g, ring = _ring_arm(tmp_path)
+    gi = arm.geoms.index(g)
+    rng = np.random.default_rng(11)
+    n_tight = n_lower = 0
+    for _ in range(80):
+        q = rng.uniform(arm.lower, arm.upper)
+        T = arm.fk(q)[g.body] @ g.pose
+        hole = rng.random() < 0.3
+        c = T[:3, 3] + (rng.normal(0, 0.004, 3) if hole else rng.normal(0, 0.08, 3))
+        ob = _random_primitive(rng, c, hole)
+        cert = Checker(arm, [ob], margin=0.0).certifier
+        pairs = cert.pairs
+        p = int(np.flatnonzero((pairs[:, 0] == 0) & (pairs[:, 1] == gi))[0])
+        d = _coal_to_ring(ring, T, ob)
+        vu = cert.vertex_uppers(q)
+        assert np.isinf(np.delete(vu, p)).all()
+        if d <= 0:
+            continue
+        assert vu[p] >= d - 2e-6               # coal's GJK (curved solids) stops within about 1e-6 m
+        n_tight += vu[p] <= d + 5e-4
+        seed = vu.copy()
+        bu = cert.bvh_uppers(q, seed)[p]
+        full = cert.bvh_uppers(q, np.full_like(seed, np.inf))[p]     # FCL's search unpruned
+        assert d - 2e-6 <= bu <= seed[p] and abs(full - d) <= 1e-4   # FCL's GJK: within tens of um
+        if full < seed[p]:
+            assert bu == pytest.approx(full, rel=1e-12, abs=1e-15)     # the seed prunes nothing closer
+            n_lower += 1
+        low = np.full_like(seed, np.inf)
+        low[p] = max(d - 1e-3, 0.0)
+        assert cert.bvh_uppers(q, low)[p] == low[p]
+    assert n_tight >= 15 and n_lower >= 10, (n_tight, n_lower)
+
+
+def _coal_arm_distance(arm, ring, q, ob):
+    """coal's distance of the ring arm's geometry (the ring's triangles, the primitives) at q
+    to the obstacle."""
+    F = arm.fk(q)
+    ob_shape = obstacle_object(ob)
+    out = np.inf
+    for g in arm.geoms:
+        if g.body == 0:
+            continue
+        T = F[g.body] @ g.pose
+        out = min(out, _coal_to_ring(ring, T, ob) if g.mesh is not None else distance(obj(g.kind, g.size, T), ob_shape))
+    return out
+
+
+def test_report_of_a_mesh_link_brackets_the_sampled_distance(tmp_path):
+    """path_clearance of short edges of the ring arm (a ring-shaped mesh link, a cylinder and
+    a box) beside primitives: the certified clearance is at most coal's distance (the ring's
+    triangles, the primitives) at samples 0.05 deg apart, and the closest distance reported
+    (hull vertices, or FCL's BVH) is an upper bound of the true minimum: not below the
+    sampled one by more than the samples' spacing allows, and at least the certified
+    clearance."""
+    from armdb.pipeline.search import path_clearance
+    arm, g, ring = _ring_arm(tmp_path)
+    rng = np.random.default_rng(12)
+    checked = 0
+    for _ in range(40):
+        q0 = rng.uniform(arm.lower, arm.upper)
+        T = arm.fk(q0)[g.body] @ g.pose
+        ob = _random_primitive(rng, T[:3, 3] + rng.normal(0, 0.08, 3), False)
+        ch = Checker(arm, [ob], margin=0.0)
+        qa, qb = q0, np.clip(q0 + rng.normal(0, np.radians(4), q0.shape), arm.lower, arm.upper)
+        n = int(np.ceil(np.degrees(np.abs(qb - qa).max()) / 0.05)) + 1
+        dists = [_coal_arm_distance(arm, ring, qa + t * (qb - qa), ob) for t in np.linspace(0, 1, n)]
+        if min(dists) <= 1e-3:
+            continue
+        rep = path_clearance(ch, np.array([qa, qb]))
+        if not rep["certified"]:
+            continue
+        assert rep["certified_m"] <= min(dists) + 1e-9
+        assert rep["certified_m"] <= rep["closest_m"]
+        assert min(dists) - 5e-4 <= rep["closest_m"]
+        checked += 1
+    assert checked >= 15, checked
+
 
 # -- thin obstacles a sampled check steps over -----------------------------------------------
 
