@@ -301,3 +301,39 @@ def test_so101_meshes_are_sent_where_pinocchio_puts_them(tmp_path):
         a, b = np.concatenate(ours[link]), np.concatenate(theirs[link])
         np.testing.assert_allclose([a.min(axis=0), a.max(axis=0)], [b.min(axis=0), b.max(axis=0)], atol=2e-6,
                                    err_msg=link)
+
+
+def _camera_world(cmds):
+    """The default camera's position (world, z up) from the viewer's commands."""
+    c = [c for c in cmds if c["type"] == "set_property" and c["path"] == "/Cameras/default/rotated/<object>"
+         and c["property"] == "position"][-1]["value"]
+    return np.array([c[0], -c[2], c[1]])          # its frame is y-up: local (x, y, z) = world (x, z, -y)
+
+
+def _reach_in_view(robot, cam, fov_deg=75.0):
+    """(how far off the view axis the reach sphere's far edge lies, its angular radius), as
+    fractions of the vertical half field of view: a pinhole camera at ``cam`` aimed at the
+    world origin, the sphere of reach_radius about joint 1's origin."""
+    c = robot.joint_origins[0][:3, 3]
+    to_c, axis = c - cam, -cam / np.linalg.norm(cam)
+    dist = np.linalg.norm(to_c)
+    off = np.arccos(np.clip(to_c @ axis / dist, -1.0, 1.0))
+    rad = np.arcsin(min(1.0, robot.reach_radius() / dist))
+    half = np.radians(fov_deg) / 2
+    return (off + rad) / half, rad / half
+
+
+def test_the_camera_frames_every_arm_by_its_reach(viewer):
+    """The shipped arm (1.15 m reach, through the viewer's own commands) and the SO-101
+    (0.5 m): the reach sphere lies inside the picture and fills most of its height."""
+    from test_urdf_model import PUBLISHED, erd
+    from armdb.model.urdf import ModelChoices
+    rel, tool, _, _ = PUBLISHED["so101"]
+    so101 = load_robot(erd() / rel, ModelChoices(tool=tool, acm_samples=200))
+    cam5 = _camera_world(scene_commands(viewer.static_html()))
+    np.testing.assert_allclose(cam5, viz.camera_position(ROBOT))
+    for robot, cam in ((ROBOT, cam5), (so101, viz.camera_position(so101))):
+        edge, size = _reach_in_view(robot, cam)
+        assert edge <= 1.0 and size >= 0.8, (robot.name, edge, size)
+    half, step = viz.floor_size(so101)
+    assert step == 0.05 and 0.3 <= half <= 0.4

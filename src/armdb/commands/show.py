@@ -20,9 +20,9 @@ from .model_options import robot_options
 @click.option("--fps", type=int, default=30, show_default=True, help="Frames per second of the animation.")
 @click.option("--loop", is_flag=True, default=False, help="Repeat the animation instead of playing it once.")
 def show_cmd(trajectory, scene, robot, voxels, voxel, port, fps, loop):
-    """Show TRAJECTORY in a meshcat viewer: the arm (from its URDF primitives), the
-    obstacles, the end-effector path and the waypoints, with the motion as an animation.
-    Prints the web address and serves until Ctrl-C."""
+    """Show TRAJECTORY in a meshcat viewer: the arm's collision geometry (primitives and
+    meshes), the obstacles, the end-effector path and the waypoints, with the motion as an
+    animation. Prints the web address and serves until Ctrl-C."""
     from ..errors import ArmdbError
     from ..viz.meshcat import show
     if not voxel > 0:

@@ -240,7 +240,21 @@ def animate(vis, robot: RobotModel, t, q, fps: int = 30, repetitions: int = 1):
     return n_frames
 
 
-def set_camera(vis, position=(1.25, -1.1, 0.95)):
+FOV_DEG = 75.0                          # meshcat's default camera: its vertical field of view
+VIEW_FROM = (1.25, -1.1, 0.95)          # the direction the camera looks from, toward the origin
+
+
+def camera_position(robot: RobotModel) -> np.ndarray:
+    """The camera's position along VIEW_FROM at the distance where the arm's reach sphere
+    (reach_radius about joint 1's origin, inside the ball of reach + that origin's distance
+    about the world origin, which meshcat's orbit camera aims at) just fits the vertical
+    field of view: a small arm fills the picture as a large one does."""
+    r = robot.reach_radius() + float(np.linalg.norm(robot.joint_origins[0][:3, 3]))
+    u = np.asarray(VIEW_FROM, dtype=float)
+    return u / np.linalg.norm(u) * (r / np.sin(np.radians(FOV_DEG) / 2))
+
+
+def set_camera(vis, position):
     """Orbit camera at ``position`` (world, z up), looking at the world origin (meshcat's
     orbit controls always aim there), on a light background."""
     vis["/Background"].set_property("top_color", [0.96, 0.97, 0.98])
@@ -251,8 +265,17 @@ def set_camera(vis, position=(1.25, -1.1, 0.95)):
     vis["/Cameras/default/rotated/<object>"].set_property("position", [float(x), float(z), float(-y)])
 
 
+def floor_size(robot: RobotModel) -> tuple[float, float]:
+    """(half side, grid step) of the floor square: 0.7 of the arm's reach, in steps of 0.1 m
+    (0.05 m for an arm reaching less than 0.6 m), at least two steps."""
+    reach = robot.reach_radius()
+    step = 0.1 if reach >= 0.6 else 0.05
+    return max(2, round(0.7 * reach / step)) * step, step
+
+
 def draw_floor(vis, half: float = 0.8, step: float = 0.1):
-    """A light floor square at z = 0 with a 0.1 m grid (meshcat's own 20 m grid hidden)."""
+    """A light floor square at z = 0, 2 * half wide, with a grid ``step`` apart (meshcat's
+    own 20 m grid hidden)."""
     import meshcat.geometry as mg
     vis["/Grid"].set_property("visible", False)
     floor = vis[f"{ROOT}/floor"]
@@ -273,11 +296,11 @@ def populate(vis, robot: RobotModel, traj, obstacles=(), voxel_mm: float | None 
     """Draw everything of a trajectory into a visualizer; with ``voxel_mm``, also the
     obstacles' voxels in the grid of a database of that voxel edge (VoxelGrid.for_robot)."""
     vis[ROOT].delete()
-    draw_floor(vis)
+    draw_floor(vis, *floor_size(robot))
     draw_robot(vis, robot, traj.q[0])
     draw_obstacles(vis, obstacles, VoxelGrid.for_robot(robot, voxel_mm) if voxel_mm is not None else None)
     draw_path(vis, robot, traj.q, np.radians(traj.waypoints_deg))
-    set_camera(vis)
+    set_camera(vis, camera_position(robot))
     animate(vis, robot, traj.t, traj.q, fps=fps, repetitions=repetitions)
 
 
