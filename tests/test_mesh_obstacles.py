@@ -116,3 +116,20 @@ def test_bad_meshes_are_one_line(tmp_path, make, msg):
     assert "\n" not in str(e.value) and "obstacles[0]" in str(e.value)
     with pytest.raises(SceneError, match="cannot read"):
         parse_obstacles([{"type": "mesh", "file": "missing.stl"}], "s.yaml", tmp_path)
+
+
+def test_inline_vertices_on_no_triangle_are_dropped(robot):
+    """A stray inline vertex bounds nothing: the mesh is the one without it, as trimesh
+    reads the same mesh from a file, and the checker's clearance is the one without it
+    (the stray vertex lies nearer the arm than the triangle)."""
+    tri = [[0.30, -0.05, 0.10], [0.40, 0.05, 0.10], [0.30, 0.05, 0.25]]
+    stray = [0.05, 0.0, 0.45]
+    (a,) = parse_obstacles([{"type": "mesh", "vertices": [stray] + tri, "faces": [[1, 2, 3]]}])
+    (b,) = parse_obstacles([{"type": "mesh", "vertices": tri, "faces": [[0, 1, 2]]}])
+    np.testing.assert_array_equal(a.mesh.vertices, np.array(tri))
+    np.testing.assert_array_equal(a.mesh.faces, [[0, 1, 2]])
+    m = trimesh.Trimesh(np.array([stray] + tri), [[1, 2, 3]])        # trimesh's own processing
+    np.testing.assert_array_equal(m.vertices, a.mesh.vertices)
+    q = np.zeros((1, robot.dof))
+    ca, cb = Checker(robot, [a]).clearance(q), Checker(robot, [b]).clearance(q)
+    np.testing.assert_array_equal(ca, cb)

@@ -135,7 +135,10 @@ def _mesh(d, src, f, base) -> MeshData:
 
 
 def inline_mesh(vertices, faces, scale, src, f) -> MeshData:
-    """A mesh from lists of vertices (m, before scaling) and triangles (vertex indices)."""
+    """A mesh from lists of vertices (m, before scaling) and triangles (vertex indices).
+    Vertices on no triangle are dropped, as trimesh drops them from a file: they bound
+    nothing, and the convex hull (the certifier's) and its vertices (points of the mesh, to
+    the clearance report) must not hold them."""
     import trimesh
     if not isinstance(vertices, list) or not vertices:
         raise err(src, f"{f}.vertices", "must be a list of [x, y, z]")
@@ -149,6 +152,11 @@ def inline_mesh(vertices, faces, scale, src, f) -> MeshData:
             raise err(src, f"{f}.faces[{i}]", f"must be 3 vertex indices in [0, {len(V) - 1}]")
         F.append(t)
     F = np.array(F, dtype=np.int64)
+    used = np.unique(F)
+    if len(used) < len(V):
+        index = np.full(len(V), -1, dtype=np.int64)
+        index[used] = np.arange(len(used))
+        V, F = V[used], index[F]
     closed = bool(trimesh.Trimesh(V, F, process=False).is_watertight)
     return MeshData(np.ascontiguousarray(V), F, closed, "inline")
 
