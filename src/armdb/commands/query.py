@@ -118,11 +118,13 @@ def query_cmd(scene_file, robot, database, planner, seed, outputs, no_trajectory
 
     Reads the scene, extracts its OCQD subset from the database, finds start and goal
     (Step 1), joints 1-3 (Step 2, A*) and the wrist joints (Step 3; joints 4-5 of the
-    shipped arm) and checks every edge against the exact geometry; then fits the quintic
-    B-spline through the path, reshapes its knot intervals with NSGA-II (low jerk and
-    acceleration within the joint limits) and checks the result exactly again. Prints the path like the paper's Table 4 and
-    the trajectory's summary. Nothing is written unless everything succeeded; a
-    trajectory that collides or breaks a limit is never written.
+    shipped arm), certifies every edge against the exact geometry and shortcuts the path
+    with certified straight edges (options.shortcut; off in the paper's method); then
+    fits the quintic B-spline through it, reshapes its knot intervals with NSGA-II (low
+    jerk and acceleration within the joint limits) and certifies the result again.
+    Prints the path like the paper's Table 4 and the trajectory's summary. Nothing is
+    written unless everything succeeded; a trajectory that collides or breaks a limit is
+    never written.
 
     The scene file's `options:` set the planner and the trajectory alike (checked the
     same way; --option KEY=VALUE and the flags below override them), e.g. margin, e1, e2, max_rounds, optimize,
