@@ -27,6 +27,7 @@ std::shared_ptr<fcl::CollisionGeometryd> make_shape(int kind, const Eigen::Vecto
 void Obstacles::add(int k, const Eigen::Isometry3d& T, const Eigen::Vector3d& s) {
   kind.push_back(k);
   pose.push_back(T);
+  inv.push_back(T.inverse());
   size.push_back(s);
   bound.push_back(bounding_radius(k, s));
   shape.push_back(make_shape(k, s));
@@ -38,6 +39,7 @@ void Obstacles::add(int k, const Eigen::Isometry3d& T, const Eigen::Vector3d& s)
 void Obstacles::add_mesh(std::shared_ptr<const Mesh> m, const Eigen::Isometry3d& T, double grow) {
   kind.push_back(MESH);
   pose.push_back(T);
+  inv.push_back(T.inverse());
   size.push_back(Eigen::Vector3d::Zero());
   bound.push_back(m->center.norm() + m->radius + std::max(0.0, grow));
   shape.push_back(m->bvh);
@@ -49,6 +51,7 @@ void Obstacles::add_mesh(std::shared_ptr<const Mesh> m, const Eigen::Isometry3d&
 void Obstacles::add_points(std::shared_ptr<const PointCloud> c, const Eigen::Isometry3d& T, double r) {
   kind.push_back(POINTS);
   pose.push_back(T);
+  inv.push_back(T.inverse());
   size.push_back(Eigen::Vector3d(r, 0, 0));
   bound.push_back((0.5 * (c->lo() + c->hi())).norm() + c->radius() + r);
   shape.push_back(nullptr);
@@ -232,15 +235,16 @@ double axis_distance_sum(const Chain& c, const Obstacles& obs, const double* q, 
   double sum = 0.0;
   for (int i = 1; i <= c.n; ++i) {
     const Eigen::Vector3d a = F[i].translation();
-    const Eigen::Vector3d b = (i < c.n) ? (F[i] * c.origins[i]).translation() : (F[i] * c.tool).translation();
+    // joint i + 1's origin: its frame's (the joint's rotation leaves it in place)
+    const Eigen::Vector3d b = (i < c.n) ? F[i + 1].translation() : (F[i] * c.tool).translation();
     for (size_t o = 0; o < obs.kind.size(); ++o) {
       if (obs.kind[o] == MESH) {
         sum += segment_mesh_distance(obs, o, a, b);
       } else if (obs.kind[o] == POINTS) {
-        const Eigen::Isometry3d Ti = obs.pose[o].inverse();
+        const Eigen::Isometry3d& Ti = obs.inv[o];
         sum += obs.cloud[o]->segment_distance(Ti * a, Ti * b, obs.size[o][0]);
       } else {
-        sum += segment_distance(obs.kind[o], obs.pose[o], obs.size[o], a, b);
+        sum += segment_distance(obs.kind[o], obs.pose[o], obs.size[o], a, b, &obs.inv[o]);
       }
     }
   }

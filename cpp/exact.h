@@ -22,6 +22,7 @@ class PointCloud;  // points.h
 struct Obstacles {
   std::vector<int> kind;
   std::vector<Eigen::Isometry3d> pose;
+  std::vector<Eigen::Isometry3d> inv;              // pose's inverses (made by add*)
   std::vector<Eigen::Vector3d> size;
   std::vector<double> bound;                       // about pose.translation(); inf for planes
   std::vector<std::shared_ptr<fcl::CollisionGeometryd>> shape;   // null for POINTS

@@ -261,11 +261,12 @@ double segment_cylinder_distance(const Vector3d& la, const Vector3d& d, double R
 
 }  // namespace
 
-double segment_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Vector3d& a, const Vector3d& b) {
+double segment_distance(int kind, const Eigen::Isometry3d& T, const Vector3d& s, const Vector3d& a, const Vector3d& b,
+                        const Eigen::Isometry3d* T_inv) {
   if (kind == SPHERE) return std::max(0.0, point_segment_distance(T.translation(), a, b) - s[0]);
   if (kind == PLANE) return std::min(point_distance(PLANE, T, s, a), point_distance(PLANE, T, s, b));
   // in the primitive's frame, so each evaluation is a few flops
-  const Eigen::Isometry3d Ti = T.inverse();
+  const Eigen::Isometry3d Ti = T_inv ? *T_inv : T.inverse();
   const Vector3d la = Ti * a, lb = Ti * b;
   if (kind == BOX) return segment_box_distance(la, lb - la, 0.5 * s);
   return segment_cylinder_distance(la, lb - la, s[0], 0.5 * s[1]);

@@ -58,8 +58,9 @@ double point_distance(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3
 double point_distance_local(int kind, const Eigen::Vector3d& size, const Eigen::Vector3d& l);
 // Distance from the segment [a, b] to a posed primitive (exact: closed forms, and for a
 // cylinder the root of the convex squared distance's derivative).
+// T_inv: T's inverse when the caller has it (else computed here).
 double segment_distance(int kind, const Eigen::Isometry3d& T, const Eigen::Vector3d& size,
-                        const Eigen::Vector3d& a, const Eigen::Vector3d& b);
+                        const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Isometry3d* T_inv = nullptr);
 double point_segment_distance(const Eigen::Vector3d& x, const Eigen::Vector3d& a, const Eigen::Vector3d& b);
 
 // The pose of a row-major 4x4 matrix (its last row ignored).
