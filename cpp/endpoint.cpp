@@ -195,9 +195,9 @@ EndpointPick choose_endpoint(const JointGrid* g, const uint8_t* blocked, double 
   pick.dis.resize(m);
   c.axis_distance(cands, m, pick.dis.data());
 
-  // the ranking: (near a limit, Eq. (1) descending within 1e-9 m, distance to prefer), stable
+  // the ranking: (near a limit, Eq. (1) descending within 1e-9 m, distance to prefer, index)
   const double margin = g ? step / 2 : 0.0;
-  std::vector<std::tuple<bool, double, double>> key(m);
+  std::vector<std::tuple<bool, double, double, int>> key(m);
   for (int i = 0; i < m; ++i) {
     const double* x = cands + size_t(i) * n;
     double room = std::numeric_limits<double>::infinity(), near = 0.0;
@@ -205,11 +205,11 @@ EndpointPick choose_endpoint(const JointGrid* g, const uint8_t* blocked, double 
       room = std::min(room, std::min(x[j] - lo[j], hi[j] - x[j]));
       if (prefer) near += (x[j] - prefer[j]) * (x[j] - prefer[j]);
     }
-    key[i] = {room < margin, -std::nearbyint(pick.dis[i] / 1e-9), std::sqrt(near)};
+    key[i] = {room < margin, -std::nearbyint(pick.dis[i] / 1e-9), std::sqrt(near), i};
   }
+  std::sort(key.begin(), key.end());
   std::vector<int> order(m);
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return key[a] < key[b]; });
+  for (int k = 0; k < m; ++k) order[k] = std::get<3>(key[k]);
   pick.order.assign(order.begin(), order.end());
 
   std::vector<uint8_t> unchecked(m, 1), self_free(m, 1), clear(m, 1), hit;

@@ -223,15 +223,15 @@ std::vector<double> yaw_planar_ik(const YawPlanar& g, const Eigen::Vector3d& p, 
   }
   // drop rows equal to an earlier one at 1e-7 rad (keys rounded half to even, as numpy's)
   const size_t m = rows.size() / 5;
-  std::vector<std::array<int64_t, 5>> key(m);
-  for (size_t i = 0; i < m; ++i)
-    for (int j = 0; j < 5; ++j) key[i][j] = int64_t(std::nearbyint(rows[5 * i + j] / 1e-7));
-  std::vector<size_t> order(m);
-  for (size_t i = 0; i < m; ++i) order[i] = i;
-  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return key[a] < key[b]; });
+  std::vector<std::pair<std::array<int64_t, 5>, size_t>> key(m);     // (key, row): the first row of equal keys first
+  for (size_t i = 0; i < m; ++i) {
+    for (int j = 0; j < 5; ++j) key[i].first[j] = int64_t(std::nearbyint(rows[5 * i + j] / 1e-7));
+    key[i].second = i;
+  }
+  std::sort(key.begin(), key.end());
   std::vector<char> keep(m, 0);
   for (size_t r = 0; r < m; ++r)
-    if (r == 0 || key[order[r]] != key[order[r - 1]]) keep[order[r]] = 1;
+    if (r == 0 || key[r].first != key[r - 1].first) keep[key[r].second] = 1;
   std::vector<double> out;
   for (size_t i = 0; i < m; ++i)
     if (keep[i]) out.insert(out.end(), rows.begin() + 5 * i, rows.begin() + 5 * i + 5);
