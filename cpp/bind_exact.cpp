@@ -55,7 +55,7 @@ bool obstacles_touch(const Obstacles& A, size_t i, const Obstacles& B, size_t j)
   if (is_solid(A.kind[i])) return touches_obstacle(solid(A, i), B, j);
   if (is_solid(B.kind[j])) return touches_obstacle(solid(B, j), A, i);
   if (A.kind[i] == POINTS && B.kind[j] == POINTS)
-    return A.cloud[i]->meets_cloud(*B.cloud[j], A.pose[i].inverse() * B.pose[j], A.size[i][0], B.size[j][0]);
+    return A.cloud[i]->meets_cloud(*B.cloud[j], A.inv[i] * B.pose[j], A.size[i][0], B.size[j][0]);
   if (A.kind[i] == POINTS || B.kind[j] == POINTS) {
     const Obstacles& P = A.kind[i] == POINTS ? A : B;
     const Obstacles& H = A.kind[i] == POINTS ? B : A;

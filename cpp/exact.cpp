@@ -117,7 +117,7 @@ bool touches_obstacle(const Solid& s, const Obstacles& obs, size_t o) {
   const Eigen::Isometry3d& T = obs.pose[o];
   if (obs.kind[o] == PLANE) return lowest_along(s, plane_normal(T)) <= plane_offset(T) + kTouchTol;
   if (obs.kind[o] == POINTS)
-    return obs.cloud[o]->meets(cloud_ref(s), T.inverse() * *s.pose, obs.size[o][0] + s.margin);
+    return obs.cloud[o]->meets(cloud_ref(s), obs.inv[o] * *s.pose, obs.size[o][0] + s.margin);
   const Solid b{obs.shape[o].get(), obs.mesh[o].get(), &T, obs.margin[o], obs.kind[o], &obs.size[o]};
   return solids_collide(s, b);
 }
@@ -126,7 +126,7 @@ double obstacle_distance(const Solid& s, const Obstacles& obs, size_t o) {
   const Eigen::Isometry3d& T = obs.pose[o];
   if (obs.kind[o] == PLANE) return std::max(0.0, lowest_along(s, plane_normal(T)) - plane_offset(T));
   if (obs.kind[o] == POINTS)
-    return obs.cloud[o]->distance(cloud_ref(s), T.inverse() * *s.pose, obs.size[o][0] + s.margin);
+    return obs.cloud[o]->distance(cloud_ref(s), obs.inv[o] * *s.pose, obs.size[o][0] + s.margin);
   if (touches_obstacle(s, obs, o)) return 0.0;
   return std::max(0.0, fcl_distance(s.shape, *s.pose, obs.shape[o].get(), T) - s.margin - obs.margin[o]);
 }
