@@ -273,7 +273,7 @@ def floor_size(robot: RobotModel) -> tuple[float, float]:
     return max(2, round(0.7 * reach / step)) * step, step
 
 
-def draw_floor(vis, half: float = 0.8, step: float = 0.1):
+def draw_floor(vis, half: float, step: float):
     """A light floor square at z = 0, 2 * half wide, with a grid ``step`` apart (meshcat's
     own 20 m grid hidden)."""
     import meshcat.geometry as mg
